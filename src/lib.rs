@@ -1,0 +1,28 @@
+//! colift: modelling, control and simulation of drones that carry a load together.
+//!
+//! The pipeline reads as the math:
+//!
+//! ```text
+//! Params -> model::paper_linear -> ContinuousSs -> c2d(Ts) -> DiscreteSs
+//!        -> control::dlqr / control::Mpc::new -> sim::Simulator
+//! ```
+//!
+//! ```
+//! use colift::{model::{Params, paper_linear}, lti::c2d, control::dlqr};
+//! use nalgebra::DMatrix;
+//! let sys = paper_linear(&Params::study()).unwrap();
+//! let dsys = c2d(&sys, 0.2).unwrap();
+//! let lqr = dlqr(&dsys, &DMatrix::identity(10, 10), &(DMatrix::identity(2, 2) * 0.004)).unwrap();
+//! assert!(lqr.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
+//! ```
+
+pub mod cli;
+pub mod control;
+pub mod lti;
+pub mod model;
+pub mod report;
+pub mod scenario;
+pub mod sim;
+
+/// Scalar type used throughout (a trial in f32 is a one-line change).
+pub type Real = f64;

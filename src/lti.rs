@@ -1,0 +1,213 @@
+//! Linear time-invariant systems: continuous `x' = A x + B u` and discrete
+//! `x+ = Ad x + Bd u` as distinct types, and the zero-order hold between them.
+//!
+//! ZOH by the augmented-matrix exponential:
+//! `exp([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]`.
+
+use crate::Real;
+use nalgebra::{Complex, DMatrix};
+
+/// Errors building or converting a linear system.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LtiError {
+    /// Matrix sizes do not fit together.
+    #[error("dimension mismatch: {0}")]
+    Dimension(String),
+    /// A matrix entry is NaN or infinite.
+    #[error("matrix `{0}` has a non-finite entry")]
+    NonFinite(&'static str),
+    /// The sampling period is not a finite positive number.
+    #[error("sampling period Ts = {0}: must be finite and > 0")]
+    SamplingPeriod(Real),
+}
+
+/// Continuous-time system `x' = A x + B u`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousSs {
+    /// State matrix, n x n.
+    pub a: DMatrix<Real>,
+    /// Input matrix, n x m.
+    pub b: DMatrix<Real>,
+}
+
+/// Discrete-time system `x[k+1] = A x[k] + B u[k]` with sampling period `ts`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscreteSs {
+    /// State matrix, n x n.
+    pub a: DMatrix<Real>,
+    /// Input matrix, n x m.
+    pub b: DMatrix<Real>,
+    /// Sampling period, s.
+    pub ts: Real,
+}
+
+fn check(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LtiError> {
+    if !a.is_square() || a.nrows() != b.nrows() {
+        return Err(LtiError::Dimension(format!(
+            "A is {}x{}, B is {}x{}: need A square with as many rows as B",
+            a.nrows(),
+            a.ncols(),
+            b.nrows(),
+            b.ncols()
+        )));
+    }
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(LtiError::NonFinite("A"));
+    }
+    if b.iter().any(|v| !v.is_finite()) {
+        return Err(LtiError::NonFinite("B"));
+    }
+    Ok(())
+}
+
+impl ContinuousSs {
+    /// Checked constructor.
+    pub fn new(a: DMatrix<Real>, b: DMatrix<Real>) -> Result<Self, LtiError> {
+        check(&a, &b)?;
+        Ok(ContinuousSs { a, b })
+    }
+
+    /// Eigenvalues of `A`.
+    pub fn poles(&self) -> Vec<Complex<Real>> {
+        sorted_eigenvalues(&self.a)
+    }
+
+    /// Rank of the controllability matrix `[B, AB, .., A^(n-1) B]` (SVD, relative tolerance).
+    pub fn controllability_rank(&self) -> usize {
+        controllability_rank(&self.a, &self.b)
+    }
+}
+
+impl DiscreteSs {
+    /// Checked constructor.
+    pub fn new(a: DMatrix<Real>, b: DMatrix<Real>, ts: Real) -> Result<Self, LtiError> {
+        check(&a, &b)?;
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(LtiError::SamplingPeriod(ts));
+        }
+        Ok(DiscreteSs { a, b, ts })
+    }
+
+    /// Number of states.
+    pub fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Number of inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// Eigenvalues of `A`.
+    pub fn poles(&self) -> Vec<Complex<Real>> {
+        sorted_eigenvalues(&self.a)
+    }
+
+    /// Rank of the controllability matrix.
+    pub fn controllability_rank(&self) -> usize {
+        controllability_rank(&self.a, &self.b)
+    }
+}
+
+/// Zero-order-hold discretization at period `ts` (exact matrix exponential).
+pub fn c2d(sys: &ContinuousSs, ts: Real) -> Result<DiscreteSs, LtiError> {
+    if !(ts.is_finite() && ts > 0.0) {
+        return Err(LtiError::SamplingPeriod(ts));
+    }
+    let (n, m) = (sys.a.nrows(), sys.b.ncols());
+    let mut aug = DMatrix::zeros(n + m, n + m);
+    aug.view_mut((0, 0), (n, n)).copy_from(&(&sys.a * ts));
+    aug.view_mut((0, n), (n, m)).copy_from(&(&sys.b * ts));
+    let e = aug.exp();
+    DiscreteSs::new(
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+        ts,
+    )
+}
+
+/// Eigenvalues of a real square matrix, sorted by decreasing modulus, then by argument.
+pub fn sorted_eigenvalues(a: &DMatrix<Real>) -> Vec<Complex<Real>> {
+    let mut ev: Vec<Complex<Real>> = a.complex_eigenvalues().iter().copied().collect();
+    ev.sort_by(|x, y| {
+        y.norm()
+            .total_cmp(&x.norm())
+            .then(y.im.total_cmp(&x.im))
+            .then(y.re.total_cmp(&x.re))
+    });
+    ev
+}
+
+fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> usize {
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut c = DMatrix::zeros(n, n * m);
+    let mut blk = b.clone();
+    for k in 0..n {
+        c.view_mut((0, k * m), (n, m)).copy_from(&blk);
+        blk = a * &blk;
+    }
+    // Scale columns so that the growth of A^k does not swamp the rank decision.
+    for mut col in c.column_iter_mut() {
+        let nrm = col.norm();
+        if nrm > 0.0 {
+            col /= nrm;
+        }
+    }
+    let sv = c.singular_values();
+    let tol = sv.max() * (n.max(n * m) as Real) * 1e-12;
+    sv.iter().filter(|&&s| s > tol).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zoh_scalar_closed_form() {
+        let (a, b, ts) = (-0.7, 2.0, 0.3);
+        let d = c2d(
+            &ContinuousSs::new(
+                DMatrix::from_element(1, 1, a),
+                DMatrix::from_element(1, 1, b),
+            )
+            .unwrap(),
+            ts,
+        )
+        .unwrap();
+        assert!((d.a[(0, 0)] - (a * ts).exp()).abs() < 1e-14);
+        assert!((d.b[(0, 0)] - b * ((a * ts).exp() - 1.0) / a).abs() < 1e-14);
+    }
+
+    #[test]
+    fn zoh_double_integrator_closed_form() {
+        let ts = 0.2;
+        let sys = ContinuousSs::new(
+            DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+            DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+        )
+        .unwrap();
+        let d = c2d(&sys, ts).unwrap();
+        let ad = DMatrix::from_row_slice(2, 2, &[1.0, ts, 0.0, 1.0]);
+        let bd = DMatrix::from_row_slice(2, 1, &[ts * ts / 2.0, ts]);
+        assert!((d.a - ad).amax() < 1e-15);
+        assert!((d.b - bd).amax() < 1e-15);
+    }
+
+    #[test]
+    fn zoh_rejects_bad_period() {
+        let sys = ContinuousSs::new(DMatrix::zeros(1, 1), DMatrix::zeros(1, 1)).unwrap();
+        for ts in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(c2d(&sys, ts), Err(LtiError::SamplingPeriod(_))));
+        }
+    }
+
+    #[test]
+    fn controllability_of_uncontrollable_pair() {
+        let sys = ContinuousSs::new(
+            DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 2.0]),
+            DMatrix::from_row_slice(2, 1, &[1.0, 0.0]),
+        )
+        .unwrap();
+        assert_eq!(sys.controllability_rank(), 1);
+    }
+}

@@ -1,0 +1,5 @@
+//! The `colift` command-line tool.
+
+fn main() -> std::process::ExitCode {
+    colift::cli::main()
+}

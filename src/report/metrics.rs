@@ -1,0 +1,116 @@
+//! Figures of merit of a run, as the study discusses them.
+
+use crate::control::InputBounds;
+use crate::model::{Layout, Quantity};
+use crate::sim::{Crossing, Peak, Run};
+use crate::Real;
+use serde::Serialize;
+
+/// What a run did, in the study's terms.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Time of the first outward crossing of `|x| = L` (the ball falls), s.
+    pub first_crossing: Option<Real>,
+    /// Every outward crossing.
+    pub crossings: Vec<Crossing>,
+    /// Largest `|x|`, m, and when.
+    pub peak_ball: Peak,
+    /// Per input: smallest and largest value applied, N.
+    pub input_range: Vec<[Real; 2]>,
+    /// Whether any applied input left its bounds (by more than 1e-9 N).
+    pub input_bounds_exceeded: bool,
+    /// Lowest altitude of any drone at the samples, m.
+    pub lowest_altitude: Real,
+    /// `max_i |z_i - z_i,ref|` at the end of the run, m.
+    pub final_tracking_error: Real,
+    /// Largest predicted soft-bound violation reported by the controller.
+    pub max_predicted_violation: Real,
+    /// Steps whose status was not `solved`.
+    pub unsolved_steps: usize,
+}
+
+/// Controller step wall times, microseconds (machine dependent: excluded from golden files).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimingStats {
+    /// Number of steps.
+    pub steps: usize,
+    /// Mean.
+    pub mean_us: Real,
+    /// Median.
+    pub median_us: Real,
+    /// 99th percentile.
+    pub p99_us: Real,
+    /// Maximum.
+    pub max_us: Real,
+    /// Minimum.
+    pub min_us: Real,
+}
+
+impl TimingStats {
+    /// Statistics of step times in nanoseconds.
+    pub fn from_ns(ns: &[u64]) -> Self {
+        let mut v: Vec<u64> = ns.to_vec();
+        v.sort_unstable();
+        let us = |x: u64| x as Real / 1000.0;
+        let pick = |q: Real| {
+            v.get(((v.len() as Real - 1.0) * q).round() as usize)
+                .map_or(0.0, |&x| us(x))
+        };
+        TimingStats {
+            steps: v.len(),
+            mean_us: if v.is_empty() {
+                0.0
+            } else {
+                v.iter().map(|&x| us(x)).sum::<Real>() / v.len() as Real
+            },
+            median_us: pick(0.5),
+            p99_us: pick(0.99),
+            max_us: v.last().map_or(0.0, |&x| us(x)),
+            min_us: v.first().map_or(0.0, |&x| us(x)),
+        }
+    }
+}
+
+impl Metrics {
+    /// Computes the metrics of a run.
+    pub fn of(run: &Run, layout: Layout, bounds: &InputBounds) -> Self {
+        let m = layout.n_inputs();
+        let mut input_range = vec![[Real::INFINITY, Real::NEG_INFINITY]; m];
+        let mut exceeded = false;
+        let mut lowest = Real::INFINITY;
+        let mut max_viol: Real = 0.0;
+        let mut unsolved = 0;
+        for s in &run.samples {
+            for (j, &u) in s.u.iter().enumerate() {
+                input_range[j][0] = input_range[j][0].min(u);
+                input_range[j][1] = input_range[j][1].max(u);
+                exceeded |= u < bounds.lower[j] - 1e-9 || u > bounds.upper[j] + 1e-9;
+            }
+            for i in 0..layout.n_drones {
+                lowest = lowest.min(s.x[layout.position(Quantity::Altitude(i))]);
+            }
+            max_viol = max_viol.max(s.info.predicted_violation);
+            unsolved += usize::from(s.info.status != crate::control::StepStatus::Solved);
+        }
+        let reference = run
+            .samples
+            .last()
+            .map(|s| s.x_ref.clone())
+            .unwrap_or_default();
+        let final_tracking_error = (0..layout.n_drones)
+            .map(|i| layout.position(Quantity::Altitude(i)))
+            .map(|k| (run.final_state[k] - reference.get(k).copied().unwrap_or(0.0)).abs())
+            .fold(0.0, Real::max);
+        Metrics {
+            first_crossing: run.crossings.first().map(|c| c.t),
+            crossings: run.crossings.clone(),
+            peak_ball: run.peak_ball,
+            input_range,
+            input_bounds_exceeded: exceeded,
+            lowest_altitude: lowest,
+            final_tracking_error,
+            max_predicted_violation: max_viol,
+            unsolved_steps: unsolved,
+        }
+    }
+}

@@ -1,0 +1,100 @@
+//! Terse aligned terminal tables.
+
+use std::fmt;
+
+/// A table of text cells; numbers right-aligned, text left-aligned.
+#[derive(Debug, Clone, Default)]
+pub struct Table {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// A table with these column titles.
+    pub fn new<S: Into<String>>(header: impl IntoIterator<Item = S>) -> Self {
+        Table {
+            header: header.into_iter().map(Into::into).collect(),
+            rows: vec![],
+        }
+    }
+
+    /// Appends a row.
+    pub fn row<S: Into<String>>(&mut self, cells: impl IntoIterator<Item = S>) {
+        self.rows.push(cells.into_iter().map(Into::into).collect());
+    }
+
+    fn widths(&self) -> Vec<usize> {
+        let mut w: Vec<usize> = self.header.iter().map(|h| h.chars().count()).collect();
+        for r in &self.rows {
+            for (i, c) in r.iter().enumerate() {
+                if i < w.len() {
+                    w[i] = w[i].max(c.chars().count());
+                }
+            }
+        }
+        w
+    }
+
+    /// The table as Markdown.
+    pub fn markdown(&self) -> String {
+        let w = self.widths();
+        let line = |cells: &[String]| {
+            let c: Vec<String> = cells
+                .iter()
+                .enumerate()
+                .map(|(i, c)| format!("{c:<width$}", width = w[i]))
+                .collect();
+            format!("| {} |\n", c.join(" | "))
+        };
+        let mut s = line(&self.header);
+        s.push_str(&format!(
+            "|{}|\n",
+            w.iter()
+                .map(|&n| "-".repeat(n + 2))
+                .collect::<Vec<_>>()
+                .join("|")
+        ));
+        for r in &self.rows {
+            s.push_str(&line(r));
+        }
+        s
+    }
+}
+
+fn numeric(s: &str) -> bool {
+    let t = s.trim_start_matches(['-', '+']);
+    !t.is_empty() && t.chars().next().is_some_and(|c| c.is_ascii_digit())
+}
+
+impl fmt::Display for Table {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let w = self.widths();
+        let render = |f: &mut fmt::Formatter<'_>, cells: &[String]| -> fmt::Result {
+            let parts: Vec<String> = cells
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    if numeric(c) {
+                        format!("{c:>width$}", width = w[i])
+                    } else {
+                        format!("{c:<width$}", width = w[i])
+                    }
+                })
+                .collect();
+            writeln!(f, "{}", parts.join("  ").trim_end())
+        };
+        render(f, &self.header)?;
+        writeln!(
+            f,
+            "{}",
+            w.iter()
+                .map(|&n| "-".repeat(n))
+                .collect::<Vec<_>>()
+                .join("  ")
+        )?;
+        for r in &self.rows {
+            render(f, r)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,335 @@
+//! Scenarios: the study's experiments as data (DESIGN.md section 4), and how to run them.
+//!
+//! All start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
+//! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s`.
+
+use crate::control::{dlqr, Controller, InputBounds, LqrController, LqrError};
+use crate::lti::{c2d, ContinuousSs, DiscreteSs, LtiError};
+use crate::model::{paper_linear, Layout, ParamError, Params, Quantity};
+use crate::sim::{Event, EventAction, LinearPlant, Plant, Run, Simulator};
+use crate::Real;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// Why a scenario could not be run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    /// Bad physical parameter.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// Bad linear system or sampling period.
+    #[error(transparent)]
+    Lti(#[from] LtiError),
+    /// The LQR could not be designed.
+    #[error("run `{run}`: {source}")]
+    Lqr {
+        /// Run label.
+        run: String,
+        /// Cause.
+        source: LqrError,
+    },
+    /// A field of the scenario is out of range.
+    #[error("`{key}` = {value}: {allowed}")]
+    Invalid {
+        /// Key of the offending field.
+        key: String,
+        /// Value given, as text.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// No built-in scenario has that name.
+    #[error("unknown scenario `{0}`; built-ins: fig3, fig4, fig5")]
+    Unknown(String),
+}
+
+/// Which controller a run uses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ControllerSpec {
+    /// LQR with `Q = diag(q)`, `R = diag(r)`, optionally saturated to the input bounds.
+    Lqr {
+        /// Diagonal of Q (one per state).
+        q: Vec<Real>,
+        /// Diagonal of R (one per input).
+        r: Vec<Real>,
+        /// Clip the input to the bounds.
+        saturate: bool,
+    },
+}
+
+/// One closed-loop run of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// Label in tables, files and legends (also the CSV file stem).
+    pub label: String,
+    /// The controller.
+    pub controller: ControllerSpec,
+}
+
+/// An experiment: a system, a start, references, events and the runs to compare.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name (the output sub-folder).
+    pub name: String,
+    /// What the study claims about it.
+    pub description: String,
+    /// Physical parameters.
+    pub params: Params,
+    /// Sampling period, s.
+    pub ts: Real,
+    /// Duration, s.
+    pub duration: Real,
+    /// Initial state, state order.
+    pub x0: Vec<Real>,
+    /// Initial reference, state order.
+    pub x_ref: Vec<Real>,
+    /// Input bounds (used by saturation, the MPC and the bound checks).
+    pub input_bounds: InputBounds,
+    /// Timed events, in increasing time.
+    pub events: Vec<Event>,
+    /// Runs to compare.
+    pub runs: Vec<RunSpec>,
+}
+
+/// Which plant advances the state between samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantKind {
+    /// The discrete model: exact at the samples, crossings interpolated between samples.
+    Discrete,
+    /// The continuous linear model integrated exactly in 40 sub-steps per hold.
+    Continuous,
+}
+
+/// Sub-steps per hold of the continuous linear plant (5 ms at Ts = 0.2 s).
+pub const CONTINUOUS_SUBSTEPS: usize = 40;
+
+fn study_start(layout: Layout) -> (Vec<Real>, Vec<Real>) {
+    let mut x0 = vec![0.0; layout.n_states()];
+    x0[layout.position(Quantity::Altitude(0))] = 4.5;
+    x0[layout.position(Quantity::Altitude(1))] = 3.5;
+    let mut r = vec![0.0; layout.n_states()];
+    r[layout.position(Quantity::Altitude(0))] = 2.0;
+    r[layout.position(Quantity::Altitude(1))] = 2.0;
+    (x0, r)
+}
+
+fn lqr_run(label: &str, r: Real, saturate: bool) -> RunSpec {
+    RunSpec {
+        label: label.into(),
+        controller: ControllerSpec::Lqr {
+            q: vec![1.0; 10],
+            r: vec![r; 2],
+            saturate,
+        },
+    }
+}
+
+fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSpec>) -> Scenario {
+    let layout = Layout::new(2);
+    let (x0, x_ref) = study_start(layout);
+    Scenario {
+        name: name.into(),
+        description: description.into(),
+        params: Params::study(),
+        ts: 0.2,
+        duration,
+        x0,
+        x_ref,
+        input_bounds: InputBounds::study(2),
+        events: vec![],
+        runs,
+    }
+}
+
+/// The names of the built-in scenarios.
+pub const BUILTINS: [&str; 3] = ["fig3", "fig4", "fig5"];
+
+/// A built-in scenario by name.
+pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
+    match name {
+        "fig3" => Ok(study_scenario(
+            "fig3",
+            "LQR (R = 0.004 I) from the study's start, 30 s. Study: the ball falls at 1.75 s and F1 exceeds its bounds at the start.",
+            30.0,
+            vec![lqr_run("lqr", 0.004, false)],
+        )),
+        "fig4" => {
+            let mut runs = vec![];
+            for r in [0.008, 0.004, 0.001] {
+                for sat in [false, true] {
+                    runs.push(lqr_run(&format!("lqr-r{r}{}", if sat { "-sat" } else { "" }), r, sat));
+                }
+            }
+            Ok(study_scenario(
+                "fig4",
+                "LQR with R = 0.008, 0.004, 0.001 (x I), each with and without saturation to [-35, 30] N, 30 s. Study: only R = 0.004 without saturation keeps the ball on the beam, with F1 out of bounds.",
+                30.0,
+                runs,
+            ))
+        }
+        "fig5" => {
+            let l = Layout::new(2);
+            let (x, z1, z2) = (l.position(Quantity::BallPosition), l.position(Quantity::Altitude(0)), l.position(Quantity::Altitude(1)));
+            let mut s = study_scenario(
+                "fig5",
+                "Saturated LQR, 50 s, with events: ball set to 0.5 m at 15 s, z1 set to 1.2 m at 20 s and 2.7 m at 28 s, references to 3.5 m at 30 s and back to 2 m at 40 s. Study: the LQR's ball falls at 1.75, 21 and 29 s.",
+                50.0,
+                vec![lqr_run("lqr-sat", 0.004, true)],
+            );
+            let set = |t, index, value| Event { t, action: EventAction::SetState { index, value } };
+            let reference = |t, index, value| Event { t, action: EventAction::SetReference { index, value } };
+            s.events = vec![
+                set(15.0, x, 0.5),
+                set(20.0, z1, 1.2),
+                set(28.0, z1, 2.7),
+                reference(30.0, z1, 3.5),
+                reference(30.0, z2, 3.5),
+                reference(40.0, z1, 2.0),
+                reference(40.0, z2, 2.0),
+            ];
+            Ok(s)
+        }
+        other => Err(ScenarioError::Unknown(other.into())),
+    }
+}
+
+/// The design model: the study's continuous and discrete state space.
+#[derive(Debug, Clone)]
+pub struct Design {
+    /// Continuous model.
+    pub continuous: ContinuousSs,
+    /// Its ZOH discretization at the scenario's `Ts`.
+    pub discrete: DiscreteSs,
+}
+
+impl Scenario {
+    /// Number-of-drones layout.
+    pub fn layout(&self) -> Layout {
+        Layout::new(self.params.n_drones())
+    }
+
+    /// Checks sizes and ranges that the types do not.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        self.params.validate()?;
+        let invalid = |key: &str, value: String, allowed: &str| ScenarioError::Invalid {
+            key: key.into(),
+            value,
+            allowed: allowed.into(),
+        };
+        if !(self.ts.is_finite() && self.ts > 0.0) {
+            return Err(invalid("ts", self.ts.to_string(), "finite and > 0"));
+        }
+        if !(self.duration.is_finite() && self.duration > 0.0) {
+            return Err(invalid(
+                "duration",
+                self.duration.to_string(),
+                "finite and > 0",
+            ));
+        }
+        let n = self.layout().n_states();
+        for (key, v) in [("x0", &self.x0), ("x_ref", &self.x_ref)] {
+            if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+                return Err(invalid(
+                    key,
+                    format!("{v:?}"),
+                    &format!("{n} finite numbers in state order"),
+                ));
+            }
+        }
+        let b = &self.input_bounds;
+        let m = self.layout().n_inputs();
+        if b.lower.len() != m
+            || b.upper.len() != m
+            || b.lower
+                .iter()
+                .zip(&b.upper)
+                .any(|(l, u)| !(l.is_finite() && u.is_finite() && l < u))
+        {
+            return Err(invalid(
+                "input_bounds",
+                format!("{b:?}"),
+                &format!("{m} finite pairs with lower < upper"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The design model at the scenario's sampling period.
+    pub fn design(&self, ts: Real) -> Result<Design, ScenarioError> {
+        let continuous = paper_linear(&self.params)?;
+        let discrete = c2d(&continuous, ts)?;
+        Ok(Design {
+            continuous,
+            discrete,
+        })
+    }
+
+    /// Builds the controller of a run on the design model.
+    pub fn controller(
+        &self,
+        run: &RunSpec,
+        design: &Design,
+    ) -> Result<Box<dyn Controller>, ScenarioError> {
+        match &run.controller {
+            ControllerSpec::Lqr { q, r, saturate } => {
+                let lqr = dlqr(
+                    &design.discrete,
+                    &DMatrix::from_diagonal(&q.clone().into()),
+                    &DMatrix::from_diagonal(&r.clone().into()),
+                )
+                .map_err(|source| ScenarioError::Lqr {
+                    run: run.label.clone(),
+                    source,
+                })?;
+                let sat = saturate.then(|| self.input_bounds.clone());
+                Ok(Box::new(LqrController::new(run.label.clone(), &lqr.k, sat)))
+            }
+        }
+    }
+
+    /// Runs every run of the scenario on the chosen plant; `ts` overrides the sampling period.
+    pub fn execute(
+        &self,
+        plant: PlantKind,
+        ts: Option<Real>,
+    ) -> Result<Vec<(String, Run)>, ScenarioError> {
+        self.validate()?;
+        let ts = ts.unwrap_or(self.ts);
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(ScenarioError::Invalid {
+                key: "ts".into(),
+                value: ts.to_string(),
+                allowed: "finite and > 0".into(),
+            });
+        }
+        let design = self.design(ts)?;
+        let layout = self.layout();
+        let mut results = vec![];
+        for run in &self.runs {
+            let mut controller = self.controller(run, &design)?;
+            let substeps = match plant {
+                PlantKind::Discrete => 1,
+                PlantKind::Continuous => CONTINUOUS_SUBSTEPS,
+            };
+            let mut plant = LinearPlant::new("paper-linear", &design.continuous, ts, substeps)?;
+            let mut sim = Simulator {
+                plant: &mut plant as &mut dyn Plant,
+                controller: controller.as_mut(),
+                ts,
+                ball: (
+                    layout.position(Quantity::BallPosition),
+                    self.params.half_length,
+                ),
+            };
+            results.push((
+                run.label.clone(),
+                sim.run(&self.x0, &self.x_ref, self.duration, &self.events),
+            ));
+        }
+        Ok(results)
+    }
+}
