@@ -45,7 +45,8 @@ pub struct Dare {
     pub p: DMatrix<Real>,
     /// Doubling steps taken.
     pub iterations: usize,
-    /// `||A'PA - P - A'PB (R+B'PB)^-1 B'PA + Q||_F / max(1, ||P||_F)`.
+    /// Relative residual `||A'PA - P - A'PB (R+B'PB)^-1 B'PA + Q||_F` over the sum of the
+    /// norms of the terms `||Q|| + ||A'PA|| + ||A'PB (R+B'PB)^-1 B'PA||` (backward-error form).
     pub residual: Real,
 }
 
@@ -68,7 +69,7 @@ fn is_symmetric(m: &DMatrix<Real>) -> bool {
     (m - m.transpose()).amax() <= 1e-12 * m.amax().max(1.0)
 }
 
-/// Relative residual of the DARE at `p`.
+/// Relative residual of the DARE at `p` (see [`Dare::residual`]).
 pub fn riccati_residual(
     sys: &DiscreteSs,
     q: &DMatrix<Real>,
@@ -82,8 +83,9 @@ pub fn riccati_residual(
         .lu()
         .solve(&bpa)
         .unwrap_or_else(|| DMatrix::from_element(bpa.nrows(), bpa.ncols(), Real::NAN));
-    let res = a.transpose() * p * a - p - bpa.transpose() * gain + q;
-    res.norm() / p.norm().max(1.0)
+    let (apa, correction) = (a.transpose() * p * a, bpa.transpose() * gain);
+    let res = &apa - p - &correction + q;
+    res.norm() / (q.norm() + apa.norm() + correction.norm()).max(Real::MIN_POSITIVE)
 }
 
 /// PBH test: every eigenvalue `l` with `|l| >= 1` must leave `[A - l I, B]` with full row rank.
@@ -112,7 +114,53 @@ fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrErr
     Ok(())
 }
 
-/// Solves the DARE for its stabilizing solution by structured doubling.
+/// Largest state dimension for which the doubling result is polished by Newton steps
+/// (each solves an `n^2 x n^2` Stein equation).
+const NEWTON_MAX_STATES: usize = 24;
+
+/// Polishes `p` by up to two Newton (Hewer) steps, each the Stein equation
+/// `P+ = Acl' P+ Acl + Q + K'RK` with `K` and `Acl = A - BK` from `p`, keeping an iterate
+/// only while it lowers the residual. Returns the best `p` and its residual.
+fn newton_refine(
+    sys: &DiscreteSs,
+    q: &DMatrix<Real>,
+    r: &DMatrix<Real>,
+    mut p: DMatrix<Real>,
+) -> (DMatrix<Real>, Real) {
+    let mut best = riccati_residual(sys, q, r, &p);
+    let n = sys.n_states();
+    if n > NEWTON_MAX_STATES {
+        return (p, best);
+    }
+    let (a, b) = (&sys.a, &sys.b);
+    for _ in 0..2 {
+        let s = r + b.transpose() * &p * b;
+        let Some(k) = s.lu().solve(&(b.transpose() * &p * a)) else {
+            break;
+        };
+        let acl = a - b * &k;
+        let lhs =
+            DMatrix::<Real>::identity(n * n, n * n) - acl.transpose().kronecker(&acl.transpose());
+        let rhs = q + k.transpose() * r * &k;
+        let Some(sol) = lhs
+            .lu()
+            .solve(&DMatrix::from_column_slice(n * n, 1, rhs.as_slice()))
+        else {
+            break;
+        };
+        let next = DMatrix::from_column_slice(n, n, sol.as_slice());
+        let next = (&next + next.transpose()) * 0.5;
+        let res = riccati_residual(sys, q, r, &next);
+        if !(res < best) {
+            break;
+        }
+        (p, best) = (next, res);
+    }
+    (p, best)
+}
+
+/// Solves the DARE for its stabilizing solution by structured doubling (polished by Newton
+/// steps for systems of up to 24 states).
 pub fn dare(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Dare, LqrError> {
     let (n, m) = (sys.n_states(), sys.n_inputs());
     if q.shape() != (n, n) || r.shape() != (m, m) {
@@ -156,9 +204,9 @@ pub fn dare(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Da
             return Err(LqrError::NoConvergence(it));
         }
         if change <= 1e-15 * hk.norm() || ak.norm() <= 1e-300 {
-            let residual = riccati_residual(sys, q, r, &hk);
+            let (p, residual) = newton_refine(sys, q, r, hk);
             return Ok(Dare {
-                p: hk,
+                p,
                 iterations: it,
                 residual,
             });

@@ -1,0 +1,6 @@
+//! One integration-test binary (links once).
+
+mod cli;
+mod lqr;
+mod model;
+mod sim;
