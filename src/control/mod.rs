@@ -5,8 +5,12 @@
 //! when the controller is built, so a step allocates nothing.
 
 mod lqr;
+mod mpc;
 
 pub use lqr::{dare, dlqr, riccati_residual, Dare, Lqr, LqrController, LqrError};
+pub use mpc::{
+    CondensedQp, Mpc, MpcError, MpcSettings, Softness, StateBound, Terminal, DEFAULT_BALL_L1,
+};
 
 use crate::Real;
 use serde::Serialize;

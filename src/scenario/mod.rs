@@ -3,7 +3,9 @@
 //! All start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s`.
 
-use crate::control::{dlqr, Controller, InputBounds, LqrController, LqrError};
+use crate::control::{
+    dlqr, Controller, InputBounds, LqrController, LqrError, Mpc, MpcError, MpcSettings,
+};
 use crate::lti::{c2d, ContinuousSs, DiscreteSs, LtiError};
 use crate::model::{paper_linear, Layout, ParamError, Params, Quantity};
 use crate::sim::{Event, EventAction, LinearPlant, Plant, Run, Simulator};
@@ -27,6 +29,14 @@ pub enum ScenarioError {
         run: String,
         /// Cause.
         source: LqrError,
+    },
+    /// The MPC could not be built.
+    #[error("run `{run}`: {source}")]
+    Mpc {
+        /// Run label.
+        run: String,
+        /// Cause.
+        source: MpcError,
     },
     /// A field of the scenario is out of range.
     #[error("`{key}` = {value}: {allowed}")]
@@ -56,6 +66,8 @@ pub enum ControllerSpec {
         /// Clip the input to the bounds.
         saturate: bool,
     },
+    /// Constrained MPC.
+    Mpc(MpcSettings),
 }
 
 /// One closed-loop run of a scenario.
@@ -128,6 +140,14 @@ fn lqr_run(label: &str, r: Real, saturate: bool) -> RunSpec {
     }
 }
 
+fn mpc_run() -> RunSpec {
+    let ball = Layout::new(2).position(Quantity::BallPosition);
+    RunSpec {
+        label: "mpc".into(),
+        controller: ControllerSpec::Mpc(MpcSettings::study(ball, Params::study().half_length)),
+    }
+}
+
 fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSpec>) -> Scenario {
     let layout = Layout::new(2);
     let (x0, x_ref) = study_start(layout);
@@ -153,9 +173,9 @@ pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
     match name {
         "fig3" => Ok(study_scenario(
             "fig3",
-            "LQR (R = 0.004 I) from the study's start, 30 s. Study: the ball falls at 1.75 s and F1 exceeds its bounds at the start.",
+            "LQR (R = 0.004 I) and MPC (N = 12) from the study's start, 30 s. Study: the LQR's ball falls at 1.75 s and its F1 exceeds the bounds at the start; the MPC keeps every bound, with slightly slower altitudes.",
             30.0,
-            vec![lqr_run("lqr", 0.004, false)],
+            vec![lqr_run("lqr", 0.004, false), mpc_run()],
         )),
         "fig4" => {
             let mut runs = vec![];
@@ -176,9 +196,9 @@ pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
             let (x, z1, z2) = (l.position(Quantity::BallPosition), l.position(Quantity::Altitude(0)), l.position(Quantity::Altitude(1)));
             let mut s = study_scenario(
                 "fig5",
-                "Saturated LQR, 50 s, with events: ball set to 0.5 m at 15 s, z1 set to 1.2 m at 20 s and 2.7 m at 28 s, references to 3.5 m at 30 s and back to 2 m at 40 s. Study: the LQR's ball falls at 1.75, 21 and 29 s.",
+                "MPC and saturated LQR, 50 s, with events: ball set to 0.5 m at 15 s, z1 set to 1.2 m at 20 s and 2.7 m at 28 s, references to 3.5 m at 30 s and back to 2 m at 40 s. Study: the LQR's ball falls at 1.75, 21 and 29 s; the MPC keeps the bounds throughout and recovers faster.",
                 50.0,
-                vec![lqr_run("lqr-sat", 0.004, true)],
+                vec![mpc_run(), lqr_run("lqr-sat", 0.004, true)],
             );
             let set = |t, index, value| Event { t, action: EventAction::SetState { index, value } };
             let reference = |t, index, value| Event { t, action: EventAction::SetReference { index, value } };
@@ -288,6 +308,18 @@ impl Scenario {
                 let sat = saturate.then(|| self.input_bounds.clone());
                 Ok(Box::new(LqrController::new(run.label.clone(), &lqr.k, sat)))
             }
+            ControllerSpec::Mpc(settings) => Ok(Box::new(
+                Mpc::new(
+                    run.label.clone(),
+                    &design.discrete,
+                    &self.input_bounds,
+                    settings.clone(),
+                )
+                .map_err(|source| ScenarioError::Mpc {
+                    run: run.label.clone(),
+                    source,
+                })?,
+            )),
         }
     }
 

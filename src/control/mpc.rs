@@ -1,0 +1,690 @@
+//! Constrained linear MPC on the condensed problem, solved by [`crate::qp::DualBoxQp`].
+//!
+//! ```text
+//! min  sum_{k=1..N} e_k' Q_k e_k + sum_{k=0..N-1} U_k' R U_k + sum_{b,k} (w s_bk + rho s_bk^2)
+//! s.t. X_{k+1} = A X_k + B U_k,  X_0 = X,  e_k = X_k - X_ref,  Q_k = Q (Q_N = P optionally)
+//!      U_min <= U_k <= U_max                       (hard)
+//!      lo_b - s_bk <= X_k[c_b] <= hi_b + s_bk,  s_bk >= 0   (soft; s_bk = 0 when hard)
+//! ```
+//!
+//! Condensing `X_k = A^k X + sum_j A^(k-1-j) B U_j` leaves `min 1/2 z'Hz + f'z s.t. Gz <= h`
+//! with `H`, `G` fixed and `f`, `h` affine in `p = [X; X_ref]`. With only an L1 weight
+//! (`rho = 0`) the slacks are not variables: a soft row is a box `0 <= lambda <= w` on
+//! its dual multiplier. With `rho > 0` the slacks are variables with Hessian `2 rho`.
+//! Everything that does not depend on `p` is formed in [`Mpc::new`].
+
+use super::{dare, Controller, InputBounds, LqrError, StepInfo, StepStatus};
+use crate::lti::DiscreteSs;
+use crate::qp::{DualBoxQp, QpSettings, QpStatus};
+use crate::Real;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use std::ops::AddAssign;
+
+/// Invalid MPC settings.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MpcError {
+    /// Horizon below 1.
+    #[error("horizon N = {0}: must be >= 1")]
+    Horizon(usize),
+    /// Weight vector of the wrong size or with a bad entry.
+    #[error("`{key}` = {value}: {allowed}")]
+    Weight {
+        /// Which weight.
+        key: &'static str,
+        /// What was given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// A bound interval that is empty or not finite.
+    #[error("`{key}`: lower {lower} must be finite and below upper {upper}")]
+    Bound {
+        /// Which bound.
+        key: String,
+        /// Lower value.
+        lower: Real,
+        /// Upper value.
+        upper: Real,
+    },
+    /// A state bound on a component that does not exist.
+    #[error("state bound index {0} is out of range (the system has {1} states)")]
+    Index(usize, usize),
+    /// The terminal weight could not be computed.
+    #[error("terminal weight: {0}")]
+    Terminal(#[from] LqrError),
+    /// The condensed Hessian is not positive definite (should not happen with R > 0).
+    #[error("the condensed Hessian is not positive definite")]
+    Hessian,
+}
+
+/// How a state bound is enforced.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Softness {
+    /// Never violated in the prediction (the QP may then be infeasible).
+    Hard,
+    /// One slack per predicted step costing `l1 s + quadratic s^2`.
+    Soft {
+        /// L1 weight `w` (> 0).
+        l1: Real,
+        /// Quadratic weight `rho` (>= 0).
+        quadratic: Real,
+    },
+}
+
+/// `lower <= X_k[index] <= upper` on the predicted states `X_1..X_N`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateBound {
+    /// State index (state order).
+    pub index: usize,
+    /// Lower bound.
+    pub lower: Real,
+    /// Upper bound.
+    pub upper: Real,
+    /// Hard or soft.
+    pub softness: Softness,
+}
+
+/// Terminal weight on `e_N`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Terminal {
+    /// `Q_N = Q` (the study's choice).
+    None,
+    /// `Q_N = P`, the infinite-horizon LQR cost-to-go (then unconstrained MPC = LQR).
+    Riccati,
+}
+
+/// MPC settings (the study's values by [`MpcSettings::study`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcSettings {
+    /// Horizon `N`.
+    pub horizon: usize,
+    /// Diagonal of `Q`.
+    pub q: Vec<Real>,
+    /// Diagonal of `R`.
+    pub r: Vec<Real>,
+    /// Terminal weight.
+    pub terminal: Terminal,
+    /// Bounds on state components.
+    pub state_bounds: Vec<StateBound>,
+    /// QP solver settings.
+    pub qp: QpSettings,
+    /// Whether a step with a predicted violation also solves the hard problem to report
+    /// whether it was feasible (costs a second solve on those steps).
+    pub check_hard_feasibility: bool,
+}
+
+/// Default L1 weight of the soft ball bound (chosen by `colift sweep-slack`; see README).
+pub const DEFAULT_BALL_L1: Real = 100.0;
+
+impl MpcSettings {
+    /// The study's MPC: `N = 12`, `Q = I`, `R = 0.004 I`, no terminal cost, the ball
+    /// bound `|x| <= half_length` soft with L1 weight [`DEFAULT_BALL_L1`].
+    pub fn study(ball_index: usize, half_length: Real) -> Self {
+        MpcSettings {
+            horizon: 12,
+            q: vec![1.0; 10],
+            r: vec![0.004; 2],
+            terminal: Terminal::None,
+            state_bounds: vec![StateBound {
+                index: ball_index,
+                lower: -half_length,
+                upper: half_length,
+                softness: Softness::Soft {
+                    l1: DEFAULT_BALL_L1,
+                    quadratic: 0.0,
+                },
+            }],
+            qp: QpSettings::default(),
+            check_hard_feasibility: true,
+        }
+    }
+}
+
+/// A condensed QP in the form the solver sees (for tests, oracles and benchmarks).
+#[derive(Debug, Clone)]
+pub struct CondensedQp {
+    /// Hessian of `1/2 z'Hz`.
+    pub h: DMatrix<Real>,
+    /// Linear term.
+    pub f: DVector<Real>,
+    /// Constraint rows `G z <= hvec`.
+    pub g: DMatrix<Real>,
+    /// Right-hand sides.
+    pub hvec: DVector<Real>,
+    /// L1 weight of each row (`INFINITY`: hard).
+    pub row_weight: Vec<Real>,
+    /// Constant making the objective equal the MPC cost (`e_k' Q e_k` terms of `p`).
+    pub constant: Real,
+    /// Number of inputs per step (the first `nu` entries of `z` are `U_0`).
+    pub nu: usize,
+}
+
+impl CondensedQp {
+    /// The MPC cost at `z`: `1/2 z'Hz + f'z + sum_i w_i max(0, G_i z - h_i) + constant`.
+    pub fn objective(&self, z: &DVector<Real>) -> Real {
+        let viol = &self.g * z - &self.hvec;
+        let penalty: Real = viol
+            .iter()
+            .zip(&self.row_weight)
+            .filter(|(_, w)| w.is_finite())
+            .map(|(v, w)| w * v.max(0.0))
+            .sum();
+        0.5 * z.dot(&(&self.h * z)) + self.f.dot(z) + penalty + self.constant
+    }
+}
+
+/// The fixed, `p`-independent part of a condensed problem and its solver.
+#[derive(Debug, Clone)]
+struct Condensed {
+    /// `d = d0 + E p`: `E` row-major `m x np`.
+    e: Vec<Real>,
+    d0: Vec<Real>,
+    /// `U_0 = u0c + U0 p + Mu lambda`, row-major.
+    u0: Vec<Real>,
+    u0c: Vec<Real>,
+    mu: Vec<Real>,
+    solver: DualBoxQp,
+    d: Vec<Real>,
+    /// Warm-start map: row `i` takes the state of row `shift[i]` of the previous solve.
+    shift: Vec<Option<usize>>,
+    /// For each state-bound row: the slack variable's rows (upper, lower, s >= 0) if explicit,
+    /// with its `(w, rho)`.
+    soft_rows: Vec<SoftRow>,
+    /// Data for tests and oracles.
+    qp: CondensedQpParts,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct SoftRow {
+    row: usize,
+    explicit: Option<(usize, usize, Real, Real)>,
+}
+
+#[derive(Debug, Clone)]
+struct CondensedQpParts {
+    h: DMatrix<Real>,
+    f: DMatrix<Real>,
+    fc: DVector<Real>,
+    g: DMatrix<Real>,
+    h0: DVector<Real>,
+    hx: DMatrix<Real>,
+    c: DMatrix<Real>,
+    row_weight: Vec<Real>,
+    nu: usize,
+}
+
+fn rowmajor(m: &DMatrix<Real>) -> Vec<Real> {
+    m.transpose().as_slice().to_vec()
+}
+
+fn matvec(a: &[Real], x: &[Real], y: &mut [Real], accumulate: bool) {
+    let n = x.len();
+    for (yi, row) in y.iter_mut().zip(a.chunks_exact(n)) {
+        let s: Real = row.iter().zip(x).map(|(a, b)| a * b).sum();
+        *yi = if accumulate { *yi + s } else { s };
+    }
+}
+
+impl Condensed {
+    fn build(
+        sys: &DiscreteSs,
+        bounds: &InputBounds,
+        s: &MpcSettings,
+        qn: &DMatrix<Real>,
+        hard: bool,
+    ) -> Result<Self, MpcError> {
+        let (nx, nu, n) = (sys.n_states(), sys.n_inputs(), s.horizon);
+        let np = 2 * nx;
+        // Prediction X_k = Phi_k x0 + Gamma_k U, k = 1..N.
+        let mut phi = Vec::with_capacity(n);
+        let mut apow = DMatrix::identity(nx, nx);
+        let mut ab = Vec::with_capacity(n); // A^j B
+        for _ in 0..n {
+            ab.push(&apow * &sys.b);
+            apow = &sys.a * apow;
+            phi.push(apow.clone());
+        }
+        let gamma = |k: usize| {
+            let mut g = DMatrix::zeros(nx, nu * n);
+            for j in 0..k {
+                g.view_mut((0, j * nu), (nx, nu)).copy_from(&ab[k - 1 - j]);
+            }
+            g
+        };
+        let q = DMatrix::from_diagonal(&DVector::from_vec(s.q.clone()));
+        let r = DMatrix::from_diagonal(&DVector::from_vec(s.r.clone()));
+        // Slack variables for soft bounds with a quadratic weight.
+        let soft = |b: &StateBound| if hard { Softness::Hard } else { b.softness };
+        let explicit: Vec<bool> = s
+            .state_bounds
+            .iter()
+            .map(|b| matches!(soft(b), Softness::Soft { quadratic, .. } if quadratic > 0.0))
+            .collect();
+        let ns = explicit.iter().filter(|&&e| e).count() * n;
+        let nz = nu * n + ns;
+        let mut h = DMatrix::zeros(nz, nz);
+        let mut f = DMatrix::zeros(nz, np);
+        let mut fc = DVector::zeros(nz);
+        let mut c = DMatrix::zeros(np, np); // constant term p' C p
+        for k in 1..=n {
+            let qk = if k == n { qn } else { &q };
+            let gk = gamma(k);
+            let gq = gk.transpose() * qk;
+            h.view_mut((0, 0), (nu * n, nu * n))
+                .add_assign(&(&gq * &gk * 2.0));
+            // e_k = Phi_k x0 - xref + Gamma_k U
+            let mut sel = DMatrix::zeros(nx, np);
+            sel.view_mut((0, 0), (nx, nx)).copy_from(&phi[k - 1]);
+            sel.view_mut((0, nx), (nx, nx))
+                .copy_from(&(-DMatrix::identity(nx, nx)));
+            f.view_mut((0, 0), (nu * n, np))
+                .add_assign(&(&gq * &sel * 2.0));
+            c += sel.transpose() * qk * &sel;
+        }
+        for k in 0..n {
+            h.view_mut((k * nu, k * nu), (nu, nu))
+                .add_assign(&(&r * 2.0));
+        }
+        // Rows.
+        let mut rows: Vec<(DVector<Real>, Real, DVector<Real>, Real)> = vec![]; // (g, h0, hx row (nx), weight)
+        let mut keys: Vec<(usize, usize, usize)> = vec![]; // (group, step, side) for the warm-start shift
+        for k in 0..n {
+            for j in 0..nu {
+                for (side, sign, hv) in [(0, 1.0, bounds.upper[j]), (1, -1.0, -bounds.lower[j])] {
+                    let mut g = DVector::zeros(nz);
+                    g[k * nu + j] = sign;
+                    rows.push((g, hv, DVector::zeros(nx), Real::INFINITY));
+                    keys.push((j, k, side));
+                }
+            }
+        }
+        let mut soft_rows = vec![];
+        let mut slack_at = nu * n;
+        for (bi, b) in s.state_bounds.iter().enumerate() {
+            let (w, rho) = match soft(b) {
+                Softness::Hard => (Real::INFINITY, 0.0),
+                Softness::Soft { l1, quadratic } => (l1, quadratic),
+            };
+            for k in 1..=n {
+                let gk = gamma(k).row(b.index).transpose().into_owned();
+                let pk = phi[k - 1].row(b.index).transpose().into_owned();
+                let first = rows.len();
+                for (side, sign, hv) in [(0, 1.0, b.upper), (1, -1.0, -b.lower)] {
+                    let mut g = DVector::zeros(nz);
+                    g.rows_mut(0, nu * n).copy_from(&(&gk * sign));
+                    if explicit[bi] {
+                        g[slack_at] = -1.0;
+                    }
+                    rows.push((
+                        g,
+                        hv,
+                        &pk * -sign,
+                        if explicit[bi] { Real::INFINITY } else { w },
+                    ));
+                    keys.push((nu + 2 * bi, k, side));
+                }
+                if explicit[bi] {
+                    let mut g = DVector::zeros(nz);
+                    g[slack_at] = -1.0;
+                    rows.push((g, 0.0, DVector::zeros(nx), Real::INFINITY));
+                    keys.push((nu + 2 * bi + 1, k, 0));
+                    h[(slack_at, slack_at)] = 2.0 * rho;
+                    fc[slack_at] = w;
+                    soft_rows.push(SoftRow {
+                        row: first,
+                        explicit: Some((first + 1, first + 2, w, rho)),
+                    });
+                    soft_rows.push(SoftRow {
+                        row: first + 1,
+                        explicit: Some((first, first + 2, w, rho)),
+                    });
+                    slack_at += 1;
+                } else {
+                    soft_rows.push(SoftRow {
+                        row: first,
+                        explicit: None,
+                    });
+                    soft_rows.push(SoftRow {
+                        row: first + 1,
+                        explicit: None,
+                    });
+                }
+            }
+        }
+        let m = rows.len();
+        let mut g = DMatrix::zeros(m, nz);
+        let mut h0 = DVector::zeros(m);
+        let mut hx = DMatrix::zeros(m, np);
+        let mut upper = vec![0.0; m];
+        for (i, (gi, hi, hxi, w)) in rows.iter().enumerate() {
+            g.row_mut(i).copy_from(&gi.transpose());
+            h0[i] = *hi;
+            hx.view_mut((i, 0), (1, nx)).copy_from(&hxi.transpose());
+            upper[i] = *w;
+        }
+        let h = (&h + h.transpose()) * 0.5;
+        let chol = h.clone().cholesky().ok_or(MpcError::Hessian)?;
+        let hinv_gt = chol.solve(&g.transpose());
+        let hinv_f = chol.solve(&f);
+        let hinv_fc = chol.solve(&fc);
+        let dmat = &g * &hinv_gt;
+        let dmat = (&dmat + dmat.transpose()) * 0.5;
+        let e = &hx + &g * &hinv_f;
+        let d0 = &h0 + &g * &hinv_fc;
+        let shift = keys
+            .iter()
+            .map(|&(grp, k, side)| {
+                keys.iter().position(|&key| {
+                    key == (grp, (k + 1).min(if grp < nu { n - 1 } else { n }), side)
+                })
+            })
+            .collect();
+        Ok(Condensed {
+            e: rowmajor(&e),
+            d0: d0.as_slice().to_vec(),
+            u0: rowmajor(&(-hinv_f.rows(0, nu))),
+            u0c: (-hinv_fc.rows(0, nu)).as_slice().to_vec(),
+            mu: rowmajor(&(-hinv_gt.rows(0, nu))),
+            solver: DualBoxQp::new(rowmajor(&dmat), upper.clone(), s.qp),
+            d: vec![0.0; m],
+            shift,
+            soft_rows: if hard { vec![] } else { soft_rows },
+            qp: CondensedQpParts {
+                h,
+                f,
+                fc,
+                g,
+                h0,
+                hx,
+                c,
+                row_weight: upper,
+                nu,
+            },
+        })
+    }
+
+    /// Solves for `p = [x; x_ref]`, warm-started by shifting the previous solution.
+    fn solve(&mut self, p: &[Real], warm: bool) -> crate::qp::QpInfo {
+        self.d.copy_from_slice(&self.d0);
+        matvec(&self.e, p, &mut self.d, true);
+        if warm {
+            self.solver.shift(&self.shift);
+        } else {
+            self.solver.reset();
+        }
+        self.solver.solve(&self.d)
+    }
+
+    /// `U_0` from the current multipliers.
+    fn first_input(&self, p: &[Real], u: &mut [Real]) {
+        u.copy_from_slice(&self.u0c);
+        matvec(&self.u0, p, u, true);
+        matvec(&self.mu, self.solver.lambda(), u, true);
+    }
+
+    /// Largest predicted violation of a state bound.
+    fn predicted_violation(&self) -> Real {
+        let (slack, lambda) = (self.solver.slack(), self.solver.lambda());
+        self.soft_rows
+            .iter()
+            .map(|r| match r.explicit {
+                None => -slack[r.row],
+                Some((other, nonneg, w, rho)) => {
+                    let s = ((lambda[r.row] + lambda[other] + lambda[nonneg] - w) / (2.0 * rho))
+                        .max(0.0);
+                    s - slack[r.row]
+                }
+            })
+            .fold(0.0, Real::max)
+    }
+}
+
+/// The MPC controller.
+#[derive(Debug, Clone)]
+pub struct Mpc {
+    label: String,
+    settings: MpcSettings,
+    bounds: InputBounds,
+    main: Condensed,
+    hard: Option<Condensed>,
+    p: Vec<Real>,
+    warm: bool,
+    hard_warm: bool,
+}
+
+fn check_weights(key: &'static str, v: &[Real], len: usize, strict: bool) -> Result<(), MpcError> {
+    let ok = v.len() == len
+        && v.iter()
+            .all(|&x| x.is_finite() && if strict { x > 0.0 } else { x >= 0.0 });
+    if ok {
+        Ok(())
+    } else {
+        Err(MpcError::Weight {
+            key,
+            value: format!("{v:?}"),
+            allowed: format!(
+                "{len} finite numbers {} 0 (the diagonal)",
+                if strict { ">" } else { ">=" }
+            ),
+        })
+    }
+}
+
+impl Mpc {
+    /// Builds the MPC for `sys` with hard input `bounds`.
+    pub fn new(
+        label: impl Into<String>,
+        sys: &DiscreteSs,
+        bounds: &InputBounds,
+        settings: MpcSettings,
+    ) -> Result<Self, MpcError> {
+        let (nx, nu) = (sys.n_states(), sys.n_inputs());
+        if settings.horizon == 0 {
+            return Err(MpcError::Horizon(0));
+        }
+        check_weights("q", &settings.q, nx, false)?;
+        check_weights("r", &settings.r, nu, true)?;
+        if bounds.lower.len() != nu || bounds.upper.len() != nu {
+            return Err(MpcError::Weight {
+                key: "input_bounds",
+                value: format!("{bounds:?}"),
+                allowed: format!("{nu} lower and {nu} upper bounds"),
+            });
+        }
+        for j in 0..nu {
+            let (lower, upper) = (bounds.lower[j], bounds.upper[j]);
+            if !(lower.is_finite() && upper.is_finite() && lower < upper) {
+                return Err(MpcError::Bound {
+                    key: format!("input_bounds[{j}]"),
+                    lower,
+                    upper,
+                });
+            }
+        }
+        for (i, b) in settings.state_bounds.iter().enumerate() {
+            if b.index >= nx {
+                return Err(MpcError::Index(b.index, nx));
+            }
+            if !(b.lower.is_finite() && b.upper.is_finite() && b.lower < b.upper) {
+                return Err(MpcError::Bound {
+                    key: format!("state_bounds[{i}]"),
+                    lower: b.lower,
+                    upper: b.upper,
+                });
+            }
+            if let Softness::Soft { l1, quadratic } = b.softness {
+                if !(l1.is_finite() && l1 > 0.0) {
+                    return Err(MpcError::Weight {
+                        key: "l1",
+                        value: l1.to_string(),
+                        allowed: "finite and > 0".into(),
+                    });
+                }
+                if !(quadratic.is_finite() && quadratic >= 0.0) {
+                    return Err(MpcError::Weight {
+                        key: "quadratic",
+                        value: quadratic.to_string(),
+                        allowed: "finite and >= 0".into(),
+                    });
+                }
+            }
+        }
+        if !(settings.qp.tolerance.is_finite() && settings.qp.tolerance > 0.0) {
+            return Err(MpcError::Weight {
+                key: "qp.tolerance",
+                value: settings.qp.tolerance.to_string(),
+                allowed: "finite and > 0".into(),
+            });
+        }
+        let q = DMatrix::from_diagonal(&DVector::from_vec(settings.q.clone()));
+        let qn = match settings.terminal {
+            Terminal::None => q.clone(),
+            Terminal::Riccati => {
+                dare(
+                    sys,
+                    &q,
+                    &DMatrix::from_diagonal(&DVector::from_vec(settings.r.clone())),
+                )?
+                .p
+            }
+        };
+        let main = Condensed::build(sys, bounds, &settings, &qn, false)?;
+        let any_soft = settings
+            .state_bounds
+            .iter()
+            .any(|b| b.softness != Softness::Hard);
+        let hard = if settings.check_hard_feasibility && any_soft {
+            Some(Condensed::build(sys, bounds, &settings, &qn, true)?)
+        } else {
+            None
+        };
+        Ok(Mpc {
+            label: label.into(),
+            settings,
+            bounds: bounds.clone(),
+            main,
+            hard,
+            p: vec![0.0; 2 * nx],
+            warm: false,
+            hard_warm: false,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &MpcSettings {
+        &self.settings
+    }
+
+    /// The condensed QP for state `x` and reference `x_ref` (allocates; for tests and oracles).
+    pub fn qp(&self, x: &[Real], x_ref: &[Real]) -> CondensedQp {
+        let parts = &self.main.qp;
+        let p = DVector::from_iterator(x.len() * 2, x.iter().chain(x_ref).copied());
+        CondensedQp {
+            h: parts.h.clone(),
+            f: &parts.f * &p + &parts.fc,
+            g: parts.g.clone(),
+            hvec: &parts.h0 + &parts.hx * &p,
+            row_weight: parts.row_weight.clone(),
+            constant: p.dot(&(&parts.c * &p)),
+            nu: parts.nu,
+        }
+    }
+
+    /// The whole optimal plan `z` (inputs, then explicit slacks) and the multipliers of the
+    /// last solve for `x`, `x_ref` (allocates; for tests and oracles).
+    pub fn last_solution(&self, x: &[Real], x_ref: &[Real]) -> (DVector<Real>, DVector<Real>) {
+        let qp = self.qp(x, x_ref);
+        let lambda = DVector::from_column_slice(self.main.solver.lambda());
+        let rhs = -(&qp.f + qp.g.transpose() * &lambda);
+        let z =
+            qp.h.clone()
+                .cholesky()
+                .expect("H is positive definite by construction")
+                .solve(&rhs);
+        (z, lambda)
+    }
+
+    fn fallback(&mut self, u: &mut [Real]) {
+        if u.iter().any(|v| !v.is_finite()) {
+            u.fill(0.0);
+        }
+        self.bounds.clip(u);
+        self.warm = false;
+    }
+}
+
+impl Controller for Mpc {
+    fn label(&self) -> &str {
+        &self.label
+    }
+
+    fn reset(&mut self) {
+        self.warm = false;
+        self.hard_warm = false;
+    }
+
+    /// Documented fallback: when the solve does not end `Solved`, the input is the one the
+    /// last iterate implies, clipped to the input bounds (hover, `U = 0`, if not finite),
+    /// and the next step starts cold.
+    fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
+        let nx = x.len();
+        assert!(nx == x_ref.len() && 2 * nx == self.p.len() && u.len() == self.bounds.lower.len());
+        let mut info = StepInfo {
+            status: StepStatus::Solved,
+            iterations: 0,
+            saturated: false,
+            predicted_violation: 0.0,
+            current_violation: 0.0,
+            hard_feasible: None,
+        };
+        for b in &self.settings.state_bounds {
+            info.current_violation = info
+                .current_violation
+                .max(x[b.index] - b.upper)
+                .max(b.lower - x[b.index]);
+        }
+        if x.iter().chain(x_ref).any(|v| !v.is_finite()) {
+            u.fill(0.0);
+            info.status = StepStatus::BadInput;
+            info.current_violation = 0.0;
+            self.warm = false;
+            return info;
+        }
+        self.p[..nx].copy_from_slice(x);
+        self.p[nx..].copy_from_slice(x_ref);
+        let qp = self.main.solve(&self.p, self.warm);
+        self.main.first_input(&self.p, u);
+        info.iterations = qp.iterations;
+        info.status = match qp.status {
+            QpStatus::Solved => StepStatus::Solved,
+            QpStatus::MaxIterations => StepStatus::MaxIterations,
+            QpStatus::Infeasible => StepStatus::Infeasible,
+            QpStatus::NumericalError => StepStatus::NumericalError,
+        };
+        if info.status != StepStatus::Solved {
+            self.fallback(u);
+            return info;
+        }
+        self.warm = true;
+        info.predicted_violation = self.main.predicted_violation();
+        info.hard_feasible = match &mut self.hard {
+            None => None,
+            Some(_) if info.predicted_violation <= 1e-9 => Some(true),
+            Some(hard) => {
+                let r = hard.solve(&self.p, self.hard_warm);
+                self.hard_warm = r.status == QpStatus::Solved;
+                match r.status {
+                    QpStatus::Solved => Some(true),
+                    QpStatus::Infeasible => Some(false),
+                    _ => None,
+                }
+            }
+        };
+        info
+    }
+}

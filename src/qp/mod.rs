@@ -1,0 +1,451 @@
+//! colift's QP solver: a dual active-set method for the condensed MPC problem.
+//!
+//! The MPC problem `min 1/2 z'Hz + f'z  s.t.  G z <= h` (with `H` positive definite and
+//! `L1`-softened rows costing `w_i max(0, G_i z - h_i)`) is solved through its dual
+//!
+//! ```text
+//! min_lambda  1/2 lambda' D lambda + d' lambda     s.t.  0 <= lambda_i <= w_i
+//! D = G H^-1 G',   d = h + G H^-1 f,   z = -H^-1 (f + G' lambda)
+//! ```
+//!
+//! where `w_i = +inf` for a hard row: an L1 soft bound is a box on its multiplier.
+//! The gradient of the dual objective, `D lambda + d = h - G z`, is the primal slack, so
+//! the dual optimality conditions are the primal KKT conditions: every row with
+//! `lambda_i = 0` satisfied, every row with `lambda_i = w_i` violated or active, every
+//! free row active. `D` is fixed for a given model, horizon and weights, so it is formed
+//! once; a solve only sees `d`.
+//!
+//! The method is a primal active-set method on that box-constrained dual (a dual
+//! active-set method for the MPC problem, in the family of Goldfarb-Idnani and DAQP):
+//! the free multipliers `W` are kept with `D_WW` positive definite (linearly independent
+//! active rows) by a Cholesky factor updated as rows enter; a row whose gradient is
+//! linearly dependent on `W` moves along the null direction, on which the dual objective
+//! falls linearly, until a free multiplier reaches a bound. Each iteration lowers the dual
+//! objective, so under non-degeneracy the method terminates; the iteration count is
+//! bounded all the same. All memory is allocated in [`DualBoxQp::new`].
+
+use crate::Real;
+use serde::Serialize;
+
+/// Outcome of a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpStatus {
+    /// Optimal to the tolerance.
+    Solved,
+    /// Stopped at the iteration limit (the multipliers are feasible but not optimal).
+    MaxIterations,
+    /// A hard row cannot be satisfied together with the others.
+    Infeasible,
+    /// A pivot or value was not finite.
+    NumericalError,
+}
+
+/// Where a multiplier is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bound {
+    /// `lambda_i = 0`: the row is inactive.
+    Lower,
+    /// `lambda_i = w_i`: a soft row, violated (or active) at its full weight.
+    Upper,
+    /// `0 < lambda_i < w_i`: the row is active.
+    Free,
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QpSettings {
+    /// Largest number of active-set changes per solve.
+    pub max_iterations: u32,
+    /// Optimality tolerance on the primal slack of a row, in the row's units.
+    pub tolerance: Real,
+}
+
+impl Default for QpSettings {
+    fn default() -> Self {
+        QpSettings {
+            max_iterations: 200,
+            tolerance: 1e-10,
+        }
+    }
+}
+
+/// What a solve reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct QpInfo {
+    /// Status.
+    pub status: QpStatus,
+    /// Active-set changes taken.
+    pub iterations: u32,
+}
+
+/// The box-constrained dual QP with its workspace.
+#[derive(Debug, Clone)]
+pub struct DualBoxQp {
+    m: usize,
+    /// `D`, row-major `m x m`.
+    dmat: Vec<Real>,
+    /// Upper bounds `w` (`INFINITY` for hard rows).
+    upper: Vec<Real>,
+    settings: QpSettings,
+    lambda: Vec<Real>,
+    status: Vec<Bound>,
+    previous: Vec<Bound>,
+    free: Vec<usize>,
+    order: Vec<usize>,
+    /// Lower Cholesky factor of `D_WW`, row-major with stride `m`.
+    chol: Vec<Real>,
+    rhs: Vec<Real>,
+    y: Vec<Real>,
+    slack: Vec<Real>,
+    col: Vec<Real>,
+}
+
+/// Relative pivot below which a row counts as linearly dependent on the free set.
+const DEPENDENCY: Real = 1e-11;
+
+impl DualBoxQp {
+    /// Sets up the solver for the dual Hessian `D` (row-major `m x m`, symmetric positive
+    /// semidefinite with positive diagonal) and the multiplier bounds `upper` (> 0).
+    ///
+    /// # Panics
+    /// If the sizes disagree (a programming error of the caller).
+    pub fn new(dmat: Vec<Real>, upper: Vec<Real>, settings: QpSettings) -> Self {
+        let m = upper.len();
+        assert_eq!(dmat.len(), m * m, "D must be m x m");
+        DualBoxQp {
+            m,
+            dmat,
+            upper,
+            settings,
+            lambda: vec![0.0; m],
+            status: vec![Bound::Lower; m],
+            previous: vec![Bound::Lower; m],
+            free: Vec::with_capacity(m),
+            order: Vec::with_capacity(m),
+            chol: vec![0.0; m * m],
+            rhs: vec![0.0; m],
+            y: vec![0.0; m],
+            slack: vec![0.0; m],
+            col: vec![0.0; m],
+        }
+    }
+
+    /// Number of rows.
+    pub fn n_rows(&self) -> usize {
+        self.m
+    }
+
+    /// Multipliers of the last solve.
+    pub fn lambda(&self) -> &[Real] {
+        &self.lambda
+    }
+
+    /// Where each multiplier is.
+    pub fn bounds(&self) -> &[Bound] {
+        &self.status
+    }
+
+    /// Primal slacks `h - G z = D lambda + d` of the last solve (negative: violated row).
+    pub fn slack(&self) -> &[Real] {
+        &self.slack
+    }
+
+    /// Multiplier upper bounds `w`.
+    pub fn upper(&self) -> &[Real] {
+        &self.upper
+    }
+
+    /// Forgets the warm start: every multiplier to zero.
+    pub fn reset(&mut self) {
+        self.lambda.fill(0.0);
+        self.status.fill(Bound::Lower);
+        self.free.clear();
+    }
+
+    /// Warm start: row `i` takes the multiplier and bound of row `from[i]` of the last
+    /// solve (`None`: inactive). Used to shift the previous MPC solution by one step.
+    pub fn shift(&mut self, from: &[Option<usize>]) {
+        self.y.copy_from_slice(&self.lambda);
+        self.previous.copy_from_slice(&self.status);
+        for (i, src) in from.iter().enumerate() {
+            let (l, b) = src.map_or((0.0, Bound::Lower), |j| (self.y[j], self.previous[j]));
+            self.status[i] = b;
+            self.lambda[i] = match b {
+                Bound::Lower => 0.0,
+                Bound::Upper => self.upper[i],
+                Bound::Free => l.clamp(0.0, self.upper[i]),
+            };
+        }
+    }
+
+    #[inline]
+    fn d(&self, i: usize, j: usize) -> Real {
+        self.dmat[i * self.m + j]
+    }
+
+    /// Tries to append row `i` to the Cholesky factor of `D_WW`; on success `i` joins `W`.
+    /// On failure (dependent row) `col[..k]` holds `L^-1 D_Wi`.
+    fn append(&mut self, i: usize) -> bool {
+        let (m, k) = (self.m, self.free.len());
+        for a in 0..k {
+            let mut s = self.d(self.free[a], i);
+            for c in 0..a {
+                s -= self.chol[a * m + c] * self.col[c];
+            }
+            self.col[a] = s / self.chol[a * m + a];
+        }
+        let delta = self.d(i, i) - self.col[..k].iter().map(|v| v * v).sum::<Real>();
+        if !(delta > DEPENDENCY * self.d(i, i)) {
+            return false;
+        }
+        self.chol[k * m..k * m + k].copy_from_slice(&self.col[..k]);
+        self.chol[k * m + k] = delta.sqrt();
+        self.free.push(i);
+        self.status[i] = Bound::Free;
+        true
+    }
+
+    /// Rebuilds the factor for the current `W`, moving rows that turn out dependent to their
+    /// nearest bound. Returns false if a pivot is not finite.
+    fn refactor(&mut self) -> bool {
+        self.order.clear();
+        self.order.extend_from_slice(&self.free);
+        self.free.clear();
+        for idx in 0..self.order.len() {
+            let i = self.order[idx];
+            if !self.append(i) {
+                let to_upper = self.upper[i].is_finite() && self.lambda[i] > 0.5 * self.upper[i];
+                self.status[i] = if to_upper { Bound::Upper } else { Bound::Lower };
+                self.lambda[i] = if to_upper { self.upper[i] } else { 0.0 };
+            }
+        }
+        self.chol.iter().all(|v| v.is_finite())
+    }
+
+    /// Solves `L L' y = rhs` in place on `y[..k]`.
+    fn chol_solve(&mut self) {
+        let (m, k) = (self.m, self.free.len());
+        for a in 0..k {
+            let mut s = self.rhs[a];
+            for c in 0..a {
+                s -= self.chol[a * m + c] * self.y[c];
+            }
+            self.y[a] = s / self.chol[a * m + a];
+        }
+        for a in (0..k).rev() {
+            let mut s = self.y[a];
+            for c in a + 1..k {
+                s -= self.chol[c * m + a] * self.y[c];
+            }
+            self.y[a] = s / self.chol[a * m + a];
+        }
+    }
+
+    /// Removes `W[pos]`, placing its multiplier at `bound`.
+    fn release(&mut self, pos: usize, bound: Bound) -> bool {
+        let j = self.free.remove(pos);
+        self.status[j] = bound;
+        self.lambda[j] = if bound == Bound::Upper {
+            self.upper[j]
+        } else {
+            0.0
+        };
+        self.refactor()
+    }
+
+    /// Slack `d + D lambda` of every row into `self.slack`.
+    fn compute_slack(&mut self, d: &[Real]) {
+        let m = self.m;
+        self.slack.copy_from_slice(d);
+        for j in 0..m {
+            let l = self.lambda[j];
+            if l != 0.0 {
+                for i in 0..m {
+                    self.slack[i] += self.dmat[i * m + j] * l;
+                }
+            }
+        }
+    }
+
+    /// Solves for the given linear term `d`, warm-started from the current multipliers.
+    pub fn solve(&mut self, d: &[Real]) -> QpInfo {
+        assert_eq!(d.len(), self.m);
+        if d.iter().any(|v| !v.is_finite()) {
+            return QpInfo {
+                status: QpStatus::NumericalError,
+                iterations: 0,
+            };
+        }
+        self.free.clear();
+        for i in 0..self.m {
+            if self.status[i] == Bound::Free {
+                self.free.push(i);
+            }
+        }
+        if !self.refactor() {
+            return QpInfo {
+                status: QpStatus::NumericalError,
+                iterations: 0,
+            };
+        }
+        let tol = self.settings.tolerance;
+        let mut iterations = 0;
+        loop {
+            // Minimizer over the free multipliers with the others held: D_WW y = -(d_W + D_W,fixed lambda_fixed).
+            let k = self.free.len();
+            for a in 0..k {
+                let i = self.free[a];
+                let mut s = d[i];
+                for j in 0..self.m {
+                    if self.status[j] != Bound::Free && self.lambda[j] != 0.0 {
+                        s += self.d(i, j) * self.lambda[j];
+                    }
+                }
+                self.rhs[a] = -s;
+            }
+            self.chol_solve();
+            // Longest step toward y that keeps every free multiplier within its bounds.
+            let (mut alpha, mut block) = (1.0, None);
+            for a in 0..k {
+                let (i, y) = (self.free[a], self.y[a]);
+                let l = self.lambda[i];
+                if y < 0.0 {
+                    let t = l / (l - y);
+                    if t < alpha {
+                        (alpha, block) = (t, Some((a, Bound::Lower)));
+                    }
+                } else if y > self.upper[i] {
+                    let t = (self.upper[i] - l) / (y - l);
+                    if t < alpha {
+                        (alpha, block) = (t, Some((a, Bound::Upper)));
+                    }
+                }
+            }
+            for a in 0..k {
+                let i = self.free[a];
+                self.lambda[i] += alpha * (self.y[a] - self.lambda[i]);
+            }
+            if self.lambda.iter().any(|v| !v.is_finite()) {
+                return QpInfo {
+                    status: QpStatus::NumericalError,
+                    iterations,
+                };
+            }
+            if iterations >= self.settings.max_iterations {
+                self.compute_slack(d);
+                return QpInfo {
+                    status: QpStatus::MaxIterations,
+                    iterations,
+                };
+            }
+            iterations += 1;
+            if let Some((pos, bound)) = block {
+                if !self.release(pos, bound) {
+                    return QpInfo {
+                        status: QpStatus::NumericalError,
+                        iterations,
+                    };
+                }
+                continue;
+            }
+            // Optimal on the free set: look for the fixed multiplier that most wants to move.
+            self.compute_slack(d);
+            let mut best: Option<(usize, Real)> = None;
+            for i in 0..self.m {
+                let score = match self.status[i] {
+                    Bound::Lower => -self.slack[i],
+                    Bound::Upper => self.slack[i],
+                    Bound::Free => continue,
+                };
+                if score > tol && best.is_none_or(|(_, s)| score > s) {
+                    best = Some((i, score));
+                }
+            }
+            let Some((i, _)) = best else {
+                return QpInfo {
+                    status: QpStatus::Solved,
+                    iterations,
+                };
+            };
+            if self.append(i) {
+                continue;
+            }
+            // Row i depends on W: D_Wi = D_WW p. Moving lambda_i by sigma t and lambda_W by
+            // -sigma t p leaves the slacks of W unchanged and lowers the objective linearly.
+            if !self.dependent_step(i) {
+                return QpInfo {
+                    status: QpStatus::Infeasible,
+                    iterations,
+                };
+            }
+        }
+    }
+
+    /// The null-direction step for a row `i` that depends on the free set. Returns false if
+    /// nothing blocks the step (a hard row that cannot be satisfied).
+    fn dependent_step(&mut self, i: usize) -> bool {
+        let (m, k) = (self.m, self.free.len());
+        // p = L^-T (L^-1 D_Wi); col[..k] holds L^-1 D_Wi.
+        for a in (0..k).rev() {
+            let mut s = self.col[a];
+            for c in a + 1..k {
+                s -= self.chol[c * m + a] * self.y[c];
+            }
+            self.y[a] = s / self.chol[a * m + a];
+        }
+        let sigma = if self.status[i] == Bound::Lower {
+            1.0
+        } else {
+            -1.0
+        };
+        let mut t = self.upper[i];
+        let mut block = None;
+        for a in 0..k {
+            let j = self.free[a];
+            let delta = -sigma * self.y[a];
+            let (tj, bound) = if delta < 0.0 {
+                (self.lambda[j] / -delta, Bound::Lower)
+            } else if delta > 0.0 {
+                ((self.upper[j] - self.lambda[j]) / delta, Bound::Upper)
+            } else {
+                (Real::INFINITY, Bound::Lower)
+            };
+            if tj < t {
+                (t, block) = (tj, Some((a, bound)));
+            }
+        }
+        if !t.is_finite() {
+            return false;
+        }
+        for a in 0..k {
+            let j = self.free[a];
+            self.lambda[j] = (self.lambda[j] - sigma * t * self.y[a]).clamp(0.0, self.upper[j]);
+        }
+        match block {
+            None => {
+                // Row i crosses its whole box: from one bound to the other.
+                self.status[i] = if sigma > 0.0 {
+                    Bound::Upper
+                } else {
+                    Bound::Lower
+                };
+                self.lambda[i] = if sigma > 0.0 { self.upper[i] } else { 0.0 };
+                true
+            }
+            Some((a, bound)) => {
+                self.lambda[i] += sigma * t;
+                if !self.release(a, bound) {
+                    return false;
+                }
+                // Row i is now independent of W (it needed row j): it joins at its value.
+                if !self.append(i) {
+                    self.status[i] = Bound::Lower;
+                    self.lambda[i] = 0.0;
+                }
+                true
+            }
+        }
+    }
+}
