@@ -7,13 +7,16 @@
 //!      lo_b - s_bk <= X_k[c_b] <= hi_b + s_bk,  s_bk >= 0   (soft; s_bk = 0 when hard)
 //! ```
 //!
-//! Condensing `X_k = A^k X + sum_j A^(k-1-j) B U_j` leaves `min 1/2 z'Hz + f'z s.t. Gz <= h`
-//! with `H`, `G` fixed and `f`, `h` affine in `p = [X; X_ref]`. With only an L1 weight
+//! The inputs are pre-stabilized, `U_k = -K (X_k - X_ref) + v_k` with `K` the LQR gain of
+//! `(Q, R)`, and condensed in `v`: `X_k = Sx_k p + Sv_k v` with powers of the stable
+//! `A - BK` (plain condensing in powers of the study's unstable `A` loses the Hessian's
+//! positive definiteness by N = 100). That leaves `min 1/2 z'Hz + f'z s.t. Gz <= h` with
+//! `H`, `G` fixed and `f`, `h` affine in `p = [X; X_ref]`. With only an L1 weight
 //! (`rho = 0`) the slacks are not variables: a soft row is a box `0 <= lambda <= w` on
 //! its dual multiplier. With `rho > 0` the slacks are variables with Hessian `2 rho`.
 //! Everything that does not depend on `p` is formed in [`Mpc::new`].
 
-use super::{dare, Controller, InputBounds, LqrError, StepInfo, StepStatus};
+use super::{dare, dlqr, Controller, InputBounds, LqrError, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
 use crate::qp::{DualBoxQp, QpSettings, QpStatus};
 use crate::Real;
@@ -160,7 +163,7 @@ pub struct CondensedQp {
     pub row_weight: Vec<Real>,
     /// Constant making the objective equal the MPC cost (`e_k' Q e_k` terms of `p`).
     pub constant: Real,
-    /// Number of inputs per step (the first `nu` entries of `z` are `U_0`).
+    /// Number of inputs per step (`z` starts with `v_0..v_{N-1}`, `nu` each).
     pub nu: usize,
 }
 
@@ -177,6 +180,73 @@ impl CondensedQp {
         0.5 * z.dot(&(&self.h * z)) + self.f.dot(z) + penalty + self.constant
     }
 }
+
+/// Residuals of the KKT conditions of a condensed QP at `(z, lambda)`, each relative to
+/// the scale of the terms it balances.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Kkt {
+    /// `||H z + f + G' lambda||_inf / (1 + ||H z||_inf + ||f||_inf + ||G' lambda||_inf)`.
+    pub stationarity: Real,
+    /// Largest violation of a hard row, over `1 + ||h||_inf`.
+    pub primal: Real,
+    /// Largest distance of a multiplier outside `[0, w_i]`, over `1 + max w`.
+    pub dual: Real,
+    /// Largest `lambda_i max(0, slack_i)` or `(w_i - lambda_i) max(0, -slack_i)`, over
+    /// `(1 + ||lambda||_inf)(1 + ||h||_inf)`.
+    pub complementarity: Real,
+}
+
+impl Kkt {
+    /// The largest of the four residuals.
+    pub fn max(&self) -> Real {
+        self.stationarity
+            .max(self.primal)
+            .max(self.dual)
+            .max(self.complementarity)
+    }
+}
+
+impl CondensedQp {
+    /// KKT residuals at `(z, lambda)`: the certificate of an optimal solve.
+    pub fn kkt(&self, z: &DVector<Real>, lambda: &DVector<Real>) -> Kkt {
+        let hz = &self.h * z;
+        let gl = self.g.transpose() * lambda;
+        let stat = (&hz + &self.f + &gl).amax() / (1.0 + hz.amax() + self.f.amax() + gl.amax());
+        let slack = &self.hvec - &self.g * z;
+        let hscale = 1.0 + self.hvec.amax();
+        let wmax = self
+            .row_weight
+            .iter()
+            .copied()
+            .filter(|w| w.is_finite())
+            .fold(0.0, Real::max);
+        let (mut primal, mut dual, mut comp): (Real, Real, Real) = (0.0, 0.0, 0.0);
+        for i in 0..lambda.len() {
+            let (l, w, s) = (lambda[i], self.row_weight[i], slack[i]);
+            if !w.is_finite() {
+                primal = primal.max(-s);
+            }
+            dual = dual.max(-l).max(l - w);
+            comp = comp.max(l * s.max(0.0));
+            if w.is_finite() {
+                comp = comp.max((w - l) * (-s).max(0.0));
+            }
+        }
+        Kkt {
+            stationarity: stat,
+            primal: primal.max(0.0) / hscale,
+            dual: dual.max(0.0) / (1.0 + wmax),
+            complementarity: comp / ((1.0 + lambda.amax()) * hscale),
+        }
+    }
+}
+
+/// A hard state bound is an L1 bound with this weight, an exact penalty far above any
+/// multiplier of the study's problems (at most about 2e3 seen): when the hard problem is
+/// feasible the solution is the hard one; when it is not, the rows end violated at this
+/// weight, the step reports `Infeasible`, and its input (the least-violating plan, clipped)
+/// is the fallback. This keeps the dual bounded, so the solver needs no infeasibility test.
+pub const HARD_PENALTY: Real = 1e6;
 
 /// The fixed, `p`-independent part of a condensed problem and its solver.
 #[derive(Debug, Clone)]
@@ -195,6 +265,8 @@ struct Condensed {
     /// For each state-bound row: the slack variable's rows (upper, lower, s >= 0) if explicit,
     /// with its `(w, rho)`.
     soft_rows: Vec<SoftRow>,
+    /// Rows of hard state bounds (violated at the optimum: the hard problem is infeasible).
+    hard_rows: Vec<usize>,
     /// Data for tests and oracles.
     qp: CondensedQpParts,
 }
@@ -240,24 +312,32 @@ impl Condensed {
     ) -> Result<Self, MpcError> {
         let (nx, nu, n) = (sys.n_states(), sys.n_inputs(), s.horizon);
         let np = 2 * nx;
-        // Prediction X_k = Phi_k x0 + Gamma_k U, k = 1..N.
-        let mut phi = Vec::with_capacity(n);
-        let mut apow = DMatrix::identity(nx, nx);
-        let mut ab = Vec::with_capacity(n); // A^j B
-        for _ in 0..n {
-            ab.push(&apow * &sys.b);
-            apow = &sys.a * apow;
-            phi.push(apow.clone());
-        }
-        let gamma = |k: usize| {
-            let mut g = DMatrix::zeros(nx, nu * n);
-            for j in 0..k {
-                g.view_mut((0, j * nu), (nx, nu)).copy_from(&ab[k - 1 - j]);
-            }
-            g
-        };
         let q = DMatrix::from_diagonal(&DVector::from_vec(s.q.clone()));
         let r = DMatrix::from_diagonal(&DVector::from_vec(s.r.clone()));
+        // Pre-stabilized prediction: U_k = -K (X_k - X_ref) + v_k with K the LQR gain, so that
+        // the predicted states are powers of the stable A - BK and the condensed Hessian
+        // stays well conditioned at long horizons (the study's A has an unstable pole).
+        // X_k = Sx_k p + Sv_k v,  U_k = Ux_k p + Uv_k v,  p = [X_0; X_ref].
+        let k_pre = dlqr(sys, &q, &r)
+            .map(|l| l.k)
+            .unwrap_or_else(|_| DMatrix::zeros(nu, nx));
+        let nv = nu * n;
+        let mut ref_sel = DMatrix::zeros(nx, np);
+        ref_sel.view_mut((0, nx), (nx, nx)).fill_with_identity();
+        let mut sx = vec![DMatrix::zeros(nx, np)];
+        sx[0].view_mut((0, 0), (nx, nx)).fill_with_identity();
+        let mut sv = vec![DMatrix::zeros(nx, nv)];
+        let (mut ux, mut uv) = (vec![], vec![]);
+        for k in 0..n {
+            let uxk = -&k_pre * (&sx[k] - &ref_sel);
+            let mut uvk = -&k_pre * &sv[k];
+            uvk.view_mut((0, k * nu), (nu, nu))
+                .add_assign(&DMatrix::identity(nu, nu));
+            sx.push(&sys.a * &sx[k] + &sys.b * &uxk);
+            sv.push(&sys.a * &sv[k] + &sys.b * &uvk);
+            ux.push(uxk);
+            uv.push(uvk);
+        }
         // Slack variables for soft bounds with a quadratic weight.
         let soft = |b: &StateBound| if hard { Softness::Hard } else { b.softness };
         let explicit: Vec<bool> = s
@@ -266,59 +346,64 @@ impl Condensed {
             .map(|b| matches!(soft(b), Softness::Soft { quadratic, .. } if quadratic > 0.0))
             .collect();
         let ns = explicit.iter().filter(|&&e| e).count() * n;
-        let nz = nu * n + ns;
+        let nz = nv + ns;
         let mut h = DMatrix::zeros(nz, nz);
         let mut f = DMatrix::zeros(nz, np);
         let mut fc = DVector::zeros(nz);
         let mut c = DMatrix::zeros(np, np); // constant term p' C p
-        for k in 1..=n {
-            let qk = if k == n { qn } else { &q };
-            let gk = gamma(k);
-            let gq = gk.transpose() * qk;
-            h.view_mut((0, 0), (nu * n, nu * n))
-                .add_assign(&(&gq * &gk * 2.0));
-            // e_k = Phi_k x0 - xref + Gamma_k U
-            let mut sel = DMatrix::zeros(nx, np);
-            sel.view_mut((0, 0), (nx, nx)).copy_from(&phi[k - 1]);
-            sel.view_mut((0, nx), (nx, nx))
-                .copy_from(&(-DMatrix::identity(nx, nx)));
-            f.view_mut((0, 0), (nu * n, np))
-                .add_assign(&(&gq * &sel * 2.0));
-            c += sel.transpose() * qk * &sel;
-        }
-        for k in 0..n {
-            h.view_mut((k * nu, k * nu), (nu, nu))
-                .add_assign(&(&r * 2.0));
+        for k in 0..=n {
+            if k >= 1 {
+                let qk = if k == n { qn } else { &q };
+                let ek = &sx[k] - &ref_sel; // e_k = ek p + Sv_k v
+                let sq = sv[k].transpose() * qk;
+                h.view_mut((0, 0), (nv, nv))
+                    .add_assign(&(&sq * &sv[k] * 2.0));
+                f.view_mut((0, 0), (nv, np)).add_assign(&(&sq * &ek * 2.0));
+                c += ek.transpose() * qk * &ek;
+            }
+            if k < n {
+                let ur = uv[k].transpose() * &r;
+                h.view_mut((0, 0), (nv, nv))
+                    .add_assign(&(&ur * &uv[k] * 2.0));
+                f.view_mut((0, 0), (nv, np))
+                    .add_assign(&(&ur * &ux[k] * 2.0));
+                c += ux[k].transpose() * &r * &ux[k];
+            }
         }
         // Rows.
-        let mut rows: Vec<(DVector<Real>, Real, DVector<Real>, Real)> = vec![]; // (g, h0, hx row (nx), weight)
+        let mut rows: Vec<(DVector<Real>, Real, DVector<Real>, Real)> = vec![]; // (g, h0, hx row (np), weight)
         let mut keys: Vec<(usize, usize, usize)> = vec![]; // (group, step, side) for the warm-start shift
         for k in 0..n {
             for j in 0..nu {
                 for (side, sign, hv) in [(0, 1.0, bounds.upper[j]), (1, -1.0, -bounds.lower[j])] {
                     let mut g = DVector::zeros(nz);
-                    g[k * nu + j] = sign;
-                    rows.push((g, hv, DVector::zeros(nx), Real::INFINITY));
+                    g.rows_mut(0, nv)
+                        .copy_from(&(uv[k].row(j).transpose() * sign));
+                    rows.push((g, hv, ux[k].row(j).transpose() * -sign, Real::INFINITY));
                     keys.push((j, k, side));
                 }
             }
         }
         let mut soft_rows = vec![];
-        let mut slack_at = nu * n;
+        let mut hard_rows = vec![];
+        let mut slack_at = nv;
         for (bi, b) in s.state_bounds.iter().enumerate() {
             let (w, rho) = match soft(b) {
-                Softness::Hard => (Real::INFINITY, 0.0),
+                Softness::Hard => (HARD_PENALTY, 0.0),
                 Softness::Soft { l1, quadratic } => (l1, quadratic),
             };
             for k in 1..=n {
-                let gk = gamma(k).row(b.index).transpose().into_owned();
-                let pk = phi[k - 1].row(b.index).transpose().into_owned();
+                let gk = sv[k].row(b.index).transpose().into_owned();
+                let pk = sx[k].row(b.index).transpose().into_owned();
                 let first = rows.len();
                 for (side, sign, hv) in [(0, 1.0, b.upper), (1, -1.0, -b.lower)] {
                     let mut g = DVector::zeros(nz);
-                    g.rows_mut(0, nu * n).copy_from(&(&gk * sign));
+                    g.rows_mut(0, nv).copy_from(&(&gk * sign));
                     if explicit[bi] {
                         g[slack_at] = -1.0;
+                    }
+                    if soft(b) == Softness::Hard {
+                        hard_rows.push(rows.len());
                     }
                     rows.push((
                         g,
@@ -331,7 +416,7 @@ impl Condensed {
                 if explicit[bi] {
                     let mut g = DVector::zeros(nz);
                     g[slack_at] = -1.0;
-                    rows.push((g, 0.0, DVector::zeros(nx), Real::INFINITY));
+                    rows.push((g, 0.0, DVector::zeros(np), Real::INFINITY));
                     keys.push((nu + 2 * bi + 1, k, 0));
                     h[(slack_at, slack_at)] = 2.0 * rho;
                     fc[slack_at] = w;
@@ -364,7 +449,7 @@ impl Condensed {
         for (i, (gi, hi, hxi, w)) in rows.iter().enumerate() {
             g.row_mut(i).copy_from(&gi.transpose());
             h0[i] = *hi;
-            hx.view_mut((i, 0), (1, nx)).copy_from(&hxi.transpose());
+            hx.row_mut(i).copy_from(&hxi.transpose());
             upper[i] = *w;
         }
         let h = (&h + h.transpose()) * 0.5;
@@ -387,13 +472,14 @@ impl Condensed {
         Ok(Condensed {
             e: rowmajor(&e),
             d0: d0.as_slice().to_vec(),
-            u0: rowmajor(&(-hinv_f.rows(0, nu))),
+            u0: rowmajor(&(&ux[0] - hinv_f.rows(0, nu))),
             u0c: (-hinv_fc.rows(0, nu)).as_slice().to_vec(),
             mu: rowmajor(&(-hinv_gt.rows(0, nu))),
-            solver: DualBoxQp::new(rowmajor(&dmat), upper.clone(), s.qp),
+            solver: DualBoxQp::new(rowmajor(&dmat), upper.clone(), nz, s.qp),
             d: vec![0.0; m],
             shift,
             soft_rows: if hard { vec![] } else { soft_rows },
+            hard_rows,
             qp: CondensedQpParts {
                 h,
                 f,
@@ -408,15 +494,36 @@ impl Condensed {
         })
     }
 
-    /// Solves for `p = [x; x_ref]`, warm-started by shifting the previous solution.
+    /// Solves for `p = [x; x_ref]`, warm-started by shifting the previous solution; a warm
+    /// start that does not end `Solved` is retried cold.
     fn solve(&mut self, p: &[Real], warm: bool) -> crate::qp::QpInfo {
+        let mut info = self.solve_relaxed(p, warm);
+        if info.status == QpStatus::Solved
+            && self
+                .hard_rows
+                .iter()
+                .any(|&i| self.solver.slack()[i] < -1e-9)
+        {
+            info.status = QpStatus::Infeasible;
+        }
+        info
+    }
+
+    fn solve_relaxed(&mut self, p: &[Real], warm: bool) -> crate::qp::QpInfo {
         self.d.copy_from_slice(&self.d0);
         matvec(&self.e, p, &mut self.d, true);
         if warm {
             self.solver.shift(&self.shift);
-        } else {
+            let first = self.solver.solve(&self.d);
+            if first.status == QpStatus::Solved {
+                return first;
+            }
             self.solver.reset();
+            let mut second = self.solver.solve(&self.d);
+            second.iterations += first.iterations;
+            return second;
         }
+        self.solver.reset();
         self.solver.solve(&self.d)
     }
 
@@ -595,8 +702,8 @@ impl Mpc {
         }
     }
 
-    /// The whole optimal plan `z` (inputs, then explicit slacks) and the multipliers of the
-    /// last solve for `x`, `x_ref` (allocates; for tests and oracles).
+    /// The whole plan `z` (pre-stabilized inputs `v`, then explicit slacks) and the multipliers of the last
+    /// solve, which was for `x`, `x_ref` (allocates; for tests and oracles).
     pub fn last_solution(&self, x: &[Real], x_ref: &[Real]) -> (DVector<Real>, DVector<Real>) {
         let qp = self.qp(x, x_ref);
         let lambda = DVector::from_column_slice(self.main.solver.lambda());

@@ -84,6 +84,7 @@ pub struct QpInfo {
 #[derive(Debug, Clone)]
 pub struct DualBoxQp {
     m: usize,
+    max_free: usize,
     /// `D`, row-major `m x m`.
     dmat: Vec<Real>,
     /// Upper bounds `w` (`INFINITY` for hard rows).
@@ -106,16 +107,18 @@ pub struct DualBoxQp {
 const DEPENDENCY: Real = 1e-11;
 
 impl DualBoxQp {
-    /// Sets up the solver for the dual Hessian `D` (row-major `m x m`, symmetric positive
-    /// semidefinite with positive diagonal) and the multiplier bounds `upper` (> 0).
+    /// Sets up the solver for the dual Hessian `D = G H^-1 G'` (row-major `m x m`, symmetric
+    /// positive semidefinite with positive diagonal, of rank at most `n_primal`, the number
+    /// of primal variables) and the multiplier bounds `upper` (> 0).
     ///
     /// # Panics
     /// If the sizes disagree (a programming error of the caller).
-    pub fn new(dmat: Vec<Real>, upper: Vec<Real>, settings: QpSettings) -> Self {
+    pub fn new(dmat: Vec<Real>, upper: Vec<Real>, n_primal: usize, settings: QpSettings) -> Self {
         let m = upper.len();
         assert_eq!(dmat.len(), m * m, "D must be m x m");
         DualBoxQp {
             m,
+            max_free: n_primal.min(m),
             dmat,
             upper,
             settings,
@@ -197,7 +200,8 @@ impl DualBoxQp {
             self.col[a] = s / self.chol[a * m + a];
         }
         let delta = self.d(i, i) - self.col[..k].iter().map(|v| v * v).sum::<Real>();
-        if !(delta > DEPENDENCY * self.d(i, i)) {
+        // At most `rank D <= n_primal` rows can be independent, whatever round-off says.
+        if k >= self.max_free || !(delta > DEPENDENCY * self.d(i, i)) {
             return false;
         }
         self.chol[k * m..k * m + k].copy_from_slice(&self.col[..k]);

@@ -3,4 +3,5 @@
 mod cli;
 mod lqr;
 mod model;
+mod mpc;
 mod sim;

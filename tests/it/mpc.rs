@@ -1,0 +1,412 @@
+//! The MPC and its QP solver, certified by the KKT conditions on every solve and against
+//! Clarabel as an independent oracle.
+
+#[path = "../../benches/oracle.rs"]
+mod oracle;
+
+use colift::control::{
+    dlqr, Controller, InputBounds, Mpc, MpcError, MpcSettings, Softness, StateBound, StepInfo,
+    StepStatus, Terminal,
+};
+use colift::lti::{c2d, DiscreteSs};
+use colift::model::{paper_linear, Params};
+use colift::scenario::{builtin, ControllerSpec};
+use colift::sim::{LinearPlant, Simulator};
+use nalgebra::{DMatrix, DVector};
+use proptest::prelude::*;
+
+fn study() -> DiscreteSs {
+    c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap()
+}
+
+fn settings() -> MpcSettings {
+    MpcSettings::study(5, 1.0)
+}
+
+fn mpc(s: MpcSettings) -> Mpc {
+    Mpc::new("mpc", &study(), &InputBounds::study(2), s).unwrap()
+}
+
+/// Wraps an MPC and checks the KKT conditions of every solve.
+struct Certified {
+    mpc: Mpc,
+    worst: f64,
+    solved: usize,
+}
+
+impl Controller for Certified {
+    fn label(&self) -> &str {
+        "certified"
+    }
+    fn step(&mut self, x: &[f64], r: &[f64], u: &mut [f64]) -> StepInfo {
+        let info = self.mpc.step(x, r, u);
+        assert_eq!(info.status, StepStatus::Solved, "at x = {x:?}");
+        let (z, lambda) = self.mpc.last_solution(x, r);
+        let k = self.mpc.qp(x, r).kkt(&z, &lambda);
+        self.worst = self.worst.max(k.max());
+        self.solved += 1;
+        info
+    }
+}
+
+fn hard_at(bound: f64) -> MpcSettings {
+    let mut s = settings();
+    s.state_bounds[0] = StateBound {
+        index: 5,
+        lower: -bound,
+        upper: bound,
+        softness: Softness::Hard,
+    };
+    s
+}
+
+#[test]
+fn kkt_holds_on_every_step_of_fig3_and_fig5() {
+    let sys = paper_linear(&Params::study()).unwrap();
+    for name in ["fig3", "fig5"] {
+        let sc = builtin(name).unwrap();
+        for variant in [settings(), hard_at(1.5), {
+            let mut s = settings();
+            s.state_bounds[0].softness = Softness::Soft {
+                l1: 100.0,
+                quadratic: 10.0,
+            };
+            s
+        }] {
+            let mut c = Certified {
+                mpc: mpc(variant),
+                worst: 0.0,
+                solved: 0,
+            };
+            let mut plant = LinearPlant::new("p", &sys, 0.2, 1).unwrap();
+            Simulator {
+                plant: &mut plant,
+                controller: &mut c,
+                ts: 0.2,
+                ball: (5, 1.0),
+            }
+            .run(&sc.x0, &sc.x_ref, sc.duration, &sc.events);
+            assert_eq!(c.solved, (sc.duration / 0.2).round() as usize);
+            assert!(c.worst <= 1e-9, "{name}: worst KKT residual {}", c.worst);
+        }
+    }
+}
+
+/// SplitMix64: a seeded generator for reproducible random problems.
+struct Rng(u64);
+
+impl Rng {
+    fn unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn random_state(rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.unit();
+    let x = vec![
+        u(-1.0, 1.0),
+        u(-2.0, 2.0),
+        u(-2.0, 2.0),
+        u(-0.5, 0.5),
+        u(-0.5, 0.5),
+        u(-1.3, 1.3),
+        u(0.0, 6.0),
+        u(0.0, 6.0),
+        u(-0.3, 0.3),
+        u(-0.3, 0.3),
+    ];
+    let mut r = vec![0.0; 10];
+    r[6] = u(0.5, 5.0);
+    let same = u(0.0, 1.0) < 0.5;
+    r[7] = if same { r[6] } else { u(0.5, 5.0) };
+    (x, r)
+}
+
+#[test]
+fn kkt_and_clarabel_agree_on_random_states() {
+    let mut rng = Rng(7);
+    let variants = [
+        ("soft", settings()),
+        ("hard-1.5", hard_at(1.5)),
+        ("quadratic", {
+            let mut s = settings();
+            s.state_bounds[0].softness = Softness::Soft {
+                l1: 50.0,
+                quadratic: 5.0,
+            };
+            s
+        }),
+    ];
+    let mut counts = std::collections::BTreeMap::new();
+    for (name, s) in variants {
+        let mut m = mpc(s);
+        let (mut worst, mut worst_obj, mut infeasible, mut violating) = (0.0f64, 0.0f64, 0, 0);
+        let mut u = [0.0; 2];
+        for trial in 0..4000 {
+            let (x, r) = random_state(&mut rng);
+            if trial % 2 == 0 {
+                m.reset();
+            }
+            let info = m.step(&x, &r, &mut u);
+            if info.status == StepStatus::Infeasible {
+                infeasible += 1;
+                continue;
+            }
+            assert_eq!(
+                info.status,
+                StepStatus::Solved,
+                "{name} trial {trial} at {x:?} ref {r:?}"
+            );
+            violating += usize::from(info.predicted_violation > 1e-6);
+            let (z, lambda) = m.last_solution(&x, &r);
+            let qp = m.qp(&x, &r);
+            let k = qp.kkt(&z, &lambda);
+            worst = worst.max(k.max());
+            assert!(k.max() <= 1e-9, "{name} trial {trial}: {k:?}");
+            if trial % 40 == 0 {
+                let std = oracle::standard(&qp);
+                let (zc, ok) =
+                    oracle::clarabel(&std, qp.h.nrows(), oracle::clarabel_settings(true));
+                assert!(ok);
+                let (ours, theirs) = (qp.objective(&z), qp.objective(&zc));
+                let gap = (ours - theirs) / theirs.abs().max(1.0);
+                worst_obj = worst_obj.max(gap.abs());
+                assert!(
+                    gap.abs() <= 1e-7,
+                    "{name} trial {trial}: objective {ours} vs Clarabel {theirs}"
+                );
+            }
+        }
+        counts.insert(name, (worst, worst_obj, infeasible, violating));
+    }
+    eprintln!("worst KKT, worst objective gap vs Clarabel, infeasible, violating: {counts:?}");
+    assert!(
+        counts["hard-1.5"].2 > 0,
+        "random starts must include infeasible hard problems"
+    );
+    assert!(
+        counts["soft"].3 > 100,
+        "random starts must include active soft bounds"
+    );
+}
+
+/// Backward Riccati recursion for the first gain of the horizon-N problem with `Q_N`.
+fn finite_horizon_gain(
+    sys: &DiscreteSs,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    qn: &DMatrix<f64>,
+    n: usize,
+) -> DMatrix<f64> {
+    let (a, b) = (&sys.a, &sys.b);
+    let mut p = qn.clone();
+    for _ in 1..n {
+        let k = (r + b.transpose() * &p * b)
+            .cholesky()
+            .unwrap()
+            .solve(&(b.transpose() * &p * a));
+        p = q + a.transpose() * &p * (a - b * &k);
+        p = (&p + p.transpose()) * 0.5;
+    }
+    (r + b.transpose() * &p * b)
+        .cholesky()
+        .unwrap()
+        .solve(&(b.transpose() * &p * a))
+}
+
+fn unconstrained(horizon: usize, terminal: Terminal) -> Mpc {
+    let mut s = settings();
+    s.horizon = horizon;
+    s.terminal = terminal;
+    s.state_bounds.clear();
+    Mpc::new(
+        "free",
+        &study(),
+        &InputBounds {
+            lower: vec![-1e6; 2],
+            upper: vec![1e6; 2],
+        },
+        s,
+    )
+    .unwrap()
+}
+
+#[test]
+fn unconstrained_mpc_is_the_finite_horizon_lqr() {
+    let sys = study();
+    let (q, r) = (DMatrix::identity(10, 10), DMatrix::identity(2, 2) * 0.004);
+    let mut rng = Rng(11);
+    for n in [1, 2, 12, 30] {
+        let k = finite_horizon_gain(&sys, &q, &r, &q, n);
+        let mut m = unconstrained(n, Terminal::None);
+        for _ in 0..20 {
+            // Equal altitude references: only those are equilibria (a tilt moves the ball).
+            let (x, mut xr) = random_state(&mut rng);
+            xr[7] = xr[6];
+            let mut u = [0.0; 2];
+            assert_eq!(m.step(&x, &xr, &mut u).status, StepStatus::Solved);
+            let e = DVector::from_vec(x.iter().zip(&xr).map(|(a, b)| a - b).collect());
+            let want = -&k * e;
+            assert!(
+                (u[0] - want[0]).abs() <= 1e-9 * want.amax().max(1.0)
+                    && (u[1] - want[1]).abs() <= 1e-9 * want.amax().max(1.0),
+                "N = {n}: {u:?} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn first_input_converges_to_the_infinite_horizon_lqr() {
+    let sys = study();
+    let (q, r) = (DMatrix::identity(10, 10), DMatrix::identity(2, 2) * 0.004);
+    let k_inf = dlqr(&sys, &q, &r).unwrap().k;
+    let mut x = vec![0.0; 10];
+    x[5] = 0.3;
+    x[6] = 4.5;
+    x[7] = 3.5;
+    let mut xr = vec![0.0; 10];
+    xr[6] = 2.0;
+    xr[7] = 2.0;
+    let e = DVector::from_vec(x.iter().zip(&xr).map(|(a, b)| a - b).collect());
+    let lqr_u = -&k_inf * &e;
+    let mut gaps = vec![];
+    for n in [6, 12, 25, 50, 100, 200] {
+        let mut u = [0.0; 2];
+        assert_eq!(
+            unconstrained(n, Terminal::None)
+                .step(&x, &xr, &mut u)
+                .status,
+            StepStatus::Solved
+        );
+        gaps.push((n, (u[0] - lqr_u[0]).abs().max((u[1] - lqr_u[1]).abs())));
+        // With the Riccati terminal weight the MPC is the LQR at any horizon.
+        let mut u = [0.0; 2];
+        unconstrained(n, Terminal::Riccati).step(&x, &xr, &mut u);
+        let gap = (u[0] - lqr_u[0]).abs().max((u[1] - lqr_u[1]).abs());
+        eprintln!("terminal P, N = {n}: {gap:e}");
+    }
+    eprintln!("max |U_0(N) - U_LQR| in N: {gaps:?}");
+    assert!(gaps.windows(2).all(|w| w[1].1 <= w[0].1 + 1e-9), "{gaps:?}");
+    assert!(gaps.last().unwrap().1 < 1e-6, "{gaps:?}");
+}
+
+#[test]
+fn identical_inputs_give_bit_identical_results() {
+    let sc = builtin("fig5").unwrap();
+    let sys = paper_linear(&Params::study()).unwrap();
+    let runs: Vec<Vec<f64>> = (0..2)
+        .map(|_| {
+            let ControllerSpec::Mpc(s) = &sc.runs[0].controller else {
+                panic!("fig5 starts with the MPC")
+            };
+            let mut m = mpc(s.clone());
+            let mut plant = LinearPlant::new("p", &sys, 0.2, 1).unwrap();
+            let run = Simulator {
+                plant: &mut plant,
+                controller: &mut m,
+                ts: 0.2,
+                ball: (5, 1.0),
+            }
+            .run(&sc.x0, &sc.x_ref, sc.duration, &sc.events);
+            run.samples.iter().flat_map(|s| s.u.clone()).collect()
+        })
+        .collect();
+    assert!(runs[0]
+        .iter()
+        .zip(&runs[1])
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+}
+
+#[test]
+fn bad_settings_are_typed_errors() {
+    let sys = study();
+    let b = InputBounds::study(2);
+    let build = |s: MpcSettings| Mpc::new("m", &sys, &b, s).unwrap_err();
+    let mut s = settings();
+    s.horizon = 0;
+    assert_eq!(build(s), MpcError::Horizon(0));
+    let mut s = settings();
+    s.r = vec![0.004, 0.0];
+    assert!(matches!(build(s), MpcError::Weight { key: "r", .. }));
+    let mut s = settings();
+    s.q[3] = f64::NAN;
+    assert!(matches!(build(s), MpcError::Weight { key: "q", .. }));
+    let mut s = settings();
+    s.state_bounds[0].lower = 2.0;
+    let e = build(s);
+    assert!(
+        matches!(e, MpcError::Bound { .. }) && e.to_string().contains("state_bounds[0]"),
+        "{e}"
+    );
+    let mut s = settings();
+    s.state_bounds[0].softness = Softness::Soft {
+        l1: -1.0,
+        quadratic: 0.0,
+    };
+    assert!(matches!(build(s), MpcError::Weight { key: "l1", .. }));
+    let mut s = settings();
+    s.state_bounds[0].index = 10;
+    assert_eq!(build(s), MpcError::Index(10, 10));
+    let e = Mpc::new(
+        "m",
+        &sys,
+        &InputBounds {
+            lower: vec![30.0, -35.0],
+            upper: vec![-35.0, 30.0],
+        },
+        settings(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("input_bounds[0]"), "{e}");
+    // A non-finite state is a typed status with a finite, in-bounds input.
+    let mut m = mpc(settings());
+    let mut u = [1.0; 2];
+    let mut x = vec![0.0; 10];
+    x[5] = f64::NAN;
+    let info = m.step(&x, &[0.0; 10], &mut u);
+    assert_eq!(info.status, StepStatus::BadInput);
+    assert!(u.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn iteration_limit_gives_the_fallback() {
+    let mut s = settings();
+    s.qp.max_iterations = 1;
+    let mut m = mpc(s);
+    let sc = builtin("fig3").unwrap();
+    let mut u = [0.0; 2];
+    let info = m.step(&sc.x0, &sc.x_ref, &mut u);
+    assert_eq!(info.status, StepStatus::MaxIterations);
+    assert!(
+        u.iter()
+            .zip([-35.0, -35.0])
+            .all(|(v, lo)| v.is_finite() && *v >= lo && *v <= 30.0),
+        "{u:?}"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Any horizon and weights: KKT to 1e-9 from the study's start.
+    #[test]
+    fn kkt_for_any_horizon_and_weight(n in 1usize..40, w in 1.0f64..1e5, r in 1e-3f64..1e-1) {
+        let mut s = settings();
+        s.horizon = n;
+        s.r = vec![r; 2];
+        s.state_bounds[0].softness = Softness::Soft { l1: w, quadratic: 0.0 };
+        let mut m = mpc(s);
+        let sc = builtin("fig3").unwrap();
+        let mut u = [0.0; 2];
+        let info = m.step(&sc.x0, &sc.x_ref, &mut u);
+        prop_assert_eq!(info.status, StepStatus::Solved);
+        let (z, lambda) = m.last_solution(&sc.x0, &sc.x_ref);
+        let k = m.qp(&sc.x0, &sc.x_ref).kkt(&z, &lambda);
+        prop_assert!(k.max() <= 1e-9, "{:?}", k);
+    }
+}
