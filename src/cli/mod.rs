@@ -3,10 +3,11 @@
 //! Exit codes: 0 success, 2 bad input, 1 internal failure.
 
 use crate::control::dlqr;
+use crate::control::Softness;
 use crate::lti::c2d;
 use crate::model::{paper_linear, Layout, Params};
 use crate::report::{fmt, run_csv, write_atomic, Metrics, Table, TimingStats};
-use crate::scenario::{builtin, PlantKind, Scenario, ScenarioError};
+use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError};
 use crate::Real;
 use clap::{Parser, Subcommand};
 use nalgebra::{Complex, DMatrix};
@@ -58,7 +59,66 @@ enum Command {
         /// Output folder (a sub-folder per scenario is created).
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        #[command(flatten)]
+        softening: Softening,
     },
+    /// Softening sensitivity: fig3 and fig5 MPC over L1 weights and hard bounds.
+    SweepSlack {
+        /// Plant.
+        #[arg(long, value_enum, default_value_t = PlantKind::Continuous)]
+        plant: PlantKind,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
+    Bench {
+        /// Repetitions of each run.
+        #[arg(long, default_value_t = 200)]
+        repeat: usize,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+}
+
+/// Softening of the MPC's ball bound, applied to every MPC run of a scenario.
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct Softening {
+    /// L1 weight of the soft ball bound.
+    #[arg(long)]
+    slack_l1: Option<Real>,
+    /// Quadratic weight of the soft ball bound.
+    #[arg(long)]
+    slack_quadratic: Option<Real>,
+    /// Make the ball bound hard at this value, m (no slack).
+    #[arg(long)]
+    hard_bound: Option<Real>,
+    /// MPC horizon.
+    #[arg(long)]
+    horizon: Option<usize>,
+}
+
+impl Softening {
+    fn apply(&self, scenario: &mut Scenario) {
+        for run in &mut scenario.runs {
+            let ControllerSpec::Mpc(s) = &mut run.controller else {
+                continue;
+            };
+            if let Some(n) = self.horizon {
+                s.horizon = n;
+            }
+            for b in &mut s.state_bounds {
+                if let Softness::Soft { l1, quadratic } = &mut b.softness {
+                    *l1 = self.slack_l1.unwrap_or(*l1);
+                    *quadratic = self.slack_quadratic.unwrap_or(*quadratic);
+                }
+                if let Some(h) = self.hard_bound {
+                    (b.lower, b.upper, b.softness) = (-h, h, Softness::Hard);
+                }
+            }
+        }
+    }
 }
 
 /// A failure with the exit code it maps to.
@@ -108,7 +168,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
             plant,
             ts,
             out,
-        } => simulate(&builtin(&scenario)?, plant, ts, &out),
+            softening,
+        } => {
+            let mut sc = builtin(&scenario)?;
+            softening.apply(&mut sc);
+            simulate(&sc, plant, ts, &out)
+        }
+        Command::SweepSlack { plant, out } => sweep_slack(plant, &out),
+        Command::Bench { repeat, out } => bench(repeat.max(1), &out),
     }
 }
 
@@ -274,4 +341,194 @@ fn simulate(
     print!("{table}");
     println!("\nwrote {}", dir.display());
     Ok(())
+}
+
+fn internal<E: Into<anyhow::Error>>(e: E) -> Failure {
+    Failure::Internal(e.into())
+}
+
+/// Time outside the beam, s: samples with `|x| > L` times `Ts`.
+fn time_off_beam(run: &crate::sim::Run, ball: usize, half: Real, ts: Real) -> Real {
+    run.samples
+        .iter()
+        .filter(|s| s.x[ball].abs() > half)
+        .count() as Real
+        * ts
+}
+
+fn sweep_slack(plant: PlantKind, out: &Path) -> Result<(), Failure> {
+    let mut variants: Vec<(String, Softening)> = vec![];
+    for e in 0..=8 {
+        let w = 10f64.powf(1.0 + 0.5 * e as Real);
+        variants.push((
+            format!("L1 w = {w:.3e}"),
+            Softening {
+                slack_l1: Some(w),
+                slack_quadratic: Some(0.0),
+                hard_bound: None,
+                horizon: None,
+            },
+        ));
+    }
+    for h in [1.2, 1.5, 2.0] {
+        variants.push((
+            format!("hard |x| <= {h}"),
+            Softening {
+                slack_l1: None,
+                slack_quadratic: None,
+                hard_bound: Some(h),
+                horizon: None,
+            },
+        ));
+    }
+    let mut table = Table::new([
+        "softening",
+        "fig3 err m",
+        "fig3 falls",
+        "fig3 off s",
+        "fig3 peak",
+        "fig3 min z",
+        "fig5 err m",
+        "fig5 falls",
+        "fig5 off s",
+        "fig5 peak",
+        "fig5 min z",
+        "infeasible",
+    ]);
+    let mut json = vec![];
+    for (label, soft) in &variants {
+        let mut cells = vec![label.clone()];
+        let mut entry = serde_json::Map::new();
+        entry.insert("softening".into(), label.clone().into());
+        let mut infeasible = 0;
+        for name in ["fig3", "fig5"] {
+            let mut sc = builtin(name)?;
+            sc.runs
+                .retain(|r| matches!(r.controller, ControllerSpec::Mpc(_)));
+            soft.apply(&mut sc);
+            let (_, run) = sc.execute(plant, None)?.remove(0);
+            let layout = sc.layout();
+            let m = Metrics::of(&run, layout, &sc.input_bounds);
+            let ball = layout.position(crate::model::Quantity::BallPosition);
+            let off = time_off_beam(&run, ball, sc.params.half_length, sc.ts);
+            infeasible += run
+                .samples
+                .iter()
+                .filter(|s| s.info.status == crate::control::StepStatus::Infeasible)
+                .count();
+            cells.extend([
+                format!("{:.2e}", m.final_tracking_error),
+                m.crossings.len().to_string(),
+                format!("{off:.1}"),
+                format!("{:.3}", m.peak_ball.value),
+                format!("{:.2}", m.lowest_altitude),
+            ]);
+            entry.insert(name.into(), serde_json::json!({ "final_tracking_error": m.final_tracking_error, "crossings": m.crossings.len(), "time_off_beam": off, "peak_ball": m.peak_ball.value, "lowest_altitude": m.lowest_altitude }));
+        }
+        entry.insert("infeasible_steps".into(), infeasible.into());
+        cells.push(infeasible.to_string());
+        table.row(cells);
+        json.push(serde_json::Value::Object(entry));
+    }
+    let dir = out.join("sweep-slack");
+    write_atomic(&dir.join("sweep.md"), table.markdown().as_bytes()).map_err(internal)?;
+    write_atomic(
+        &dir.join("sweep.json"),
+        serde_json::to_string_pretty(&json)
+            .map_err(internal)?
+            .as_bytes(),
+    )
+    .map_err(internal)?;
+    println!("MPC ball-bound softening, fig3 and fig5 on the {plant:?} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
+    print!("{table}");
+    println!("\nwrote {}", dir.display());
+    Ok(())
+}
+
+/// The study's Table II (MATLAB on an i7), ms: average, maximum, minimum.
+const STUDY_TABLE2: [(&str, [Real; 3]); 2] = [
+    ("LQR", [0.01225, 0.0338, 0.00798]),
+    ("MPC", [5.8, 6.8, 4.9]),
+];
+
+fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
+    let mut times: [Vec<u64>; 2] = [vec![], vec![]];
+    let bar = indicatif::ProgressBar::new((2 * repeat) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len}")
+            .map_err(internal)?,
+    );
+    for name in ["fig3", "fig5"] {
+        bar.set_message(name);
+        let sc = builtin(name)?;
+        for _ in 0..repeat {
+            for (label, run) in sc.execute(PlantKind::Discrete, None)? {
+                let which = usize::from(label.starts_with("mpc"));
+                times[which].extend(run.samples.iter().map(|s| s.step_ns));
+            }
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let stats: Vec<TimingStats> = times.iter().map(|t| TimingStats::from_ns(t)).collect();
+    let mut table = Table::new([
+        "controller",
+        "steps",
+        "avg us",
+        "max us",
+        "min us",
+        "median us",
+        "p99 us",
+        "study avg us",
+        "study max us",
+        "study min us",
+        "avg ratio",
+    ]);
+    for ((name, study), s) in STUDY_TABLE2.iter().zip(&stats) {
+        let us = study.map(|v| v * 1000.0);
+        table.row([
+            name.to_string(),
+            s.steps.to_string(),
+            format!("{:.3}", s.mean_us),
+            format!("{:.3}", s.max_us),
+            format!("{:.3}", s.min_us),
+            format!("{:.3}", s.median_us),
+            format!("{:.3}", s.p99_us),
+            format!("{:.2}", us[0]),
+            format!("{:.2}", us[1]),
+            format!("{:.2}", us[2]),
+            format!("{:.0}x", us[0] / s.mean_us),
+        ]);
+    }
+    let machine = machine_name();
+    let md = format!("# Per-step controller time over fig3 and fig5 ({repeat} repetitions, discrete plant)\n\nMachine: {machine}. Study: MATLAB on an Intel i7.\n\n{}", table.markdown());
+    let dir = out.join("bench");
+    write_atomic(&dir.join("table2.md"), md.as_bytes()).map_err(internal)?;
+    let json = serde_json::json!({ "machine": machine, "repeat": repeat, "lqr": stats[0], "mpc": stats[1], "study_ms": { "lqr": STUDY_TABLE2[0].1, "mpc": STUDY_TABLE2[1].1 } });
+    write_atomic(
+        &dir.join("table2.json"),
+        serde_json::to_string_pretty(&json)
+            .map_err(internal)?
+            .as_bytes(),
+    )
+    .map_err(internal)?;
+    println!(
+        "Per-step controller time over fig3 and fig5, {repeat} repetitions each, on {machine}\n"
+    );
+    print!("{table}");
+    println!("\nwrote {}", dir.display());
+    Ok(())
+}
+
+/// CPU model from /proc/cpuinfo, or the architecture.
+pub fn machine_name() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }

@@ -1,5 +1,6 @@
 //! One integration-test binary (links once).
 
+mod alloc;
 mod cli;
 mod lqr;
 mod model;

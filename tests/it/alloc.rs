@@ -1,0 +1,94 @@
+//! A control step allocates nothing: a counting allocator (per thread, so parallel tests
+//! do not interfere) around steps of the MPC and the LQR over the fig5 run.
+
+use colift::control::{Controller, InputBounds, LqrController, Mpc, MpcSettings};
+use colift::lti::c2d;
+use colift::model::{paper_linear, Params};
+use colift::scenario::{builtin, PlantKind};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, size: usize) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn count<F: FnMut()>(mut f: F) -> usize {
+    let before = ALLOCATIONS.with(|c| c.get());
+    f();
+    ALLOCATIONS.with(|c| c.get()) - before
+}
+
+#[test]
+fn control_steps_allocate_nothing() {
+    let sc = builtin("fig5").unwrap();
+    // The states the controllers see over fig5 (recorded beforehand: recording allocates).
+    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute(PlantKind::Discrete, None).unwrap()[0]
+        .1
+        .samples
+        .iter()
+        .map(|s| (s.x.clone(), s.x_ref.clone()))
+        .collect();
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let mut soft = Mpc::new(
+        "mpc",
+        &sys,
+        &InputBounds::study(2),
+        MpcSettings::study(5, 1.0),
+    )
+    .unwrap();
+    let mut quadratic_settings = MpcSettings::study(5, 1.0);
+    quadratic_settings.state_bounds[0].softness = colift::control::Softness::Soft {
+        l1: 100.0,
+        quadratic: 10.0,
+    };
+    let mut quadratic =
+        Mpc::new("mpc-q", &sys, &InputBounds::study(2), quadratic_settings).unwrap();
+    let k = colift::control::dlqr(
+        &sys,
+        &nalgebra::DMatrix::identity(10, 10),
+        &(nalgebra::DMatrix::identity(2, 2) * 0.004),
+    )
+    .unwrap()
+    .k;
+    let mut lqr = LqrController::new("lqr", &k, Some(InputBounds::study(2)));
+    let controllers: [&mut dyn Controller; 3] = [&mut soft, &mut quadratic, &mut lqr];
+    assert_eq!(
+        count(|| drop(std::hint::black_box(vec![1u8]))),
+        1,
+        "the counter sees allocations"
+    );
+    for c in controllers {
+        let mut u = [0.0; 2];
+        let n = count(|| {
+            for (x, r) in &states {
+                c.step(x, r, &mut u);
+            }
+        });
+        assert_eq!(
+            n,
+            0,
+            "{} allocated {n} times over {} steps",
+            c.label(),
+            states.len()
+        );
+    }
+}
