@@ -97,6 +97,9 @@ struct Softening {
     /// MPC horizon.
     #[arg(long)]
     horizon: Option<usize>,
+    /// On steps with a predicted violation, also solve the hard problem to report whether it was feasible.
+    #[arg(long)]
+    check_feasibility: bool,
 }
 
 impl Softening {
@@ -108,6 +111,7 @@ impl Softening {
             if let Some(n) = self.horizon {
                 s.horizon = n;
             }
+            s.check_hard_feasibility |= self.check_feasibility;
             for b in &mut s.state_bounds {
                 if let Softness::Soft { l1, quadratic } = &mut b.softness {
                     *l1 = self.slack_l1.unwrap_or(*l1);
@@ -367,6 +371,7 @@ fn sweep_slack(plant: PlantKind, out: &Path) -> Result<(), Failure> {
                 slack_quadratic: Some(0.0),
                 hard_bound: None,
                 horizon: None,
+                check_feasibility: false,
             },
         ));
     }
@@ -378,6 +383,7 @@ fn sweep_slack(plant: PlantKind, out: &Path) -> Result<(), Failure> {
                 slack_quadratic: None,
                 hard_bound: Some(h),
                 horizon: None,
+                check_feasibility: false,
             },
         ));
     }

@@ -117,7 +117,8 @@ pub struct MpcSettings {
     /// QP solver settings.
     pub qp: QpSettings,
     /// Whether a step with a predicted violation also solves the hard problem to report
-    /// whether it was feasible (costs a second solve on those steps).
+    /// whether it was feasible (a second solve on those steps; off by default, and off in
+    /// the timings). Without it a violating step reports `hard_feasible: None`.
     pub check_hard_feasibility: bool,
 }
 
@@ -143,7 +144,7 @@ impl MpcSettings {
                 },
             }],
             qp: QpSettings::default(),
-            check_hard_feasibility: true,
+            check_hard_feasibility: false,
         }
     }
 }
@@ -780,8 +781,8 @@ impl Controller for Mpc {
         self.warm = true;
         info.predicted_violation = self.main.predicted_violation();
         info.hard_feasible = match &mut self.hard {
+            _ if info.predicted_violation <= 1e-9 => Some(true),
             None => None,
-            Some(_) if info.predicted_violation <= 1e-9 => Some(true),
             Some(hard) => {
                 let r = hard.solve(&self.p, self.hard_warm);
                 self.hard_warm = r.status == QpStatus::Solved;

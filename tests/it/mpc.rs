@@ -1,7 +1,7 @@
 //! The MPC and its QP solver, certified by the KKT conditions on every solve and against
 //! Clarabel as an independent oracle.
 
-#[path = "../../benches/oracle.rs"]
+#[path = "../../benches/support/oracle.rs"]
 mod oracle;
 
 use colift::control::{

@@ -16,7 +16,6 @@ pub struct Standard {
     pub q: Vec<f64>,
     pub a: CscMatrix<f64>,
     pub b: Vec<f64>,
-    pub n: usize,
 }
 
 fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
@@ -59,7 +58,6 @@ pub fn standard(qp: &CondensedQp) -> Standard {
         q,
         a: csc(&a, false),
         b,
-        n,
     }
 }
 
