@@ -458,7 +458,8 @@ const STUDY_TABLE2: [(&str, [Real; 3]); 2] = [
 ];
 
 fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
-    let mut times: [Vec<u64>; 2] = [vec![], vec![]];
+    // times[controller][run]: one row of step times per repetition of each run.
+    let mut times: [Vec<Vec<Vec<u64>>>; 2] = [vec![], vec![]];
     let bar = indicatif::ProgressBar::new((2 * repeat) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len}")
@@ -467,16 +468,44 @@ fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
     for name in ["fig3", "fig5"] {
         bar.set_message(name);
         let sc = builtin(name)?;
+        let mut reps: Vec<(bool, Vec<Vec<u64>>)> = vec![];
         for _ in 0..repeat {
-            for (label, run) in sc.execute(PlantKind::Discrete, None)? {
-                let which = usize::from(label.starts_with("mpc"));
-                times[which].extend(run.samples.iter().map(|s| s.step_ns));
+            for (i, (label, run)) in sc
+                .execute(PlantKind::Discrete, None)?
+                .into_iter()
+                .enumerate()
+            {
+                if reps.len() <= i {
+                    reps.push((label.starts_with("mpc"), vec![]));
+                }
+                reps[i]
+                    .1
+                    .push(run.samples.iter().map(|s| s.step_ns).collect());
             }
             bar.inc(1);
         }
+        for (is_mpc, r) in reps {
+            times[usize::from(is_mpc)].push(r);
+        }
     }
     bar.finish_and_clear();
-    let stats: Vec<TimingStats> = times.iter().map(|t| TimingStats::from_ns(t)).collect();
+    let stats: Vec<TimingStats> = times
+        .iter()
+        .map(|runs| {
+            // Worst step over every run of the controller; the rest over all steps.
+            let per_run: Vec<TimingStats> = runs
+                .iter()
+                .map(|r| TimingStats::from_repetitions(r))
+                .collect();
+            let all: Vec<u64> = runs.iter().flatten().flatten().copied().collect();
+            let mut s = TimingStats::from_ns(&all);
+            s.worst_step_us = per_run
+                .iter()
+                .filter_map(|p| p.worst_step_us)
+                .reduce(Real::max);
+            s
+        })
+        .collect();
     let mut table = Table::new([
         "controller",
         "steps",
@@ -485,6 +514,7 @@ fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
         "min us",
         "median us",
         "p99 us",
+        "worst step us",
         "study avg us",
         "study max us",
         "study min us",
@@ -500,6 +530,7 @@ fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
             format!("{:.3}", s.min_us),
             format!("{:.3}", s.median_us),
             format!("{:.3}", s.p99_us),
+            s.worst_step_us.map_or("-".into(), |w| format!("{w:.3}")),
             format!("{:.2}", us[0]),
             format!("{:.2}", us[1]),
             format!("{:.2}", us[2]),
@@ -507,7 +538,7 @@ fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
         ]);
     }
     let machine = machine_name();
-    let md = format!("# Per-step controller time over fig3 and fig5 ({repeat} repetitions, discrete plant)\n\nMachine: {machine}. Study: MATLAB on an Intel i7.\n\n{}", table.markdown());
+    let md = format!("# Per-step controller time over fig3 and fig5 ({repeat} repetitions, discrete plant)\n\nMachine: {machine}. Study: MATLAB on an Intel i7. Worst step: the slowest step's median over the repetitions (max us includes the operating system's preemptions).\n\n{}", table.markdown());
     let dir = out.join("bench");
     write_atomic(&dir.join("table2.md"), md.as_bytes()).map_err(internal)?;
     let json = serde_json::json!({ "machine": machine, "repeat": repeat, "lqr": stats[0], "mpc": stats[1], "study_ms": { "lqr": STUDY_TABLE2[0].1, "mpc": STUDY_TABLE2[1].1 } });

@@ -298,7 +298,7 @@ fn rowmajor(m: &DMatrix<Real>) -> Vec<Real> {
 fn matvec(a: &[Real], x: &[Real], y: &mut [Real], accumulate: bool) {
     let n = x.len();
     for (yi, row) in y.iter_mut().zip(a.chunks_exact(n)) {
-        let s: Real = row.iter().zip(x).map(|(a, b)| a * b).sum();
+        let s = crate::qp::dot(row, x);
         *yi = if accumulate { *yi + s } else { s };
     }
 }

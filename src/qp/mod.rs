@@ -103,6 +103,26 @@ pub struct DualBoxQp {
     col: Vec<Real>,
 }
 
+/// `a . b` with four independent partial sums (a float sum in one chain cannot be
+/// vectorized: its order is fixed).
+#[inline]
+pub(crate) fn dot(a: &[Real], b: &[Real]) -> Real {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: Real = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
 /// Relative pivot below which a row counts as linearly dependent on the free set.
 const DEPENDENCY: Real = 1e-11;
 
@@ -225,7 +245,8 @@ impl DualBoxQp {
                 self.lambda[i] = if to_upper { self.upper[i] } else { 0.0 };
             }
         }
-        self.chol.iter().all(|v| v.is_finite())
+        let m = self.m;
+        (0..self.free.len()).all(|a| self.chol[a * m..=a * m + a].iter().all(|v| v.is_finite()))
     }
 
     /// Solves `L L' y = rhs` in place on `y[..k]`.
@@ -247,40 +268,102 @@ impl DualBoxQp {
         }
     }
 
-    /// Removes `W[pos]`, placing its multiplier at `bound`.
-    fn release(&mut self, pos: usize, bound: Bound) -> bool {
-        let j = self.free.remove(pos);
-        self.status[j] = bound;
-        self.lambda[j] = if bound == Bound::Upper {
+    /// Sets `lambda_j` and keeps the slacks current: `slack += D e_j (new - lambda_j)`
+    /// (`D` symmetric: row `j` is column `j`, a contiguous axpy).
+    #[inline]
+    fn set_lambda(&mut self, j: usize, value: Real) {
+        let delta = value - self.lambda[j];
+        self.lambda[j] = value;
+        if delta != 0.0 {
+            let m = self.m;
+            for (s, dij) in self.slack.iter_mut().zip(&self.dmat[j * m..(j + 1) * m]) {
+                *s += dij * delta;
+            }
+        }
+    }
+
+    /// The multiplier value of a bound.
+    fn bound_value(&self, j: usize, bound: Bound) -> Real {
+        if bound == Bound::Upper {
             self.upper[j]
         } else {
             0.0
-        };
-        self.refactor()
+        }
     }
 
-    /// Slack `d + D lambda` of every row into `self.slack`.
+    /// Removes `W[pos]`, placing its multiplier at `bound`, and downdates the factor in
+    /// `O(k^2)`: deleting row `pos` of `L` leaves the rows below it with one entry right of
+    /// the diagonal, which Givens rotations of column pairs `(c, c+1)` (applied from the
+    /// right, so `L L'` is unchanged) fold back. Returns false if a pivot is not finite.
+    fn release(&mut self, pos: usize, bound: Bound) -> bool {
+        let j = self.free.remove(pos);
+        self.status[j] = bound;
+        self.set_lambda(j, self.bound_value(j, bound));
+        let (m, k) = (self.m, self.free.len());
+        for r in pos..k {
+            self.chol
+                .copy_within((r + 1) * m..(r + 1) * m + r + 2, r * m);
+        }
+        for c in pos..k {
+            let (a, b) = (self.chol[c * m + c], self.chol[c * m + c + 1]);
+            let r = a.hypot(b);
+            if !(r > 0.0 && r.is_finite()) {
+                return false;
+            }
+            let (cs, sn) = (a / r, b / r);
+            self.chol[c * m + c] = r;
+            self.chol[c * m + c + 1] = 0.0;
+            for i in c + 1..k {
+                let (x, y) = (self.chol[i * m + c], self.chol[i * m + c + 1]);
+                self.chol[i * m + c] = cs * x + sn * y;
+                self.chol[i * m + c + 1] = cs * y - sn * x;
+            }
+        }
+        true
+    }
+
+    /// Slack `d + D lambda` of every row into `self.slack`, from scratch.
     fn compute_slack(&mut self, d: &[Real]) {
         let m = self.m;
         self.slack.copy_from_slice(d);
         for j in 0..m {
             let l = self.lambda[j];
             if l != 0.0 {
-                for i in 0..m {
-                    self.slack[i] += self.dmat[i * m + j] * l;
+                let column = &self.dmat[j * m..(j + 1) * m];
+                for (s, dij) in self.slack.iter_mut().zip(column) {
+                    *s += dij * l;
                 }
             }
         }
     }
 
+    /// The fixed multiplier that most wants to move (a row with `lambda = 0` violated, or a
+    /// soft row at its weight satisfied), by more than the tolerance.
+    fn most_violated(&self) -> Option<usize> {
+        let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
+        for (i, (b, s)) in self.status.iter().zip(&self.slack).enumerate() {
+            let score = match b {
+                Bound::Lower => -s,
+                Bound::Upper => *s,
+                Bound::Free => 0.0,
+            };
+            if score > best_score {
+                (best, best_score) = (i, score);
+            }
+        }
+        (best != usize::MAX).then_some(best)
+    }
+
     /// Solves for the given linear term `d`, warm-started from the current multipliers.
+    ///
+    /// The slacks `D lambda + d` are kept current by rank-one updates as multipliers move
+    /// and recomputed from scratch before optimality is declared, so round-off cannot
+    /// accumulate into the certificate.
     pub fn solve(&mut self, d: &[Real]) -> QpInfo {
         assert_eq!(d.len(), self.m);
+        let done = |status, iterations| QpInfo { status, iterations };
         if d.iter().any(|v| !v.is_finite()) {
-            return QpInfo {
-                status: QpStatus::NumericalError,
-                iterations: 0,
-            };
+            return done(QpStatus::NumericalError, 0);
         }
         self.free.clear();
         for i in 0..self.m {
@@ -289,27 +372,21 @@ impl DualBoxQp {
             }
         }
         if !self.refactor() {
-            return QpInfo {
-                status: QpStatus::NumericalError,
-                iterations: 0,
-            };
+            return done(QpStatus::NumericalError, 0);
         }
-        let tol = self.settings.tolerance;
+        self.compute_slack(d);
         let mut iterations = 0;
         loop {
-            // Minimizer over the free multipliers with the others held: D_WW y = -(d_W + D_W,fixed lambda_fixed).
+            // Newton step on the free multipliers with the others held: the minimizer is
+            // y = lambda_W - D_WW^-1 slack_W.
             let k = self.free.len();
             for a in 0..k {
-                let i = self.free[a];
-                let mut s = d[i];
-                for j in 0..self.m {
-                    if self.status[j] != Bound::Free && self.lambda[j] != 0.0 {
-                        s += self.d(i, j) * self.lambda[j];
-                    }
-                }
-                self.rhs[a] = -s;
+                self.rhs[a] = self.slack[self.free[a]];
             }
             self.chol_solve();
+            for a in 0..k {
+                self.y[a] = self.lambda[self.free[a]] - self.y[a];
+            }
             // Longest step toward y that keeps every free multiplier within its bounds.
             let (mut alpha, mut block) = (1.0, None);
             for a in 0..k {
@@ -329,60 +406,41 @@ impl DualBoxQp {
             }
             for a in 0..k {
                 let i = self.free[a];
-                self.lambda[i] += alpha * (self.y[a] - self.lambda[i]);
+                let l = self.lambda[i];
+                self.set_lambda(i, l + alpha * (self.y[a] - l));
             }
             if self.lambda.iter().any(|v| !v.is_finite()) {
-                return QpInfo {
-                    status: QpStatus::NumericalError,
-                    iterations,
-                };
+                return done(QpStatus::NumericalError, iterations);
             }
             if iterations >= self.settings.max_iterations {
                 self.compute_slack(d);
-                return QpInfo {
-                    status: QpStatus::MaxIterations,
-                    iterations,
-                };
+                return done(QpStatus::MaxIterations, iterations);
             }
             iterations += 1;
             if let Some((pos, bound)) = block {
                 if !self.release(pos, bound) {
-                    return QpInfo {
-                        status: QpStatus::NumericalError,
-                        iterations,
-                    };
+                    return done(QpStatus::NumericalError, iterations);
                 }
                 continue;
             }
             // Optimal on the free set: look for the fixed multiplier that most wants to move.
-            self.compute_slack(d);
-            let mut best: Option<(usize, Real)> = None;
-            for i in 0..self.m {
-                let score = match self.status[i] {
-                    Bound::Lower => -self.slack[i],
-                    Bound::Upper => self.slack[i],
-                    Bound::Free => continue,
-                };
-                if score > tol && best.is_none_or(|(_, s)| score > s) {
-                    best = Some((i, score));
+            let entering = match self.most_violated() {
+                Some(i) => i,
+                None => {
+                    self.compute_slack(d);
+                    match self.most_violated() {
+                        Some(i) => i,
+                        None => return done(QpStatus::Solved, iterations),
+                    }
                 }
-            }
-            let Some((i, _)) = best else {
-                return QpInfo {
-                    status: QpStatus::Solved,
-                    iterations,
-                };
             };
-            if self.append(i) {
+            if self.append(entering) {
                 continue;
             }
             // Row i depends on W: D_Wi = D_WW p. Moving lambda_i by sigma t and lambda_W by
             // -sigma t p leaves the slacks of W unchanged and lowers the objective linearly.
-            if !self.dependent_step(i) {
-                return QpInfo {
-                    status: QpStatus::Infeasible,
-                    iterations,
-                };
+            if !self.dependent_step(entering) {
+                return done(QpStatus::Infeasible, iterations);
             }
         }
     }
@@ -425,30 +483,84 @@ impl DualBoxQp {
         }
         for a in 0..k {
             let j = self.free[a];
-            self.lambda[j] = (self.lambda[j] - sigma * t * self.y[a]).clamp(0.0, self.upper[j]);
+            let value = (self.lambda[j] - sigma * t * self.y[a]).clamp(0.0, self.upper[j]);
+            self.set_lambda(j, value);
         }
         match block {
             None => {
                 // Row i crosses its whole box: from one bound to the other.
-                self.status[i] = if sigma > 0.0 {
+                let bound = if sigma > 0.0 {
                     Bound::Upper
                 } else {
                     Bound::Lower
                 };
-                self.lambda[i] = if sigma > 0.0 { self.upper[i] } else { 0.0 };
+                self.status[i] = bound;
+                self.set_lambda(i, self.bound_value(i, bound));
                 true
             }
             Some((a, bound)) => {
-                self.lambda[i] += sigma * t;
+                self.set_lambda(i, self.lambda[i] + sigma * t);
                 if !self.release(a, bound) {
                     return false;
                 }
                 // Row i is now independent of W (it needed row j): it joins at its value.
                 if !self.append(i) {
                     self.status[i] = Bound::Lower;
-                    self.lambda[i] = 0.0;
+                    self.set_lambda(i, 0.0);
                 }
                 true
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// `L L'` of the factor against `D_WW` of the current free set.
+    fn factor_error(qp: &DualBoxQp) -> Real {
+        let (m, k) = (qp.m, qp.free.len());
+        let mut worst: Real = 0.0;
+        for a in 0..k {
+            for b in 0..=a {
+                let llt: Real = (0..=b).map(|c| qp.chol[a * m + c] * qp.chol[b * m + c]).sum();
+                worst = worst.max((llt - qp.d(qp.free[a], qp.free[b])).abs());
+            }
+        }
+        worst
+    }
+
+    proptest! {
+        /// The Givens downdate after removing any row leaves the factor of the rest.
+        #[test]
+        fn release_downdates_the_factor(
+            g in prop::collection::vec(-1.0..1.0f64, 8 * 6),
+            order in Just((0..8usize).collect::<Vec<_>>()).prop_shuffle(),
+            removals in prop::collection::vec(0..8usize, 1..6),
+        ) {
+            // D = G G' + I (8 rows, full rank), all rows free in a random order.
+            let m = 8;
+            let mut dmat = vec![0.0; m * m];
+            for i in 0..m {
+                for j in 0..m {
+                    let gg: Real = (0..6).map(|c| g[i * 6 + c] * g[j * 6 + c]).sum();
+                    dmat[i * m + j] = gg + if i == j { 1.0 } else { 0.0 };
+                }
+            }
+            let mut qp = DualBoxQp::new(dmat, vec![1.0; m], m, QpSettings::default());
+            for &i in &order {
+                prop_assert!(qp.append(i));
+            }
+            prop_assert!(factor_error(&qp) < 1e-12);
+            for r in removals {
+                if qp.free.is_empty() {
+                    break;
+                }
+                let pos = r % qp.free.len();
+                prop_assert!(qp.release(pos, Bound::Lower));
+                prop_assert!(factor_error(&qp) < 1e-12, "error {}", factor_error(&qp));
             }
         }
     }

@@ -44,6 +44,10 @@ pub struct TimingStats {
     pub max_us: Real,
     /// Minimum.
     pub min_us: Real,
+    /// Worst step: the largest over the steps of a run of each step's median over repeated
+    /// identical runs (the slowest QP, without the operating system's preemptions); `None`
+    /// from a single run.
+    pub worst_step_us: Option<Real>,
 }
 
 impl TimingStats {
@@ -67,7 +71,27 @@ impl TimingStats {
             p99_us: pick(0.99),
             max_us: v.last().map_or(0.0, |&x| us(x)),
             min_us: v.first().map_or(0.0, |&x| us(x)),
+            worst_step_us: None,
         }
+    }
+
+    /// Statistics over repetitions of deterministic runs: `reps[r][k]` is the time of step
+    /// `k` in repetition `r` (every repetition of one run has the same steps).
+    pub fn from_repetitions(reps: &[Vec<u64>]) -> Self {
+        let all: Vec<u64> = reps.iter().flatten().copied().collect();
+        let mut stats = Self::from_ns(&all);
+        let steps = reps.iter().map(Vec::len).min().unwrap_or(0);
+        let mut column = Vec::with_capacity(reps.len());
+        let worst = (0..steps)
+            .map(|k| {
+                column.clear();
+                column.extend(reps.iter().map(|r| r[k]));
+                column.sort_unstable();
+                column[column.len() / 2]
+            })
+            .max();
+        stats.worst_step_us = worst.map(|ns| ns as Real / 1000.0);
+        stats
     }
 }
 
