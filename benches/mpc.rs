@@ -1,17 +1,20 @@
 //! Controller step benchmarks on the QPs of the fig5 run: colift's solver beside Clarabel,
 //! each with its accuracy against a tight Clarabel reference; and horizon scaling.
 //!
-//! Run: `cargo bench --bench mpc`. (OSQP is not compared: the osqp crate needs cmake or
-//! network access at build time, neither of which a fresh machine here has.)
+//! Run: `cargo bench --bench mpc`, or `cargo bench --bench mpc --features osqp` to add OSQP
+//! (its C sources build with cmake).
 
 #[path = "support/oracle.rs"]
 mod oracle;
 
-use colift::control::{dlqr, Controller, InputBounds, LqrController, Mpc, MpcSettings};
+use colift::control::{
+    dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings,
+};
 use colift::lti::c2d;
 use colift::model::{paper_linear, Params};
 use colift::scenario::{builtin, PlantKind};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::DVector;
 use std::hint::black_box;
 
 type States = Vec<(Vec<f64>, Vec<f64>)>;
@@ -33,21 +36,42 @@ fn mpc(horizon: usize) -> Mpc {
     Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
 }
 
-/// Max |U_0 - U_0 reference| and max relative objective gap of a solver over the states.
-fn accuracy(
-    states: &States,
-    mut solve: impl FnMut(&colift::control::CondensedQp, &[f64], &[f64]) -> nalgebra::DVector<f64>,
-) -> (f64, f64) {
-    let m = mpc(12);
+/// An established solver on the recorded QPs: its name and a solve of one standard-form QP
+/// (called on the QPs in run order, so a solver may warm-start).
+type Reference = (
+    &'static str,
+    Box<dyn FnMut(&oracle::Standard) -> DVector<f64>>,
+);
+
+fn references(first: &oracle::Standard, nz: usize) -> Vec<Reference> {
+    let clarabel = |tol: Option<f64>| {
+        Box::new(move |q: &oracle::Standard| {
+            oracle::clarabel(q, nz, oracle::clarabel_settings(tol)).0
+        }) as Box<dyn FnMut(&oracle::Standard) -> DVector<f64>>
+    };
+    #[allow(unused_mut)]
+    let mut solvers: Vec<Reference> = vec![
+        ("clarabel-default", clarabel(None)),
+        ("clarabel-1e-10", clarabel(Some(1e-10))),
+    ];
+    #[cfg(feature = "osqp")]
+    for (name, tight) in [("osqp-default", false), ("osqp-1e-10-polish", true)] {
+        let mut s = oracle::Osqp::new(first, nz, tight);
+        solvers.push((name, Box::new(move |q: &oracle::Standard| s.solve(q).0)));
+    }
+    #[cfg(not(feature = "osqp"))]
+    let _ = first;
+    solvers
+}
+
+/// Max |U_0 - U_0 reference| (N) and max relative objective gap of the solutions `z`
+/// against the tight references.
+fn accuracy(qps: &[CondensedQp], z: &[DVector<f64>], z_ref: &[DVector<f64>]) -> (f64, f64) {
     let (mut du, mut gap) = (0.0f64, 0.0f64);
-    for (x, r) in states {
-        let qp = m.qp(x, r);
-        let std = oracle::standard(&qp);
-        let (z_ref, _) = oracle::clarabel(&std, qp.h.nrows(), oracle::clarabel_settings(true));
-        let z = solve(&qp, x, r);
+    for ((qp, z), z_ref) in qps.iter().zip(z).zip(z_ref) {
         du = du.max((z[0] - z_ref[0]).abs()).max((z[1] - z_ref[1]).abs());
-        gap = gap
-            .max((qp.objective(&z) - qp.objective(&z_ref)) / qp.objective(&z_ref).abs().max(1.0));
+        let reference = qp.objective(z_ref);
+        gap = gap.max((qp.objective(z) - reference) / reference.abs().max(1.0));
     }
     (du, gap)
 }
@@ -83,37 +107,56 @@ fn steps(c: &mut Criterion) {
             black_box(m.step(black_box(x), r, &mut u))
         })
     });
-    let qps: Vec<_> = states
-        .iter()
-        .map(|(x, r)| oracle::standard(&m.qp(x, r)))
-        .collect();
-    let nz = m.qp(&states[0].0, &states[0].1).h.nrows();
-    let mut i = 0;
-    group.bench_function("mpc_solve/clarabel-default", |b| {
-        b.iter(|| {
-            let q = &qps[i % qps.len()];
-            i += 1;
-            black_box(oracle::clarabel(q, nz, oracle::clarabel_settings(false)))
-        })
-    });
+    // The established solvers on the same QPs, in run order (solve only: the QP data are
+    // formed outside the timing).
+    let qps: Vec<CondensedQp> = states.iter().map(|(x, r)| m.qp(x, r)).collect();
+    let std: Vec<oracle::Standard> = qps.iter().map(oracle::standard).collect();
+    let nz = qps[0].h.nrows();
+    for (name, mut solve) in references(&std[0], nz) {
+        let mut i = 0;
+        group.bench_function(format!("mpc_solve/{name}"), |b| {
+            b.iter(|| {
+                let q = &std[i % std.len()];
+                i += 1;
+                black_box(solve(q))
+            })
+        });
+    }
     group.finish();
 
-    // Accuracy, printed beside the timings.
+    // Accuracy over the whole run, against tight Clarabel, printed beside the timings.
+    let z_ref: Vec<DVector<f64>> = std
+        .iter()
+        .map(|q| {
+            let (z, ok) = oracle::clarabel(
+                q,
+                nz,
+                oracle::clarabel_settings(Some(oracle::REFERENCE_TOLERANCE)),
+            );
+            assert!(ok, "reference solve failed");
+            z
+        })
+        .collect();
     let mut m = mpc(12);
-    let colift = accuracy(&states, |_, x, r| {
-        let mut u = [0.0; 2];
-        m.step(x, r, &mut u);
-        m.last_solution(x, r).0
-    });
-    let clarabel = accuracy(&states, |qp, _, _| {
-        oracle::clarabel(
-            &oracle::standard(qp),
-            qp.h.nrows(),
-            oracle::clarabel_settings(false),
-        )
-        .0
-    });
-    eprintln!("accuracy over {} fig5 QPs vs tight Clarabel (max |v0 - v0_ref| N, max objective gap): colift {colift:?}, clarabel-default {clarabel:?}", states.len());
+    let ours: Vec<DVector<f64>> = states
+        .iter()
+        .map(|(x, r)| {
+            m.step(x, r, &mut u);
+            m.last_solution(x, r).0
+        })
+        .collect();
+    eprintln!(
+        "\naccuracy over {} fig5 QPs against Clarabel at {:e}: max |U0 - U0_ref| N, max relative objective gap",
+        qps.len(),
+        oracle::REFERENCE_TOLERANCE
+    );
+    let (du, gap) = accuracy(&qps, &ours, &z_ref);
+    eprintln!("  {:<20} {du:>10.2e} {gap:>10.2e}", "colift");
+    for (name, mut solve) in references(&std[0], nz) {
+        let z: Vec<DVector<f64>> = std.iter().map(&mut solve).collect();
+        let (du, gap) = accuracy(&qps, &z, &z_ref);
+        eprintln!("  {name:<20} {du:>10.2e} {gap:>10.2e}");
+    }
 }
 
 fn horizon(c: &mut Criterion) {

@@ -61,19 +61,23 @@ pub fn standard(qp: &CondensedQp) -> Standard {
     }
 }
 
-/// Clarabel settings: its defaults, or tight (1e-12) for a reference solution.
-pub fn clarabel_settings(tight: bool) -> DefaultSettings<f64> {
+/// Clarabel settings: its defaults (`tolerance = None`), or gap and feasibility tolerances
+/// set to `tolerance`.
+pub fn clarabel_settings(tolerance: Option<f64>) -> DefaultSettings<f64> {
     let mut b = DefaultSettingsBuilder::default();
     b.verbose(false);
-    if tight {
-        b.tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
-            .tol_feas(1e-12)
-            .tol_ktratio(1e-10)
+    if let Some(tol) = tolerance {
+        b.tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .tol_ktratio(tol.max(1e-10))
             .max_iter(400);
     }
     b.build().expect("valid Clarabel settings")
 }
+
+/// Tolerance of the reference solutions.
+pub const REFERENCE_TOLERANCE: f64 = 1e-12;
 
 /// Solves with Clarabel; returns `z` (the condensed variables) and whether it solved.
 pub fn clarabel(std: &Standard, nz: usize, settings: DefaultSettings<f64>) -> (DVector<f64>, bool) {
@@ -86,4 +90,62 @@ pub fn clarabel(std: &Standard, nz: usize, settings: DefaultSettings<f64>) -> (D
         SolverStatus::Solved | SolverStatus::AlmostSolved
     );
     (DVector::from_column_slice(&solver.solution.x[..nz]), ok)
+}
+
+/// OSQP on the same problems, set up once (the constraint matrix and Hessian do not change
+/// between steps) and updated per QP with the new linear cost and bounds, warm-started from
+/// the previous solution as OSQP is used in MPC.
+#[cfg(feature = "osqp")]
+pub struct Osqp {
+    problem: osqp::Problem,
+    nz: usize,
+}
+
+#[cfg(feature = "osqp")]
+impl Osqp {
+    /// OSQP's default settings (`eps = 1e-3`, no polishing), or tight ones (`eps = 1e-10`,
+    /// polishing on, up to 100,000 iterations).
+    pub fn new(first: &Standard, nz: usize, tight: bool) -> Self {
+        let convert = |m: &CscMatrix<f64>| osqp::CscMatrix {
+            nrows: m.m,
+            ncols: m.n,
+            indptr: m.colptr.clone().into(),
+            indices: m.rowval.clone().into(),
+            data: m.nzval.clone().into(),
+        };
+        let mut settings = osqp::Settings::default().verbose(false);
+        if tight {
+            settings = settings
+                .eps_abs(1e-10)
+                .eps_rel(1e-10)
+                .polish(true)
+                .max_iter(100_000);
+        }
+        let lower = vec![f64::NEG_INFINITY; first.b.len()];
+        let problem = osqp::Problem::new(
+            convert(&first.p),
+            &first.q,
+            convert(&first.a),
+            &lower,
+            &first.b,
+            &settings,
+        )
+        .expect("valid OSQP problem");
+        Osqp { problem, nz }
+    }
+
+    /// Solves a problem with the set-up matrices and new `q`, `b`; returns `z` and whether
+    /// OSQP reported `Solved`.
+    pub fn solve(&mut self, qp: &Standard) -> (DVector<f64>, bool) {
+        self.problem.update_lin_cost(&qp.q);
+        self.problem.update_upper_bound(&qp.b);
+        let status = self.problem.solve();
+        match status {
+            osqp::Status::Solved(s) => (DVector::from_column_slice(&s.x()[..self.nz]), true),
+            osqp::Status::SolvedInaccurate(s) | osqp::Status::MaxIterationsReached(s) => {
+                (DVector::from_column_slice(&s.x()[..self.nz]), false)
+            }
+            _ => (DVector::from_element(self.nz, f64::NAN), false),
+        }
+    }
 }

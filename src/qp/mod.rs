@@ -525,7 +525,9 @@ mod tests {
         let mut worst: Real = 0.0;
         for a in 0..k {
             for b in 0..=a {
-                let llt: Real = (0..=b).map(|c| qp.chol[a * m + c] * qp.chol[b * m + c]).sum();
+                let llt: Real = (0..=b)
+                    .map(|c| qp.chol[a * m + c] * qp.chol[b * m + c])
+                    .sum();
                 worst = worst.max((llt - qp.d(qp.free[a], qp.free[b])).abs());
             }
         }

@@ -169,8 +169,11 @@ fn kkt_and_clarabel_agree_on_random_states() {
             assert!(k.max() <= 1e-9, "{name} trial {trial}: {k:?}");
             if trial % 40 == 0 {
                 let std = oracle::standard(&qp);
-                let (zc, ok) =
-                    oracle::clarabel(&std, qp.h.nrows(), oracle::clarabel_settings(true));
+                let (zc, ok) = oracle::clarabel(
+                    &std,
+                    qp.h.nrows(),
+                    oracle::clarabel_settings(Some(oracle::REFERENCE_TOLERANCE)),
+                );
                 assert!(ok);
                 let (ours, theirs) = (qp.objective(&z), qp.objective(&zc));
                 let gap = (ours - theirs) / theirs.abs().max(1.0);
