@@ -20,8 +20,9 @@ use std::hint::black_box;
 type States = Vec<(Vec<f64>, Vec<f64>)>;
 
 fn fig5_states() -> States {
-    let sc = builtin("fig5").unwrap();
-    sc.execute(PlantKind::Discrete, None).unwrap()[0]
+    let mut sc = builtin("fig5").unwrap();
+    sc.plant = PlantKind::Discrete;
+    sc.execute().unwrap()[0]
         .1
         .samples
         .iter()

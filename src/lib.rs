@@ -20,6 +20,7 @@ pub mod cli;
 pub mod control;
 pub mod lti;
 pub mod model;
+pub mod ode;
 pub mod qp;
 pub mod report;
 pub mod scenario;

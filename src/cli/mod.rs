@@ -5,7 +5,7 @@
 use crate::control::dlqr;
 use crate::control::Softness;
 use crate::lti::c2d;
-use crate::model::{paper_linear, Layout, Params};
+use crate::model::{paper_linear, Layout, Params, Variant};
 use crate::report::{fmt, run_csv, write_atomic, Metrics, Table, TimingStats};
 use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError};
 use crate::Real;
@@ -50,12 +50,8 @@ enum Command {
     Simulate {
         /// Scenario name.
         scenario: String,
-        /// Plant that advances the state between samples.
-        #[arg(long, value_enum, default_value_t = PlantKind::Continuous)]
-        plant: PlantKind,
-        /// Override the sampling period, s.
-        #[arg(long)]
-        ts: Option<Real>,
+        #[command(flatten)]
+        setup: Setup,
         /// Output folder (a sub-folder per scenario is created).
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -64,9 +60,8 @@ enum Command {
     },
     /// Softening sensitivity: fig3 and fig5 MPC over L1 weights and hard bounds.
     SweepSlack {
-        /// Plant.
-        #[arg(long, value_enum, default_value_t = PlantKind::Continuous)]
-        plant: PlantKind,
+        #[command(flatten)]
+        setup: Setup,
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -80,6 +75,28 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+}
+
+/// Plant, design model and sampling period, overriding the scenario's.
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct Setup {
+    /// Plant that advances the state between samples [default: the scenario's, paper-linear].
+    #[arg(long, value_enum)]
+    plant: Option<PlantKind>,
+    /// Model the controllers are designed on [default: the scenario's, paper].
+    #[arg(long, value_enum)]
+    design: Option<Variant>,
+    /// Sampling period, s [default: the scenario's, 0.2].
+    #[arg(long)]
+    ts: Option<Real>,
+}
+
+impl Setup {
+    fn apply(&self, scenario: &mut Scenario) {
+        scenario.plant = self.plant.unwrap_or(scenario.plant);
+        scenario.design = self.design.unwrap_or(scenario.design);
+        scenario.ts = self.ts.unwrap_or(scenario.ts);
+    }
 }
 
 /// Softening of the MPC's ball bound, applied to every MPC run of a scenario.
@@ -169,16 +186,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Lqr { ts, q, r } => lqr(ts, q, r),
         Command::Simulate {
             scenario,
-            plant,
-            ts,
+            setup,
             out,
             softening,
         } => {
             let mut sc = builtin(&scenario)?;
+            setup.apply(&mut sc);
             softening.apply(&mut sc);
-            simulate(&sc, plant, ts, &out)
+            simulate(&sc, &out)
         }
-        Command::SweepSlack { plant, out } => sweep_slack(plant, &out),
+        Command::SweepSlack { setup, out } => sweep_slack(setup, &out),
         Command::Bench { repeat, out } => bench(repeat.max(1), &out),
     }
 }
@@ -265,8 +282,6 @@ struct RunSummary<'a> {
 #[derive(Serialize)]
 struct Summary<'a> {
     scenario: &'a Scenario,
-    plant: PlantKind,
-    ts: Real,
     runs: Vec<RunSummary<'a>>,
 }
 
@@ -274,13 +289,8 @@ fn opt(v: Option<Real>, digits: usize) -> String {
     v.map_or("-".into(), |t| format!("{t:.digits$}"))
 }
 
-fn simulate(
-    scenario: &Scenario,
-    plant: PlantKind,
-    ts: Option<Real>,
-    out: &Path,
-) -> Result<(), Failure> {
-    let results = scenario.execute(plant, ts)?;
+fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
+    let results = scenario.execute()?;
     let layout = scenario.layout();
     let dir = out.join(&scenario.name);
     let mut table = Table::new([
@@ -323,26 +333,30 @@ fn simulate(
             timing: TimingStats::from_ns(&ns),
         });
     }
-    let summary = Summary {
-        scenario,
-        plant,
-        ts: ts.unwrap_or(scenario.ts),
-        runs,
-    };
+    let summary = Summary { scenario, runs };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| Failure::Internal(e.into()))?;
     write_atomic(&dir.join("summary.json"), json.as_bytes())
         .map_err(|e| Failure::Internal(e.into()))?;
     println!(
-        "{}: {}\nplant: {:?}, Ts = {} s; bounds F in [{}, {}] N, |x| <= {} m\n",
+        "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, |x| <= {} m\n",
         scenario.name,
         scenario.description,
-        plant,
-        fmt(summary.ts),
+        scenario.plant.name(),
+        scenario.design,
+        fmt(scenario.ts),
         fmt(scenario.input_bounds.lower[0]),
         fmt(scenario.input_bounds.upper[0]),
         fmt(scenario.params.half_length)
     );
     print!("{table}");
+    for (label, run) in &results {
+        for note in &run.notes {
+            println!("note ({label}): {note}");
+        }
+        if let Some(why) = &run.stopped {
+            println!("stopped ({label}): {why}");
+        }
+    }
     println!("\nwrote {}", dir.display());
     Ok(())
 }
@@ -360,7 +374,7 @@ fn time_off_beam(run: &crate::sim::Run, ball: usize, half: Real, ts: Real) -> Re
         * ts
 }
 
-fn sweep_slack(plant: PlantKind, out: &Path) -> Result<(), Failure> {
+fn sweep_slack(setup: Setup, out: &Path) -> Result<(), Failure> {
     let mut variants: Vec<(String, Softening)> = vec![];
     for e in 0..=8 {
         let w = 10f64.powf(1.0 + 0.5 * e as Real);
@@ -411,8 +425,9 @@ fn sweep_slack(plant: PlantKind, out: &Path) -> Result<(), Failure> {
             let mut sc = builtin(name)?;
             sc.runs
                 .retain(|r| matches!(r.controller, ControllerSpec::Mpc(_)));
+            setup.apply(&mut sc);
             soft.apply(&mut sc);
-            let (_, run) = sc.execute(plant, None)?.remove(0);
+            let (_, run) = sc.execute()?.remove(0);
             let layout = sc.layout();
             let m = Metrics::of(&run, layout, &sc.input_bounds);
             let ball = layout.position(crate::model::Quantity::BallPosition);
@@ -445,7 +460,8 @@ fn sweep_slack(plant: PlantKind, out: &Path) -> Result<(), Failure> {
             .as_bytes(),
     )
     .map_err(internal)?;
-    println!("MPC ball-bound softening, fig3 and fig5 on the {plant:?} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
+    let plant = setup.plant.unwrap_or_default().name();
+    println!("MPC ball-bound softening, fig3 and fig5 on the {plant} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
     print!("{table}");
     println!("\nwrote {}", dir.display());
     Ok(())
@@ -467,14 +483,11 @@ fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
     );
     for name in ["fig3", "fig5"] {
         bar.set_message(name);
-        let sc = builtin(name)?;
+        let mut sc = builtin(name)?;
+        sc.plant = PlantKind::Discrete;
         let mut reps: Vec<(bool, Vec<Vec<u64>>)> = vec![];
         for _ in 0..repeat {
-            for (i, (label, run)) in sc
-                .execute(PlantKind::Discrete, None)?
-                .into_iter()
-                .enumerate()
-            {
+            for (i, (label, run)) in sc.execute()?.into_iter().enumerate() {
                 if reps.len() <= i {
                     reps.push((label.starts_with("mpc"), vec![]));
                 }

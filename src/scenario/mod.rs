@@ -7,8 +7,12 @@ use crate::control::{
     dlqr, Controller, InputBounds, LqrController, LqrError, Mpc, MpcError, MpcSettings,
 };
 use crate::lti::{c2d, ContinuousSs, DiscreteSs, LtiError};
-use crate::model::{paper_linear, Layout, ParamError, Params, Quantity};
-use crate::sim::{Event, EventAction, LinearPlant, Plant, Run, Simulator};
+use crate::model::{
+    paper_linear, Ball, Layout, Multibody, MultibodyError, ParamError, Params, Quantity, Variant,
+};
+use crate::sim::{
+    Event, EventAction, LinearPlant, MultibodyPlant, Plant, Run, Simulator, MULTIBODY_TOLERANCES,
+};
 use crate::Real;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -48,6 +52,9 @@ pub enum ScenarioError {
         /// What is allowed.
         allowed: String,
     },
+    /// The multibody model failed (linearization of the design model).
+    #[error(transparent)]
+    Multibody(#[from] MultibodyError),
     /// No built-in scenario has that name.
     #[error("unknown scenario `{0}`; built-ins: fig3, fig4, fig5")]
     Unknown(String),
@@ -102,22 +109,51 @@ pub struct Scenario {
     pub input_bounds: InputBounds,
     /// Timed events, in increasing time.
     pub events: Vec<Event>,
+    /// The plant the runs are simulated on.
+    #[serde(default)]
+    pub plant: PlantKind,
+    /// The model the controllers are designed on.
+    #[serde(default = "paper_design")]
+    pub design: Variant,
     /// Runs to compare.
     pub runs: Vec<RunSpec>,
 }
 
 /// Which plant advances the state between samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantKind {
-    /// The discrete model: exact at the samples, crossings interpolated between samples.
+    /// The study's linear model, discretized: exact at the samples, crossings interpolated.
     Discrete,
-    /// The continuous linear model integrated exactly in 40 sub-steps per hold.
-    Continuous,
+    /// The study's continuous linear model, integrated exactly in 40 sub-steps per hold.
+    #[default]
+    #[value(alias = "continuous")]
+    #[serde(alias = "continuous")]
+    PaperLinear,
+    /// The study's nonlinear model (beam kinetic mass twice, no closure), integrated.
+    PaperNonlinear,
+    /// The physical nonlinear model (true beam inertia, closed chain), integrated.
+    Exact,
+}
+
+impl PlantKind {
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantKind::Discrete => "discrete",
+            PlantKind::PaperLinear => "paper-linear",
+            PlantKind::PaperNonlinear => "paper-nonlinear",
+            PlantKind::Exact => "exact",
+        }
+    }
 }
 
 /// Sub-steps per hold of the continuous linear plant (5 ms at Ts = 0.2 s).
 pub const CONTINUOUS_SUBSTEPS: usize = 40;
+
+fn paper_design() -> Variant {
+    Variant::Paper
+}
 
 fn study_start(layout: Layout) -> (Vec<Real>, Vec<Real>) {
     let mut x0 = vec![0.0; layout.n_states()];
@@ -161,6 +197,8 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         x_ref,
         input_bounds: InputBounds::study(2),
         events: vec![],
+        plant: PlantKind::default(),
+        design: Variant::Paper,
         runs,
     }
 }
@@ -278,9 +316,17 @@ impl Scenario {
         Ok(())
     }
 
-    /// The design model at the scenario's sampling period.
+    /// The design model at the scenario's sampling period: the study's linear model in
+    /// closed form, or the exact model's linearization in the study's coordinates.
     pub fn design(&self, ts: Real) -> Result<Design, ScenarioError> {
-        let continuous = paper_linear(&self.params)?;
+        let continuous = match self.design {
+            Variant::Paper => paper_linear(&self.params)?,
+            Variant::Exact => {
+                Multibody::new(&self.params, Variant::Exact, Ball::Sliding)?
+                    .linearize()?
+                    .full
+            }
+        };
         let discrete = c2d(&continuous, ts)?;
         Ok(Design {
             continuous,
@@ -323,33 +369,45 @@ impl Scenario {
         }
     }
 
-    /// Runs every run of the scenario on the chosen plant; `ts` overrides the sampling period.
-    pub fn execute(
-        &self,
-        plant: PlantKind,
-        ts: Option<Real>,
-    ) -> Result<Vec<(String, Run)>, ScenarioError> {
-        self.validate()?;
-        let ts = ts.unwrap_or(self.ts);
-        if !(ts.is_finite() && ts > 0.0) {
-            return Err(ScenarioError::Invalid {
-                key: "ts".into(),
-                value: ts.to_string(),
-                allowed: "finite and > 0".into(),
-            });
+    /// The plant of the scenario at sampling period `ts`.
+    pub fn build_plant(&self, ts: Real) -> Result<Box<dyn Plant>, ScenarioError> {
+        let linear = |substeps| -> Result<Box<dyn Plant>, ScenarioError> {
+            Ok(Box::new(LinearPlant::new(
+                self.plant.name(),
+                &paper_linear(&self.params)?,
+                ts,
+                substeps,
+            )?))
+        };
+        let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
+            let model = Multibody::new(&self.params, variant, Ball::Sliding)?;
+            Ok(Box::new(MultibodyPlant::new(
+                self.plant.name(),
+                model,
+                ts,
+                MULTIBODY_TOLERANCES,
+            )))
+        };
+        match self.plant {
+            PlantKind::Discrete => linear(1),
+            PlantKind::PaperLinear => linear(CONTINUOUS_SUBSTEPS),
+            PlantKind::PaperNonlinear => nonlinear(Variant::Paper),
+            PlantKind::Exact => nonlinear(Variant::Exact),
         }
+    }
+
+    /// Runs every run of the scenario on its plant.
+    pub fn execute(&self) -> Result<Vec<(String, Run)>, ScenarioError> {
+        self.validate()?;
+        let ts = self.ts;
         let design = self.design(ts)?;
         let layout = self.layout();
         let mut results = vec![];
         for run in &self.runs {
             let mut controller = self.controller(run, &design)?;
-            let substeps = match plant {
-                PlantKind::Discrete => 1,
-                PlantKind::Continuous => CONTINUOUS_SUBSTEPS,
-            };
-            let mut plant = LinearPlant::new("paper-linear", &design.continuous, ts, substeps)?;
+            let mut plant = self.build_plant(ts)?;
             let mut sim = Simulator {
-                plant: &mut plant as &mut dyn Plant,
+                plant: plant.as_mut(),
                 controller: controller.as_mut(),
                 ts,
                 ball: (

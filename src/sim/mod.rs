@@ -7,7 +7,7 @@
 
 mod plant;
 
-pub use plant::{LinearPlant, Plant};
+pub use plant::{LinearPlant, MultibodyPlant, Plant, PlantError, MULTIBODY_TOLERANCES};
 
 use crate::control::{Controller, StepInfo};
 use crate::Real;
@@ -74,7 +74,14 @@ pub struct Run {
     pub crossings: Vec<Crossing>,
     /// Largest `|x|` seen at any sample or plant sub-step, and when.
     pub peak_ball: Peak,
+    /// What the plant changed to make given states consistent (start, events), with times.
+    pub notes: Vec<String>,
+    /// Why the run stopped before its end, if it did (what was recorded is kept).
+    pub stopped: Option<String>,
 }
+
+/// A state beyond this (in any component, SI units) counts as diverged and stops the run.
+pub const DIVERGENCE_BOUND: Real = 1e6;
 
 /// A peak value and its time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -108,20 +115,43 @@ impl Simulator<'_> {
         let mut samples = Vec::with_capacity(steps);
         let mut crossings = Vec::new();
         let mut next_event = 0;
+        let (mut notes, mut stopped) = (Vec::new(), None);
         self.controller.reset();
+        match self.plant.prepare(&mut x, true) {
+            Ok(Some(note)) => notes.push(format!("t = 0 s: {note}")),
+            Ok(None) => {}
+            Err(e) => stopped = Some(format!("t = 0 s: {e}")),
+        }
         let (ball, half) = self.ball;
         let mut peak_ball = Peak {
             t: 0.0,
             value: x[ball].abs(),
         };
         for k in 0..steps {
+            if stopped.is_some() {
+                break;
+            }
             let t = k as Real * self.ts;
+            let mut overwritten = false;
             while next_event < events.len() && events[next_event].t <= t + 1e-9 * self.ts {
                 match events[next_event].action {
-                    EventAction::SetState { index, value } => x[index] = value,
+                    EventAction::SetState { index, value } => {
+                        x[index] = value;
+                        overwritten = true;
+                    }
                     EventAction::SetReference { index, value } => x_ref[index] = value,
                 }
                 next_event += 1;
+            }
+            if overwritten {
+                match self.plant.prepare(&mut x, false) {
+                    Ok(Some(note)) => notes.push(format!("t = {t} s: {note}")),
+                    Ok(None) => {}
+                    Err(e) => {
+                        stopped = Some(format!("t = {t} s: {e}"));
+                        break;
+                    }
+                }
             }
             let start = Instant::now();
             let info = self.controller.step(&x, &x_ref, &mut u);
@@ -142,7 +172,7 @@ impl Simulator<'_> {
             });
             let mut prev = (0.0, x.clone());
             let rate = ball - n / 2;
-            self.plant.advance(&mut x, &u, &mut |tau, xs| {
+            let advanced = self.plant.advance(&mut x, &u, &mut |tau, xs| {
                 let (t0, ref xa) = prev;
                 if let Some(c) = crossing(xa[ball], xa[rate], xs[ball], xs[rate], tau - t0, half) {
                     crossings.push(Crossing {
@@ -158,13 +188,29 @@ impl Simulator<'_> {
                 }
                 prev = (tau, xs.to_vec());
             });
+            let t_end = t + self.ts;
+            if let Err(e) = advanced {
+                stopped = Some(format!("t = {t} s: the plant failed: {e}"));
+            } else if let Some(i) = x.iter().position(|v| !(v.abs() <= DIVERGENCE_BOUND)) {
+                stopped = Some(format!(
+                    "t = {t_end} s: diverged: state component {i} = {} (beyond {DIVERGENCE_BOUND:e})",
+                    x[i]
+                ));
+            }
         }
+        let final_time = samples.last().map_or(0.0, |s| s.t + self.ts);
         Run {
             samples,
             final_state: x,
-            final_time: steps as Real * self.ts,
+            final_time: if stopped.is_some() {
+                final_time
+            } else {
+                steps as Real * self.ts
+            },
             crossings,
             peak_ball,
+            notes,
+            stopped,
         }
     }
 }

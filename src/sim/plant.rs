@@ -1,8 +1,21 @@
 //! Plants: what advances the state over one hold of the input.
 
 use crate::lti::{c2d, ContinuousSs, LtiError};
+use crate::model::{Multibody, Quantity};
+use crate::ode::{Dopri5, Tolerances};
 use crate::Real;
 use nalgebra::DMatrix;
+
+/// Why a plant could not advance.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    /// The integrator failed (step-size underflow, non-finite derivative).
+    #[error("integration failed: {0}")]
+    Integration(String),
+    /// The model has no consistent state near the one asked for.
+    #[error("{0}")]
+    Inconsistent(String),
+}
 
 /// A system driven by a held input.
 pub trait Plant {
@@ -10,10 +23,20 @@ pub trait Plant {
     fn label(&self) -> &str;
     /// Number of inputs.
     fn n_inputs(&self) -> usize;
+    /// Makes a state given from outside (the start, or an event's overwrite) consistent with
+    /// the plant's mechanism; returns what it changed, in words, if anything.
+    fn prepare(&mut self, _x: &mut [Real], _at_start: bool) -> Result<Option<String>, PlantError> {
+        Ok(None)
+    }
     /// Advances `x` over one hold with input `u`, calling `observe(tau, x)` after every
     /// internal sub-step (`tau` the time since the start of the hold; the last call is at
     /// the end of the hold).
-    fn advance(&mut self, x: &mut [Real], u: &[Real], observe: &mut dyn FnMut(Real, &[Real]));
+    fn advance(
+        &mut self,
+        x: &mut [Real],
+        u: &[Real],
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError>;
 }
 
 /// A linear plant stepped exactly (ZOH exponential) in `substeps` equal sub-steps per hold:
@@ -60,7 +83,12 @@ impl Plant for LinearPlant {
         self.b.ncols()
     }
 
-    fn advance(&mut self, x: &mut [Real], u: &[Real], observe: &mut dyn FnMut(Real, &[Real])) {
+    fn advance(
+        &mut self,
+        x: &mut [Real],
+        u: &[Real],
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError> {
         let n = x.len();
         for s in 1..=self.substeps {
             for i in 0..n {
@@ -70,6 +98,138 @@ impl Plant for LinearPlant {
             }
             x.copy_from_slice(&self.scratch);
             observe(s as Real * self.dt, x);
+        }
+        Ok(())
+    }
+}
+
+/// Integrator tolerances of the nonlinear plant: the state to about 1e-10 of its scale,
+/// steps of at most 20 ms (so crossings are bracketed finely).
+pub const MULTIBODY_TOLERANCES: Tolerances = Tolerances {
+    rtol: 1e-10,
+    atol: 1e-10,
+    max_step: 0.02,
+};
+
+/// The nonlinear multibody model integrated by Dormand-Prince 5(4), projected back onto
+/// its constraints after every step, with the ball leaving the beam located on the dense
+/// output of the step (the state at that instant is observed, so the record and the
+/// crossing times see it).
+#[derive(Debug, Clone)]
+pub struct MultibodyPlant {
+    label: String,
+    model: Multibody,
+    ode: Dopri5,
+    ts: Real,
+    ball: usize,
+    half_length: Real,
+    dense: Vec<Real>,
+}
+
+impl MultibodyPlant {
+    /// The plant of `model` held over `ts`.
+    pub fn new(label: impl Into<String>, model: Multibody, ts: Real, tol: Tolerances) -> Self {
+        let layout = model.layout();
+        let n = layout.n_states();
+        MultibodyPlant {
+            label: label.into(),
+            ball: layout.position(Quantity::BallPosition),
+            half_length: model.params().half_length,
+            model,
+            ode: Dopri5::new(n, tol),
+            ts,
+            dense: vec![0.0; n],
+        }
+    }
+}
+
+impl Plant for MultibodyPlant {
+    fn label(&self) -> &str {
+        &self.label
+    }
+
+    fn n_inputs(&self) -> usize {
+        self.model.layout().n_inputs()
+    }
+
+    fn prepare(&mut self, x: &mut [Real], at_start: bool) -> Result<Option<String>, PlantError> {
+        let (c, v) = self.model.constraint_residual(x);
+        if c <= 1e-12 && v <= 1e-12 {
+            return Ok(None);
+        }
+        let before = x.to_vec();
+        let layout = self.model.layout();
+        let what = if at_start {
+            let s = self
+                .model
+                .hanging_start(x)
+                .map_err(|e| PlantError::Inconsistent(e.to_string()))?;
+            x.copy_from_slice(&s);
+            "the load placed at rest in its hanging configuration"
+        } else {
+            self.model
+                .project(x)
+                .map_err(|e| PlantError::Inconsistent(e.to_string()))?;
+            "the cable angles moved least to close the chain, the rates made consistent"
+        };
+        let names = layout.state_names();
+        let changes: Vec<String> = (0..x.len())
+            .filter(|&i| (x[i] - before[i]).abs() >= 5e-5)
+            .map(|i| format!("{} {:.4} -> {:.4}", names[i], before[i], x[i]))
+            .collect();
+        Ok(Some(format!(
+            "not a configuration of the {} mechanism (beam-length residual {c:.3e} m): {what}; {}",
+            self.label,
+            changes.join(", ")
+        )))
+    }
+
+    fn advance(
+        &mut self,
+        x: &mut [Real],
+        u: &[Real],
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError> {
+        let model = &self.model;
+        let (ball, half) = (self.ball, self.half_length);
+        let dense = &mut self.dense;
+        let mut failure = None;
+        self.ode.restart();
+        let mut f = |_t: Real, y: &[Real], dy: &mut [Real]| {
+            if model.derivative(y, u, dy).is_err() {
+                dy.fill(Real::NAN);
+            }
+        };
+        let mut accepted = |t: Real, y: &mut [Real], ode: &Dopri5| {
+            let (t0, t1) = ode.last_step();
+            ode.dense(t0, dense);
+            let start = dense[ball].abs();
+            if start <= half && y[ball].abs() > half {
+                // Bisection on the continuous extension for |x(t)| = L.
+                let (mut lo, mut hi) = (t0, t1);
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    ode.dense(mid, dense);
+                    if dense[ball].abs() > half {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                ode.dense(hi, dense);
+                observe(hi, dense);
+            }
+            if let Err(e) = model.project(y) {
+                failure.get_or_insert(e.to_string());
+            }
+            observe(t, y);
+        };
+        self.ode
+            .integrate(&mut f, 0.0, self.ts, x, &mut accepted)
+            .map_err(|e| PlantError::Integration(e.to_string()))?;
+        match failure {
+            Some(e) => Err(PlantError::Inconsistent(e)),
+            None => Ok(()),
         }
     }
 }

@@ -39,9 +39,10 @@ fn count<F: FnMut()>(mut f: F) -> usize {
 
 #[test]
 fn control_steps_allocate_nothing() {
-    let sc = builtin("fig5").unwrap();
+    let mut sc = builtin("fig5").unwrap();
+    sc.plant = PlantKind::Discrete;
     // The states the controllers see over fig5 (recorded beforehand: recording allocates).
-    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute(PlantKind::Discrete, None).unwrap()[0]
+    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute().unwrap()[0]
         .1
         .samples
         .iter()

@@ -5,4 +5,5 @@ mod cli;
 mod lqr;
 mod model;
 mod mpc;
+mod multibody;
 mod sim;
