@@ -257,6 +257,21 @@ impl Multibody {
         }
     }
 
+    /// Point coordinates `[p_1x, p_1z, ..]` (drones, beam centre, beam direction, ball, and
+    /// the rolling pseudo-point) and constraint values at `q`.
+    pub fn positions(&self, q: &[Real]) -> (DVector<Real>, DVector<Real>) {
+        let (mut p, mut c) = (Vec::new(), Vec::new());
+        self.evaluate(q, &mut p, &mut c);
+        (DVector::from_vec(p), DVector::from_vec(c))
+    }
+
+    /// Jacobians of the point coordinates and of the constraints at `q` (automatic
+    /// differentiation).
+    pub fn jacobians(&self, q: &[Real]) -> (DMatrix<Real>, DMatrix<Real>) {
+        let kin = self.kinematics(q);
+        (kin.j, kin.g)
+    }
+
     /// Values and Jacobians (one dual-number evaluation per coordinate).
     fn kinematics(&self, q: &[Real]) -> Kinematics {
         let nq = q.len();
@@ -286,7 +301,12 @@ impl Multibody {
 
     /// Second directional derivatives `u . d^2/dq^2 . v` of every point coordinate and
     /// constraint (one hyper-dual evaluation).
-    fn second(&self, q: &[Real], u: &[Real], v: &[Real]) -> (DVector<Real>, DVector<Real>) {
+    pub fn second_derivatives(
+        &self,
+        q: &[Real],
+        u: &[Real],
+        v: &[Real],
+    ) -> (DVector<Real>, DVector<Real>) {
         let qh: Vec<HyperDual64> = (0..q.len())
             .map(|i| HyperDual64::new(q[i], u[i], v[i], 0.0))
             .collect();
@@ -341,7 +361,7 @@ impl Multibody {
         let nq = q.len();
         let kin = self.kinematics(q);
         let m = self.mass(&kin.j);
-        let (conv, conv_c) = self.second(q, v, v);
+        let (conv, conv_c) = self.second_derivatives(q, v, v);
         let mut rhs = self.static_force(&kin.j, u);
         for (k, pt) in self.points.iter().enumerate() {
             rhs -= kin.j.rows(2 * k, 2).transpose() * conv.rows(2 * k, 2) * pt.kinetic;
@@ -513,7 +533,7 @@ impl Multibody {
                     f.fill(0.0);
                     e[angles[a]] = 1.0;
                     f[angles[b]] = 1.0;
-                    let (pp, cc) = self.second(&q, &e, &f);
+                    let (pp, cc) = self.second_derivatives(&q, &e, &f);
                     let mut v = 0.0;
                     for (k, pt) in self.points.iter().enumerate() {
                         v += pt.gravity * self.params.gravity * pp[2 * k + 1];
@@ -599,7 +619,7 @@ impl Multibody {
                 f.fill(0.0);
                 e[a] = 1.0;
                 f[b] = 1.0;
-                let (pp, cc) = self.second(&q0, &e, &f);
+                let (pp, cc) = self.second_derivatives(&q0, &e, &f);
                 let mut v = 0.0;
                 for (kk, pt) in self.points.iter().enumerate() {
                     v += pt.gravity * self.params.gravity * pp[2 * kk + 1];

@@ -35,3 +35,218 @@ fn paper_variant_linearizes_to_the_study_matrices() {
         assert_eq!(lin.minimal.a.nrows(), 10);
     }
 }
+
+use colift::ode::Tolerances;
+use colift::sim::{MultibodyPlant, Plant};
+use proptest::prelude::*;
+
+const TIGHT: Tolerances = Tolerances {
+    rtol: 1e-12,
+    atol: 1e-12,
+    max_step: 0.02,
+};
+
+/// `[q'; q]` from coordinates `q = [x, z1, z2, phi1, phi2]` at rest.
+fn at_rest(q: [f64; 5]) -> Vec<f64> {
+    let mut x = vec![0.0; 10];
+    x[5..].copy_from_slice(&q);
+    x
+}
+
+#[test]
+fn energy_is_conserved_without_damping_and_the_chain_stays_closed() {
+    let mut p = Params::study();
+    p.damping = 0.0;
+    for variant in [Variant::Exact, Variant::Paper] {
+        let model = Multibody::new(&p, variant, Ball::Sliding).unwrap();
+        // A large sideways swing (phi1 = -phi2 keeps the beam length exactly), ball off centre.
+        let mut x = at_rest([0.3, 0.0, 0.0, 0.6, -0.6]);
+        let u = [0.0, 0.0];
+        let e0 = model.energy(&x, &u);
+        let mut plant = MultibodyPlant::new("t", model.clone(), 0.2, TIGHT);
+        let (mut drift, mut kinetic, mut residual) = (0.0f64, 0.0f64, 0.0f64);
+        for _ in 0..100 {
+            plant
+                .advance(&mut x, &u, &mut |_, xs| {
+                    drift = drift.max((model.energy(xs, &u) - e0).abs());
+                    residual = residual.max(model.constraint_residual(xs).0);
+                    let rest = at_rest([xs[5], xs[6], xs[7], xs[8], xs[9]]);
+                    kinetic = kinetic.max(model.energy(xs, &u) - model.energy(&rest, &u));
+                })
+                .unwrap();
+        }
+        // Scale: the swing's initial potential energy above the hanging load (7.2 J); the
+        // drones also sink and rise as the cable tension varies (the kinetic peak is larger).
+        let swing = (p.m_beam + p.m_ball) * p.gravity * p.cable * (1.0 - 0.6f64.cos());
+        assert!(
+            kinetic > swing,
+            "{variant:?}: the motion carries {kinetic} J"
+        );
+        assert!(
+            drift <= 1e-8 * swing,
+            "{variant:?}: energy drift {drift:e} J against a {swing} J swing"
+        );
+        assert!(
+            residual < 1e-9,
+            "{variant:?}: constraint residual {residual:e} m"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// Dual-number Jacobians and hyper-dual second derivatives against central differences.
+    #[test]
+    fn automatic_derivatives_match_finite_differences(
+        q in prop::array::uniform5(-0.8..0.8f64),
+        v in prop::array::uniform5(-1.0..1.0f64),
+        rolling in any::<bool>(),
+        exact in any::<bool>(),
+    ) {
+        let variant = if exact { Variant::Exact } else { Variant::Paper };
+        let ball = if rolling { Ball::Rolling } else { Ball::Sliding };
+        let model = Multibody::new(&Params::study(), variant, ball).unwrap();
+        let (j, g) = model.jacobians(&q);
+        let h = 1e-6;
+        for col in 0..5 {
+            let (mut qp, mut qm) = (q, q);
+            qp[col] += h;
+            qm[col] -= h;
+            let (pp, cp) = model.positions(&qp);
+            let (pm, cm) = model.positions(&qm);
+            for r in 0..pp.len() {
+                let fd = (pp[r] - pm[r]) / (2.0 * h);
+                prop_assert!((fd - j[(r, col)]).abs() < 1e-8, "dp{r}/dq{col}: {fd} vs {}", j[(r, col)]);
+            }
+            for r in 0..cp.len() {
+                let fd = (cp[r] - cm[r]) / (2.0 * h);
+                prop_assert!((fd - g[(r, col)]).abs() < 1e-8);
+            }
+        }
+        // v . d^2p/dq^2 . v = d^2/ds^2 p(q + s v) at s = 0.
+        let (pv, cv) = model.second_derivatives(&q, &v, &v);
+        let h = 1e-4;
+        let shifted = |s: f64| {
+            let qs: Vec<f64> = q.iter().zip(&v).map(|(a, b)| a + s * b).collect();
+            model.positions(&qs)
+        };
+        let ((p1, c1), (p0, c0), (pm1, cm1)) = (shifted(h), shifted(0.0), shifted(-h));
+        for r in 0..pv.len() {
+            let fd = (p1[r] - 2.0 * p0[r] + pm1[r]) / (h * h);
+            prop_assert!((fd - pv[r]).abs() < 1e-5, "second derivative {r}: {fd} vs {}", pv[r]);
+        }
+        for r in 0..cv.len() {
+            let fd = (c1[r] - 2.0 * c0[r] + cm1[r]) / (h * h);
+            prop_assert!((fd - cv[r]).abs() < 1e-5);
+        }
+    }
+}
+
+/// Complete elliptic integral of the first kind by the arithmetic-geometric mean.
+fn elliptic_k(k: f64) -> f64 {
+    let (mut a, mut b) = (1.0, (1.0 - k * k).sqrt());
+    while (a - b).abs() > 1e-15 {
+        (a, b) = (0.5 * (a + b), (a * b).sqrt());
+    }
+    std::f64::consts::PI / (2.0 * a)
+}
+
+#[test]
+fn exact_load_swings_as_a_pendulum_between_fixed_drones() {
+    // Drones so heavy they stay put, a ball too light to matter: the beam translates on
+    // two parallel cables, a pendulum of length h: period 4 sqrt(h/g) K(sin(theta0/2)).
+    let mut p = Params::study();
+    p.m_drones = vec![1e9, 1e9];
+    p.m_ball = 1e-9;
+    p.damping = 0.0;
+    let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    let theta0: f64 = 1.0;
+    let mut x = at_rest([0.0, 0.0, 0.0, theta0, -theta0]);
+    let mut plant = MultibodyPlant::new("t", model, 0.05, TIGHT);
+    // Time of the first return of the angle rate through zero after the far turning point.
+    let (mut t, mut prev) = (0.0, (0.0, 0.0));
+    let mut turning = vec![];
+    for _ in 0..200 {
+        let t0 = t;
+        plant
+            .advance(&mut x, &[0.0, 0.0], &mut |tau, xs| {
+                let (tp, rp) = prev;
+                let rate = xs[3];
+                if tp > 0.0 && rp * rate < 0.0 {
+                    turning.push(tp + (t0 + tau - tp) * rp / (rp - rate));
+                }
+                prev = (t0 + tau, rate);
+            })
+            .unwrap();
+        t += 0.05;
+    }
+    let period = 4.0 * (p.cable / p.gravity).sqrt() * elliptic_k((theta0 / 2.0).sin());
+    // Turning points are half a period apart.
+    let measured = turning[2] - turning[0];
+    assert!(
+        (measured - period).abs() < 1e-6 * period,
+        "period {measured} s, closed form {period} s"
+    );
+    assert!(
+        x[6].abs() < 1e-6 && x[7].abs() < 1e-6,
+        "drones moved: {x:?}"
+    );
+}
+
+#[test]
+fn exact_model_shares_a_static_load_by_the_lever_rule() {
+    let p = Params::study();
+    let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    let (l, g) = (p.half_length, p.gravity);
+    for ball in [-0.7, 0.0, 0.4, 0.95] {
+        let x = at_rest([ball, 2.0, 2.0, 0.0, 0.0]);
+        // Lever rule: the ball's weight splits in the ratio of its distances to the ends.
+        let lift =
+            |i: usize, share: f64| p.m_drones[i] * g + 0.5 * p.m_beam * g + p.m_ball * g * share;
+        let f1 = lift(0, (l - ball) / (2.0 * l));
+        let f2 = lift(1, (l + ball) / (2.0 * l));
+        let u = [f1 - model.hover_lifts()[0], f2 - model.hover_lifts()[1]];
+        let (acc, _) = model.accelerations(&x, &u).unwrap();
+        assert!(acc.amax() < 1e-12, "ball at {ball}: accelerations {acc}");
+        if ball != 0.0 {
+            let (acc, _) = model.accelerations(&x, &[0.0, 0.0]).unwrap();
+            assert!(
+                acc.amax() > 1e-3,
+                "an even split cannot hold the ball at {ball}"
+            );
+        }
+    }
+}
+
+#[test]
+fn small_motions_follow_the_linear_model_to_second_order() {
+    // From a consistent offset of size eps the nonlinear and linear responses differ by
+    // the quadratic remainder of the Taylor expansion: O(eps^2) over a fixed time, so
+    // halving eps divides the difference by 4 (the bound: |x_nl - x_lin| <= C eps^2 with
+    // C measured at the larger eps; checked here by the ratio, within 10 %).
+    for variant in [Variant::Paper, Variant::Exact] {
+        let model = Multibody::new(&Params::study(), variant, Ball::Sliding).unwrap();
+        let lin = model.linearize().unwrap();
+        let d = colift::lti::c2d(&lin.full, 0.01).unwrap();
+        let error = |eps: f64| {
+            let mut x = at_rest([eps, 0.0, 0.0, eps, -eps]);
+            let mut xl = nalgebra::DVector::from_column_slice(&x);
+            let mut plant = MultibodyPlant::new("t", model.clone(), 0.01, TIGHT);
+            let mut worst = 0.0f64;
+            for _ in 0..500 {
+                plant.advance(&mut x, &[0.0, 0.0], &mut |_, _| {}).unwrap();
+                xl = &d.a * &xl;
+                let diff = (nalgebra::DVector::from_column_slice(&x) - &xl).amax();
+                worst = worst.max(diff);
+            }
+            worst
+        };
+        let (e1, e2) = (error(1e-3), error(5e-4));
+        let ratio = e1 / e2;
+        assert!(
+            (3.6..4.4).contains(&ratio),
+            "{variant:?}: differences {e1:e} and {e2:e}, ratio {ratio}"
+        );
+        assert!(e1 < 1e-3 * 1e-3 * 100.0, "{variant:?}: {e1:e}");
+    }
+}
