@@ -254,3 +254,49 @@ impl Dopri5 {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y'' = -y from (1, 0): y = cos t. Steps, the end point and the dense output between
+    /// steps against the closed form; the error falls with the tolerance.
+    #[test]
+    fn harmonic_oscillator_and_dense_output() {
+        for (rtol, bound) in [(1e-6, 2e-5), (1e-10, 2e-9)] {
+            let tol = Tolerances {
+                rtol,
+                atol: rtol,
+                max_step: 1.0,
+            };
+            let mut ode = Dopri5::new(2, tol);
+            let mut y = [1.0, 0.0];
+            let mut dense_err = 0.0f64;
+            let mut mid = [0.0; 2];
+            let mut f = |_t: Real, y: &[Real], dy: &mut [Real]| {
+                dy[0] = y[1];
+                dy[1] = -y[0];
+            };
+            let t1 = 20.0;
+            let steps = ode
+                .integrate(&mut f, 0.0, t1, &mut y, &mut |_, _, ode| {
+                    let (a, b) = ode.last_step();
+                    for s in [0.25, 0.5, 0.75] {
+                        let t = a + s * (b - a);
+                        ode.dense(t, &mut mid);
+                        dense_err = dense_err.max((mid[0] - t.cos()).abs());
+                    }
+                })
+                .unwrap();
+            let end_err = (y[0] - t1.cos()).abs().max((y[1] + t1.sin()).abs());
+            assert!(
+                end_err < bound,
+                "rtol {rtol}: end error {end_err:e} after {steps} steps"
+            );
+            assert!(
+                dense_err < 5.0 * bound,
+                "rtol {rtol}: dense error {dense_err:e}"
+            );
+        }
+    }
+}

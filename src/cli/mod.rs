@@ -5,9 +5,9 @@
 use crate::control::dlqr;
 use crate::control::Softness;
 use crate::lti::c2d;
-use crate::model::{paper_linear, Layout, Params, Variant};
-use crate::report::{fmt, run_csv, write_atomic, Metrics, Table, TimingStats};
-use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError};
+use crate::model::{paper_linear, Ball, Layout, Params, Variant};
+use crate::report::{fmt, run_csv, write_atomic, Claim, Experiments, Metrics, Table, TimingStats};
+use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError, BUILTINS};
 use crate::Real;
 use clap::{Parser, Subcommand};
 use nalgebra::{Complex, DMatrix};
@@ -66,6 +66,13 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Run fig3, fig4 and fig5 on the exact nonlinear plant with controllers designed on the
+    /// study's model and on the exact model, beside the study's own set-up; check every claim.
+    Compare {
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
         /// Repetitions of each run.
@@ -89,6 +96,9 @@ struct Setup {
     /// Sampling period, s [default: the scenario's, 0.2].
     #[arg(long)]
     ts: Option<Real>,
+    /// The ball of the nonlinear plants [default: the scenario's, sliding].
+    #[arg(long, value_enum)]
+    ball: Option<Ball>,
 }
 
 impl Setup {
@@ -96,6 +106,7 @@ impl Setup {
         scenario.plant = self.plant.unwrap_or(scenario.plant);
         scenario.design = self.design.unwrap_or(scenario.design);
         scenario.ts = self.ts.unwrap_or(scenario.ts);
+        scenario.ball = self.ball.unwrap_or(scenario.ball);
     }
 }
 
@@ -196,6 +207,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             simulate(&sc, &out)
         }
         Command::SweepSlack { setup, out } => sweep_slack(setup, &out),
+        Command::Compare { out } => compare(&out),
         Command::Bench { repeat, out } => bench(repeat.max(1), &out),
     }
 }
@@ -289,42 +301,226 @@ fn opt(v: Option<Real>, digits: usize) -> String {
     v.map_or("-".into(), |t| format!("{t:.digits$}"))
 }
 
+/// Columns of a run's figures in the terminal and Markdown tables.
+const RUN_COLUMNS: [&str; 10] = [
+    "1st fall s",
+    "falls",
+    "peak|x| m",
+    "at s",
+    "F1 min",
+    "F1 max",
+    "F2 min",
+    "F2 max",
+    "F out",
+    "track err m",
+];
+
+/// A run's figures under [`RUN_COLUMNS`].
+fn metric_cells(m: &Metrics) -> Vec<String> {
+    let mut cells = vec![
+        opt(m.first_crossing, 2),
+        m.crossings.len().to_string(),
+        format!("{:.3}", m.peak_ball.value),
+        format!("{:.2}", m.peak_ball.t),
+    ];
+    for r in m.input_range.iter().take(2) {
+        cells.extend([format!("{:.1}", r[0]), format!("{:.1}", r[1])]);
+    }
+    cells.push(if m.input_bounds_exceeded { "yes" } else { "no" }.into());
+    cells.push(format!("{:.2e}", m.final_tracking_error));
+    cells
+}
+
+/// The plant and design-model pairs `compare` and `reproduce` run the study on.
+const SETTINGS: [(PlantKind, Variant); 3] = [
+    (PlantKind::PaperLinear, Variant::Paper),
+    (PlantKind::Exact, Variant::Paper),
+    (PlantKind::Exact, Variant::Exact),
+];
+
+/// Short name of a plant and design pair: `exact/paper` (plant / design).
+fn setting_name(plant: PlantKind, design: Variant) -> String {
+    format!("{}/{}", plant.name(), design_name(design))
+}
+
+fn design_name(design: Variant) -> &'static str {
+    match design {
+        Variant::Paper => "paper",
+        Variant::Exact => "exact",
+    }
+}
+
+/// One setting's experiments, run.
+struct SettingRuns {
+    plant: PlantKind,
+    design: Variant,
+    experiments: Vec<(Scenario, Vec<(String, crate::sim::Run)>)>,
+}
+
+impl SettingRuns {
+    fn claims(&self) -> Vec<Claim> {
+        Experiments {
+            runs: self
+                .experiments
+                .iter()
+                .flat_map(|(s, runs)| runs.iter().map(move |(l, r)| (s, l.as_str(), r)))
+                .collect(),
+        }
+        .claims()
+    }
+}
+
+/// Runs the study's experiments in every setting, with a progress bar.
+fn run_settings(settings: &[(PlantKind, Variant)]) -> Result<Vec<SettingRuns>, Failure> {
+    let bar = indicatif::ProgressBar::new((settings.len() * BUILTINS.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len}")
+            .map_err(internal)?,
+    );
+    let mut out = vec![];
+    for &(plant, design) in settings {
+        let mut experiments = vec![];
+        for name in BUILTINS {
+            bar.set_message(format!("{name} {}", setting_name(plant, design)));
+            let mut sc = builtin(name)?;
+            sc.plant = plant;
+            sc.design = design;
+            let runs = sc.execute()?;
+            experiments.push((sc, runs));
+            bar.inc(1);
+        }
+        out.push(SettingRuns {
+            plant,
+            design,
+            experiments,
+        });
+    }
+    bar.finish_and_clear();
+    Ok(out)
+}
+
+/// Every run of every setting as one table (setting, scenario, run, figures); writes the
+/// CSVs under `dir/<plant>-<design>/<scenario>/`.
+fn runs_table(results: &[SettingRuns], dir: &Path) -> Result<Table, Failure> {
+    let mut table = Table::new(
+        ["plant/design", "scenario", "run"]
+            .into_iter()
+            .chain(RUN_COLUMNS),
+    );
+    for set in results {
+        let sub = dir.join(format!("{}-{}", set.plant.name(), design_name(set.design)));
+        for (sc, runs) in &set.experiments {
+            for (label, run) in runs {
+                write_atomic(
+                    &sub.join(&sc.name).join(format!("{label}.csv")),
+                    run_csv(sc.layout(), run).as_bytes(),
+                )
+                .map_err(internal)?;
+                let m = Metrics::of(run, sc.layout(), &sc.input_bounds);
+                table.row(
+                    [
+                        setting_name(set.plant, set.design),
+                        sc.name.clone(),
+                        label.clone(),
+                    ]
+                    .into_iter()
+                    .chain(metric_cells(&m)),
+                );
+            }
+        }
+    }
+    Ok(table)
+}
+
+/// The claims, one row each, with colift's figure and verdict in every setting.
+fn claims_table(results: &[SettingRuns]) -> (Table, Vec<Vec<Claim>>) {
+    let claims: Vec<Vec<Claim>> = results.iter().map(SettingRuns::claims).collect();
+    let mut header = vec!["claim".to_string(), "study".to_string()];
+    header.extend(results.iter().map(|s| setting_name(s.plant, s.design)));
+    let mut table = Table::new(header);
+    for (i, c) in claims[0].iter().enumerate() {
+        let mut row = vec![c.statement.to_string(), c.study.clone()];
+        for set in &claims {
+            row.push(set.get(i).map_or("-".into(), |c| {
+                format!("{} {}", if c.reproduced { "yes:" } else { "no:" }, c.ours)
+            }));
+        }
+        table.row(row);
+    }
+    (table, claims)
+}
+
+fn compare(out: &Path) -> Result<(), Failure> {
+    let results = run_settings(&SETTINGS)?;
+    let dir = out.join("compare");
+    let runs = runs_table(&results, &dir)?;
+    let (claims, verdicts) = claims_table(&results);
+    let mut notes = vec![];
+    for set in &results {
+        for (sc, runs) in &set.experiments {
+            if let Some((label, run)) = runs.first() {
+                for n in &run.notes {
+                    notes.push(format!(
+                        "{} {} {label}: {n}",
+                        setting_name(set.plant, set.design),
+                        sc.name
+                    ));
+                }
+            }
+        }
+    }
+    let md = format!(
+        "# The study's experiments on the physical plant\n\nSettings are plant/design model: `paper-linear/paper` is the study's own set-up; `exact/paper` runs the study's controllers (designed on its model) on the exact nonlinear plant; `exact/exact` designs them on the exact model's linearization.\n\n## Claims\n\n{}\n## Runs\n\n{}\n## Consistent starts\n\n{}\n",
+        claims.markdown(),
+        runs.markdown(),
+        notes.iter().map(|n| format!("- {n}\n")).collect::<String>()
+    );
+    write_atomic(&dir.join("compare.md"), md.as_bytes()).map_err(internal)?;
+    let json: Vec<_> = results
+        .iter()
+        .zip(&verdicts)
+        .map(|(set, claims)| {
+            serde_json::json!({
+                "plant": set.plant,
+                "design": set.design,
+                "claims": claims,
+                "runs": set.experiments.iter().flat_map(|(sc, runs)| runs.iter().map(move |(l, r)| serde_json::json!({
+                    "scenario": sc.name,
+                    "run": l,
+                    "metrics": Metrics::of(r, sc.layout(), &sc.input_bounds),
+                    "notes": r.notes,
+                    "stopped": r.stopped,
+                }))).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    write_atomic(
+        &dir.join("compare.json"),
+        serde_json::to_string_pretty(&json)
+            .map_err(internal)?
+            .as_bytes(),
+    )
+    .map_err(internal)?;
+    println!("The study's claims in each setting (plant/design model)\n");
+    print!("{claims}");
+    println!("\nEvery run\n");
+    print!("{runs}");
+    println!("\nwrote {}", dir.display());
+    Ok(())
+}
+
 fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
     let results = scenario.execute()?;
     let layout = scenario.layout();
     let dir = out.join(&scenario.name);
-    let mut table = Table::new([
-        "run",
-        "1st fall s",
-        "falls",
-        "peak|x| m",
-        "at s",
-        "F1 min",
-        "F1 max",
-        "F2 min",
-        "F2 max",
-        "F out",
-        "track err m",
-    ]);
+    let mut table = Table::new(std::iter::once("run").chain(RUN_COLUMNS));
     let mut runs = vec![];
     for (label, run) in &results {
         let csv_name = format!("{label}.csv");
         write_atomic(&dir.join(&csv_name), run_csv(layout, run).as_bytes())
             .map_err(|e| Failure::Internal(e.into()))?;
         let m = Metrics::of(run, layout, &scenario.input_bounds);
-        let mut cells = vec![
-            label.clone(),
-            opt(m.first_crossing, 2),
-            m.crossings.len().to_string(),
-            format!("{:.3}", m.peak_ball.value),
-            format!("{:.2}", m.peak_ball.t),
-        ];
-        for r in &m.input_range {
-            cells.extend([format!("{:.1}", r[0]), format!("{:.1}", r[1])]);
-        }
-        cells.push(if m.input_bounds_exceeded { "yes" } else { "no" }.into());
-        cells.push(format!("{:.2e}", m.final_tracking_error));
-        table.row(cells);
+        table.row(std::iter::once(label.clone()).chain(metric_cells(&m)));
         let ns: Vec<u64> = run.samples.iter().map(|s| s.step_ns).collect();
         runs.push(RunSummary {
             label,

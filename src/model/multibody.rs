@@ -49,7 +49,7 @@ pub enum Variant {
 }
 
 /// How the ball moves on the beam.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Ball {
     /// A point mass sliding without friction (the study's ball).
@@ -380,7 +380,10 @@ impl Multibody {
             let a = m.cholesky().ok_or_else(singular)?.solve(&rhs);
             return Ok((a, DVector::zeros(0)));
         }
-        // [[M, -G'], [G, 0]] [q''; lambda] = [rhs; -q' C'' q']
+        // [[M, -G'], [G, 0]] [q''; lambda] = [rhs; -q' C'' q']. M alone may be singular (a
+        // middle cable's angle carries no mass); the system is regular unless constraints
+        // are redundant (three or more parallel cables), where q'' is still unique and the
+        // minimum-norm least-squares solution gives it.
         let mut kkt = DMatrix::zeros(nq + nc, nq + nc);
         kkt.view_mut((0, 0), (nq, nq)).copy_from(&m);
         kkt.view_mut((0, nq), (nq, nc))
@@ -389,10 +392,16 @@ impl Multibody {
         let mut b = DVector::zeros(nq + nc);
         b.rows_mut(0, nq).copy_from(&rhs);
         b.rows_mut(nq, nc).copy_from(&(-conv_c));
-        let sol = kkt.lu().solve(&b).ok_or_else(singular)?;
-        if sol.iter().any(|v| !v.is_finite()) {
-            return Err(singular());
-        }
+        let sol = kkt
+            .clone()
+            .lu()
+            .solve(&b)
+            .filter(|y| {
+                y.iter().all(|v| v.is_finite())
+                    && (&kkt * y - &b).amax() <= 1e-9 * b.amax().max(1.0)
+            })
+            .or_else(|| least_squares(&kkt, &b))
+            .ok_or_else(singular)?;
         Ok((sol.rows(0, nq).into_owned(), sol.rows(nq, nc).into_owned()))
     }
 
@@ -444,8 +453,9 @@ impl Multibody {
     }
 
     /// Projects `x` onto the mechanism: the cable angles move (least squares) until
-    /// `C(q) = 0`, then the rates take the closest consistent value in the kinetic-energy
-    /// metric (`G q' = 0`). A no-op without constraints. Returns the largest change.
+    /// `C(q) = 0`, then the rates take the closest consistent value (`G q' = 0`). Where the
+    /// angles alone cannot close the chain to first order (three or more drones with
+    /// vertical cables: the drone altitudes are then coupled), the altitudes move too. A no-op without constraints. Returns the largest change.
     pub fn project(&self, x: &mut [Real]) -> Result<Real, MultibodyError> {
         if self.n_constraints() == 0 {
             return Ok(0.0);
@@ -453,22 +463,29 @@ impl Multibody {
         let nq = self.n_coordinates();
         let before = x.to_vec();
         let angles = self.angles();
+        let n = self.layout.n_drones;
         for _ in 0..50 {
             let kin = self.kinematics(&x[nq..]);
             if kin.c.amax() <= 1e-14 {
                 break;
             }
+            // Least-norm step over the movable coordinates: the angles, or the angles and
+            // the altitudes where the angles' constraint Jacobian is (nearly) rank deficient.
             let ga = kin.g.columns(angles.start, angles.len()).into_owned();
-            let step = (&ga * ga.transpose())
-                .lu()
-                .solve(&kin.c)
-                .map(|y| ga.transpose() * y)
+            let sv = ga.singular_values();
+            let well_posed = sv.len() == kin.c.len() && sv.min() > 1e-6 * sv.max().max(1.0);
+            let cols = if well_posed {
+                angles.clone()
+            } else {
+                1..1 + 2 * n
+            };
+            let gm = kin.g.columns(cols.start, cols.len()).into_owned();
+            let step = least_squares(&(&gm * gm.transpose()), &kin.c)
+                .map(|y| gm.transpose() * y)
                 .ok_or_else(|| {
-                    MultibodyError::Inconsistent(
-                        "the cable angles cannot close the chain at these altitudes".into(),
-                    )
+                    MultibodyError::Inconsistent("the cables cannot close the chain here".into())
                 })?;
-            for (a, s) in angles.clone().zip(step.iter()) {
+            for (a, s) in cols.zip(step.iter()) {
                 x[nq + a] -= s;
             }
         }
@@ -479,18 +496,12 @@ impl Multibody {
                 kin.c.amax()
             )));
         }
-        let m = self.mass(&kin.j);
-        let minv_gt = m
-            .cholesky()
-            .ok_or_else(|| MultibodyError::Singular(x[nq..].to_vec()))?
-            .solve(&kin.g.transpose());
+        // Rates: the least change (Euclidean) that satisfies G q' = 0.
         let v = DVector::from_column_slice(&x[..nq]);
         let gv = &kin.g * &v;
-        let y = (&kin.g * &minv_gt)
-            .lu()
-            .solve(&gv)
+        let y = least_squares(&(&kin.g * kin.g.transpose()), &gv)
             .ok_or_else(|| MultibodyError::Singular(x[nq..].to_vec()))?;
-        let v = v - minv_gt * y;
+        let v = v - kin.g.transpose() * y;
         x[..nq].copy_from_slice(v.as_slice());
         Ok(x.iter()
             .zip(&before)
@@ -554,7 +565,7 @@ impl Multibody {
             let mut b = DVector::zeros(na + nc);
             b.rows_mut(0, na).copy_from(&(-&residual_grad));
             b.rows_mut(na, nc).copy_from(&(-&kin.c));
-            let step = kkt.lu().solve(&b).ok_or_else(|| {
+            let step = least_squares(&kkt, &b).ok_or_else(|| {
                 MultibodyError::Inconsistent(
                     "no hanging configuration (singular conditions)".into(),
                 )
@@ -598,9 +609,7 @@ impl Multibody {
         let lambda0 = if kin.c.is_empty() {
             DVector::zeros(0)
         } else {
-            (kin.g.clone() * &gt)
-                .lu()
-                .solve(&(-(&kin.g * &force)))
+            least_squares(&(&kin.g * &gt), &(-(&kin.g * &force)))
                 .ok_or_else(|| MultibodyError::Singular(q0.clone()))?
         };
         let imbalance = &force + &gt * &lambda0;
@@ -667,6 +676,16 @@ impl Multibody {
     }
 }
 
+/// The minimum-norm least-squares solution of `a y = b` (singular values below `1e-12` of
+/// the largest count as zero).
+fn least_squares(a: &DMatrix<Real>, b: &DVector<Real>) -> Option<DVector<Real>> {
+    let svd = a.clone().svd(true, true);
+    let eps = 1e-12 * svd.singular_values.max();
+    svd.solve(b, eps)
+        .ok()
+        .filter(|y| y.iter().all(|v| v.is_finite()))
+}
+
 /// `[v'; q'] = [[Av, Aq], [I, 0]] [v; q] + [[B], [0]] u` as `(A, B)`.
 fn second_order(
     av: &DMatrix<Real>,
@@ -683,13 +702,18 @@ fn second_order(
     (a, b)
 }
 
-/// Orthonormal basis of the null space of `g` (rows independent), from the SVD of `g'`.
+/// Orthonormal basis of the null space of `g`: the column space of `g'` (its left
+/// singular vectors above `1e-10` of the largest singular value: redundant rows count once)
+/// completed to an orthonormal basis by Gram-Schmidt on the identity.
 fn null_space(g: &DMatrix<Real>) -> DMatrix<Real> {
     let n = g.ncols();
-    let rank = g.nrows();
-    // The last n - rank left singular vectors of the full SVD of g' (n x rank): complete
-    // the column space of g' by Gram-Schmidt on the identity.
     let svd = g.transpose().svd(true, false);
+    let largest = svd.singular_values.max();
+    let rank = svd
+        .singular_values
+        .iter()
+        .filter(|&&s| s > 1e-10 * largest)
+        .count();
     let u = svd.u.expect("requested U");
     let mut cols: Vec<DVector<Real>> = (0..rank).map(|i| u.column(i).into_owned()).collect();
     let mut out = Vec::new();

@@ -1,9 +1,11 @@
 //! Results people and tools read: run metrics, CSV trajectories, JSON summaries,
 //! aligned terminal tables, all written atomically (temporary file, then rename).
 
+mod claims;
 mod metrics;
 mod table;
 
+pub use claims::{rise_time, settling_time, Claim, Experiments};
 pub use metrics::{Metrics, TimingStats};
 pub use table::Table;
 

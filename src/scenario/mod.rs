@@ -115,6 +115,9 @@ pub struct Scenario {
     /// The model the controllers are designed on.
     #[serde(default = "paper_design")]
     pub design: Variant,
+    /// The ball of the nonlinear plants: sliding (the study's) or rolling.
+    #[serde(default)]
+    pub ball: Ball,
     /// Runs to compare.
     pub runs: Vec<RunSpec>,
 }
@@ -199,6 +202,7 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         events: vec![],
         plant: PlantKind::default(),
         design: Variant::Paper,
+        ball: Ball::Sliding,
         runs,
     }
 }
@@ -380,7 +384,7 @@ impl Scenario {
             )?))
         };
         let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
-            let model = Multibody::new(&self.params, variant, Ball::Sliding)?;
+            let model = Multibody::new(&self.params, variant, self.ball)?;
             Ok(Box::new(MultibodyPlant::new(
                 self.plant.name(),
                 model,

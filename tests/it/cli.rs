@@ -82,3 +82,52 @@ fn bad_input_exits_with_code_2_and_says_why() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("R is not symmetric positive definite"));
 }
+
+#[test]
+fn simulate_on_the_exact_plant_says_what_it_changed() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = colift(&[
+        "simulate",
+        "fig3",
+        "--plant",
+        "exact",
+        "--design",
+        "exact",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("plant: exact, design model: Exact"), "{s}");
+    assert!(
+        s.contains("hanging configuration") && s.contains("phi1 0.0000 -> 0.1235"),
+        "{s}"
+    );
+}
+
+#[test]
+fn compare_checks_every_claim_in_every_setting() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = colift(&["compare", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(dir.path().join("compare/compare.md")).unwrap();
+    for needle in [
+        "paper-linear/paper",
+        "exact/paper",
+        "exact/exact",
+        "falls at 1.75 s",
+        "## Consistent starts",
+    ] {
+        assert!(md.contains(needle), "missing {needle}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("compare/compare.json")).unwrap())
+            .unwrap();
+    let settings = json.as_array().unwrap();
+    assert_eq!(settings.len(), 3);
+    for s in settings {
+        assert_eq!(s["claims"].as_array().unwrap().len(), 10);
+        assert_eq!(s["runs"].as_array().unwrap().len(), 10);
+    }
+    assert!(dir.path().join("compare/exact-exact/fig5/mpc.csv").exists());
+}

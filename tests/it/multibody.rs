@@ -250,3 +250,74 @@ fn small_motions_follow_the_linear_model_to_second_order() {
         assert!(e1 < 1e-3 * 1e-3 * 100.0, "{variant:?}: {e1:e}");
     }
 }
+
+#[test]
+fn more_drones_need_no_new_equations() {
+    // Three drones on one beam: the middle cable hangs on the beam's centre (two constraints).
+    let mut p = Params::study();
+    p.m_drones = vec![10.0, 8.0, 10.0];
+    let exact = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    assert_eq!((exact.n_coordinates(), exact.n_constraints()), (7, 3));
+    let lin = exact.linearize().unwrap();
+    // Four degrees of freedom whatever the number of drones: ball, the load's two rigid
+    // motions left by the cables, and the common altitude.
+    assert_eq!(lin.minimal.a.nrows(), 8);
+    assert_eq!((lin.full.a.nrows(), lin.full.b.ncols()), (14, 3));
+    // Hover is an equilibrium and a drop of the drones together moves nothing else.
+    let mut x = vec![0.0; 14];
+    for i in 0..3 {
+        x[7 + 1 + i] = 2.0;
+    }
+    let (acc, _) = exact.accelerations(&x, &[0.0; 3]).unwrap();
+    assert!(acc.amax() < 1e-12, "{acc}");
+    // A swing stays on the mechanism.
+    let mut plant = MultibodyPlant::new("t", exact.clone(), 0.2, TIGHT);
+    let mut y = x.clone();
+    y[7 + 4] = 0.3;
+    y[7 + 6] = -0.3;
+    let note = plant.prepare(&mut y, false).unwrap();
+    assert!(note.is_some(), "the middle cable had to move");
+    for _ in 0..10 {
+        plant.advance(&mut y, &[0.0; 3], &mut |_, _| {}).unwrap();
+    }
+    assert!(exact.constraint_residual(&y).0 < 1e-9);
+}
+
+#[test]
+fn ball_crossings_are_located_on_the_dense_output() {
+    // The same fall, integrated with steps of at most 20 ms and 2 ms: the crossing times
+    // agree far inside one step, so they are located, not snapped to the steps.
+    use colift::control::{dlqr, InputBounds, LqrController};
+    use colift::sim::Simulator;
+    let p = Params::study();
+    let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    let d = colift::lti::c2d(&paper_linear(&p).unwrap(), 0.2).unwrap();
+    let k = dlqr(
+        &d,
+        &DMatrix::identity(10, 10),
+        &(DMatrix::identity(2, 2) * 0.004),
+    )
+    .unwrap()
+    .k;
+    let mut times = vec![];
+    for max_step in [0.02, 0.002] {
+        let tol = Tolerances { max_step, ..TIGHT };
+        let mut plant = MultibodyPlant::new("exact", model.clone(), 0.2, tol);
+        let mut lqr = LqrController::new("lqr", &k, Some(InputBounds::study(2)));
+        let run = Simulator {
+            plant: &mut plant,
+            controller: &mut lqr,
+            ts: 0.2,
+            ball: (5, 1.0),
+        }
+        .run(
+            &at_rest([0.0, 4.5, 3.5, 0.0, 0.0]),
+            &at_rest([0.0, 2.0, 2.0, 0.0, 0.0]),
+            3.0,
+            &[],
+        );
+        assert_eq!(run.notes.len(), 1, "the start was made consistent");
+        times.push(run.crossings[0].t);
+    }
+    assert!((times[0] - times[1]).abs() < 1e-7, "crossings at {times:?}");
+}

@@ -1,0 +1,338 @@
+//! The study's claims (DESIGN.md section 4), each checked against colift's runs of the
+//! same experiment on a given plant with controllers on a given design model.
+//!
+//! Tolerances: a crossing time reproduces within 0.25 s (a little more than one sample);
+//! "slower" and "faster" compare 90 % rise and settling times; "similar rise times"
+//! means within 25 % of each other.
+
+use super::Metrics;
+use crate::model::{Layout, Quantity};
+use crate::scenario::Scenario;
+use crate::sim::Run;
+use crate::Real;
+use serde::Serialize;
+
+/// Runs of the three experiments on one plant and design model: `(scenario, label, run)`.
+pub struct Experiments<'a> {
+    /// Every run, with its scenario.
+    pub runs: Vec<(&'a Scenario, &'a str, &'a Run)>,
+}
+
+/// One claim, checked.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Claim {
+    /// Short identifier (`fig3-lqr-falls`, ...).
+    pub id: &'static str,
+    /// The experiment.
+    pub experiment: &'static str,
+    /// What the study says.
+    pub statement: &'static str,
+    /// The study's figure.
+    pub study: String,
+    /// colift's figure.
+    pub ours: String,
+    /// Whether colift's runs agree with the claim.
+    pub reproduced: bool,
+    /// Why, where they differ.
+    pub why: String,
+}
+
+/// Time tolerance for crossing times, s.
+const CROSSING_TOLERANCE: Real = 0.25;
+
+impl<'a> Experiments<'a> {
+    fn get(&self, scenario: &str, label: &str) -> Option<(&'a Scenario, &'a Run)> {
+        self.runs
+            .iter()
+            .find(|(s, l, _)| s.name == scenario && *l == label)
+            .map(|(s, _, r)| (*s, *r))
+    }
+
+    fn metrics(&self, scenario: &str, label: &str) -> Option<Metrics> {
+        self.get(scenario, label)
+            .map(|(s, r)| Metrics::of(r, s.layout(), &s.input_bounds))
+    }
+
+    /// Every claim of DESIGN.md section 4 that these runs can check (a claim whose runs
+    /// are missing is left out).
+    pub fn claims(&self) -> Vec<Claim> {
+        let mut out = vec![];
+        let times = |m: &Metrics| {
+            if m.crossings.is_empty() {
+                "none".to_string()
+            } else {
+                m.crossings
+                    .iter()
+                    .map(|c| format!("{:.2}", c.t))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        };
+        let kept = |m: &Metrics| m.crossings.is_empty() && !m.input_bounds_exceeded;
+        if let (Some(lqr), Some(mpc)) = (self.metrics("fig3", "lqr"), self.metrics("fig3", "mpc")) {
+            let t = lqr.first_crossing;
+            let ok = t.is_some_and(|t| (t - 1.75).abs() <= CROSSING_TOLERANCE);
+            out.push(Claim {
+                id: "fig3-lqr-falls",
+                experiment: "fig3",
+                statement: "the LQR violates the ball bound and the ball falls at 1.75 s",
+                study: "1.75 s".into(),
+                ours: t.map_or("no fall".into(), |t| format!("{t:.2} s")),
+                reproduced: ok,
+                why: match t {
+                    Some(t) if !ok => format!(
+                        "the ball falls, {:.2} s earlier: the 1 m altitude offset tilts the beam from t = 0 and no input within reach keeps |x| below about 1.38 m",
+                        1.75 - t
+                    ),
+                    None => "the ball stays on the beam".into(),
+                    _ => String::new(),
+                },
+            });
+            let f1 = lqr.input_range[0];
+            let out_of_bounds = lqr.input_bounds_exceeded;
+            out.push(Claim {
+                id: "fig3-lqr-force",
+                experiment: "fig3",
+                statement: "the LQR's F1 violates the force bounds at the start",
+                study: "F1 out of [-35, 30] N".into(),
+                ours: format!("F1 in [{:.1}, {:.1}] N", f1[0], f1[1]),
+                reproduced: out_of_bounds,
+                why: if out_of_bounds {
+                    String::new()
+                } else {
+                    "F1 stays within the bounds".into()
+                },
+            });
+            out.push(Claim {
+                id: "fig3-mpc-bounds",
+                experiment: "fig3",
+                statement: "the MPC keeps every bound",
+                study: "no fall, forces in bounds".into(),
+                ours: format!("falls at {}; peak |x| {:.2} m", times(&mpc), mpc.peak_ball.value),
+                reproduced: kept(&mpc),
+                why: if kept(&mpc) {
+                    String::new()
+                } else {
+                    "from the study's start no input within the force bounds keeps |x| <= L (DESIGN.md section 3): the hard problem is infeasible, and the soft MPC lets the ball off".into()
+                },
+            });
+            let rise = |label| {
+                self.get("fig3", label)
+                    .and_then(|(s, r)| rise_time(r, s.layout(), 0, 0.0))
+            };
+            if let (Some(tl), Some(tm)) = (rise("lqr"), rise("mpc")) {
+                out.push(Claim {
+                    id: "fig3-mpc-slower",
+                    experiment: "fig3",
+                    statement: "the MPC's altitudes are slightly slower than the LQR's",
+                    study: "slightly slower".into(),
+                    ours: format!("z1 90 % rise: MPC {tm:.2} s, LQR {tl:.2} s"),
+                    reproduced: tm >= tl,
+                    why: if tm >= tl {
+                        String::new()
+                    } else {
+                        "the MPC's altitudes settle first".into()
+                    },
+                });
+            }
+        }
+        let fig4: Vec<(&str, Metrics)> = [
+            "lqr-r0.008",
+            "lqr-r0.008-sat",
+            "lqr-r0.004",
+            "lqr-r0.004-sat",
+            "lqr-r0.001",
+            "lqr-r0.001-sat",
+        ]
+        .into_iter()
+        .filter_map(|l| self.metrics("fig4", l).map(|m| (l, m)))
+        .collect();
+        if fig4.len() == 6 {
+            let on: Vec<&str> = fig4
+                .iter()
+                .filter(|(_, m)| m.crossings.is_empty())
+                .map(|(l, _)| *l)
+                .collect();
+            let ok = on == ["lqr-r0.004"];
+            out.push(Claim {
+                id: "fig4-only-r0.004",
+                experiment: "fig4",
+                statement: "only R = 0.004 without saturation keeps the ball on the beam",
+                study: "lqr-r0.004 only".into(),
+                ours: if on.is_empty() {
+                    "none keeps it".into()
+                } else {
+                    on.join(", ")
+                },
+                reproduced: ok,
+                why: if ok {
+                    String::new()
+                } else {
+                    format!(
+                        "first falls at {} s",
+                        fig4.iter()
+                            .map(|(_, m)| m
+                                .first_crossing
+                                .map_or("-".into(), |t| format!("{t:.2}")))
+                            .collect::<Vec<_>>()
+                            .join(" / ")
+                    )
+                },
+            });
+            let unsat = &fig4[2].1;
+            out.push(Claim {
+                id: "fig4-r0.004-force",
+                experiment: "fig4",
+                statement: "R = 0.004 unsaturated keeps the ball at the price of F1 out of bounds",
+                study: "F1 out of bounds".into(),
+                ours: format!(
+                    "F1 in [{:.1}, {:.1}] N",
+                    unsat.input_range[0][0], unsat.input_range[0][1]
+                ),
+                reproduced: unsat.input_bounds_exceeded,
+                why: if unsat.input_bounds_exceeded {
+                    String::new()
+                } else {
+                    "F1 stays within the bounds".into()
+                },
+            });
+        }
+        if let (Some(lqr), Some(mpc)) =
+            (self.metrics("fig5", "lqr-sat"), self.metrics("fig5", "mpc"))
+        {
+            let study = [1.75, 21.0, 29.0];
+            let ok = lqr.crossings.len() == 3
+                && lqr
+                    .crossings
+                    .iter()
+                    .zip(study)
+                    .all(|(c, t)| (c.t - t).abs() <= CROSSING_TOLERANCE);
+            out.push(Claim {
+                id: "fig5-lqr-falls",
+                experiment: "fig5",
+                statement: "the saturated LQR's ball falls at 1.75, 21 and 29 s",
+                study: "1.75, 21, 29 s".into(),
+                ours: format!("{} s", times(&lqr)),
+                reproduced: ok,
+                why: if ok {
+                    String::new()
+                } else {
+                    "three falls, one after each disturbance as in the study, but the first is earlier: no input within the bounds keeps the ball on from the start".into()
+                },
+            });
+            out.push(Claim {
+                id: "fig5-mpc-bounds",
+                experiment: "fig5",
+                statement: "the MPC keeps the bounds throughout",
+                study: "no fall".into(),
+                ours: format!("falls at {} s", times(&mpc)),
+                reproduced: kept(&mpc),
+                why: if kept(&mpc) {
+                    String::new()
+                } else {
+                    "the start is infeasible for any controller; the later falls follow the disturbances, which move the ball or a drone faster than bounded forces can answer".into()
+                },
+            });
+            if let (Some((s, rl)), Some((_, rm))) =
+                (self.get("fig5", "lqr-sat"), self.get("fig5", "mpc"))
+            {
+                let layout = s.layout();
+                let windows = [(15.0, 20.0), (20.0, 28.0), (28.0, 30.0)];
+                let settle = |r: &Run| -> Vec<Option<Real>> {
+                    windows
+                        .iter()
+                        .map(|&(a, b)| settling_time(r, layout, a, b))
+                        .collect()
+                };
+                let (sl, sm) = (settle(rl), settle(rm));
+                let faster = sl.iter().zip(&sm).all(|(l, m)| match (l, m) {
+                    (_, None) => false,
+                    (None, Some(_)) => true,
+                    (Some(l), Some(m)) => m <= l,
+                });
+                let show = |v: &[Option<Real>]| {
+                    v.iter()
+                        .map(|t| t.map_or("-".into(), |t| format!("{t:.1}")))
+                        .collect::<Vec<_>>()
+                        .join(" / ")
+                };
+                out.push(Claim {
+                    id: "fig5-mpc-recovers-faster",
+                    experiment: "fig5",
+                    statement: "the MPC recovers faster after each disturbance",
+                    study: "faster".into(),
+                    ours: format!("settling after 15 / 20 / 28 s: MPC {} s, LQR {} s", show(&sm), show(&sl)),
+                    reproduced: faster,
+                    why: if faster {
+                        String::new()
+                    } else {
+                        "settling: |x| < 0.1 m and |z - z_ref| < 0.1 m until the next event; '-' = not settled".into()
+                    },
+                });
+                let (ml, mm) = (
+                    rise_time(rl, layout, 0, 30.0),
+                    rise_time(rm, layout, 0, 30.0),
+                );
+                if let (Some(tl), Some(tm)) = (ml, mm) {
+                    let similar = (tl - tm).abs() <= 0.25 * tl.max(tm);
+                    out.push(Claim {
+                        id: "fig5-similar-rise",
+                        experiment: "fig5",
+                        statement: "both track the reference steps with similar rise times",
+                        study: "similar".into(),
+                        ours: format!(
+                            "z1 90 % rise after the 30 s step: MPC {tm:.2} s, LQR {tl:.2} s"
+                        ),
+                        reproduced: similar,
+                        why: if similar {
+                            String::new()
+                        } else {
+                            "rise times differ by more than 25 %".into()
+                        },
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Time from `from` until drone `drone`'s altitude first comes within 10 % of its step to
+/// the reference in force at `from` (from the altitude at `from`).
+pub fn rise_time(run: &Run, layout: Layout, drone: usize, from: Real) -> Option<Real> {
+    let k = layout.position(Quantity::Altitude(drone));
+    let start = run.samples.iter().find(|s| s.t >= from - 1e-9)?;
+    let target = start.x_ref[k];
+    let step = (start.x[k] - target).abs();
+    if step == 0.0 {
+        return Some(0.0);
+    }
+    run.samples
+        .iter()
+        .filter(|s| s.t >= from - 1e-9)
+        .find(|s| (s.x[k] - target).abs() <= 0.1 * step)
+        .map(|s| s.t - from)
+}
+
+/// Time from `from` after which, until `until`, the ball stays within 0.1 m of the centre
+/// and every altitude within 0.1 m of its reference; `None` if it does not settle.
+pub fn settling_time(run: &Run, layout: Layout, from: Real, until: Real) -> Option<Real> {
+    let ball = layout.position(Quantity::BallPosition);
+    let unsettled = |s: &crate::sim::Sample| {
+        s.x[ball].abs() >= 0.1
+            || (0..layout.n_drones).any(|i| {
+                let k = layout.position(Quantity::Altitude(i));
+                (s.x[k] - s.x_ref[k]).abs() >= 0.1
+            })
+    };
+    let window: Vec<_> = run
+        .samples
+        .iter()
+        .filter(|s| s.t >= from - 1e-9 && s.t < until - 1e-9)
+        .collect();
+    if window.last().is_none_or(|s| unsettled(s)) {
+        return None;
+    }
+    let last_bad = window.iter().rposition(|s| unsettled(s));
+    Some(last_bad.map_or(0.0, |i| window[i + 1].t - from))
+}
