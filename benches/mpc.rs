@@ -11,8 +11,9 @@ use colift::control::{
     dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings,
 };
 use colift::lti::c2d;
-use colift::model::{paper_linear, Params};
+use colift::model::{paper_linear, Ball, Layout, Multibody, Params, Quantity, Variant};
 use colift::scenario::{builtin, PlantKind};
+use colift::sim::{LinearPlant, Simulator};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::DVector;
 use std::hint::black_box;
@@ -32,7 +33,7 @@ fn fig5_states() -> States {
 
 fn mpc(horizon: usize) -> Mpc {
     let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
-    let mut s = MpcSettings::study(5, 1.0);
+    let mut s = MpcSettings::study(Layout::new(2), 1.0);
     s.horizon = horizon;
     Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
 }
@@ -178,9 +179,56 @@ fn horizon(c: &mut Criterion) {
     group.finish();
 }
 
+/// Step time against the number of drones: the exact model's linearization in the study's
+/// coordinates (`2 (1 + 2n)` states, `n` inputs), N = 12, soft ball bound, over a closed-loop
+/// run from all drones 2.5 m above their references with the ball at 0.5 m.
+fn drones(c: &mut Criterion) {
+    let mut group = c.benchmark_group("mpc_step_drones");
+    for n in [2, 3, 4, 6, 8] {
+        let mut p = Params::study();
+        p.m_drones = vec![10.0; n];
+        let layout = Layout::new(n);
+        let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+        let full = model.linearize().unwrap().full;
+        let sys = c2d(&full, 0.2).unwrap();
+        let settings = MpcSettings::study(layout, p.half_length);
+        let bounds = InputBounds::study(n);
+        let mut m = Mpc::new("mpc", &sys, &bounds, settings).unwrap();
+        let mut plant = LinearPlant::new("exact-linear", &full, 0.2, 1).unwrap();
+        let (mut x0, mut r) = (vec![0.0; layout.n_states()], vec![0.0; layout.n_states()]);
+        x0[layout.position(Quantity::BallPosition)] = 0.5;
+        for i in 0..n {
+            x0[layout.position(Quantity::Altitude(i))] = 4.5;
+            r[layout.position(Quantity::Altitude(i))] = 2.0;
+        }
+        let run = Simulator {
+            plant: &mut plant,
+            controller: &mut m,
+            ts: 0.2,
+            ball: (layout.position(Quantity::BallPosition), p.half_length),
+        }
+        .run(&x0, &r, 30.0, &[]);
+        let states: States = run
+            .samples
+            .iter()
+            .map(|s| (s.x.clone(), s.x_ref.clone()))
+            .collect();
+        let mut u = vec![0.0; n];
+        let mut i = 0;
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| {
+                let (x, r) = &states[i % states.len()];
+                i += 1;
+                black_box(m.step(x, r, &mut u))
+            })
+        });
+    }
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_secs(1));
-    targets = steps, horizon
+    targets = steps, horizon, drones
 }
 criterion_main!(benches);

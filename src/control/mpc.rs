@@ -18,6 +18,7 @@
 
 use super::{dare, dlqr, Controller, InputBounds, LqrError, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
+use crate::model::{Layout, Quantity};
 use crate::qp::{DualBoxQp, QpSettings, QpStatus};
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -126,16 +127,16 @@ pub struct MpcSettings {
 pub const DEFAULT_BALL_L1: Real = 100.0;
 
 impl MpcSettings {
-    /// The study's MPC: `N = 12`, `Q = I`, `R = 0.004 I`, no terminal cost, the ball
-    /// bound `|x| <= half_length` soft with L1 weight [`DEFAULT_BALL_L1`].
-    pub fn study(ball_index: usize, half_length: Real) -> Self {
+    /// The study's MPC for `layout`'s drones: `N = 12`, `Q = I`, `R = 0.004 I`, no terminal
+    /// cost, the ball bound `|x| <= half_length` soft with L1 weight [`DEFAULT_BALL_L1`].
+    pub fn study(layout: Layout, half_length: Real) -> Self {
         MpcSettings {
             horizon: 12,
-            q: vec![1.0; 10],
-            r: vec![0.004; 2],
+            q: vec![1.0; layout.n_states()],
+            r: vec![0.004; layout.n_inputs()],
             terminal: Terminal::None,
             state_bounds: vec![StateBound {
-                index: ball_index,
+                index: layout.position(Quantity::BallPosition),
                 lower: -half_length,
                 upper: half_length,
                 softness: Softness::Soft {

@@ -180,10 +180,12 @@ fn lqr_run(label: &str, r: Real, saturate: bool) -> RunSpec {
 }
 
 fn mpc_run() -> RunSpec {
-    let ball = Layout::new(2).position(Quantity::BallPosition);
     RunSpec {
         label: "mpc".into(),
-        controller: ControllerSpec::Mpc(MpcSettings::study(ball, Params::study().half_length)),
+        controller: ControllerSpec::Mpc(MpcSettings::study(
+            Layout::new(2),
+            Params::study().half_length,
+        )),
     }
 }
 

@@ -3,7 +3,7 @@
 
 use colift::control::{Controller, InputBounds, LqrController, Mpc, MpcSettings};
 use colift::lti::c2d;
-use colift::model::{paper_linear, Params};
+use colift::model::{paper_linear, Layout as StateLayout, Params};
 use colift::scenario::{builtin, PlantKind};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -53,10 +53,10 @@ fn control_steps_allocate_nothing() {
         "mpc",
         &sys,
         &InputBounds::study(2),
-        MpcSettings::study(5, 1.0),
+        MpcSettings::study(StateLayout::new(2), 1.0),
     )
     .unwrap();
-    let mut quadratic_settings = MpcSettings::study(5, 1.0);
+    let mut quadratic_settings = MpcSettings::study(StateLayout::new(2), 1.0);
     quadratic_settings.state_bounds[0].softness = colift::control::Softness::Soft {
         l1: 100.0,
         quadratic: 10.0,
