@@ -2,12 +2,16 @@
 //!
 //! Exit codes: 0 success, 2 bad input, 1 internal failure.
 
+mod study;
+
+pub use study::machine_name;
+
 use crate::control::dlqr;
 use crate::control::Softness;
 use crate::lti::c2d;
 use crate::model::{paper_linear, Ball, Layout, Params, Variant};
-use crate::report::{fmt, run_csv, write_atomic, Claim, Experiments, Metrics, Table, TimingStats};
-use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError, BUILTINS};
+use crate::report::{fmt, run_csv, write_atomic, Metrics, Table, TimingStats};
+use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError};
 use crate::Real;
 use clap::{Parser, Subcommand};
 use nalgebra::{Complex, DMatrix};
@@ -72,6 +76,16 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+    },
+    /// The study's report from one command: fig3, fig4, fig5 and Table II on the study's
+    /// model and on the exact plant, figures, REPORT.md and summary.json.
+    Reproduce {
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Repetitions of the timing runs.
+        #[arg(long, default_value_t = 20)]
+        repeat: usize,
     },
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
@@ -207,8 +221,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             simulate(&sc, &out)
         }
         Command::SweepSlack { setup, out } => sweep_slack(setup, &out),
-        Command::Compare { out } => compare(&out),
-        Command::Bench { repeat, out } => bench(repeat.max(1), &out),
+        Command::Compare { out } => study::compare(&out),
+        Command::Reproduce { out, repeat } => study::reproduce(&out, repeat.max(1)),
+        Command::Bench { repeat, out } => study::bench(repeat.max(1), &out),
     }
 }
 
@@ -329,184 +344,6 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
     cells.push(if m.input_bounds_exceeded { "yes" } else { "no" }.into());
     cells.push(format!("{:.2e}", m.final_tracking_error));
     cells
-}
-
-/// The plant and design-model pairs `compare` and `reproduce` run the study on.
-const SETTINGS: [(PlantKind, Variant); 3] = [
-    (PlantKind::PaperLinear, Variant::Paper),
-    (PlantKind::Exact, Variant::Paper),
-    (PlantKind::Exact, Variant::Exact),
-];
-
-/// Short name of a plant and design pair: `exact/paper` (plant / design).
-fn setting_name(plant: PlantKind, design: Variant) -> String {
-    format!("{}/{}", plant.name(), design_name(design))
-}
-
-fn design_name(design: Variant) -> &'static str {
-    match design {
-        Variant::Paper => "paper",
-        Variant::Exact => "exact",
-    }
-}
-
-/// One setting's experiments, run.
-struct SettingRuns {
-    plant: PlantKind,
-    design: Variant,
-    experiments: Vec<(Scenario, Vec<(String, crate::sim::Run)>)>,
-}
-
-impl SettingRuns {
-    fn claims(&self) -> Vec<Claim> {
-        Experiments {
-            runs: self
-                .experiments
-                .iter()
-                .flat_map(|(s, runs)| runs.iter().map(move |(l, r)| (s, l.as_str(), r)))
-                .collect(),
-        }
-        .claims()
-    }
-}
-
-/// Runs the study's experiments in every setting, with a progress bar.
-fn run_settings(settings: &[(PlantKind, Variant)]) -> Result<Vec<SettingRuns>, Failure> {
-    let bar = indicatif::ProgressBar::new((settings.len() * BUILTINS.len()) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len}")
-            .map_err(internal)?,
-    );
-    let mut out = vec![];
-    for &(plant, design) in settings {
-        let mut experiments = vec![];
-        for name in BUILTINS {
-            bar.set_message(format!("{name} {}", setting_name(plant, design)));
-            let mut sc = builtin(name)?;
-            sc.plant = plant;
-            sc.design = design;
-            let runs = sc.execute()?;
-            experiments.push((sc, runs));
-            bar.inc(1);
-        }
-        out.push(SettingRuns {
-            plant,
-            design,
-            experiments,
-        });
-    }
-    bar.finish_and_clear();
-    Ok(out)
-}
-
-/// Every run of every setting as one table (setting, scenario, run, figures); writes the
-/// CSVs under `dir/<plant>-<design>/<scenario>/`.
-fn runs_table(results: &[SettingRuns], dir: &Path) -> Result<Table, Failure> {
-    let mut table = Table::new(
-        ["plant/design", "scenario", "run"]
-            .into_iter()
-            .chain(RUN_COLUMNS),
-    );
-    for set in results {
-        let sub = dir.join(format!("{}-{}", set.plant.name(), design_name(set.design)));
-        for (sc, runs) in &set.experiments {
-            for (label, run) in runs {
-                write_atomic(
-                    &sub.join(&sc.name).join(format!("{label}.csv")),
-                    run_csv(sc.layout(), run).as_bytes(),
-                )
-                .map_err(internal)?;
-                let m = Metrics::of(run, sc.layout(), &sc.input_bounds);
-                table.row(
-                    [
-                        setting_name(set.plant, set.design),
-                        sc.name.clone(),
-                        label.clone(),
-                    ]
-                    .into_iter()
-                    .chain(metric_cells(&m)),
-                );
-            }
-        }
-    }
-    Ok(table)
-}
-
-/// The claims, one row each, with colift's figure and verdict in every setting.
-fn claims_table(results: &[SettingRuns]) -> (Table, Vec<Vec<Claim>>) {
-    let claims: Vec<Vec<Claim>> = results.iter().map(SettingRuns::claims).collect();
-    let mut header = vec!["claim".to_string(), "study".to_string()];
-    header.extend(results.iter().map(|s| setting_name(s.plant, s.design)));
-    let mut table = Table::new(header);
-    for (i, c) in claims[0].iter().enumerate() {
-        let mut row = vec![c.statement.to_string(), c.study.clone()];
-        for set in &claims {
-            row.push(set.get(i).map_or("-".into(), |c| {
-                format!("{} {}", if c.reproduced { "yes:" } else { "no:" }, c.ours)
-            }));
-        }
-        table.row(row);
-    }
-    (table, claims)
-}
-
-fn compare(out: &Path) -> Result<(), Failure> {
-    let results = run_settings(&SETTINGS)?;
-    let dir = out.join("compare");
-    let runs = runs_table(&results, &dir)?;
-    let (claims, verdicts) = claims_table(&results);
-    let mut notes = vec![];
-    for set in &results {
-        for (sc, runs) in &set.experiments {
-            if let Some((label, run)) = runs.first() {
-                for n in &run.notes {
-                    notes.push(format!(
-                        "{} {} {label}: {n}",
-                        setting_name(set.plant, set.design),
-                        sc.name
-                    ));
-                }
-            }
-        }
-    }
-    let md = format!(
-        "# The study's experiments on the physical plant\n\nSettings are plant/design model: `paper-linear/paper` is the study's own set-up; `exact/paper` runs the study's controllers (designed on its model) on the exact nonlinear plant; `exact/exact` designs them on the exact model's linearization.\n\n## Claims\n\n{}\n## Runs\n\n{}\n## Consistent starts\n\n{}\n",
-        claims.markdown(),
-        runs.markdown(),
-        notes.iter().map(|n| format!("- {n}\n")).collect::<String>()
-    );
-    write_atomic(&dir.join("compare.md"), md.as_bytes()).map_err(internal)?;
-    let json: Vec<_> = results
-        .iter()
-        .zip(&verdicts)
-        .map(|(set, claims)| {
-            serde_json::json!({
-                "plant": set.plant,
-                "design": set.design,
-                "claims": claims,
-                "runs": set.experiments.iter().flat_map(|(sc, runs)| runs.iter().map(move |(l, r)| serde_json::json!({
-                    "scenario": sc.name,
-                    "run": l,
-                    "metrics": Metrics::of(r, sc.layout(), &sc.input_bounds),
-                    "notes": r.notes,
-                    "stopped": r.stopped,
-                }))).collect::<Vec<_>>(),
-            })
-        })
-        .collect();
-    write_atomic(
-        &dir.join("compare.json"),
-        serde_json::to_string_pretty(&json)
-            .map_err(internal)?
-            .as_bytes(),
-    )
-    .map_err(internal)?;
-    println!("The study's claims in each setting (plant/design model)\n");
-    print!("{claims}");
-    println!("\nEvery run\n");
-    print!("{runs}");
-    println!("\nwrote {}", dir.display());
-    Ok(())
 }
 
 fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
@@ -661,120 +498,4 @@ fn sweep_slack(setup: Setup, out: &Path) -> Result<(), Failure> {
     print!("{table}");
     println!("\nwrote {}", dir.display());
     Ok(())
-}
-
-/// The study's Table II (MATLAB on an i7), ms: average, maximum, minimum.
-const STUDY_TABLE2: [(&str, [Real; 3]); 2] = [
-    ("LQR", [0.01225, 0.0338, 0.00798]),
-    ("MPC", [5.8, 6.8, 4.9]),
-];
-
-fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
-    // times[controller][run]: one row of step times per repetition of each run.
-    let mut times: [Vec<Vec<Vec<u64>>>; 2] = [vec![], vec![]];
-    let bar = indicatif::ProgressBar::new((2 * repeat) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len}")
-            .map_err(internal)?,
-    );
-    for name in ["fig3", "fig5"] {
-        bar.set_message(name);
-        let mut sc = builtin(name)?;
-        sc.plant = PlantKind::Discrete;
-        let mut reps: Vec<(bool, Vec<Vec<u64>>)> = vec![];
-        for _ in 0..repeat {
-            for (i, (label, run)) in sc.execute()?.into_iter().enumerate() {
-                if reps.len() <= i {
-                    reps.push((label.starts_with("mpc"), vec![]));
-                }
-                reps[i]
-                    .1
-                    .push(run.samples.iter().map(|s| s.step_ns).collect());
-            }
-            bar.inc(1);
-        }
-        for (is_mpc, r) in reps {
-            times[usize::from(is_mpc)].push(r);
-        }
-    }
-    bar.finish_and_clear();
-    let stats: Vec<TimingStats> = times
-        .iter()
-        .map(|runs| {
-            // Worst step over every run of the controller; the rest over all steps.
-            let per_run: Vec<TimingStats> = runs
-                .iter()
-                .map(|r| TimingStats::from_repetitions(r))
-                .collect();
-            let all: Vec<u64> = runs.iter().flatten().flatten().copied().collect();
-            let mut s = TimingStats::from_ns(&all);
-            s.worst_step_us = per_run
-                .iter()
-                .filter_map(|p| p.worst_step_us)
-                .reduce(Real::max);
-            s
-        })
-        .collect();
-    let mut table = Table::new([
-        "controller",
-        "steps",
-        "avg us",
-        "max us",
-        "min us",
-        "median us",
-        "p99 us",
-        "worst step us",
-        "study avg us",
-        "study max us",
-        "study min us",
-        "avg ratio",
-    ]);
-    for ((name, study), s) in STUDY_TABLE2.iter().zip(&stats) {
-        let us = study.map(|v| v * 1000.0);
-        table.row([
-            name.to_string(),
-            s.steps.to_string(),
-            format!("{:.3}", s.mean_us),
-            format!("{:.3}", s.max_us),
-            format!("{:.3}", s.min_us),
-            format!("{:.3}", s.median_us),
-            format!("{:.3}", s.p99_us),
-            s.worst_step_us.map_or("-".into(), |w| format!("{w:.3}")),
-            format!("{:.2}", us[0]),
-            format!("{:.2}", us[1]),
-            format!("{:.2}", us[2]),
-            format!("{:.0}x", us[0] / s.mean_us),
-        ]);
-    }
-    let machine = machine_name();
-    let md = format!("# Per-step controller time over fig3 and fig5 ({repeat} repetitions, discrete plant)\n\nMachine: {machine}. Study: MATLAB on an Intel i7. Worst step: the slowest step's median over the repetitions (max us includes the operating system's preemptions).\n\n{}", table.markdown());
-    let dir = out.join("bench");
-    write_atomic(&dir.join("table2.md"), md.as_bytes()).map_err(internal)?;
-    let json = serde_json::json!({ "machine": machine, "repeat": repeat, "lqr": stats[0], "mpc": stats[1], "study_ms": { "lqr": STUDY_TABLE2[0].1, "mpc": STUDY_TABLE2[1].1 } });
-    write_atomic(
-        &dir.join("table2.json"),
-        serde_json::to_string_pretty(&json)
-            .map_err(internal)?
-            .as_bytes(),
-    )
-    .map_err(internal)?;
-    println!(
-        "Per-step controller time over fig3 and fig5, {repeat} repetitions each, on {machine}\n"
-    );
-    print!("{table}");
-    println!("\nwrote {}", dir.display());
-    Ok(())
-}
-
-/// CPU model from /proc/cpuinfo, or the architecture.
-pub fn machine_name() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|m| m.trim().to_string())
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }

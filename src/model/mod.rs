@@ -11,6 +11,8 @@ mod paper;
 mod params;
 
 pub use layout::{Layout, Quantity};
-pub use multibody::{Ball, Linearization, Multibody, MultibodyError, Variant, CONSTRAINT_DECAY};
+pub use multibody::{
+    Ball, Linearization, Multibody, MultibodyError, Slips, Variant, CONSTRAINT_DECAY,
+};
 pub use paper::paper_linear;
 pub use params::{ParamError, Params};

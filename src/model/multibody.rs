@@ -59,6 +59,27 @@ pub enum Ball {
     Rolling,
 }
 
+/// The two physical slips of the study's model (DESIGN.md section 2), each switchable so
+/// that its effect can be measured alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Slips {
+    /// The beam's kinetic energy taken with `rho = m_B / L`: twice its mass.
+    pub double_beam_mass: bool,
+    /// The beam-length closure `|e_n - e_1| = 2L` not enforced.
+    pub open_chain: bool,
+}
+
+impl Variant {
+    /// The slips of the variant: both in the study's model, none in the exact one.
+    pub fn slips(self) -> Slips {
+        let paper = self == Variant::Paper;
+        Slips {
+            double_beam_mass: paper,
+            open_chain: paper,
+        }
+    }
+}
+
 /// A failure of the model's numerics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MultibodyError {
@@ -96,7 +117,7 @@ struct Kinematics {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Multibody {
     params: Params,
-    variant: Variant,
+    slips: Slips,
     ball: Ball,
     layout: Layout,
     /// Abscissa of drone `i` (and of its cable's attachment on the beam, at rest).
@@ -127,6 +148,11 @@ pub const CONSTRAINT_DECAY: Real = 5.0;
 impl Multibody {
     /// Builds the model of `variant` for the given parameters (validated).
     pub fn new(params: &Params, variant: Variant, ball: Ball) -> Result<Self, ParamError> {
+        Self::with_slips(params, variant.slips(), ball)
+    }
+
+    /// Builds the model with any combination of the study's slips.
+    pub fn with_slips(params: &Params, slips: Slips, ball: Ball) -> Result<Self, ParamError> {
         params.validate()?;
         let n = params.n_drones();
         let l = params.half_length;
@@ -137,10 +163,7 @@ impl Multibody {
             .iter()
             .map(|&a| if a > 0.0 { -1.0 } else { 1.0 })
             .collect();
-        let f = match variant {
-            Variant::Paper => 2.0,
-            Variant::Exact => 1.0,
-        };
+        let f = if slips.double_beam_mass { 2.0 } else { 1.0 };
         let mut points: Vec<Point> = params
             .m_drones
             .iter()
@@ -171,7 +194,7 @@ impl Multibody {
         Ok(Multibody {
             hover: (0..n).map(|i| params.hover_lift(i)).collect(),
             params: params.clone(),
-            variant,
+            slips,
             ball,
             layout: Layout::new(n),
             anchors,
@@ -180,9 +203,9 @@ impl Multibody {
         })
     }
 
-    /// The variant.
-    pub fn variant(&self) -> Variant {
-        self.variant
+    /// The slips of this model.
+    pub fn slips(&self) -> Slips {
+        self.slips
     }
 
     /// The state layout.
@@ -202,7 +225,7 @@ impl Multibody {
 
     /// Number of holonomic constraints.
     pub fn n_constraints(&self) -> usize {
-        usize::from(self.variant == Variant::Exact) + 2 * (self.layout.n_drones - 2)
+        usize::from(!self.slips.open_chain) + 2 * (self.layout.n_drones - 2)
     }
 
     /// Lift of each drone at hover (the inputs are deviations from these), N.
@@ -246,7 +269,7 @@ impl Multibody {
             p.push(D::from(0.0));
         }
         c.clear();
-        if self.variant == Variant::Exact {
+        if !self.slips.open_chain {
             let (dx, dz) = (last[0] - first[0], last[1] - first[1]);
             c.push((dx * dx + dz * dz - 4.0 * l * l) * (0.25 / l));
         }

@@ -81,7 +81,7 @@ impl<'a> Experiments<'a> {
                 reproduced: ok,
                 why: match t {
                     Some(t) if !ok => format!(
-                        "the ball falls, {:.2} s earlier: the 1 m altitude offset tilts the beam from t = 0 and no input within reach keeps |x| below about 1.38 m",
+                        "the ball falls, {:.2} s earlier: the 1 m altitude offset tilts the beam from t = 0, and with F four integrations from x no input within the bounds can level it in time",
                         1.75 - t
                     ),
                     None => "the ball stays on the beam".into(),
@@ -113,7 +113,7 @@ impl<'a> Experiments<'a> {
                 why: if kept(&mpc) {
                     String::new()
                 } else {
-                    "from the study's start no input within the force bounds keeps |x| <= L (DESIGN.md section 3): the hard problem is infeasible, and the soft MPC lets the ball off".into()
+                    "from the study's start no input within the force bounds keeps |x| <= L: with the bound hard the MPC's problem is infeasible at the first steps, so the bound is soft and the ball leaves the beam".into()
                 },
             });
             let rise = |label| {
@@ -230,7 +230,7 @@ impl<'a> Experiments<'a> {
                 why: if kept(&mpc) {
                     String::new()
                 } else {
-                    "the start is infeasible for any controller; the later falls follow the disturbances, which move the ball or a drone faster than bounded forces can answer".into()
+                    "the first fall comes from the start, infeasible for any controller within the force bounds; the other two follow the drone displacements at 20 s and 28 s".into()
                 },
             });
             if let (Some((s, rl)), Some((_, rm))) =

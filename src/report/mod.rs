@@ -3,10 +3,12 @@
 
 mod claims;
 mod metrics;
+mod plot;
 mod table;
 
 pub use claims::{rise_time, settling_time, Claim, Experiments};
 pub use metrics::{Metrics, TimingStats};
+pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
 pub use table::Table;
 
 use crate::model::Layout;

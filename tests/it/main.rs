@@ -6,4 +6,5 @@ mod lqr;
 mod model;
 mod mpc;
 mod multibody;
+mod report;
 mod sim;
