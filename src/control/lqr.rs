@@ -133,23 +133,27 @@ fn newton_refine(
         return (p, best);
     }
     let (a, b) = (&sys.a, &sys.b);
-    for _ in 0..2 {
+    for _ in 0..8 {
         let s = r + b.transpose() * &p * b;
         let Some(k) = s.lu().solve(&(b.transpose() * &p * a)) else {
             break;
         };
+        // Newton's step in correction form: with F(P) = A'PA - P - A'PB K + Q and
+        // A_cl = A - B K, solve A_cl' X A_cl - X = -F(P) and take P + X. (The equivalent
+        // form that solves for P itself stalls near 1e-9 on ill-conditioned instances: it
+        // recomputes the large terms that the correction form leaves out.)
         let acl = a - b * &k;
+        let residual = a.transpose() * &p * a - &p - (b.transpose() * &p * a).transpose() * &k + q;
         let lhs =
             DMatrix::<Real>::identity(n * n, n * n) - acl.transpose().kronecker(&acl.transpose());
-        let rhs = q + k.transpose() * r * &k;
         let Some(sol) = lhs
             .lu()
-            .solve(&DMatrix::from_column_slice(n * n, 1, rhs.as_slice()))
+            .solve(&DMatrix::from_column_slice(n * n, 1, residual.as_slice()))
         else {
             break;
         };
-        let next = DMatrix::from_column_slice(n, n, sol.as_slice());
-        let next = (&next + next.transpose()) * 0.5;
+        let x = DMatrix::from_column_slice(n, n, sol.as_slice());
+        let next = &p + (&x + x.transpose()) * 0.5;
         let res = riccati_residual(sys, q, r, &next);
         if !(res < best) {
             break;

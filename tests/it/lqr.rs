@@ -128,3 +128,27 @@ proptest! {
         }
     }
 }
+
+/// An instance proptest found: P ~ 1e5 against Q = 1e-3 I, where a 1e-9 relative error in P
+/// already gives a residual of 1e-3; Newton's correction form still reaches 1e-11.
+#[test]
+fn ill_conditioned_instance_is_polished() {
+    #[rustfmt::skip]
+    let a = DMatrix::from_vec(3, 3, vec![
+        0.9663195619911933, -0.3879808394190035, -1.4222078596435996,
+        -1.2876212596310816, 1.4029524237462072, 0.06848877394385505,
+        -0.8368477723857601, 0.27815118580129083, 1.4001892230468638]);
+    let b = DMatrix::from_vec(
+        3,
+        1,
+        vec![0.37401480114479846, 0.7113679424704796, -0.4342060377781121],
+    );
+    let sys = DiscreteSs::new(a, b, 1.0).unwrap();
+    let l = dlqr(
+        &sys,
+        &(DMatrix::identity(3, 3) * 1e-3),
+        &(DMatrix::identity(1, 1) * 0.01),
+    )
+    .unwrap();
+    assert!(l.residual <= 1e-11, "residual {:e}", l.residual);
+}
