@@ -23,21 +23,15 @@ impl Table {
         self.rows.push(cells.into_iter().map(Into::into).collect());
     }
 
-    fn widths(&self) -> Vec<usize> {
-        let mut w: Vec<usize> = self.header.iter().map(|h| h.chars().count()).collect();
-        for r in &self.rows {
-            for (i, c) in r.iter().enumerate() {
-                if i < w.len() {
-                    w[i] = w[i].max(c.chars().count());
-                }
-            }
-        }
-        w
-    }
-
     /// The table as Markdown.
     pub fn markdown(&self) -> String {
-        let w = self.widths();
+        // A `|` inside a cell would end it: escape it, and size the columns after escaping.
+        let escape = |cells: &[String]| -> Vec<String> {
+            cells.iter().map(|c| c.replace('|', "\\|")).collect()
+        };
+        let header = escape(&self.header);
+        let rows: Vec<Vec<String>> = self.rows.iter().map(|r| escape(r)).collect();
+        let w = widths(&header, &rows);
         let line = |cells: &[String]| {
             let c: Vec<String> = cells
                 .iter()
@@ -46,7 +40,7 @@ impl Table {
                 .collect();
             format!("| {} |\n", c.join(" | "))
         };
-        let mut s = line(&self.header);
+        let mut s = line(&header);
         s.push_str(&format!(
             "|{}|\n",
             w.iter()
@@ -54,11 +48,24 @@ impl Table {
                 .collect::<Vec<_>>()
                 .join("|")
         ));
-        for r in &self.rows {
+        for r in &rows {
             s.push_str(&line(r));
         }
         s
     }
+}
+
+/// Width of each column: its widest cell, header included.
+fn widths(header: &[String], rows: &[Vec<String>]) -> Vec<usize> {
+    let mut w: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
+    for r in rows {
+        for (i, c) in r.iter().enumerate() {
+            if i < w.len() {
+                w[i] = w[i].max(c.chars().count());
+            }
+        }
+    }
+    w
 }
 
 fn numeric(s: &str) -> bool {
@@ -68,7 +75,7 @@ fn numeric(s: &str) -> bool {
 
 impl fmt::Display for Table {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let w = self.widths();
+        let w = widths(&self.header, &self.rows);
         let render = |f: &mut fmt::Formatter<'_>, cells: &[String]| -> fmt::Result {
             let parts: Vec<String> = cells
                 .iter()
