@@ -375,7 +375,7 @@ fn slip_effects(bar: &indicatif::ProgressBar) -> Result<Vec<SlipEffect>, Failure
         let model = Multibody::with_slips(&sc.params, slips, Ball::Sliding).map_err(internal)?;
         let poles = crate::lti::sorted_eigenvalues(&model.linearize().map_err(internal)?.minimal.a);
         let mut plant = MultibodyPlant::new("slips", model, sc.ts, MULTIBODY_TOLERANCES);
-        let mut controller = sc.controller(&sc.runs[0], &design)?;
+        let mut controller = sc.controller(0, &design)?;
         let run = Simulator {
             plant: &mut plant,
             controller: controller.as_mut(),

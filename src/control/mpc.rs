@@ -34,8 +34,8 @@ pub enum MpcError {
     /// Weight vector of the wrong size or with a bad entry.
     #[error("`{key}` = {value}: {allowed}")]
     Weight {
-        /// Which weight.
-        key: &'static str,
+        /// Which weight (its key in a scenario file's controller table).
+        key: String,
         /// What was given.
         value: String,
         /// What is allowed.
@@ -566,7 +566,7 @@ pub struct Mpc {
     hard_warm: bool,
 }
 
-fn check_weights(key: &'static str, v: &[Real], len: usize, strict: bool) -> Result<(), MpcError> {
+fn check_weights(key: &str, v: &[Real], len: usize, strict: bool) -> Result<(), MpcError> {
     let ok = v.len() == len
         && v.iter()
             .all(|&x| x.is_finite() && if strict { x > 0.0 } else { x >= 0.0 });
@@ -574,7 +574,7 @@ fn check_weights(key: &'static str, v: &[Real], len: usize, strict: bool) -> Res
         Ok(())
     } else {
         Err(MpcError::Weight {
-            key,
+            key: key.to_string(),
             value: format!("{v:?}"),
             allowed: format!(
                 "{len} finite numbers {} 0 (the diagonal)",
@@ -600,7 +600,7 @@ impl Mpc {
         check_weights("r", &settings.r, nu, true)?;
         if bounds.lower.len() != nu || bounds.upper.len() != nu {
             return Err(MpcError::Weight {
-                key: "input_bounds",
+                key: "input_bounds".into(),
                 value: format!("{bounds:?}"),
                 allowed: format!("{nu} lower and {nu} upper bounds"),
             });
@@ -629,14 +629,14 @@ impl Mpc {
             if let Softness::Soft { l1, quadratic } = b.softness {
                 if !(l1.is_finite() && l1 > 0.0) {
                     return Err(MpcError::Weight {
-                        key: "l1",
+                        key: format!("state_bounds[{i}].l1"),
                         value: l1.to_string(),
                         allowed: "finite and > 0".into(),
                     });
                 }
                 if !(quadratic.is_finite() && quadratic >= 0.0) {
                     return Err(MpcError::Weight {
-                        key: "quadratic",
+                        key: format!("state_bounds[{i}].quadratic"),
                         value: quadratic.to_string(),
                         allowed: "finite and >= 0".into(),
                     });
@@ -645,7 +645,7 @@ impl Mpc {
         }
         if !(settings.qp.tolerance.is_finite() && settings.qp.tolerance > 0.0) {
             return Err(MpcError::Weight {
-                key: "qp.tolerance",
+                key: "qp.tolerance".into(),
                 value: settings.qp.tolerance.to_string(),
                 allowed: "finite and > 0".into(),
             });

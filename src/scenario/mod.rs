@@ -31,6 +31,8 @@ pub enum ScenarioError {
     Lqr {
         /// Run label.
         run: String,
+        /// Run index.
+        index: usize,
         /// Cause.
         source: LqrError,
     },
@@ -39,6 +41,8 @@ pub enum ScenarioError {
     Mpc {
         /// Run label.
         run: String,
+        /// Run index.
+        index: usize,
         /// Cause.
         source: MpcError,
     },
@@ -58,6 +62,37 @@ pub enum ScenarioError {
     /// No built-in scenario has that name.
     #[error("unknown scenario `{0}`; built-ins: fig3, fig4, fig5")]
     Unknown(String),
+}
+
+impl ScenarioError {
+    /// Where in a scenario file the error is: a dotted key path (`runs[1].controller.r`,
+    /// `params.m_ball`, `events[2].t`), or `None` if no key is at fault.
+    pub fn key_path(&self) -> Option<String> {
+        let run = |i: &usize, key: &str| format!("runs[{i}].controller{key}");
+        match self {
+            ScenarioError::Param(e) => Some(format!("params.{}", e.field)),
+            ScenarioError::Lti(_) => Some("ts".into()),
+            ScenarioError::Lqr { index, source, .. } => Some(match source {
+                LqrError::RNotPositiveDefinite => run(index, ".r"),
+                LqrError::QNotPositiveSemidefinite => run(index, ".q"),
+                LqrError::Dimension(_) => run(index, ""),
+                LqrError::NotStabilizable(_) | LqrError::NoConvergence(_) => "design".into(),
+            }),
+            ScenarioError::Mpc { index, source, .. } => Some(match source {
+                MpcError::Horizon(_) => run(index, ".horizon"),
+                MpcError::Weight { key, .. } if key.starts_with("input_bounds") => key.clone(),
+                MpcError::Weight { key, .. } => run(index, &format!(".{key}")),
+                MpcError::Bound { key, .. } if key.starts_with("input_bounds") => key.clone(),
+                MpcError::Bound { key, .. } => run(index, &format!(".{key}")),
+                MpcError::Index(..) => run(index, ".state_bounds"),
+                MpcError::Terminal(_) => run(index, ".terminal"),
+                MpcError::Hessian => run(index, ".r"),
+            }),
+            ScenarioError::Invalid { key, .. } => Some(key.clone()),
+            ScenarioError::Multibody(_) => Some("design".into()),
+            ScenarioError::Unknown(_) => None,
+        }
+    }
 }
 
 /// Which controller a run uses.
@@ -306,18 +341,92 @@ impl Scenario {
         }
         let b = &self.input_bounds;
         let m = self.layout().n_inputs();
-        if b.lower.len() != m
-            || b.upper.len() != m
-            || b.lower
-                .iter()
-                .zip(&b.upper)
-                .any(|(l, u)| !(l.is_finite() && u.is_finite() && l < u))
-        {
-            return Err(invalid(
-                "input_bounds",
-                format!("{b:?}"),
-                &format!("{m} finite pairs with lower < upper"),
-            ));
+        for (key, v) in [
+            ("input_bounds.lower", &b.lower),
+            ("input_bounds.upper", &b.upper),
+        ] {
+            if v.len() != m {
+                return Err(invalid(
+                    key,
+                    format!("{v:?}"),
+                    &format!("{m} numbers, one per drone"),
+                ));
+            }
+        }
+        for j in 0..m {
+            let (l, u) = (b.lower[j], b.upper[j]);
+            if !(l.is_finite() && u.is_finite() && l < u) {
+                return Err(invalid(
+                    &format!("input_bounds.lower[{j}]"),
+                    format!("{l} (upper {u})"),
+                    "finite, below the upper bound",
+                ));
+            }
+        }
+        let mut previous = 0.0;
+        for (i, e) in self.events.iter().enumerate() {
+            let key = format!("events[{i}].t");
+            if !(e.t.is_finite() && e.t >= 0.0 && e.t <= self.duration) {
+                return Err(invalid(
+                    &key,
+                    e.t.to_string(),
+                    &format!("a time inside the run, 0 to {} s", self.duration),
+                ));
+            }
+            if e.t < previous {
+                return Err(invalid(
+                    &key,
+                    e.t.to_string(),
+                    &format!("not before the previous event ({previous} s): events in time order"),
+                ));
+            }
+            previous = e.t;
+            let (EventAction::SetState { index, value }
+            | EventAction::SetReference { index, value }) = e.action;
+            if index >= n {
+                return Err(invalid(
+                    &format!("events[{i}]"),
+                    index.to_string(),
+                    &format!("a state index below {n}"),
+                ));
+            }
+            if !value.is_finite() {
+                return Err(invalid(
+                    &format!("events[{i}].value"),
+                    value.to_string(),
+                    "finite",
+                ));
+            }
+        }
+        if self.runs.is_empty() {
+            return Err(invalid("runs", "[]".into(), "at least one run"));
+        }
+        for (i, r) in self.runs.iter().enumerate() {
+            if r.label.is_empty() || r.label.contains(['/', '\\']) || r.label.starts_with('.') {
+                return Err(invalid(
+                    &format!("runs[{i}].label"),
+                    format!("{:?}", r.label),
+                    "a non-empty file name (no '/', not starting with '.')",
+                ));
+            }
+            if self.runs[..i].iter().any(|o| o.label == r.label) {
+                return Err(invalid(
+                    &format!("runs[{i}].label"),
+                    format!("{:?}", r.label),
+                    "unique among the runs",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Validates the scenario and builds its design model and every controller, so that a
+    /// bad setting is reported before anything runs.
+    pub fn check(&self) -> Result<(), ScenarioError> {
+        self.validate()?;
+        let design = self.design(self.ts)?;
+        for i in 0..self.runs.len() {
+            self.controller(i, &design)?;
         }
         Ok(())
     }
@@ -326,7 +435,12 @@ impl Scenario {
     /// closed form, or the exact model's linearization in the study's coordinates.
     pub fn design(&self, ts: Real) -> Result<Design, ScenarioError> {
         let continuous = match self.design {
-            Variant::Paper => paper_linear(&self.params)?,
+            Variant::Paper if self.params.n_drones() == 2 => paper_linear(&self.params)?,
+            Variant::Paper => {
+                Multibody::new(&self.params, Variant::Paper, Ball::Sliding)?
+                    .linearize()?
+                    .full
+            }
             Variant::Exact => {
                 Multibody::new(&self.params, Variant::Exact, Ball::Sliding)?
                     .linearize()?
@@ -343,9 +457,10 @@ impl Scenario {
     /// Builds the controller of a run on the design model.
     pub fn controller(
         &self,
-        run: &RunSpec,
+        index: usize,
         design: &Design,
     ) -> Result<Box<dyn Controller>, ScenarioError> {
+        let run = &self.runs[index];
         match &run.controller {
             ControllerSpec::Lqr { q, r, saturate } => {
                 let lqr = dlqr(
@@ -355,6 +470,7 @@ impl Scenario {
                 )
                 .map_err(|source| ScenarioError::Lqr {
                     run: run.label.clone(),
+                    index,
                     source,
                 })?;
                 let sat = saturate.then(|| self.input_bounds.clone());
@@ -369,6 +485,7 @@ impl Scenario {
                 )
                 .map_err(|source| ScenarioError::Mpc {
                     run: run.label.clone(),
+                    index,
                     source,
                 })?,
             )),
@@ -404,28 +521,38 @@ impl Scenario {
 
     /// Runs every run of the scenario on its plant.
     pub fn execute(&self) -> Result<Vec<(String, Run)>, ScenarioError> {
-        self.validate()?;
-        let ts = self.ts;
-        let design = self.design(ts)?;
+        self.check()?;
+        let design = self.design(self.ts)?;
+        (0..self.runs.len())
+            .map(|i| {
+                let mut samples = vec![];
+                let mut run = self.run_one(i, &design, &mut |s| samples.push(s.clone()))?;
+                run.samples = samples;
+                Ok((self.runs[i].label.clone(), run))
+            })
+            .collect()
+    }
+
+    /// Runs run `index` on the scenario's plant, handing every step to `sink` (the returned
+    /// run keeps no samples).
+    pub fn run_one(
+        &self,
+        index: usize,
+        design: &Design,
+        sink: &mut dyn FnMut(&crate::sim::Sample),
+    ) -> Result<Run, ScenarioError> {
+        let mut controller = self.controller(index, design)?;
+        let mut plant = self.build_plant(self.ts)?;
         let layout = self.layout();
-        let mut results = vec![];
-        for run in &self.runs {
-            let mut controller = self.controller(run, &design)?;
-            let mut plant = self.build_plant(ts)?;
-            let mut sim = Simulator {
-                plant: plant.as_mut(),
-                controller: controller.as_mut(),
-                ts,
-                ball: (
-                    layout.position(Quantity::BallPosition),
-                    self.params.half_length,
-                ),
-            };
-            results.push((
-                run.label.clone(),
-                sim.run(&self.x0, &self.x_ref, self.duration, &self.events),
-            ));
-        }
-        Ok(results)
+        let mut sim = Simulator {
+            plant: plant.as_mut(),
+            controller: controller.as_mut(),
+            ts: self.ts,
+            ball: (
+                layout.position(Quantity::BallPosition),
+                self.params.half_length,
+            ),
+        };
+        Ok(sim.run_streaming(&self.x0, &self.x_ref, self.duration, &self.events, sink))
     }
 }

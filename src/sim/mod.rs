@@ -108,11 +108,29 @@ impl Simulator<'_> {
     /// Runs from `x0` with reference `x_ref0` for `duration` seconds with the given events
     /// (sorted by time).
     pub fn run(&mut self, x0: &[Real], x_ref0: &[Real], duration: Real, events: &[Event]) -> Run {
+        let mut samples = Vec::new();
+        let mut run = self.run_streaming(x0, x_ref0, duration, events, &mut |s| {
+            samples.push(s.clone())
+        });
+        run.samples = samples;
+        run
+    }
+
+    /// Like [`Simulator::run`], but hands every step to `sink` instead of keeping it: the
+    /// returned run has no samples, and memory does not grow with the duration.
+    pub fn run_streaming(
+        &mut self,
+        x0: &[Real],
+        x_ref0: &[Real],
+        duration: Real,
+        events: &[Event],
+        sink: &mut dyn FnMut(&Sample),
+    ) -> Run {
         let n = x0.len();
         let m = self.plant.n_inputs();
         let steps = (duration / self.ts - 1e-9).ceil().max(0.0) as usize;
         let (mut x, mut x_ref, mut u) = (x0.to_vec(), x_ref0.to_vec(), vec![0.0; m]);
-        let mut samples = Vec::with_capacity(steps);
+        let mut recorded = 0usize;
         let mut crossings = Vec::new();
         let mut next_event = 0;
         let (mut notes, mut stopped) = (Vec::new(), None);
@@ -162,7 +180,7 @@ impl Simulator<'_> {
                     value: x[ball].abs(),
                 };
             }
-            samples.push(Sample {
+            sink(&Sample {
                 t,
                 x: x.clone(),
                 u: u.clone(),
@@ -170,6 +188,7 @@ impl Simulator<'_> {
                 info,
                 step_ns,
             });
+            recorded += 1;
             let mut prev = (0.0, x.clone());
             let rate = ball - n / 2;
             let advanced = self.plant.advance(&mut x, &u, &mut |tau, xs| {
@@ -198,15 +217,10 @@ impl Simulator<'_> {
                 ));
             }
         }
-        let final_time = samples.last().map_or(0.0, |s| s.t + self.ts);
         Run {
-            samples,
+            samples: Vec::new(),
             final_state: x,
-            final_time: if stopped.is_some() {
-                final_time
-            } else {
-                steps as Real * self.ts
-            },
+            final_time: recorded as Real * self.ts,
             crossings,
             peak_ball,
             notes,

@@ -335,10 +335,10 @@ fn bad_settings_are_typed_errors() {
     assert_eq!(build(s), MpcError::Horizon(0));
     let mut s = settings();
     s.r = vec![0.004, 0.0];
-    assert!(matches!(build(s), MpcError::Weight { key: "r", .. }));
+    assert!(matches!(build(s), MpcError::Weight { key, .. } if key == "r"));
     let mut s = settings();
     s.q[3] = f64::NAN;
-    assert!(matches!(build(s), MpcError::Weight { key: "q", .. }));
+    assert!(matches!(build(s), MpcError::Weight { key, .. } if key == "q"));
     let mut s = settings();
     s.state_bounds[0].lower = 2.0;
     let e = build(s);
@@ -351,7 +351,7 @@ fn bad_settings_are_typed_errors() {
         l1: -1.0,
         quadratic: 0.0,
     };
-    assert!(matches!(build(s), MpcError::Weight { key: "l1", .. }));
+    assert!(matches!(build(s), MpcError::Weight { key, .. } if key == "state_bounds[0].l1"));
     let mut s = settings();
     s.state_bounds[0].index = 10;
     assert_eq!(build(s), MpcError::Index(10, 10));
