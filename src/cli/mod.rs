@@ -10,8 +10,12 @@ use crate::control::dlqr;
 use crate::control::Softness;
 use crate::lti::c2d;
 use crate::model::{paper_linear, Ball, Layout, Params, Variant};
-use crate::report::{fmt, run_csv, write_atomic, Metrics, Table, TimingStats};
-use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError};
+use crate::report::{
+    fmt, write_atomic, AtomicFile, CsvWriter, Metrics, MetricsAccumulator, Table, TimingStats,
+};
+use crate::scenario::{
+    builtin, load, ControllerSpec, PlantKind, Scenario, ScenarioError, ScenarioFile,
+};
 use crate::Real;
 use clap::{Parser, Subcommand};
 use nalgebra::{Complex, DMatrix};
@@ -50,9 +54,10 @@ enum Command {
         #[arg(long, default_value_t = 0.004)]
         r: Real,
     },
-    /// Run a built-in scenario (fig3, fig4, fig5): CSV per run, a JSON summary, a table.
+    /// Run a built-in scenario (fig3, fig4, fig5) or a scenario file: CSV per run, a JSON
+    /// summary, a table.
     Simulate {
-        /// Scenario name.
+        /// Built-in name (fig3, fig4, fig5) or path of a scenario file (.toml).
         scenario: String,
         #[command(flatten)]
         setup: Setup,
@@ -61,6 +66,11 @@ enum Command {
         out: PathBuf,
         #[command(flatten)]
         softening: Softening,
+    },
+    /// Scenario files: print a built-in as a file, or check a file.
+    Scenario {
+        #[command(subcommand)]
+        action: ScenarioAction,
     },
     /// Softening sensitivity: fig3 and fig5 MPC over L1 weights and hard bounds.
     SweepSlack {
@@ -95,6 +105,20 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum ScenarioAction {
+    /// Print a built-in scenario (fig3, fig4, fig5) as a TOML file that runs identically.
+    Show {
+        /// Built-in name.
+        name: String,
+    },
+    /// Load a scenario file and build every controller, without running it.
+    Check {
+        /// The file.
+        file: PathBuf,
     },
 }
 
@@ -215,15 +239,47 @@ fn run(cli: Cli) -> Result<(), Failure> {
             out,
             softening,
         } => {
-            let mut sc = builtin(&scenario)?;
+            let mut sc = scenario_by_name_or_file(&scenario)?;
             setup.apply(&mut sc);
             softening.apply(&mut sc);
             simulate(&sc, &out)
         }
+        Command::Scenario { action } => match action {
+            ScenarioAction::Show { name } => {
+                print!(
+                    "{}",
+                    ScenarioFile::from_scenario(&builtin(&name)?).to_toml()
+                );
+                Ok(())
+            }
+            ScenarioAction::Check { file } => {
+                let sc = load(&file).map_err(input)?;
+                println!(
+                    "{}: scenario `{}`, {} runs, {} events, {} s on the {} plant: valid",
+                    file.display(),
+                    sc.name,
+                    sc.runs.len(),
+                    sc.events.len(),
+                    fmt(sc.duration),
+                    sc.plant.name()
+                );
+                Ok(())
+            }
+        },
         Command::SweepSlack { setup, out } => sweep_slack(setup, &out),
         Command::Compare { out } => study::compare(&out),
         Command::Reproduce { out, repeat } => study::reproduce(&out, repeat.max(1)),
         Command::Bench { repeat, out } => study::bench(repeat.max(1), &out),
+    }
+}
+
+/// A built-in scenario by name, or a scenario file by path (`*.toml`, or any existing file).
+fn scenario_by_name_or_file(arg: &str) -> Result<Scenario, Failure> {
+    let path = Path::new(arg);
+    if arg.ends_with(".toml") || path.is_file() {
+        load(path).map_err(input)
+    } else {
+        Ok(builtin(arg)?)
     }
 }
 
@@ -302,6 +358,10 @@ struct RunSummary<'a> {
     label: &'a str,
     csv: String,
     metrics: Metrics,
+    /// What the plant changed to make states consistent.
+    notes: Vec<String>,
+    /// Why the run stopped early, if it did.
+    stopped: Option<String>,
     /// Machine-dependent: excluded from golden comparisons.
     timing: TimingStats,
 }
@@ -346,30 +406,63 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
     cells
 }
 
+/// Runs every run of a scenario, streaming each trajectory to its CSV file (memory does
+/// not grow with the duration: only the step times are kept, 8 bytes a step).
 fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
-    let results = scenario.execute()?;
+    scenario.check()?;
+    let design = scenario.design(scenario.ts)?;
     let layout = scenario.layout();
     let dir = out.join(&scenario.name);
     let mut table = Table::new(std::iter::once("run").chain(RUN_COLUMNS));
     let mut runs = vec![];
-    for (label, run) in &results {
+    let mut messages = vec![];
+    for (i, spec) in scenario.runs.iter().enumerate() {
+        let label = spec.label.as_str();
         let csv_name = format!("{label}.csv");
-        write_atomic(&dir.join(&csv_name), run_csv(layout, run).as_bytes())
-            .map_err(|e| Failure::Internal(e.into()))?;
-        let m = Metrics::of(run, layout, &scenario.input_bounds);
-        table.row(std::iter::once(label.clone()).chain(metric_cells(&m)));
-        let ns: Vec<u64> = run.samples.iter().map(|s| s.step_ns).collect();
+        let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
+        let mut csv = Some(CsvWriter::new(file, layout).map_err(internal)?);
+        let mut write_error = None;
+        let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
+        let mut ns = vec![];
+        let run = scenario.run_one(i, &design, &mut |s| {
+            metrics.add(s);
+            ns.push(s.step_ns);
+            if let Some(w) = csv.as_mut() {
+                if let Err(e) = w.sample(s) {
+                    write_error = Some(e);
+                    csv = None;
+                }
+            }
+        })?;
+        if let Some(e) = write_error {
+            return Err(internal(e));
+        }
+        if let Some(w) = csv {
+            w.finish(&run)
+                .map_err(internal)?
+                .commit()
+                .map_err(internal)?;
+        }
+        let m = metrics.finish(&run);
+        table.row(std::iter::once(label.to_string()).chain(metric_cells(&m)));
+        messages.extend(run.notes.iter().map(|n| format!("note ({label}): {n}")));
+        if let Some(why) = &run.stopped {
+            messages.push(format!(
+                "stopped ({label}): {why}; {csv_name} holds the steps before"
+            ));
+        }
         runs.push(RunSummary {
             label,
             csv: csv_name,
             metrics: m,
+            notes: run.notes.clone(),
+            stopped: run.stopped.clone(),
             timing: TimingStats::from_ns(&ns),
         });
     }
     let summary = Summary { scenario, runs };
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| Failure::Internal(e.into()))?;
-    write_atomic(&dir.join("summary.json"), json.as_bytes())
-        .map_err(|e| Failure::Internal(e.into()))?;
+    let json = serde_json::to_string_pretty(&summary).map_err(internal)?;
+    write_atomic(&dir.join("summary.json"), json.as_bytes()).map_err(internal)?;
     println!(
         "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, |x| <= {} m\n",
         scenario.name,
@@ -382,13 +475,8 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
         fmt(scenario.params.half_length)
     );
     print!("{table}");
-    for (label, run) in &results {
-        for note in &run.notes {
-            println!("note ({label}): {note}");
-        }
-        if let Some(why) = &run.stopped {
-            println!("stopped ({label}): {why}");
-        }
+    for m in &messages {
+        println!("{m}");
     }
     println!("\nwrote {}", dir.display());
     Ok(())

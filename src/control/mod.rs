@@ -10,6 +10,7 @@ mod mpc;
 pub use lqr::{dare, dlqr, riccati_residual, Dare, Lqr, LqrController, LqrError};
 pub use mpc::{
     CondensedQp, Mpc, MpcError, MpcSettings, Softness, StateBound, Terminal, DEFAULT_BALL_L1,
+    MAX_HORIZON,
 };
 
 use crate::Real;

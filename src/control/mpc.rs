@@ -28,8 +28,8 @@ use std::ops::AddAssign;
 /// Invalid MPC settings.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MpcError {
-    /// Horizon below 1.
-    #[error("horizon N = {0}: must be >= 1")]
+    /// Horizon outside `1..=MAX_HORIZON`.
+    #[error("horizon N = {0}: must be 1 to 500")]
     Horizon(usize),
     /// Weight vector of the wrong size or with a bad entry.
     #[error("`{key}` = {value}: {allowed}")]
@@ -122,6 +122,9 @@ pub struct MpcSettings {
     /// the timings). Without it a violating step reports `hard_feasible: None`.
     pub check_hard_feasibility: bool,
 }
+
+/// Longest horizon (the condensed problem is dense: its set-up grows as the cube of N).
+pub const MAX_HORIZON: usize = 500;
 
 /// Default L1 weight of the soft ball bound (chosen by `colift sweep-slack`; see README).
 pub const DEFAULT_BALL_L1: Real = 100.0;
@@ -593,8 +596,8 @@ impl Mpc {
         settings: MpcSettings,
     ) -> Result<Self, MpcError> {
         let (nx, nu) = (sys.n_states(), sys.n_inputs());
-        if settings.horizon == 0 {
-            return Err(MpcError::Horizon(0));
+        if !(1..=MAX_HORIZON).contains(&settings.horizon) {
+            return Err(MpcError::Horizon(settings.horizon));
         }
         check_weights("q", &settings.q, nx, false)?;
         check_weights("r", &settings.r, nu, true)?;

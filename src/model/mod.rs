@@ -15,4 +15,4 @@ pub use multibody::{
     Ball, Linearization, Multibody, MultibodyError, Slips, Variant, CONSTRAINT_DECAY,
 };
 pub use paper::paper_linear;
-pub use params::{ParamError, Params};
+pub use params::{ParamError, Params, MAX_DRONES};

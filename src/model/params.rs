@@ -3,6 +3,9 @@
 use crate::Real;
 use serde::{Deserialize, Serialize};
 
+/// Most drones a model may have (the dense linear algebra grows as the cube).
+pub const MAX_DRONES: usize = 16;
+
 /// A parameter that is out of its allowed range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("parameter `{field}` = {value}: must be {allowed}")]
@@ -61,7 +64,7 @@ impl Params {
     }
 
     /// Checks every field: masses and lengths finite and > 0, damping finite and >= 0,
-    /// gravity finite and > 0, at least two drones.
+    /// gravity finite and > 0, 2 to [`MAX_DRONES`] drones.
     pub fn validate(&self) -> Result<(), ParamError> {
         let positive = |field: String, value: Real| {
             if value.is_finite() && value > 0.0 {
@@ -79,11 +82,11 @@ impl Params {
         positive("half_length".into(), self.half_length)?;
         positive("cable".into(), self.cable)?;
         positive("gravity".into(), self.gravity)?;
-        if self.m_drones.len() < 2 {
+        if !(2..=MAX_DRONES).contains(&self.m_drones.len()) {
             return Err(ParamError {
                 field: "m_drones".into(),
                 value: self.m_drones.len() as Real,
-                allowed: "a list of at least two drone masses",
+                allowed: "a list of 2 to 16 drone masses",
             });
         }
         for (i, &m) in self.m_drones.iter().enumerate() {

@@ -95,46 +95,77 @@ impl TimingStats {
     }
 }
 
-impl Metrics {
-    /// Computes the metrics of a run.
-    pub fn of(run: &Run, layout: Layout, bounds: &InputBounds) -> Self {
-        let m = layout.n_inputs();
-        let mut input_range = vec![[Real::INFINITY, Real::NEG_INFINITY]; m];
-        let mut exceeded = false;
-        let mut lowest = Real::INFINITY;
-        let mut max_viol: Real = 0.0;
-        let mut unsolved = 0;
-        for s in &run.samples {
-            for (j, &u) in s.u.iter().enumerate() {
-                input_range[j][0] = input_range[j][0].min(u);
-                input_range[j][1] = input_range[j][1].max(u);
-                exceeded |= u < bounds.lower[j] - 1e-9 || u > bounds.upper[j] + 1e-9;
-            }
-            for i in 0..layout.n_drones {
-                lowest = lowest.min(s.x[layout.position(Quantity::Altitude(i))]);
-            }
-            max_viol = max_viol.max(s.info.predicted_violation);
-            unsolved += usize::from(s.info.status != crate::control::StepStatus::Solved);
+/// Builds [`Metrics`] step by step, so a streamed run needs no record of its samples.
+#[derive(Debug, Clone)]
+pub struct MetricsAccumulator {
+    layout: Layout,
+    bounds: InputBounds,
+    input_range: Vec<[Real; 2]>,
+    exceeded: bool,
+    lowest: Real,
+    max_violation: Real,
+    unsolved: usize,
+    reference: Vec<Real>,
+}
+
+impl MetricsAccumulator {
+    /// An empty accumulator.
+    pub fn new(layout: Layout, bounds: &InputBounds) -> Self {
+        MetricsAccumulator {
+            layout,
+            bounds: bounds.clone(),
+            input_range: vec![[Real::INFINITY, Real::NEG_INFINITY]; layout.n_inputs()],
+            exceeded: false,
+            lowest: Real::INFINITY,
+            max_violation: 0.0,
+            unsolved: 0,
+            reference: vec![],
         }
-        let reference = run
-            .samples
-            .last()
-            .map(|s| s.x_ref.clone())
-            .unwrap_or_default();
+    }
+
+    /// Takes one control step into account.
+    pub fn add(&mut self, s: &crate::sim::Sample) {
+        for (j, &u) in s.u.iter().enumerate() {
+            let r = &mut self.input_range[j];
+            (r[0], r[1]) = (r[0].min(u), r[1].max(u));
+            self.exceeded |= u < self.bounds.lower[j] - 1e-9 || u > self.bounds.upper[j] + 1e-9;
+        }
+        for i in 0..self.layout.n_drones {
+            self.lowest = self
+                .lowest
+                .min(s.x[self.layout.position(Quantity::Altitude(i))]);
+        }
+        self.max_violation = self.max_violation.max(s.info.predicted_violation);
+        self.unsolved += usize::from(s.info.status != crate::control::StepStatus::Solved);
+        self.reference.clone_from(&s.x_ref);
+    }
+
+    /// The metrics, with the run's end state, crossings and peak.
+    pub fn finish(self, run: &Run) -> Metrics {
+        let layout = self.layout;
         let final_tracking_error = (0..layout.n_drones)
             .map(|i| layout.position(Quantity::Altitude(i)))
-            .map(|k| (run.final_state[k] - reference.get(k).copied().unwrap_or(0.0)).abs())
+            .map(|k| (run.final_state[k] - self.reference.get(k).copied().unwrap_or(0.0)).abs())
             .fold(0.0, Real::max);
         Metrics {
             first_crossing: run.crossings.first().map(|c| c.t),
             crossings: run.crossings.clone(),
             peak_ball: run.peak_ball,
-            input_range,
-            input_bounds_exceeded: exceeded,
-            lowest_altitude: lowest,
+            input_range: self.input_range,
+            input_bounds_exceeded: self.exceeded,
+            lowest_altitude: self.lowest,
             final_tracking_error,
-            max_predicted_violation: max_viol,
-            unsolved_steps: unsolved,
+            max_predicted_violation: self.max_violation,
+            unsolved_steps: self.unsolved,
         }
+    }
+}
+
+impl Metrics {
+    /// Computes the metrics of a run with its samples.
+    pub fn of(run: &Run, layout: Layout, bounds: &InputBounds) -> Self {
+        let mut acc = MetricsAccumulator::new(layout, bounds);
+        run.samples.iter().for_each(|s| acc.add(s));
+        acc.finish(run)
     }
 }

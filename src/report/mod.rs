@@ -7,7 +7,7 @@ mod plot;
 mod table;
 
 pub use claims::{rise_time, settling_time, Claim, Experiments};
-pub use metrics::{Metrics, TimingStats};
+pub use metrics::{Metrics, MetricsAccumulator, TimingStats};
 pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
 pub use table::Table;
 
@@ -16,26 +16,64 @@ use crate::sim::Run;
 use std::io::Write;
 use std::path::Path;
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename,
-/// so that a reader never sees a half-written file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+/// A file written under a temporary name in its folder and renamed into place by
+/// [`AtomicFile::commit`]; dropped without a commit (an error, a panic), the temporary file
+/// is removed, so a reader never sees a half-written file.
+pub struct AtomicFile {
+    path: std::path::PathBuf,
+    tmp: std::path::PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl AtomicFile {
+    /// Creates the folder if needed and opens the temporary file.
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir)?;
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
+        let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+        let file = std::fs::File::create(&tmp)?;
+        Ok(AtomicFile {
+            path: path.to_path_buf(),
+            tmp,
+            file: Some(std::io::BufWriter::new(file)),
+        })
     }
-    result
+
+    /// Flushes, syncs and renames the file into place.
+    pub fn commit(mut self) -> std::io::Result<()> {
+        let file = self.file.take().expect("not yet committed");
+        let file = file.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        std::fs::rename(&self.tmp, &self.path)
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.file.as_mut().expect("not yet committed").write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.as_mut().expect("not yet committed").flush()
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `bytes` to `path` atomically (see [`AtomicFile`]).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = AtomicFile::create(path)?;
+    f.write_all(bytes)?;
+    f.commit()
 }
 
 /// CSV header: `t`, the positions and rates in reading order, the inputs, the altitude
@@ -49,26 +87,45 @@ pub fn csv_header(layout: Layout) -> Vec<String> {
     h
 }
 
-/// The trajectory of a run as CSV text (one row per control step, then the final state).
-pub fn run_csv(layout: Layout, run: &Run) -> String {
-    let cols = layout.reading_order();
-    let mut out = csv_header(layout).join(",");
-    out.push('\n');
-    let z_refs: Vec<usize> = (0..layout.n_drones)
-        .map(|i| layout.position(crate::model::Quantity::Altitude(i)))
-        .collect();
-    let mut row = |t: f64,
-                   x: &[f64],
-                   u: Option<&[f64]>,
-                   r: &[f64],
-                   info: Option<&crate::control::StepInfo>| {
+/// A run's trajectory as CSV, row by row: one row per control step, then the final state.
+pub struct CsvWriter<W: Write> {
+    out: W,
+    layout: Layout,
+    last_reference: Vec<crate::Real>,
+    line: String,
+}
+
+impl<W: Write> CsvWriter<W> {
+    /// Writes the header.
+    pub fn new(mut out: W, layout: Layout) -> std::io::Result<Self> {
+        writeln!(out, "{}", csv_header(layout).join(","))?;
+        Ok(CsvWriter {
+            out,
+            layout,
+            last_reference: vec![],
+            line: String::new(),
+        })
+    }
+
+    fn row(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u: Option<&[f64]>,
+        r: &[f64],
+        info: Option<&crate::control::StepInfo>,
+    ) -> std::io::Result<()> {
+        let layout = self.layout;
         let mut fields = vec![fmt(t)];
-        fields.extend(cols.iter().map(|&(_, i)| fmt(x[i])));
+        fields.extend(layout.reading_order().iter().map(|&(_, i)| fmt(x[i])));
         match u {
             Some(u) => fields.extend(u.iter().map(|&v| fmt(v))),
             None => fields.extend((0..layout.n_inputs()).map(|_| String::new())),
         }
-        fields.extend(z_refs.iter().map(|&i| fmt(r[i])));
+        fields.extend(
+            (0..layout.n_drones)
+                .map(|i| fmt(r[layout.position(crate::model::Quantity::Altitude(i))])),
+        );
         match info {
             Some(i) => fields.extend([
                 serde_json::to_value(i.status)
@@ -80,16 +137,38 @@ pub fn run_csv(layout: Layout, run: &Run) -> String {
             ]),
             None => fields.extend([String::new(), String::new(), String::new()]),
         }
-        out.push_str(&fields.join(","));
-        out.push('\n');
+        self.line.clear();
+        self.line.push_str(&fields.join(","));
+        self.line.push('\n');
+        self.out.write_all(self.line.as_bytes())
+    }
+
+    /// Writes one control step.
+    pub fn sample(&mut self, s: &crate::sim::Sample) -> std::io::Result<()> {
+        self.last_reference.clone_from(&s.x_ref);
+        self.row(s.t, &s.x, Some(&s.u), &s.x_ref, Some(&s.info))
+    }
+
+    /// Writes the final state (if any step was written) and returns the writer.
+    pub fn finish(mut self, run: &Run) -> std::io::Result<W> {
+        if !self.last_reference.is_empty() {
+            let r = std::mem::take(&mut self.last_reference);
+            self.row(run.final_time, &run.final_state, None, &r, None)?;
+        }
+        Ok(self.out)
+    }
+}
+
+/// The trajectory of a run as CSV text.
+pub fn run_csv(layout: Layout, run: &Run) -> String {
+    let write = || -> std::io::Result<Vec<u8>> {
+        let mut w = CsvWriter::new(Vec::new(), layout)?;
+        for s in &run.samples {
+            w.sample(s)?;
+        }
+        w.finish(run)
     };
-    for s in &run.samples {
-        row(s.t, &s.x, Some(&s.u), &s.x_ref, Some(&s.info));
-    }
-    if let Some(last) = run.samples.last() {
-        row(run.final_time, &run.final_state, None, &last.x_ref, None);
-    }
-    out
+    String::from_utf8(write().expect("writing to memory")).expect("CSV is UTF-8")
 }
 
 /// Formats a number for files: shortest round-trip form, so output is deterministic.

@@ -3,6 +3,10 @@
 //! All start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s`.
 
+mod file;
+
+pub use file::{load, parse, LoadError, ScenarioFile};
+
 use crate::control::{
     dlqr, Controller, InputBounds, LqrController, LqrError, Mpc, MpcError, MpcSettings,
 };

@@ -12,20 +12,41 @@ struct Counting;
 
 thread_local! {
     static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+    /// Bytes allocated and not freed by this thread, and their peak.
+    static LIVE: Cell<(isize, isize)> = const { Cell::new((0, 0)) };
+}
+
+fn track(delta: isize) {
+    let _ = LIVE.try_with(|c| {
+        let (live, peak) = c.get();
+        c.set((live + delta, peak.max(live + delta)));
+    });
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        track(layout.size() as isize);
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        track(-(layout.size() as isize));
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, size: usize) -> *mut u8 {
         let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        track(size as isize - layout.size() as isize);
         unsafe { System.realloc(ptr, layout, size) }
     }
+}
+
+/// Peak bytes held by this thread while `f` runs, above what it held before.
+pub fn peak_bytes<F: FnOnce()>(f: F) -> usize {
+    let (start, _) = LIVE.with(|c| c.get());
+    LIVE.with(|c| c.set((start, start)));
+    f();
+    let (_, peak) = LIVE.with(|c| c.get());
+    (peak - start).max(0) as usize
 }
 
 #[global_allocator]

@@ -1,7 +1,8 @@
 //! One integration-test binary (links once).
 
-mod alloc;
+pub mod alloc;
 mod cli;
+mod files;
 mod lqr;
 mod model;
 mod mpc;

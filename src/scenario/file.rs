@@ -1,0 +1,666 @@
+//! Scenario files (TOML): what a user writes, its conversion to a [`Scenario`] and back, and
+//! errors that name the file, the line and column, the key, the value and what is allowed.
+//!
+//! States are named as in the CSV header (`x`, `z1`, `phi2`, `x_dot`, ..); weights are a
+//! number (times the identity) or a list (the diagonal). Everything but `name`, `duration`
+//! and `runs` has a default: the study's parameters, `Ts = 0.2 s`, the study's force bounds,
+//! a start at rest at the origin, the paper-linear plant and the study's design model.
+
+use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError};
+use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};
+use crate::model::{Ball, Layout, Params, Variant};
+use crate::qp::QpSettings;
+use crate::sim::{Event, EventAction};
+use crate::Real;
+use indexmap::IndexMap;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A diagonal weight: one number for all (times the identity) or one per component.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Weights {
+    /// `w I`.
+    Scalar(Real),
+    /// The diagonal.
+    Diagonal(Vec<Real>),
+}
+
+impl<'de> Deserialize<'de> for Weights {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = Weights;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number (times the identity) or a list of numbers (the diagonal)")
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Weights, E> {
+                Ok(Weights::Scalar(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Weights, E> {
+                Ok(Weights::Scalar(v as Real))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<Weights, E> {
+                Ok(Weights::Scalar(v as Real))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Weights, A::Error> {
+                let mut v = vec![];
+                while let Some(x) = seq.next_element::<Real>()? {
+                    v.push(x);
+                }
+                Ok(Weights::Diagonal(v))
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
+impl Weights {
+    fn expand(&self, n: usize) -> Vec<Real> {
+        match self {
+            Weights::Scalar(w) => vec![*w; n],
+            Weights::Diagonal(d) => d.clone(),
+        }
+    }
+
+    fn compact(d: &[Real]) -> Self {
+        match d.first() {
+            Some(&w) if d.iter().all(|&v| v == w) => Weights::Scalar(w),
+            _ => Weights::Diagonal(d.to_vec()),
+        }
+    }
+}
+
+/// A scenario as written in a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Name (the output sub-folder).
+    pub name: String,
+    /// What the scenario is about.
+    #[serde(default)]
+    pub description: String,
+    /// Duration, s.
+    pub duration: Real,
+    /// Sampling period, s.
+    #[serde(default = "default_ts")]
+    pub ts: Real,
+    /// Plant: `discrete`, `paper-linear`, `paper-nonlinear` or `exact`.
+    #[serde(default)]
+    pub plant: PlantKind,
+    /// Design model of the controllers: `paper` or `exact`.
+    #[serde(default = "super::paper_design")]
+    pub design: Variant,
+    /// Ball of the nonlinear plants: `sliding` or `rolling`.
+    #[serde(default)]
+    pub ball: Ball,
+    /// Physical parameters.
+    #[serde(default)]
+    pub params: Params,
+    /// Initial state by name (others 0).
+    #[serde(default)]
+    pub initial: IndexMap<String, Real>,
+    /// Reference by name (others 0).
+    #[serde(default)]
+    pub reference: IndexMap<String, Real>,
+    /// Force bounds, N (default: the study's `[-35, 30]` for every drone).
+    #[serde(default)]
+    pub input_bounds: Option<BoundsFile>,
+    /// Events in time order.
+    #[serde(default)]
+    pub events: Vec<EventFile>,
+    /// The runs to compare.
+    pub runs: Vec<RunFile>,
+}
+
+fn default_ts() -> Real {
+    0.2
+}
+
+/// Force bounds: one number for every drone, or one per drone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundsFile {
+    /// Lower bounds, N.
+    pub lower: Weights,
+    /// Upper bounds, N.
+    pub upper: Weights,
+}
+
+/// An event: at `t`, set a state (`set = "z1"`) or a reference (`reference = "z1"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EventFile {
+    /// Time, s.
+    pub t: Real,
+    /// State overwritten.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub set: Option<String>,
+    /// Reference overwritten.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
+    /// New value.
+    pub value: Real,
+}
+
+/// One run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunFile {
+    /// Label (the CSV file stem).
+    pub label: String,
+    /// The controller.
+    pub controller: ControllerFile,
+}
+
+/// A controller as written in a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ControllerFile {
+    /// LQR, `U = -K (X - X_ref)`.
+    Lqr {
+        /// State weight.
+        #[serde(default = "unit")]
+        q: Weights,
+        /// Input weight.
+        #[serde(default = "study_r")]
+        r: Weights,
+        /// Clip to the force bounds.
+        #[serde(default)]
+        saturate: bool,
+    },
+    /// Constrained MPC.
+    Mpc {
+        /// Horizon.
+        #[serde(default = "study_horizon")]
+        horizon: usize,
+        /// State weight.
+        #[serde(default = "unit")]
+        q: Weights,
+        /// Input weight.
+        #[serde(default = "study_r")]
+        r: Weights,
+        /// Terminal weight: `none` or `riccati`.
+        #[serde(default = "no_terminal")]
+        terminal: Terminal,
+        /// State bounds (default: the ball on the beam, soft, L1 weight 100).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        state_bounds: Option<Vec<StateBoundFile>>,
+        /// QP solver settings.
+        #[serde(default)]
+        qp: QpSettings,
+        /// Also solve the hard problem on violating steps to report its feasibility.
+        #[serde(default)]
+        check_hard_feasibility: bool,
+    },
+}
+
+fn unit() -> Weights {
+    Weights::Scalar(1.0)
+}
+fn study_r() -> Weights {
+    Weights::Scalar(0.004)
+}
+fn study_horizon() -> usize {
+    12
+}
+fn no_terminal() -> Terminal {
+    Terminal::None
+}
+
+/// A bound on a named state, hard, or soft with an L1 and a quadratic weight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateBoundFile {
+    /// The state (`x`, `z1`, ..).
+    pub state: String,
+    /// Lower bound.
+    pub lower: Real,
+    /// Upper bound.
+    pub upper: Real,
+    /// No slack: the QP may be infeasible.
+    #[serde(default)]
+    pub hard: bool,
+    /// L1 slack weight (soft bounds).
+    #[serde(default = "default_l1")]
+    pub l1: Real,
+    /// Quadratic slack weight (soft bounds).
+    #[serde(default)]
+    pub quadratic: Real,
+}
+
+fn default_l1() -> Real {
+    crate::control::DEFAULT_BALL_L1
+}
+
+/// Why a scenario file could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    /// The file could not be read.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The file is not a valid scenario.
+    #[error("{file}:{line}:{column}: {}{message}", key_prefix(key.as_deref(), message))]
+    Invalid {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// Dotted key path, where known.
+        key: Option<String>,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+}
+
+/// "`key`: " before a message that does not already name the key.
+fn key_prefix(key: Option<&str>, message: &str) -> String {
+    match key {
+        Some(k) if !message.contains(&format!("`{k}`")) => format!("`{k}`: "),
+        _ => String::new(),
+    }
+}
+
+/// Index of every state name (`x`, `z1`, `x_dot`, ..) in state order.
+fn state_index(layout: Layout, name: &str) -> Option<usize> {
+    layout.state_names().iter().position(|n| n == name)
+}
+
+fn names(layout: Layout) -> String {
+    layout.state_names().join(", ")
+}
+
+impl ScenarioFile {
+    /// The scenario this file describes (validated, controllers built).
+    pub fn to_scenario(&self) -> Result<Scenario, ScenarioError> {
+        self.params.validate()?;
+        let layout = Layout::new(self.params.n_drones());
+        let (n, m) = (layout.n_states(), layout.n_inputs());
+        let invalid = |key: String, value: String, allowed: String| ScenarioError::Invalid {
+            key,
+            value,
+            allowed,
+        };
+        let vector =
+            |table: &IndexMap<String, Real>, key: &str| -> Result<Vec<Real>, ScenarioError> {
+                let mut v = vec![0.0; n];
+                for (name, &value) in table {
+                    let i = state_index(layout, name).ok_or_else(|| {
+                        invalid(
+                            format!("{key}.{name}"),
+                            value.to_string(),
+                            format!("a state name: {}", names(layout)),
+                        )
+                    })?;
+                    if !value.is_finite() {
+                        return Err(invalid(
+                            format!("{key}.{name}"),
+                            value.to_string(),
+                            "finite".into(),
+                        ));
+                    }
+                    v[i] = value;
+                }
+                Ok(v)
+            };
+        let x0 = vector(&self.initial, "initial")?;
+        let x_ref = vector(&self.reference, "reference")?;
+        let input_bounds = match &self.input_bounds {
+            None => InputBounds::study(m),
+            Some(b) => InputBounds {
+                lower: b.lower.expand(m),
+                upper: b.upper.expand(m),
+            },
+        };
+        let mut events = vec![];
+        for (i, e) in self.events.iter().enumerate() {
+            let (name, kind) = match (&e.set, &e.reference) {
+                (Some(s), None) => (s, "set"),
+                (None, Some(r)) => (r, "reference"),
+                _ => {
+                    return Err(invalid(
+                        format!("events[{i}]"),
+                        format!("set = {:?}, reference = {:?}", e.set, e.reference),
+                        "exactly one of `set` (a state) or `reference`".into(),
+                    ))
+                }
+            };
+            let index = state_index(layout, name).ok_or_else(|| {
+                invalid(
+                    format!("events[{i}].{kind}"),
+                    format!("{name:?}"),
+                    format!("a state name: {}", names(layout)),
+                )
+            })?;
+            let action = if kind == "set" {
+                EventAction::SetState {
+                    index,
+                    value: e.value,
+                }
+            } else {
+                EventAction::SetReference {
+                    index,
+                    value: e.value,
+                }
+            };
+            events.push(Event { t: e.t, action });
+        }
+        let mut runs = vec![];
+        for (i, r) in self.runs.iter().enumerate() {
+            let controller = match &r.controller {
+                ControllerFile::Lqr { q, r, saturate } => ControllerSpec::Lqr {
+                    q: q.expand(n),
+                    r: r.expand(m),
+                    saturate: *saturate,
+                },
+                ControllerFile::Mpc {
+                    horizon,
+                    q,
+                    r,
+                    terminal,
+                    state_bounds,
+                    qp,
+                    check_hard_feasibility,
+                } => {
+                    let mut s = MpcSettings::study(layout, self.params.half_length);
+                    (s.horizon, s.q, s.r, s.terminal, s.qp) =
+                        (*horizon, q.expand(n), r.expand(m), *terminal, *qp);
+                    s.check_hard_feasibility = *check_hard_feasibility;
+                    if let Some(bounds) = state_bounds {
+                        s.state_bounds = vec![];
+                        for (j, b) in bounds.iter().enumerate() {
+                            let index = state_index(layout, &b.state).ok_or_else(|| {
+                                invalid(
+                                    format!("runs[{i}].controller.state_bounds[{j}].state"),
+                                    format!("{:?}", b.state),
+                                    format!("a state name: {}", names(layout)),
+                                )
+                            })?;
+                            s.state_bounds.push(StateBound {
+                                index,
+                                lower: b.lower,
+                                upper: b.upper,
+                                softness: if b.hard {
+                                    Softness::Hard
+                                } else {
+                                    Softness::Soft {
+                                        l1: b.l1,
+                                        quadratic: b.quadratic,
+                                    }
+                                },
+                            });
+                        }
+                    }
+                    ControllerSpec::Mpc(s)
+                }
+            };
+            runs.push(RunSpec {
+                label: r.label.clone(),
+                controller,
+            });
+        }
+        let scenario = Scenario {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            params: self.params.clone(),
+            ts: self.ts,
+            duration: self.duration,
+            x0,
+            x_ref,
+            input_bounds,
+            events,
+            plant: self.plant,
+            design: self.design,
+            ball: self.ball,
+            runs,
+        };
+        scenario.check()?;
+        Ok(scenario)
+    }
+
+    /// The file that describes `scenario` (its inverse: the two run identically).
+    pub fn from_scenario(sc: &Scenario) -> Self {
+        let layout = sc.layout();
+        let state_names = layout.state_names();
+        let named = |v: &[Real]| -> IndexMap<String, Real> {
+            // Reading order (positions, then rates), non-zero entries only.
+            layout
+                .reading_order()
+                .into_iter()
+                .filter(|&(_, i)| v[i] != 0.0)
+                .map(|(name, i)| (name, v[i]))
+                .collect()
+        };
+        let events = sc
+            .events
+            .iter()
+            .map(|e| match e.action {
+                EventAction::SetState { index, value } => EventFile {
+                    t: e.t,
+                    set: Some(state_names[index].clone()),
+                    reference: None,
+                    value,
+                },
+                EventAction::SetReference { index, value } => EventFile {
+                    t: e.t,
+                    set: None,
+                    reference: Some(state_names[index].clone()),
+                    value,
+                },
+            })
+            .collect();
+        let runs = sc
+            .runs
+            .iter()
+            .map(|r| RunFile {
+                label: r.label.clone(),
+                controller: match &r.controller {
+                    ControllerSpec::Lqr { q, r, saturate } => ControllerFile::Lqr {
+                        q: Weights::compact(q),
+                        r: Weights::compact(r),
+                        saturate: *saturate,
+                    },
+                    ControllerSpec::Mpc(s) => ControllerFile::Mpc {
+                        horizon: s.horizon,
+                        q: Weights::compact(&s.q),
+                        r: Weights::compact(&s.r),
+                        terminal: s.terminal,
+                        state_bounds: Some(
+                            s.state_bounds
+                                .iter()
+                                .map(|b| {
+                                    let (hard, l1, quadratic) = match b.softness {
+                                        Softness::Hard => (true, default_l1(), 0.0),
+                                        Softness::Soft { l1, quadratic } => (false, l1, quadratic),
+                                    };
+                                    StateBoundFile {
+                                        state: state_names[b.index].clone(),
+                                        lower: b.lower,
+                                        upper: b.upper,
+                                        hard,
+                                        l1,
+                                        quadratic,
+                                    }
+                                })
+                                .collect(),
+                        ),
+                        qp: s.qp,
+                        check_hard_feasibility: s.check_hard_feasibility,
+                    },
+                },
+            })
+            .collect();
+        ScenarioFile {
+            name: sc.name.clone(),
+            description: sc.description.clone(),
+            duration: sc.duration,
+            ts: sc.ts,
+            plant: sc.plant,
+            design: sc.design,
+            ball: sc.ball,
+            params: sc.params.clone(),
+            initial: named(&sc.x0),
+            reference: named(&sc.x_ref),
+            input_bounds: Some(BoundsFile {
+                lower: Weights::compact(&sc.input_bounds.lower),
+                upper: Weights::compact(&sc.input_bounds.upper),
+            }),
+            events,
+            runs,
+        }
+    }
+
+    /// The file as TOML text, with a comment on how to run it.
+    pub fn to_toml(&self) -> String {
+        let body = toml::to_string_pretty(self).expect("a scenario serializes to TOML");
+        format!(
+            "# colift scenario `{}`: run it with `colift simulate <this file>`.\n# States by name: {}.\n\n{body}",
+            self.name,
+            names(Layout::new(self.params.n_drones()))
+        )
+    }
+}
+
+/// `line:column` (1-based) of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before
+        .rfind('\n')
+        .map_or(before.len(), |p| before.len() - p - 1)
+        + 1;
+    (line, column)
+}
+
+/// A dotted key path split into keys and indices: `runs[1].controller.r`.
+fn segments(path: &str) -> Vec<Result<&str, usize>> {
+    let mut out = vec![];
+    for part in path.split('.') {
+        let mut rest = part;
+        if let Some(b) = rest.find('[') {
+            out.push(Ok(&rest[..b]));
+            rest = &rest[b..];
+            while let Some(end) = rest.find(']') {
+                if let Ok(i) = rest[1..end].parse() {
+                    out.push(Err(i));
+                }
+                rest = &rest[end + 1..];
+            }
+        } else {
+            out.push(Ok(rest));
+        }
+    }
+    out
+}
+
+/// Byte offset of the deepest item of `path` present in the document.
+fn locate(doc: &toml_edit::Document<String>, path: &str) -> Option<usize> {
+    let mut item: Option<&toml_edit::Item> = None;
+    let mut best = None;
+    for seg in segments(path) {
+        let next = match (item, seg) {
+            (None, Ok(k)) => doc.get(k),
+            (Some(it), Ok(k)) => it.get(k),
+            (Some(it), Err(i)) => it.get(i),
+            (None, Err(_)) => None,
+        };
+        let Some(next) = next else { break };
+        if let Some(span) = next.span() {
+            best = Some(span.start);
+        }
+        item = Some(next);
+    }
+    best
+}
+
+/// Dotted path of the innermost item whose span holds `offset`.
+fn path_at(doc: &toml_edit::Document<String>, offset: usize) -> Option<String> {
+    fn walk(item: &toml_edit::Item, offset: usize, path: String, best: &mut Option<String>) {
+        if item.span().is_some_and(|s| s.contains(&offset)) {
+            *best = Some(path.clone());
+        }
+        if let Some(t) = item.as_table_like() {
+            for (k, v) in t.iter() {
+                let p = if path.is_empty() {
+                    k.to_string()
+                } else {
+                    format!("{path}.{k}")
+                };
+                walk(v, offset, p, best);
+            }
+        } else if let Some(a) = item.as_array_of_tables() {
+            for (i, t) in a.iter().enumerate() {
+                walk(
+                    &toml_edit::Item::Table(t.clone()),
+                    offset,
+                    format!("{path}[{i}]"),
+                    best,
+                );
+            }
+        } else if let Some(a) = item.as_array() {
+            for (i, v) in a.iter().enumerate() {
+                walk(
+                    &toml_edit::Item::Value(v.clone()),
+                    offset,
+                    format!("{path}[{i}]"),
+                    best,
+                );
+            }
+        }
+    }
+    let mut best = None;
+    for (k, v) in doc.iter() {
+        walk(v, offset, k.to_string(), &mut best);
+    }
+    best
+}
+
+/// Parses scenario text (`file` names it in errors).
+pub fn parse(file: &str, text: &str) -> Result<Scenario, LoadError> {
+    let at = |offset: usize, key: Option<String>, message: String| {
+        let (line, column) = line_column(text, offset);
+        LoadError::Invalid {
+            file: file.to_string(),
+            line,
+            column,
+            key,
+            message,
+        }
+    };
+    let doc = toml_edit::Document::parse(text.to_string()).map_err(|e| {
+        at(
+            e.span().map_or(0, |s| s.start),
+            None,
+            e.message().to_string(),
+        )
+    })?;
+    let parsed: ScenarioFile = toml::from_str(text).map_err(|e| {
+        let offset = e.span().map_or(0, |s| s.start);
+        at(offset, path_at(&doc, offset), e.message().to_string())
+    })?;
+    parsed.to_scenario().map_err(|e| {
+        let key = e.key_path();
+        let offset = key.as_deref().and_then(|k| locate(&doc, k)).unwrap_or(0);
+        at(offset, key, e.to_string())
+    })
+}
+
+/// Reads and parses a scenario file.
+pub fn load(path: &Path) -> Result<Scenario, LoadError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    parse(&file, &text)
+}
