@@ -166,17 +166,28 @@ fn horizon(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc_step_horizon");
     for n in [6, 12, 25, 50, 100, 200] {
         let mut m = mpc(n);
-        let mut u = [0.0; 2];
-        let mut i = 0;
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                let (x, r) = &states[i % states.len()];
-                i += 1;
-                black_box(m.step(x, r, &mut u))
-            })
-        });
+        bench_steps(&mut group, n, &mut m, &states, 2);
     }
     group.finish();
+}
+
+/// Times whole controller steps over `states` in run order (warm starts as in the run).
+fn bench_steps(
+    group: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>,
+    id: usize,
+    controller: &mut dyn Controller,
+    states: &States,
+    n_inputs: usize,
+) {
+    let mut u = vec![0.0; n_inputs];
+    let mut i = 0;
+    group.bench_with_input(BenchmarkId::from_parameter(id), &id, |b, _| {
+        b.iter(|| {
+            let (x, r) = &states[i % states.len()];
+            i += 1;
+            black_box(controller.step(x, r, &mut u))
+        })
+    });
 }
 
 /// Step time against the number of drones: the exact model's linearization in the study's
@@ -213,15 +224,7 @@ fn drones(c: &mut Criterion) {
             .iter()
             .map(|s| (s.x.clone(), s.x_ref.clone()))
             .collect();
-        let mut u = vec![0.0; n];
-        let mut i = 0;
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                let (x, r) = &states[i % states.len()];
-                i += 1;
-                black_box(m.step(x, r, &mut u))
-            })
-        });
+        bench_steps(&mut group, n, &mut m, &states, n);
     }
     group.finish();
 }

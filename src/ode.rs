@@ -232,21 +232,16 @@ impl Dopri5 {
     /// A first step from the scale of the state and the tolerances.
     fn initial_step(&self, y: &[Real]) -> Real {
         let n = y.len() as Real;
-        let scale = |i: usize| self.tol.atol + self.tol.rtol * y[i].abs();
-        let d0 = (y
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v / scale(i)).powi(2))
-            .sum::<Real>()
-            / n)
-            .sqrt();
-        let d1 = (self.k[0]
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v / scale(i)).powi(2))
-            .sum::<Real>()
-            / n)
-            .sqrt();
+        // Root-mean-square of v scaled by the tolerances at y.
+        let rms = |v: &[Real]| {
+            let sum: Real = v
+                .iter()
+                .zip(y)
+                .map(|(v, y)| (v / (self.tol.atol + self.tol.rtol * y.abs())).powi(2))
+                .sum();
+            (sum / n).sqrt()
+        };
+        let (d0, d1) = (rms(y), rms(&self.k[0]));
         if d0 < 1e-5 || d1 < 1e-5 {
             1e-6
         } else {

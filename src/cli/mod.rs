@@ -460,9 +460,7 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
             timing: TimingStats::from_ns(&ns),
         });
     }
-    let summary = Summary { scenario, runs };
-    let json = serde_json::to_string_pretty(&summary).map_err(internal)?;
-    write_atomic(&dir.join("summary.json"), json.as_bytes()).map_err(internal)?;
+    write_json(&dir.join("summary.json"), &Summary { scenario, runs })?;
     println!(
         "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, |x| <= {} m\n",
         scenario.name,
@@ -484,6 +482,12 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
 
 fn internal<E: Into<anyhow::Error>>(e: E) -> Failure {
     Failure::Internal(e.into())
+}
+
+/// Writes `value` as pretty JSON, atomically.
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), Failure> {
+    let json = serde_json::to_string_pretty(value).map_err(internal)?;
+    write_atomic(path, json.as_bytes()).map_err(internal)
 }
 
 /// Time outside the beam, s: samples with `|x| > L` times `Ts`.
@@ -574,13 +578,7 @@ fn sweep_slack(setup: Setup, out: &Path) -> Result<(), Failure> {
     }
     let dir = out.join("sweep-slack");
     write_atomic(&dir.join("sweep.md"), table.markdown().as_bytes()).map_err(internal)?;
-    write_atomic(
-        &dir.join("sweep.json"),
-        serde_json::to_string_pretty(&json)
-            .map_err(internal)?
-            .as_bytes(),
-    )
-    .map_err(internal)?;
+    write_json(&dir.join("sweep.json"), &json)?;
     let plant = setup.plant.unwrap_or_default().name();
     println!("MPC ball-bound softening, fig3 and fig5 on the {plant} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
     print!("{table}");

@@ -1,7 +1,7 @@
 //! The study-level commands: `compare` (the experiments on the physical plant), `bench`
 //! (the study's Table II) and `reproduce` (the report).
 
-use super::{internal, metric_cells, Failure, RUN_COLUMNS};
+use super::{internal, metric_cells, write_json, Failure, RUN_COLUMNS};
 use crate::model::{Ball, Multibody, Quantity, Slips, Variant};
 use crate::report::{
     run_csv, write_atomic, write_figure, Claim, Experiments, Figure, Metrics, Table, TimingStats,
@@ -134,52 +134,18 @@ pub(super) fn compare(out: &Path) -> Result<(), Failure> {
     let dir = out.join("compare");
     let runs = runs_table(&results, &dir)?;
     let (claims, verdicts) = claims_table(&results);
-    let mut notes = vec![];
-    for set in &results {
-        for (sc, runs) in &set.experiments {
-            if let Some((label, run)) = runs.first() {
-                for n in &run.notes {
-                    notes.push(format!(
-                        "{} {} {label}: {n}",
-                        setting_name(set.plant, set.design),
-                        sc.name
-                    ));
-                }
-            }
-        }
-    }
+    let notes = consistency_notes(&results);
     let md = format!(
         "# The study's experiments on the physical plant\n\nSettings are plant/design model: `paper-linear/paper` is the study's own set-up; `exact/paper` runs the study's controllers (designed on its model) on the exact nonlinear plant; `exact/exact` designs them on the exact model's linearization.\n\n## Claims\n\n{}\n## Runs\n\n{}\n## Consistent starts\n\n{}\n",
         claims.markdown(),
         runs.markdown(),
-        notes.iter().map(|n| format!("- {n}\n")).collect::<String>()
+        notes.concat()
     );
     write_atomic(&dir.join("compare.md"), md.as_bytes()).map_err(internal)?;
-    let json: Vec<_> = results
-        .iter()
-        .zip(&verdicts)
-        .map(|(set, claims)| {
-            serde_json::json!({
-                "plant": set.plant,
-                "design": set.design,
-                "claims": claims,
-                "runs": set.experiments.iter().flat_map(|(sc, runs)| runs.iter().map(move |(l, r)| serde_json::json!({
-                    "scenario": sc.name,
-                    "run": l,
-                    "metrics": Metrics::of(r, sc.layout(), &sc.input_bounds),
-                    "notes": r.notes,
-                    "stopped": r.stopped,
-                }))).collect::<Vec<_>>(),
-            })
-        })
-        .collect();
-    write_atomic(
+    write_json(
         &dir.join("compare.json"),
-        serde_json::to_string_pretty(&json)
-            .map_err(internal)?
-            .as_bytes(),
-    )
-    .map_err(internal)?;
+        &settings_json(&results, &verdicts),
+    )?;
     println!("The study's claims in each setting (plant/design model)\n");
     print!("{claims}");
     println!("\nEvery run\n");
@@ -322,8 +288,7 @@ pub(super) fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
     );
     let dir = out.join("bench");
     write_atomic(&dir.join("table2.md"), md.as_bytes()).map_err(internal)?;
-    let json = serde_json::to_string_pretty(&t2.json()).map_err(internal)?;
-    write_atomic(&dir.join("table2.json"), json.as_bytes()).map_err(internal)?;
+    write_json(&dir.join("table2.json"), &t2.json())?;
     println!("{}\n", t2.legend());
     print!("{table}");
     println!("\nwrote {}", dir.display());
@@ -401,6 +366,58 @@ fn slip_effects(bar: &indicatif::ProgressBar) -> Result<Vec<SlipEffect>, Failure
         bar.inc(1);
     }
     Ok(out)
+}
+
+/// Every setting's claims and runs (metrics, notes, why a run stopped) as JSON.
+fn settings_json(results: &[SettingRuns], verdicts: &[Vec<Claim>]) -> serde_json::Value {
+    let settings: Vec<_> = results
+        .iter()
+        .zip(verdicts)
+        .map(|(set, claims)| {
+            let runs: Vec<_> = set
+                .experiments
+                .iter()
+                .flat_map(|(sc, runs)| {
+                    runs.iter().map(move |(l, r)| {
+                        serde_json::json!({
+                            "scenario": sc.name,
+                            "run": l,
+                            "metrics": Metrics::of(r, sc.layout(), &sc.input_bounds),
+                            "notes": r.notes,
+                            "stopped": r.stopped,
+                        })
+                    })
+                })
+                .collect();
+            serde_json::json!({
+                "plant": set.plant,
+                "design": set.design,
+                "claims": claims,
+                "runs": runs,
+            })
+        })
+        .collect();
+    serde_json::Value::Array(settings)
+}
+
+/// What the plants changed to make starts and events consistent, once per setting and
+/// experiment (every run of an experiment starts alike), as Markdown list items.
+fn consistency_notes(results: &[SettingRuns]) -> Vec<String> {
+    let mut notes = vec![];
+    for set in results {
+        for (sc, runs) in &set.experiments {
+            if let Some((_, run)) = runs.first() {
+                for n in &run.notes {
+                    notes.push(format!(
+                        "- {} {}: {n}\n",
+                        setting_name(set.plant, set.design),
+                        sc.name
+                    ));
+                }
+            }
+        }
+    }
+    notes
 }
 
 /// Markers around the machine-dependent part of REPORT.md.
@@ -543,20 +560,7 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     ] {
         setup.row([k.to_string(), v]);
     }
-    let mut notes = vec![];
-    for set in &results {
-        for (sc, runs) in &set.experiments {
-            if let Some((_, run)) = runs.first() {
-                for n in &run.notes {
-                    notes.push(format!(
-                        "- {} {}: {n}\n",
-                        setting_name(set.plant, set.design),
-                        sc.name
-                    ));
-                }
-            }
-        }
-    }
+    let notes = consistency_notes(&results);
     let figure_list: String = figures
         .iter()
         .map(|(stem, sc, set)| {
@@ -622,22 +626,12 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     write_atomic(&out.join("REPORT.md"), report.as_bytes()).map_err(internal)?;
     let summary = serde_json::json!({
         "colift_version": env!("CARGO_PKG_VERSION"),
-        "settings": results.iter().zip(&verdicts).map(|(set, claims)| serde_json::json!({
-            "plant": set.plant,
-            "design": set.design,
-            "claims": claims,
-            "runs": set.experiments.iter().flat_map(|(sc, runs)| runs.iter().map(move |(l, r)| serde_json::json!({
-                "scenario": sc.name,
-                "run": l,
-                "metrics": Metrics::of(r, sc.layout(), &sc.input_bounds),
-            }))).collect::<Vec<_>>(),
-        })).collect::<Vec<_>>(),
+        "settings": settings_json(&results, &verdicts),
         "slips": slips,
         "figures": figures.iter().map(|(stem, _, _)| format!("figures/{stem}.png")).collect::<Vec<_>>(),
         "timing": t2.json(),
     });
-    let json = serde_json::to_string_pretty(&summary).map_err(internal)?;
-    write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(internal)?;
+    write_json(&out.join("summary.json"), &summary)?;
     println!(
         "The study's claims on its own model (full report: {})\n",
         out.join("REPORT.md").display()

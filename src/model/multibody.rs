@@ -558,25 +558,7 @@ impl Multibody {
             // Gradient of V over the angles (lifts do no work on them) and of C.
             let grad_v = -self.static_force(&kin.j, &zero_u);
             let ga = DMatrix::from_fn(kin.g.nrows(), na, |r, c| kin.g[(r, angles[c])]);
-            let mut h = DMatrix::zeros(na, na);
-            let mut e = vec![0.0; nq];
-            let mut f = vec![0.0; nq];
-            for a in 0..na {
-                for b in 0..=a {
-                    e.fill(0.0);
-                    f.fill(0.0);
-                    e[angles[a]] = 1.0;
-                    f[angles[b]] = 1.0;
-                    let (pp, cc) = self.second_derivatives(&q, &e, &f);
-                    let mut v = 0.0;
-                    for (k, pt) in self.points.iter().enumerate() {
-                        v += pt.gravity * self.params.gravity * pp[2 * k + 1];
-                    }
-                    v += nu.dot(&cc);
-                    h[(a, b)] = v;
-                    h[(b, a)] = v;
-                }
-            }
+            let h = self.potential_hessian(&q, &angles, &nu);
             let ga_t = ga.transpose();
             let residual_grad: DVector<Real> =
                 DVector::from_fn(na, |a, _| grad_v[angles[a]]) + &ga_t * &nu;
@@ -615,6 +597,33 @@ impl Multibody {
         ))
     }
 
+    /// Hessian of `V + mu' C` over the coordinates `coords` at `q` (hyper-dual numbers seeded
+    /// along each pair of coordinates).
+    fn potential_hessian(&self, q: &[Real], coords: &[usize], mu: &DVector<Real>) -> DMatrix<Real> {
+        let (nq, na) = (q.len(), coords.len());
+        let mut h = DMatrix::zeros(na, na);
+        let (mut e, mut f) = (vec![0.0; nq], vec![0.0; nq]);
+        for a in 0..na {
+            for b in 0..=a {
+                e.fill(0.0);
+                f.fill(0.0);
+                e[coords[a]] = 1.0;
+                f[coords[b]] = 1.0;
+                let (pp, cc) = self.second_derivatives(q, &e, &f);
+                let gravity: Real = self
+                    .points
+                    .iter()
+                    .enumerate()
+                    .map(|(k, pt)| pt.gravity * self.params.gravity * pp[2 * k + 1])
+                    .sum();
+                let v = gravity + mu.dot(&cc);
+                h[(a, b)] = v;
+                h[(b, a)] = v;
+            }
+        }
+        h
+    }
+
     /// Linear model at rest (`x = 0`, cables vertical, drones level), inputs the lift
     /// deviations. Every derivative is exact: at rest the convective terms vanish to second
     /// order and the static force is zero, so `M(q0) dq'' = -K dq - mu M P dq' + B du +
@@ -642,25 +651,8 @@ impl Multibody {
                 imbalance.amax()
             )));
         }
-        let mut k = DMatrix::zeros(nq, nq);
-        let mut e = vec![0.0; nq];
-        let mut f = vec![0.0; nq];
-        for a in 0..nq {
-            for b in 0..=a {
-                e.fill(0.0);
-                f.fill(0.0);
-                e[a] = 1.0;
-                f[b] = 1.0;
-                let (pp, cc) = self.second_derivatives(&q0, &e, &f);
-                let mut v = 0.0;
-                for (kk, pt) in self.points.iter().enumerate() {
-                    v += pt.gravity * self.params.gravity * pp[2 * kk + 1];
-                }
-                v -= lambda0.dot(&cc);
-                k[(a, b)] = v;
-                k[(b, a)] = v;
-            }
-        }
+        let all: Vec<usize> = (0..nq).collect();
+        let k = self.potential_hessian(&q0, &all, &(-&lambda0));
         let mut bq = DMatrix::zeros(nq, n);
         for i in 0..n {
             bq[(1 + i, i)] = 1.0;
