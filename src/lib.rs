@@ -3,8 +3,10 @@
 //! The pipeline reads as the math:
 //!
 //! ```text
-//! Params -> model::paper_linear -> ContinuousSs -> c2d(Ts) -> DiscreteSs
-//!        -> control::dlqr / control::Mpc::new -> sim::Simulator
+//! Params -> model::paper_linear | Multibody::linearize -> ContinuousSs -> c2d(Ts) -> DiscreteSs
+//!        -> control::dlqr / control::Mpc::new -> sim::Simulator on a Plant
+//!           (LinearPlant, or MultibodyPlant: the study's or the exact nonlinear model)
+//!        -> report (metrics, claims, figures, CSV)
 //! ```
 //!
 //! ```

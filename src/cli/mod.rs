@@ -1,4 +1,5 @@
-//! The `colift` command line: `model`, `lqr`, `simulate`.
+//! The `colift` command line: `reproduce`, `simulate`, `compare`, `scenario`, `sweep-slack`,
+//! `bench`, `model`, `lqr`.
 //!
 //! Exit codes: 0 success, 2 bad input, 1 internal failure.
 

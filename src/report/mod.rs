@@ -1,5 +1,6 @@
-//! Results people and tools read: run metrics, CSV trajectories, JSON summaries,
-//! aligned terminal tables, all written atomically (temporary file, then rename).
+//! Results people and tools read: run metrics, the study's claims checked, figures, CSV
+//! trajectories (streamed), JSON summaries, aligned terminal and Markdown tables, all
+//! written atomically (temporary file, then rename).
 
 mod claims;
 mod metrics;

@@ -1,7 +1,8 @@
-//! Scenarios: the study's experiments as data (DESIGN.md section 4), and how to run them.
+//! Scenarios: experiments as data (the study's three built in, others from TOML files), and
+//! how to run them on a chosen plant with controllers designed on a chosen model.
 //!
-//! All start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
-//! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s`.
+//! The built-ins start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
+//! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s` (DESIGN.md section 4).
 
 mod file;
 
