@@ -8,7 +8,7 @@
 mod oracle;
 
 use colift::control::{
-    dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings,
+    dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings, StepStatus,
 };
 use colift::lti::c2d;
 use colift::model::{paper_linear, Ball, Layout, Multibody, Params, Quantity, Variant};
@@ -38,18 +38,19 @@ fn mpc(horizon: usize) -> Mpc {
     Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
 }
 
-/// An established solver on the recorded QPs: its name and a solve of one standard-form QP
-/// (called on the QPs in run order, so a solver may warm-start).
-type Reference = (
-    &'static str,
-    Box<dyn FnMut(&oracle::Standard) -> DVector<f64>>,
-);
+/// A solve of one standard-form QP: the condensed variables and whether the solver said
+/// it solved the problem.
+type Solve = Box<dyn FnMut(&oracle::Standard) -> (DVector<f64>, bool)>;
+
+/// An established solver on the recorded QPs: its name and its solve (called on the QPs in
+/// run order, so a solver may warm-start).
+type Reference = (&'static str, Solve);
 
 fn references(first: &oracle::Standard, nz: usize) -> Vec<Reference> {
     let clarabel = |tol: Option<f64>| {
         Box::new(move |q: &oracle::Standard| {
-            oracle::clarabel(q, nz, oracle::clarabel_settings(tol)).0
-        }) as Box<dyn FnMut(&oracle::Standard) -> DVector<f64>>
+            oracle::clarabel(q, nz, oracle::clarabel_settings(tol))
+        }) as Solve
     };
     #[allow(unused_mut)]
     let mut solvers: Vec<Reference> = vec![
@@ -59,7 +60,7 @@ fn references(first: &oracle::Standard, nz: usize) -> Vec<Reference> {
     #[cfg(feature = "osqp")]
     for (name, tight) in [("osqp-default", false), ("osqp-1e-10-polish", true)] {
         let mut s = oracle::Osqp::new(first, nz, tight);
-        solvers.push((name, Box::new(move |q: &oracle::Standard| s.solve(q).0)));
+        solvers.push((name, Box::new(move |q: &oracle::Standard| s.solve(q))));
     }
     #[cfg(not(feature = "osqp"))]
     let _ = first;
@@ -67,13 +68,18 @@ fn references(first: &oracle::Standard, nz: usize) -> Vec<Reference> {
 }
 
 /// Max |U_0 - U_0 reference| (N) and max relative objective gap of the solutions `z`
-/// against the tight references.
+/// against the tight references (a non-finite solution counts as infinitely far).
 fn accuracy(qps: &[CondensedQp], z: &[DVector<f64>], z_ref: &[DVector<f64>]) -> (f64, f64) {
+    // The larger of the two, a NaN counting as infinitely large.
+    let worse = |a: f64, b: f64| a.max(if b.is_nan() { f64::INFINITY } else { b });
     let (mut du, mut gap) = (0.0f64, 0.0f64);
     for ((qp, z), z_ref) in qps.iter().zip(z).zip(z_ref) {
-        du = du.max((z[0] - z_ref[0]).abs()).max((z[1] - z_ref[1]).abs());
+        du = worse(worse(du, (z[0] - z_ref[0]).abs()), (z[1] - z_ref[1]).abs());
         let reference = qp.objective(z_ref);
-        gap = gap.max((qp.objective(z) - reference) / reference.abs().max(1.0));
+        gap = worse(
+            gap,
+            (qp.objective(z) - reference) / reference.abs().max(1.0),
+        );
     }
     (du, gap)
 }
@@ -140,24 +146,30 @@ fn steps(c: &mut Criterion) {
         })
         .collect();
     let mut m = mpc(12);
+    let mut colift_unsolved = 0;
     let ours: Vec<DVector<f64>> = states
         .iter()
         .map(|(x, r)| {
-            m.step(x, r, &mut u);
+            let info = m.step(x, r, &mut u);
+            colift_unsolved += usize::from(info.status != StepStatus::Solved);
             m.last_solution(x, r).0
         })
         .collect();
     eprintln!(
-        "\naccuracy over {} fig5 QPs against Clarabel at {:e}: max |U0 - U0_ref| N, max relative objective gap",
+        "\naccuracy over {} fig5 QPs against Clarabel at {:e}: max |U0 - U0_ref| N, max relative objective gap, QPs not reported solved",
         qps.len(),
         oracle::REFERENCE_TOLERANCE
     );
     let (du, gap) = accuracy(&qps, &ours, &z_ref);
-    eprintln!("  {:<20} {du:>10.2e} {gap:>10.2e}", "colift");
+    eprintln!(
+        "  {:<20} {du:>10.2e} {gap:>10.2e} {colift_unsolved:>5}",
+        "colift"
+    );
     for (name, mut solve) in references(&std[0], nz) {
-        let z: Vec<DVector<f64>> = std.iter().map(&mut solve).collect();
+        let (z, ok): (Vec<DVector<f64>>, Vec<bool>) = std.iter().map(&mut solve).unzip();
         let (du, gap) = accuracy(&qps, &z, &z_ref);
-        eprintln!("  {name:<20} {du:>10.2e} {gap:>10.2e}");
+        let unsolved = ok.iter().filter(|&&o| !o).count();
+        eprintln!("  {name:<20} {du:>10.2e} {gap:>10.2e} {unsolved:>5}");
     }
 }
 
