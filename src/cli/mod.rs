@@ -62,9 +62,9 @@ enum Command {
         scenario: String,
         #[command(flatten)]
         setup: Setup,
-        /// Output folder (a sub-folder per scenario is created).
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
+        /// Output folder, a sub-folder per scenario [default: the file's `output`, or `out`].
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[command(flatten)]
         softening: Softening,
     },
@@ -243,6 +243,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let mut sc = scenario_by_name_or_file(&scenario)?;
             setup.apply(&mut sc);
             softening.apply(&mut sc);
+            let out = out.unwrap_or_else(|| PathBuf::from(sc.output.as_deref().unwrap_or("out")));
             simulate(&sc, &out)
         }
         Command::Scenario { action } => match action {

@@ -97,6 +97,9 @@ pub struct ScenarioFile {
     /// Ball of the nonlinear plants: `sliding` or `rolling`.
     #[serde(default)]
     pub ball: Ball,
+    /// Folder the results go to (`out` by default; the command line's `--out` overrides it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<String>,
     /// Physical parameters.
     #[serde(default)]
     pub params: Params,
@@ -422,6 +425,7 @@ impl ScenarioFile {
             plant: self.plant,
             design: self.design,
             ball: self.ball,
+            output: self.output.clone(),
             runs,
         };
         scenario.check()?;
@@ -508,6 +512,7 @@ impl ScenarioFile {
             plant: sc.plant,
             design: sc.design,
             ball: sc.ball,
+            output: sc.output.clone(),
             params: sc.params.clone(),
             initial: named(&sc.x0),
             reference: named(&sc.x_ref),

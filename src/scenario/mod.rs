@@ -158,6 +158,9 @@ pub struct Scenario {
     /// The ball of the nonlinear plants: sliding (the study's) or rolling.
     #[serde(default)]
     pub ball: Ball,
+    /// Folder the results go to (a command-line `--out` overrides it; default `out`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<String>,
     /// Runs to compare.
     pub runs: Vec<RunSpec>,
 }
@@ -245,6 +248,7 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         plant: PlantKind::default(),
         design: Variant::Paper,
         ball: Ball::Sliding,
+        output: None,
         runs,
     }
 }
