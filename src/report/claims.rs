@@ -183,7 +183,7 @@ impl<'a> Experiments<'a> {
             out.push(Claim {
                 id: "fig4-r0.004-force",
                 experiment: "fig4",
-                statement: "R = 0.004 unsaturated keeps the ball at the price of F1 out of bounds",
+                statement: "R = 0.004 without saturation drives F1 out of the bounds (the price the study names for keeping the ball)",
                 study: "F1 out of bounds".into(),
                 ours: format!(
                     "F1 in [{:.1}, {:.1}] N",
