@@ -378,21 +378,19 @@ fn opt(v: Option<Real>, digits: usize) -> String {
     v.map_or("-".into(), |t| format!("{t:.digits$}"))
 }
 
-/// Columns of a run's figures in the terminal and Markdown tables.
-const RUN_COLUMNS: [&str; 10] = [
-    "1st fall s",
-    "falls",
-    "peak|x| m",
-    "at s",
-    "F1 min",
-    "F1 max",
-    "F2 min",
-    "F2 max",
-    "F out",
-    "track err m",
-];
+/// Columns of a run's figures in the terminal and Markdown tables, for `n_drones` drones.
+fn run_columns(n_drones: usize) -> Vec<String> {
+    let mut c: Vec<String> = ["1st fall s", "falls", "peak|x| m", "at s"]
+        .map(String::from)
+        .to_vec();
+    for i in 1..=n_drones {
+        c.extend([format!("F{i} min"), format!("F{i} max")]);
+    }
+    c.extend(["F out", "track err m"].map(String::from));
+    c
+}
 
-/// A run's figures under [`RUN_COLUMNS`].
+/// A run's figures under [`run_columns`].
 fn metric_cells(m: &Metrics) -> Vec<String> {
     let mut cells = vec![
         opt(m.first_crossing, 2),
@@ -400,7 +398,7 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
         format!("{:.3}", m.peak_ball.value),
         format!("{:.2}", m.peak_ball.t),
     ];
-    for r in m.input_range.iter().take(2) {
+    for r in &m.input_range {
         cells.extend([format!("{:.1}", r[0]), format!("{:.1}", r[1])]);
     }
     cells.push(if m.input_bounds_exceeded { "yes" } else { "no" }.into());
@@ -415,7 +413,8 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
     let design = scenario.design(scenario.ts)?;
     let layout = scenario.layout();
     let dir = out.join(&scenario.name);
-    let mut table = Table::new(std::iter::once("run").chain(RUN_COLUMNS));
+    let mut table =
+        Table::new(std::iter::once("run".to_string()).chain(run_columns(layout.n_drones)));
     let mut runs = vec![];
     let mut messages = vec![];
     for (i, spec) in scenario.runs.iter().enumerate() {

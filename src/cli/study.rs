@@ -1,7 +1,7 @@
 //! The study-level commands: `compare` (the experiments on the physical plant), `bench`
 //! (the study's Table II) and `reproduce` (the report).
 
-use super::{internal, metric_cells, write_json, Failure, RUN_COLUMNS};
+use super::{internal, metric_cells, run_columns, write_json, Failure};
 use crate::model::{Ball, Multibody, Quantity, Slips, Variant};
 use crate::report::{
     run_csv, write_atomic, write_figure, Claim, Experiments, Figure, Metrics, Table, TimingStats,
@@ -79,10 +79,12 @@ fn run_settings(
 /// Every run of every setting as one table (setting, scenario, run, figures); writes the
 /// CSVs under `dir/<plant>-<design>/<scenario>/`.
 fn runs_table(results: &[SettingRuns], dir: &Path) -> Result<Table, Failure> {
+    // The study's experiments: two drones.
     let mut table = Table::new(
         ["plant/design", "scenario", "run"]
+            .map(String::from)
             .into_iter()
-            .chain(RUN_COLUMNS),
+            .chain(run_columns(2)),
     );
     for set in results {
         let sub = dir.join(format!("{}-{}", set.plant.name(), design_name(set.design)));
