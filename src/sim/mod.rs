@@ -150,6 +150,8 @@ impl Simulator<'_> {
                 break;
             }
             let t = k as Real * self.ts;
+            // Sample times as people write them (k * Ts without its round-off).
+            let when = (t * 1e9).round() / 1e9;
             let mut overwritten = false;
             while next_event < events.len() && events[next_event].t <= t + 1e-9 * self.ts {
                 match events[next_event].action {
@@ -163,10 +165,10 @@ impl Simulator<'_> {
             }
             if overwritten {
                 match self.plant.prepare(&mut x, false) {
-                    Ok(Some(note)) => notes.push(format!("t = {t} s: {note}")),
+                    Ok(Some(note)) => notes.push(format!("t = {when} s: {note}")),
                     Ok(None) => {}
                     Err(e) => {
-                        stopped = Some(format!("t = {t} s: {e}"));
+                        stopped = Some(format!("t = {when} s: {e}"));
                         break;
                     }
                 }
@@ -207,12 +209,17 @@ impl Simulator<'_> {
                 }
                 prev = (tau, xs.to_vec());
             });
-            let t_end = t + self.ts;
             if let Err(e) = advanced {
-                stopped = Some(format!("t = {t} s: the plant failed: {e}"));
+                stopped = Some(format!("t = {when} s: the plant failed: {e}"));
             } else if let Some(i) = x.iter().position(|v| !(v.abs() <= DIVERGENCE_BOUND)) {
+                let name = crate::model::Layout::new((n / 2).saturating_sub(1) / 2)
+                    .state_names()
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| format!("state {i}"));
                 stopped = Some(format!(
-                    "t = {t_end} s: diverged: state component {i} = {} (beyond {DIVERGENCE_BOUND:e})",
+                    "t = {} s: diverged: {name} = {:e} (beyond {DIVERGENCE_BOUND:e})",
+                    ((when + self.ts) * 1e9).round() / 1e9,
                     x[i]
                 ));
             }
