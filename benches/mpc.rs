@@ -14,7 +14,7 @@ use colift::lti::c2d;
 use colift::model::{paper_linear, Ball, Layout, Multibody, Params, Quantity, Variant};
 use colift::scenario::{builtin, PlantKind};
 use colift::sim::{LinearPlant, Simulator};
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
 use std::hint::black_box;
 
@@ -96,25 +96,10 @@ fn steps(c: &mut Criterion) {
     .k;
     let mut group = c.benchmark_group("fig5_step");
     let mut lqr = LqrController::new("lqr", &k, Some(InputBounds::study(2)));
-    let mut u = [0.0; 2];
-    let mut i = 0;
-    group.bench_function("lqr_step", |b| {
-        b.iter(|| {
-            let (x, r) = &states[i % states.len()];
-            i += 1;
-            black_box(lqr.step(black_box(x), r, &mut u))
-        })
-    });
+    bench_steps(&mut group, "lqr_step", &mut lqr, &states, 2);
     // colift: the whole step (forming d, warm-started solve, input), states in run order.
     let mut m = mpc(12);
-    let mut i = 0;
-    group.bench_function("mpc_step/colift", |b| {
-        b.iter(|| {
-            let (x, r) = &states[i % states.len()];
-            i += 1;
-            black_box(m.step(black_box(x), r, &mut u))
-        })
-    });
+    bench_steps(&mut group, "mpc_step/colift", &mut m, &states, 2);
     // The established solvers on the same QPs, in run order (solve only: the QP data are
     // formed outside the timing).
     let qps: Vec<CondensedQp> = states.iter().map(|(x, r)| m.qp(x, r)).collect();
@@ -146,6 +131,7 @@ fn steps(c: &mut Criterion) {
         })
         .collect();
     let mut m = mpc(12);
+    let mut u = [0.0; 2];
     let mut colift_unsolved = 0;
     let ours: Vec<DVector<f64>> = states
         .iter()
@@ -178,7 +164,7 @@ fn horizon(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc_step_horizon");
     for n in [6, 12, 25, 50, 100, 200] {
         let mut m = mpc(n);
-        bench_steps(&mut group, n, &mut m, &states, 2);
+        bench_steps(&mut group, &n.to_string(), &mut m, &states, 2);
     }
     group.finish();
 }
@@ -186,18 +172,18 @@ fn horizon(c: &mut Criterion) {
 /// Times whole controller steps over `states` in run order (warm starts as in the run).
 fn bench_steps(
     group: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>,
-    id: usize,
+    name: &str,
     controller: &mut dyn Controller,
     states: &States,
     n_inputs: usize,
 ) {
     let mut u = vec![0.0; n_inputs];
     let mut i = 0;
-    group.bench_with_input(BenchmarkId::from_parameter(id), &id, |b, _| {
+    group.bench_function(name, |b| {
         b.iter(|| {
             let (x, r) = &states[i % states.len()];
             i += 1;
-            black_box(controller.step(x, r, &mut u))
+            black_box(controller.step(black_box(x), r, &mut u))
         })
     });
 }
@@ -236,7 +222,7 @@ fn drones(c: &mut Criterion) {
             .iter()
             .map(|s| (s.x.clone(), s.x_ref.clone()))
             .collect();
-        bench_steps(&mut group, n, &mut m, &states, n);
+        bench_steps(&mut group, &n.to_string(), &mut m, &states, n);
     }
     group.finish();
 }

@@ -409,15 +409,14 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
 /// Runs every run of a scenario, streaming each trajectory to its CSV file (memory does
 /// not grow with the duration: only the step times are kept, 8 bytes a step).
 fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
-    scenario.check()?;
-    let design = scenario.design(scenario.ts)?;
+    let mut controllers = scenario.controllers()?;
     let layout = scenario.layout();
     let dir = out.join(&scenario.name);
     let mut table =
         Table::new(std::iter::once("run".to_string()).chain(run_columns(layout.n_drones)));
     let mut runs = vec![];
     let mut messages = vec![];
-    for (i, spec) in scenario.runs.iter().enumerate() {
+    for (spec, controller) in scenario.runs.iter().zip(&mut controllers) {
         let label = spec.label.as_str();
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
@@ -425,7 +424,7 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
         let mut write_error = None;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
         let mut ns = vec![];
-        let run = scenario.run_one(i, &design, &mut |s| {
+        let run = scenario.run_one(controller.as_mut(), &mut |s| {
             metrics.add(s);
             ns.push(s.step_ns);
             if let Some(w) = csv.as_mut() {

@@ -173,40 +173,30 @@ struct Table2 {
 impl Table2 {
     /// Runs fig3 and fig5 `repeat` times each, advancing `bar` once per repetition.
     fn measure(repeat: usize, bar: &indicatif::ProgressBar) -> Result<Self, Failure> {
-        // times[controller][run]: one row of step times per repetition of each run.
+        // times[controller][run][repetition]: the step times of each repetition of each run.
         let mut times: [Vec<Vec<Vec<u64>>>; 2] = [vec![], vec![]];
         for name in ["fig3", "fig5"] {
             bar.set_message(format!("table2 {name}"));
             let mut sc = builtin(name)?;
             sc.plant = PlantKind::Discrete;
-            let mut reps: Vec<(bool, Vec<Vec<u64>>)> = vec![];
+            let mut controllers = sc.controllers()?;
+            let mut reps = vec![vec![]; controllers.len()];
             for _ in 0..repeat {
-                for (i, (label, run)) in sc.execute()?.into_iter().enumerate() {
-                    if reps.len() <= i {
-                        reps.push((label.starts_with("mpc"), vec![]));
-                    }
-                    reps[i]
-                        .1
-                        .push(run.samples.iter().map(|s| s.step_ns).collect());
+                for (c, r) in controllers.iter_mut().zip(&mut reps) {
+                    let mut ns = vec![];
+                    sc.run_one(c.as_mut(), &mut |s| ns.push(s.step_ns))?;
+                    r.push(ns);
                 }
                 bar.inc(1);
             }
-            for (is_mpc, r) in reps {
+            for (spec, r) in sc.runs.iter().zip(reps) {
+                let is_mpc = matches!(spec.controller, crate::scenario::ControllerSpec::Mpc(_));
                 times[usize::from(is_mpc)].push(r);
             }
         }
         let stats = times
             .iter()
-            .map(|runs| {
-                // Worst step over every run of the controller; the rest over all steps.
-                let all: Vec<u64> = runs.iter().flatten().flatten().copied().collect();
-                let mut s = TimingStats::from_ns(&all);
-                s.worst_step_us = runs
-                    .iter()
-                    .filter_map(|r| TimingStats::from_repetitions(r).worst_step_us)
-                    .reduce(Real::max);
-                s
-            })
+            .map(|runs| TimingStats::from_runs(runs))
             .collect();
         Ok(Table2 {
             repeat,

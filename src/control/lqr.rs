@@ -69,13 +69,14 @@ fn is_symmetric(m: &DMatrix<Real>) -> bool {
     (m - m.transpose()).amax() <= 1e-12 * m.amax().max(1.0)
 }
 
-/// Relative residual of the DARE at `p` (see [`Dare::residual`]).
-pub fn riccati_residual(
+/// At `p`: the gain `K = (R + B'PB)^-1 B'PA` (NaN if `R + B'PB` is singular), the
+/// residual `F(P) = A'PA - P - A'PB K + Q` and its relative size (see [`Dare::residual`]).
+fn riccati_terms(
     sys: &DiscreteSs,
     q: &DMatrix<Real>,
     r: &DMatrix<Real>,
     p: &DMatrix<Real>,
-) -> Real {
+) -> (DMatrix<Real>, DMatrix<Real>, Real) {
     let (a, b) = (&sys.a, &sys.b);
     let bpa = b.transpose() * p * a;
     let s = r + b.transpose() * p * b;
@@ -83,9 +84,20 @@ pub fn riccati_residual(
         .lu()
         .solve(&bpa)
         .unwrap_or_else(|| DMatrix::from_element(bpa.nrows(), bpa.ncols(), Real::NAN));
-    let (apa, correction) = (a.transpose() * p * a, bpa.transpose() * gain);
+    let (apa, correction) = (a.transpose() * p * a, bpa.transpose() * &gain);
     let res = &apa - p - &correction + q;
-    res.norm() / (q.norm() + apa.norm() + correction.norm()).max(Real::MIN_POSITIVE)
+    let relative = res.norm() / (q.norm() + apa.norm() + correction.norm()).max(Real::MIN_POSITIVE);
+    (gain, res, relative)
+}
+
+/// Relative residual of the DARE at `p` (see [`Dare::residual`]).
+pub fn riccati_residual(
+    sys: &DiscreteSs,
+    q: &DMatrix<Real>,
+    r: &DMatrix<Real>,
+    p: &DMatrix<Real>,
+) -> Real {
+    riccati_terms(sys, q, r, p).2
 }
 
 /// PBH test: every eigenvalue `l` with `|l| >= 1` must leave `[A - l I, B]` with full row rank.
@@ -118,47 +130,43 @@ fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrErr
 /// (each solves an `n^2 x n^2` Stein equation).
 const NEWTON_MAX_STATES: usize = 24;
 
-/// Polishes `p` by up to two Newton (Hewer) steps, each the Stein equation
-/// `P+ = Acl' P+ Acl + Q + K'RK` with `K` and `Acl = A - BK` from `p`, keeping an iterate
-/// only while it lowers the residual. Returns the best `p` and its residual.
+/// Polishes `p` by up to eight Newton steps in correction form: with `F(P)` and
+/// `A_cl = A - B K` at `p`, solve the Stein equation `A_cl' X A_cl - X = -F(P)` and take
+/// `P + X`, keeping an iterate only while it lowers the residual. (The equivalent form that
+/// solves for `P` itself stalls near 1e-9 on ill-conditioned instances: it recomputes the
+/// large terms that the correction form leaves out.) Returns the best `p` and its residual.
 fn newton_refine(
     sys: &DiscreteSs,
     q: &DMatrix<Real>,
     r: &DMatrix<Real>,
     mut p: DMatrix<Real>,
 ) -> (DMatrix<Real>, Real) {
-    let mut best = riccati_residual(sys, q, r, &p);
+    let (mut k, mut f, mut best) = riccati_terms(sys, q, r, &p);
     let n = sys.n_states();
     if n > NEWTON_MAX_STATES {
         return (p, best);
     }
     let (a, b) = (&sys.a, &sys.b);
     for _ in 0..8 {
-        let s = r + b.transpose() * &p * b;
-        let Some(k) = s.lu().solve(&(b.transpose() * &p * a)) else {
+        if k.iter().any(|v| !v.is_finite()) {
             break;
-        };
-        // Newton's step in correction form: with F(P) = A'PA - P - A'PB K + Q and
-        // A_cl = A - B K, solve A_cl' X A_cl - X = -F(P) and take P + X. (The equivalent
-        // form that solves for P itself stalls near 1e-9 on ill-conditioned instances: it
-        // recomputes the large terms that the correction form leaves out.)
+        }
         let acl = a - b * &k;
-        let residual = a.transpose() * &p * a - &p - (b.transpose() * &p * a).transpose() * &k + q;
         let lhs =
             DMatrix::<Real>::identity(n * n, n * n) - acl.transpose().kronecker(&acl.transpose());
         let Some(sol) = lhs
             .lu()
-            .solve(&DMatrix::from_column_slice(n * n, 1, residual.as_slice()))
+            .solve(&DMatrix::from_column_slice(n * n, 1, f.as_slice()))
         else {
             break;
         };
         let x = DMatrix::from_column_slice(n, n, sol.as_slice());
         let next = &p + (&x + x.transpose()) * 0.5;
-        let res = riccati_residual(sys, q, r, &next);
+        let (k_next, f_next, res) = riccati_terms(sys, q, r, &next);
         if !(res < best) {
             break;
         }
-        (p, best) = (next, res);
+        (p, k, f, best) = (next, k_next, f_next, res);
     }
     (p, best)
 }

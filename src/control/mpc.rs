@@ -299,11 +299,10 @@ fn rowmajor(m: &DMatrix<Real>) -> Vec<Real> {
     m.transpose().as_slice().to_vec()
 }
 
-fn matvec(a: &[Real], x: &[Real], y: &mut [Real], accumulate: bool) {
-    let n = x.len();
-    for (yi, row) in y.iter_mut().zip(a.chunks_exact(n)) {
-        let s = crate::qp::dot(row, x);
-        *yi = if accumulate { *yi + s } else { s };
+/// `y += A x` for row-major `A`.
+fn add_matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
+    for (yi, row) in y.iter_mut().zip(a.chunks_exact(x.len())) {
+        *yi += crate::qp::dot(row, x);
     }
 }
 
@@ -516,7 +515,7 @@ impl Condensed {
 
     fn solve_relaxed(&mut self, p: &[Real], warm: bool) -> crate::qp::QpInfo {
         self.d.copy_from_slice(&self.d0);
-        matvec(&self.e, p, &mut self.d, true);
+        add_matvec(&self.e, p, &mut self.d);
         if warm {
             self.solver.shift(&self.shift);
             let first = self.solver.solve(&self.d);
@@ -535,8 +534,8 @@ impl Condensed {
     /// `U_0` from the current multipliers.
     fn first_input(&self, p: &[Real], u: &mut [Real]) {
         u.copy_from_slice(&self.u0c);
-        matvec(&self.u0, p, u, true);
-        matvec(&self.mu, self.solver.lambda(), u, true);
+        add_matvec(&self.u0, p, u);
+        add_matvec(&self.mu, self.solver.lambda(), u);
     }
 
     /// Largest predicted violation of a state bound.

@@ -438,8 +438,7 @@ impl Multibody {
         let nq = self.n_coordinates();
         let (a, _) = self.accelerations(x, u)?;
         dx[..nq].copy_from_slice(a.as_slice());
-        let rates = x[..nq].to_vec();
-        dx[nq..].copy_from_slice(&rates);
+        dx[nq..].copy_from_slice(&x[..nq]);
         Ok(())
     }
 

@@ -240,16 +240,18 @@ impl DualBoxQp {
         for idx in 0..self.order.len() {
             let i = self.order[idx];
             if !self.append(i) {
+                // The slacks are recomputed after the refactorization: set lambda directly.
                 let to_upper = self.upper[i].is_finite() && self.lambda[i] > 0.5 * self.upper[i];
-                self.status[i] = if to_upper { Bound::Upper } else { Bound::Lower };
-                self.lambda[i] = if to_upper { self.upper[i] } else { 0.0 };
+                let bound = if to_upper { Bound::Upper } else { Bound::Lower };
+                self.status[i] = bound;
+                self.lambda[i] = self.bound_value(i, bound);
             }
         }
         let m = self.m;
         (0..self.free.len()).all(|a| self.chol[a * m..=a * m + a].iter().all(|v| v.is_finite()))
     }
 
-    /// Solves `L L' y = rhs` in place on `y[..k]`.
+    /// Solves `L L' y = rhs` on `y[..k]`.
     fn chol_solve(&mut self) {
         let (m, k) = (self.m, self.free.len());
         for a in 0..k {
@@ -259,6 +261,12 @@ impl DualBoxQp {
             }
             self.y[a] = s / self.chol[a * m + a];
         }
+        self.back_substitute();
+    }
+
+    /// Solves `L' y = y` in place on `y[..k]`.
+    fn back_substitute(&mut self) {
+        let (m, k) = (self.m, self.free.len());
         for a in (0..k).rev() {
             let mut s = self.y[a];
             for c in a + 1..k {
@@ -274,10 +282,16 @@ impl DualBoxQp {
     fn set_lambda(&mut self, j: usize, value: Real) {
         let delta = value - self.lambda[j];
         self.lambda[j] = value;
-        if delta != 0.0 {
+        self.add_column(j, delta);
+    }
+
+    /// `slack += D e_j factor` (row `j` of the symmetric `D`: contiguous).
+    #[inline]
+    fn add_column(&mut self, j: usize, factor: Real) {
+        if factor != 0.0 {
             let m = self.m;
             for (s, dij) in self.slack.iter_mut().zip(&self.dmat[j * m..(j + 1) * m]) {
-                *s += dij * delta;
+                *s += dij * factor;
             }
         }
     }
@@ -324,16 +338,9 @@ impl DualBoxQp {
 
     /// Slack `d + D lambda` of every row into `self.slack`, from scratch.
     fn compute_slack(&mut self, d: &[Real]) {
-        let m = self.m;
         self.slack.copy_from_slice(d);
-        for j in 0..m {
-            let l = self.lambda[j];
-            if l != 0.0 {
-                let column = &self.dmat[j * m..(j + 1) * m];
-                for (s, dij) in self.slack.iter_mut().zip(column) {
-                    *s += dij * l;
-                }
-            }
+        for j in 0..self.m {
+            self.add_column(j, self.lambda[j]);
         }
     }
 
@@ -448,15 +455,10 @@ impl DualBoxQp {
     /// The null-direction step for a row `i` that depends on the free set. Returns false if
     /// nothing blocks the step (a hard row that cannot be satisfied).
     fn dependent_step(&mut self, i: usize) -> bool {
-        let (m, k) = (self.m, self.free.len());
+        let k = self.free.len();
         // p = L^-T (L^-1 D_Wi); col[..k] holds L^-1 D_Wi.
-        for a in (0..k).rev() {
-            let mut s = self.col[a];
-            for c in a + 1..k {
-                s -= self.chol[c * m + a] * self.y[c];
-            }
-            self.y[a] = s / self.chol[a * m + a];
-        }
+        self.y[..k].copy_from_slice(&self.col[..k]);
+        self.back_substitute();
         let sigma = if self.status[i] == Bound::Lower {
             1.0
         } else {

@@ -69,71 +69,59 @@ impl<'a> Experiments<'a> {
             }
         };
         let kept = |m: &Metrics| m.crossings.is_empty() && !m.input_bounds_exceeded;
+        let f1 = |m: &Metrics| {
+            format!(
+                "F1 in [{:.1}, {:.1}] N",
+                m.input_range[0][0], m.input_range[0][1]
+            )
+        };
         if let (Some(lqr), Some(mpc)) = (self.metrics("fig3", "lqr"), self.metrics("fig3", "mpc")) {
             let t = lqr.first_crossing;
             let ok = t.is_some_and(|t| (t - 1.75).abs() <= CROSSING_TOLERANCE);
-            out.push(Claim {
-                id: "fig3-lqr-falls",
-                experiment: "fig3",
-                statement: "the LQR violates the ball bound and the ball falls at 1.75 s",
-                study: "1.75 s".into(),
-                ours: t.map_or("no fall".into(), |t| format!("{t:.2} s")),
-                reproduced: ok,
-                why: match t {
-                    Some(t) if !ok => format!(
-                        "the ball falls, {:.2} s earlier: the 1 m altitude offset tilts the beam from t = 0, and with F four integrations from x no input within the bounds can level it in time",
-                        1.75 - t
+            out.push(Claim::checked(
+                "fig3-lqr-falls",
+                "the LQR violates the ball bound and the ball falls at 1.75 s",
+                "1.75 s",
+                t.map_or("no fall".into(), |t| format!("{t:.2} s")),
+                ok,
+                match t {
+                    Some(t) => format!(
+                        "the ball falls {:.2} s {}: the 1 m altitude offset tilts the beam from t = 0, and with F four integrations from x no input within the bounds can level it in time",
+                        (1.75 - t).abs(),
+                        if t < 1.75 { "earlier" } else { "later" }
                     ),
                     None => "the ball stays on the beam".into(),
-                    _ => String::new(),
                 },
-            });
-            let f1 = lqr.input_range[0];
-            let out_of_bounds = lqr.input_bounds_exceeded;
-            out.push(Claim {
-                id: "fig3-lqr-force",
-                experiment: "fig3",
-                statement: "the LQR's F1 violates the force bounds at the start",
-                study: "F1 out of [-35, 30] N".into(),
-                ours: format!("F1 in [{:.1}, {:.1}] N", f1[0], f1[1]),
-                reproduced: out_of_bounds,
-                why: if out_of_bounds {
-                    String::new()
-                } else {
-                    "F1 stays within the bounds".into()
-                },
-            });
-            out.push(Claim {
-                id: "fig3-mpc-bounds",
-                experiment: "fig3",
-                statement: "the MPC keeps every bound",
-                study: "no fall, forces in bounds".into(),
-                ours: format!("falls at {}; peak |x| {:.2} m", times(&mpc), mpc.peak_ball.value),
-                reproduced: kept(&mpc),
-                why: if kept(&mpc) {
-                    String::new()
-                } else {
-                    "from the study's start no input within the force bounds keeps |x| <= L: with the bound hard the MPC's problem is infeasible at the first steps, so the bound is soft and the ball leaves the beam".into()
-                },
-            });
+            ));
+            out.push(Claim::checked(
+                "fig3-lqr-force",
+                "the LQR's F1 violates the force bounds at the start",
+                "F1 out of [-35, 30] N",
+                f1(&lqr),
+                lqr.input_bounds_exceeded,
+                "F1 stays within the bounds",
+            ));
+            out.push(Claim::checked(
+                "fig3-mpc-bounds",
+                "the MPC keeps every bound",
+                "no fall, forces in bounds",
+                format!("falls at {}; peak |x| {:.2} m", times(&mpc), mpc.peak_ball.value),
+                kept(&mpc),
+                "from the study's start no input within the force bounds keeps |x| <= L: with the bound hard the MPC's problem is infeasible at the first steps, so the bound is soft and the ball leaves the beam",
+            ));
             let rise = |label| {
                 self.get("fig3", label)
                     .and_then(|(s, r)| rise_time(r, s.layout(), 0, 0.0))
             };
             if let (Some(tl), Some(tm)) = (rise("lqr"), rise("mpc")) {
-                out.push(Claim {
-                    id: "fig3-mpc-slower",
-                    experiment: "fig3",
-                    statement: "the MPC's altitudes are slightly slower than the LQR's",
-                    study: "slightly slower".into(),
-                    ours: format!("z1 90 % rise: MPC {tm:.2} s, LQR {tl:.2} s"),
-                    reproduced: tm >= tl,
-                    why: if tm >= tl {
-                        String::new()
-                    } else {
-                        "the MPC's altitudes settle first".into()
-                    },
-                });
+                out.push(Claim::checked(
+                    "fig3-mpc-slower",
+                    "the MPC's altitudes are slightly slower than the LQR's",
+                    "slightly slower",
+                    format!("z1 90 % rise: MPC {tm:.2} s, LQR {tl:.2} s"),
+                    tm >= tl,
+                    "the MPC's altitudes settle first",
+                ));
             }
         }
         let fig4: Vec<(&str, Metrics)> = [
@@ -153,49 +141,31 @@ impl<'a> Experiments<'a> {
                 .filter(|(_, m)| m.crossings.is_empty())
                 .map(|(l, _)| *l)
                 .collect();
-            let ok = on == ["lqr-r0.004"];
-            out.push(Claim {
-                id: "fig4-only-r0.004",
-                experiment: "fig4",
-                statement: "only R = 0.004 without saturation keeps the ball on the beam",
-                study: "lqr-r0.004 only".into(),
-                ours: if on.is_empty() {
+            let falls: Vec<String> = fig4
+                .iter()
+                .map(|(_, m)| m.first_crossing.map_or("-".into(), |t| format!("{t:.2}")))
+                .collect();
+            out.push(Claim::checked(
+                "fig4-only-r0.004",
+                "only R = 0.004 without saturation keeps the ball on the beam",
+                "lqr-r0.004 only",
+                if on.is_empty() {
                     "none keeps it".into()
                 } else {
                     on.join(", ")
                 },
-                reproduced: ok,
-                why: if ok {
-                    String::new()
-                } else {
-                    format!(
-                        "first falls at {} s",
-                        fig4.iter()
-                            .map(|(_, m)| m
-                                .first_crossing
-                                .map_or("-".into(), |t| format!("{t:.2}")))
-                            .collect::<Vec<_>>()
-                            .join(" / ")
-                    )
-                },
-            });
+                on == ["lqr-r0.004"],
+                format!("first falls at {} s", falls.join(" / ")),
+            ));
             let unsat = &fig4[2].1;
-            out.push(Claim {
-                id: "fig4-r0.004-force",
-                experiment: "fig4",
-                statement: "R = 0.004 without saturation drives F1 out of the bounds (the price the study names for keeping the ball)",
-                study: "F1 out of bounds".into(),
-                ours: format!(
-                    "F1 in [{:.1}, {:.1}] N",
-                    unsat.input_range[0][0], unsat.input_range[0][1]
-                ),
-                reproduced: unsat.input_bounds_exceeded,
-                why: if unsat.input_bounds_exceeded {
-                    String::new()
-                } else {
-                    "F1 stays within the bounds".into()
-                },
-            });
+            out.push(Claim::checked(
+                "fig4-r0.004-force",
+                "R = 0.004 without saturation drives F1 out of the bounds (the price the study names for keeping the ball)",
+                "F1 out of bounds",
+                f1(unsat),
+                unsat.input_bounds_exceeded,
+                "F1 stays within the bounds",
+            ));
         }
         if let (Some(lqr), Some(mpc)) =
             (self.metrics("fig5", "lqr-sat"), self.metrics("fig5", "mpc"))
@@ -207,32 +177,22 @@ impl<'a> Experiments<'a> {
                     .iter()
                     .zip(study)
                     .all(|(c, t)| (c.t - t).abs() <= CROSSING_TOLERANCE);
-            out.push(Claim {
-                id: "fig5-lqr-falls",
-                experiment: "fig5",
-                statement: "the saturated LQR's ball falls at 1.75, 21 and 29 s",
-                study: "1.75, 21, 29 s".into(),
-                ours: format!("{} s", times(&lqr)),
-                reproduced: ok,
-                why: if ok {
-                    String::new()
-                } else {
-                    "three falls, one after each disturbance as in the study, but the first is earlier: no input within the bounds keeps the ball on from the start".into()
-                },
-            });
-            out.push(Claim {
-                id: "fig5-mpc-bounds",
-                experiment: "fig5",
-                statement: "the MPC keeps the bounds throughout",
-                study: "no fall".into(),
-                ours: format!("falls at {} s", times(&mpc)),
-                reproduced: kept(&mpc),
-                why: if kept(&mpc) {
-                    String::new()
-                } else {
-                    "the first fall comes from the start, infeasible for any controller within the force bounds; the other two follow the drone displacements at 20 s and 28 s".into()
-                },
-            });
+            out.push(Claim::checked(
+                "fig5-lqr-falls",
+                "the saturated LQR's ball falls at 1.75, 21 and 29 s",
+                "1.75, 21, 29 s",
+                format!("{} s", times(&lqr)),
+                ok,
+                "the first fall comes from the start, where no input within the bounds keeps the ball on; the later ones follow the disturbances",
+            ));
+            out.push(Claim::checked(
+                "fig5-mpc-bounds",
+                "the MPC keeps the bounds throughout",
+                "no fall",
+                format!("falls at {} s", times(&mpc)),
+                kept(&mpc),
+                "the first fall comes from the start, infeasible for any controller within the force bounds; the later ones follow the drone displacements at 20 s and 28 s",
+            ));
             if let (Some((s, rl)), Some((_, rm))) =
                 (self.get("fig5", "lqr-sat"), self.get("fig5", "mpc"))
             {
@@ -256,44 +216,58 @@ impl<'a> Experiments<'a> {
                         .collect::<Vec<_>>()
                         .join(" / ")
                 };
-                out.push(Claim {
-                    id: "fig5-mpc-recovers-faster",
-                    experiment: "fig5",
-                    statement: "the MPC recovers faster after each disturbance",
-                    study: "faster".into(),
-                    ours: format!("settling after 15 / 20 / 28 s: MPC {} s, LQR {} s", show(&sm), show(&sl)),
-                    reproduced: faster,
-                    why: if faster {
-                        String::new()
-                    } else {
-                        "settling: |x| < 0.1 m and |z - z_ref| < 0.1 m until the next event; '-' = not settled".into()
-                    },
-                });
+                out.push(Claim::checked(
+                    "fig5-mpc-recovers-faster",
+                    "the MPC recovers faster after each disturbance",
+                    "faster",
+                    format!("settling after 15 / 20 / 28 s: MPC {} s, LQR {} s", show(&sm), show(&sl)),
+                    faster,
+                    "settling: |x| < 0.1 m and |z - z_ref| < 0.1 m until the next event; '-' = not settled",
+                ));
                 let (ml, mm) = (
                     rise_time(rl, layout, 0, 30.0),
                     rise_time(rm, layout, 0, 30.0),
                 );
                 if let (Some(tl), Some(tm)) = (ml, mm) {
-                    let similar = (tl - tm).abs() <= 0.25 * tl.max(tm);
-                    out.push(Claim {
-                        id: "fig5-similar-rise",
-                        experiment: "fig5",
-                        statement: "both track the reference steps with similar rise times",
-                        study: "similar".into(),
-                        ours: format!(
-                            "z1 90 % rise after the 30 s step: MPC {tm:.2} s, LQR {tl:.2} s"
-                        ),
-                        reproduced: similar,
-                        why: if similar {
-                            String::new()
-                        } else {
-                            "rise times differ by more than 25 %".into()
-                        },
-                    });
+                    out.push(Claim::checked(
+                        "fig5-similar-rise",
+                        "both track the reference steps with similar rise times",
+                        "similar",
+                        format!("z1 90 % rise after the 30 s step: MPC {tm:.2} s, LQR {tl:.2} s"),
+                        (tl - tm).abs() <= 0.25 * tl.max(tm),
+                        "rise times differ by more than 25 %",
+                    ));
                 }
             }
         }
         out
+    }
+}
+
+impl Claim {
+    /// A claim with its verdict; `why_not` is kept only when it does not reproduce. The
+    /// experiment is the id's prefix (`fig3-..`).
+    fn checked(
+        id: &'static str,
+        statement: &'static str,
+        study: &str,
+        ours: String,
+        reproduced: bool,
+        why_not: impl Into<String>,
+    ) -> Self {
+        Claim {
+            id,
+            experiment: id.split('-').next().unwrap_or(id),
+            statement,
+            study: study.into(),
+            ours,
+            reproduced,
+            why: if reproduced {
+                String::new()
+            } else {
+                why_not.into()
+            },
+        }
     }
 }
 

@@ -75,21 +75,24 @@ impl TimingStats {
         }
     }
 
-    /// Statistics over repetitions of deterministic runs: `reps[r][k]` is the time of step
-    /// `k` in repetition `r` (every repetition of one run has the same steps).
-    pub fn from_repetitions(reps: &[Vec<u64>]) -> Self {
-        let all: Vec<u64> = reps.iter().flatten().copied().collect();
+    /// Statistics over repetitions of deterministic runs: `runs[i][r][k]` is the time of
+    /// step `k` of run `i` in repetition `r` (every repetition of a run has the same steps).
+    /// The percentiles are over every step; the worst step is the largest, over the runs and
+    /// their steps, of a step's median over the repetitions.
+    pub fn from_runs(runs: &[Vec<Vec<u64>>]) -> Self {
+        let all: Vec<u64> = runs.iter().flatten().flatten().copied().collect();
         let mut stats = Self::from_ns(&all);
-        let steps = reps.iter().map(Vec::len).min().unwrap_or(0);
-        let mut column = Vec::with_capacity(reps.len());
-        let worst = (0..steps)
-            .map(|k| {
+        let mut column = vec![];
+        let mut worst: Option<u64> = None;
+        for reps in runs {
+            let steps = reps.iter().map(Vec::len).min().unwrap_or(0);
+            for k in 0..steps {
                 column.clear();
                 column.extend(reps.iter().map(|r| r[k]));
                 column.sort_unstable();
-                column[column.len() / 2]
-            })
-            .max();
+                worst = worst.max(Some(column[column.len() / 2]));
+            }
+        }
         stats.worst_step_us = worst.map(|ns| ns as Real / 1000.0);
         stats
     }
@@ -167,5 +170,30 @@ impl Metrics {
         let mut acc = MetricsAccumulator::new(layout, bounds);
         run.samples.iter().for_each(|s| acc.add(s));
         acc.finish(run)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TimingStats;
+
+    #[test]
+    fn the_worst_step_ignores_single_preemptions() {
+        // Step 1 of run 0 was preempted once (900 ns); step 2 of run 1 is the slow QP.
+        let runs = vec![
+            vec![
+                vec![100, 900, 100],
+                vec![100, 200, 100],
+                vec![100, 200, 100],
+            ],
+            vec![
+                vec![100, 100, 400],
+                vec![100, 100, 500],
+                vec![100, 100, 450],
+            ],
+        ];
+        let s = TimingStats::from_runs(&runs);
+        assert_eq!(s.worst_step_us, Some(0.45));
+        assert_eq!((s.steps, s.max_us, s.min_us), (18, 0.9, 0.1));
     }
 }

@@ -92,6 +92,10 @@ pub fn csv_header(layout: Layout) -> Vec<String> {
 pub struct CsvWriter<W: Write> {
     out: W,
     layout: Layout,
+    /// State indices in reading order (the header's order).
+    columns: Vec<usize>,
+    /// State indices of the altitude references.
+    references: Vec<usize>,
     last_reference: Vec<crate::Real>,
     line: String,
 }
@@ -103,6 +107,10 @@ impl<W: Write> CsvWriter<W> {
         Ok(CsvWriter {
             out,
             layout,
+            columns: layout.reading_order().into_iter().map(|(_, i)| i).collect(),
+            references: (0..layout.n_drones)
+                .map(|i| layout.position(crate::model::Quantity::Altitude(i)))
+                .collect(),
             last_reference: vec![],
             line: String::new(),
         })
@@ -116,17 +124,13 @@ impl<W: Write> CsvWriter<W> {
         r: &[f64],
         info: Option<&crate::control::StepInfo>,
     ) -> std::io::Result<()> {
-        let layout = self.layout;
         let mut fields = vec![fmt(t)];
-        fields.extend(layout.reading_order().iter().map(|&(_, i)| fmt(x[i])));
+        fields.extend(self.columns.iter().map(|&i| fmt(x[i])));
         match u {
             Some(u) => fields.extend(u.iter().map(|&v| fmt(v))),
-            None => fields.extend((0..layout.n_inputs()).map(|_| String::new())),
+            None => fields.extend((0..self.layout.n_inputs()).map(|_| String::new())),
         }
-        fields.extend(
-            (0..layout.n_drones)
-                .map(|i| fmt(r[layout.position(crate::model::Quantity::Altitude(i))])),
-        );
+        fields.extend(self.references.iter().map(|&i| fmt(r[i])));
         match info {
             Some(i) => fields.extend([
                 serde_json::to_value(i.status)

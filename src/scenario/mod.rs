@@ -429,15 +429,19 @@ impl Scenario {
         Ok(())
     }
 
-    /// Validates the scenario and builds its design model and every controller, so that a
-    /// bad setting is reported before anything runs.
-    pub fn check(&self) -> Result<(), ScenarioError> {
+    /// Validates the scenario and builds its design model and every run's controller, so
+    /// that a bad setting is reported before anything runs.
+    pub fn controllers(&self) -> Result<Vec<Box<dyn Controller>>, ScenarioError> {
         self.validate()?;
         let design = self.design(self.ts)?;
-        for i in 0..self.runs.len() {
-            self.controller(i, &design)?;
-        }
-        Ok(())
+        (0..self.runs.len())
+            .map(|i| self.controller(i, &design))
+            .collect()
+    }
+
+    /// [`Scenario::controllers`] for its errors alone.
+    pub fn check(&self) -> Result<(), ScenarioError> {
+        self.controllers().map(|_| ())
     }
 
     /// The design model at the scenario's sampling period: the study's linear model in
@@ -530,32 +534,31 @@ impl Scenario {
 
     /// Runs every run of the scenario on its plant.
     pub fn execute(&self) -> Result<Vec<(String, Run)>, ScenarioError> {
-        self.check()?;
-        let design = self.design(self.ts)?;
-        (0..self.runs.len())
-            .map(|i| {
+        let mut controllers = self.controllers()?;
+        controllers
+            .iter_mut()
+            .zip(&self.runs)
+            .map(|(c, spec)| {
                 let mut samples = vec![];
-                let mut run = self.run_one(i, &design, &mut |s| samples.push(s.clone()))?;
+                let mut run = self.run_one(c.as_mut(), &mut |s| samples.push(s.clone()))?;
                 run.samples = samples;
-                Ok((self.runs[i].label.clone(), run))
+                Ok((spec.label.clone(), run))
             })
             .collect()
     }
 
-    /// Runs run `index` on the scenario's plant, handing every step to `sink` (the returned
-    /// run keeps no samples).
+    /// Runs `controller` (one of [`Scenario::controllers`]; it is reset first) on the
+    /// scenario's plant, handing every step to `sink` (the returned run keeps no samples).
     pub fn run_one(
         &self,
-        index: usize,
-        design: &Design,
+        controller: &mut dyn Controller,
         sink: &mut dyn FnMut(&crate::sim::Sample),
     ) -> Result<Run, ScenarioError> {
-        let mut controller = self.controller(index, design)?;
         let mut plant = self.build_plant(self.ts)?;
         let layout = self.layout();
         let mut sim = Simulator {
             plant: plant.as_mut(),
-            controller: controller.as_mut(),
+            controller,
             ts: self.ts,
             ball: (
                 layout.position(Quantity::BallPosition),

@@ -335,10 +335,12 @@ fn an_hour_of_simulated_time_runs_in_bounded_memory() {
     sc.plant = colift::scenario::PlantKind::Discrete;
     sc.duration = 3600.0;
     sc.runs.truncate(1);
-    let design = sc.design(sc.ts).unwrap();
+    let mut controllers = sc.controllers().unwrap();
     let mut steps = 0usize;
     let peak = peak_bytes(|| {
-        let run = sc.run_one(0, &design, &mut |_| steps += 1).unwrap();
+        let run = sc
+            .run_one(controllers[0].as_mut(), &mut |_| steps += 1)
+            .unwrap();
         assert!(run.samples.is_empty() && run.stopped.is_none());
     });
     assert_eq!(steps, 18_000);
