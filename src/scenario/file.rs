@@ -6,7 +6,7 @@
 //! and `runs` has a default: the study's parameters, `Ts = 0.2 s`, the study's force bounds,
 //! a start at rest at the origin, the paper-linear plant and the study's design model.
 
-use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError};
+use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, WorkLimits};
 use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};
 use crate::model::{Ball, Layout, Params, Variant};
 use crate::qp::QpSettings;
@@ -159,59 +159,69 @@ pub struct RunFile {
     pub controller: ControllerFile,
 }
 
-/// A controller as written in a file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum ControllerFile {
+/// Which controller a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
     /// LQR, `U = -K (X - X_ref)`.
-    Lqr {
-        /// State weight.
-        #[serde(default = "unit")]
-        q: Weights,
-        /// Input weight.
-        #[serde(default = "study_r")]
-        r: Weights,
-        /// Clip to the force bounds.
-        #[serde(default)]
-        saturate: bool,
-    },
+    Lqr,
     /// Constrained MPC.
-    Mpc {
-        /// Horizon.
-        #[serde(default = "study_horizon")]
-        horizon: usize,
-        /// State weight.
-        #[serde(default = "unit")]
-        q: Weights,
-        /// Input weight.
-        #[serde(default = "study_r")]
-        r: Weights,
-        /// Terminal weight: `none` or `riccati`.
-        #[serde(default = "no_terminal")]
-        terminal: Terminal,
-        /// State bounds (default: the ball on the beam, soft, L1 weight 100).
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        state_bounds: Option<Vec<StateBoundFile>>,
-        /// QP solver settings.
-        #[serde(default)]
-        qp: QpSettings,
-        /// Also solve the hard problem on violating steps to report its feasibility.
-        #[serde(default)]
-        check_hard_feasibility: bool,
-    },
+    Mpc,
 }
 
-fn unit() -> Weights {
-    Weights::Scalar(1.0)
+/// A controller as written in a file: `type` and the keys of that type (one flat table, so
+/// that an error inside it points at its key). An omitted key takes the study's value.
+///
+/// * `lqr`: `q`, `r`, `saturate`.
+/// * `mpc`: `horizon`, `q`, `r`, `terminal`, `state_bounds`, `qp`, `check_hard_feasibility`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerFile {
+    /// `lqr` or `mpc`.
+    #[serde(rename = "type")]
+    pub kind: ControllerKind,
+    /// Horizon (MPC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<usize>,
+    /// State weight (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q: Option<Weights>,
+    /// Input weight (default 0.004).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r: Option<Weights>,
+    /// Clip to the force bounds (LQR; default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturate: Option<bool>,
+    /// Terminal weight: `none` (default) or `riccati` (MPC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub terminal: Option<Terminal>,
+    /// State bounds (MPC; default: the ball on the beam, soft, L1 weight 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_bounds: Option<Vec<StateBoundFile>>,
+    /// QP solver settings (MPC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qp: Option<QpSettings>,
+    /// Also solve the hard problem on violating steps to report its feasibility (MPC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub check_hard_feasibility: Option<bool>,
 }
-fn study_r() -> Weights {
-    Weights::Scalar(0.004)
-}
-fn study_horizon() -> usize {
-    12
-}
-fn no_terminal() -> Terminal {
-    Terminal::None
+
+impl ControllerFile {
+    /// The keys given that do not apply to the controller's type.
+    fn inapplicable(&self) -> Vec<&'static str> {
+        let c = self;
+        let keys = match c.kind {
+            ControllerKind::Lqr => vec![
+                ("horizon", c.horizon.is_some()),
+                ("terminal", c.terminal.is_some()),
+                ("state_bounds", c.state_bounds.is_some()),
+                ("qp", c.qp.is_some()),
+                ("check_hard_feasibility", c.check_hard_feasibility.is_some()),
+            ],
+            ControllerKind::Mpc => vec![("saturate", c.saturate.is_some())],
+        };
+        keys.into_iter().filter(|k| k.1).map(|k| k.0).collect()
+    }
 }
 
 /// A bound on a named state, hard, or soft with an L1 and a quadratic weight.
@@ -234,6 +244,9 @@ pub struct StateBoundFile {
     #[serde(default)]
     pub quadratic: Real,
 }
+
+/// The study's input weight, the default `r`.
+const STUDY_R: Real = 0.004;
 
 fn default_l1() -> Real {
     crate::control::DEFAULT_BALL_L1
@@ -284,8 +297,21 @@ fn names(layout: Layout) -> String {
 }
 
 impl ScenarioFile {
-    /// The scenario this file describes (validated, controllers built).
+    /// The scenario this file describes, checked as a run checks it ([`Scenario::prepare`])
+    /// under the default [`WorkLimits`].
     pub fn to_scenario(&self) -> Result<Scenario, ScenarioError> {
+        self.to_scenario_with(&WorkLimits::default())
+    }
+
+    /// The scenario this file describes, checked as a run checks it under `limits`.
+    pub fn to_scenario_with(&self, limits: &WorkLimits) -> Result<Scenario, ScenarioError> {
+        let scenario = self.convert()?;
+        scenario.check(limits)?;
+        Ok(scenario)
+    }
+
+    /// The scenario this file describes, unchecked but for what the conversion needs.
+    fn convert(&self) -> Result<Scenario, ScenarioError> {
         self.params.validate()?;
         let layout = Layout::new(self.params.n_drones());
         let (n, m) = (layout.n_states(), layout.n_inputs());
@@ -360,26 +386,40 @@ impl ScenarioFile {
         }
         let mut runs = vec![];
         for (i, r) in self.runs.iter().enumerate() {
-            let controller = match &r.controller {
-                ControllerFile::Lqr { q, r, saturate } => ControllerSpec::Lqr {
-                    q: q.expand(n),
-                    r: r.expand(m),
-                    saturate: *saturate,
-                },
-                ControllerFile::Mpc {
-                    horizon,
+            let c = &r.controller;
+            if let Some(key) = c.inapplicable().first() {
+                let (kind, other) = match c.kind {
+                    ControllerKind::Lqr => ("lqr", "mpc"),
+                    ControllerKind::Mpc => ("mpc", "lqr"),
+                };
+                return Err(invalid(
+                    format!("runs[{i}].controller.{key}"),
+                    format!("given for `type = \"{kind}\"`"),
+                    format!("a key of `type = \"{other}\"` only; `{kind}` takes {}", match c.kind {
+                        ControllerKind::Lqr => "q, r, saturate",
+                        ControllerKind::Mpc => "horizon, q, r, terminal, state_bounds, qp, check_hard_feasibility",
+                    }),
+                ));
+            }
+            let q = c.q.as_ref().map_or_else(|| vec![1.0; n], |w| w.expand(n));
+            let r_diag = c
+                .r
+                .as_ref()
+                .map_or_else(|| vec![STUDY_R; m], |w| w.expand(m));
+            let controller = match c.kind {
+                ControllerKind::Lqr => ControllerSpec::Lqr {
                     q,
-                    r,
-                    terminal,
-                    state_bounds,
-                    qp,
-                    check_hard_feasibility,
-                } => {
+                    r: r_diag,
+                    saturate: c.saturate.unwrap_or(false),
+                },
+                ControllerKind::Mpc => {
                     let mut s = MpcSettings::study(layout, self.params.half_length);
-                    (s.horizon, s.q, s.r, s.terminal, s.qp) =
-                        (*horizon, q.expand(n), r.expand(m), *terminal, *qp);
-                    s.check_hard_feasibility = *check_hard_feasibility;
-                    if let Some(bounds) = state_bounds {
+                    s.horizon = c.horizon.unwrap_or(s.horizon);
+                    (s.q, s.r) = (q, r_diag);
+                    s.terminal = c.terminal.unwrap_or(s.terminal);
+                    s.qp = c.qp.unwrap_or(s.qp);
+                    s.check_hard_feasibility = c.check_hard_feasibility.unwrap_or(false);
+                    if let Some(bounds) = &c.state_bounds {
                         s.state_bounds = vec![];
                         for (j, b) in bounds.iter().enumerate() {
                             let index = state_index(layout, &b.state).ok_or_else(|| {
@@ -412,7 +452,7 @@ impl ScenarioFile {
                 controller,
             });
         }
-        let scenario = Scenario {
+        Ok(Scenario {
             name: self.name.clone(),
             description: self.description.clone(),
             params: self.params.clone(),
@@ -427,9 +467,7 @@ impl ScenarioFile {
             ball: self.ball,
             output: self.output.clone(),
             runs,
-        };
-        scenario.check()?;
-        Ok(scenario)
+        })
     }
 
     /// The file that describes `scenario` (its inverse: the two run identically).
@@ -469,16 +507,24 @@ impl ScenarioFile {
             .map(|r| RunFile {
                 label: r.label.clone(),
                 controller: match &r.controller {
-                    ControllerSpec::Lqr { q, r, saturate } => ControllerFile::Lqr {
-                        q: Weights::compact(q),
-                        r: Weights::compact(r),
-                        saturate: *saturate,
+                    ControllerSpec::Lqr { q, r, saturate } => ControllerFile {
+                        kind: ControllerKind::Lqr,
+                        horizon: None,
+                        q: Some(Weights::compact(q)),
+                        r: Some(Weights::compact(r)),
+                        saturate: Some(*saturate),
+                        terminal: None,
+                        state_bounds: None,
+                        qp: None,
+                        check_hard_feasibility: None,
                     },
-                    ControllerSpec::Mpc(s) => ControllerFile::Mpc {
-                        horizon: s.horizon,
-                        q: Weights::compact(&s.q),
-                        r: Weights::compact(&s.r),
-                        terminal: s.terminal,
+                    ControllerSpec::Mpc(s) => ControllerFile {
+                        kind: ControllerKind::Mpc,
+                        horizon: Some(s.horizon),
+                        q: Some(Weights::compact(&s.q)),
+                        r: Some(Weights::compact(&s.r)),
+                        saturate: None,
+                        terminal: Some(s.terminal),
                         state_bounds: Some(
                             s.state_bounds
                                 .iter()
@@ -498,8 +544,8 @@ impl ScenarioFile {
                                 })
                                 .collect(),
                         ),
-                        qp: s.qp,
-                        check_hard_feasibility: s.check_hard_feasibility,
+                        qp: Some(s.qp),
+                        check_hard_feasibility: Some(s.check_hard_feasibility),
                     },
                 },
             })
@@ -630,8 +676,16 @@ fn path_at(doc: &toml_edit::Document<String>, offset: usize) -> Option<String> {
     best
 }
 
-/// Parses scenario text (`file` names it in errors).
+/// Parses scenario text (`file` names it in errors) and checks it as a run does under the
+/// default [`WorkLimits`].
 pub fn parse(file: &str, text: &str) -> Result<Scenario, LoadError> {
+    parse_with(file, text, &WorkLimits::default())
+}
+
+/// Parses scenario text and checks it as a run does ([`Scenario::prepare`]) under `limits`;
+/// every error is located: `file:line:column` of the first key at fault that the file holds
+/// ([`ScenarioError::key_paths`]), else of the nearest table around it.
+pub fn parse_with(file: &str, text: &str, limits: &WorkLimits) -> Result<Scenario, LoadError> {
     let at = |offset: usize, key: Option<String>, message: String| {
         let (line, column) = line_column(text, offset);
         LoadError::Invalid {
@@ -643,29 +697,109 @@ pub fn parse(file: &str, text: &str) -> Result<Scenario, LoadError> {
         }
     };
     let doc = toml_edit::Document::parse(text.to_string()).map_err(|e| {
-        at(
-            e.span().map_or(0, |s| s.start),
-            None,
-            e.message().to_string(),
-        )
+        let offset = e.span().map_or(0, |s| s.start);
+        let message = if e.message() == "duplicate key" {
+            duplicate_key(file, text, offset)
+        } else {
+            e.message().to_string()
+        };
+        at(offset, None, message)
     })?;
     let parsed: ScenarioFile = toml::from_str(text).map_err(|e| {
         let offset = e.span().map_or(0, |s| s.start);
         at(offset, path_at(&doc, offset), e.message().to_string())
     })?;
-    parsed.to_scenario().map_err(|e| {
-        let key = e.key_path();
-        let offset = key.as_deref().and_then(|k| locate(&doc, k)).unwrap_or(0);
-        at(offset, key, e.to_string())
-    })
+    let locate_error = |e: ScenarioError| {
+        let keys = e.key_paths();
+        let offset = keys
+            .iter()
+            .find_map(|k| exact(&doc, k))
+            .or_else(|| keys.iter().find_map(|k| locate(&doc, k)))
+            .unwrap_or(0);
+        at(offset, keys.into_iter().next(), e.to_string())
+    };
+    let scenario = parsed.convert().map_err(locate_error)?;
+    scenario.check(limits).map_err(locate_error)?;
+    Ok(scenario)
 }
 
-/// Reads and parses a scenario file.
+/// Byte offset of the item at exactly `path`, if the document holds it.
+fn exact(doc: &toml_edit::Document<String>, path: &str) -> Option<usize> {
+    let mut item: Option<&toml_edit::Item> = None;
+    for seg in segments(path) {
+        item = Some(match (item, seg) {
+            (None, Ok(k)) => doc.get(k)?,
+            (Some(it), Ok(k)) => it.get(k)?,
+            (Some(it), Err(i)) => it.get(i)?,
+            (None, Err(_)) => return None,
+        });
+    }
+    item?.span().map(|s| s.start)
+}
+
+/// The message of a duplicate key at `offset`: the key and where it was first defined.
+fn duplicate_key(file: &str, text: &str, offset: usize) -> String {
+    let line_start = text[..offset.min(text.len())].rfind('\n').map_or(0, |p| p + 1);
+    let line = &text[line_start..];
+    let line = &line[..line.find('\n').unwrap_or(line.len())];
+    let trimmed = line.trim_start();
+    // The duplicate: a table header, a `key = value` line, or a key inside an inline table.
+    let (key, first) = if trimmed.starts_with('[') {
+        let header = &trimmed[..trimmed.find(']').map_or(trimmed.len(), |p| p + 1)];
+        // The latest earlier definition (`[runs.controller]` recurs once per run).
+        let first = text[..line_start]
+            .match_indices(header)
+            .filter(|&(p, _)| p == 0 || text.as_bytes()[p - 1] == b'\n')
+            .last()
+            .map(|(p, _)| p);
+        (header.trim_matches(['[', ']']).trim().to_string(), first)
+    } else {
+        let from = offset - line_start;
+        let rest = &line[from.min(line.len())..];
+        let end = rest.find(|c: char| c == '=' || c == ',').unwrap_or(rest.len());
+        let key = rest[..end].trim().to_string();
+        let prefix = line[..line.find('=').unwrap_or(line.len())].trim().to_string();
+        // Earlier in the same inline table, else on an earlier line of the same table.
+        let inline = line[..from.min(line.len())]
+            .rfind(&format!("{key} ="))
+            .or_else(|| line[..from.min(line.len())].rfind(&format!("{key}=")))
+            .filter(|&p| p > 0 && line[..p].contains('{'))
+            .map(|p| line_start + p);
+        let section = text[..line_start]
+            .match_indices("\n[")
+            .last()
+            .map_or(0, |(p, _)| p + 1);
+        let earlier = inline.or_else(|| {
+            let mut at = section;
+            text[section..line_start].split_inclusive('\n').find_map(|l| {
+                let here = at;
+                at += l.len();
+                let k = l[..l.find('=').unwrap_or(0)].trim();
+                (!k.is_empty() && (k == prefix || k == key)).then(|| here + (l.len() - l.trim_start().len()))
+            })
+        });
+        (key, earlier)
+    };
+    match first {
+        Some(p) => {
+            let (l, c) = line_column(text, p);
+            format!("duplicate key `{key}`: first defined at {file}:{l}:{c}; a key is given once")
+        }
+        None => format!("duplicate key `{key}`: it is defined earlier; a key is given once"),
+    }
+}
+
+/// Reads a scenario file and checks it as a run does under the default [`WorkLimits`].
 pub fn load(path: &Path) -> Result<Scenario, LoadError> {
+    load_with(path, &WorkLimits::default())
+}
+
+/// Reads a scenario file and checks it as a run does under `limits` ([`parse_with`]).
+pub fn load_with(path: &Path, limits: &WorkLimits) -> Result<Scenario, LoadError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
         file: file.clone(),
         source,
     })?;
-    parse(&file, &text)
+    parse_with(&file, &text, limits)
 }

@@ -5,8 +5,15 @@
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s` (DESIGN.md section 4).
 
 mod file;
+mod names;
+mod work;
 
-pub use file::{load, parse, LoadError, ScenarioFile};
+pub use file::{load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile};
+pub use names::{is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX};
+pub use work::{
+    WorkEstimate, WorkLimits, ALLOW_LARGE_OPTION, CSV_BYTES_PER_FIELD, MAX_CSV_BYTES,
+    MAX_INTEGRATION_STEPS, MAX_RECORDED_STEPS, MAX_SAMPLES_PER_RUN,
+};
 
 use crate::control::{
     dlqr, Controller, InputBounds, LqrController, LqrError, Mpc, MpcError, MpcSettings,
@@ -22,15 +29,32 @@ use crate::Real;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-/// Why a scenario could not be run.
+/// Why a scenario could not be run. Every variant maps to the scenario keys at fault
+/// ([`ScenarioError::key_paths`]), which a file loader resolves to `file:line:column`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
     /// Bad physical parameter.
     #[error(transparent)]
     Param(#[from] ParamError),
-    /// Bad linear system or sampling period.
-    #[error(transparent)]
-    Lti(#[from] LtiError),
+    /// Discretizing a finite model at the sampling period failed (`Ts` out of range, or
+    /// `exp(A Ts)` overflows).
+    #[error("`ts` = {ts} s: discretizing the {model} at this sampling period failed: {source}")]
+    Sampling {
+        /// The sampling period.
+        ts: Real,
+        /// Which model (`design model`, `plant`).
+        model: &'static str,
+        /// Cause.
+        source: LtiError,
+    },
+    /// The parameters give a model matrix with a NaN or infinite entry.
+    #[error("the parameters give the {model} a non-finite matrix `{matrix}`: keep masses, lengths and gravity within physical ranges")]
+    NonFiniteModel {
+        /// Which model (`design model`, `plant`).
+        model: &'static str,
+        /// Which matrix (`A`, `B`).
+        matrix: &'static str,
+    },
     /// The LQR could not be designed.
     #[error("run `{run}`: {source}")]
     Lqr {
@@ -61,42 +85,106 @@ pub enum ScenarioError {
         /// What is allowed.
         allowed: String,
     },
+    /// Two fields that cannot go together (`key` is blamed; `other` is where to look when
+    /// `key` took its default).
+    #[error("`{key}` = {value} with `{other}` = {other_value}: {allowed}")]
+    Conflict {
+        /// Key blamed.
+        key: String,
+        /// Its value.
+        value: String,
+        /// The other key.
+        other: String,
+        /// Its value.
+        other_value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// The scenario asks for more work than allowed.
+    #[error("`duration` = {duration} s at `ts` = {ts} s: {estimate}, {exceeded}; shorten the run or raise `ts`, or allow it ({ALLOW_LARGE_OPTION})")]
+    TooMuchWork {
+        /// Duration, s.
+        duration: Real,
+        /// Sampling period, s.
+        ts: Real,
+        /// The estimate.
+        estimate: WorkEstimate,
+        /// Which limit, in words.
+        exceeded: String,
+    },
     /// The multibody model failed (linearization of the design model).
     #[error(transparent)]
     Multibody(#[from] MultibodyError),
     /// No built-in scenario has that name.
-    #[error("unknown scenario `{0}`; built-ins: fig3, fig4, fig5")]
+    #[error("unknown scenario `{0}`; built-ins: {builtins}", builtins = BUILTINS.join(", "))]
     Unknown(String),
 }
 
-impl ScenarioError {
-    /// Where in a scenario file the error is: a dotted key path (`runs[1].controller.r`,
-    /// `params.m_ball`, `events[2].t`), or `None` if no key is at fault.
-    pub fn key_path(&self) -> Option<String> {
-        let run = |i: &usize, key: &str| format!("runs[{i}].controller{key}");
-        match self {
-            ScenarioError::Param(e) => Some(format!("params.{}", e.field)),
-            ScenarioError::Lti(_) => Some("ts".into()),
-            ScenarioError::Lqr { index, source, .. } => Some(match source {
-                LqrError::RNotPositiveDefinite => run(index, ".r"),
-                LqrError::QNotPositiveSemidefinite => run(index, ".q"),
-                LqrError::Dimension(_) => run(index, ""),
-                LqrError::NotStabilizable(_) | LqrError::NoConvergence(_) => "design".into(),
-            }),
-            ScenarioError::Mpc { index, source, .. } => Some(match source {
-                MpcError::Horizon(_) => run(index, ".horizon"),
-                MpcError::Weight { key, .. } if key.starts_with("input_bounds") => key.clone(),
-                MpcError::Weight { key, .. } => run(index, &format!(".{key}")),
-                MpcError::Bound { key, .. } if key.starts_with("input_bounds") => key.clone(),
-                MpcError::Bound { key, .. } => run(index, &format!(".{key}")),
-                MpcError::Index(..) => run(index, ".state_bounds"),
-                MpcError::Terminal(_) => run(index, ".terminal"),
-                MpcError::Hessian => run(index, ".r"),
-            }),
-            ScenarioError::Invalid { key, .. } => Some(key.clone()),
-            ScenarioError::Multibody(_) => Some("design".into()),
-            ScenarioError::Unknown(_) => None,
+/// Key of a parameter error: `params.<field>`.
+fn param_key(e: &ParamError) -> String {
+    format!("params.{}", e.field)
+}
+
+/// Key of an LQR error of run `index`: the weight at fault, or the design model.
+fn lqr_key(index: usize, e: &LqrError) -> String {
+    let run = |key: &str| format!("runs[{index}].controller{key}");
+    match e {
+        LqrError::RNotPositiveDefinite => run(".r"),
+        LqrError::QNotPositiveSemidefinite => run(".q"),
+        LqrError::Dimension(_) => run(""),
+        LqrError::NotStabilizable(_) | LqrError::NoConvergence(_) => "design".into(),
+    }
+}
+
+/// Key of an MPC error of run `index`: the setting at fault.
+fn mpc_key(index: usize, e: &MpcError) -> String {
+    let run = |key: &str| format!("runs[{index}].controller{key}");
+    match e {
+        MpcError::Horizon(_) => run(".horizon"),
+        MpcError::Weight { key, .. } | MpcError::Bound { key, .. }
+            if key.starts_with("input_bounds") =>
+        {
+            key.clone()
         }
+        MpcError::Weight { key, .. } | MpcError::Bound { key, .. } => run(&format!(".{key}")),
+        MpcError::Index(..) => run(".state_bounds"),
+        MpcError::Terminal(_) => run(".terminal"),
+        MpcError::Hessian => run(".r"),
+    }
+}
+
+/// Key of a multibody error: the parameter at fault, or the design model.
+fn multibody_key(e: &MultibodyError) -> String {
+    match e {
+        MultibodyError::Param(p) => param_key(p),
+        _ => "design".into(),
+    }
+}
+
+impl ScenarioError {
+    /// Where in a scenario file the error is: the dotted key paths at fault, most specific
+    /// first (`runs[1].controller.r`, `params.m_ball`, `events[2].t`); a loader points at the
+    /// first one the file holds (a later one when the first took its default). Empty if no
+    /// key is at fault. To map a new error cause, add an arm to the per-source function
+    /// (`param_key`, `lqr_key`, `mpc_key`, `multibody_key`) of its variant.
+    pub fn key_paths(&self) -> Vec<String> {
+        match self {
+            ScenarioError::Param(e) => vec![param_key(e)],
+            ScenarioError::Sampling { .. } => vec!["ts".into()],
+            ScenarioError::NonFiniteModel { .. } => vec!["params".into()],
+            ScenarioError::Lqr { index, source, .. } => vec![lqr_key(*index, source)],
+            ScenarioError::Mpc { index, source, .. } => vec![mpc_key(*index, source)],
+            ScenarioError::Invalid { key, .. } => vec![key.clone()],
+            ScenarioError::Conflict { key, other, .. } => vec![key.clone(), other.clone()],
+            ScenarioError::TooMuchWork { .. } => vec!["duration".into(), "ts".into()],
+            ScenarioError::Multibody(e) => vec![multibody_key(e)],
+            ScenarioError::Unknown(_) => vec![],
+        }
+    }
+
+    /// The most specific key at fault ([`ScenarioError::key_paths`]), or `None`.
+    pub fn key_path(&self) -> Option<String> {
+        self.key_paths().into_iter().next()
     }
 }
 
@@ -314,13 +402,42 @@ pub struct Design {
     pub discrete: DiscreteSs,
 }
 
+/// What [`Scenario::prepare`] hands back: every run's controller, built and checked, and the
+/// work estimate that was within the limits.
+pub struct Prepared {
+    /// One controller per run, in run order.
+    pub controllers: Vec<Box<dyn Controller>>,
+    /// The work the scenario asks for.
+    pub work: WorkEstimate,
+}
+
+/// `t` rounded to the nanosecond, as sample times are written.
+fn on_grid(t: Real) -> Real {
+    (t * 1e9).round() / 1e9
+}
+
 impl Scenario {
     /// Number-of-drones layout.
     pub fn layout(&self) -> Layout {
         Layout::new(self.params.n_drones())
     }
 
-    /// Checks sizes and ranges that the types do not.
+    /// Control steps of each run, `K = ceil(duration / Ts - 1e-9)`: samples at `k Ts` for
+    /// `k = 0 .. K - 1` (the simulator's count), saturating.
+    pub fn samples(&self) -> u64 {
+        WorkEstimate::new(1, self.duration, self.ts, 1.0, 0).samples_per_run
+    }
+
+    /// Checks sizes, ranges, names and combinations that the types do not, without building
+    /// any model (cheap; [`Scenario::prepare`] runs it first).
+    ///
+    /// * `name`, every run label and `output` obey the path-name rule
+    ///   ([`path_name_rule`], [`output_rule`]); labels are unique ignoring case.
+    /// * Every event falls on a sample time `k Ts` (within `1e-9 Ts`) with `k < K`
+    ///   ([`Scenario::samples`]): an event between samples or at or after the end of the
+    ///   run would be moved or never applied, so it is rejected.
+    /// * The `discrete` and `paper-linear` plants need exactly two drones; a rolling ball
+    ///   needs a nonlinear plant.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         self.params.validate()?;
         let invalid = |key: &str, value: String, allowed: &str| ScenarioError::Invalid {
@@ -328,6 +445,14 @@ impl Scenario {
             value,
             allowed: allowed.into(),
         };
+        if !is_path_name(&self.name) {
+            return Err(invalid("name", names::quoted(&self.name), &path_name_rule()));
+        }
+        if let Some(out) = &self.output {
+            if !is_output_folder(out) {
+                return Err(invalid("output", names::quoted(out), &output_rule()));
+            }
+        }
         if !(self.ts.is_finite() && self.ts > 0.0) {
             return Err(invalid("ts", self.ts.to_string(), "finite and > 0"));
         }
@@ -337,6 +462,31 @@ impl Scenario {
                 self.duration.to_string(),
                 "finite and > 0",
             ));
+        }
+        if self.samples() > MAX_SAMPLES_PER_RUN {
+            // No allowance lifts this one; the sample times below would not be exact.
+            self.check_work(&WorkLimits::unlimited())?;
+        }
+        let n_drones = self.params.n_drones();
+        if matches!(self.plant, PlantKind::Discrete | PlantKind::PaperLinear) && n_drones != 2 {
+            return Err(ScenarioError::Conflict {
+                key: "plant".into(),
+                value: format!("{:?}", self.plant.name()),
+                other: "params.m_drones".into(),
+                other_value: format!("{n_drones} masses"),
+                allowed: "the `discrete` and `paper-linear` plants are the study's closed-form model of exactly 2 drones; for more use `paper-nonlinear` or `exact`".into(),
+            });
+        }
+        if self.ball == Ball::Rolling
+            && matches!(self.plant, PlantKind::Discrete | PlantKind::PaperLinear)
+        {
+            return Err(ScenarioError::Conflict {
+                key: "ball".into(),
+                value: "\"rolling\"".into(),
+                other: "plant".into(),
+                other_value: format!("{:?}", self.plant.name()),
+                allowed: "the ball model applies to the nonlinear plants only (`paper-nonlinear`, `exact`); the linear plants have the study's sliding ball".into(),
+            });
         }
         let n = self.layout().n_states();
         for (key, v) in [("x0", &self.x0), ("x_ref", &self.x_ref)] {
@@ -372,21 +522,89 @@ impl Scenario {
                 ));
             }
         }
+        self.validate_events()?;
+        if self.runs.is_empty() {
+            return Err(invalid("runs", "[]".into(), "at least one run"));
+        }
+        for (i, r) in self.runs.iter().enumerate() {
+            let key = format!("runs[{i}].label");
+            if !is_path_name(&r.label) {
+                return Err(invalid(&key, names::quoted(&r.label), &path_name_rule()));
+            }
+            if let Some(j) = self.runs[..i]
+                .iter()
+                .position(|o| o.label.eq_ignore_ascii_case(&r.label))
+            {
+                return Err(invalid(
+                    &key,
+                    format!("{:?}", r.label),
+                    &format!(
+                        "unique among the runs, ignoring case as some file systems do (runs[{j}] is {:?})",
+                        self.runs[j].label
+                    ),
+                ));
+            }
+            if let ControllerSpec::Mpc(s) = &r.controller {
+                for (j, bound) in s.state_bounds.iter().enumerate() {
+                    if let Some(first) = s.state_bounds[..j]
+                        .iter()
+                        .position(|o| o.index == bound.index)
+                    {
+                        let name = self.layout().state_names().get(bound.index).cloned();
+                        return Err(invalid(
+                            &format!("runs[{i}].controller.state_bounds[{j}].state"),
+                            format!("{:?}", name.unwrap_or_else(|| bound.index.to_string())),
+                            &format!("one bound per state (state_bounds[{first}] bounds it already)"),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Events: finite, in time order, each on a sample time that the run reaches.
+    fn validate_events(&self) -> Result<(), ScenarioError> {
+        let invalid = |key: String, value: String, allowed: String| ScenarioError::Invalid {
+            key,
+            value,
+            allowed,
+        };
+        let n = self.layout().n_states();
+        let ts = self.ts;
+        let last = self.samples().saturating_sub(1) as Real * ts;
         let mut previous = 0.0;
         for (i, e) in self.events.iter().enumerate() {
             let key = format!("events[{i}].t");
-            if !(e.t.is_finite() && e.t >= 0.0 && e.t <= self.duration) {
+            let k = (e.t / ts).round();
+            if !(e.t.is_finite() && e.t >= 0.0 && k * ts <= last + 1e-9 * ts) {
                 return Err(invalid(
-                    &key,
+                    key,
                     e.t.to_string(),
-                    &format!("a time inside the run, 0 to {} s", self.duration),
+                    format!(
+                        "a sample time inside the run, 0 to {} s (the last sample: the run ends at {} s, where nothing is applied)",
+                        on_grid(last),
+                        self.duration
+                    ),
+                ));
+            }
+            if (e.t - k * ts).abs() > 1e-9 * ts {
+                let below = (e.t / ts).floor() * ts;
+                return Err(invalid(
+                    key,
+                    e.t.to_string(),
+                    format!(
+                        "a sample time k Ts (Ts = {ts} s): events apply at samples, not between them; the nearest are {} s and {} s",
+                        on_grid(below),
+                        on_grid(below + ts)
+                    ),
                 ));
             }
             if e.t < previous {
                 return Err(invalid(
-                    &key,
+                    key,
                     e.t.to_string(),
-                    &format!("not before the previous event ({previous} s): events in time order"),
+                    format!("not before the previous event ({previous} s): events in time order"),
                 ));
             }
             previous = e.t;
@@ -394,54 +612,79 @@ impl Scenario {
             | EventAction::SetReference { index, value }) = e.action;
             if index >= n {
                 return Err(invalid(
-                    &format!("events[{i}]"),
+                    format!("events[{i}]"),
                     index.to_string(),
-                    &format!("a state index below {n}"),
+                    format!("a state index below {n}"),
                 ));
             }
             if !value.is_finite() {
                 return Err(invalid(
-                    &format!("events[{i}].value"),
+                    format!("events[{i}].value"),
                     value.to_string(),
-                    "finite",
-                ));
-            }
-        }
-        if self.runs.is_empty() {
-            return Err(invalid("runs", "[]".into(), "at least one run"));
-        }
-        for (i, r) in self.runs.iter().enumerate() {
-            if r.label.is_empty() || r.label.contains(['/', '\\']) || r.label.starts_with('.') {
-                return Err(invalid(
-                    &format!("runs[{i}].label"),
-                    format!("{:?}", r.label),
-                    "a non-empty file name (no '/', not starting with '.')",
-                ));
-            }
-            if self.runs[..i].iter().any(|o| o.label == r.label) {
-                return Err(invalid(
-                    &format!("runs[{i}].label"),
-                    format!("{:?}", r.label),
-                    "unique among the runs",
+                    "finite".into(),
                 ));
             }
         }
         Ok(())
     }
 
-    /// Validates the scenario and builds its design model and every run's controller, so
-    /// that a bad setting is reported before anything runs.
-    pub fn controllers(&self) -> Result<Vec<Box<dyn Controller>>, ScenarioError> {
-        self.validate()?;
-        let design = self.design(self.ts)?;
-        (0..self.runs.len())
-            .map(|i| self.controller(i, &design))
-            .collect()
+    /// The work the scenario asks for (see [`WorkEstimate`]): `K` steps per run, their CSV
+    /// rows and bytes, and the plant's sub-steps (`1` discrete, [`CONTINUOUS_SUBSTEPS`]
+    /// paper-linear, at least `Ts / h_max` with the integrator's largest step `h_max` on the
+    /// nonlinear plants).
+    pub fn work_estimate(&self) -> WorkEstimate {
+        let layout = self.layout();
+        let substeps = match self.plant {
+            PlantKind::Discrete => 1.0,
+            PlantKind::PaperLinear => CONTINUOUS_SUBSTEPS as Real,
+            PlantKind::PaperNonlinear | PlantKind::Exact => {
+                self.ts / MULTIBODY_TOLERANCES.max_step
+            }
+        };
+        // The CSV row: t, the states, the inputs, the altitude references, and the
+        // controller's status, iterations and predicted violation.
+        let fields = 1 + layout.n_states() + layout.n_inputs() + layout.n_drones + 3;
+        WorkEstimate::new(self.runs.len(), self.duration, self.ts, substeps, fields)
     }
 
-    /// [`Scenario::controllers`] for its errors alone.
-    pub fn check(&self) -> Result<(), ScenarioError> {
-        self.controllers().map(|_| ())
+    /// The work estimate if it is within `limits`, else [`ScenarioError::TooMuchWork`] with
+    /// the estimate and the option that allows it ([`ALLOW_LARGE_OPTION`]).
+    pub fn check_work(&self, limits: &WorkLimits) -> Result<WorkEstimate, ScenarioError> {
+        let estimate = self.work_estimate();
+        match limits.exceeded(&estimate) {
+            None => Ok(estimate),
+            Some(exceeded) => Err(ScenarioError::TooMuchWork {
+                duration: self.duration,
+                ts: self.ts,
+                estimate,
+                exceeded,
+            }),
+        }
+    }
+
+    /// Everything a run checks before it starts, in order: [`Scenario::validate`], the work
+    /// within `limits` ([`Scenario::check_work`]), the design model, the plant and every
+    /// run's controller. `scenario check` and `simulate` both run exactly this, so a scenario
+    /// that passes one passes the other.
+    pub fn prepare(&self, limits: &WorkLimits) -> Result<Prepared, ScenarioError> {
+        self.validate()?;
+        let work = self.check_work(limits)?;
+        let design = self.design(self.ts)?;
+        self.build_plant(self.ts)?;
+        let controllers = (0..self.runs.len())
+            .map(|i| self.controller(i, &design))
+            .collect::<Result<_, _>>()?;
+        Ok(Prepared { controllers, work })
+    }
+
+    /// [`Scenario::prepare`] for its errors and the estimate alone.
+    pub fn check(&self, limits: &WorkLimits) -> Result<WorkEstimate, ScenarioError> {
+        self.prepare(limits).map(|p| p.work)
+    }
+
+    /// The controllers of [`Scenario::prepare`] under the default [`WorkLimits`].
+    pub fn controllers(&self) -> Result<Vec<Box<dyn Controller>>, ScenarioError> {
+        Ok(self.prepare(&WorkLimits::default())?.controllers)
     }
 
     /// The design model at the scenario's sampling period: the study's linear model in
@@ -460,7 +703,7 @@ impl Scenario {
                     .full
             }
         };
-        let discrete = c2d(&continuous, ts)?;
+        let discrete = discretize(&continuous, ts, "design model")?;
         Ok(Design {
             continuous,
             discrete,
@@ -508,12 +751,16 @@ impl Scenario {
     /// The plant of the scenario at sampling period `ts`.
     pub fn build_plant(&self, ts: Real) -> Result<Box<dyn Plant>, ScenarioError> {
         let linear = |substeps| -> Result<Box<dyn Plant>, ScenarioError> {
-            Ok(Box::new(LinearPlant::new(
-                self.plant.name(),
-                &paper_linear(&self.params)?,
-                ts,
-                substeps,
-            )?))
+            let sys = paper_linear(&self.params)?;
+            check_finite(&sys, "plant")?;
+            let plant = LinearPlant::new(self.plant.name(), &sys, ts, substeps).map_err(
+                |source| ScenarioError::Sampling {
+                    ts,
+                    model: "plant",
+                    source,
+                },
+            )?;
+            Ok(Box::new(plant))
         };
         let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
             let model = Multibody::new(&self.params, variant, self.ball)?;
@@ -566,5 +813,43 @@ impl Scenario {
             ),
         };
         Ok(sim.run_streaming(&self.x0, &self.x_ref, self.duration, &self.events, sink))
+    }
+}
+
+/// A continuous model with a NaN or infinite entry is the parameters' fault.
+fn check_finite(sys: &ContinuousSs, model: &'static str) -> Result<(), ScenarioError> {
+    for (matrix, m) in [("A", &sys.a), ("B", &sys.b)] {
+        if m.iter().any(|v| !v.is_finite()) {
+            return Err(ScenarioError::NonFiniteModel { model, matrix });
+        }
+    }
+    Ok(())
+}
+
+/// ZOH discretization of a model at `ts`, the failure blamed on the parameters when the
+/// model itself is not finite and on `ts` when `exp(A Ts)` is not.
+fn discretize(sys: &ContinuousSs, ts: Real, model: &'static str) -> Result<DiscreteSs, ScenarioError> {
+    check_finite(sys, model)?;
+    c2d(sys, ts).map_err(|source| ScenarioError::Sampling { ts, model, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_model_is_blamed_on_the_parameters_and_an_overflow_on_ts() {
+        let sys = paper_linear(&Params::study()).unwrap();
+        let mut bad = sys.clone();
+        bad.a[(5, 0)] = Real::INFINITY;
+        let e = discretize(&bad, 0.2, "design model").unwrap_err();
+        assert_eq!(e.key_paths(), ["params"]);
+        assert!(e.to_string().contains("non-finite matrix `A`"), "{e}");
+        // The study's model has unstable modes: exp(A Ts) overflows at Ts = 1e6 s.
+        let e = discretize(&sys, 1e6, "design model").unwrap_err();
+        assert_eq!(e.key_paths(), ["ts"]);
+        assert!(e.to_string().starts_with("`ts` = 1000000 s"), "{e}");
+        let e = discretize(&sys, -1.0, "design model").unwrap_err();
+        assert_eq!(e.key_path().as_deref(), Some("ts"));
     }
 }

@@ -3,7 +3,10 @@
 
 use super::alloc::peak_bytes;
 use super::cli::colift;
-use colift::scenario::{builtin, parse, LoadError, ScenarioFile, BUILTINS};
+use colift::scenario::{
+    builtin, parse, parse_with, LoadError, PlantKind, ScenarioFile, WorkLimits, BUILTINS,
+    MAX_RECORDED_STEPS, PATH_NAME_MAX,
+};
 use proptest::prelude::*;
 
 fn fig5_text() -> String {
@@ -60,10 +63,15 @@ fn the_examples_load() {
     assert!(n >= 3);
 }
 
+fn example(name: &str) -> String {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name);
+    std::fs::read_to_string(path).unwrap()
+}
+
 /// Loads `text` with `from` replaced by `to` (which must occur), expecting an error that
-/// names the file position, `key` and every `needle`.
-fn rejects(from: &str, to: &str, key: &str, needles: &[&str]) {
-    let text = fig5_text();
+/// names the file position, `key` and every `needle`; returns the error's line, its column
+/// and the mutated text.
+fn rejects_in(text: &str, from: &str, to: &str, key: &str, needles: &[&str]) -> (String, usize, String) {
     assert!(text.contains(from), "the fixture has no {from:?}");
     let bad = text.replacen(from, to, 1);
     let err = parse("bad.toml", &bad).expect_err("must be rejected");
@@ -88,16 +96,23 @@ fn rejects(from: &str, to: &str, key: &str, needles: &[&str]) {
         at.contains(last) || at.starts_with('['),
         "line {line} is {at:?}, not {key}"
     );
+    (at.to_string(), *column, bad)
+}
+
+/// [`rejects_in`] on the shown fig5 file.
+fn rejects(from: &str, to: &str, key: &str, needles: &[&str]) -> (String, usize, String) {
+    rejects_in(&fig5_text(), from, to, key, needles)
 }
 
 #[test]
 fn unknown_keys_are_named() {
-    rejects(
+    let (line, ..) = rejects(
         "horizon = 12",
         "horizn = 12",
         "horizn",
         &["unknown field", "horizon"],
     );
+    assert_eq!(line, "horizn = 12", "the key's own line, not its table's");
     rejects(
         "m_ball = 0.1",
         "m_bal = 0.1",
@@ -114,12 +129,13 @@ fn wrong_types_are_named() {
         "duration",
         &["\"long\"", "f64"],
     );
-    rejects(
+    let (line, ..) = rejects(
         "r = 0.004\nterminal",
         "r = \"small\"\nterminal",
-        "runs[0].controller",
+        "runs[0].controller.r",
         &["\"small\"", "a number"],
     );
+    assert_eq!(line, "r = \"small\"");
 }
 
 #[test]
@@ -174,7 +190,7 @@ fn events_outside_the_run_or_out_of_order_are_named() {
         "t = 15.0",
         "t = 60.0",
         "events[0].t",
-        &["60", "inside the run"],
+        &["60", "inside the run", "49.8 s"],
     );
     rejects(
         "t = 20.0",
@@ -368,4 +384,257 @@ fn an_abandoned_output_file_leaves_nothing_behind() {
     f.commit().unwrap();
     assert_eq!(std::fs::read_to_string(&path).unwrap(), "t,x\n");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+/// Names that would leave the output folder, land in its parent or in `--out` itself, nest
+/// folders, or make odd file names (issue 11, item 3), as TOML string contents.
+fn bad_path_names() -> Vec<String> {
+    [
+        "../../x", "/tmp/colift-absolute", "..", ".", "", "x y/z", "a\\u0000b", "a\\nb", "-rf",
+        ".hidden",
+    ]
+    .into_iter()
+    .map(String::from)
+    .chain([
+        "l".repeat(300),
+        "a".repeat(PATH_NAME_MAX + 1),
+    ])
+    .collect()
+}
+
+#[test]
+fn every_name_that_becomes_a_path_obeys_one_rule() {
+    let rule = format!("1 to {PATH_NAME_MAX} characters from A-Z a-z 0-9 . _ -");
+    for b in bad_path_names() {
+        rejects("name = \"fig5\"", &format!("name = \"{b}\""), "name", &[&rule]);
+        rejects(
+            "label = \"mpc\"",
+            &format!("label = \"{b}\""),
+            "runs[0].label",
+            &[&rule],
+        );
+        rejects(
+            "ball = \"sliding\"",
+            &format!("ball = \"sliding\"\noutput = \"{b}\""),
+            "output",
+            &["relative folder", &rule],
+        );
+    }
+    // The longest name passes; labels differing only in case would share a file on some
+    // file systems.
+    let long = "n".repeat(PATH_NAME_MAX);
+    parse("ok.toml", &fig5_text().replacen("name = \"fig5\"", &format!("name = \"{long}\""), 1))
+        .unwrap();
+    rejects(
+        "label = \"lqr-sat\"",
+        "label = \"MPC\"",
+        "runs[1].label",
+        &["unique among the runs, ignoring case"],
+    );
+}
+
+#[test]
+fn a_bad_name_writes_nothing_anywhere() {
+    let dir = tempfile::tempdir().unwrap();
+    let deep = dir.path().join("a/b/c");
+    std::fs::create_dir_all(&deep).unwrap();
+    let abs = dir.path().join("absolute");
+    for name in ["../../x", abs.to_str().unwrap(), "..", "x y/z"] {
+        let file = deep.join("bad.toml");
+        std::fs::write(
+            &file,
+            fig5_text().replacen("name = \"fig5\"", &format!("name = {name:?}"), 1),
+        )
+        .unwrap();
+        let out = deep.join("out");
+        let o = colift(&["simulate", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("bad.toml:") && err.contains("`name`"), "{err}");
+        assert!(!out.exists() && !abs.exists(), "{name}: something was written");
+        assert!(!dir.path().join("a/x").exists() && !dir.path().join("x").exists());
+    }
+}
+
+#[test]
+fn check_rejects_what_simulate_rejects() {
+    // Three drones on the study's closed-form plants: `check` used to pass, `simulate` then
+    // failed without a location.
+    let three = example("three-drones.toml");
+    for plant in ["paper-linear", "discrete"] {
+        rejects_in(
+            &three,
+            "plant = \"exact\"",
+            &format!("plant = \"{plant}\""),
+            "plant",
+            &[plant, "3 masses", "exactly 2 drones"],
+        );
+    }
+    // The default plant is paper-linear: the error points at the drones instead.
+    let bad = three.replacen("plant = \"exact\"\n", "", 1);
+    let err = parse("three.toml", &bad).unwrap_err();
+    let LoadError::Invalid { line, .. } = &err else { panic!("{err}") };
+    assert!(bad.lines().nth(line - 1).unwrap().starts_with("m_drones"), "{err}");
+    // And the binary: `scenario check` and `simulate` both say so, with the location.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("three.toml");
+    std::fs::write(&file, three.replacen("plant = \"exact\"", "plant = \"discrete\"", 1)).unwrap();
+    let out = dir.path().join("out");
+    for args in [
+        vec!["scenario", "check", file.to_str().unwrap()],
+        vec!["simulate", file.to_str().unwrap(), "--out", out.to_str().unwrap()],
+    ] {
+        let o = colift(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("three.toml:") && err.contains("`plant`"), "{err}");
+    }
+    assert!(!out.exists(), "an empty folder was left");
+    // A rolling ball on a linear plant would do nothing.
+    rejects(
+        "ball = \"sliding\"",
+        "ball = \"rolling\"",
+        "ball",
+        &["nonlinear plants only"],
+    );
+}
+
+#[test]
+fn events_apply_at_samples_that_the_run_reaches_or_are_rejected() {
+    // At the end of the run (50 s) nothing is applied: the last sample is 49.8 s.
+    rejects(
+        "t = 15.0",
+        "t = 50.0",
+        "events[0].t",
+        &["50", "inside the run", "0 to 49.8 s"],
+    );
+    // Between samples: rejected with the nearest sample times.
+    rejects(
+        "t = 15.0",
+        "t = 15.1",
+        "events[0].t",
+        &["15.1", "a sample time k Ts", "15 s and 15.2 s"],
+    );
+    // The last sample is accepted and applied: the reference steps at 49.8 s.
+    let text = fig5_text().replace("t = 40.0", "t = 49.8");
+    let mut sc = parse("late.toml", &text).unwrap();
+    sc.plant = PlantKind::Discrete;
+    sc.runs.truncate(1);
+    let (_, run) = sc.execute().unwrap().remove(0);
+    let last = run.samples.last().unwrap();
+    assert!((last.t - 49.8).abs() < 1e-9, "{}", last.t);
+    let z1 = sc.layout().position(colift::model::Quantity::Altitude(0));
+    assert_eq!(last.x_ref[z1], 2.0);
+    assert_eq!(run.samples[run.samples.len() - 2].x_ref[z1], 3.5);
+}
+
+/// 1-based line of the first line of `text` that is `line`.
+fn line_of(text: &str, line: &str) -> usize {
+    text.lines().position(|l| l == line).unwrap() + 1
+}
+
+#[test]
+fn duplicate_keys_name_the_key_and_its_first_definition() {
+    let text = fig5_text();
+    let first = line_of(&text, "horizon = 12");
+    rejects(
+        "horizon = 12",
+        "horizon = 12\nhorizon = 13",
+        "horizon",
+        &["duplicate key `horizon`", &format!("first defined at bad.toml:{first}:1")],
+    );
+    let first = line_of(&text, "[params]");
+    rejects(
+        "[input_bounds]",
+        "[params]\n[input_bounds]",
+        "params",
+        &["duplicate key `params`", &format!("first defined at bad.toml:{first}:1")],
+    );
+    // Inside an inline table.
+    let three = example("three-drones.toml");
+    let first = line_of(&three, "controller = { type = \"lqr\", q = 1.0, r = 0.004, saturate = true }");
+    let column = "controller = { type = \"lqr\", ".len() + 1;
+    rejects_in(
+        &three,
+        "saturate = true }",
+        "saturate = true, q = 2.0 }",
+        "q",
+        &["duplicate key `q`", &format!("first defined at bad.toml:{first}:{column}")],
+    );
+}
+
+#[test]
+fn errors_inside_controller_tables_point_at_the_key() {
+    let three = example("three-drones.toml");
+    let inline = "controller = { type = \"lqr\", q = 1.0, r = 0.004, saturate = true }";
+    // A wrong type and a key of the other controller type, in an inline table: the column
+    // is the key's value, not the table's start.
+    for (from, to, key, needle) in [
+        ("r = 0.004, saturate", "r = \"x\", saturate", "runs[1].controller.r", "\"x\""),
+        ("saturate = true }", "saturate = true, horizon = 5 }", "runs[1].controller.horizon", "`type = \"mpc\"` only"),
+    ] {
+        let (line, column, _) = rejects_in(&three, from, to, key, &[needle]);
+        assert!(line.starts_with("controller = {"), "{line}");
+        let at = line.find(to.split(' ').next().unwrap()).unwrap();
+        assert!(column > at, "column {column} is before {to:?} in {line:?}");
+    }
+    assert!(three.contains(inline));
+    // In a standard table: the key's line.
+    let (line, ..) = rejects(
+        "check_hard_feasibility = false",
+        "check_hard_feasibility = false\nsaturate = true",
+        "runs[0].controller.saturate",
+        &["`type = \"lqr\"` only"],
+    );
+    assert_eq!(line, "saturate = true");
+    let (line, ..) = rejects(
+        "horizon = 12",
+        "horizon = -3",
+        "runs[0].controller.horizon",
+        &["-3"],
+    );
+    assert_eq!(line, "horizon = -3");
+}
+
+#[test]
+fn runs_too_large_are_refused_with_the_estimate_and_the_option() {
+    let (line, ..) = rejects(
+        "duration = 50.0",
+        "duration = 1e9",
+        "duration",
+        &["recorded steps", "--allow-large", "above the limit of 10,000,000 recorded steps"],
+    );
+    assert_eq!(line, "duration = 1e9");
+    assert_eq!(MAX_RECORDED_STEPS, 10_000_000, "update the needle above");
+    rejects("ts = 0.2", "ts = 1e-6", "duration", &["ts` = 0.000001", "--allow-large"]);
+    // Allowed, it passes the check (nothing runs here).
+    let big = fig5_text().replacen("duration = 50.0", "duration = 1e9", 1);
+    let sc = parse_with("big.toml", &big, &WorkLimits::unlimited()).unwrap();
+    assert_eq!(sc.work_estimate().samples_per_run, 5_000_000_000);
+    // Beyond exact sample times no option allows it.
+    let tiny = fig5_text().replacen("ts = 0.2", "ts = 5e-324", 1);
+    let err = parse_with("tiny.toml", &tiny, &WorkLimits::unlimited()).unwrap_err();
+    assert!(err.to_string().contains("no option allows it"), "{err}");
+}
+
+#[test]
+fn the_work_estimate_matches_what_simulate_writes() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = colift(&["simulate", "fig5", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = builtin("fig5").unwrap().work_estimate();
+    let mut rows = 0;
+    let mut bytes = 0;
+    for run in ["mpc", "lqr-sat"] {
+        let csv = std::fs::read_to_string(dir.path().join(format!("fig5/{run}.csv"))).unwrap();
+        let mut lines = csv.lines();
+        let header = lines.next().unwrap();
+        assert_eq!(header.split(',').count() as u64, e.csv_fields, "{header}");
+        rows += lines.count() as u64;
+        bytes += csv.len() as u64;
+    }
+    assert_eq!(rows, e.recorded_steps);
+    assert_eq!(e.integration_steps, 2 * 250 * colift::scenario::CONTINUOUS_SUBSTEPS as u64);
+    // An estimate, a little above the truth (fields average 15 bytes here).
+    assert!(bytes <= e.csv_bytes && e.csv_bytes <= 2 * bytes, "{bytes} vs {}", e.csv_bytes);
 }
