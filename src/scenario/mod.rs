@@ -463,6 +463,13 @@ impl Scenario {
                 "finite and > 0",
             ));
         }
+        if self.ts > self.duration {
+            return Err(invalid(
+                "ts",
+                self.ts.to_string(),
+                &format!("at most the duration ({} s): a run has at least one sample", self.duration),
+            ));
+        }
         if self.samples() > MAX_SAMPLES_PER_RUN {
             // No allowance lifts this one; the sample times below would not be exact.
             self.check_work(&WorkLimits::unlimited())?;

@@ -638,3 +638,185 @@ fn the_work_estimate_matches_what_simulate_writes() {
     // An estimate, a little above the truth (fields average 15 bytes here).
     assert!(bytes <= e.csv_bytes && e.csv_bytes <= 2 * bytes, "{bytes} vs {}", e.csv_bytes);
 }
+
+/// Extreme numbers for the fuzz: tiny, huge, subnormal, negative zero, huge counts.
+const EXTREMES: [&str; 12] = [
+    "1e-300", "1e300", "5e-324", "2.2e-308", "-0.0", "0", "-1", "1e9", "1000000000", "1e19",
+    "-1e300", "0.30000000000000004",
+];
+
+/// A fixed-seed SplitMix64 stream (the fuzz is reproducible without proptest's seed).
+struct Stream(u64);
+
+impl Stream {
+    fn next(&mut self, n: usize) -> usize {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) % n as u64) as usize
+    }
+}
+
+/// Byte ranges of the numbers in `text` (values of `key = number` lines and list items),
+/// with whether they lie in the `[params]` table.
+fn number_spans(text: &str) -> Vec<(std::ops::Range<usize>, bool)> {
+    let mut out = vec![];
+    let (mut at, mut params) = (0, false);
+    for line in text.split_inclusive('\n') {
+        let body = line.trim_end();
+        if body.starts_with('[') {
+            params = body == "[params]";
+        }
+        let value_start = body.find(" = ").map_or(0, |p| p + 3);
+        let value = body[value_start..].trim_start().trim_end_matches(',');
+        if !value.is_empty() && value.parse::<f64>().is_ok() {
+            let start = at + value_start + body[value_start..].len() - body[value_start..].trim_start().len();
+            out.push((start..start + value.len(), params));
+        }
+        at += line.len();
+    }
+    out
+}
+
+/// The fuzz's mutants of the shown fig5 file: every number outside `[params]` (inside it
+/// when `params`) set to every extreme, pairs of them, every bad path name as `name`,
+/// label and `output`, and huge counts.
+fn mutants(params: bool) -> Vec<(String, String)> {
+    let text = fig5_text();
+    let spans: Vec<_> = number_spans(&text)
+        .into_iter()
+        .filter(|(_, p)| *p == params)
+        .map(|(s, _)| s)
+        .collect();
+    assert!(spans.len() >= 8, "{} numbers", spans.len());
+    let put = |t: &str, s: &std::ops::Range<usize>, v: &str| format!("{}{v}{}", &t[..s.start], &t[s.end..]);
+    let mut out = vec![];
+    for s in &spans {
+        for v in EXTREMES {
+            out.push((format!("{} -> {v}", &text[s.clone()]), put(&text, s, v)));
+        }
+    }
+    let mut rng = Stream(20261212);
+    for _ in 0..100 {
+        // Two numbers at once (the later span first, so offsets stay valid).
+        let (a, b) = (rng.next(spans.len()), rng.next(spans.len()));
+        let (lo, hi) = (a.min(b), a.max(b));
+        if lo == hi {
+            continue;
+        }
+        let (va, vb) = (EXTREMES[rng.next(EXTREMES.len())], EXTREMES[rng.next(EXTREMES.len())]);
+        let t = put(&put(&text, &spans[hi], vb), &spans[lo], va);
+        out.push((format!("#{lo} -> {va}, #{hi} -> {vb}"), t));
+    }
+    if params {
+        return out;
+    }
+    for b in bad_path_names() {
+        for (from, to) in [
+            ("name = \"fig5\"", format!("name = \"{b}\"")),
+            ("label = \"mpc\"", format!("label = \"{b}\"")),
+            ("ball = \"sliding\"", format!("ball = \"sliding\"\noutput = \"{b}\"")),
+        ] {
+            out.push((to.clone(), text.replacen(from, &to, 1)));
+        }
+    }
+    out.push(("100,000 drones".into(), {
+        let masses = vec!["10.0"; 100_000].join(", ");
+        text.replacen("m_drones = [", &format!("m_drones = [{masses}, "), 1)
+    }));
+    out.push(("horizon 1e9".into(), text.replacen("horizon = 12", "horizon = 1000000000", 1)));
+    out.push(("10,000 events".into(), {
+        let event = "[[events]]\nt = 0.0\nset = \"x\"\nvalue = 0.1\n\n";
+        text.replacen("[[events]]", &format!("{}[[events]]", event.repeat(10_000)), 1)
+    }));
+    out
+}
+
+/// Runs the binary on `text` in a fresh folder with a deadline; returns its exit code and
+/// asserts that it wrote nothing but its output folder (`output`, or `out`).
+fn simulate_confined(text: &str, what: &str) -> Option<i32> {
+    let root = tempfile::tempdir().unwrap();
+    let work = root.path().join("work");
+    std::fs::create_dir(&work).unwrap();
+    std::fs::write(work.join("m.toml"), text).unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_colift"))
+        .args(["simulate", "m.toml"])
+        .current_dir(&work)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("{what}: still running after 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    let entries = |p: &std::path::Path| -> Vec<String> {
+        std::fs::read_dir(p)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect()
+    };
+    assert_eq!(entries(root.path()), ["work"], "{what}: wrote beside its folder");
+    let mut inside = entries(&work);
+    inside.sort();
+    assert!(
+        inside == ["m.toml"] || inside == ["m.toml", "out"],
+        "{what}: wrote {inside:?}"
+    );
+    status.code()
+}
+
+/// Every mutant: `check` gives a scenario or a located error, fast; those that pass run
+/// in the binary, which exits 0 or 2 within its deadline and writes only its folder.
+fn fuzz(params: bool) {
+    let start = std::time::Instant::now();
+    let (mut passed, mut ran) = (0, 0);
+    for (what, text) in mutants(params) {
+        let t = std::time::Instant::now();
+        match parse("fuzz.toml", &text) {
+            Ok(sc) => {
+                passed += 1;
+                let work = sc.work_estimate();
+                assert!(work.recorded_steps <= MAX_RECORDED_STEPS, "{what}");
+                // A sample of the mutants that pass, spread over them (each run ~0.1 s).
+                if work.recorded_steps <= 1_000 && passed % 16 == 1 {
+                    ran += 1;
+                    let code = simulate_confined(&text, &what);
+                    assert!(matches!(code, Some(0 | 2)), "{what}: exit {code:?}");
+                }
+            }
+            Err(e) => {
+                let LoadError::Invalid { line, column, .. } = &e else {
+                    panic!("{what}: not located: {e}")
+                };
+                assert!(*line >= 1 && *column >= 1, "{what}: {e}");
+                assert!(*line <= text.lines().count() + 1, "{what}: {e}");
+            }
+        }
+        assert!(t.elapsed().as_secs() < 10, "{what}: check took {:?}", t.elapsed());
+    }
+    assert!(passed > 10 && ran > 3, "{passed} passed, {ran} ran");
+    eprintln!("fuzz: {passed} mutants passed, {ran} simulated, {:?}", start.elapsed());
+}
+
+#[test]
+fn extreme_numbers_names_and_counts_are_caught_or_run_confined() {
+    fuzz(false);
+}
+
+/// The same over `[params]`: today `m_ball = 1e300` panics in the study's model and
+/// `gravity = 1e-300` hangs in the stabilizability check (issue 11, items 1 and 2, on the
+/// `dare` branch); run it with `--ignored` once those are merged, then drop the `ignore`.
+#[test]
+#[ignore = "issue 11 items 1-2 (params ranges, non-finite models) are fixed on the dare branch"]
+fn extreme_parameters_are_caught_or_run_confined() {
+    fuzz(true);
+}
