@@ -5,6 +5,29 @@
 //! number (times the identity) or a list (the diagonal). Everything but `name`, `duration`
 //! and `runs` has a default: the study's parameters, `Ts = 0.2 s`, the study's force bounds,
 //! a start at rest at the origin, the paper-linear plant and the study's design model.
+//!
+//! Rules a file is checked against (by `colift scenario check` exactly as by `simulate`,
+//! [`Scenario::prepare`]):
+//!
+//! * `name`, every run `label` and each folder of `output` obey one path-name rule
+//!   ([`path_name_rule`](super::path_name_rule)): 1 to
+//!   [`PATH_NAME_MAX`](super::PATH_NAME_MAX) characters from `A-Z a-z 0-9 . _ -`, the first
+//!   a letter or digit. `output` is relative (under the working directory); labels are
+//!   unique ignoring case.
+//! * An event is applied at a sample, before the controller reads the state: its `t` must
+//!   be a sample time `k Ts` (within `1e-9 Ts`) that the run reaches, `0 <= t <= (K - 1) Ts`
+//!   with `K = ceil(duration / Ts)` steps. An event between samples, or at the end of the
+//!   run (`t = duration`, after the last sample), is rejected, not moved.
+//! * The work is estimated first ([`Scenario::work_estimate`]) and refused above the
+//!   [`WorkLimits`] ([`MAX_RECORDED_STEPS`](super::MAX_RECORDED_STEPS) CSV rows,
+//!   [`MAX_CSV_BYTES`](super::MAX_CSV_BYTES) of CSV, [`MAX_INTEGRATION_STEPS`](super::MAX_INTEGRATION_STEPS)
+//!   plant sub-steps over all runs) unless allowed
+//!   ([`ALLOW_LARGE_OPTION`](super::ALLOW_LARGE_OPTION)).
+//! * A controller table takes the keys of its `type` only (`lqr`: `q`, `r`, `saturate`;
+//!   `mpc`: `horizon`, `q`, `r`, `terminal`, `state_bounds`, `qp`,
+//!   `check_hard_feasibility`), with at most one state bound per state.
+//! * The `discrete` and `paper-linear` plants have exactly two drones and the sliding ball.
+//! * A key is given once (a duplicate names its first definition).
 
 use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, WorkLimits};
 use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};

@@ -38,10 +38,12 @@ pub enum ScenarioError {
     Param(#[from] ParamError),
     /// Discretizing a finite model at the sampling period failed (`Ts` out of range, or
     /// `exp(A Ts)` overflows).
-    #[error("`ts` = {ts} s: discretizing the {model} at this sampling period failed: {source}")]
+    #[error("`ts` = {ts} s with these parameters: discretizing the {model} failed ({source}); its fastest rate |A| = {rate:e} 1/s: keep |A| Ts below about 700 with a smaller `ts` or parameters within physical ranges")]
     Sampling {
         /// The sampling period.
         ts: Real,
+        /// `|A|` (largest absolute row sum) of the continuous model, 1/s.
+        rate: Real,
         /// Which model (`design model`, `plant`).
         model: &'static str,
         /// Cause.
@@ -170,14 +172,22 @@ impl ScenarioError {
     pub fn key_paths(&self) -> Vec<String> {
         match self {
             ScenarioError::Param(e) => vec![param_key(e)],
-            ScenarioError::Sampling { .. } => vec!["ts".into()],
+            // With `ts` at its default, the parameters made `exp(A Ts)` overflow.
+            ScenarioError::Sampling { .. } => vec!["ts".into(), "params".into()],
             ScenarioError::NonFiniteModel { .. } => vec!["params".into()],
-            ScenarioError::Lqr { index, source, .. } => vec![lqr_key(*index, source)],
+            ScenarioError::Lqr { index, source, .. } => match lqr_key(*index, source) {
+                // Not stabilizable with the default design model: the parameters' doing.
+                key if key == "design" => vec![key, "params".into()],
+                key => vec![key],
+            },
             ScenarioError::Mpc { index, source, .. } => vec![mpc_key(*index, source)],
             ScenarioError::Invalid { key, .. } => vec![key.clone()],
             ScenarioError::Conflict { key, other, .. } => vec![key.clone(), other.clone()],
             ScenarioError::TooMuchWork { .. } => vec!["duration".into(), "ts".into()],
-            ScenarioError::Multibody(e) => vec![multibody_key(e)],
+            ScenarioError::Multibody(e) => match multibody_key(e) {
+                key if key == "design" => vec![key, "params".into()],
+                key => vec![key],
+            },
             ScenarioError::Unknown(_) => vec![],
         }
     }
@@ -763,6 +773,7 @@ impl Scenario {
             let plant = LinearPlant::new(self.plant.name(), &sys, ts, substeps).map_err(
                 |source| ScenarioError::Sampling {
                     ts,
+                    rate: rate(&sys),
                     model: "plant",
                     source,
                 },
@@ -833,11 +844,24 @@ fn check_finite(sys: &ContinuousSs, model: &'static str) -> Result<(), ScenarioE
     Ok(())
 }
 
+/// `|A|`: the largest absolute row sum of the model's `A`, 1/s.
+fn rate(sys: &ContinuousSs) -> Real {
+    sys.a
+        .row_iter()
+        .map(|r| r.iter().map(|v| v.abs()).sum::<Real>())
+        .fold(0.0, Real::max)
+}
+
 /// ZOH discretization of a model at `ts`, the failure blamed on the parameters when the
 /// model itself is not finite and on `ts` when `exp(A Ts)` is not.
 fn discretize(sys: &ContinuousSs, ts: Real, model: &'static str) -> Result<DiscreteSs, ScenarioError> {
     check_finite(sys, model)?;
-    c2d(sys, ts).map_err(|source| ScenarioError::Sampling { ts, model, source })
+    c2d(sys, ts).map_err(|source| ScenarioError::Sampling {
+        ts,
+        rate: rate(sys),
+        model,
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -854,8 +878,8 @@ mod tests {
         assert!(e.to_string().contains("non-finite matrix `A`"), "{e}");
         // The study's model has unstable modes: exp(A Ts) overflows at Ts = 1e6 s.
         let e = discretize(&sys, 1e6, "design model").unwrap_err();
-        assert_eq!(e.key_paths(), ["ts"]);
-        assert!(e.to_string().starts_with("`ts` = 1000000 s"), "{e}");
+        assert_eq!(e.key_paths(), ["ts", "params"]);
+        assert!(e.to_string().starts_with("`ts` = 1000000 s with these parameters"), "{e}");
         let e = discretize(&sys, -1.0, "design model").unwrap_err();
         assert_eq!(e.key_path().as_deref(), Some("ts"));
     }

@@ -99,8 +99,9 @@ impl std::fmt::Display for WorkEstimate {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         write!(
             f,
-            "{} run(s) x {} rows = {} recorded steps, {} plant sub-steps, about {} of CSV",
+            "{} run{} x {} rows = {} recorded steps, {} plant sub-steps, about {} of CSV",
             self.runs,
+            if self.runs == 1 { "" } else { "s" },
             count(self.rows_per_run),
             count(self.recorded_steps),
             count(self.integration_steps),

@@ -820,3 +820,16 @@ fn extreme_numbers_names_and_counts_are_caught_or_run_confined() {
 fn extreme_parameters_are_caught_or_run_confined() {
     fuzz(true);
 }
+
+#[test]
+fn a_model_that_overflows_is_not_blamed_on_a_default_ts_at_1_1() {
+    // `exp(A Ts)` overflows with gravity 1e300 at the default Ts: the error points into
+    // [params] (after the parameter ranges land, at `gravity` itself), not at 1:1.
+    let text = fig5_text()
+        .replacen("ts = 0.2\n", "", 1)
+        .replacen("gravity = 9.81", "gravity = 1e300", 1);
+    let err = parse("g.toml", &text).unwrap_err();
+    let LoadError::Invalid { line, .. } = &err else { panic!("{err}") };
+    let at = text.lines().nth(line - 1).unwrap();
+    assert!(at == "[params]" || at.starts_with("gravity"), "{at:?}: {err}");
+}
