@@ -418,17 +418,20 @@ impl ScenarioFile {
                 return Err(invalid(
                     format!("runs[{i}].controller.{key}"),
                     format!("given for `type = \"{kind}\"`"),
-                    format!("a key of `type = \"{other}\"` only; `{kind}` takes {}", match c.kind {
-                        ControllerKind::Lqr => "q, r, saturate",
-                        ControllerKind::Mpc => "horizon, q, r, terminal, state_bounds, qp, check_hard_feasibility",
-                    }),
+                    format!(
+                        "a key of `type = \"{other}\"` only; `{kind}` takes {}",
+                        match c.kind {
+                            ControllerKind::Lqr => "q, r, saturate",
+                            ControllerKind::Mpc =>
+                                "horizon, q, r, terminal, state_bounds, qp, check_hard_feasibility",
+                        }
+                    ),
                 ));
             }
             let q = c.q.as_ref().map_or_else(|| vec![1.0; n], |w| w.expand(n));
-            let r_diag = c
-                .r
-                .as_ref()
-                .map_or_else(|| vec![STUDY_R; m], |w| w.expand(m));
+            let r_diag =
+                c.r.as_ref()
+                    .map_or_else(|| vec![STUDY_R; m], |w| w.expand(m));
             let controller = match c.kind {
                 ControllerKind::Lqr => ControllerSpec::Lqr {
                     q,
@@ -762,7 +765,9 @@ fn exact(doc: &toml_edit::Document<String>, path: &str) -> Option<usize> {
 
 /// The message of a duplicate key at `offset`: the key and where it was first defined.
 fn duplicate_key(file: &str, text: &str, offset: usize) -> String {
-    let line_start = text[..offset.min(text.len())].rfind('\n').map_or(0, |p| p + 1);
+    let line_start = text[..offset.min(text.len())]
+        .rfind('\n')
+        .map_or(0, |p| p + 1);
     let line = &text[line_start..];
     let line = &line[..line.find('\n').unwrap_or(line.len())];
     let trimmed = line.trim_start();
@@ -779,9 +784,13 @@ fn duplicate_key(file: &str, text: &str, offset: usize) -> String {
     } else {
         let from = offset - line_start;
         let rest = &line[from.min(line.len())..];
-        let end = rest.find(|c: char| c == '=' || c == ',').unwrap_or(rest.len());
+        let end = rest
+            .find(|c: char| c == '=' || c == ',')
+            .unwrap_or(rest.len());
         let key = rest[..end].trim().to_string();
-        let prefix = line[..line.find('=').unwrap_or(line.len())].trim().to_string();
+        let prefix = line[..line.find('=').unwrap_or(line.len())]
+            .trim()
+            .to_string();
         // Earlier in the same inline table, else on an earlier line of the same table.
         let inline = line[..from.min(line.len())]
             .rfind(&format!("{key} ="))
@@ -794,12 +803,15 @@ fn duplicate_key(file: &str, text: &str, offset: usize) -> String {
             .map_or(0, |(p, _)| p + 1);
         let earlier = inline.or_else(|| {
             let mut at = section;
-            text[section..line_start].split_inclusive('\n').find_map(|l| {
-                let here = at;
-                at += l.len();
-                let k = l[..l.find('=').unwrap_or(0)].trim();
-                (!k.is_empty() && (k == prefix || k == key)).then(|| here + (l.len() - l.trim_start().len()))
-            })
+            text[section..line_start]
+                .split_inclusive('\n')
+                .find_map(|l| {
+                    let here = at;
+                    at += l.len();
+                    let k = l[..l.find('=').unwrap_or(0)].trim();
+                    (!k.is_empty() && (k == prefix || k == key))
+                        .then(|| here + (l.len() - l.trim_start().len()))
+                })
         });
         (key, earlier)
     };

@@ -8,8 +8,12 @@ mod file;
 mod names;
 mod work;
 
-pub use file::{load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile};
-pub use names::{is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX};
+pub use file::{
+    load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
+};
+pub use names::{
+    is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
+};
 pub use work::{
     WorkEstimate, WorkLimits, ALLOW_LARGE_OPTION, CSV_BYTES_PER_FIELD, MAX_CSV_BYTES,
     MAX_INTEGRATION_STEPS, MAX_RECORDED_STEPS, MAX_SAMPLES_PER_RUN,
@@ -456,7 +460,11 @@ impl Scenario {
             allowed: allowed.into(),
         };
         if !is_path_name(&self.name) {
-            return Err(invalid("name", names::quoted(&self.name), &path_name_rule()));
+            return Err(invalid(
+                "name",
+                names::quoted(&self.name),
+                &path_name_rule(),
+            ));
         }
         if let Some(out) = &self.output {
             if !is_output_folder(out) {
@@ -477,7 +485,10 @@ impl Scenario {
             return Err(invalid(
                 "ts",
                 self.ts.to_string(),
-                &format!("at most the duration ({} s): a run has at least one sample", self.duration),
+                &format!(
+                    "at most the duration ({} s): a run has at least one sample",
+                    self.duration
+                ),
             ));
         }
         if self.samples() > MAX_SAMPLES_PER_RUN {
@@ -571,7 +582,9 @@ impl Scenario {
                         return Err(invalid(
                             &format!("runs[{i}].controller.state_bounds[{j}].state"),
                             format!("{:?}", name.unwrap_or_else(|| bound.index.to_string())),
-                            &format!("one bound per state (state_bounds[{first}] bounds it already)"),
+                            &format!(
+                                "one bound per state (state_bounds[{first}] bounds it already)"
+                            ),
                         ));
                     }
                 }
@@ -654,9 +667,7 @@ impl Scenario {
         let substeps = match self.plant {
             PlantKind::Discrete => 1.0,
             PlantKind::PaperLinear => CONTINUOUS_SUBSTEPS as Real,
-            PlantKind::PaperNonlinear | PlantKind::Exact => {
-                self.ts / MULTIBODY_TOLERANCES.max_step
-            }
+            PlantKind::PaperNonlinear | PlantKind::Exact => self.ts / MULTIBODY_TOLERANCES.max_step,
         };
         // The CSV row: t, the states, the inputs, the altitude references, and the
         // controller's status, iterations and predicted violation.
@@ -770,14 +781,15 @@ impl Scenario {
         let linear = |substeps| -> Result<Box<dyn Plant>, ScenarioError> {
             let sys = paper_linear(&self.params)?;
             check_finite(&sys, "plant")?;
-            let plant = LinearPlant::new(self.plant.name(), &sys, ts, substeps).map_err(
-                |source| ScenarioError::Sampling {
-                    ts,
-                    rate: rate(&sys),
-                    model: "plant",
-                    source,
-                },
-            )?;
+            let plant =
+                LinearPlant::new(self.plant.name(), &sys, ts, substeps).map_err(|source| {
+                    ScenarioError::Sampling {
+                        ts,
+                        rate: rate(&sys),
+                        model: "plant",
+                        source,
+                    }
+                })?;
             Ok(Box::new(plant))
         };
         let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
@@ -854,7 +866,11 @@ fn rate(sys: &ContinuousSs) -> Real {
 
 /// ZOH discretization of a model at `ts`, the failure blamed on the parameters when the
 /// model itself is not finite and on `ts` when `exp(A Ts)` is not.
-fn discretize(sys: &ContinuousSs, ts: Real, model: &'static str) -> Result<DiscreteSs, ScenarioError> {
+fn discretize(
+    sys: &ContinuousSs,
+    ts: Real,
+    model: &'static str,
+) -> Result<DiscreteSs, ScenarioError> {
     check_finite(sys, model)?;
     c2d(sys, ts).map_err(|source| ScenarioError::Sampling {
         ts,
@@ -879,7 +895,11 @@ mod tests {
         // The study's model has unstable modes: exp(A Ts) overflows at Ts = 1e6 s.
         let e = discretize(&sys, 1e6, "design model").unwrap_err();
         assert_eq!(e.key_paths(), ["ts", "params"]);
-        assert!(e.to_string().starts_with("`ts` = 1000000 s with these parameters"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("`ts` = 1000000 s with these parameters"),
+            "{e}"
+        );
         let e = discretize(&sys, -1.0, "design model").unwrap_err();
         assert_eq!(e.key_path().as_deref(), Some("ts"));
     }

@@ -64,7 +64,13 @@ mod tests {
 
     #[test]
     fn the_rule_accepts_the_builtin_names_and_rejects_escapes() {
-        for good in ["fig5", "lqr-r0.004-sat", "mpc_2", "A", &"a".repeat(PATH_NAME_MAX)] {
+        for good in [
+            "fig5",
+            "lqr-r0.004-sat",
+            "mpc_2",
+            "A",
+            &"a".repeat(PATH_NAME_MAX),
+        ] {
             assert!(is_path_name(good), "{good}");
         }
         let long = "a".repeat(PATH_NAME_MAX + 1);

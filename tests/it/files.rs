@@ -64,14 +64,22 @@ fn the_examples_load() {
 }
 
 fn example(name: &str) -> String {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples")
+        .join(name);
     std::fs::read_to_string(path).unwrap()
 }
 
 /// Loads `text` with `from` replaced by `to` (which must occur), expecting an error that
 /// names the file position, `key` and every `needle`; returns the error's line, its column
 /// and the mutated text.
-fn rejects_in(text: &str, from: &str, to: &str, key: &str, needles: &[&str]) -> (String, usize, String) {
+fn rejects_in(
+    text: &str,
+    from: &str,
+    to: &str,
+    key: &str,
+    needles: &[&str],
+) -> (String, usize, String) {
     assert!(text.contains(from), "the fixture has no {from:?}");
     let bad = text.replacen(from, to, 1);
     let err = parse("bad.toml", &bad).expect_err("must be rejected");
@@ -390,15 +398,20 @@ fn an_abandoned_output_file_leaves_nothing_behind() {
 /// folders, or make odd file names (issue 11, item 3), as TOML string contents.
 fn bad_path_names() -> Vec<String> {
     [
-        "../../x", "/tmp/colift-absolute", "..", ".", "", "x y/z", "a\\u0000b", "a\\nb", "-rf",
+        "../../x",
+        "/tmp/colift-absolute",
+        "..",
+        ".",
+        "",
+        "x y/z",
+        "a\\u0000b",
+        "a\\nb",
+        "-rf",
         ".hidden",
     ]
     .into_iter()
     .map(String::from)
-    .chain([
-        "l".repeat(300),
-        "a".repeat(PATH_NAME_MAX + 1),
-    ])
+    .chain(["l".repeat(300), "a".repeat(PATH_NAME_MAX + 1)])
     .collect()
 }
 
@@ -406,7 +419,12 @@ fn bad_path_names() -> Vec<String> {
 fn every_name_that_becomes_a_path_obeys_one_rule() {
     let rule = format!("1 to {PATH_NAME_MAX} characters from A-Z a-z 0-9 . _ -");
     for b in bad_path_names() {
-        rejects("name = \"fig5\"", &format!("name = \"{b}\""), "name", &[&rule]);
+        rejects(
+            "name = \"fig5\"",
+            &format!("name = \"{b}\""),
+            "name",
+            &[&rule],
+        );
         rejects(
             "label = \"mpc\"",
             &format!("label = \"{b}\""),
@@ -423,8 +441,11 @@ fn every_name_that_becomes_a_path_obeys_one_rule() {
     // The longest name passes; labels differing only in case would share a file on some
     // file systems.
     let long = "n".repeat(PATH_NAME_MAX);
-    parse("ok.toml", &fig5_text().replacen("name = \"fig5\"", &format!("name = \"{long}\""), 1))
-        .unwrap();
+    parse(
+        "ok.toml",
+        &fig5_text().replacen("name = \"fig5\"", &format!("name = \"{long}\""), 1),
+    )
+    .unwrap();
     rejects(
         "label = \"lqr-sat\"",
         "label = \"MPC\"",
@@ -447,11 +468,19 @@ fn a_bad_name_writes_nothing_anywhere() {
         )
         .unwrap();
         let out = deep.join("out");
-        let o = colift(&["simulate", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = colift(&[
+            "simulate",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "{name}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains("bad.toml:") && err.contains("`name`"), "{err}");
-        assert!(!out.exists() && !abs.exists(), "{name}: something was written");
+        assert!(
+            !out.exists() && !abs.exists(),
+            "{name}: something was written"
+        );
         assert!(!dir.path().join("a/x").exists() && !dir.path().join("x").exists());
     }
 }
@@ -473,21 +502,38 @@ fn check_rejects_what_simulate_rejects() {
     // The default plant is paper-linear: the error points at the drones instead.
     let bad = three.replacen("plant = \"exact\"\n", "", 1);
     let err = parse("three.toml", &bad).unwrap_err();
-    let LoadError::Invalid { line, .. } = &err else { panic!("{err}") };
-    assert!(bad.lines().nth(line - 1).unwrap().starts_with("m_drones"), "{err}");
+    let LoadError::Invalid { line, .. } = &err else {
+        panic!("{err}")
+    };
+    assert!(
+        bad.lines().nth(line - 1).unwrap().starts_with("m_drones"),
+        "{err}"
+    );
     // And the binary: `scenario check` and `simulate` both say so, with the location.
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("three.toml");
-    std::fs::write(&file, three.replacen("plant = \"exact\"", "plant = \"discrete\"", 1)).unwrap();
+    std::fs::write(
+        &file,
+        three.replacen("plant = \"exact\"", "plant = \"discrete\"", 1),
+    )
+    .unwrap();
     let out = dir.path().join("out");
     for args in [
         vec!["scenario", "check", file.to_str().unwrap()],
-        vec!["simulate", file.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        vec![
+            "simulate",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
     ] {
         let o = colift(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("three.toml:") && err.contains("`plant`"), "{err}");
+        assert!(
+            err.contains("three.toml:") && err.contains("`plant`"),
+            "{err}"
+        );
     }
     assert!(!out.exists(), "an empty folder was left");
     // A rolling ball on a linear plant would do nothing.
@@ -541,25 +587,37 @@ fn duplicate_keys_name_the_key_and_its_first_definition() {
         "horizon = 12",
         "horizon = 12\nhorizon = 13",
         "horizon",
-        &["duplicate key `horizon`", &format!("first defined at bad.toml:{first}:1")],
+        &[
+            "duplicate key `horizon`",
+            &format!("first defined at bad.toml:{first}:1"),
+        ],
     );
     let first = line_of(&text, "[params]");
     rejects(
         "[input_bounds]",
         "[params]\n[input_bounds]",
         "params",
-        &["duplicate key `params`", &format!("first defined at bad.toml:{first}:1")],
+        &[
+            "duplicate key `params`",
+            &format!("first defined at bad.toml:{first}:1"),
+        ],
     );
     // Inside an inline table.
     let three = example("three-drones.toml");
-    let first = line_of(&three, "controller = { type = \"lqr\", q = 1.0, r = 0.004, saturate = true }");
+    let first = line_of(
+        &three,
+        "controller = { type = \"lqr\", q = 1.0, r = 0.004, saturate = true }",
+    );
     let column = "controller = { type = \"lqr\", ".len() + 1;
     rejects_in(
         &three,
         "saturate = true }",
         "saturate = true, q = 2.0 }",
         "q",
-        &["duplicate key `q`", &format!("first defined at bad.toml:{first}:{column}")],
+        &[
+            "duplicate key `q`",
+            &format!("first defined at bad.toml:{first}:{column}"),
+        ],
     );
 }
 
@@ -570,8 +628,18 @@ fn errors_inside_controller_tables_point_at_the_key() {
     // A wrong type and a key of the other controller type, in an inline table: the column
     // is the key's value, not the table's start.
     for (from, to, key, needle) in [
-        ("r = 0.004, saturate", "r = \"x\", saturate", "runs[1].controller.r", "\"x\""),
-        ("saturate = true }", "saturate = true, horizon = 5 }", "runs[1].controller.horizon", "`type = \"mpc\"` only"),
+        (
+            "r = 0.004, saturate",
+            "r = \"x\", saturate",
+            "runs[1].controller.r",
+            "\"x\"",
+        ),
+        (
+            "saturate = true }",
+            "saturate = true, horizon = 5 }",
+            "runs[1].controller.horizon",
+            "`type = \"mpc\"` only",
+        ),
     ] {
         let (line, column, _) = rejects_in(&three, from, to, key, &[needle]);
         assert!(line.starts_with("controller = {"), "{line}");
@@ -602,11 +670,20 @@ fn runs_too_large_are_refused_with_the_estimate_and_the_option() {
         "duration = 50.0",
         "duration = 1e9",
         "duration",
-        &["recorded steps", "--allow-large", "above the limit of 10,000,000 recorded steps"],
+        &[
+            "recorded steps",
+            "--allow-large",
+            "above the limit of 10,000,000 recorded steps",
+        ],
     );
     assert_eq!(line, "duration = 1e9");
     assert_eq!(MAX_RECORDED_STEPS, 10_000_000, "update the needle above");
-    rejects("ts = 0.2", "ts = 1e-6", "duration", &["ts` = 0.000001", "--allow-large"]);
+    rejects(
+        "ts = 0.2",
+        "ts = 1e-6",
+        "duration",
+        &["ts` = 0.000001", "--allow-large"],
+    );
     // Allowed, it passes the check (nothing runs here).
     let big = fig5_text().replacen("duration = 50.0", "duration = 1e9", 1);
     let sc = parse_with("big.toml", &big, &WorkLimits::unlimited()).unwrap();
@@ -634,15 +711,32 @@ fn the_work_estimate_matches_what_simulate_writes() {
         bytes += csv.len() as u64;
     }
     assert_eq!(rows, e.recorded_steps);
-    assert_eq!(e.integration_steps, 2 * 250 * colift::scenario::CONTINUOUS_SUBSTEPS as u64);
+    assert_eq!(
+        e.integration_steps,
+        2 * 250 * colift::scenario::CONTINUOUS_SUBSTEPS as u64
+    );
     // An estimate, a little above the truth (fields average 15 bytes here).
-    assert!(bytes <= e.csv_bytes && e.csv_bytes <= 2 * bytes, "{bytes} vs {}", e.csv_bytes);
+    assert!(
+        bytes <= e.csv_bytes && e.csv_bytes <= 2 * bytes,
+        "{bytes} vs {}",
+        e.csv_bytes
+    );
 }
 
 /// Extreme numbers for the fuzz: tiny, huge, subnormal, negative zero, huge counts.
 const EXTREMES: [&str; 12] = [
-    "1e-300", "1e300", "5e-324", "2.2e-308", "-0.0", "0", "-1", "1e9", "1000000000", "1e19",
-    "-1e300", "0.30000000000000004",
+    "1e-300",
+    "1e300",
+    "5e-324",
+    "2.2e-308",
+    "-0.0",
+    "0",
+    "-1",
+    "1e9",
+    "1000000000",
+    "1e19",
+    "-1e300",
+    "0.30000000000000004",
 ];
 
 /// A fixed-seed SplitMix64 stream (the fuzz is reproducible without proptest's seed).
@@ -671,7 +765,8 @@ fn number_spans(text: &str) -> Vec<(std::ops::Range<usize>, bool)> {
         let value_start = body.find(" = ").map_or(0, |p| p + 3);
         let value = body[value_start..].trim_start().trim_end_matches(',');
         if !value.is_empty() && value.parse::<f64>().is_ok() {
-            let start = at + value_start + body[value_start..].len() - body[value_start..].trim_start().len();
+            let start = at + value_start + body[value_start..].len()
+                - body[value_start..].trim_start().len();
             out.push((start..start + value.len(), params));
         }
         at += line.len();
@@ -690,7 +785,9 @@ fn mutants(params: bool) -> Vec<(String, String)> {
         .map(|(s, _)| s)
         .collect();
     assert!(spans.len() >= 8, "{} numbers", spans.len());
-    let put = |t: &str, s: &std::ops::Range<usize>, v: &str| format!("{}{v}{}", &t[..s.start], &t[s.end..]);
+    let put = |t: &str, s: &std::ops::Range<usize>, v: &str| {
+        format!("{}{v}{}", &t[..s.start], &t[s.end..])
+    };
     let mut out = vec![];
     for s in &spans {
         for v in EXTREMES {
@@ -705,7 +802,10 @@ fn mutants(params: bool) -> Vec<(String, String)> {
         if lo == hi {
             continue;
         }
-        let (va, vb) = (EXTREMES[rng.next(EXTREMES.len())], EXTREMES[rng.next(EXTREMES.len())]);
+        let (va, vb) = (
+            EXTREMES[rng.next(EXTREMES.len())],
+            EXTREMES[rng.next(EXTREMES.len())],
+        );
         let t = put(&put(&text, &spans[hi], vb), &spans[lo], va);
         out.push((format!("#{lo} -> {va}, #{hi} -> {vb}"), t));
     }
@@ -716,7 +816,10 @@ fn mutants(params: bool) -> Vec<(String, String)> {
         for (from, to) in [
             ("name = \"fig5\"", format!("name = \"{b}\"")),
             ("label = \"mpc\"", format!("label = \"{b}\"")),
-            ("ball = \"sliding\"", format!("ball = \"sliding\"\noutput = \"{b}\"")),
+            (
+                "ball = \"sliding\"",
+                format!("ball = \"sliding\"\noutput = \"{b}\""),
+            ),
         ] {
             out.push((to.clone(), text.replacen(from, &to, 1)));
         }
@@ -725,10 +828,17 @@ fn mutants(params: bool) -> Vec<(String, String)> {
         let masses = vec!["10.0"; 100_000].join(", ");
         text.replacen("m_drones = [", &format!("m_drones = [{masses}, "), 1)
     }));
-    out.push(("horizon 1e9".into(), text.replacen("horizon = 12", "horizon = 1000000000", 1)));
+    out.push((
+        "horizon 1e9".into(),
+        text.replacen("horizon = 12", "horizon = 1000000000", 1),
+    ));
     out.push(("10,000 events".into(), {
         let event = "[[events]]\nt = 0.0\nset = \"x\"\nvalue = 0.1\n\n";
-        text.replacen("[[events]]", &format!("{}[[events]]", event.repeat(10_000)), 1)
+        text.replacen(
+            "[[events]]",
+            &format!("{}[[events]]", event.repeat(10_000)),
+            1,
+        )
     }));
     out
 }
@@ -764,7 +874,11 @@ fn simulate_confined(text: &str, what: &str) -> Option<i32> {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect()
     };
-    assert_eq!(entries(root.path()), ["work"], "{what}: wrote beside its folder");
+    assert_eq!(
+        entries(root.path()),
+        ["work"],
+        "{what}: wrote beside its folder"
+    );
     let mut inside = entries(&work);
     inside.sort();
     assert!(
@@ -801,10 +915,17 @@ fn fuzz(params: bool) {
                 assert!(*line <= text.lines().count() + 1, "{what}: {e}");
             }
         }
-        assert!(t.elapsed().as_secs() < 10, "{what}: check took {:?}", t.elapsed());
+        assert!(
+            t.elapsed().as_secs() < 10,
+            "{what}: check took {:?}",
+            t.elapsed()
+        );
     }
     assert!(passed > 10 && ran > 3, "{passed} passed, {ran} ran");
-    eprintln!("fuzz: {passed} mutants passed, {ran} simulated, {:?}", start.elapsed());
+    eprintln!(
+        "fuzz: {passed} mutants passed, {ran} simulated, {:?}",
+        start.elapsed()
+    );
 }
 
 #[test]
@@ -825,11 +946,17 @@ fn extreme_parameters_are_caught_or_run_confined() {
 fn a_model_that_overflows_is_not_blamed_on_a_default_ts_at_1_1() {
     // `exp(A Ts)` overflows with gravity 1e300 at the default Ts: the error points into
     // [params] (after the parameter ranges land, at `gravity` itself), not at 1:1.
-    let text = fig5_text()
-        .replacen("ts = 0.2\n", "", 1)
-        .replacen("gravity = 9.81", "gravity = 1e300", 1);
+    let text =
+        fig5_text()
+            .replacen("ts = 0.2\n", "", 1)
+            .replacen("gravity = 9.81", "gravity = 1e300", 1);
     let err = parse("g.toml", &text).unwrap_err();
-    let LoadError::Invalid { line, .. } = &err else { panic!("{err}") };
+    let LoadError::Invalid { line, .. } = &err else {
+        panic!("{err}")
+    };
     let at = text.lines().nth(line - 1).unwrap();
-    assert!(at == "[params]" || at.starts_with("gravity"), "{at:?}: {err}");
+    assert!(
+        at == "[params]" || at.starts_with("gravity"),
+        "{at:?}: {err}"
+    );
 }
