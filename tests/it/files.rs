@@ -695,6 +695,27 @@ fn runs_too_large_are_refused_with_the_estimate_and_the_option() {
 }
 
 #[test]
+fn simulate_refuses_a_huge_run_before_writing_anything() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = colift(&[
+        "simulate",
+        "fig5",
+        "--ts",
+        "1e-6",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("recorded steps") && err.contains("--allow-large"),
+        "{err}"
+    );
+    assert!(!out.exists(), "something was written");
+}
+
+#[test]
 fn the_work_estimate_matches_what_simulate_writes() {
     let dir = tempfile::tempdir().unwrap();
     let o = colift(&["simulate", "fig5", "--out", dir.path().to_str().unwrap()]);
@@ -959,4 +980,41 @@ fn a_model_that_overflows_is_not_blamed_on_a_default_ts_at_1_1() {
         at == "[params]" || at.starts_with("gravity"),
         "{at:?}: {err}"
     );
+}
+
+#[test]
+fn every_duplicated_line_is_named_with_its_first_definition() {
+    // Each line of the shown file and of the examples, given twice in a row.
+    let mut texts = vec![fig5_text()];
+    texts.extend(["three-drones.toml", "hard-bound.toml", "fig5-exact.toml"].map(example));
+    let mut named = 0;
+    for text in texts {
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            let t = l.trim_start();
+            if t.is_empty() || t.starts_with('#') || t.starts_with("[[") {
+                continue;
+            }
+            let mut copy = lines.clone();
+            copy.insert(i + 1, l);
+            let bad = copy.join("\n");
+            let Err(e) = parse("dup.toml", &bad) else {
+                continue; // a list item twice is a longer list
+            };
+            let msg = e.to_string();
+            if msg.contains("duplicate key") {
+                let key = msg.split('`').nth(1).unwrap_or_default();
+                assert!(
+                    !key.is_empty() && t.contains(key.trim_matches('"')),
+                    "{l:?}: {msg}"
+                );
+                assert!(
+                    msg.contains(&format!("first defined at dup.toml:{}:", i + 1)),
+                    "{l:?}: {msg}"
+                );
+                named += 1;
+            }
+        }
+    }
+    assert!(named > 50, "{named}");
 }
