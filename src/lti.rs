@@ -1,8 +1,9 @@
-//! Linear time-invariant systems: continuous `x' = A x + B u` and discrete
-//! `x+ = Ad x + Bd u` as distinct types, and the zero-order hold between them.
+//! Linear time-invariant systems: continuous `x' = A x + B u, y = C x + D u` and discrete
+//! `x+ = Ad x + Bd u, y = C x + D u` as distinct types (python-control's `ss(A, B, C, D)`),
+//! the zero-order hold between them, and the controllability and observability matrices.
 //!
 //! ZOH by the augmented-matrix exponential:
-//! `exp([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]`.
+//! `exp([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]`; `C` and `D` carry over unchanged.
 
 use crate::Real;
 use nalgebra::{Complex, DMatrix};
@@ -21,24 +22,62 @@ pub enum LtiError {
     SamplingPeriod(Real),
 }
 
-/// Continuous-time system `x' = A x + B u`.
+/// Continuous-time system `x' = A x + B u`, `y = C x + D u`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContinuousSs {
     /// State matrix, n x n.
     pub a: DMatrix<Real>,
     /// Input matrix, n x m.
     pub b: DMatrix<Real>,
+    /// Output matrix, p x n (`I` when built by [`ContinuousSs::new`]).
+    pub c: DMatrix<Real>,
+    /// Feedthrough matrix, p x m (`0` when built by [`ContinuousSs::new`]).
+    pub d: DMatrix<Real>,
 }
 
-/// Discrete-time system `x[k+1] = A x[k] + B u[k]` with sampling period `ts`.
+/// Discrete-time system `x[k+1] = A x[k] + B u[k]`, `y[k] = C x[k] + D u[k]` with sampling
+/// period `ts`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscreteSs {
     /// State matrix, n x n.
     pub a: DMatrix<Real>,
     /// Input matrix, n x m.
     pub b: DMatrix<Real>,
+    /// Output matrix, p x n (`I` when built by [`DiscreteSs::new`]).
+    pub c: DMatrix<Real>,
+    /// Feedthrough matrix, p x m (`0` when built by [`DiscreteSs::new`]).
+    pub d: DMatrix<Real>,
     /// Sampling period, s.
     pub ts: Real,
+}
+
+/// Checks `C` (p x n) and `D` (p x m) against `A` (n x n) and `B` (n x m).
+fn check_output(
+    a: &DMatrix<Real>,
+    b: &DMatrix<Real>,
+    c: &DMatrix<Real>,
+    d: &DMatrix<Real>,
+) -> Result<(), LtiError> {
+    if c.ncols() != a.nrows() || d.nrows() != c.nrows() || d.ncols() != b.ncols() {
+        return Err(LtiError::Dimension(format!(
+            "C is {}x{}, D is {}x{} with {} states and {} inputs: need C p x {} and D p x {}",
+            c.nrows(),
+            c.ncols(),
+            d.nrows(),
+            d.ncols(),
+            a.nrows(),
+            b.ncols(),
+            a.nrows(),
+            b.ncols()
+        )));
+    }
+    if c.iter().any(|v| !v.is_finite()) {
+        return Err(LtiError::NonFinite("C"));
+    }
+    if d.iter().any(|v| !v.is_finite()) {
+        return Err(LtiError::NonFinite("D"));
+    }
+    Ok(())
 }
 
 fn check(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LtiError> {
@@ -61,10 +100,44 @@ fn check(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LtiError> {
 }
 
 impl ContinuousSs {
-    /// Checked constructor.
+    /// Checked constructor with the whole state as output: `C = I`, `D = 0`.
     pub fn new(a: DMatrix<Real>, b: DMatrix<Real>) -> Result<Self, LtiError> {
         check(&a, &b)?;
-        Ok(ContinuousSs { a, b })
+        let (n, m) = (a.nrows(), b.ncols());
+        Ok(ContinuousSs {
+            a,
+            b,
+            c: DMatrix::identity(n, n),
+            d: DMatrix::zeros(n, m),
+        })
+    }
+
+    /// Checked constructor of `x' = A x + B u`, `y = C x + D u` (python-control's
+    /// `ss(A, B, C, D)`).
+    pub fn with_output(
+        a: DMatrix<Real>,
+        b: DMatrix<Real>,
+        c: DMatrix<Real>,
+        d: DMatrix<Real>,
+    ) -> Result<Self, LtiError> {
+        check(&a, &b)?;
+        check_output(&a, &b, &c, &d)?;
+        Ok(ContinuousSs { a, b, c, d })
+    }
+
+    /// Number of states.
+    pub fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Number of inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// Number of outputs.
+    pub fn n_outputs(&self) -> usize {
+        self.c.nrows()
     }
 
     /// Eigenvalues of `A`.
@@ -79,13 +152,31 @@ impl ContinuousSs {
 }
 
 impl DiscreteSs {
-    /// Checked constructor.
+    /// Checked constructor with the whole state as output: `C = I`, `D = 0`.
     pub fn new(a: DMatrix<Real>, b: DMatrix<Real>, ts: Real) -> Result<Self, LtiError> {
+        let (n, m) = (a.nrows(), b.ncols());
+        Self::with_output(a, b, DMatrix::identity(n, n), DMatrix::zeros(n, m), ts)
+    }
+
+    /// Checked constructor of `x+ = A x + B u`, `y = C x + D u` at period `ts`.
+    pub fn with_output(
+        a: DMatrix<Real>,
+        b: DMatrix<Real>,
+        c: DMatrix<Real>,
+        d: DMatrix<Real>,
+        ts: Real,
+    ) -> Result<Self, LtiError> {
         check(&a, &b)?;
+        check_output(&a, &b, &c, &d)?;
         if !(ts.is_finite() && ts > 0.0) {
             return Err(LtiError::SamplingPeriod(ts));
         }
-        Ok(DiscreteSs { a, b, ts })
+        Ok(DiscreteSs { a, b, c, d, ts })
+    }
+
+    /// Number of outputs.
+    pub fn n_outputs(&self) -> usize {
+        self.c.nrows()
     }
 
     /// Number of states.
@@ -109,7 +200,8 @@ impl DiscreteSs {
     }
 }
 
-/// Zero-order-hold discretization at period `ts` (exact matrix exponential).
+/// Zero-order-hold discretization at period `ts` (exact matrix exponential); `C` and `D`
+/// carry over.
 pub fn c2d(sys: &ContinuousSs, ts: Real) -> Result<DiscreteSs, LtiError> {
     if !(ts.is_finite() && ts > 0.0) {
         return Err(LtiError::SamplingPeriod(ts));
@@ -119,11 +211,53 @@ pub fn c2d(sys: &ContinuousSs, ts: Real) -> Result<DiscreteSs, LtiError> {
     aug.view_mut((0, 0), (n, n)).copy_from(&(&sys.a * ts));
     aug.view_mut((0, n), (n, m)).copy_from(&(&sys.b * ts));
     let e = aug.exp();
-    DiscreteSs::new(
+    DiscreteSs::with_output(
         e.view((0, 0), (n, n)).into_owned(),
         e.view((0, n), (n, m)).into_owned(),
+        sys.c.clone(),
+        sys.d.clone(),
         ts,
     )
+}
+
+/// Controllability matrix `[B, AB, .., A^(n-1) B]` (n x nm), as python-control's `ctrb`.
+pub fn ctrb(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<DMatrix<Real>, LtiError> {
+    check(a, b)?;
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut c = DMatrix::zeros(n, n * m);
+    let mut blk = b.clone();
+    for k in 0..n {
+        c.view_mut((0, k * m), (n, m)).copy_from(&blk);
+        if k + 1 < n {
+            blk = a * &blk;
+        }
+    }
+    Ok(c)
+}
+
+/// Observability matrix `[C; CA; ..; C A^(n-1)]` (pn x n), as python-control's `obsv`.
+pub fn obsv(a: &DMatrix<Real>, c: &DMatrix<Real>) -> Result<DMatrix<Real>, LtiError> {
+    check(&a.transpose(), &c.transpose())?;
+    Ok(ctrb(&a.transpose(), &c.transpose())?.transpose())
+}
+
+/// Iteration cap of the singular value decompositions in [`matrix_rank`].
+pub const SVD_MAX_ITERATIONS: usize = 1000;
+
+/// Numerical rank of `m`: singular values above `max(rows, cols) 1e-12` times the largest
+/// (bounded SVD; `None` if it did not converge in [`SVD_MAX_ITERATIONS`] sweeps or `m` has a
+/// non-finite entry).
+pub fn matrix_rank(m: &DMatrix<Real>) -> Option<usize> {
+    if m.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    if m.is_empty() {
+        return Some(0);
+    }
+    let svd = nalgebra::SVD::try_new(m.clone(), false, false, Real::EPSILON, SVD_MAX_ITERATIONS)?;
+    let sv = svd.singular_values;
+    let tol = sv.max() * (m.nrows().max(m.ncols()) as Real) * 1e-12;
+    Some(sv.iter().filter(|&&s| s > tol).count())
 }
 
 /// Eigenvalues of a real square matrix, sorted by decreasing modulus, then by argument.
@@ -199,6 +333,56 @@ mod tests {
         for ts in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             assert!(matches!(c2d(&sys, ts), Err(LtiError::SamplingPeriod(_))));
         }
+    }
+
+    /// `ctrb` and `obsv` against their definitions on a 3-state chain, the duality
+    /// `obsv(A, C) = ctrb(A', C')'`, and the known ranks: full from the chain's end, 1 from a
+    /// decoupled mode.
+    #[test]
+    fn ctrb_obsv_definitions_and_ranks() {
+        let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -2.0, -3.0, -4.0]);
+        let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+        let c = DMatrix::from_row_slice(1, 3, &[1.0, 0.0, 0.0]);
+        let k = ctrb(&a, &b).unwrap();
+        let want = DMatrix::from_columns(&[
+            b.column(0).into_owned(),
+            (&a * &b).column(0).into_owned(),
+            (&a * &a * &b).column(0).into_owned(),
+        ]);
+        assert_eq!(k, want);
+        let o = obsv(&a, &c).unwrap();
+        let want = DMatrix::from_rows(&[
+            c.row(0).into_owned(),
+            (&c * &a).row(0).into_owned(),
+            (&c * &a * &a).row(0).into_owned(),
+        ]);
+        assert!((&o - &want).amax() < 1e-15);
+        assert_eq!(matrix_rank(&k), Some(3));
+        assert_eq!(matrix_rank(&o), Some(3));
+        let diag = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 2.0, 3.0]));
+        let e1 = DMatrix::from_row_slice(3, 1, &[1.0, 0.0, 0.0]);
+        assert_eq!(matrix_rank(&ctrb(&diag, &e1).unwrap()), Some(1));
+        assert_eq!(matrix_rank(&obsv(&diag, &e1.transpose()).unwrap()), Some(1));
+        assert!(matches!(obsv(&a, &b), Err(LtiError::Dimension(_))));
+    }
+
+    #[test]
+    fn output_matrices_default_and_carry_over() {
+        let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let sys = ContinuousSs::new(a.clone(), b.clone()).unwrap();
+        assert_eq!(sys.c, DMatrix::identity(2, 2));
+        assert_eq!(sys.d, DMatrix::zeros(2, 1));
+        let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let d = DMatrix::from_element(1, 1, 0.5);
+        let sys = ContinuousSs::with_output(a.clone(), b.clone(), c.clone(), d.clone()).unwrap();
+        let dsys = c2d(&sys, 0.1).unwrap();
+        assert_eq!((dsys.c, dsys.d), (c, d));
+        let bad = DMatrix::zeros(1, 3);
+        assert!(matches!(
+            ContinuousSs::with_output(a, b, bad, DMatrix::zeros(1, 1)),
+            Err(LtiError::Dimension(_))
+        ));
     }
 
     #[test]

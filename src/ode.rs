@@ -82,6 +82,9 @@ pub enum OdeError {
     /// The right-hand side returned a non-finite value.
     #[error("non-finite derivative at t = {0}")]
     NonFinite(Real),
+    /// The right-hand side could not be evaluated (it reports why to its caller).
+    #[error("the right-hand side failed at t = {0}")]
+    Rhs(Real),
 }
 
 /// The integrator's workspace and the last accepted step (for dense output).
@@ -125,10 +128,12 @@ impl Dopri5 {
 
     /// Integrates `y' = f(t, y)` from `t0` to `t1`, calling `accepted(t, y, self)` after
     /// every accepted step; the callback may modify `y` (a projection) and may read the
-    /// dense output of the step through [`Dopri5::dense`]. Returns the number of steps.
+    /// dense output of the step through [`Dopri5::dense`]. `f` returns `false` where it
+    /// cannot be evaluated: the integration then stops with [`OdeError::Rhs`]. Returns the
+    /// number of steps.
     pub fn integrate(
         &mut self,
-        f: &mut dyn FnMut(Real, &[Real], &mut [Real]),
+        f: &mut dyn FnMut(Real, &[Real], &mut [Real]) -> bool,
         t0: Real,
         t1: Real,
         y: &mut [Real],
@@ -137,7 +142,9 @@ impl Dopri5 {
         let n = y.len();
         let mut t = t0;
         if !self.fsal {
-            f(t, y, &mut self.k[0]);
+            if !f(t, y, &mut self.k[0]) {
+                return Err(OdeError::Rhs(t));
+            }
             self.fsal = true;
         }
         if self.h <= 0.0 {
@@ -159,7 +166,10 @@ impl Dopri5 {
                     self.stage[i] = y[i] + h * acc;
                 }
                 let (_, rest) = self.k.split_at_mut(s);
-                f(t + C[s] * h, &self.stage, &mut rest[0]);
+                if !f(t + C[s] * h, &self.stage, &mut rest[0]) {
+                    self.fsal = false;
+                    return Err(OdeError::Rhs(t + C[s] * h));
+                }
             }
             // Stage 7 was evaluated at the 5th-order solution (FSAL): y_new = stage.
             self.y_new.copy_from_slice(&self.stage);
@@ -198,7 +208,10 @@ impl Dopri5 {
                 accepted(t, y, self);
                 // A projection in the callback moves y: the stored derivative is then stale.
                 if self.y_new.iter().zip(y.iter()).any(|(a, b)| a != b) {
-                    f(t, y, &mut self.k[0]);
+                    if !f(t, y, &mut self.k[0]) {
+                        self.fsal = false;
+                        return Err(OdeError::Rhs(t));
+                    }
                 } else {
                     self.k.swap(0, 6);
                 }
@@ -271,6 +284,7 @@ mod tests {
             let mut f = |_t: Real, y: &[Real], dy: &mut [Real]| {
                 dy[0] = y[1];
                 dy[1] = -y[0];
+                true
             };
             let t1 = 20.0;
             let steps = ode

@@ -1,16 +1,19 @@
 //! The load-carrying system: parameters, the table of state and input names,
-//! the study's linear model in closed form, and the nonlinear multibody model.
+//! the study's linear model in closed form, the general mechanism with its Lagrangian
+//! engine, and the nonlinear multibody model of the study's system (one mechanism).
 //!
 //! State order (study's eq. 20), used in every API:
 //! `X = [x', z1', .., zn', phi1', .., phin', x, z1, .., zn, phi1, .., phin]`,
 //! `U = [F1, .., Fn]` with `F_i = f_i - m_di g - (m_b + m_B) g / n`.
 
 mod layout;
+pub mod mechanism;
 mod multibody;
 mod paper;
 mod params;
 
 pub use layout::{Layout, Quantity};
+pub use mechanism::{Engine, Mechanism, PointMass, Scalar, Workspace};
 pub use multibody::{
     Ball, Linearization, Multibody, MultibodyError, Slips, Variant, CONSTRAINT_DECAY,
 };

@@ -1,7 +1,7 @@
 //! Plants: what advances the state over one hold of the input.
 
 use crate::lti::{c2d, ContinuousSs, LtiError};
-use crate::model::{Multibody, Quantity};
+use crate::model::{Multibody, MultibodyError, Quantity, Workspace};
 use crate::ode::{Dopri5, Tolerances};
 use crate::Real;
 use nalgebra::DMatrix;
@@ -15,6 +15,9 @@ pub enum PlantError {
     /// The model has no consistent state near the one asked for.
     #[error("{0}")]
     Inconsistent(String),
+    /// The model's equations could not be solved (a singular mass or constraint matrix).
+    #[error(transparent)]
+    Model(MultibodyError),
 }
 
 /// A system driven by a held input.
@@ -114,11 +117,13 @@ pub const MULTIBODY_TOLERANCES: Tolerances = Tolerances {
 /// The nonlinear multibody model integrated by Dormand-Prince 5(4), projected back onto
 /// its constraints after every step, with the ball leaving the beam located on the dense
 /// output of the step (the state at that instant is observed, so the record and the
-/// crossing times see it).
+/// crossing times see it). The right-hand side runs in a workspace allocated once; a
+/// singular mass or constraint matrix stops the hold with [`PlantError::Model`].
 #[derive(Debug, Clone)]
 pub struct MultibodyPlant {
     label: String,
     model: Multibody,
+    work: Workspace<Real>,
     ode: Dopri5,
     ts: Real,
     ball: usize,
@@ -135,6 +140,7 @@ impl MultibodyPlant {
             label: label.into(),
             ball: layout.position(Quantity::BallPosition),
             half_length: model.params().half_length,
+            work: model.workspace(),
             model,
             ode: Dopri5::new(n, tol),
             ts,
@@ -193,13 +199,18 @@ impl Plant for MultibodyPlant {
         let model = &self.model;
         let (ball, half) = (self.ball, self.half_length);
         let dense = &mut self.dense;
+        let work = &mut self.work;
         let mut failure = None;
+        let mut singular = None;
         self.ode.restart();
-        let mut f = |_t: Real, y: &[Real], dy: &mut [Real]| {
-            if model.derivative(y, u, dy).is_err() {
-                dy.fill(Real::NAN);
-            }
-        };
+        let mut f =
+            |_t: Real, y: &[Real], dy: &mut [Real]| match model.derivative_in(y, u, dy, work) {
+                Ok(()) => true,
+                Err(e) => {
+                    singular.get_or_insert(e);
+                    false
+                }
+            };
         let mut accepted = |t: Real, y: &mut [Real], ode: &Dopri5| {
             let (t0, t1) = ode.last_step();
             ode.dense(t0, dense);
@@ -224,9 +235,11 @@ impl Plant for MultibodyPlant {
             }
             observe(t, y);
         };
-        self.ode
-            .integrate(&mut f, 0.0, self.ts, x, &mut accepted)
-            .map_err(|e| PlantError::Integration(e.to_string()))?;
+        let run = self.ode.integrate(&mut f, 0.0, self.ts, x, &mut accepted);
+        if let Some(e) = singular {
+            return Err(PlantError::Model(e));
+        }
+        run.map_err(|e| PlantError::Integration(e.to_string()))?;
         match failure {
             Some(e) => Err(PlantError::Inconsistent(e)),
             None => Ok(()),
