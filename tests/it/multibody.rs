@@ -321,3 +321,302 @@ fn ball_crossings_are_located_on_the_dense_output() {
     }
     assert!((times[0] - times[1]).abs() < 1e-7, "crossings at {times:?}");
 }
+
+/// A moving, consistent state of `model` with every coordinate away from rest.
+fn moving_state(model: &Multibody) -> Vec<f64> {
+    let nq = model.n_coordinates();
+    let n = (nq - 1) / 2;
+    let mut x = vec![0.0; 2 * nq];
+    x[nq] = 0.3;
+    for i in 0..n {
+        // Two drones at different altitudes; three level (a slope across three drones is
+        // not reached by the hanging start's projection: see the mech report).
+        x[nq + 1 + i] = if n == 2 { 2.0 + 0.4 * i as f64 } else { 2.0 };
+    }
+    let mut x = model.hanging_start(&x).unwrap();
+    for (i, v) in x[..nq].iter_mut().enumerate() {
+        *v = 0.2 - 0.13 * i as f64;
+    }
+    model.project(&mut x).unwrap();
+    x
+}
+
+#[test]
+fn linearization_at_a_moving_point_matches_central_differences() {
+    let mut three = Params::study();
+    three.m_drones = vec![10.0, 8.0, 12.0];
+    let cases = [
+        (Params::study(), Variant::Exact, Ball::Sliding),
+        (Params::study(), Variant::Paper, Ball::Rolling),
+        (three, Variant::Exact, Ball::Sliding),
+    ];
+    for (p, variant, ball) in cases {
+        let model = Multibody::new(&p, variant, ball).unwrap();
+        let x0 = moving_state(&model);
+        let (nx, nu) = (x0.len(), p.n_drones());
+        let u0: Vec<f64> = (0..nu).map(|i| 3.0 - 2.5 * i as f64).collect();
+        let lin = model.linearize_at(&x0, &u0).unwrap();
+        assert_eq!(
+            (lin.c.clone(), lin.d.clone()),
+            (DMatrix::identity(nx, nx), DMatrix::zeros(nx, nu))
+        );
+        let f = |x: &[f64], u: &[f64]| {
+            let mut dx = vec![0.0; nx];
+            model.derivative(x, u, &mut dx).unwrap();
+            dx
+        };
+        let h = 1e-6;
+        let mut worst = 0.0f64;
+        for s in 0..nx + nu {
+            let (mut xp, mut xm, mut up, mut um) = (x0.clone(), x0.clone(), u0.clone(), u0.clone());
+            if s < nx {
+                xp[s] += h;
+                xm[s] -= h;
+            } else {
+                up[s - nx] += h;
+                um[s - nx] -= h;
+            }
+            let (fp, fm) = (f(&xp, &up), f(&xm, &um));
+            for r in 0..nx {
+                let fd = (fp[r] - fm[r]) / (2.0 * h);
+                let exact = if s < nx {
+                    lin.a[(r, s)]
+                } else {
+                    lin.b[(r, s - nx)]
+                };
+                worst = worst.max((fd - exact).abs() / (1.0 + exact.abs()));
+            }
+        }
+        assert!(
+            worst < 1e-6,
+            "{variant:?}, {} drones: worst relative difference {worst:e}",
+            nu
+        );
+        // Not the rest model: the motion couples what is decoupled at rest.
+        let rest = model.linearize_at(&vec![0.0; nx], &vec![0.0; nu]).unwrap();
+        assert!((&lin.a - &rest.a).amax() > 1e-3);
+    }
+}
+
+#[test]
+fn linearization_at_rest_agrees_with_the_study_coordinates_model_on_allowed_motions() {
+    // At rest the Jacobian of the right-hand side, restricted to the motions the constraints
+    // allow, is the minimal model: A N = N A_min on [xi'; xi].
+    let model = Multibody::new(&Params::study(), Variant::Exact, Ball::Sliding).unwrap();
+    let lin = model.linearize().unwrap();
+    let jac = model.linearize_at(&[0.0; 10], &[0.0; 2]).unwrap();
+    let nb = &lin.basis;
+    let (nq, dof) = nb.shape();
+    let mut big = DMatrix::zeros(2 * nq, 2 * dof);
+    big.view_mut((0, 0), (nq, dof)).copy_from(nb);
+    big.view_mut((nq, dof), (nq, dof)).copy_from(nb);
+    let lhs = &jac.a * &big;
+    let rhs = &big * &lin.minimal.a;
+    assert!(
+        (&lhs - &rhs).amax() < 1e-9 * rhs.amax(),
+        "{}",
+        (&lhs - &rhs).amax()
+    );
+    assert!((&jac.b - &big * &lin.minimal.b).amax() < 1e-12);
+}
+
+#[test]
+fn hopeless_geometry_is_a_typed_error_not_a_hang() {
+    // A cable of 1e300 m: the SVDs of the linearization used to loop for ever.
+    let mut p = Params::study();
+    p.m_drones = vec![10.0; 3];
+    p.cable = 1e300;
+    let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    assert!(matches!(
+        model.linearize(),
+        Err(colift::model::MultibodyError::Singular(_))
+    ));
+}
+
+mod user_mechanisms {
+    //! Mechanisms of the user's own through the `Mechanism` trait, against closed forms.
+    use colift::model::{Engine, Mechanism, MultibodyError, PointMass, Scalar};
+    use colift::ode::{Dopri5, Tolerances};
+
+    const G: f64 = 9.81;
+
+    /// A cart-pole: `q = [s, theta]`, the angle from the upward vertical (the example's kind).
+    struct CartPole {
+        length: f64,
+        points: [PointMass; 2],
+    }
+
+    impl Mechanism for CartPole {
+        fn n_coordinates(&self) -> usize {
+            2
+        }
+        fn n_inputs(&self) -> usize {
+            1
+        }
+        fn points(&self) -> &[PointMass] {
+            &self.points
+        }
+        fn gravity(&self) -> f64 {
+            G
+        }
+        fn evaluate<D: Scalar>(&self, q: &[D], p: &mut [D], _c: &mut [D]) {
+            p[0] = q[0];
+            p[1] = D::from(0.0);
+            p[2] = q[0] + q[1].sin() * self.length;
+            p[3] = q[1].cos() * self.length;
+        }
+        fn force<D: Scalar>(&self, _q: &[D], u: &[D], f: &mut [D]) {
+            f[0] += u[0];
+        }
+    }
+
+    /// A pendulum in Cartesian coordinates `q = [x, z]` held on `x^2 + z^2 = l^2` by a
+    /// Lagrange multiplier.
+    struct Cartesian {
+        length: f64,
+        points: [PointMass; 1],
+    }
+
+    impl Mechanism for Cartesian {
+        fn n_coordinates(&self) -> usize {
+            2
+        }
+        fn n_inputs(&self) -> usize {
+            0
+        }
+        fn n_constraints(&self) -> usize {
+            1
+        }
+        fn points(&self) -> &[PointMass] {
+            &self.points
+        }
+        fn gravity(&self) -> f64 {
+            G
+        }
+        fn evaluate<D: Scalar>(&self, q: &[D], p: &mut [D], c: &mut [D]) {
+            p[0] = q[0];
+            p[1] = q[1];
+            c[0] = (q[0] * q[0] + q[1] * q[1] - self.length * self.length) * (0.5 / self.length);
+        }
+        fn force<D: Scalar>(&self, _q: &[D], _u: &[D], _f: &mut [D]) {}
+    }
+
+    fn mass(m: f64) -> PointMass {
+        PointMass {
+            kinetic: m,
+            gravity: m,
+        }
+    }
+
+    const TOL: Tolerances = Tolerances {
+        rtol: 1e-11,
+        atol: 1e-11,
+        max_step: 0.01,
+    };
+
+    /// Times at which `x[i]` crosses zero upward, by linear interpolation between steps.
+    fn upward_crossings<M: Mechanism>(
+        engine: &mut Engine<M>,
+        x: &mut [f64],
+        i: usize,
+        t_end: f64,
+    ) -> Vec<f64> {
+        let mut ode = Dopri5::new(x.len(), TOL);
+        let nu = engine.mechanism().n_inputs();
+        let u = vec![0.0; nu];
+        let mut crossings = vec![];
+        let mut prev = (0.0, x[i]);
+        let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| engine.derivative(y, &u, dy).is_ok();
+        ode.integrate(&mut f, 0.0, t_end, x, &mut |t, y, _| {
+            let (tp, vp) = prev;
+            if vp < 0.0 && y[i] >= 0.0 {
+                crossings.push(tp + (t - tp) * (-vp) / (y[i] - vp));
+            }
+            prev = (t, y[i]);
+        })
+        .unwrap();
+        crossings
+    }
+
+    #[test]
+    fn cart_pole_hangs_with_the_free_cart_frequency_and_keeps_its_energy() {
+        // Hanging (theta = pi), small swing: omega^2 = g (m_c + m_p) / (m_c l) for a bob on a
+        // massless rod with the cart free; the linearization's poles say the same.
+        let (mc, mp, l) = (1.0, 0.2, 0.5);
+        let mut engine = Engine::new(CartPole {
+            length: l,
+            points: [mass(mc), mass(mp)],
+        });
+        let omega = (G * (mc + mp) / (mc * l)).sqrt();
+        let pi = std::f64::consts::PI;
+        let lin = engine.linearize_at(&[0.0, 0.0, 0.0, pi], &[0.0]).unwrap();
+        let top = lin.poles()[0];
+        assert!(
+            (top.im.abs() - omega).abs() < 1e-9 && top.re.abs() < 1e-9,
+            "{top}"
+        );
+        // Upright: unstable, with the rate omega.
+        let up = engine.linearize_at(&[0.0; 4], &[0.0]).unwrap();
+        let fastest = up.poles().iter().map(|p| p.re).fold(f64::MIN, f64::max);
+        assert!((fastest - omega).abs() < 1e-9, "{:?}", up.poles());
+        let mut x = [0.0, 0.0, 0.0, pi + 1e-4];
+        let e0 = engine.energy(&x);
+        // theta - pi crosses zero upward once per period; the angle rate x[1] as well.
+        let times = upward_crossings(&mut engine, &mut x, 1, 5.0);
+        let period = times[2] - times[1];
+        let want = 2.0 * pi / omega;
+        assert!(
+            (period - want).abs() < 1e-6 * want,
+            "period {period} vs {want}"
+        );
+        assert!((engine.energy(&x) - e0).abs() < 1e-9 * e0.abs().max(1.0));
+    }
+
+    #[test]
+    fn constrained_pendulum_has_the_small_angle_period() {
+        let l = 0.8;
+        let mut engine = Engine::new(Cartesian {
+            length: l,
+            points: [mass(2.0)],
+        });
+        // Hanging start from a guess off the circle: the point lands at the bottom, at rest.
+        let start = engine.hanging_start(&[0.3, 0.1, 0.2, -0.5]).unwrap();
+        assert!(
+            (start[2]).abs() < 1e-9 && (start[3] + l).abs() < 1e-9,
+            "{start:?}"
+        );
+        let theta0: f64 = 1e-3;
+        let mut x = [0.0, 0.0, l * theta0.sin(), -l * theta0.cos()];
+        let times = upward_crossings(&mut engine, &mut x, 0, 6.0);
+        let period = times[1] - times[0];
+        let want = 2.0 * std::f64::consts::PI * (l / G).sqrt();
+        assert!(
+            (period - want).abs() < 1e-6 * want,
+            "period {period} vs {want}"
+        );
+        // The multiplier holds the weight plus the centripetal force: at the bottom at rest,
+        // G' lambda balances m g.
+        let (_, lambda) = engine.accelerations(&start, &[]).unwrap();
+        assert!((lambda[0].abs() - 2.0 * G).abs() < 1e-9, "{lambda:?}");
+        assert!(engine.constraint_residual(&x).0 < 1e-8);
+    }
+
+    #[test]
+    fn a_coordinate_without_mass_is_singular_not_nan() {
+        // The bob massless: theta carries no inertia and M is singular.
+        let mut engine = Engine::new(CartPole {
+            length: 0.5,
+            points: [mass(1.0), mass(0.0)],
+        });
+        let mut dx = [0.0; 4];
+        let err = engine.derivative(&[0.0, 0.0, 0.0, 0.1], &[0.0], &mut dx);
+        assert!(
+            matches!(err, Err(MultibodyError::Singular(_))),
+            "{err:?} {dx:?}"
+        );
+        assert!(matches!(
+            engine.linearize_at(&[0.0; 4], &[0.0]),
+            Err(MultibodyError::Singular(_))
+        ));
+    }
+}
