@@ -196,30 +196,46 @@ fn assemble<M: Mechanism, D: Scalar>(mech: &M, q: &[D], v: &[D], u: &[D], ws: &m
     for (c, h) in ws.conv_c.iter_mut().zip(&ws.ch) {
         *c = h.eps1eps2;
     }
-    let j = |r: usize, c: usize| ws.j[c * np + r];
-    ws.mass.fill(D::zero());
+    // M = sum_k w_k J_k' J_k, one triangle mirrored (each term is symmetric in a, b to the
+    // bit); a coordinate a point does not depend on adds nothing and is skipped.
+    let jm = &ws.j;
+    let mass = &mut ws.mass;
+    mass.fill(D::zero());
     for (k, pt) in mech.points().iter().enumerate() {
         for b in 0..nq {
-            for a in 0..nq {
-                let t = j(2 * k, a) * j(2 * k, b) + j(2 * k + 1, a) * j(2 * k + 1, b);
-                ws.mass[b * nq + a] += t * pt.kinetic;
+            let (b0, b1) = (jm[b * np + 2 * k], jm[b * np + 2 * k + 1]);
+            if b0.is_zero() && b1.is_zero() {
+                continue;
+            }
+            for a in b..nq {
+                let t = jm[a * np + 2 * k] * b0 + jm[a * np + 2 * k + 1] * b1;
+                let w = t * pt.kinetic;
+                mass[b * nq + a] += w;
+                if a != b {
+                    mass[a * nq + b] += w;
+                }
             }
         }
     }
     let g = mech.gravity();
-    ws.rhs.fill(D::zero());
+    let rhs = &mut ws.rhs;
+    rhs.fill(D::zero());
     for (k, pt) in mech.points().iter().enumerate() {
         if pt.gravity != 0.0 {
             for a in 0..nq {
-                ws.rhs[a] -= j(2 * k + 1, a) * (pt.gravity * g);
+                rhs[a] -= jm[a * np + 2 * k + 1] * (pt.gravity * g);
             }
         }
     }
-    mech.force(q, u, &mut ws.rhs);
+    mech.force(q, u, rhs);
     for (k, pt) in mech.points().iter().enumerate() {
+        let (c0, c1) = (ws.conv[2 * k], ws.conv[2 * k + 1]);
         for a in 0..nq {
-            let t = j(2 * k, a) * ws.conv[2 * k] + j(2 * k + 1, a) * ws.conv[2 * k + 1];
-            ws.rhs[a] -= t * pt.kinetic;
+            let (a0, a1) = (jm[a * np + 2 * k], jm[a * np + 2 * k + 1]);
+            if a0.is_zero() && a1.is_zero() {
+                continue;
+            }
+            rhs[a] -= (a0 * c0 + a1 * c1) * pt.kinetic;
         }
     }
     mech.dissipation(q, v, &ws.mass, &mut ws.rhs);
