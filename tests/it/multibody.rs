@@ -620,3 +620,30 @@ mod user_mechanisms {
         ));
     }
 }
+
+#[test]
+fn the_right_hand_side_allocates_nothing_in_its_workspace() {
+    for variant in [Variant::Exact, Variant::Paper] {
+        let model = Multibody::new(&Params::study(), variant, Ball::Rolling).unwrap();
+        let x = moving_state(&model);
+        let mut ws = model.workspace();
+        let mut dx = vec![0.0; x.len()];
+        model
+            .derivative_in(&x, &[1.0, -2.0], &mut dx, &mut ws)
+            .unwrap();
+        let peak = crate::alloc::peak_bytes(|| {
+            for _ in 0..10 {
+                model
+                    .derivative_in(&x, &[1.0, -2.0], &mut dx, &mut ws)
+                    .unwrap();
+            }
+        });
+        assert_eq!(
+            peak, 0,
+            "{variant:?}: the right-hand side allocated {peak} bytes"
+        );
+        let mut again = vec![0.0; x.len()];
+        model.derivative(&x, &[1.0, -2.0], &mut again).unwrap();
+        assert_eq!(dx, again, "the workspace changes nothing");
+    }
+}
