@@ -381,6 +381,7 @@ impl Multibody {
     /// deviations. Every derivative is exact: at rest the convective terms vanish to second
     /// order and the static force is zero, so `M(q0) dq'' = -K dq - mu M P dq' + B du +
     /// G' dlambda` with `K` the Hessian of `V - lambda0' C` from hyper-dual numbers.
+    /// Any other operating point: [`Multibody::linearize_at`].
     pub fn linearize(&self) -> Result<Linearization, MultibodyError> {
         let nq = self.n_coordinates();
         let n = self.layout.n_drones;
