@@ -12,7 +12,8 @@ use crate::control::Softness;
 use crate::lti::c2d;
 use crate::model::{paper_linear, Ball, Layout, Params, Variant};
 use crate::report::{
-    fmt, write_atomic, AtomicFile, CsvWriter, Metrics, MetricsAccumulator, Table, TimingStats,
+    fmt, write_atomic, AtomicFile, CsvWriter, Metrics, MetricsAccumulator, StepTimes, Table,
+    TimingStats,
 };
 use crate::scenario::{
     builtin, load, ControllerSpec, PlantKind, Scenario, ScenarioError, ScenarioFile,
@@ -361,9 +362,9 @@ struct RunSummary<'a> {
     csv: String,
     metrics: Metrics,
     /// What the plant changed to make states consistent.
-    notes: Vec<String>,
+    notes: Vec<crate::sim::Note>,
     /// Why the run stopped early, if it did.
-    stopped: Option<String>,
+    stopped: Option<crate::sim::StopReason>,
     /// Machine-dependent: excluded from golden comparisons.
     timing: TimingStats,
 }
@@ -407,7 +408,7 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
 }
 
 /// Runs every run of a scenario, streaming each trajectory to its CSV file (memory does
-/// not grow with the duration: only the step times are kept, 8 bytes a step).
+/// not grow with the duration: CSV, metrics and step times are observers).
 fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
     let mut controllers = scenario.controllers()?;
     let layout = scenario.layout();
@@ -420,29 +421,17 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
         let label = spec.label.as_str();
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
-        let mut csv = Some(CsvWriter::new(file, layout).map_err(internal)?);
-        let mut write_error = None;
+        let mut csv = CsvWriter::new(file, layout, scenario.ts).map_err(internal)?;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
-        let mut ns = vec![];
-        let run = scenario.run_one(controller.as_mut(), &mut |s| {
-            metrics.add(s);
-            ns.push(s.step_ns);
-            if let Some(w) = csv.as_mut() {
-                if let Err(e) = w.sample(s) {
-                    write_error = Some(e);
-                    csv = None;
-                }
-            }
-        })?;
-        if let Some(e) = write_error {
-            return Err(internal(e));
-        }
-        if let Some(w) = csv {
-            w.finish(&run)
-                .map_err(internal)?
-                .commit()
-                .map_err(internal)?;
-        }
+        let mut timing = StepTimes::new();
+        let run = scenario.run_observed(
+            controller.as_mut(),
+            &mut [&mut csv, &mut metrics, &mut timing],
+        )?;
+        csv.into_inner()
+            .map_err(internal)?
+            .commit()
+            .map_err(internal)?;
         let m = metrics.finish(&run);
         table.row(std::iter::once(label.to_string()).chain(metric_cells(&m)));
         messages.extend(run.notes.iter().map(|n| format!("note ({label}): {n}")));
@@ -457,7 +446,7 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
             metrics: m,
             notes: run.notes.clone(),
             stopped: run.stopped.clone(),
-            timing: TimingStats::from_ns(&ns),
+            timing: timing.stats(),
         });
     }
     write_json(&dir.join("summary.json"), &Summary { scenario, runs })?;

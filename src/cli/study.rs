@@ -2,7 +2,7 @@
 //! (the study's Table II) and `reproduce` (the report).
 
 use super::{internal, metric_cells, run_columns, write_json, Failure};
-use crate::model::{Ball, Multibody, Quantity, Slips, Variant};
+use crate::model::{Ball, Multibody, Slips, Variant};
 use crate::report::{
     run_csv, write_atomic, write_figure, Claim, Experiments, Figure, Metrics, Table, TimingStats,
 };
@@ -333,16 +333,9 @@ fn slip_effects(bar: &indicatif::ProgressBar) -> Result<Vec<SlipEffect>, Failure
         let poles = crate::lti::sorted_eigenvalues(&model.linearize().map_err(internal)?.minimal.a);
         let mut plant = MultibodyPlant::new("slips", model, sc.ts, MULTIBODY_TOLERANCES);
         let mut controller = sc.controller(0, &design)?;
-        let run = Simulator {
-            plant: &mut plant,
-            controller: controller.as_mut(),
-            ts: sc.ts,
-            ball: (
-                sc.layout().position(Quantity::BallPosition),
-                sc.params.half_length,
-            ),
-        }
-        .run(&sc.x0, &sc.x_ref, sc.duration, &sc.events);
+        let run = Simulator::new(&mut plant, controller.as_mut(), sc.sim_setup())
+            .map_err(crate::scenario::ScenarioError::from)?
+            .run();
         let m = Metrics::of(&run, sc.layout(), &sc.input_bounds);
         out.push(SlipEffect {
             slips,

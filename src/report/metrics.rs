@@ -2,7 +2,7 @@
 
 use crate::control::InputBounds;
 use crate::model::{Layout, Quantity};
-use crate::sim::{Crossing, Peak, Run};
+use crate::sim::{Crossing, Observer, Peak, Run, Step};
 use crate::Real;
 use serde::Serialize;
 
@@ -98,7 +98,115 @@ impl TimingStats {
     }
 }
 
-/// Builds [`Metrics`] step by step, so a streamed run needs no record of its samples.
+/// Step times of a run in bounded memory (an [`Observer`]): exact count, mean, minimum and
+/// maximum, and a log-linear histogram for the percentiles. A time `v` ns below
+/// `2^SUB_BITS` has its own bucket (exact); above, buckets split each octave
+/// `[2^e, 2^(e+1))` into `2^SUB_BITS` equal parts and a percentile is reported at its
+/// bucket's midpoint, within a relative `2^-(SUB_BITS+1)` (0.8 %) of the exact order
+/// statistic. Memory is fixed (about 30 KiB) whatever the number of steps.
+#[derive(Debug, Clone)]
+pub struct StepTimes {
+    counts: Vec<u64>,
+    steps: u64,
+    sum: u128,
+    min: u64,
+    max: u64,
+}
+
+/// Sub-bucket bits of [`StepTimes`]: 64 buckets per octave.
+const SUB_BITS: u32 = 6;
+const SUB: u64 = 1 << SUB_BITS;
+
+impl Default for StepTimes {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StepTimes {
+    /// No steps yet; allocates the histogram.
+    pub fn new() -> Self {
+        StepTimes {
+            counts: vec![0; (SUB + (64 - SUB_BITS as u64) * SUB) as usize],
+            steps: 0,
+            sum: 0,
+            min: u64::MAX,
+            max: 0,
+        }
+    }
+
+    fn bucket(v: u64) -> usize {
+        if v < SUB {
+            return v as usize;
+        }
+        let e = 63 - v.leading_zeros();
+        let sub = (v >> (e - SUB_BITS)) - SUB;
+        (SUB + (e - SUB_BITS) as u64 * SUB + sub) as usize
+    }
+
+    /// The value a bucket stands for: itself below `2^SUB_BITS`, else its midpoint.
+    fn value(bucket: usize) -> Real {
+        let b = bucket as u64;
+        if b < SUB {
+            return b as Real;
+        }
+        let (octave, sub) = ((b - SUB) / SUB, (b - SUB) % SUB);
+        let width = (1u64 << octave) as Real;
+        (SUB + sub) as Real * width + 0.5 * (width - 1.0)
+    }
+
+    /// Takes one step time into account.
+    pub fn add(&mut self, ns: u64) {
+        self.counts[Self::bucket(ns)] += 1;
+        self.steps += 1;
+        self.sum += ns as u128;
+        self.min = self.min.min(ns);
+        self.max = self.max.max(ns);
+    }
+
+    /// The statistics, with the percentiles as [`TimingStats::from_ns`] picks them (the
+    /// order statistic at rank `round((n - 1) q)`), from the histogram.
+    pub fn stats(&self) -> TimingStats {
+        let us = |x: Real| x / 1000.0;
+        let pick = |q: Real| {
+            if self.steps == 0 {
+                return 0.0;
+            }
+            let rank = ((self.steps as Real - 1.0) * q).round() as u64;
+            let mut seen = 0;
+            for (b, &c) in self.counts.iter().enumerate() {
+                seen += c;
+                if seen > rank {
+                    return us(Self::value(b).clamp(self.min as Real, self.max as Real));
+                }
+            }
+            us(self.max as Real)
+        };
+        let empty = self.steps == 0;
+        TimingStats {
+            steps: self.steps as usize,
+            mean_us: if empty {
+                0.0
+            } else {
+                us(self.sum as Real / self.steps as Real)
+            },
+            median_us: pick(0.5),
+            p99_us: pick(0.99),
+            max_us: if empty { 0.0 } else { us(self.max as Real) },
+            min_us: if empty { 0.0 } else { us(self.min as Real) },
+            worst_step_us: None,
+        }
+    }
+}
+
+impl Observer for StepTimes {
+    fn sample(&mut self, step: &Step<'_>) {
+        self.add(step.step_ns);
+    }
+}
+
+/// Builds [`Metrics`] step by step (an [`Observer`]), so a streamed run needs no record of
+/// its samples.
 #[derive(Debug, Clone)]
 pub struct MetricsAccumulator {
     layout: Layout,
@@ -127,7 +235,7 @@ impl MetricsAccumulator {
     }
 
     /// Takes one control step into account.
-    pub fn add(&mut self, s: &crate::sim::Sample) {
+    pub fn add(&mut self, s: &Step<'_>) {
         for (j, &u) in s.u.iter().enumerate() {
             let r = &mut self.input_range[j];
             (r[0], r[1]) = (r[0].min(u), r[1].max(u));
@@ -140,7 +248,8 @@ impl MetricsAccumulator {
         }
         self.max_violation = self.max_violation.max(s.info.predicted_violation);
         self.unsolved += usize::from(s.info.status != crate::control::StepStatus::Solved);
-        self.reference.clone_from(&s.x_ref);
+        self.reference.clear();
+        self.reference.extend_from_slice(s.x_ref);
     }
 
     /// The metrics, with the run's end state, crossings and peak.
@@ -168,14 +277,60 @@ impl Metrics {
     /// Computes the metrics of a run with its samples.
     pub fn of(run: &Run, layout: Layout, bounds: &InputBounds) -> Self {
         let mut acc = MetricsAccumulator::new(layout, bounds);
-        run.samples.iter().for_each(|s| acc.add(s));
+        for (k, s) in run.samples.iter().enumerate() {
+            acc.add(&s.view(k));
+        }
         acc.finish(run)
+    }
+}
+
+impl Observer for MetricsAccumulator {
+    fn sample(&mut self, step: &Step<'_>) {
+        self.add(step);
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::TimingStats;
+    use super::{StepTimes, TimingStats};
+
+    #[test]
+    fn streamed_step_times_match_the_exact_statistics() {
+        // SplitMix64 times over four decades, plus a block of small exact ones.
+        let mut state = 7u64;
+        let mut next = || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        };
+        let mut ns: Vec<u64> = (0..20_000)
+            .map(|_| {
+                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                (10f64.powf(1.0 + 4.0 * u)) as u64
+            })
+            .collect();
+        ns.extend(0..64);
+        let mut streamed = StepTimes::new();
+        ns.iter().for_each(|&v| streamed.add(v));
+        let (got, want) = (streamed.stats(), TimingStats::from_ns(&ns));
+        assert_eq!((got.steps, got.min_us, got.max_us), (want.steps, want.min_us, want.max_us));
+        assert!((got.mean_us - want.mean_us).abs() <= 1e-12 * want.mean_us);
+        for (g, w) in [(got.median_us, want.median_us), (got.p99_us, want.p99_us)] {
+            assert!((g - w).abs() <= w / 128.0 + 1e-12, "{g} vs {w}");
+        }
+        // Below 64 ns every bucket is exact.
+        let mut small = StepTimes::new();
+        [20u64, 30, 40, 41, 63].iter().for_each(|&v| small.add(v));
+        assert_eq!(small.stats().median_us, 0.04);
+        assert_eq!(StepTimes::new().stats().steps, 0);
+        // Every bucket's value lies inside the bucket.
+        for v in [64u64, 65, 127, 128, 1000, 123_456_789, u64::MAX / 3] {
+            let mid = StepTimes::value(StepTimes::bucket(v));
+            assert!((mid - v as f64).abs() <= v as f64 / 128.0, "{v}: {mid}");
+        }
+    }
 
     #[test]
     fn the_worst_step_ignores_single_preemptions() {

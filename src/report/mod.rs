@@ -8,12 +8,14 @@ mod plot;
 mod table;
 
 pub use claims::{rise_time, settling_time, Claim, Experiments};
-pub use metrics::{Metrics, MetricsAccumulator, TimingStats};
+pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats};
 pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
 pub use table::Table;
 
+use crate::control::{StepInfo, StepStatus};
 use crate::model::Layout;
-use crate::sim::Run;
+use crate::sim::{End, Observer, Run, SampleClock, Step};
+use crate::Real;
 use std::io::Write;
 use std::path::Path;
 
@@ -78,100 +80,168 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// CSV header: `t`, the positions and rates in reading order, the inputs, the altitude
-/// references, then the step report (status, iterations, predicted violation).
+/// references, the step report (status, iterations, predicted violation), then `k`, the
+/// sample index (empty on a final row inside a hold, where a plant failed).
 pub fn csv_header(layout: Layout) -> Vec<String> {
     let mut h = vec!["t".to_string()];
     h.extend(layout.reading_order().into_iter().map(|(n, _)| n));
     h.extend(layout.input_names());
     h.extend((1..=layout.n_drones).map(|i| format!("z{i}_ref")));
-    h.extend(["status", "iterations", "predicted_violation"].map(String::from));
+    h.extend(["status", "iterations", "predicted_violation", "k"].map(String::from));
     h
 }
 
-/// A run's trajectory as CSV, row by row: one row per control step, then the final state.
+/// A run's trajectory as CSV, row by row: one row per control step, then the last state
+/// the plant accepted (at the end, or before a failure) at its true time. Sample times are
+/// grid times ([`SampleClock`]): `k Ts` printed as the decimal it names (`15.4`, not
+/// `15.399999999999999`). As an [`Observer`] it streams a run; a write error stops the
+/// writing and is returned by [`CsvWriter::into_inner`]. Writing a row allocates nothing
+/// once the line buffer has grown to a row's length.
 pub struct CsvWriter<W: Write> {
     out: W,
     layout: Layout,
+    clock: SampleClock,
     /// State indices in reading order (the header's order).
     columns: Vec<usize>,
     /// State indices of the altitude references.
     references: Vec<usize>,
-    last_reference: Vec<crate::Real>,
+    last_reference: Vec<Real>,
+    last_sample: Option<usize>,
+    /// The last status written and its name (recomputed when the status changes).
+    status: Option<(StepStatus, String)>,
     line: String,
+    error: Option<std::io::Error>,
 }
 
 impl<W: Write> CsvWriter<W> {
-    /// Writes the header.
-    pub fn new(mut out: W, layout: Layout) -> std::io::Result<Self> {
+    /// Writes the header; `ts` is the sampling period of the run.
+    pub fn new(mut out: W, layout: Layout, ts: Real) -> std::io::Result<Self> {
         writeln!(out, "{}", csv_header(layout).join(","))?;
         Ok(CsvWriter {
             out,
             layout,
+            clock: SampleClock::new(ts),
             columns: layout.reading_order().into_iter().map(|(_, i)| i).collect(),
             references: (0..layout.n_drones)
                 .map(|i| layout.position(crate::model::Quantity::Altitude(i)))
                 .collect(),
             last_reference: vec![],
+            last_sample: None,
+            status: None,
             line: String::new(),
+            error: None,
         })
     }
 
     fn row(
         &mut self,
-        t: f64,
-        x: &[f64],
-        u: Option<&[f64]>,
-        r: &[f64],
-        info: Option<&crate::control::StepInfo>,
+        t: Real,
+        x: &[Real],
+        u: Option<&[Real]>,
+        info: Option<&StepInfo>,
+        k: Option<usize>,
     ) -> std::io::Result<()> {
-        let mut fields = vec![fmt(t)];
-        fields.extend(self.columns.iter().map(|&i| fmt(x[i])));
-        match u {
-            Some(u) => fields.extend(u.iter().map(|&v| fmt(v))),
-            None => fields.extend((0..self.layout.n_inputs()).map(|_| String::new())),
+        use std::fmt::Write as _;
+        let line = &mut self.line;
+        line.clear();
+        push_num(line, t);
+        for &i in &self.columns {
+            line.push(',');
+            push_num(line, x[i]);
         }
-        fields.extend(self.references.iter().map(|&i| fmt(r[i])));
+        for j in 0..self.layout.n_inputs() {
+            line.push(',');
+            if let Some(u) = u {
+                push_num(line, u[j]);
+            }
+        }
+        for &i in &self.references {
+            line.push(',');
+            push_num(line, self.last_reference.get(i).copied().unwrap_or(0.0));
+        }
         match info {
-            Some(i) => fields.extend([
-                serde_json::to_value(i.status)
-                    .ok()
-                    .and_then(|v| v.as_str().map(String::from))
-                    .unwrap_or_default(),
-                i.iterations.to_string(),
-                fmt(i.predicted_violation),
-            ]),
-            None => fields.extend([String::new(), String::new(), String::new()]),
+            Some(info) => {
+                if self.status.as_ref().map(|s| s.0) != Some(info.status) {
+                    let name = serde_json::to_value(info.status)
+                        .ok()
+                        .and_then(|v| v.as_str().map(String::from))
+                        .unwrap_or_default();
+                    self.status = Some((info.status, name));
+                }
+                let name = self.status.as_ref().map_or("", |s| s.1.as_str());
+                let _ = write!(line, ",{name},{},", info.iterations);
+                push_num(line, info.predicted_violation);
+            }
+            None => line.push_str(",,,"),
         }
-        self.line.clear();
-        self.line.push_str(&fields.join(","));
-        self.line.push('\n');
+        line.push(',');
+        if let Some(k) = k {
+            let _ = write!(line, "{k}");
+        }
+        line.push('\n');
         self.out.write_all(self.line.as_bytes())
     }
 
     /// Writes one control step.
-    pub fn sample(&mut self, s: &crate::sim::Sample) -> std::io::Result<()> {
-        self.last_reference.clone_from(&s.x_ref);
-        self.row(s.t, &s.x, Some(&s.u), &s.x_ref, Some(&s.info))
+    pub fn write_sample(&mut self, s: &Step<'_>) -> std::io::Result<()> {
+        self.last_reference.clear();
+        self.last_reference.extend_from_slice(s.x_ref);
+        self.last_sample = Some(s.k);
+        self.row(self.clock.time(s.k), s.x, Some(s.u), Some(&s.info), Some(s.k))
     }
 
-    /// Writes the final state (if any step was written) and returns the writer.
-    pub fn finish(mut self, run: &Run) -> std::io::Result<W> {
-        if !self.last_reference.is_empty() {
-            let r = std::mem::take(&mut self.last_reference);
-            self.row(run.final_time, &run.final_state, None, &r, None)?;
+    /// Writes the last accepted state (if any step was written and the state is newer than
+    /// the last step's), with the last reference and no input.
+    pub fn write_end(&mut self, end: &End<'_>) -> std::io::Result<()> {
+        if self.last_sample.is_none() || end.sample == self.last_sample {
+            return Ok(());
         }
-        Ok(self.out)
+        let t = end.sample.map_or(end.t, |k| self.clock.time(k));
+        self.row(t, end.x, None, None, end.sample)
+    }
+
+    /// The writer, or the first write error met while observing.
+    pub fn into_inner(self) -> std::io::Result<W> {
+        match self.error {
+            Some(e) => Err(e),
+            None => Ok(self.out),
+        }
     }
 }
 
-/// The trajectory of a run as CSV text.
+impl<W: Write> Observer for CsvWriter<W> {
+    fn sample(&mut self, step: &Step<'_>) {
+        if self.error.is_none() {
+            self.error = self.write_sample(step).err();
+        }
+    }
+
+    fn finish(&mut self, end: &End<'_>) {
+        if self.error.is_none() {
+            self.error = self.write_end(end).err();
+        }
+    }
+}
+
+/// Appends a number as [`fmt`] formats it, without allocating.
+fn push_num(line: &mut String, v: Real) {
+    use std::fmt::Write as _;
+    if v == 0.0 {
+        line.push('0');
+    } else {
+        let _ = write!(line, "{v}");
+    }
+}
+
+/// The trajectory of a recorded run as CSV text.
 pub fn run_csv(layout: Layout, run: &Run) -> String {
     let write = || -> std::io::Result<Vec<u8>> {
-        let mut w = CsvWriter::new(Vec::new(), layout)?;
-        for s in &run.samples {
-            w.sample(s)?;
+        let mut w = CsvWriter::new(Vec::new(), layout, run.ts)?;
+        for (k, s) in run.samples.iter().enumerate() {
+            w.write_sample(&s.view(k))?;
         }
-        w.finish(run)
+        w.write_end(&run.end())?;
+        w.into_inner()
     };
     String::from_utf8(write().expect("writing to memory")).expect("CSV is UTF-8")
 }

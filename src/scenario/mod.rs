@@ -16,7 +16,8 @@ use crate::model::{
     paper_linear, Ball, Layout, Multibody, MultibodyError, ParamError, Params, Quantity, Variant,
 };
 use crate::sim::{
-    Event, EventAction, LinearPlant, MultibodyPlant, Plant, Run, Simulator, MULTIBODY_TOLERANCES,
+    BallBound, Event, EventAction, LinearPlant, MultibodyPlant, Observer, OnSample, Plant, Run,
+    Setup, SimError, Simulator, Step, MULTIBODY_TOLERANCES,
 };
 use crate::Real;
 use nalgebra::DMatrix;
@@ -67,6 +68,9 @@ pub enum ScenarioError {
     /// No built-in scenario has that name.
     #[error("unknown scenario `{0}`; built-ins: fig3, fig4, fig5")]
     Unknown(String),
+    /// The simulator refused the set-up.
+    #[error(transparent)]
+    Sim(#[from] SimError),
 }
 
 impl ScenarioError {
@@ -96,6 +100,7 @@ impl ScenarioError {
             ScenarioError::Invalid { key, .. } => Some(key.clone()),
             ScenarioError::Multibody(_) => Some("design".into()),
             ScenarioError::Unknown(_) => None,
+            ScenarioError::Sim(e) => Some(e.key()),
         }
     }
 }
@@ -540,7 +545,7 @@ impl Scenario {
             .zip(&self.runs)
             .map(|(c, spec)| {
                 let mut samples = vec![];
-                let mut run = self.run_one(c.as_mut(), &mut |s| samples.push(s.clone()))?;
+                let mut run = self.run_one(c.as_mut(), &mut |s| samples.push(s.to_sample()))?;
                 run.samples = samples;
                 Ok((spec.label.clone(), run))
             })
@@ -552,19 +557,35 @@ impl Scenario {
     pub fn run_one(
         &self,
         controller: &mut dyn Controller,
-        sink: &mut dyn FnMut(&crate::sim::Sample),
+        sink: &mut dyn FnMut(&Step<'_>),
+    ) -> Result<Run, ScenarioError> {
+        self.run_observed(controller, &mut [&mut OnSample(sink)])
+    }
+
+    /// Runs `controller` (reset first) on the scenario's plant with `observers`.
+    pub fn run_observed(
+        &self,
+        controller: &mut dyn Controller,
+        observers: &mut [&mut dyn Observer],
     ) -> Result<Run, ScenarioError> {
         let mut plant = self.build_plant(self.ts)?;
-        let layout = self.layout();
-        let mut sim = Simulator {
-            plant: plant.as_mut(),
-            controller,
+        let mut sim = Simulator::new(plant.as_mut(), controller, self.sim_setup())?;
+        Ok(sim.run_with(observers))
+    }
+
+    /// The simulator's set-up of the scenario: `Ts`, duration, start, reference, events
+    /// and the ball's bound `|x| <= L`.
+    pub fn sim_setup(&self) -> Setup<'_> {
+        Setup {
             ts: self.ts,
-            ball: (
-                layout.position(Quantity::BallPosition),
-                self.params.half_length,
-            ),
-        };
-        Ok(sim.run_streaming(&self.x0, &self.x_ref, self.duration, &self.events, sink))
+            duration: self.duration,
+            x0: &self.x0,
+            x_ref: &self.x_ref,
+            events: &self.events,
+            ball: BallBound {
+                index: self.layout().position(Quantity::BallPosition),
+                half_length: self.params.half_length,
+            },
+        }
     }
 }

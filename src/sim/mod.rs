@@ -1,17 +1,28 @@
 //! Closed-loop simulation: a sampled controller with its input held over each period `Ts`,
-//! a plant that advances the state over the hold, timed events, and a record of every step
-//! and of every ball crossing of `|x| = L`.
+//! a plant that advances the state over the hold, timed events, and observers that see
+//! every step (records, CSV, metrics, timing, the ball's crossings of `|x| = L`, divergence).
 //!
 //! Step `k` at `t_k = k Ts`: events due at `t_k` overwrite the state or the reference, the
 //! controller reads the state, the plant advances over `[t_k, t_k + Ts]` with the input held.
+//! The [`Simulator`] is the executor: it owns the loop and its buffers (allocated once in
+//! [`Simulator::new`], which validates the set-up), calls the [`Observer`] hooks, and ends
+//! with a [`Run`] whose stop reason and consistency notes are data ([`StopReason`],
+//! [`Note`]). The last state of a run is always one the plant accepted, at its true time.
 
+mod observer;
+mod outcome;
 mod plant;
 
+pub use observer::{
+    BallWatch, DivergenceGuard, End, Held, Observer, OnSample, Recorder, Start, Step, Substep,
+};
+pub use outcome::{Note, SampleClock, StopReason};
 pub use plant::{LinearPlant, MultibodyPlant, Plant, PlantError, MULTIBODY_TOLERANCES};
 
 use crate::control::{Controller, StepInfo};
 use crate::Real;
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// What an event does.
@@ -66,18 +77,37 @@ pub struct Crossing {
 pub struct Run {
     /// Every control step, in time order.
     pub samples: Vec<Sample>,
-    /// State at the end of the run.
+    /// The last state the plant accepted: at the end of the run, or before the failure that
+    /// stopped it (the start as given if the plant accepted none).
     pub final_state: Vec<Real>,
-    /// Time at the end of the run, s.
+    /// Time of `final_state`, s: a grid time (see [`SampleClock`]), or inside the hold
+    /// where the plant failed.
     pub final_time: Real,
+    /// Sample index of `final_state` when it is at a sample time (`None`: inside a hold).
+    pub final_sample: Option<usize>,
+    /// Sampling period, s.
+    pub ts: Real,
     /// Every outward crossing of `|x| = L`.
     pub crossings: Vec<Crossing>,
     /// Largest `|x|` seen at any sample or plant sub-step, and when.
     pub peak_ball: Peak,
     /// What the plant changed to make given states consistent (start, events), with times.
-    pub notes: Vec<String>,
+    pub notes: Vec<Note>,
     /// Why the run stopped before its end, if it did (what was recorded is kept).
-    pub stopped: Option<String>,
+    pub stopped: Option<StopReason>,
+}
+
+impl Run {
+    /// The end of the run as observers see it (with `steps` the recorded samples).
+    pub fn end(&self) -> End<'_> {
+        End {
+            steps: self.samples.len(),
+            t: self.final_time,
+            sample: self.final_sample,
+            x: &self.final_state,
+            stopped: self.stopped.as_ref(),
+        }
+    }
 }
 
 /// A state beyond this (in any component, SI units) counts as diverged and stops the run.
@@ -92,192 +122,429 @@ pub struct Peak {
     pub value: Real,
 }
 
-/// Ties a controller to a plant.
-pub struct Simulator<'a> {
-    /// The plant.
-    pub plant: &'a mut dyn Plant,
-    /// The controller.
-    pub controller: &'a mut dyn Controller,
-    /// Sampling period, s.
-    pub ts: Real,
-    /// State index of the ball position and the half beam length (for crossings).
-    pub ball: (usize, Real),
+/// Where the ball is and how far it may go: state index of its position and the half beam
+/// length `L` (crossings are of `|x| = L`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BallBound {
+    /// State index of the ball position (a position: in the second half of the state).
+    pub index: usize,
+    /// Half beam length `L`, m.
+    pub half_length: Real,
 }
 
-impl Simulator<'_> {
-    /// Runs from `x0` with reference `x_ref0` for `duration` seconds with the given events
-    /// (sorted by time).
-    pub fn run(&mut self, x0: &[Real], x_ref0: &[Real], duration: Real, events: &[Event]) -> Run {
-        let mut samples = Vec::new();
-        let mut run = self.run_streaming(x0, x_ref0, duration, events, &mut |s| {
-            samples.push(s.clone())
-        });
-        run.samples = samples;
+/// What a run is: sampling, duration, start, reference, events, the ball.
+#[derive(Debug, Clone, Copy)]
+pub struct Setup<'s> {
+    /// Sampling period `Ts`, s.
+    pub ts: Real,
+    /// Duration, s: the run has `ceil(duration / Ts)` control steps.
+    pub duration: Real,
+    /// Initial state, state order.
+    pub x0: &'s [Real],
+    /// Initial reference, state order.
+    pub x_ref: &'s [Real],
+    /// Timed events, in time order.
+    pub events: &'s [Event],
+    /// The ball and its bound.
+    pub ball: BallBound,
+}
+
+/// Why a simulator could not be built; each names the field, the value and what is allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A scalar of the set-up is out of range.
+    #[error("`{field}` = {value}: must be {allowed}")]
+    Value {
+        /// Field name (`ts`, `duration`, `ball.half_length`).
+        field: &'static str,
+        /// Value given.
+        value: Real,
+        /// What is allowed.
+        allowed: &'static str,
+    },
+    /// A vector has the wrong length.
+    #[error("`{field}` has {len} components: must have {want}")]
+    Length {
+        /// Field name (`x0`, `x_ref`).
+        field: &'static str,
+        /// Length given.
+        len: usize,
+        /// Length allowed.
+        want: usize,
+    },
+    /// A component of the start or the reference is not finite.
+    #[error("`{field}[{index}]` = {value}: must be finite")]
+    NotFinite {
+        /// Field name (`x0`, `x_ref`).
+        field: &'static str,
+        /// Component.
+        index: usize,
+        /// Value given.
+        value: Real,
+    },
+    /// An event's time is not finite, negative, or before the previous event's.
+    #[error("`events[{index}].t` = {t}: must be finite, >= 0 and not before the previous event ({previous} s)")]
+    EventTime {
+        /// Event index.
+        index: usize,
+        /// Its time.
+        t: Real,
+        /// The previous event's time (0 for the first).
+        previous: Real,
+    },
+    /// An event addresses a component beyond the state.
+    #[error("`events[{index}]`: state index {state}: must be below {n}")]
+    EventIndex {
+        /// Event index.
+        index: usize,
+        /// State index given.
+        state: usize,
+        /// Number of states.
+        n: usize,
+    },
+    /// An event's value is not finite.
+    #[error("`events[{index}].value` = {value}: must be finite")]
+    EventValue {
+        /// Event index.
+        index: usize,
+        /// Value given.
+        value: Real,
+    },
+    /// The ball index is not a position of the state.
+    #[error("`ball.index` = {index}: must be a position index, {lo} to {hi}")]
+    BallIndex {
+        /// Index given.
+        index: usize,
+        /// Smallest allowed.
+        lo: usize,
+        /// Largest allowed.
+        hi: usize,
+    },
+}
+
+impl SimError {
+    /// The key of the scenario field at fault (`ts`, `x0`, `events[2].t`, ...).
+    pub fn key(&self) -> String {
+        match self {
+            SimError::Value { field, .. } if *field == "ball.half_length" => {
+                "params.half_length".into()
+            }
+            SimError::Value { field, .. }
+            | SimError::Length { field, .. }
+            | SimError::NotFinite { field, .. } => (*field).into(),
+            SimError::EventTime { index, .. } => format!("events[{index}].t"),
+            SimError::EventIndex { index, .. } => format!("events[{index}]"),
+            SimError::EventValue { index, .. } => format!("events[{index}].value"),
+            SimError::BallIndex { .. } => "params".into(),
+        }
+    }
+}
+
+/// The executor: ties a controller to a plant over a validated [`Setup`] and runs it,
+/// calling the observers' hooks; every work buffer is allocated here, once.
+pub struct Simulator<'a> {
+    plant: &'a mut dyn Plant,
+    controller: &'a mut dyn Controller,
+    clock: SampleClock,
+    steps: usize,
+    ball: BallBound,
+    x0: Vec<Real>,
+    x_ref0: Vec<Real>,
+    events: Vec<Event>,
+    x: Vec<Real>,
+    x_ref: Vec<Real>,
+    u: Vec<Real>,
+    last: Vec<Real>,
+}
+
+impl<'a> Simulator<'a> {
+    /// Validates the set-up against the plant and builds the simulator: `Ts` finite and
+    /// positive, the duration finite and `>= 0`, the start and the reference of the plant's
+    /// length (even: rates then positions) and finite, events in time order at finite times
+    /// `>= 0` with indices inside the state and finite values, the ball index a position and
+    /// `L` finite and positive.
+    pub fn new(
+        plant: &'a mut dyn Plant,
+        controller: &'a mut dyn Controller,
+        setup: Setup<'_>,
+    ) -> Result<Self, SimError> {
+        let value = |field, value, allowed| SimError::Value {
+            field,
+            value,
+            allowed,
+        };
+        if !(setup.ts.is_finite() && setup.ts > 0.0) {
+            return Err(value("ts", setup.ts, "finite and > 0"));
+        }
+        if !(setup.duration.is_finite() && setup.duration >= 0.0) {
+            return Err(value("duration", setup.duration, "finite and >= 0"));
+        }
+        let n = setup.x0.len();
+        let want = plant.n_states().unwrap_or(n);
+        if n != want || n % 2 != 0 || n == 0 {
+            return Err(SimError::Length {
+                field: "x0",
+                len: n,
+                want: if want % 2 == 0 && want > 0 { want } else { n + 1 },
+            });
+        }
+        if setup.x_ref.len() != n {
+            return Err(SimError::Length {
+                field: "x_ref",
+                len: setup.x_ref.len(),
+                want: n,
+            });
+        }
+        for (field, v) in [("x0", setup.x0), ("x_ref", setup.x_ref)] {
+            if let Some(index) = v.iter().position(|c| !c.is_finite()) {
+                return Err(SimError::NotFinite {
+                    field,
+                    index,
+                    value: v[index],
+                });
+            }
+        }
+        let mut previous = 0.0;
+        for (index, e) in setup.events.iter().enumerate() {
+            if !(e.t.is_finite() && e.t >= previous) {
+                return Err(SimError::EventTime {
+                    index,
+                    t: e.t,
+                    previous,
+                });
+            }
+            previous = e.t;
+            let (EventAction::SetState { index: state, value }
+            | EventAction::SetReference { index: state, value }) = e.action;
+            if state >= n {
+                return Err(SimError::EventIndex { index, state, n });
+            }
+            if !value.is_finite() {
+                return Err(SimError::EventValue { index, value });
+            }
+        }
+        let ball = setup.ball;
+        if !(n / 2..n).contains(&ball.index) {
+            return Err(SimError::BallIndex {
+                index: ball.index,
+                lo: n / 2,
+                hi: n - 1,
+            });
+        }
+        let half = ball.half_length;
+        if !(half.is_finite() && half > 0.0) {
+            return Err(value("ball.half_length", half, "finite and > 0"));
+        }
+        let m = plant.n_inputs();
+        Ok(Simulator {
+            plant,
+            controller,
+            clock: SampleClock::new(setup.ts),
+            steps: (setup.duration / setup.ts - 1e-9).ceil().max(0.0) as usize,
+            ball,
+            x0: setup.x0.to_vec(),
+            x_ref0: setup.x_ref.to_vec(),
+            events: setup.events.to_vec(),
+            x: vec![0.0; n],
+            x_ref: vec![0.0; n],
+            u: vec![0.0; m],
+            last: vec![0.0; n],
+        })
+    }
+
+    /// Number of control steps of a run that does not stop early.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The sample clock (grid times).
+    pub fn clock(&self) -> SampleClock {
+        self.clock
+    }
+
+    /// Runs and keeps every control step in [`Run::samples`].
+    pub fn run(&mut self) -> Run {
+        let mut recorder = Recorder::default();
+        let mut run = self.run_with(&mut [&mut recorder]);
+        run.samples = recorder.samples;
         run
     }
 
-    /// Like [`Simulator::run`], but hands every step to `sink` instead of keeping it: the
-    /// returned run has no samples, and memory does not grow with the duration.
-    pub fn run_streaming(
-        &mut self,
-        x0: &[Real],
-        x_ref0: &[Real],
-        duration: Real,
-        events: &[Event],
-        sink: &mut dyn FnMut(&Sample),
-    ) -> Run {
-        let n = x0.len();
-        let m = self.plant.n_inputs();
-        let steps = (duration / self.ts - 1e-9).ceil().max(0.0) as usize;
-        let (mut x, mut x_ref, mut u) = (x0.to_vec(), x_ref0.to_vec(), vec![0.0; m]);
-        let mut recorded = 0usize;
-        let mut crossings = Vec::new();
-        let mut next_event = 0;
-        let (mut notes, mut stopped) = (Vec::new(), None);
-        self.controller.reset();
-        match self.plant.prepare(&mut x, true) {
-            Ok(Some(note)) => notes.push(format!("t = 0 s: {note}")),
-            Ok(None) => {}
-            Err(e) => stopped = Some(format!("t = 0 s: {e}")),
-        }
-        let (ball, half) = self.ball;
-        let mut peak_ball = Peak {
-            t: 0.0,
-            value: x[ball].abs(),
+    /// Runs, handing every step to `sink`; the run keeps no samples.
+    pub fn run_streaming(&mut self, sink: &mut dyn FnMut(&Step<'_>)) -> Run {
+        self.run_with(&mut [&mut OnSample(sink)])
+    }
+
+    /// Runs with `observers` beside the simulator's own ([`BallWatch`], then
+    /// [`DivergenceGuard`] at [`DIVERGENCE_BOUND`]); the run keeps no samples, and the loop
+    /// allocates nothing per step (observers aside).
+    pub fn run_with(&mut self, observers: &mut [&mut dyn Observer]) -> Run {
+        let n = self.x0.len();
+        let ts = self.clock.ts();
+        let clock = self.clock;
+        let ball = self.ball;
+        let mut watch = BallWatch::new(ball, ball.index - n / 2, self.x0[ball.index]);
+        let mut guard = DivergenceGuard {
+            bound: DIVERGENCE_BOUND,
         };
-        for k in 0..steps {
+        let mut observers = Observers {
+            watch: &mut watch,
+            guard: &mut guard,
+            rest: observers,
+        };
+        self.x.copy_from_slice(&self.x0);
+        self.x_ref.copy_from_slice(&self.x_ref0);
+        self.u.fill(0.0);
+        self.controller.reset();
+        let (mut notes, mut stopped) = (Vec::new(), None);
+        match self.plant.prepare(&mut self.x, true) {
+            Ok(note) => {
+                notes.extend(note.map(|change| Note {
+                    t: 0.0,
+                    at_start: true,
+                    change,
+                }));
+                observers.each(|o| {
+                    o.init(&Start {
+                        x: &self.x,
+                        x_ref: &self.x_ref,
+                    })
+                });
+            }
+            Err(error) => {
+                self.x.copy_from_slice(&self.x0);
+                stopped = Some(StopReason::Inconsistent { t: 0.0, error });
+            }
+        }
+        // The last accepted state, its time and its sample index.
+        self.last.copy_from_slice(&self.x);
+        let (mut last_t, mut last_k) = (0.0, Some(0));
+        let mut recorded = 0usize;
+        let mut next_event = 0;
+        for k in 0..self.steps {
             if stopped.is_some() {
                 break;
             }
-            let t = k as Real * self.ts;
-            // Sample times as people write them (k * Ts without its round-off).
-            let when = (t * 1e9).round() / 1e9;
+            let t = k as Real * ts;
             let mut overwritten = false;
-            while next_event < events.len() && events[next_event].t <= t + 1e-9 * self.ts {
-                match events[next_event].action {
+            while next_event < self.events.len() && self.events[next_event].t <= t + 1e-9 * ts {
+                match self.events[next_event].action {
                     EventAction::SetState { index, value } => {
-                        x[index] = value;
+                        self.x[index] = value;
                         overwritten = true;
                     }
-                    EventAction::SetReference { index, value } => x_ref[index] = value,
+                    EventAction::SetReference { index, value } => self.x_ref[index] = value,
                 }
                 next_event += 1;
             }
             if overwritten {
-                match self.plant.prepare(&mut x, false) {
-                    Ok(Some(note)) => notes.push(format!("t = {when} s: {note}")),
-                    Ok(None) => {}
-                    Err(e) => {
-                        stopped = Some(format!("t = {when} s: {e}"));
+                match self.plant.prepare(&mut self.x, false) {
+                    Ok(note) => notes.extend(note.map(|change| Note {
+                        t: clock.time(k),
+                        at_start: false,
+                        change,
+                    })),
+                    Err(error) => {
+                        // The state before the event, at t_k, is the last one accepted.
+                        self.x.copy_from_slice(&self.last);
+                        stopped = Some(StopReason::Inconsistent {
+                            t: clock.time(k),
+                            error,
+                        });
                         break;
                     }
                 }
             }
             let start = Instant::now();
-            let info = self.controller.step(&x, &x_ref, &mut u);
+            let info = self.controller.step(&self.x, &self.x_ref, &mut self.u);
             let step_ns = start.elapsed().as_nanos() as u64;
-            if x[ball].abs() > peak_ball.value {
-                peak_ball = Peak {
-                    t,
-                    value: x[ball].abs(),
-                };
-            }
-            sink(&Sample {
+            let step = Step {
+                k,
                 t,
-                x: x.clone(),
-                u: u.clone(),
-                x_ref: x_ref.clone(),
+                x: &self.x,
+                u: &self.u,
+                x_ref: &self.x_ref,
                 info,
                 step_ns,
-            });
+            };
+            observers.each(|o| o.sample(&step));
             recorded += 1;
-            let mut prev = (0.0, x.clone());
-            let rate = ball - n / 2;
-            let advanced = self.plant.advance(&mut x, &u, &mut |tau, xs| {
-                let (t0, ref xa) = prev;
-                if let Some(c) = crossing(xa[ball], xa[rate], xs[ball], xs[rate], tau - t0, half) {
-                    crossings.push(Crossing {
-                        t: t + t0 + c.0,
-                        side: c.1,
+            self.last.copy_from_slice(&self.x);
+            (last_t, last_k) = (clock.time(k), Some(k));
+            let t_grid = last_t;
+            let last = &mut self.last;
+            let advanced = self.plant.advance(&mut self.x, &self.u, &mut |tau, xs| {
+                let sub = Substep {
+                    k,
+                    t_k: t,
+                    tau,
+                    x: xs,
+                };
+                observers.each(|o| o.substep(&sub));
+                if xs.iter().all(|v| v.is_finite()) {
+                    last.copy_from_slice(xs);
+                    (last_t, last_k) = (t_grid + tau, None);
+                }
+            });
+            match advanced {
+                Err(error) => {
+                    self.x.copy_from_slice(&self.last);
+                    stopped = Some(StopReason::PlantFailed { t: t_grid, error });
+                }
+                Ok(()) => {
+                    if self.x.iter().all(|v| v.is_finite()) {
+                        self.last.copy_from_slice(&self.x);
+                        (last_t, last_k) = (clock.time(k + 1), Some(k + 1));
+                    }
+                    let held = Held {
+                        k: k + 1,
+                        t: clock.time(k + 1),
+                        x: &self.x,
+                    };
+                    observers.each(|o| {
+                        if let ControlFlow::Break(why) = o.held(&held) {
+                            stopped.get_or_insert(why);
+                        }
                     });
                 }
-                if xs[ball].abs() > peak_ball.value {
-                    peak_ball = Peak {
-                        t: t + tau,
-                        value: xs[ball].abs(),
-                    };
-                }
-                prev = (tau, xs.to_vec());
-            });
-            if let Err(e) = advanced {
-                stopped = Some(format!("t = {when} s: the plant failed: {e}"));
-            } else if let Some(i) = x.iter().position(|v| !(v.abs() <= DIVERGENCE_BOUND)) {
-                let name = crate::model::Layout::new((n / 2).saturating_sub(1) / 2)
-                    .state_names()
-                    .get(i)
-                    .cloned()
-                    .unwrap_or_else(|| format!("state {i}"));
-                stopped = Some(format!(
-                    "t = {} s: diverged: {name} = {:e} (beyond {DIVERGENCE_BOUND:e})",
-                    ((when + self.ts) * 1e9).round() / 1e9,
-                    x[i]
-                ));
             }
         }
+        observers.each(|o| {
+            o.finish(&End {
+                steps: recorded,
+                t: last_t,
+                sample: last_k,
+                x: &self.last,
+                stopped: stopped.as_ref(),
+            })
+        });
         Run {
             samples: Vec::new(),
-            final_state: x,
-            final_time: recorded as Real * self.ts,
-            crossings,
-            peak_ball,
+            final_state: self.last.clone(),
+            final_time: last_t,
+            final_sample: last_k,
+            ts,
+            crossings: watch.crossings,
+            peak_ball: watch.peak,
             notes,
             stopped,
         }
     }
 }
 
-/// Outward crossing of `|p| = half` between `(p0, v0)` and `(p1, v1)` a time `dt` apart,
-/// located on the cubic Hermite interpolant; returns the time offset and the side.
-fn crossing(p0: Real, v0: Real, p1: Real, v1: Real, dt: Real, half: Real) -> Option<(Real, i8)> {
-    if p0.abs() > half || p1.abs() <= half {
-        return None;
-    }
-    let side: i8 = if p1 > 0.0 { 1 } else { -1 };
-    let target = side as Real * half;
-    let h = |s: Real| {
-        let (s2, s3) = (s * s, s * s * s);
-        (2.0 * s3 - 3.0 * s2 + 1.0) * p0
-            + (s3 - 2.0 * s2 + s) * dt * v0
-            + (-2.0 * s3 + 3.0 * s2) * p1
-            + (s3 - s2) * dt * v1
-            - target
-    };
-    let (mut lo, mut hi) = (0.0, 1.0);
-    let sign_lo = h(lo).signum();
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if h(mid).signum() == sign_lo {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some((0.5 * (lo + hi) * dt, side))
+/// The simulator's own observers and the caller's, called in that order.
+struct Observers<'o, 'r> {
+    watch: &'o mut BallWatch,
+    guard: &'o mut DivergenceGuard,
+    rest: &'o mut [&'r mut dyn Observer],
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn crossing_of_a_cubic_is_exact() {
-        // p(t) = t^3 on [0, 2]: crosses 1 at t = 1; the Hermite interpolant reproduces cubics.
-        let c = crossing(0.0, 0.0, 8.0, 12.0, 2.0, 1.0).unwrap();
-        assert!((c.0 - 1.0).abs() < 1e-12 && c.1 == 1);
-        assert!(
-            crossing(1.2, 0.0, 1.5, 0.0, 1.0, 1.0).is_none(),
-            "already outside: no outward crossing"
-        );
-        assert_eq!(crossing(0.0, 0.0, -2.0, -2.0, 1.0, 1.0).unwrap().1, -1);
+impl Observers<'_, '_> {
+    fn each(&mut self, mut f: impl FnMut(&mut dyn Observer)) {
+        f(self.watch);
+        f(self.guard);
+        for o in self.rest.iter_mut() {
+            f(&mut **o);
+        }
     }
 }

@@ -23,6 +23,11 @@ pub trait Plant {
     fn label(&self) -> &str;
     /// Number of inputs.
     fn n_inputs(&self) -> usize;
+    /// Number of states, if the plant knows it (the simulator then checks the start's
+    /// length against it).
+    fn n_states(&self) -> Option<usize> {
+        None
+    }
     /// Makes a state given from outside (the start, or an event's overwrite) consistent with
     /// the plant's mechanism; returns what it changed, in words, if anything.
     fn prepare(&mut self, _x: &mut [Real], _at_start: bool) -> Result<Option<String>, PlantError> {
@@ -30,7 +35,9 @@ pub trait Plant {
     }
     /// Advances `x` over one hold with input `u`, calling `observe(tau, x)` after every
     /// internal sub-step (`tau` the time since the start of the hold; the last call is at
-    /// the end of the hold).
+    /// the end of the hold). Only states the plant accepts are observed: after a failure
+    /// the plant returns its error without observing again (the simulator keeps the last
+    /// observed state as the run's final one).
     fn advance(
         &mut self,
         x: &mut [Real],
@@ -81,6 +88,10 @@ impl Plant for LinearPlant {
 
     fn n_inputs(&self) -> usize {
         self.b.ncols()
+    }
+
+    fn n_states(&self) -> Option<usize> {
+        Some(self.a.nrows())
     }
 
     fn advance(

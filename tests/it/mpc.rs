@@ -79,13 +79,9 @@ fn kkt_holds_on_every_step_of_fig3_and_fig5() {
                 solved: 0,
             };
             let mut plant = LinearPlant::new("p", &sys, 0.2, 1).unwrap();
-            Simulator {
-                plant: &mut plant,
-                controller: &mut c,
-                ts: 0.2,
-                ball: (5, 1.0),
-            }
-            .run(&sc.x0, &sc.x_ref, sc.duration, &sc.events);
+            Simulator::new(&mut plant, &mut c, sc.sim_setup())
+                .unwrap()
+                .run();
             assert_eq!(c.solved, (sc.duration / 0.2).round() as usize);
             assert!(c.worst <= 1e-9, "{name}: worst KKT residual {}", c.worst);
         }
@@ -309,13 +305,9 @@ fn identical_inputs_give_bit_identical_results() {
             };
             let mut m = mpc(s.clone());
             let mut plant = LinearPlant::new("p", &sys, 0.2, 1).unwrap();
-            let run = Simulator {
-                plant: &mut plant,
-                controller: &mut m,
-                ts: 0.2,
-                ball: (5, 1.0),
-            }
-            .run(&sc.x0, &sc.x_ref, sc.duration, &sc.events);
+            let run = Simulator::new(&mut plant, &mut m, sc.sim_setup())
+                .unwrap()
+                .run();
             run.samples.iter().flat_map(|s| s.u.clone()).collect()
         })
         .collect();

@@ -288,7 +288,7 @@ fn ball_crossings_are_located_on_the_dense_output() {
     // The same fall, integrated with steps of at most 20 ms and 2 ms: the crossing times
     // agree far inside one step, so they are located, not snapped to the steps.
     use colift::control::{dlqr, InputBounds, LqrController};
-    use colift::sim::Simulator;
+    use colift::sim::{BallBound, Setup, Simulator};
     let p = Params::study();
     let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
     let d = colift::lti::c2d(&paper_linear(&p).unwrap(), 0.2).unwrap();
@@ -304,18 +304,22 @@ fn ball_crossings_are_located_on_the_dense_output() {
         let tol = Tolerances { max_step, ..TIGHT };
         let mut plant = MultibodyPlant::new("exact", model.clone(), 0.2, tol);
         let mut lqr = LqrController::new("lqr", &k, Some(InputBounds::study(2)));
-        let run = Simulator {
-            plant: &mut plant,
-            controller: &mut lqr,
-            ts: 0.2,
-            ball: (5, 1.0),
-        }
-        .run(
-            &at_rest([0.0, 4.5, 3.5, 0.0, 0.0]),
-            &at_rest([0.0, 2.0, 2.0, 0.0, 0.0]),
-            3.0,
-            &[],
+        let (x0, x_ref) = (
+            at_rest([0.0, 4.5, 3.5, 0.0, 0.0]),
+            at_rest([0.0, 2.0, 2.0, 0.0, 0.0]),
         );
+        let setup = Setup {
+            ts: 0.2,
+            duration: 3.0,
+            x0: &x0,
+            x_ref: &x_ref,
+            events: &[],
+            ball: BallBound {
+                index: 5,
+                half_length: 1.0,
+            },
+        };
+        let run = Simulator::new(&mut plant, &mut lqr, setup).unwrap().run();
         assert_eq!(run.notes.len(), 1, "the start was made consistent");
         times.push(run.crossings[0].t);
     }
