@@ -315,7 +315,10 @@ mod tests {
         let mut streamed = StepTimes::new();
         ns.iter().for_each(|&v| streamed.add(v));
         let (got, want) = (streamed.stats(), TimingStats::from_ns(&ns));
-        assert_eq!((got.steps, got.min_us, got.max_us), (want.steps, want.min_us, want.max_us));
+        assert_eq!(
+            (got.steps, got.min_us, got.max_us),
+            (want.steps, want.min_us, want.max_us)
+        );
         assert!((got.mean_us - want.mean_us).abs() <= 1e-12 * want.mean_us);
         for (g, w) in [(got.median_us, want.median_us), (got.p99_us, want.p99_us)] {
             assert!((g - w).abs() <= w / 128.0 + 1e-12, "{g} vs {w}");

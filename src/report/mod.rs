@@ -187,7 +187,13 @@ impl<W: Write> CsvWriter<W> {
         self.last_reference.clear();
         self.last_reference.extend_from_slice(s.x_ref);
         self.last_sample = Some(s.k);
-        self.row(self.clock.time(s.k), s.x, Some(s.u), Some(&s.info), Some(s.k))
+        self.row(
+            self.clock.time(s.k),
+            s.x,
+            Some(s.u),
+            Some(&s.info),
+            Some(s.k),
+        )
     }
 
     /// Writes the last accepted state (if any step was written and the state is newer than

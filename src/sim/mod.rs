@@ -285,7 +285,11 @@ impl<'a> Simulator<'a> {
             return Err(SimError::Length {
                 field: "x0",
                 len: n,
-                want: if want % 2 == 0 && want > 0 { want } else { n + 1 },
+                want: if want % 2 == 0 && want > 0 {
+                    want
+                } else {
+                    n + 1
+                },
             });
         }
         if setup.x_ref.len() != n {
@@ -314,8 +318,14 @@ impl<'a> Simulator<'a> {
                 });
             }
             previous = e.t;
-            let (EventAction::SetState { index: state, value }
-            | EventAction::SetReference { index: state, value }) = e.action;
+            let (EventAction::SetState {
+                index: state,
+                value,
+            }
+            | EventAction::SetReference {
+                index: state,
+                value,
+            }) = e.action;
             if state >= n {
                 return Err(SimError::EventIndex { index, state, n });
             }

@@ -64,7 +64,10 @@ impl fmt::Display for StopReason {
                 bound,
                 t,
                 ..
-            } => write!(f, "t = {t} s: diverged: {name} = {value:e} (beyond {bound:e})"),
+            } => write!(
+                f,
+                "t = {t} s: diverged: {name} = {value:e} (beyond {bound:e})"
+            ),
             StopReason::PlantFailed { t, error } => {
                 write!(f, "t = {t} s: the plant failed: {error}")
             }
@@ -156,9 +159,7 @@ impl SampleClock {
         if fmt::write(&mut buf, format_args!("{product}e{}", self.exponent)).is_err() {
             return k as Real * self.ts;
         }
-        buf.as_str()
-            .parse::<Real>()
-            .unwrap_or(k as Real * self.ts)
+        buf.as_str().parse::<Real>().unwrap_or(k as Real * self.ts)
     }
 }
 
@@ -202,7 +203,11 @@ mod tests {
     #[test]
     fn grid_times_are_the_decimal_products() {
         let c = SampleClock::new(0.2);
-        assert_eq!(77.0 * 0.2, 15.399999999999999, "the round-off the clock removes");
+        assert_eq!(
+            77.0 * 0.2,
+            15.399999999999999,
+            "the round-off the clock removes"
+        );
         assert_eq!(c.time(77), 15.4);
         assert_eq!(c.time(0), 0.0);
         assert_eq!(format!("{}", c.time(151)), "30.2");
@@ -229,7 +234,10 @@ mod tests {
             bound: 1e6,
             t: SampleClock::new(0.2).time(103),
         };
-        assert_eq!(d.to_string(), "t = 20.6 s: diverged: x = 1.25e6 (beyond 1e6)");
+        assert_eq!(
+            d.to_string(),
+            "t = 20.6 s: diverged: x = 1.25e6 (beyond 1e6)"
+        );
         let e = StopReason::PlantFailed {
             t: 0.0,
             error: PlantError::Integration("step size underflow".into()),

@@ -76,7 +76,10 @@ fn fine_and_coarse_plants_agree_at_the_samples() {
         x = &d.a * &x + &d.b * &uu;
     }
     for r in &runs {
-        assert_eq!((r.samples.len(), r.final_sample, r.final_time), (10, Some(10), 2.0));
+        assert_eq!(
+            (r.samples.len(), r.final_sample, r.final_time),
+            (10, Some(10), 2.0)
+        );
         assert!(r.stopped.is_none() && r.notes.is_empty());
     }
 }
@@ -179,21 +182,110 @@ fn a_bad_setup_is_refused_at_construction_naming_the_field() {
         action: EventAction::SetState { index, value },
     };
     let late_then_early = [ev(1.0, 5, 0.1), ev(0.5, 5, 0.1)];
-    let (beyond, infinite_t, infinite_v) = ([ev(0.4, 10, 0.1)], [ev(f64::INFINITY, 5, 0.1)], [ev(0.4, 5, f64::NAN)]);
+    let (beyond, infinite_t, infinite_v) = (
+        [ev(0.4, 10, 0.1)],
+        [ev(f64::INFINITY, 5, 0.1)],
+        [ev(0.4, 5, f64::NAN)],
+    );
     let base = setup(&x0, &x0, 1.0);
     let cases: Vec<(Setup, &str, &str)> = vec![
-        (Setup { ts: 0.0, ..base }, "`ts` = 0: must be finite and > 0", "ts"),
-        (Setup { ts: f64::NAN, ..base }, "`ts` = NaN: must be finite and > 0", "ts"),
-        (Setup { duration: -1.0, ..base }, "`duration` = -1: must be finite and >= 0", "duration"),
-        (Setup { x0: &short, x_ref: &short, ..base }, "`x0` has 8 components: must have 10", "x0"),
-        (Setup { x_ref: &short, ..base }, "`x_ref` has 8 components: must have 10", "x_ref"),
-        (Setup { x0: &nan, ..base }, "`x0[3]` = NaN: must be finite", "x0"),
-        (Setup { events: &late_then_early, ..base }, "`events[1].t` = 0.5: must be finite, >= 0 and not before the previous event (1 s)", "events[1].t"),
-        (Setup { events: &infinite_t, ..base }, "`events[0].t` = inf: must be finite, >= 0 and not before the previous event (0 s)", "events[0].t"),
-        (Setup { events: &beyond, ..base }, "`events[0]`: state index 10: must be below 10", "events[0]"),
-        (Setup { events: &infinite_v, ..base }, "`events[0].value` = NaN: must be finite", "events[0].value"),
-        (Setup { ball: BallBound { index: 2, half_length: 1.0 }, ..base }, "`ball.index` = 2: must be a position index, 5 to 9", "params"),
-        (Setup { ball: BallBound { index: 5, half_length: 0.0 }, ..base }, "`ball.half_length` = 0: must be finite and > 0", "params.half_length"),
+        (
+            Setup { ts: 0.0, ..base },
+            "`ts` = 0: must be finite and > 0",
+            "ts",
+        ),
+        (
+            Setup {
+                ts: f64::NAN,
+                ..base
+            },
+            "`ts` = NaN: must be finite and > 0",
+            "ts",
+        ),
+        (
+            Setup {
+                duration: -1.0,
+                ..base
+            },
+            "`duration` = -1: must be finite and >= 0",
+            "duration",
+        ),
+        (
+            Setup {
+                x0: &short,
+                x_ref: &short,
+                ..base
+            },
+            "`x0` has 8 components: must have 10",
+            "x0",
+        ),
+        (
+            Setup {
+                x_ref: &short,
+                ..base
+            },
+            "`x_ref` has 8 components: must have 10",
+            "x_ref",
+        ),
+        (
+            Setup { x0: &nan, ..base },
+            "`x0[3]` = NaN: must be finite",
+            "x0",
+        ),
+        (
+            Setup {
+                events: &late_then_early,
+                ..base
+            },
+            "`events[1].t` = 0.5: must be finite, >= 0 and not before the previous event (1 s)",
+            "events[1].t",
+        ),
+        (
+            Setup {
+                events: &infinite_t,
+                ..base
+            },
+            "`events[0].t` = inf: must be finite, >= 0 and not before the previous event (0 s)",
+            "events[0].t",
+        ),
+        (
+            Setup {
+                events: &beyond,
+                ..base
+            },
+            "`events[0]`: state index 10: must be below 10",
+            "events[0]",
+        ),
+        (
+            Setup {
+                events: &infinite_v,
+                ..base
+            },
+            "`events[0].value` = NaN: must be finite",
+            "events[0].value",
+        ),
+        (
+            Setup {
+                ball: BallBound {
+                    index: 2,
+                    half_length: 1.0,
+                },
+                ..base
+            },
+            "`ball.index` = 2: must be a position index, 5 to 9",
+            "params",
+        ),
+        (
+            Setup {
+                ball: BallBound {
+                    index: 5,
+                    half_length: 0.0,
+                },
+                ..base
+            },
+            "`ball.half_length` = 0: must be finite and > 0",
+            "params.half_length",
+        ),
     ];
     for (s, message, key) in cases {
         let e: SimError = Simulator::new(&mut plant, &mut c, s).err().expect(message);
@@ -279,7 +371,10 @@ fn observers_see_init_every_step_every_substep_and_the_end() {
     assert_eq!((run.final_time, run.final_sample), (0.4, Some(2)));
     assert_eq!(
         run.stopped.unwrap().to_string(),
-        format!("t = 0.4 s: diverged: z1 = {:e} (beyond 0e0)", run.final_state[6])
+        format!(
+            "t = 0.4 s: diverged: z1 = {:e} (beyond 0e0)",
+            run.final_state[6]
+        )
     );
 }
 
@@ -293,13 +388,22 @@ fn a_diverging_linear_run_stops_with_the_state_named() {
     let run = Simulator::new(&mut plant, &mut c, setup(&x0, &x0, 100.0))
         .unwrap()
         .run();
-    let Some(StopReason::Diverged { state, value, t, .. }) = run.stopped.clone() else {
+    let Some(StopReason::Diverged {
+        state, value, t, ..
+    }) = run.stopped.clone()
+    else {
         panic!("{:?}", run.stopped)
     };
     let k = run.samples.len();
     assert!(k < 500 && value.abs() > 1e6 && run.final_state[state] == value);
-    assert_eq!((t, run.final_time, run.final_sample), (run.final_time, t, Some(k)));
-    assert!(run.samples.iter().all(|s| s.x.iter().all(|v| v.abs() <= 1e6)));
+    assert_eq!(
+        (t, run.final_time, run.final_sample),
+        (run.final_time, t, Some(k))
+    );
+    assert!(run
+        .samples
+        .iter()
+        .all(|s| s.x.iter().all(|v| v.abs() <= 1e6)));
 }
 
 /// The CSV rows of the scenario file `text` (one LQR run) and the run itself.
@@ -338,16 +442,26 @@ fn a_failed_run_ends_with_the_last_accepted_state_at_its_true_time() {
     };
     assert_eq!(*t, 0.2, "the hold that failed starts at 0.2 s");
     assert_eq!(rows[0].last().unwrap(), "k");
-    assert_eq!(rows.len(), 1 + 2 + 1, "header, the samples at 0 and 0.2 s, the last state");
+    assert_eq!(
+        rows.len(),
+        1 + 2 + 1,
+        "header, the samples at 0 and 0.2 s, the last state"
+    );
     let last = rows.last().unwrap();
     let t_last: f64 = last[0].parse().unwrap();
     assert!(t_last > 0.2 && t_last < 0.4, "{t_last}");
     assert_eq!((t_last, run.final_sample), (run.final_time, None));
     assert_eq!(last.last().unwrap(), "", "not a sample time: no index");
-    assert!(last[11..13].iter().all(String::is_empty), "no input after the end");
+    assert!(
+        last[11..13].iter().all(String::is_empty),
+        "no input after the end"
+    );
     let z1: f64 = last[2].parse().unwrap();
     assert_eq!(z1, run.final_state[6]);
-    assert!(rows[1..].iter().flatten().all(|v| v.parse::<f64>().map_or(true, f64::is_finite)));
+    assert!(rows[1..]
+        .iter()
+        .flatten()
+        .all(|v| v.parse::<f64>().map_or(true, f64::is_finite)));
 
     // An event the mechanism cannot absorb (z1 = 100 m at 0.4 s): the run stops at 0.4 s and
     // its last row is the state before the event, at 0.4 s, sample 2 (before the fix: the
@@ -361,10 +475,16 @@ fn a_failed_run_ends_with_the_last_accepted_state_at_its_true_time() {
     );
     assert_eq!(rows.len(), 1 + 2 + 1);
     let last = rows.last().unwrap();
-    assert_eq!((last[0].as_str(), last.last().unwrap().as_str()), ("0.4", "2"));
+    assert_eq!(
+        (last[0].as_str(), last.last().unwrap().as_str()),
+        ("0.4", "2")
+    );
     let phi1: f64 = last[4].parse().unwrap();
     let z1: f64 = last[2].parse().unwrap();
-    assert!(phi1.abs() < 1.0 && (z1 - 4.0).abs() < 0.5, "phi1 {phi1}, z1 {z1}");
+    assert!(
+        phi1.abs() < 1.0 && (z1 - 4.0).abs() < 0.5,
+        "phi1 {phi1}, z1 {z1}"
+    );
     assert_eq!((run.final_time, run.final_sample), (0.4, Some(2)));
 }
 
@@ -377,7 +497,11 @@ fn csv_times_are_on_the_grid_with_the_sample_index() {
         let want = format!("{}.{}", k / 5, (k % 5) * 2);
         let t: f64 = row[0].parse().unwrap();
         assert_eq!(t, want.parse::<f64>().unwrap(), "row {k}: {}", row[0]);
-        assert!(!row[0].contains("9999") && !row[0].contains("0000"), "{}", row[0]);
+        assert!(
+            !row[0].contains("9999") && !row[0].contains("0000"),
+            "{}",
+            row[0]
+        );
         assert_eq!(row.last().unwrap(), &k.to_string());
     }
     assert_eq!(rows[78][0], "15.4");
