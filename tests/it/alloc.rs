@@ -114,3 +114,115 @@ fn control_steps_allocate_nothing() {
         );
     }
 }
+
+/// Bytes this thread holds now.
+fn live_bytes() -> isize {
+    LIVE.with(|c| c.get().0)
+}
+
+/// The study's LQR (`Q = I`, `R = 0.004 I`, unsaturated: the ball stays on the beam).
+fn study_lqr() -> LqrController {
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let k = colift::control::dlqr(
+        &sys,
+        &nalgebra::DMatrix::identity(10, 10),
+        &(nalgebra::DMatrix::identity(2, 2) * 0.004),
+    )
+    .unwrap()
+    .k;
+    LqrController::new("lqr", &k, None)
+}
+
+#[test]
+fn a_linear_run_allocates_nothing_per_step() {
+    use colift::report::{CsvWriter, MetricsAccumulator, StepTimes};
+    use colift::sim::{LinearPlant, Observer, Simulator};
+    let sc = builtin("fig3").unwrap();
+    let sys = paper_linear(&Params::study()).unwrap();
+    let layout = StateLayout::new(2);
+    let mut counts = vec![];
+    for substeps in [1, 40] {
+        for duration in [10.0, 1000.0] {
+            let mut plant = LinearPlant::new("p", &sys, 0.2, substeps).unwrap();
+            let mut lqr = study_lqr();
+            // 0.5 m above the reference: the ball stays on the beam (no crossing to record).
+            let mut x0 = sc.x_ref.clone();
+            x0[6] += 0.5;
+            let setup = colift::sim::Setup {
+                duration,
+                x0: &x0,
+                ..sc.sim_setup()
+            };
+            let mut sim = Simulator::new(&mut plant, &mut lqr, setup).unwrap();
+            // The bare executor: the run's result (its final state) is all it allocates.
+            let bare = count(|| {
+                let run = sim.run_with(&mut []);
+                assert!(run.stopped.is_none() && run.crossings.is_empty());
+            });
+            // With the streaming observers (CSV to nowhere, metrics, step times) built
+            // beforehand: their buffers grow on the first rows, then never again.
+            let mut csv = CsvWriter::new(std::io::sink(), layout, 0.2).unwrap();
+            let mut metrics = MetricsAccumulator::new(layout, &sc.input_bounds);
+            let mut timing = StepTimes::new();
+            let observed = count(|| {
+                let observers: &mut [&mut dyn Observer] =
+                    &mut [&mut csv, &mut metrics, &mut timing];
+                sim.run_with(observers);
+            });
+            assert_eq!(timing.stats().steps, sim.steps());
+            counts.push((substeps, duration, bare, observed));
+        }
+    }
+    for w in counts.chunks(2) {
+        let ((s, d0, bare0, obs0), (_, d1, bare1, obs1)) = (w[0], w[1]);
+        assert_eq!(
+            (bare0, obs0),
+            (bare1, obs1),
+            "{s} sub-steps: allocations over {d0} s and {d1} s differ: {counts:?}"
+        );
+        assert!(bare0 <= 1 && obs0 <= 16, "{counts:?}");
+    }
+}
+
+#[test]
+fn memory_of_a_streamed_run_is_independent_of_its_length() {
+    // fig5 (MPC and saturated LQR, events) on the paper-linear plant, streamed as
+    // `colift simulate` streams it: the bytes held at the end of the run, and the peak, are
+    // the same for 60 s and for 3000 s (15,000 steps; a step-time list would hold 120 kB).
+    use colift::report::{CsvWriter, MetricsAccumulator, StepTimes};
+    use colift::sim::Observer;
+    let mut held = vec![];
+    for duration in [60.0, 3000.0] {
+        let mut sc = builtin("fig5").unwrap();
+        sc.plant = PlantKind::PaperLinear;
+        sc.duration = duration;
+        let mut controllers = sc.controllers().unwrap();
+        let layout = sc.layout();
+        for c in &mut controllers {
+            let before = live_bytes();
+            let mut at_end = 0;
+            let peak = peak_bytes(|| {
+                let mut csv = CsvWriter::new(std::io::sink(), layout, sc.ts).unwrap();
+                let mut metrics = MetricsAccumulator::new(layout, &sc.input_bounds);
+                let mut timing = StepTimes::new();
+                let observers: &mut [&mut dyn Observer] =
+                    &mut [&mut csv, &mut metrics, &mut timing];
+                let run = sc.run_observed(c.as_mut(), observers).unwrap();
+                assert!(run.stopped.is_none());
+                assert_eq!(timing.stats().steps, (duration / 0.2).round() as usize);
+                at_end = live_bytes() - before;
+                drop(run);
+            });
+            held.push((c.label().to_string(), duration, at_end, peak));
+        }
+    }
+    assert_eq!(held.len(), 4);
+    assert!(
+        peak_bytes(|| drop(std::hint::black_box(vec![0u64; 15_000]))) >= 120_000,
+        "the counter sees a step-time list"
+    );
+    for i in 0..2 {
+        let (a, b) = (&held[i], &held[i + 2]);
+        assert_eq!((a.2, a.3), (b.2, b.3), "{}: {held:?}", a.0);
+    }
+}
