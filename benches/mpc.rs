@@ -13,7 +13,7 @@ use colift::control::{
 use colift::lti::c2d;
 use colift::model::{paper_linear, Ball, Layout, Multibody, Params, Quantity, Variant};
 use colift::scenario::{builtin, PlantKind};
-use colift::sim::{LinearPlant, Simulator};
+use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
 use std::hint::black_box;
@@ -210,13 +210,19 @@ fn drones(c: &mut Criterion) {
             x0[layout.position(Quantity::Altitude(i))] = 4.5;
             r[layout.position(Quantity::Altitude(i))] = 2.0;
         }
-        let run = Simulator {
-            plant: &mut plant,
-            controller: &mut m,
+        let ball = BallBound {
+            index: layout.position(Quantity::BallPosition),
+            half_length: p.half_length,
+        };
+        let setup = Setup {
             ts: 0.2,
-            ball: (layout.position(Quantity::BallPosition), p.half_length),
-        }
-        .run(&x0, &r, 30.0, &[]);
+            duration: 30.0,
+            x0: &x0,
+            x_ref: &r,
+            events: &[],
+            ball,
+        };
+        let run = Simulator::new(&mut plant, &mut m, setup).unwrap().run();
         let states: States = run
             .samples
             .iter()

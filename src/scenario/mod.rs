@@ -559,7 +559,7 @@ impl Scenario {
         controller: &mut dyn Controller,
         sink: &mut dyn FnMut(&Step<'_>),
     ) -> Result<Run, ScenarioError> {
-        self.run_observed(controller, &mut [&mut OnSample(sink)])
+        self.run_observed(controller, &mut [&mut OnSample::new(sink)])
     }
 
     /// Runs `controller` (reset first) on the scenario's plant with `observers`.

@@ -8,6 +8,32 @@
 //! [`Simulator::new`], which validates the set-up), calls the [`Observer`] hooks, and ends
 //! with a [`Run`] whose stop reason and consistency notes are data ([`StopReason`],
 //! [`Note`]). The last state of a run is always one the plant accepted, at its true time.
+//!
+//! ```
+//! use colift::control::{Controller, StepInfo};
+//! use colift::model::{paper_linear, Params};
+//! use colift::sim::{BallBound, LinearPlant, OnSample, Setup, Simulator};
+//!
+//! struct Hover;
+//! impl Controller for Hover {
+//!     fn label(&self) -> &str { "hover" }
+//!     fn step(&mut self, _x: &[f64], _r: &[f64], u: &mut [f64]) -> StepInfo {
+//!         u.fill(0.0);
+//!         StepInfo::static_law(false)
+//!     }
+//! }
+//!
+//! let sys = paper_linear(&Params::study()).unwrap();
+//! let mut plant = LinearPlant::new("linear", &sys, 0.2, 40).unwrap();
+//! let x0 = [0.0; 10];
+//! let ball = BallBound { index: 5, half_length: 1.0 };
+//! let setup = Setup { ts: 0.2, duration: 2.0, x0: &x0, x_ref: &x0, events: &[], ball };
+//! let mut controller = Hover;
+//! let mut sim = Simulator::new(&mut plant, &mut controller, setup).unwrap();
+//! let mut steps = 0;
+//! let run = sim.run_with(&mut [&mut OnSample::new(|_step| steps += 1)]);
+//! assert_eq!((steps, run.final_time, run.stopped), (10, 2.0, None));
+//! ```
 
 mod observer;
 mod outcome;
@@ -170,7 +196,7 @@ pub enum SimError {
         /// Length given.
         len: usize,
         /// Length allowed.
-        want: usize,
+        want: String,
     },
     /// A component of the start or the reference is not finite.
     #[error("`{field}[{index}]` = {value}: must be finite")]
@@ -280,23 +306,21 @@ impl<'a> Simulator<'a> {
             return Err(value("duration", setup.duration, "finite and >= 0"));
         }
         let n = setup.x0.len();
-        let want = plant.n_states().unwrap_or(n);
-        if n != want || n % 2 != 0 || n == 0 {
+        let want = plant.n_states();
+        if want.is_some_and(|w| w != n) || !n.is_multiple_of(2) || n == 0 {
             return Err(SimError::Length {
                 field: "x0",
                 len: n,
-                want: if want % 2 == 0 && want > 0 {
-                    want
-                } else {
-                    n + 1
-                },
+                want: want.map_or("an even number (rates, then positions)".into(), |w| {
+                    w.to_string()
+                }),
             });
         }
         if setup.x_ref.len() != n {
             return Err(SimError::Length {
                 field: "x_ref",
                 len: setup.x_ref.len(),
-                want: n,
+                want: n.to_string(),
             });
         }
         for (field, v) in [("x0", setup.x0), ("x_ref", setup.x_ref)] {
@@ -382,7 +406,7 @@ impl<'a> Simulator<'a> {
 
     /// Runs, handing every step to `sink`; the run keeps no samples.
     pub fn run_streaming(&mut self, sink: &mut dyn FnMut(&Step<'_>)) -> Run {
-        self.run_with(&mut [&mut OnSample(sink)])
+        self.run_with(&mut [&mut OnSample::new(sink)])
     }
 
     /// Runs with `observers` beside the simulator's own ([`BallWatch`], then

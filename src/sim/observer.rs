@@ -137,8 +137,16 @@ pub trait Observer {
     fn finish(&mut self, _end: &End<'_>) {}
 }
 
-/// A closure called at every control step, as an observer: `OnSample(|s| ns.push(s.step_ns))`.
+/// A closure called at every control step, as an observer:
+/// `OnSample::new(|s| ns.push(s.step_ns))`.
 pub struct OnSample<F>(pub F);
+
+impl<F: FnMut(&Step<'_>)> OnSample<F> {
+    /// Wraps `f` (the bound lets the closure's argument type be inferred).
+    pub fn new(f: F) -> Self {
+        OnSample(f)
+    }
+}
 
 impl<F: FnMut(&Step<'_>)> Observer for OnSample<F> {
     fn sample(&mut self, step: &Step<'_>) {
@@ -236,7 +244,11 @@ pub struct DivergenceGuard {
 
 impl Observer for DivergenceGuard {
     fn held(&mut self, held: &Held<'_>) -> ControlFlow<StopReason> {
-        match held.x.iter().position(|v| !(v.abs() <= self.bound)) {
+        match held
+            .x
+            .iter()
+            .position(|v| v.is_nan() || v.abs() > self.bound)
+        {
             None => ControlFlow::Continue(()),
             Some(i) => {
                 let n = held.x.len();
