@@ -2,7 +2,7 @@
 //! the sample clock that names sample times as people write them.
 //!
 //! Sample `k` is at `t_k = k Ts`. In binary floating point `k * Ts` carries round-off
-//! (`77 * 0.2 = 15.399999999999999`); the clock instead computes the decimal product of `k`
+//! (`3 * 0.2 = 0.6000000000000001`); the clock instead computes the decimal product of `k`
 //! and the shortest decimal form of `Ts` (`77 * 0.2 = 15.4`) and rounds that once to the
 //! nearest `f64`, so the printed time is the grid value and `t == 15.4` selects it.
 
@@ -203,11 +203,13 @@ mod tests {
     #[test]
     fn grid_times_are_the_decimal_products() {
         let c = SampleClock::new(0.2);
+        let k = std::hint::black_box(3usize);
         assert_eq!(
-            77.0 * 0.2,
-            15.399999999999999,
+            k as Real * 0.2,
+            0.6000000000000001,
             "the round-off the clock removes"
         );
+        assert_eq!(c.time(3), 0.6);
         assert_eq!(c.time(77), 15.4);
         assert_eq!(c.time(0), 0.0);
         assert_eq!(format!("{}", c.time(151)), "30.2");

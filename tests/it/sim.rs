@@ -490,7 +490,7 @@ fn a_failed_run_ends_with_the_last_accepted_state_at_its_true_time() {
 
 #[test]
 fn csv_times_are_on_the_grid_with_the_sample_index() {
-    // 77 * 0.2 = 15.399999999999999 in floating point; the row says 15.4, index 77.
+    // 3 * 0.2 = 0.6000000000000001 in floating point; the row says 0.6, index 3.
     let (rows, run) = csv_of(&scenario("discrete", 20.0, ""));
     assert_eq!(rows.len(), 1 + 100 + 1);
     for (k, row) in rows[1..].iter().enumerate() {
