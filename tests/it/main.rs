@@ -7,5 +7,6 @@ mod lqr;
 mod model;
 mod mpc;
 mod multibody;
+mod oracle;
 mod report;
 mod sim;
