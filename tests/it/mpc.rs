@@ -12,6 +12,7 @@ use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Layout, Params};
 use colift::scenario::{builtin, ControllerSpec};
 use colift::sim::{LinearPlant, Simulator};
+use crate::oracle::{certify, Agreement, Certificate, Sparse, Verdict};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
@@ -27,7 +28,19 @@ fn mpc(s: MpcSettings) -> Mpc {
     Mpc::new("mpc", &study(), &InputBounds::study(2), s).unwrap()
 }
 
-/// Wraps an MPC and checks the KKT conditions of every solve.
+/// The KKT residuals (colift's [`colift::control::Kkt`]) and the duality-gap certificate of
+/// the last solve at `x`, `x_ref`: the larger of the two maxima. The gap compares the primal
+/// cost at `z` with the dual cost at `lambda`, each evaluated on its own, so it can fail
+/// even though `Mpc::last_solution` derives `z` from `lambda` (which makes the
+/// stationarity residual zero by construction).
+fn residuals(m: &Mpc, x: &[f64], r: &[f64]) -> (f64, Certificate) {
+    let (z, lambda) = m.last_solution(x, r);
+    let qp = m.qp(x, r);
+    let c = certify(&qp, &z, &lambda);
+    (qp.kkt(&z, &lambda).max().max(c.max()), c)
+}
+
+/// Wraps an MPC and checks the KKT conditions and the duality gap of every solve.
 struct Certified {
     mpc: Mpc,
     worst: f64,
@@ -41,9 +54,8 @@ impl Controller for Certified {
     fn step(&mut self, x: &[f64], r: &[f64], u: &mut [f64]) -> StepInfo {
         let info = self.mpc.step(x, r, u);
         assert_eq!(info.status, StepStatus::Solved, "at x = {x:?}");
-        let (z, lambda) = self.mpc.last_solution(x, r);
-        let k = self.mpc.qp(x, r).kkt(&z, &lambda);
-        self.worst = self.worst.max(k.max());
+        let (worst, _) = residuals(&self.mpc, x, r);
+        self.worst = self.worst.max(worst);
         self.solved += 1;
         info
     }
@@ -142,9 +154,11 @@ fn kkt_and_clarabel_agree_on_random_states() {
         }),
     ];
     let mut counts = std::collections::BTreeMap::new();
+    let (sys, bounds) = (study(), InputBounds::study(2));
     for (name, s) in variants {
         let mut m = mpc(s);
-        let (mut worst, mut worst_obj, mut infeasible, mut violating) = (0.0f64, 0.0f64, 0, 0);
+        let (mut worst, mut worst_gap, mut worst_obj, mut violating) = (0.0f64, 0.0f64, 0.0f64, 0);
+        let (mut sparse, mut infeasible) = (Agreement::default(), 0);
         let mut u = [0.0; 2];
         for trial in 0..4000 {
             let (x, r) = random_state(&mut rng);
@@ -153,7 +167,16 @@ fn kkt_and_clarabel_agree_on_random_states() {
             }
             let info = m.step(&x, &r, &mut u);
             if info.status == StepStatus::Infeasible {
+                // Every tenth (for test time; they are most of the hard variant's steps)
+                // confirmed by Clarabel's certificate on the sparse hard problem.
                 infeasible += 1;
+                if infeasible % 10 == 1 {
+                    let what = format!("{name} trial {trial} at {x:?} ref {r:?}");
+                    match Sparse::new(&sys, &bounds, m.settings(), &x, &r, false).solve() {
+                        Verdict::Infeasible { radius } => sparse.confirm(&what, radius),
+                        other => panic!("{what}: colift says Infeasible, Clarabel {other:?}"),
+                    }
+                }
                 continue;
             }
             assert_eq!(
@@ -165,8 +188,11 @@ fn kkt_and_clarabel_agree_on_random_states() {
             let (z, lambda) = m.last_solution(&x, &r);
             let qp = m.qp(&x, &r);
             let k = qp.kkt(&z, &lambda);
+            let c = certify(&qp, &z, &lambda);
             worst = worst.max(k.max());
+            worst_gap = worst_gap.max(c.max());
             assert!(k.max() <= 1e-9, "{name} trial {trial}: {k:?}");
+            assert!(c.max() <= 1e-9, "{name} trial {trial}: {c:?}");
             if trial % 40 == 0 {
                 let std = oracle::standard(&qp);
                 let (zc, ok) = oracle::clarabel(
@@ -182,13 +208,24 @@ fn kkt_and_clarabel_agree_on_random_states() {
                     gap.abs() <= 1e-7,
                     "{name} trial {trial}: objective {ours} vs Clarabel {theirs}"
                 );
+                // And the sparse problem built from A, B, Q, R (not from the condensed QP).
+                sparse.check(
+                    &format!("{name} trial {trial}"),
+                    &m,
+                    &sys,
+                    &bounds,
+                    (&x, &r),
+                    (&info, &u),
+                );
             }
         }
-        counts.insert(name, (worst, worst_obj, infeasible, violating));
+        counts.insert(name, (worst, worst_gap, worst_obj, violating, infeasible, sparse));
     }
-    eprintln!("worst KKT, worst objective gap vs Clarabel, infeasible, violating: {counts:?}");
+    eprintln!(
+        "worst KKT, worst certificate, worst objective gap vs Clarabel, violating, infeasible, sparse oracle: {counts:#?}"
+    );
     assert!(
-        counts["hard-1.5"].2 > 0,
+        counts["hard-1.5"].5.infeasible > 0,
         "random starts must include infeasible hard problems"
     );
     assert!(
@@ -238,27 +275,38 @@ fn unconstrained(horizon: usize, terminal: Terminal) -> Mpc {
     .unwrap()
 }
 
+/// The unconstrained MPC's first input against the backward Riccati recursion from `Q_N`:
+/// with `Q_N = Q` the horizon-N gain; with `Q_N = P` (Terminal::Riccati) the recursion stays
+/// at `P`, so the MPC is the infinite-horizon LQR at every N.
 #[test]
 fn unconstrained_mpc_is_the_finite_horizon_lqr() {
     let sys = study();
     let (q, r) = (DMatrix::identity(10, 10), DMatrix::identity(2, 2) * 0.004);
+    let lqr = dlqr(&sys, &q, &r).unwrap();
     let mut rng = Rng(11);
-    for n in [1, 2, 12, 30] {
-        let k = finite_horizon_gain(&sys, &q, &r, &q, n);
-        let mut m = unconstrained(n, Terminal::None);
-        for _ in 0..20 {
-            // Equal altitude references: only those are equilibria (a tilt moves the ball).
-            let (x, mut xr) = random_state(&mut rng);
-            xr[7] = xr[6];
-            let mut u = [0.0; 2];
-            assert_eq!(m.step(&x, &xr, &mut u).status, StepStatus::Solved);
-            let e = DVector::from_vec(x.iter().zip(&xr).map(|(a, b)| a - b).collect());
-            let want = -&k * e;
-            assert!(
-                (u[0] - want[0]).abs() <= 1e-9 * want.amax().max(1.0)
-                    && (u[1] - want[1]).abs() <= 1e-9 * want.amax().max(1.0),
-                "N = {n}: {u:?} vs {want}"
-            );
+    for terminal in [Terminal::None, Terminal::Riccati] {
+        for n in [1, 2, 12, 30] {
+            let qn = if terminal == Terminal::None { &q } else { &lqr.p };
+            let k = finite_horizon_gain(&sys, &q, &r, qn, n);
+            if terminal == Terminal::Riccati {
+                let dk = (&k - &lqr.k).amax();
+                assert!(dk <= 1e-9 * lqr.k.amax(), "N = {n}: |K_N - K_LQR| = {dk:e}");
+            }
+            let mut m = unconstrained(n, terminal);
+            for _ in 0..20 {
+                // Equal altitude references: only those are equilibria (a tilt moves the ball).
+                let (x, mut xr) = random_state(&mut rng);
+                xr[7] = xr[6];
+                let mut u = [0.0; 2];
+                assert_eq!(m.step(&x, &xr, &mut u).status, StepStatus::Solved);
+                let e = DVector::from_vec(x.iter().zip(&xr).map(|(a, b)| a - b).collect());
+                let want = -&k * e;
+                assert!(
+                    (u[0] - want[0]).abs() <= 1e-9 * want.amax().max(1.0)
+                        && (u[1] - want[1]).abs() <= 1e-9 * want.amax().max(1.0),
+                    "{terminal:?}, N = {n}: {u:?} vs {want}"
+                );
+            }
         }
     }
 }
@@ -289,13 +337,65 @@ fn first_input_converges_to_the_infinite_horizon_lqr() {
         gaps.push((n, (u[0] - lqr_u[0]).abs().max((u[1] - lqr_u[1]).abs())));
         // With the Riccati terminal weight the MPC is the LQR at any horizon.
         let mut u = [0.0; 2];
-        unconstrained(n, Terminal::Riccati).step(&x, &xr, &mut u);
+        assert_eq!(
+            unconstrained(n, Terminal::Riccati)
+                .step(&x, &xr, &mut u)
+                .status,
+            StepStatus::Solved
+        );
         let gap = (u[0] - lqr_u[0]).abs().max((u[1] - lqr_u[1]).abs());
-        eprintln!("terminal P, N = {n}: {gap:e}");
+        assert!(
+            gap <= 1e-9 * lqr_u.amax().max(1.0),
+            "terminal P, N = {n}: U_0 {u:?} vs LQR {lqr_u} ({gap:e})"
+        );
     }
     eprintln!("max |U_0(N) - U_LQR| in N: {gaps:?}");
     assert!(gaps.windows(2).all(|w| w[1].1 <= w[0].1 + 1e-9), "{gaps:?}");
     assert!(gaps.last().unwrap().1 < 1e-6, "{gaps:?}");
+}
+
+/// The certificate can fail: a multiplier moved off the optimum (with `z` derived from it,
+/// as `Mpc::last_solution` does) leaves the stationarity residual at round-off but opens a
+/// duality gap; a `z` moved off `-H^-1 (f + G'lambda)` fails stationarity.
+#[test]
+fn a_perturbed_multiplier_is_caught() {
+    let sc = builtin("fig3").unwrap();
+    let mut m = mpc(settings());
+    let mut u = [0.0; 2];
+    assert_eq!(m.step(&sc.x0, &sc.x_ref, &mut u).status, StepStatus::Solved);
+    let qp = m.qp(&sc.x0, &sc.x_ref);
+    let (z, lambda) = m.last_solution(&sc.x0, &sc.x_ref);
+    let exact = certify(&qp, &z, &lambda);
+    assert!(exact.max() <= 1e-12, "{exact:?}");
+    let z_of = |l: &DVector<f64>| {
+        let rhs = -(&qp.f + qp.g.transpose() * l);
+        qp.h.clone().cholesky().unwrap().solve(&rhs)
+    };
+    let slack = &qp.hvec - &qp.g * &z;
+    let active = (0..lambda.len())
+        .find(|&i| lambda[i] > 1e-6 && lambda[i] < qp.row_weight[i] - 1e-6)
+        .expect("the study's start has a free multiplier");
+    let inactive = (0..lambda.len())
+        .find(|&i| lambda[i] == 0.0 && slack[i] > 1e-3)
+        .expect("and an inactive row");
+    for (what, i, delta) in [
+        ("active +1e-6 relative", active, 1e-6 * lambda[active]),
+        ("active -1e-6 relative", active, -1e-6 * lambda[active]),
+        ("inactive row given 1e-6", inactive, 1e-6),
+    ] {
+        let mut l = lambda.clone();
+        l[i] += delta;
+        let zl = z_of(&l);
+        let c = certify(&qp, &zl, &l);
+        let k = qp.kkt(&zl, &l);
+        assert!(c.stationarity <= 1e-12 && k.stationarity <= 1e-12, "{what}: {c:?}");
+        assert!(c.max() > 1e-9, "{what}: not caught: {c:?}");
+        eprintln!("{what}: certificate {c:?}");
+    }
+    let mut zp = z.clone();
+    zp[0] += 1e-6;
+    let c = certify(&qp, &zp, &lambda);
+    assert!(c.stationarity > 1e-9, "a perturbed z: {c:?}");
 }
 
 #[test]
@@ -408,8 +508,7 @@ proptest! {
         let mut u = [0.0; 2];
         let info = m.step(&sc.x0, &sc.x_ref, &mut u);
         prop_assert_eq!(info.status, StepStatus::Solved);
-        let (z, lambda) = m.last_solution(&sc.x0, &sc.x_ref);
-        let k = m.qp(&sc.x0, &sc.x_ref).kkt(&z, &lambda);
-        prop_assert!(k.max() <= 1e-9, "{:?}", k);
+        let (worst, c) = residuals(&m, &sc.x0, &sc.x_ref);
+        prop_assert!(worst <= 1e-9, "{:?}", c);
     }
 }

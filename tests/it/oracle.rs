@@ -257,17 +257,29 @@ impl Sparse {
             .collect()
     }
 
-    /// Solves with Clarabel at tight tolerances (gap and feasibility 1e-12).
+    /// Solves with Clarabel at tight tolerances (gap and feasibility 1e-12); if that ends
+    /// undecided (Clarabel can stall on a numerical error near an infeasible problem at these
+    /// tolerances), again at its defaults. An infeasibility verdict is sound either way: its
+    /// certificate is verified by [`Sparse::farkas_radius`], not taken from the status.
     pub fn solve(&self) -> Verdict {
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
-            .tol_feas(1e-12)
-            .tol_ktratio(1e-10)
-            .max_iter(400)
-            .build()
-            .expect("valid Clarabel settings");
+        match self.solve_with(true) {
+            Verdict::Undecided(_) => self.solve_with(false),
+            verdict => verdict,
+        }
+    }
+
+    fn solve_with(&self, tight: bool) -> Verdict {
+        let mut settings = DefaultSettingsBuilder::default();
+        settings.verbose(false);
+        if tight {
+            settings
+                .tol_gap_abs(1e-12)
+                .tol_gap_rel(1e-12)
+                .tol_feas(1e-12)
+                .tol_ktratio(1e-10)
+                .max_iter(400);
+        }
+        let settings = settings.build().expect("valid Clarabel settings");
         let cones: [SupportedConeT<f64>; 2] = [
             ZeroConeT(self.n_eq),
             NonnegativeConeT(self.b.len() - self.n_eq),
@@ -285,9 +297,11 @@ impl Sparse {
                 z: sol.z.clone(),
                 s: sol.s.clone(),
             }),
-            SolverStatus::PrimalInfeasible => Verdict::Infeasible {
-                radius: self.farkas_radius(&sol.z),
-            },
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                Verdict::Infeasible {
+                    radius: self.farkas_radius(&sol.z),
+                }
+            }
             other => Verdict::Undecided(other),
         }
     }
@@ -588,7 +602,8 @@ impl Agreement {
         }
     }
 
-    fn confirm(&mut self, what: &str, radius: f64) {
+    /// Counts a certified infeasible step; panics with `what` if the radius is too small.
+    pub fn confirm(&mut self, what: &str, radius: f64) {
         assert!(radius >= RADIUS, "{what}: certificate radius only {radius:e}");
         self.radius = if self.infeasible == 0 {
             radius
