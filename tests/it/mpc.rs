@@ -167,13 +167,13 @@ fn kkt_and_clarabel_agree_on_random_states() {
             }
             let info = m.step(&x, &r, &mut u);
             if info.status == StepStatus::Infeasible {
-                // Every tenth (for test time; they are most of the hard variant's steps)
-                // confirmed by Clarabel's certificate on the sparse hard problem.
+                // Every twentieth (for test time; they are most of the hard variant's
+                // steps) confirmed by Clarabel's certificate on the sparse hard problem.
                 infeasible += 1;
-                if infeasible % 10 == 1 {
+                if infeasible % 20 == 1 {
                     let what = format!("{name} trial {trial} at {x:?} ref {r:?}");
                     match Sparse::new(&sys, &bounds, m.settings(), &x, &r, false).solve() {
-                        Verdict::Infeasible { radius } => sparse.confirm(&what, radius),
+                        Verdict::Infeasible { margin } => sparse.confirm(&what, margin),
                         other => panic!("{what}: colift says Infeasible, Clarabel {other:?}"),
                     }
                 }

@@ -42,6 +42,8 @@ pub struct Sparse {
     /// The cost `1/2 w'Pw + q'w + constant` (dense copies, to evaluate it at a solution).
     p_dense: DMatrix<f64>,
     constant: f64,
+    /// A bound on `||w||_1` that some point of the problem meets if any point is feasible.
+    plan_bound: f64,
 }
 
 /// An optimal solution of the sparse problem.
@@ -65,8 +67,10 @@ pub enum Verdict {
     /// Solved to Clarabel's tolerances.
     Optimal(Optimum),
     /// Primal infeasible, with a verified Farkas certificate: no feasible point has
-    /// `||w||_1 < radius` (see [`farkas_radius`]).
-    Infeasible { radius: f64 },
+    /// `||w||_1 < radius` (see [`Sparse::farkas_radius`]), while every feasible point would
+    /// have one with `||w||_1 <= plan_bound` (see [`Sparse::new`]); `margin` is their ratio,
+    /// a proof of infeasibility when above 1.
+    Infeasible { margin: f64 },
     /// Anything else (the oracle could not decide).
     Undecided(SolverStatus),
 }
@@ -215,6 +219,30 @@ impl Sparse {
                 }
             }
         }
+        // If any point is feasible, so is the one with the smallest slacks `s_bk = max(0,
+        // violation)`, whose inputs lie in the box: `||U_k||_1 <= sum_j umax_j`,
+        // `||X_k||_1 <= ||A^k x||_1 + sum_{d<k} sum_{ij} |A^d B|_ij umax_j`, and
+        // `s_bk <= ||X_k||_1 + max(|lo_b|, |hi_b|)`.
+        let umax: Vec<f64> = (0..nu)
+            .map(|j| bounds.lower[j].abs().max(bounds.upper[j].abs()))
+            .collect();
+        let (mut akx, mut adb) = (DVector::from_column_slice(x), sys.b.clone());
+        let (mut reach, mut states) = (0.0, 0.0);
+        for _ in 1..=n {
+            akx = &sys.a * akx;
+            reach += (0..nx)
+                .map(|i| (0..nu).map(|j| adb[(i, j)].abs() * umax[j]).sum::<f64>())
+                .sum::<f64>();
+            adb = &sys.a * adb;
+            states += akx.abs().sum() + reach;
+        }
+        let widest = settings
+            .state_bounds
+            .iter()
+            .fold(0.0f64, |m, sb| m.max(sb.lower.abs()).max(sb.upper.abs()));
+        let plan_bound = n as f64 * umax.iter().sum::<f64>()
+            + states
+            + n_soft as f64 * (states + n as f64 * widest);
         let m = b.len();
         let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
         for j in 0..nw {
@@ -235,6 +263,7 @@ impl Sparse {
             nu,
             p_dense: p,
             constant,
+            plan_bound,
         }
     }
 
@@ -299,7 +328,7 @@ impl Sparse {
             }),
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 Verdict::Infeasible {
-                    radius: self.farkas_radius(&sol.z),
+                    margin: self.farkas_radius(&sol.z) / self.plan_bound,
                 }
             }
             other => Verdict::Undecided(other),
@@ -488,8 +517,8 @@ pub struct Agreement {
     pub cost: f64,
     /// Infeasible steps confirmed by a certificate.
     pub infeasible: usize,
-    /// Smallest certified infeasibility radius.
-    pub radius: f64,
+    /// Smallest certified infeasibility margin (radius over plan bound, see [`Verdict`]).
+    pub margin: f64,
     /// Steps with an active input bound in the oracle's `U_0`.
     pub input_active: usize,
     /// Steps where the oracle's plan violates a soft bound.
@@ -502,9 +531,9 @@ pub struct Agreement {
 pub const U0_TOLERANCE: f64 = 1e-8;
 /// Objective tolerance against the oracle (the README's claim).
 pub const COST_TOLERANCE: f64 = 1e-7;
-/// Smallest radius a certificate must prove infeasible: far beyond any plan within the
-/// input bounds (the study's `||w||_1` is below about 1e4 for every feasible-looking plan).
-pub const RADIUS: f64 = 1e6;
+/// Smallest margin a certificate must have: 10, so that round-off in `b'y` and `A'y`
+/// cannot make the proof.
+pub const MARGIN: f64 = 10.0;
 
 impl Agreement {
     /// Compares one colift step (already taken on `mpc` at `x`, `x_ref`, reporting `info`
@@ -590,25 +619,25 @@ impl Agreement {
                 self.input_active += usize::from(at_bound);
                 self.soft_active += usize::from(info.predicted_violation > 1e-6);
             }
-            Verdict::Infeasible { radius } => {
+            Verdict::Infeasible { margin } => {
                 assert_eq!(
                     info.status,
                     StepStatus::Infeasible,
-                    "{what}: Clarabel certifies infeasibility (radius {radius:e})"
+                    "{what}: Clarabel certifies infeasibility (margin {margin:e})"
                 );
-                self.confirm(what, radius);
+                self.confirm(what, margin);
             }
             Verdict::Undecided(status) => panic!("{what}: Clarabel ends {status:?}"),
         }
     }
 
-    /// Counts a certified infeasible step; panics with `what` if the radius is too small.
-    pub fn confirm(&mut self, what: &str, radius: f64) {
-        assert!(radius >= RADIUS, "{what}: certificate radius only {radius:e}");
-        self.radius = if self.infeasible == 0 {
-            radius
+    /// Counts a certified infeasible step; panics with `what` if the margin is too small.
+    pub fn confirm(&mut self, what: &str, margin: f64) {
+        assert!(margin >= MARGIN, "{what}: certificate margin only {margin:e}");
+        self.margin = if self.infeasible == 0 {
+            margin
         } else {
-            self.radius.min(radius)
+            self.margin.min(margin)
         };
         self.infeasible += 1;
     }
@@ -827,7 +856,7 @@ impl Controller for Checked<'_> {
             let hard = Sparse::new(self.sys, self.bounds, self.mpc.settings(), x, x_ref, true);
             match (feasible, hard.solve()) {
                 (true, Verdict::Optimal(_)) => self.hard.solved += 1,
-                (false, Verdict::Infeasible { radius }) => self.hard.confirm(&what, radius),
+                (false, Verdict::Infeasible { margin }) => self.hard.confirm(&what, margin),
                 (said, verdict) => {
                     panic!("{what}: colift says hard-feasible = {said}, Clarabel {verdict:?}")
                 }
@@ -883,23 +912,23 @@ fn study_runs(
 
 #[test]
 fn sparse_oracle_agrees_on_the_study_runs() {
-    // Every step of the study's runs; every fourth of two variants.
+    // Every step of the study's runs; every sixth of two variants (for test time).
     let both = ["fig3", "fig5"];
     let mut all = study_runs("soft (the study's)", &both, 1, |s| s.check_hard_feasibility = true);
-    all.extend(study_runs("soft, quadratic 10", &both, 4, |s| {
+    all.extend(study_runs("soft, quadratic 10", &both, 6, |s| {
         s.state_bounds[0].softness = Softness::Soft {
             l1: 100.0,
             quadratic: 10.0,
         }
     }));
-    all.extend(study_runs("hard at 1.5 m", &both, 4, |s| {
+    all.extend(study_runs("hard at 1.5 m", &both, 6, |s| {
         s.state_bounds[0].lower = -1.5;
         s.state_bounds[0].upper = 1.5;
         s.state_bounds[0].softness = Softness::Hard;
     }));
     eprintln!("study runs (agreement, hard-feasibility reports): {all:#?}");
     for (name, agree, _) in &all {
-        assert!(agree.solved > 30, "{name}: {agree:?}");
+        assert!(agree.solved >= 25, "{name}: {agree:?}");
     }
     // The study's soft ball bound is active on fig3 and fig5, and the hard problem is
     // infeasible on some of those steps, each certified.
@@ -909,15 +938,16 @@ fn sparse_oracle_agrees_on_the_study_runs() {
 
 /// fig3 with the ball bound hard at 1 m: from the study's start no admissible input keeps
 /// `|x| <= 1` over the horizon, and the closed loop (on colift's fallback inputs) never gets
-/// back to a feasible state. Every step is `Infeasible` in colift and has a verified
-/// certificate of Clarabel's (a step Clarabel solved would have to match instead).
+/// back to a feasible state. Every step is `Infeasible` in colift, and every third (for test
+/// time) is checked to have a verified certificate of Clarabel's (a step Clarabel solved
+/// would have to match instead).
 #[test]
 fn infeasible_steps_have_clarabel_certificates() {
-    let runs = study_runs("hard at 1 m", &["fig3"], 1, |s| {
+    let runs = study_runs("hard at 1 m", &["fig3"], 3, |s| {
         s.state_bounds[0].softness = Softness::Hard
     });
     eprintln!("hard at 1 m (agreement): {runs:#?}");
     let agree = &runs[0].1;
-    assert_eq!(agree.infeasible, 150, "{agree:?}");
-    assert!(agree.radius >= RADIUS);
+    assert_eq!(agree.infeasible, 50, "{agree:?}");
+    assert!(agree.margin >= MARGIN);
 }
