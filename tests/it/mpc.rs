@@ -4,6 +4,7 @@
 #[path = "../../benches/support/oracle.rs"]
 mod oracle;
 
+use crate::oracle::{certify, Agreement, Certificate, Sparse, Verdict};
 use colift::control::{
     dlqr, Controller, InputBounds, Mpc, MpcError, MpcSettings, Softness, StateBound, StepInfo,
     StepStatus, Terminal,
@@ -12,7 +13,6 @@ use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Layout, Params};
 use colift::scenario::{builtin, ControllerSpec};
 use colift::sim::{LinearPlant, Simulator};
-use crate::oracle::{certify, Agreement, Certificate, Sparse, Verdict};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
@@ -219,7 +219,10 @@ fn kkt_and_clarabel_agree_on_random_states() {
                 );
             }
         }
-        counts.insert(name, (worst, worst_gap, worst_obj, violating, infeasible, sparse));
+        counts.insert(
+            name,
+            (worst, worst_gap, worst_obj, violating, infeasible, sparse),
+        );
     }
     eprintln!(
         "worst KKT, worst certificate, worst objective gap vs Clarabel, violating, infeasible, sparse oracle: {counts:#?}"
@@ -286,7 +289,11 @@ fn unconstrained_mpc_is_the_finite_horizon_lqr() {
     let mut rng = Rng(11);
     for terminal in [Terminal::None, Terminal::Riccati] {
         for n in [1, 2, 12, 30] {
-            let qn = if terminal == Terminal::None { &q } else { &lqr.p };
+            let qn = if terminal == Terminal::None {
+                &q
+            } else {
+                &lqr.p
+            };
             let k = finite_horizon_gain(&sys, &q, &r, qn, n);
             if terminal == Terminal::Riccati {
                 let dk = (&k - &lqr.k).amax();
@@ -388,7 +395,10 @@ fn a_perturbed_multiplier_is_caught() {
         let zl = z_of(&l);
         let c = certify(&qp, &zl, &l);
         let k = qp.kkt(&zl, &l);
-        assert!(c.stationarity <= 1e-12 && k.stationarity <= 1e-12, "{what}: {c:?}");
+        assert!(
+            c.stationarity <= 1e-12 && k.stationarity <= 1e-12,
+            "{what}: {c:?}"
+        );
         assert!(c.max() > 1e-9, "{what}: not caught: {c:?}");
         eprintln!("{what}: certificate {c:?}");
     }

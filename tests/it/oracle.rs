@@ -23,7 +23,7 @@ use clarabel::solver::{
     SupportedConeT, ZeroConeT,
 };
 use colift::control::{
-    Controller, CondensedQp, InputBounds, Mpc, MpcSettings, Softness, StateBound, StepInfo,
+    CondensedQp, Controller, InputBounds, Mpc, MpcSettings, Softness, StateBound, StepInfo,
     StepStatus, Terminal,
 };
 use colift::lti::DiscreteSs;
@@ -151,11 +151,13 @@ impl Sparse {
         let mut qv = vec![0.0; nw];
         let mut constant = 0.0;
         for k in 0..n {
-            p.view_mut((u_at(k), u_at(k)), (nu, nu)).copy_from(&(&r * 2.0));
+            p.view_mut((u_at(k), u_at(k)), (nu, nu))
+                .copy_from(&(&r * 2.0));
         }
         for k in 1..=n {
             let qk = if k == n { &qn } else { &q };
-            p.view_mut((x_at(k), x_at(k)), (nx, nx)).copy_from(&(qk * 2.0));
+            p.view_mut((x_at(k), x_at(k)), (nx, nx))
+                .copy_from(&(qk * 2.0));
             let lin = qk * &xr * -2.0;
             qv[x_at(k)..x_at(k) + nx].copy_from_slice(lin.as_slice());
             constant += xr.dot(&(qk * &xr));
@@ -270,7 +272,8 @@ impl Sparse {
     /// The cost at `w`: `1/2 w'Pw + q'w + constant`, which is the MPC cost above.
     pub fn cost(&self, w: &[f64]) -> f64 {
         let w = DVector::from_column_slice(w);
-        0.5 * w.dot(&(&self.p_dense * &w)) + DVector::from_column_slice(&self.q).dot(&w)
+        0.5 * w.dot(&(&self.p_dense * &w))
+            + DVector::from_column_slice(&self.q).dot(&w)
             + self.constant
     }
 
@@ -445,8 +448,7 @@ impl Certificate {
 pub fn certify(qp: &CondensedQp, z: &DVector<f64>, lambda: &DVector<f64>) -> Certificate {
     let hz = &qp.h * z;
     let gl = qp.g.transpose() * lambda;
-    let stationarity =
-        (&hz + &qp.f + &gl).amax() / (1.0 + hz.amax() + qp.f.amax() + gl.amax());
+    let stationarity = (&hz + &qp.f + &gl).amax() / (1.0 + hz.amax() + qp.f.amax() + gl.amax());
     let row = &qp.g * z - &qp.hvec;
     let (mut primal, mut penalty, mut dual, mut wmax) = (0.0f64, 0.0, 0.0f64, 0.0f64);
     for i in 0..row.len() {
@@ -462,12 +464,11 @@ pub fn certify(qp: &CondensedQp, z: &DVector<f64>, lambda: &DVector<f64>) -> Cer
     }
     let p_cost = 0.5 * z.dot(&hz) + qp.f.dot(z) + penalty + qp.constant;
     let rhs = &qp.f + &gl;
-    let hinv_rhs = qp
-        .h
-        .clone()
-        .cholesky()
-        .expect("H is positive definite")
-        .solve(&rhs);
+    let hinv_rhs =
+        qp.h.clone()
+            .cholesky()
+            .expect("H is positive definite")
+            .solve(&rhs);
     let d_cost = -0.5 * rhs.dot(&hinv_rhs) - qp.hvec.dot(lambda) + qp.constant;
     Certificate {
         stationarity,
@@ -602,7 +603,12 @@ impl Agreement {
                         best = p;
                     }
                 }
-                let Optimum { u0, cost, dual_cost, .. } = &best;
+                let Optimum {
+                    u0,
+                    cost,
+                    dual_cost,
+                    ..
+                } = &best;
                 assert!(
                     du <= U0_TOLERANCE && dc <= COST_TOLERANCE,
                     "{what}: U0 {u:?} vs oracle {u0:?} ({du:e}), cost {ours} vs {cost} ({dc:e}); raw Clarabel U0 {:?}",
@@ -633,7 +639,10 @@ impl Agreement {
 
     /// Counts a certified infeasible step; panics with `what` if the margin is too small.
     pub fn confirm(&mut self, what: &str, margin: f64) {
-        assert!(margin >= MARGIN, "{what}: certificate margin only {margin:e}");
+        assert!(
+            margin >= MARGIN,
+            "{what}: certificate margin only {margin:e}"
+        );
         self.margin = if self.infeasible == 0 {
             margin
         } else {
@@ -685,7 +694,11 @@ enum Bounds {
     Mixed,
 }
 
-fn random_problem(rng: &mut Rng, unstable: bool, kind: Bounds) -> (DiscreteSs, InputBounds, MpcSettings) {
+fn random_problem(
+    rng: &mut Rng,
+    unstable: bool,
+    kind: Bounds,
+) -> (DiscreteSs, InputBounds, MpcSettings) {
     let nx = rng.int(2, 6);
     let nu = rng.int(1, nx.min(3));
     let sys = random_system(rng, nx, nu, unstable);
@@ -721,7 +734,11 @@ fn random_problem(rng: &mut Rng, unstable: bool, kind: Bounds) -> (DiscreteSs, I
                 } else {
                     Softness::Soft {
                         l1: rng.log(0.5, 1e3),
-                        quadratic: if rng.unit() < 0.5 { 0.0 } else { rng.log(0.1, 100.0) },
+                        quadratic: if rng.unit() < 0.5 {
+                            0.0
+                        } else {
+                            rng.log(0.1, 100.0)
+                        },
                     }
                 },
             }
@@ -740,7 +757,11 @@ fn random_problem(rng: &mut Rng, unstable: bool, kind: Bounds) -> (DiscreteSs, I
         horizon: rng.int(1, 30),
         q,
         r,
-        terminal: if riccati { Terminal::Riccati } else { Terminal::None },
+        terminal: if riccati {
+            Terminal::Riccati
+        } else {
+            Terminal::None
+        },
         state_bounds,
         qp: Default::default(),
         check_hard_feasibility: false,
@@ -764,7 +785,10 @@ fn the_doubling_terminal_weight_solves_the_riccati_equation() {
             assert!(res.amax() <= 1e-9 * p.amax(), "residual {}", res.amax());
             // Stabilizing: the closed loop's poles inside the unit circle.
             let acl = a - b * &k;
-            let radius = acl.complex_eigenvalues().iter().fold(0.0f64, |m, l| m.max(l.norm()));
+            let radius = acl
+                .complex_eigenvalues()
+                .iter()
+                .fold(0.0f64, |m, l| m.max(l.norm()));
             assert!(radius < 1.0, "closed-loop spectral radius {radius}");
         }
     }
@@ -792,7 +816,13 @@ fn sparse_oracle_agrees_on_random_systems() {
         for state in 0..3 {
             let x: Vec<f64> = (0..nx).map(|_| rng.range(-2.0, 2.0)).collect();
             let x_ref: Vec<f64> = (0..nx)
-                .map(|_| if rng.unit() < 0.5 { 0.0 } else { rng.range(-0.5, 0.5) })
+                .map(|_| {
+                    if rng.unit() < 0.5 {
+                        0.0
+                    } else {
+                        rng.range(-0.5, 0.5)
+                    }
+                })
                 .collect();
             if state == 0 {
                 mpc.reset();
@@ -813,12 +843,20 @@ fn sparse_oracle_agrees_on_random_systems() {
     eprintln!("random systems (class: agreement): {table:#?}");
     eprintln!("most QP iterations {most_iterations}, steps over 200: {over_cap}");
     let total = |f: fn(&Agreement) -> usize| table.values().map(f).sum::<usize>();
-    assert!(total(|a| a.input_active) > 50, "input bounds must be active often");
-    assert!(total(|a| a.soft_active) > 20, "soft bounds must be violated often");
-    assert!(total(|a| a.infeasible) > 10, "hard problems must include infeasible ones");
+    assert!(
+        total(|a| a.input_active) > 50,
+        "input bounds must be active often"
+    );
+    assert!(
+        total(|a| a.soft_active) > 20,
+        "soft bounds must be violated often"
+    );
+    assert!(
+        total(|a| a.infeasible) > 10,
+        "hard problems must include infeasible ones"
+    );
     assert!(total(|a| a.solved) > 300);
 }
-
 
 /// An MPC whose every step is compared with the oracle (and whose hard-feasibility reports,
 /// when it makes them, are checked against the all-hard sparse problem).
@@ -848,8 +886,14 @@ impl Controller for Checked<'_> {
         if (self.step - 1) % self.every != 0 {
             return info;
         }
-        self.agree
-            .check(&what, &self.mpc, self.sys, self.bounds, (x, x_ref), (&info, u));
+        self.agree.check(
+            &what,
+            &self.mpc,
+            self.sys,
+            self.bounds,
+            (x, x_ref),
+            (&info, u),
+        );
         // A step whose soft plan meets the bounds is hard-feasible by that plan: only the
         // reports of a second (hard) solve are checked.
         if let (Some(feasible), true) = (info.hard_feasible, info.predicted_violation > 1e-9) {
@@ -914,7 +958,9 @@ fn study_runs(
 fn sparse_oracle_agrees_on_the_study_runs() {
     // Every step of the study's runs; every sixth of two variants (for test time).
     let both = ["fig3", "fig5"];
-    let mut all = study_runs("soft (the study's)", &both, 1, |s| s.check_hard_feasibility = true);
+    let mut all = study_runs("soft (the study's)", &both, 1, |s| {
+        s.check_hard_feasibility = true
+    });
     all.extend(study_runs("soft, quadratic 10", &both, 6, |s| {
         s.state_bounds[0].softness = Softness::Soft {
             l1: 100.0,
@@ -950,4 +996,186 @@ fn infeasible_steps_have_clarabel_certificates() {
     let agree = &runs[0].1;
     assert_eq!(agree.infeasible, 50, "{agree:?}");
     assert!(agree.margin >= MARGIN);
+}
+
+/// Two random problems (found by this module's generator) on which colift's QP stops at its
+/// default 200-iteration cap: a 3-state, 1-input problem at N = 23 that needs 209
+/// iterations, and a 4-state, 3-input one at N = 20 (hard and soft bounds) whose warm and
+/// cold solves both stop at the cap, returning an input 0.31 away from the least-violating
+/// plan that 281 iterations find (then `Infeasible`, as Clarabel certifies).
+#[test]
+#[ignore = "issue 10 item 4 (the qp helper's): the QP needs more than its default 200 iterations"]
+fn random_problems_solve_within_the_default_iteration_cap() {
+    let soft = |l1, quadratic| Softness::Soft { l1, quadratic };
+    let bound = |index, lower, upper, softness| StateBound {
+        index,
+        lower,
+        upper,
+        softness,
+    };
+    let cases = [
+        (
+            DMatrix::from_column_slice(
+                3,
+                3,
+                &[
+                    -0.7774243429749957,
+                    1.3812061554034842,
+                    0.2795399672898241,
+                    -0.45167030511514555,
+                    -0.3996994459670953,
+                    0.35292237004942917,
+                    -0.26852617502500215,
+                    0.0702327632133878,
+                    0.4561302140079951,
+                ],
+            ),
+            DMatrix::from_column_slice(
+                3,
+                1,
+                &[0.2973122144542155, 0.7061055226533055, -0.20484302002574406],
+            ),
+            InputBounds {
+                lower: vec![-1.7432882580767046],
+                upper: vec![1.9757050882830003],
+            },
+            MpcSettings {
+                horizon: 23,
+                q: vec![0.6342269690298744, 0.15857346351722104, 0.0],
+                r: vec![0.189008810299639],
+                terminal: Terminal::None,
+                state_bounds: vec![
+                    bound(
+                        0,
+                        -1.075465698825458,
+                        0.3967848881006988,
+                        soft(216.70719272067723, 0.14554760616791873),
+                    ),
+                    bound(
+                        1,
+                        -0.49167099466436803,
+                        1.7093674332631914,
+                        soft(0.9840212490060568, 2.539092509874362),
+                    ),
+                ],
+                qp: Default::default(),
+                check_hard_feasibility: false,
+            },
+            vec![-0.8503893959711588, -1.7160482198859648, 0.1417306277301993],
+            vec![0.0, 0.0, -0.35099912269875766],
+            None,
+        ),
+        (
+            DMatrix::from_column_slice(
+                4,
+                4,
+                &[
+                    1.1396782354119435,
+                    0.12064690070431569,
+                    0.3579523049629863,
+                    0.0592096770529415,
+                    -0.43849862117584565,
+                    -0.11831348444992518,
+                    0.6635171648457732,
+                    -0.22101695034030583,
+                    0.09535595771428404,
+                    -1.0984127870507199,
+                    -0.4325022318337149,
+                    -0.37985001567212046,
+                    -0.09314307152701809,
+                    -0.5781336325087962,
+                    -0.12248445556594412,
+                    0.9942625655323994,
+                ],
+            ),
+            DMatrix::from_column_slice(
+                4,
+                3,
+                &[
+                    0.17088945506855624,
+                    -0.11348847345923985,
+                    -0.689967942279818,
+                    -0.41342486439892445,
+                    0.9608148595676738,
+                    0.4868917571101097,
+                    -0.48277240507528396,
+                    0.336484947433058,
+                    0.42245331022295196,
+                    0.9373056120620182,
+                    -0.6104077314589893,
+                    -0.39493606489143906,
+                ],
+            ),
+            InputBounds {
+                lower: vec![-0.627222421855353, -2.972702576635595, -1.239118041938444],
+                upper: vec![0.9137308606241521, 0.5325071691714617, 0.3194616907143837],
+            },
+            MpcSettings {
+                horizon: 20,
+                q: vec![
+                    7.989513337310535,
+                    0.2484517701290326,
+                    0.10494538425621888,
+                    0.14091442983491995,
+                ],
+                r: vec![
+                    0.007035620331340017,
+                    0.0013174191344597923,
+                    0.03903046389956677,
+                ],
+                terminal: Terminal::Riccati,
+                state_bounds: vec![
+                    bound(1, -0.5170241925141312, 0.3344711237141772, Softness::Hard),
+                    bound(
+                        2,
+                        -0.8025158505462797,
+                        0.7896649851273152,
+                        soft(2.5424267530689937, 0.0),
+                    ),
+                ],
+                qp: Default::default(),
+                check_hard_feasibility: false,
+            },
+            vec![
+                1.1600079683672546,
+                1.6826080234773686,
+                0.5048164127112882,
+                1.6175594587511637,
+            ],
+            vec![0.0; 4],
+            // The reference input (least-violating plan, 281 iterations), to 1e-8.
+            Some(vec![
+                0.002431145580424343,
+                0.5325071691199119,
+                0.3194616905828642,
+            ]),
+        ),
+    ];
+    for (i, (a, b, bounds, settings, x, x_ref, least_violating)) in cases.into_iter().enumerate() {
+        let sys = DiscreteSs::new(a, b, 1.0).unwrap();
+        let mut mpc = Mpc::new("capped", &sys, &bounds, settings).unwrap();
+        let mut u = vec![0.0; bounds.lower.len()];
+        let info = mpc.step(&x, &x_ref, &mut u);
+        match least_violating {
+            None => {
+                assert_eq!(info.status, StepStatus::Solved, "case {i}: {info:?}");
+                Agreement::default().check(
+                    &format!("case {i}"),
+                    &mpc,
+                    &sys,
+                    &bounds,
+                    (&x, &x_ref),
+                    (&info, &u),
+                );
+            }
+            Some(want) => {
+                assert_eq!(info.status, StepStatus::Infeasible, "case {i}: {info:?}");
+                let du = u
+                    .iter()
+                    .zip(&want)
+                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                assert!(du <= 1e-8, "case {i}: {u:?} vs {want:?}");
+            }
+        }
+    }
 }
