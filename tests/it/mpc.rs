@@ -1,5 +1,6 @@
-//! The MPC and its QP solver, certified by the KKT conditions on every solve and against
-//! Clarabel as an independent oracle.
+//! The MPC and its QP solver, certified by the KKT conditions and a duality gap on every
+//! solve, against Clarabel on the condensed problem, and against the sparse oracle of
+//! `oracle.rs` (built from `A, B, Q, R`, which can see a formulation error).
 
 #[path = "../../benches/support/oracle.rs"]
 mod oracle;

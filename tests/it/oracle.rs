@@ -512,7 +512,7 @@ impl Rng {
 pub struct Agreement {
     /// Problems compared.
     pub solved: usize,
-    /// `max |U_0 - U_0^oracle|_inf / max(1, |U_0^oracle|_inf)`.
+    /// `max |U_0 - U_0^oracle|_inf` (absolute, in the inputs' units).
     pub u0: f64,
     /// `max |J - J^oracle| / max(1, |J^oracle|)`.
     pub cost: f64,
@@ -528,10 +528,14 @@ pub struct Agreement {
     pub polished: usize,
 }
 
-/// The U_0 and cost tolerances (relative, as in [`Agreement`]); see the tests for why.
+/// `|U_0 - U_0^oracle|` allowed, absolute (the README claims U exact to 1e-8 on fig5). The
+/// worst seen: 7e-10 on the study's runs and random study states, 3e-10 on random systems,
+/// against the polished oracle (raw Clarabel at 1e-12 reaches only 6e-9 on some steps).
 pub const U0_TOLERANCE: f64 = 1e-8;
-/// Objective tolerance against the oracle (the README's claim).
-pub const COST_TOLERANCE: f64 = 1e-7;
+/// Relative cost difference allowed, ten times under the README's 1e-7 against Clarabel on
+/// the condensed problem (the worst seen is 1.1e-9, on a random system with a hard and a
+/// quadratic soft bound; Clarabel's own primal-dual gap there is 1e-13).
+pub const COST_TOLERANCE: f64 = 1e-8;
 /// Smallest margin a certificate must have: 10, so that round-off in `b'y` and `A'y`
 /// cannot make the proof.
 pub const MARGIN: f64 = 10.0;
@@ -586,17 +590,17 @@ impl Agreement {
                 );
                 let ours = qp.objective(&z) - hard_penalty;
                 let gaps = |o: &Optimum| {
-                    let scale = o.u0.iter().fold(1.0f64, |m, v| m.max(v.abs()));
                     let du = u
                         .iter()
                         .zip(&o.u0)
-                        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
-                        / scale;
+                        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
                     (du, (ours - o.cost).abs() / o.cost.abs().max(1.0))
                 };
                 let (mut du, mut dc) = gaps(&raw);
                 let mut best = raw.clone();
-                if du > U0_TOLERANCE || dc > COST_TOLERANCE {
+                // Polished when within ten times the tolerance (a raw interior-point U_0
+                // reaches 6e-9 on near-degenerate steps).
+                if du > 0.1 * U0_TOLERANCE || dc > 0.1 * COST_TOLERANCE {
                     if let Some(p) = oracle.polish(&raw) {
                         (du, dc) = gaps(&p);
                         self.polished += 1;
