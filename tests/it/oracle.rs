@@ -15,7 +15,13 @@
 //! [`CondensedQp::objective`] does, so the two optimal costs compare exactly. The Riccati
 //! terminal weight `P` is computed here by the doubling algorithm, not by colift's `dare`.
 //! A primal infeasibility verdict is checked from Clarabel's Farkas certificate `y`
-//! (`A'y = 0`, `b'y < 0`, `y >= 0` on the inequalities) by this module, not taken on trust.
+//! (`A'y = 0`, `b'y < 0`, `y >= 0` on the inequalities) by this module, not taken on trust:
+//! it must exclude every plan up to ten times a bound on the size of any feasible one.
+//! Where an interior-point solution is near a degenerate vertex, it is polished on
+//! Clarabel's active set and kept only if it passes its own KKT conditions.
+//!
+//! With an L1 weight only, colift gives each side of a soft bound its own multiplier box;
+//! the one slack per step here costs the same, `w max(0, x - hi, lo - x)`, as `lo < hi`.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
