@@ -18,7 +18,6 @@
 //! assert!(lqr.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
 //! ```
 
-pub mod cli;
 pub mod control;
 pub mod lti;
 pub mod model;

@@ -1,5 +1,7 @@
-//! The `colift` command-line tool.
+//! The `colift` command-line tool: parses arguments, calls the library, prints.
+
+mod cli;
 
 fn main() -> std::process::ExitCode {
-    colift::cli::main()
+    cli::main()
 }

@@ -4,20 +4,21 @@
 //! Exit codes: 0 success, 2 bad input, 1 internal failure.
 
 mod study;
+mod values;
 
-pub use study::machine_name;
+use values::{BallArg, DesignArg, PlantArg};
 
-use crate::control::dlqr;
-use crate::control::Softness;
-use crate::lti::c2d;
-use crate::model::{paper_linear, Ball, Layout, Params, Variant};
-use crate::report::{
+use colift::control::dlqr;
+use colift::control::Softness;
+use colift::lti::c2d;
+use colift::model::{paper_linear, Layout, Params};
+use colift::report::{
     fmt, write_atomic, AtomicFile, CsvWriter, Metrics, MetricsAccumulator, Table, TimingStats,
 };
-use crate::scenario::{
+use colift::scenario::{
     builtin, load, ControllerSpec, PlantKind, Scenario, ScenarioError, ScenarioFile,
 };
-use crate::Real;
+use colift::Real;
 use clap::{Parser, Subcommand};
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
@@ -128,24 +129,24 @@ enum ScenarioAction {
 struct Setup {
     /// Plant that advances the state between samples [default: the scenario's, paper-linear].
     #[arg(long, value_enum)]
-    plant: Option<PlantKind>,
+    plant: Option<PlantArg>,
     /// Model the controllers are designed on [default: the scenario's, paper].
     #[arg(long, value_enum)]
-    design: Option<Variant>,
+    design: Option<DesignArg>,
     /// Sampling period, s [default: the scenario's, 0.2].
     #[arg(long)]
     ts: Option<Real>,
     /// The ball of the nonlinear plants [default: the scenario's, sliding].
     #[arg(long, value_enum)]
-    ball: Option<Ball>,
+    ball: Option<BallArg>,
 }
 
 impl Setup {
     fn apply(&self, scenario: &mut Scenario) {
-        scenario.plant = self.plant.unwrap_or(scenario.plant);
-        scenario.design = self.design.unwrap_or(scenario.design);
+        scenario.plant = self.plant.map_or(scenario.plant, Into::into);
+        scenario.design = self.design.map_or(scenario.design, Into::into);
         scenario.ts = self.ts.unwrap_or(scenario.ts);
-        scenario.ball = self.ball.unwrap_or(scenario.ball);
+        scenario.ball = self.ball.map_or(scenario.ball, Into::into);
     }
 }
 
@@ -208,7 +209,7 @@ impl From<ScenarioError> for Failure {
 }
 
 /// Entry point of the binary.
-pub fn main() -> ExitCode {
+pub(crate) fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -491,7 +492,7 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), Failure> {
 }
 
 /// Time outside the beam, s: samples with `|x| > L` times `Ts`.
-fn time_off_beam(run: &crate::sim::Run, ball: usize, half: Real, ts: Real) -> Real {
+fn time_off_beam(run: &colift::sim::Run, ball: usize, half: Real, ts: Real) -> Real {
     run.samples
         .iter()
         .filter(|s| s.x[ball].abs() > half)
@@ -555,12 +556,12 @@ fn sweep_slack(setup: Setup, out: &Path) -> Result<(), Failure> {
             let (_, run) = sc.execute()?.remove(0);
             let layout = sc.layout();
             let m = Metrics::of(&run, layout, &sc.input_bounds);
-            let ball = layout.position(crate::model::Quantity::BallPosition);
+            let ball = layout.position(colift::model::Quantity::BallPosition);
             let off = time_off_beam(&run, ball, sc.params.half_length, sc.ts);
             infeasible += run
                 .samples
                 .iter()
-                .filter(|s| s.info.status == crate::control::StepStatus::Infeasible)
+                .filter(|s| s.info.status == colift::control::StepStatus::Infeasible)
                 .count();
             cells.extend([
                 format!("{:.2e}", m.final_tracking_error),
@@ -579,7 +580,7 @@ fn sweep_slack(setup: Setup, out: &Path) -> Result<(), Failure> {
     let dir = out.join("sweep-slack");
     write_atomic(&dir.join("sweep.md"), table.markdown().as_bytes()).map_err(internal)?;
     write_json(&dir.join("sweep.json"), &json)?;
-    let plant = setup.plant.unwrap_or_default().name();
+    let plant = setup.plant.map_or(PlantKind::default(), PlantKind::from).name();
     println!("MPC ball-bound softening, fig3 and fig5 on the {plant} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
     print!("{table}");
     println!("\nwrote {}", dir.display());

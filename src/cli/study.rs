@@ -2,13 +2,13 @@
 //! (the study's Table II) and `reproduce` (the report).
 
 use super::{internal, metric_cells, run_columns, write_json, Failure};
-use crate::model::{Ball, Multibody, Quantity, Slips, Variant};
-use crate::report::{
+use colift::model::{Ball, Multibody, Quantity, Slips, Variant};
+use colift::report::{
     run_csv, write_atomic, write_figure, Claim, Experiments, Figure, Metrics, Table, TimingStats,
 };
-use crate::scenario::{builtin, PlantKind, Scenario, BUILTINS};
-use crate::sim::{MultibodyPlant, Simulator, MULTIBODY_TOLERANCES};
-use crate::Real;
+use colift::scenario::{builtin, PlantKind, Scenario, BUILTINS};
+use colift::sim::{MultibodyPlant, Simulator, MULTIBODY_TOLERANCES};
+use colift::Real;
 use std::path::Path;
 
 /// The plant and design-model pairs `compare` and `reproduce` run the study on.
@@ -34,7 +34,7 @@ fn design_name(design: Variant) -> &'static str {
 struct SettingRuns {
     plant: PlantKind,
     design: Variant,
-    experiments: Vec<(Scenario, Vec<(String, crate::sim::Run)>)>,
+    experiments: Vec<(Scenario, Vec<(String, colift::sim::Run)>)>,
 }
 
 impl SettingRuns {
@@ -190,7 +190,7 @@ impl Table2 {
                 bar.inc(1);
             }
             for (spec, r) in sc.runs.iter().zip(reps) {
-                let is_mpc = matches!(spec.controller, crate::scenario::ControllerSpec::Mpc(_));
+                let is_mpc = matches!(spec.controller, colift::scenario::ControllerSpec::Mpc(_));
                 times[usize::from(is_mpc)].push(r);
             }
         }
@@ -288,7 +288,7 @@ pub(super) fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
 }
 
 /// CPU model from /proc/cpuinfo, or the architecture.
-pub fn machine_name() -> String {
+pub(super) fn machine_name() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -330,7 +330,7 @@ fn slip_effects(bar: &indicatif::ProgressBar) -> Result<Vec<SlipEffect>, Failure
         };
         bar.set_message("the study's slips");
         let model = Multibody::with_slips(&sc.params, slips, Ball::Sliding).map_err(internal)?;
-        let poles = crate::lti::sorted_eigenvalues(&model.linearize().map_err(internal)?.minimal.a);
+        let poles = colift::lti::sorted_eigenvalues(&model.linearize().map_err(internal)?.minimal.a);
         let mut plant = MultibodyPlant::new("slips", model, sc.ts, MULTIBODY_TOLERANCES);
         let mut controller = sc.controller(0, &design)?;
         let run = Simulator {
@@ -502,13 +502,13 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     }
     let p = &results[0].experiments[0].0;
     let mpc = p.runs.iter().find_map(|r| match &r.controller {
-        crate::scenario::ControllerSpec::Mpc(m) => Some(m.clone()),
+        colift::scenario::ControllerSpec::Mpc(m) => Some(m.clone()),
         _ => None,
     });
     let softening = match mpc.as_ref().and_then(|m| m.state_bounds.first()) {
         Some(b) => match b.softness {
-            crate::control::Softness::Hard => "hard".to_string(),
-            crate::control::Softness::Soft { l1, quadratic } => {
+            colift::control::Softness::Hard => "hard".to_string(),
+            colift::control::Softness::Soft { l1, quadratic } => {
                 format!("soft: L1 weight {l1}, quadratic weight {quadratic}")
             }
         },

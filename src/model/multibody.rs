@@ -39,7 +39,7 @@ use num_dual::{Dual64, DualNum, HyperDual64};
 use serde::{Deserialize, Serialize};
 
 /// Which model of the system.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Variant {
     /// The study's model: beam kinetic mass counted twice, beam length not enforced.
@@ -49,7 +49,7 @@ pub enum Variant {
 }
 
 /// How the ball moves on the beam.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Ball {
     /// A point mass sliding without friction (the study's ball).

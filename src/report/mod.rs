@@ -4,11 +4,13 @@
 
 mod claims;
 mod metrics;
+#[cfg(feature = "plot")]
 mod plot;
 mod table;
 
 pub use claims::{rise_time, settling_time, Claim, Experiments};
 pub use metrics::{Metrics, MetricsAccumulator, TimingStats};
+#[cfg(feature = "plot")]
 pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
 pub use table::Table;
 

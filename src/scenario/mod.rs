@@ -166,14 +166,13 @@ pub struct Scenario {
 }
 
 /// Which plant advances the state between samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantKind {
     /// The study's linear model, discretized: exact at the samples, crossings interpolated.
     Discrete,
     /// The study's continuous linear model, integrated exactly in 40 sub-steps per hold.
     #[default]
-    #[value(alias = "continuous")]
     #[serde(alias = "continuous")]
     PaperLinear,
     /// The study's nonlinear model (beam kinetic mass twice, no closure), integrated.
