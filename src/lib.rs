@@ -6,8 +6,12 @@
 //! Params -> model::paper_linear | Multibody::linearize -> ContinuousSs -> c2d(Ts) -> DiscreteSs
 //!        -> control::dlqr / control::Mpc::new -> sim::Simulator on a Plant
 //!           (LinearPlant, or MultibodyPlant: the study's or the exact nonlinear model)
-//!        -> report (metrics, claims, figures, CSV)
+//!        -> report (metrics, figures, CSV) -> study (the reference study's claims, REPORT.md)
 //! ```
+//!
+//! Cargo features: `cli` (default) builds the `colift` binary and implies `plot`, the
+//! figures (`report::write_figure`, `study::Study::write_figures`). Without them
+//! (`--no-default-features`) the library has no command-line or plotting dependency.
 //!
 //! ```
 //! use colift::{model::{Params, paper_linear}, lti::c2d, control::dlqr};
@@ -26,6 +30,7 @@ pub mod qp;
 pub mod report;
 pub mod scenario;
 pub mod sim;
+pub mod study;
 
 /// Scalar type used throughout (a trial in f32 is a one-line change).
 pub type Real = f64;

@@ -8,18 +8,18 @@ mod values;
 
 use values::{BallArg, DesignArg, PlantArg};
 
+use clap::{Parser, Subcommand};
 use colift::control::dlqr;
 use colift::control::Softness;
 use colift::lti::c2d;
 use colift::model::{paper_linear, Layout, Params};
 use colift::report::{
-    fmt, write_atomic, AtomicFile, CsvWriter, Metrics, MetricsAccumulator, Table, TimingStats,
+    fmt, metric_cells, run_columns, write_atomic, AtomicFile, CsvWriter, Metrics,
+    MetricsAccumulator, Table, TimingStats,
 };
-use colift::scenario::{
-    builtin, load, ControllerSpec, PlantKind, Scenario, ScenarioError, ScenarioFile,
-};
+use colift::scenario::{builtin, load, ControllerSpec, Scenario, ScenarioError, ScenarioFile};
+use colift::study::SweepOptions;
 use colift::Real;
-use clap::{Parser, Subcommand};
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -142,11 +142,18 @@ struct Setup {
 }
 
 impl Setup {
+    /// The library's overrides.
+    fn overrides(&self) -> SweepOptions {
+        SweepOptions {
+            plant: self.plant.map(Into::into),
+            design: self.design.map(Into::into),
+            ts: self.ts,
+            ball: self.ball.map(Into::into),
+        }
+    }
+
     fn apply(&self, scenario: &mut Scenario) {
-        scenario.plant = self.plant.map_or(scenario.plant, Into::into);
-        scenario.design = self.design.map_or(scenario.design, Into::into);
-        scenario.ts = self.ts.unwrap_or(scenario.ts);
-        scenario.ball = self.ball.map_or(scenario.ball, Into::into);
+        self.overrides().apply(scenario);
     }
 }
 
@@ -269,7 +276,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 Ok(())
             }
         },
-        Command::SweepSlack { setup, out } => sweep_slack(setup, &out),
+        Command::SweepSlack { setup, out } => study::sweep_slack(&setup.overrides(), &out),
         Command::Compare { out } => study::compare(&out),
         Command::Reproduce { out, repeat } => study::reproduce(&out, repeat.max(1)),
         Command::Bench { repeat, out } => study::bench(repeat.max(1), &out),
@@ -375,38 +382,6 @@ struct Summary<'a> {
     runs: Vec<RunSummary<'a>>,
 }
 
-fn opt(v: Option<Real>, digits: usize) -> String {
-    v.map_or("-".into(), |t| format!("{t:.digits$}"))
-}
-
-/// Columns of a run's figures in the terminal and Markdown tables, for `n_drones` drones.
-fn run_columns(n_drones: usize) -> Vec<String> {
-    let mut c: Vec<String> = ["1st fall s", "falls", "peak|x| m", "at s"]
-        .map(String::from)
-        .to_vec();
-    for i in 1..=n_drones {
-        c.extend([format!("F{i} min"), format!("F{i} max")]);
-    }
-    c.extend(["F out", "track err m"].map(String::from));
-    c
-}
-
-/// A run's figures under [`run_columns`].
-fn metric_cells(m: &Metrics) -> Vec<String> {
-    let mut cells = vec![
-        opt(m.first_crossing, 2),
-        m.crossings.len().to_string(),
-        format!("{:.3}", m.peak_ball.value),
-        format!("{:.2}", m.peak_ball.t),
-    ];
-    for r in &m.input_range {
-        cells.extend([format!("{:.1}", r[0]), format!("{:.1}", r[1])]);
-    }
-    cells.push(if m.input_bounds_exceeded { "yes" } else { "no" }.into());
-    cells.push(format!("{:.2e}", m.final_tracking_error));
-    cells
-}
-
 /// Runs every run of a scenario, streaming each trajectory to its CSV file (memory does
 /// not grow with the duration: only the step times are kept, 8 bytes a step).
 fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
@@ -489,100 +464,4 @@ fn internal<E: Into<anyhow::Error>>(e: E) -> Failure {
 fn write_json(path: &Path, value: &impl Serialize) -> Result<(), Failure> {
     let json = serde_json::to_string_pretty(value).map_err(internal)?;
     write_atomic(path, json.as_bytes()).map_err(internal)
-}
-
-/// Time outside the beam, s: samples with `|x| > L` times `Ts`.
-fn time_off_beam(run: &colift::sim::Run, ball: usize, half: Real, ts: Real) -> Real {
-    run.samples
-        .iter()
-        .filter(|s| s.x[ball].abs() > half)
-        .count() as Real
-        * ts
-}
-
-fn sweep_slack(setup: Setup, out: &Path) -> Result<(), Failure> {
-    let mut variants: Vec<(String, Softening)> = vec![];
-    for e in 0..=8 {
-        let w = 10f64.powf(1.0 + 0.5 * e as Real);
-        variants.push((
-            format!("L1 w = {w:.3e}"),
-            Softening {
-                slack_l1: Some(w),
-                slack_quadratic: Some(0.0),
-                hard_bound: None,
-                horizon: None,
-                check_feasibility: false,
-            },
-        ));
-    }
-    for h in [1.2, 1.5, 2.0] {
-        variants.push((
-            format!("hard |x| <= {h}"),
-            Softening {
-                slack_l1: None,
-                slack_quadratic: None,
-                hard_bound: Some(h),
-                horizon: None,
-                check_feasibility: false,
-            },
-        ));
-    }
-    let mut table = Table::new([
-        "softening",
-        "fig3 err m",
-        "fig3 falls",
-        "fig3 off s",
-        "fig3 peak",
-        "fig3 min z",
-        "fig5 err m",
-        "fig5 falls",
-        "fig5 off s",
-        "fig5 peak",
-        "fig5 min z",
-        "infeasible",
-    ]);
-    let mut json = vec![];
-    for (label, soft) in &variants {
-        let mut cells = vec![label.clone()];
-        let mut entry = serde_json::Map::new();
-        entry.insert("softening".into(), label.clone().into());
-        let mut infeasible = 0;
-        for name in ["fig3", "fig5"] {
-            let mut sc = builtin(name)?;
-            sc.runs
-                .retain(|r| matches!(r.controller, ControllerSpec::Mpc(_)));
-            setup.apply(&mut sc);
-            soft.apply(&mut sc);
-            let (_, run) = sc.execute()?.remove(0);
-            let layout = sc.layout();
-            let m = Metrics::of(&run, layout, &sc.input_bounds);
-            let ball = layout.position(colift::model::Quantity::BallPosition);
-            let off = time_off_beam(&run, ball, sc.params.half_length, sc.ts);
-            infeasible += run
-                .samples
-                .iter()
-                .filter(|s| s.info.status == colift::control::StepStatus::Infeasible)
-                .count();
-            cells.extend([
-                format!("{:.2e}", m.final_tracking_error),
-                m.crossings.len().to_string(),
-                format!("{off:.1}"),
-                format!("{:.3}", m.peak_ball.value),
-                format!("{:.2}", m.lowest_altitude),
-            ]);
-            entry.insert(name.into(), serde_json::json!({ "final_tracking_error": m.final_tracking_error, "crossings": m.crossings.len(), "time_off_beam": off, "peak_ball": m.peak_ball.value, "lowest_altitude": m.lowest_altitude }));
-        }
-        entry.insert("infeasible_steps".into(), infeasible.into());
-        cells.push(infeasible.to_string());
-        table.row(cells);
-        json.push(serde_json::Value::Object(entry));
-    }
-    let dir = out.join("sweep-slack");
-    write_atomic(&dir.join("sweep.md"), table.markdown().as_bytes()).map_err(internal)?;
-    write_json(&dir.join("sweep.json"), &json)?;
-    let plant = setup.plant.map_or(PlantKind::default(), PlantKind::from).name();
-    println!("MPC ball-bound softening, fig3 and fig5 on the {plant} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
-    print!("{table}");
-    println!("\nwrote {}", dir.display());
-    Ok(())
 }

@@ -1,18 +1,18 @@
-//! Results people and tools read: run metrics, the study's claims checked, figures, CSV
+//! Results people and tools read: run metrics, step-response measures, figures, CSV
 //! trajectories (streamed), JSON summaries, aligned terminal and Markdown tables, all
 //! written atomically (temporary file, then rename).
 
-mod claims;
 mod metrics;
 #[cfg(feature = "plot")]
 mod plot;
+mod response;
 mod table;
 
-pub use claims::{rise_time, settling_time, Claim, Experiments};
 pub use metrics::{Metrics, MetricsAccumulator, TimingStats};
 #[cfg(feature = "plot")]
 pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
-pub use table::Table;
+pub use response::{rise_time, settling_time};
+pub use table::{metric_cells, run_columns, Table};
 
 use crate::model::Layout;
 use crate::sim::Run;

@@ -105,3 +105,33 @@ impl fmt::Display for Table {
         Ok(())
     }
 }
+
+/// Columns of a run's figures in the terminal and Markdown tables, for `n_drones` drones:
+/// first fall, number of falls, peak `|x|` and when, each drone's force range, whether a
+/// force left its bounds, the final tracking error.
+pub fn run_columns(n_drones: usize) -> Vec<String> {
+    let mut c: Vec<String> = ["1st fall s", "falls", "peak|x| m", "at s"]
+        .map(String::from)
+        .to_vec();
+    for i in 1..=n_drones {
+        c.extend([format!("F{i} min"), format!("F{i} max")]);
+    }
+    c.extend(["F out", "track err m"].map(String::from));
+    c
+}
+
+/// A run's figures under [`run_columns`].
+pub fn metric_cells(m: &super::Metrics) -> Vec<String> {
+    let mut cells = vec![
+        m.first_crossing.map_or("-".into(), |t| format!("{t:.2}")),
+        m.crossings.len().to_string(),
+        format!("{:.3}", m.peak_ball.value),
+        format!("{:.2}", m.peak_ball.t),
+    ];
+    for r in &m.input_range {
+        cells.extend([format!("{:.1}", r[0]), format!("{:.1}", r[1])]);
+    }
+    cells.push(if m.input_bounds_exceeded { "yes" } else { "no" }.into());
+    cells.push(format!("{:.2e}", m.final_tracking_error));
+    cells
+}

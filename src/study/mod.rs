@@ -1,0 +1,595 @@
+//! The reference study as a library: its three experiments (fig3, fig4, fig5) in several
+//! settings (plant / design model), the claims checked on every run, the effect of the
+//! study's two slips, Table II (per-step controller time) and the sensitivity to the
+//! softening of the ball bound, each as a typed, serializable result.
+//!
+//! A setting pairs the plant that advances the state with the model the controllers are
+//! designed on; [`Setting::ALL`] is the study's own set-up (`paper-linear/paper`), its
+//! controllers on the exact nonlinear plant (`exact/paper`), and controllers designed on
+//! the exact model's linearization (`exact/exact`). [`reproduce`] runs them and returns a
+//! [`Study`]; `REPORT.md` is [`Study::markdown`] and `summary.json` is the serde form of
+//! the `Study` ([`Study::write`] writes both, with every run's CSV).
+//!
+//! ```
+//! use colift::study::{reproduce, Setting, StudyOptions};
+//! // The study's own set-up alone, without Table II or the slips (the full study is
+//! // `StudyOptions::default()`).
+//! let options = StudyOptions { settings: vec![Setting::STUDY], timing_repeat: 0, slips: false };
+//! let study = reproduce(&options, &mut |_| {}).unwrap();
+//! let fig3_lqr = &study.settings[0].claims[0];
+//! assert_eq!(fig3_lqr.id.as_str(), "fig3-lqr-falls");
+//! assert!(!fig3_lqr.reproduced); // the ball falls at 0.79 s, not 1.75 s
+//! assert!(study.markdown().contains("## The study's claims on the study's model"));
+//! let json = serde_json::to_value(&study).unwrap(); // summary.json
+//! assert_eq!(json["settings"][0]["plant"], "paper-linear");
+//! ```
+
+mod claims;
+mod render;
+mod setup;
+mod slips;
+mod sweep;
+mod timing;
+
+pub use claims::{
+    check_claims, Checker, Claim, ClaimId, ClaimValue, Evidence, RunView, Verdict, CHECKERS,
+    CROSSING_TOLERANCE,
+};
+pub use render::{
+    claims_by_setting, claims_short, claims_table, compare_markdown, runs_table, slips_table,
+    TIMING_BEGIN, TIMING_END,
+};
+pub use setup::SetUp;
+pub use slips::{slip_effects, SlipEffect};
+pub use sweep::{sweep_slack, SlackSweep, SweepFigures, SweepOptions, SweepRow, SweepSoftening};
+pub use timing::{machine_name, Table2, STUDY_TABLE2_MS};
+
+use crate::model::{MultibodyError, ParamError, Variant};
+use crate::report::{run_csv, write_atomic, Metrics};
+use crate::scenario::{builtin, PlantKind, Scenario, ScenarioError};
+use crate::sim::Run;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// What went wrong while running or writing the study.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// A scenario could not be built or run.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The multibody model of a slip could not be built or linearized.
+    #[error("the slips' model: {0}")]
+    Multibody(#[from] MultibodyError),
+    /// The parameters of a slip's model are invalid.
+    #[error("the slips' model: {0}")]
+    Params(#[from] ParamError),
+    /// A built-in scenario's runs are not the experiment's (a programming error caught at
+    /// run time instead of a wrong claim).
+    #[error("scenario `{scenario}`: run {index} is `{found}`, the study expects `{expected}`")]
+    RunMismatch {
+        /// The scenario.
+        scenario: String,
+        /// Index of the run.
+        index: usize,
+        /// Its label.
+        found: String,
+        /// The label of the experiment's run at that index.
+        expected: String,
+    },
+    /// A file could not be written.
+    #[error("writing {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A JSON document could not be formed.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A figure could not be drawn or written.
+    #[cfg(feature = "plot")]
+    #[error(transparent)]
+    Plot(#[from] crate::report::PlotError),
+}
+
+/// One of the study's experiments (DESIGN.md section 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Experiment {
+    /// LQR and MPC from the study's start, 30 s.
+    Fig3,
+    /// LQR with three input weights, each with and without saturation, 30 s.
+    Fig4,
+    /// MPC and saturated LQR with disturbances and reference steps, 50 s.
+    Fig5,
+}
+
+impl Experiment {
+    /// Every experiment, in the study's order.
+    pub const ALL: [Experiment; 3] = [Experiment::Fig3, Experiment::Fig4, Experiment::Fig5];
+
+    /// Name of the built-in scenario (`fig3`, ..).
+    pub fn name(self) -> &'static str {
+        match self {
+            Experiment::Fig3 => "fig3",
+            Experiment::Fig4 => "fig4",
+            Experiment::Fig5 => "fig5",
+        }
+    }
+
+    /// The built-in scenario.
+    pub fn scenario(self) -> Result<Scenario, ScenarioError> {
+        builtin(self.name())
+    }
+
+    /// The experiment's runs, in the order of its scenario's runs.
+    pub fn runs(self) -> Vec<RunKey> {
+        match self {
+            Experiment::Fig3 => vec![RunKey::Fig3Lqr, RunKey::Fig3Mpc],
+            Experiment::Fig4 => LqrWeight::ALL
+                .into_iter()
+                .flat_map(|weight| {
+                    [false, true].map(|saturated| RunKey::Fig4Lqr { weight, saturated })
+                })
+                .collect(),
+            Experiment::Fig5 => vec![RunKey::Fig5Mpc, RunKey::Fig5LqrSat],
+        }
+    }
+}
+
+/// fig4's LQR input weights `R = r I`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub enum LqrWeight {
+    /// `r = 0.008`.
+    R0008,
+    /// `r = 0.004` (the study's design).
+    R0004,
+    /// `r = 0.001`.
+    R0001,
+}
+
+impl LqrWeight {
+    /// In the study's order.
+    pub const ALL: [LqrWeight; 3] = [LqrWeight::R0008, LqrWeight::R0004, LqrWeight::R0001];
+
+    /// The weight `r`.
+    pub fn value(self) -> crate::Real {
+        match self {
+            LqrWeight::R0008 => 0.008,
+            LqrWeight::R0004 => 0.004,
+            LqrWeight::R0001 => 0.001,
+        }
+    }
+}
+
+/// A run of the study, by experiment and controller (never by its label).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub enum RunKey {
+    /// fig3's LQR (`R = 0.004 I`).
+    Fig3Lqr,
+    /// fig3's MPC.
+    Fig3Mpc,
+    /// One of fig4's LQRs.
+    Fig4Lqr {
+        /// Its input weight.
+        weight: LqrWeight,
+        /// Whether its input is clipped to the bounds.
+        saturated: bool,
+    },
+    /// fig5's MPC.
+    Fig5Mpc,
+    /// fig5's saturated LQR.
+    Fig5LqrSat,
+}
+
+impl RunKey {
+    /// The experiment the run belongs to.
+    pub fn experiment(self) -> Experiment {
+        match self {
+            RunKey::Fig3Lqr | RunKey::Fig3Mpc => Experiment::Fig3,
+            RunKey::Fig4Lqr { .. } => Experiment::Fig4,
+            RunKey::Fig5Mpc | RunKey::Fig5LqrSat => Experiment::Fig5,
+        }
+    }
+
+    /// The run's label in its built-in scenario (`lqr`, `lqr-r0.004-sat`, ..).
+    pub fn label(self) -> String {
+        match self {
+            RunKey::Fig3Lqr => "lqr".into(),
+            RunKey::Fig3Mpc | RunKey::Fig5Mpc => "mpc".into(),
+            RunKey::Fig4Lqr { weight, saturated } => format!(
+                "lqr-r{}{}",
+                weight.value(),
+                if saturated { "-sat" } else { "" }
+            ),
+            RunKey::Fig5LqrSat => "lqr-sat".into(),
+        }
+    }
+}
+
+/// A plant and the model its controllers are designed on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Setting {
+    /// The plant that advances the state.
+    pub plant: PlantKind,
+    /// The design model.
+    pub design: Variant,
+}
+
+impl Setting {
+    /// The study's own set-up: its linear model as plant and design model.
+    pub const STUDY: Setting = Setting {
+        plant: PlantKind::PaperLinear,
+        design: Variant::Paper,
+    };
+    /// The study's controllers on the exact nonlinear plant.
+    pub const EXACT_PLANT: Setting = Setting {
+        plant: PlantKind::Exact,
+        design: Variant::Paper,
+    };
+    /// Controllers designed on the exact model's linearization, on the exact plant.
+    pub const EXACT_DESIGN: Setting = Setting {
+        plant: PlantKind::Exact,
+        design: Variant::Exact,
+    };
+    /// The settings `colift compare` and `colift reproduce` run.
+    pub const ALL: [Setting; 3] = [Setting::STUDY, Setting::EXACT_PLANT, Setting::EXACT_DESIGN];
+
+    /// Short name, plant / design: `exact/paper`.
+    pub fn name(self) -> String {
+        format!("{}/{}", self.plant.name(), design_name(self.design))
+    }
+
+    /// Folder name of the setting's CSV files: `exact-paper`.
+    pub fn folder(self) -> String {
+        format!("{}-{}", self.plant.name(), design_name(self.design))
+    }
+
+    /// File stem of an experiment's figure: the study's set-up keeps the experiment's
+    /// name; the exact plant adds `-exact`, and `-exact-design` with the exact design.
+    pub fn figure_stem(self, experiment: Experiment) -> String {
+        let name = experiment.name();
+        match (self.plant, self.design) {
+            (PlantKind::Exact, Variant::Paper) => format!("{name}-exact"),
+            (PlantKind::Exact, Variant::Exact) => format!("{name}-exact-design"),
+            _ => name.to_string(),
+        }
+    }
+}
+
+/// Name of a design model as on the command line.
+pub fn design_name(design: Variant) -> &'static str {
+    match design {
+        Variant::Paper => "paper",
+        Variant::Exact => "exact",
+    }
+}
+
+/// What [`reproduce`] runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyOptions {
+    /// The settings, each running every experiment.
+    pub settings: Vec<Setting>,
+    /// Repetitions of Table II's timing runs (0: no Table II).
+    pub timing_repeat: usize,
+    /// Whether to measure the effect of each slip alone.
+    pub slips: bool,
+}
+
+impl Default for StudyOptions {
+    /// The whole study: every setting, the slips, Table II over 20 repetitions.
+    fn default() -> Self {
+        StudyOptions {
+            settings: Setting::ALL.to_vec(),
+            timing_repeat: 20,
+            slips: true,
+        }
+    }
+}
+
+impl StudyOptions {
+    /// Units of work [`reproduce`] reports through its progress callback.
+    pub fn work(&self) -> usize {
+        self.settings.len() * Experiment::ALL.len()
+            + if self.slips {
+                slips::SLIP_CASES.len()
+            } else {
+                0
+            }
+            + 2 * self.timing_repeat
+    }
+}
+
+/// One unit of work done, for a progress display.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// What is being done (`fig3 exact/paper`, ..).
+    pub message: String,
+}
+
+/// One run of an experiment in a setting, with its figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    /// Which run.
+    #[serde(skip)]
+    pub key: RunKey,
+    /// Scenario name.
+    pub scenario: String,
+    /// Run label.
+    pub run: String,
+    /// Figures of merit.
+    pub metrics: Metrics,
+    /// What the plant changed to make states consistent (start, events).
+    pub notes: Vec<String>,
+    /// Why the run stopped before its end, if it did.
+    pub stopped: Option<String>,
+    /// The trajectory (in the CSV files, not in the summary).
+    #[serde(skip)]
+    pub trajectory: Run,
+}
+
+/// Every experiment of one setting, run, and the claims checked on them.
+#[derive(Debug, Clone, Serialize)]
+pub struct SettingResult {
+    /// The plant.
+    pub plant: PlantKind,
+    /// The design model.
+    pub design: Variant,
+    /// The claims these runs can check.
+    pub claims: Vec<Claim>,
+    /// Every run, experiment by experiment.
+    pub runs: Vec<RunResult>,
+    /// The scenarios as run (plant and design set), in [`Experiment::ALL`] order.
+    #[serde(skip)]
+    pub scenarios: Vec<(Experiment, Scenario)>,
+}
+
+impl SettingResult {
+    /// The setting.
+    pub fn setting(&self) -> Setting {
+        Setting {
+            plant: self.plant,
+            design: self.design,
+        }
+    }
+
+    /// A run by key.
+    pub fn run(&self, key: RunKey) -> Option<&RunResult> {
+        self.runs.iter().find(|r| r.key == key)
+    }
+
+    /// The scenario of an experiment, as run.
+    pub fn scenario(&self, experiment: Experiment) -> Option<&Scenario> {
+        self.scenarios
+            .iter()
+            .find(|(e, _)| *e == experiment)
+            .map(|(_, s)| s)
+    }
+
+    /// The runs of an experiment, in its scenario's order.
+    pub fn runs_of(&self, experiment: Experiment) -> impl Iterator<Item = &RunResult> {
+        self.runs
+            .iter()
+            .filter(move |r| r.key.experiment() == experiment)
+    }
+}
+
+/// The study, reproduced: `summary.json` is its serde form, `REPORT.md` its
+/// [`Study::markdown`].
+#[derive(Debug, Clone, Serialize)]
+pub struct Study {
+    /// colift's version.
+    pub colift_version: &'static str,
+    /// The set-up, read from the scenarios.
+    pub setup: SetUp,
+    /// Every setting's runs and claims.
+    pub settings: Vec<SettingResult>,
+    /// The effect of each slip alone (empty if not measured).
+    pub slips: Vec<SlipEffect>,
+    /// The figure files, relative to the output folder (PNG; an SVG beside each).
+    pub figures: Vec<String>,
+    /// Table II (machine-dependent), if measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub timing: Option<Table2>,
+}
+
+/// Runs every experiment in `setting`, checks the claims.
+pub fn run_setting(
+    setting: Setting,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<SettingResult, StudyError> {
+    let mut runs = vec![];
+    let mut scenarios = vec![];
+    for experiment in Experiment::ALL {
+        progress(Progress {
+            message: format!("{} {}", experiment.name(), setting.name()),
+        });
+        let mut sc = experiment.scenario()?;
+        sc.plant = setting.plant;
+        sc.design = setting.design;
+        let keys = experiment.runs();
+        for (index, spec) in sc.runs.iter().enumerate() {
+            let expected = keys.get(index).map(|k| k.label());
+            if expected.as_deref() != Some(spec.label.as_str()) {
+                return Err(StudyError::RunMismatch {
+                    scenario: sc.name.clone(),
+                    index,
+                    found: spec.label.clone(),
+                    expected: expected.unwrap_or_else(|| "no run".into()),
+                });
+            }
+        }
+        for ((label, run), key) in sc.execute()?.into_iter().zip(keys) {
+            runs.push(RunResult {
+                key,
+                scenario: sc.name.clone(),
+                run: label,
+                metrics: Metrics::of(&run, sc.layout(), &sc.input_bounds),
+                notes: run.notes.iter().map(|n| n.to_string()).collect(),
+                stopped: run.stopped.as_ref().map(|s| s.to_string()),
+                trajectory: run,
+            });
+        }
+        scenarios.push((experiment, sc));
+    }
+    let mut evidence = Evidence::default();
+    for r in &runs {
+        if let Some((_, sc)) = scenarios.iter().find(|(e, _)| *e == r.key.experiment()) {
+            evidence.insert(r.key, &r.trajectory, sc.layout(), &sc.input_bounds);
+        }
+    }
+    let claims = check_claims(&evidence);
+    Ok(SettingResult {
+        plant: setting.plant,
+        design: setting.design,
+        claims,
+        runs,
+        scenarios,
+    })
+}
+
+/// Reproduces the study as `options` say, reporting each unit of work
+/// ([`StudyOptions::work`] in all) to `progress`.
+pub fn reproduce(
+    options: &StudyOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Study, StudyError> {
+    let settings = options
+        .settings
+        .iter()
+        .map(|&s| run_setting(s, progress))
+        .collect::<Result<Vec<_>, _>>()?;
+    let slips = if options.slips {
+        slip_effects(progress)?
+    } else {
+        vec![]
+    };
+    let timing = match options.timing_repeat {
+        0 => None,
+        n => Some(Table2::measure(n, progress)?),
+    };
+    let figures = settings
+        .iter()
+        .flat_map(|s| {
+            Experiment::ALL.map(|e| format!("figures/{}.png", s.setting().figure_stem(e)))
+        })
+        .collect();
+    Ok(Study {
+        colift_version: env!("CARGO_PKG_VERSION"),
+        setup: SetUp::of(&Experiment::Fig3.scenario()?, &Experiment::Fig4.scenario()?),
+        settings,
+        slips,
+        figures,
+        timing,
+    })
+}
+
+/// Writes `value` as pretty JSON, atomically.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), StudyError> {
+    let json = serde_json::to_string_pretty(value)?;
+    write(path, json.as_bytes())
+}
+
+/// Writes `bytes` atomically, naming the file in an error.
+fn write(path: &Path, bytes: &[u8]) -> Result<(), StudyError> {
+    write_atomic(path, bytes).map_err(|source| StudyError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes every run's trajectory as `dir/<plant>-<design>/<scenario>/<run>.csv`.
+pub fn write_run_csvs(settings: &[SettingResult], dir: &Path) -> Result<(), StudyError> {
+    for set in settings {
+        let sub = dir.join(set.setting().folder());
+        for r in &set.runs {
+            if let Some(sc) = set.scenario(r.key.experiment()) {
+                let path = sub.join(&r.scenario).join(format!("{}.csv", r.run));
+                write(&path, run_csv(sc.layout(), &r.trajectory).as_bytes())?;
+            }
+        }
+    }
+    Ok(())
+}
+
+impl Study {
+    /// Writes `REPORT.md`, `summary.json` and every run's CSV under `runs/` into `out`
+    /// (the figures the report links are [`Study::write_figures`]).
+    pub fn write(&self, out: &Path) -> Result<(), StudyError> {
+        write_run_csvs(&self.settings, &out.join("runs"))?;
+        write(&out.join("REPORT.md"), self.markdown().as_bytes())?;
+        write_json(&out.join("summary.json"), self)
+    }
+
+    /// Draws every experiment of every setting as `out/figures/<stem>.png` and `.svg`.
+    #[cfg(feature = "plot")]
+    pub fn write_figures(
+        &self,
+        out: &Path,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(), StudyError> {
+        for set in &self.settings {
+            for (experiment, sc) in &set.scenarios {
+                let stem = set.setting().figure_stem(*experiment);
+                progress(Progress {
+                    message: format!("figure {stem}"),
+                });
+                let runs: Vec<(&str, &Run)> = set
+                    .runs_of(*experiment)
+                    .map(|r| (r.run.as_str(), &r.trajectory))
+                    .collect();
+                let fig = crate::report::Figure {
+                    title: format!(
+                        "{}: plant {}, controllers designed on the {} model",
+                        sc.name,
+                        set.plant.name(),
+                        design_name(set.design)
+                    ),
+                    layout: sc.layout(),
+                    half_length: sc.params.half_length,
+                    bounds: &sc.input_bounds,
+                    runs,
+                    events: event_times(sc),
+                };
+                crate::report::write_figure(&out.join("figures").join(&stem), &fig)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Distinct times of a scenario's events.
+#[cfg(feature = "plot")]
+fn event_times(sc: &Scenario) -> Vec<crate::Real> {
+    let mut t: Vec<crate::Real> = sc.events.iter().map(|e| e.t).collect();
+    t.dedup();
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_run_key_names_its_built_in_run() {
+        for e in Experiment::ALL {
+            let sc = e.scenario().unwrap();
+            let labels: Vec<String> = sc.runs.iter().map(|r| r.label.clone()).collect();
+            let keys: Vec<String> = e.runs().into_iter().map(RunKey::label).collect();
+            assert_eq!(labels, keys, "{}", e.name());
+            assert!(e.runs().iter().all(|k| k.experiment() == e));
+        }
+    }
+
+    #[test]
+    fn settings_name_their_files() {
+        assert_eq!(Setting::EXACT_PLANT.name(), "exact/paper");
+        assert_eq!(Setting::EXACT_DESIGN.folder(), "exact-exact");
+        assert_eq!(Setting::STUDY.figure_stem(Experiment::Fig4), "fig4");
+        assert_eq!(
+            Setting::EXACT_DESIGN.figure_stem(Experiment::Fig5),
+            "fig5-exact-design"
+        );
+    }
+}

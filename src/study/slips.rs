@@ -1,0 +1,78 @@
+//! The effect of each of the study's slips alone: the linearization's unstable pole
+//! (`max Re(s)`, the ball's divergence) and swing frequency (`max Im(s)`), and fig3's LQR,
+//! designed on the study's model as in the study, run on the nonlinear plant with just
+//! those slips.
+
+use super::{Experiment, Progress, RunKey, StudyError};
+use crate::model::{Ball, Multibody, Quantity, Slips};
+use crate::report::Metrics;
+use crate::sim::{MultibodyPlant, Simulator, MULTIBODY_TOLERANCES};
+use crate::Real;
+use serde::Serialize;
+
+/// The four cases, the study's model first: (beam kinetic mass doubled, chain open).
+pub(super) const SLIP_CASES: [(bool, bool); 4] =
+    [(true, true), (false, true), (true, false), (false, false)];
+
+/// One combination of slips and what it does.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SlipEffect {
+    /// Which slips are on.
+    pub slips: Slips,
+    /// Largest real part of the linearization's poles, 1/s (the ball's divergence).
+    pub unstable_pole: Real,
+    /// Largest imaginary part, rad/s (the load's swing).
+    pub swing_frequency: Real,
+    /// fig3 LQR on that plant: first fall, s.
+    pub lqr_first_fall: Option<Real>,
+    /// Its peak `|x|`, m.
+    pub lqr_peak_ball: Real,
+    /// Its smallest F1, N.
+    pub lqr_f1_min: Real,
+}
+
+/// Measures every case of [`SLIP_CASES`], reporting each to `progress`.
+pub fn slip_effects(progress: &mut dyn FnMut(Progress)) -> Result<Vec<SlipEffect>, StudyError> {
+    let mut sc = Experiment::Fig3.scenario()?;
+    let lqr = RunKey::Fig3Lqr.label();
+    sc.runs.retain(|r| r.label == lqr);
+    let design = sc.design(sc.ts)?;
+    let layout = sc.layout();
+    let mut out = vec![];
+    for (double_beam_mass, open_chain) in SLIP_CASES {
+        progress(Progress {
+            message: "the study's slips".into(),
+        });
+        let slips = Slips {
+            double_beam_mass,
+            open_chain,
+        };
+        let model = Multibody::with_slips(&sc.params, slips, Ball::Sliding)?;
+        let poles = crate::lti::sorted_eigenvalues(&model.linearize()?.minimal.a);
+        let mut plant = MultibodyPlant::new("slips", model, sc.ts, MULTIBODY_TOLERANCES);
+        let mut controller = sc.controller(0, &design)?;
+        let run = Simulator {
+            plant: &mut plant,
+            controller: controller.as_mut(),
+            ts: sc.ts,
+            ball: (
+                layout.position(Quantity::BallPosition),
+                sc.params.half_length,
+            ),
+        }
+        .run(&sc.x0, &sc.x_ref, sc.duration, &sc.events);
+        let m = Metrics::of(&run, layout, &sc.input_bounds);
+        out.push(SlipEffect {
+            slips,
+            unstable_pole: poles
+                .iter()
+                .map(|p| p.re)
+                .fold(Real::NEG_INFINITY, Real::max),
+            swing_frequency: poles.iter().map(|p| p.im).fold(0.0, Real::max),
+            lqr_first_fall: m.first_crossing,
+            lqr_peak_ball: m.peak_ball.value,
+            lqr_f1_min: m.input_range.first().map_or(Real::NAN, |r| r[0]),
+        });
+    }
+    Ok(out)
+}
