@@ -22,6 +22,9 @@
 //! assert!(study.markdown().contains("## The study's claims on the study's model"));
 //! let json = serde_json::to_value(&study).unwrap(); // summary.json
 //! assert_eq!(json["settings"][0]["plant"], "paper-linear");
+//! let dir = tempfile::tempdir().unwrap();
+//! study.write(dir.path()).unwrap(); // REPORT.md, summary.json, runs/<setting>/<scenario>/<run>.csv
+//! assert!(dir.path().join("runs/paper-linear-paper/fig5/mpc.csv").is_file());
 //! ```
 
 mod claims;
