@@ -431,8 +431,8 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
             label,
             csv: csv_name,
             metrics: m,
-            notes: run.notes.clone(),
-            stopped: run.stopped.clone(),
+            notes: run.notes.iter().map(|n| n.to_string()).collect(),
+            stopped: run.stopped.as_ref().map(|s| s.to_string()),
             timing: TimingStats::from_ns(&ns),
         });
     }

@@ -304,7 +304,7 @@ impl StudyOptions {
     }
 }
 
-/// One unit of work done, for a progress display.
+/// One unit of work, reported as it starts (for a progress display).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Progress {
     /// What is being done (`fig3 exact/paper`, ..).
@@ -332,6 +332,15 @@ pub struct RunResult {
     pub trajectory: Run,
 }
 
+/// An experiment's scenario as a setting runs it.
+#[derive(Debug, Clone)]
+pub struct ExperimentScenario {
+    /// The experiment.
+    pub experiment: Experiment,
+    /// Its built-in scenario with the setting's plant and design model.
+    pub scenario: Scenario,
+}
+
 /// Every experiment of one setting, run, and the claims checked on them.
 #[derive(Debug, Clone, Serialize)]
 pub struct SettingResult {
@@ -345,7 +354,7 @@ pub struct SettingResult {
     pub runs: Vec<RunResult>,
     /// The scenarios as run (plant and design set), in [`Experiment::ALL`] order.
     #[serde(skip)]
-    pub scenarios: Vec<(Experiment, Scenario)>,
+    pub scenarios: Vec<ExperimentScenario>,
 }
 
 impl SettingResult {
@@ -366,8 +375,8 @@ impl SettingResult {
     pub fn scenario(&self, experiment: Experiment) -> Option<&Scenario> {
         self.scenarios
             .iter()
-            .find(|(e, _)| *e == experiment)
-            .map(|(_, s)| s)
+            .find(|s| s.experiment == experiment)
+            .map(|s| &s.scenario)
     }
 
     /// The runs of an experiment, in its scenario's order.
@@ -434,11 +443,18 @@ pub fn run_setting(
                 trajectory: run,
             });
         }
-        scenarios.push((experiment, sc));
+        scenarios.push(ExperimentScenario {
+            experiment,
+            scenario: sc,
+        });
     }
     let mut evidence = Evidence::default();
     for r in &runs {
-        if let Some((_, sc)) = scenarios.iter().find(|(e, _)| *e == r.key.experiment()) {
+        if let Some(sc) = scenarios
+            .iter()
+            .find(|s| s.experiment == r.key.experiment())
+            .map(|s| &s.scenario)
+        {
             evidence.insert(r.key, &r.trajectory, sc.layout(), &sc.input_bounds);
         }
     }
@@ -533,7 +549,11 @@ impl Study {
         progress: &mut dyn FnMut(Progress),
     ) -> Result<(), StudyError> {
         for set in &self.settings {
-            for (experiment, sc) in &set.scenarios {
+            for ExperimentScenario {
+                experiment,
+                scenario: sc,
+            } in &set.scenarios
+            {
                 let stem = set.setting().figure_stem(*experiment);
                 progress(Progress {
                     message: format!("figure {stem}"),

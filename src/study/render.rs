@@ -132,8 +132,8 @@ pub fn slips_table(slips: &[SlipEffect]) -> Table {
 fn consistency_notes(settings: &[SettingResult]) -> String {
     let mut notes = String::new();
     for set in settings {
-        for (experiment, _) in &set.scenarios {
-            if let Some(run) = set.runs_of(*experiment).next() {
+        for s in &set.scenarios {
+            if let Some(run) = set.runs_of(s.experiment).next() {
                 for n in &run.notes {
                     notes.push_str(&format!(
                         "- {} {}: {n}\n",
@@ -263,11 +263,11 @@ impl Study {
             .settings
             .iter()
             .flat_map(|set| {
-                set.scenarios.iter().map(move |(e, sc)| {
-                    let stem = set.setting().figure_stem(*e);
+                set.scenarios.iter().map(move |s| {
+                    let stem = set.setting().figure_stem(s.experiment);
                     format!(
                         "- {} on {}: [PNG](figures/{stem}.png), [SVG](figures/{stem}.svg)\n",
-                        sc.name,
+                        s.scenario.name,
                         set.setting().name()
                     )
                 })
