@@ -43,7 +43,7 @@ pub use render::{
     TIMING_BEGIN, TIMING_END,
 };
 pub use setup::SetUp;
-pub use slips::{slip_effects, SlipEffect};
+pub use slips::{slip_effects, SlipEffect, SLIP_CASES};
 pub use sweep::{sweep_slack, SlackSweep, SweepFigures, SweepOptions, SweepRow, SweepSoftening};
 pub use timing::{machine_name, Table2, STUDY_TABLE2_MS};
 
@@ -534,7 +534,7 @@ pub fn write_run_csvs(settings: &[SettingResult], dir: &Path) -> Result<(), Stud
 
 impl Study {
     /// Writes `REPORT.md`, `summary.json` and every run's CSV under `runs/` into `out`
-    /// (the figures the report links are [`Study::write_figures`]).
+    /// (the figures the report links are `Study::write_figures`, feature `plot`).
     pub fn write(&self, out: &Path) -> Result<(), StudyError> {
         write_run_csvs(&self.settings, &out.join("runs"))?;
         write(&out.join("REPORT.md"), self.markdown().as_bytes())?;
@@ -603,6 +603,24 @@ mod tests {
             assert_eq!(labels, keys, "{}", e.name());
             assert!(e.runs().iter().all(|k| k.experiment() == e));
         }
+    }
+
+    #[test]
+    fn progress_reports_every_unit_of_work_once() {
+        let options = StudyOptions {
+            settings: vec![Setting::STUDY],
+            timing_repeat: 1,
+            slips: false,
+        };
+        let mut messages = vec![];
+        let study = reproduce(&options, &mut |p| messages.push(p.message)).unwrap();
+        assert_eq!(messages.len(), options.work(), "{messages:?}");
+        assert_eq!(messages[0], "fig3 paper-linear/paper");
+        let t2 = study.timing.as_ref().unwrap();
+        // fig3 (150 steps) and fig5 (250 steps): one LQR and one MPC run each.
+        assert_eq!((t2.lqr.steps, t2.mpc.steps), (400, 400));
+        assert_eq!(study.figures.len(), 3);
+        assert!(study.markdown().contains(TIMING_BEGIN));
     }
 
     #[test]

@@ -10,9 +10,25 @@ use crate::sim::{MultibodyPlant, Simulator, MULTIBODY_TOLERANCES};
 use crate::Real;
 use serde::Serialize;
 
-/// The four cases, the study's model first: (beam kinetic mass doubled, chain open).
-pub(super) const SLIP_CASES: [(bool, bool); 4] =
-    [(true, true), (false, true), (true, false), (false, false)];
+/// The four cases, the study's model first.
+pub const SLIP_CASES: [Slips; 4] = [
+    Slips {
+        double_beam_mass: true,
+        open_chain: true,
+    },
+    Slips {
+        double_beam_mass: false,
+        open_chain: true,
+    },
+    Slips {
+        double_beam_mass: true,
+        open_chain: false,
+    },
+    Slips {
+        double_beam_mass: false,
+        open_chain: false,
+    },
+];
 
 /// One combination of slips and what it does.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -39,14 +55,10 @@ pub fn slip_effects(progress: &mut dyn FnMut(Progress)) -> Result<Vec<SlipEffect
     let design = sc.design(sc.ts)?;
     let layout = sc.layout();
     let mut out = vec![];
-    for (double_beam_mass, open_chain) in SLIP_CASES {
+    for slips in SLIP_CASES {
         progress(Progress {
             message: "the study's slips".into(),
         });
-        let slips = Slips {
-            double_beam_mass,
-            open_chain,
-        };
         let model = Multibody::with_slips(&sc.params, slips, Ball::Sliding)?;
         let poles = crate::lti::sorted_eigenvalues(&model.linearize()?.minimal.a);
         let mut plant = MultibodyPlant::new("slips", model, sc.ts, MULTIBODY_TOLERANCES);
