@@ -42,7 +42,7 @@ pub use render::{
     claims_by_setting, claims_short, claims_table, compare_markdown, runs_table, slips_table,
     TIMING_BEGIN, TIMING_END,
 };
-pub use setup::SetUp;
+pub use setup::{BoundSetUp, MpcSetUp, SetUp, StateValue, Weights};
 pub use slips::{slip_effects, SlipEffect, SLIP_CASES};
 pub use sweep::{sweep_slack, SlackSweep, SweepFigures, SweepOptions, SweepRow, SweepSoftening};
 pub use timing::{machine_name, Table2, STUDY_TABLE2_MS};

@@ -16,6 +16,63 @@ pub struct Weights {
     pub r: Vec<Real>,
 }
 
+/// The MPC's set-up: horizon, weights, terminal cost and the first state bound.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MpcSetUp {
+    /// Horizon `N`.
+    pub horizon: usize,
+    /// Diagonal of `Q`.
+    pub q: Vec<Real>,
+    /// Diagonal of `R`.
+    pub r: Vec<Real>,
+    /// The terminal cost, as text (`no terminal cost`, ..).
+    pub terminal: &'static str,
+    /// The ball bound, if any.
+    pub ball_bound: Option<BoundSetUp>,
+}
+
+/// A state bound `lower <= x_i <= upper`, hard or soft.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BoundSetUp {
+    /// State index.
+    pub index: usize,
+    /// Lower bound.
+    pub lower: Real,
+    /// Upper bound.
+    pub upper: Real,
+    /// L1 weight of the slack (`None`: hard).
+    pub l1: Option<Real>,
+    /// Quadratic weight of the slack (`None`: hard).
+    pub quadratic: Option<Real>,
+}
+
+impl MpcSetUp {
+    fn of(m: &MpcSettings) -> Self {
+        MpcSetUp {
+            horizon: m.horizon,
+            q: m.q.clone(),
+            r: m.r.clone(),
+            terminal: match m.terminal {
+                Terminal::None => "no terminal cost",
+                Terminal::Riccati => "Riccati terminal cost",
+            },
+            ball_bound: m.state_bounds.first().map(|b| {
+                let (l1, quadratic) = match b.softness {
+                    Softness::Hard => (None, None),
+                    Softness::Soft { l1, quadratic } => (Some(l1), Some(quadratic)),
+                };
+                BoundSetUp {
+                    index: b.index,
+                    lower: b.lower,
+                    upper: b.upper,
+                    l1,
+                    quadratic,
+                }
+            }),
+        }
+    }
+}
+
 /// A named state component and its value.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StateValue {
@@ -39,7 +96,7 @@ pub struct SetUp {
     /// fig4's LQR input weights `r` (`R = r I`), in order, each once.
     pub fig4_r: Vec<Real>,
     /// fig3's MPC.
-    pub mpc: Option<MpcSettings>,
+    pub mpc: Option<MpcSetUp>,
     /// Input bounds, N (hard).
     pub input_bounds: InputBounds,
     /// Number of states.
@@ -94,7 +151,7 @@ impl SetUp {
             _ => None,
         });
         let mpc = fig3.runs.iter().find_map(|r| match &r.controller {
-            ControllerSpec::Mpc(m) => Some(m.clone()),
+            ControllerSpec::Mpc(m) => Some(MpcSetUp::of(m)),
             _ => None,
         });
         let mut fig4_r: Vec<Real> = vec![];
@@ -154,20 +211,17 @@ impl SetUp {
                     m.horizon,
                     weight(&m.q),
                     weight(&m.r),
-                    match m.terminal {
-                        Terminal::None => "no terminal cost",
-                        Terminal::Riccati => "Riccati terminal cost",
-                    }
+                    m.terminal
                 ),
             ));
         }
-        let softening = match self.mpc.as_ref().and_then(|m| m.state_bounds.first()) {
-            Some(b) => match b.softness {
-                Softness::Hard => "hard".to_string(),
-                Softness::Soft { l1, quadratic } => {
-                    format!("soft: L1 weight {l1}, quadratic weight {quadratic}")
-                }
-            },
+        let softening = match self.mpc.as_ref().and_then(|m| m.ball_bound.as_ref()) {
+            Some(BoundSetUp {
+                l1: Some(l1),
+                quadratic: Some(quadratic),
+                ..
+            }) => format!("soft: L1 weight {l1}, quadratic weight {quadratic}"),
+            Some(_) => "hard".to_string(),
             None => "none".into(),
         };
         rows.push((
