@@ -27,13 +27,22 @@
 use crate::Real;
 use serde::Serialize;
 
+mod problem;
+mod replay;
+
+pub use problem::{Dualization, QpError, QpKkt, QpProblem, QpSolution, RowSoftness};
+pub use replay::{replay, replay_str, QpFile, Replay};
+
 /// Outcome of a solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum QpStatus {
     /// Optimal to the tolerance.
     Solved,
-    /// Stopped at the iteration limit (the multipliers are feasible but not optimal).
+    /// Stopped at the iteration budget: the multipliers are feasible but not optimal; they
+    /// are the best of the iterates in the second half of the budget (smallest hard-row
+    /// violation, then smallest duality gap), never worse than the last one. (Tracking
+    /// every iterate would cost an `O(m)` pass per iteration on the solves that converge.)
     MaxIterations,
     /// A hard row cannot be satisfied together with the others.
     Infeasible,
@@ -53,21 +62,69 @@ pub enum Bound {
 }
 
 /// Solver settings.
+///
+/// A solve may take `budget = min(max_iterations, base_iterations + iterations_per_rank * r)`
+/// active-set changes, `r = min(m, n_primal)` the largest possible size of the free set: a
+/// problem whose optimum has many active rows needs at least one change per active row
+/// from a cold start (measured on the oscillating-masses benchmark: up to about
+/// `2.8 r` changes, so the default `8 r` leaves a margin).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct QpSettings {
-    /// Largest number of active-set changes per solve.
+    /// Hard cap on active-set changes per solve (>= 1).
     pub max_iterations: u32,
-    /// Optimality tolerance on the primal slack of a row, in the row's units.
+    /// Optimality tolerance on the primal slack of a row, in the row's units (finite, > 0).
     pub tolerance: Real,
+    /// Changes allowed whatever the size of the problem.
+    #[serde(default = "default_base_iterations")]
+    pub base_iterations: u32,
+    /// Further changes allowed per unit of the largest free-set size `min(m, n_primal)`.
+    #[serde(default = "default_iterations_per_rank")]
+    pub iterations_per_rank: u32,
+}
+
+fn default_base_iterations() -> u32 {
+    200
+}
+
+fn default_iterations_per_rank() -> u32 {
+    8
 }
 
 impl Default for QpSettings {
     fn default() -> Self {
         QpSettings {
-            max_iterations: 200,
+            max_iterations: 100_000,
             tolerance: 1e-10,
+            base_iterations: default_base_iterations(),
+            iterations_per_rank: default_iterations_per_rank(),
         }
+    }
+}
+
+impl QpSettings {
+    /// Checks every field; the error names the field, its value and what is allowed.
+    pub fn validate(&self) -> Result<(), QpError> {
+        if self.max_iterations == 0 {
+            return Err(QpError::field("max_iterations", 0, ">= 1"));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(QpError::field(
+                "tolerance",
+                self.tolerance,
+                "finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The iteration budget for `m` rows and `n_primal` primal variables (see the type).
+    pub fn budget(&self, m: usize, n_primal: usize) -> u32 {
+        let rank = u32::try_from(m.min(n_primal)).unwrap_or(u32::MAX);
+        self.max_iterations.min(
+            self.base_iterations
+                .saturating_add(self.iterations_per_rank.saturating_mul(rank)),
+        )
     }
 }
 
@@ -101,6 +158,31 @@ pub struct DualBoxQp {
     y: Vec<Real>,
     slack: Vec<Real>,
     col: Vec<Real>,
+    budget: u32,
+    best_lambda: Vec<Real>,
+    best_status: Vec<Bound>,
+}
+
+/// How good an iterate is: its largest hard-row violation, then its duality gap
+/// `sum_i lambda_i s_i + sum_i w_i max(0, -s_i)` (finite `w_i`), which is
+/// `P(z(lambda)) - q(lambda) >= 0`, the primal penalty objective at `z(lambda)` less the
+/// dual objective.
+#[derive(Debug, Clone, Copy)]
+struct Merit {
+    hard_violation: Real,
+    gap: Real,
+}
+
+impl Merit {
+    fn better_than(&self, other: &Merit, tolerance: Real) -> bool {
+        if self.hard_violation < other.hard_violation - tolerance {
+            true
+        } else if self.hard_violation > other.hard_violation + tolerance {
+            false
+        } else {
+            self.gap < other.gap
+        }
+    }
 }
 
 /// `a . b` with four independent partial sums (a float sum in one chain cannot be
@@ -152,6 +234,50 @@ impl DualBoxQp {
             y: vec![0.0; m],
             slack: vec![0.0; m],
             col: vec![0.0; m],
+            budget: settings.budget(m, n_primal),
+            best_lambda: vec![0.0; m],
+            best_status: vec![Bound::Lower; m],
+        }
+    }
+
+    /// The iteration budget of a solve ([`QpSettings::budget`]).
+    pub fn budget(&self) -> u32 {
+        self.budget
+    }
+
+    /// Warm start from given multipliers (clamped to `[0, w_i]`): a multiplier at a bound
+    /// is fixed there, any other is free. Ignores a slice of the wrong length or with a
+    /// value that is not a number.
+    pub fn warm_start(&mut self, lambda: &[Real]) {
+        if lambda.len() != self.m || lambda.iter().any(|v| v.is_nan()) {
+            return;
+        }
+        for (i, &l) in lambda.iter().enumerate() {
+            let l = l.clamp(0.0, self.upper[i]);
+            self.lambda[i] = l;
+            self.status[i] = if l <= 0.0 {
+                Bound::Lower
+            } else if l >= self.upper[i] {
+                Bound::Upper
+            } else {
+                Bound::Free
+            };
+        }
+    }
+
+    fn merit(&self) -> Merit {
+        let (mut hard_violation, mut gap): (Real, Real) = (0.0, 0.0);
+        for ((l, s), w) in self.lambda.iter().zip(&self.slack).zip(&self.upper) {
+            gap += l * s;
+            if w.is_finite() {
+                gap += w * (-s).max(0.0);
+            } else {
+                hard_violation = hard_violation.max(-s);
+            }
+        }
+        Merit {
+            hard_violation,
+            gap,
         }
     }
 
@@ -383,6 +509,7 @@ impl DualBoxQp {
         }
         self.compute_slack(d);
         let mut iterations = 0;
+        let mut best: Option<Merit> = None;
         loop {
             // Newton step on the free multipliers with the others held: the minimizer is
             // y = lambda_W - D_WW^-1 slack_W.
@@ -419,9 +546,25 @@ impl DualBoxQp {
             if self.lambda.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, iterations);
             }
-            if iterations >= self.settings.max_iterations {
+            if iterations >= self.budget {
+                // Keep the best iterate seen (the current one included).
+                let now = self.merit();
+                if best.is_some_and(|b| b.better_than(&now, self.settings.tolerance)) {
+                    self.lambda.copy_from_slice(&self.best_lambda);
+                    self.status.copy_from_slice(&self.best_status);
+                }
                 self.compute_slack(d);
                 return done(QpStatus::MaxIterations, iterations);
+            }
+            // Remember the best iterate only in the second half of the budget: the solves
+            // that converge (nearly all) pay nothing for it.
+            if 2 * iterations >= self.budget {
+                let now = self.merit();
+                if best.is_none_or(|b| now.better_than(&b, self.settings.tolerance)) {
+                    best = Some(now);
+                    self.best_lambda.copy_from_slice(&self.lambda);
+                    self.best_status.copy_from_slice(&self.status);
+                }
             }
             iterations += 1;
             if let Some((pos, bound)) = block {

@@ -7,5 +7,6 @@ mod lqr;
 mod model;
 mod mpc;
 mod multibody;
+mod qp;
 mod report;
 mod sim;
