@@ -23,6 +23,35 @@
 //! falls linearly, until a free multiplier reaches a bound. Each iteration lowers the dual
 //! objective, so under non-degeneracy the method terminates; the iteration count is
 //! bounded all the same. All memory is allocated in [`DualBoxQp::new`].
+//!
+//! The iteration budget scales with the problem ([`QpSettings::budget`]); a solve that
+//! reaches it returns `MaxIterations` with the best multipliers of the late iterates.
+//!
+//! [`QpProblem`] is the primal front door: `H`, `f`, rows `lower <= G z <= upper` (one-sided
+//! where a side is infinite), each row hard or soft (L1 and quadratic weights), dualized by
+//! [`Dualization`], solved in place, and reported as a [`QpSolution`] with KKT residuals
+//! recomputed from the primal solution. A problem saves to JSON and replays ([`QpFile`],
+//! [`replay`]).
+//!
+//! ```
+//! use colift::qp::{QpProblem, QpSettings, QpStatus, RowSoftness};
+//! use nalgebra::{DMatrix, DVector};
+//! // min 1/2 |z|^2 - z_0 - z_1  s.t.  z_0 + z_1 <= 1 (hard): z = (1/2, 1/2).
+//! let mut qp = QpProblem::new(
+//!     DMatrix::identity(2, 2),
+//!     DVector::from_vec(vec![-1.0, -1.0]),
+//!     DMatrix::from_row_slice(1, 2, &[1.0, 1.0]),
+//!     vec![f64::NEG_INFINITY],
+//!     vec![1.0],
+//!     vec![RowSoftness::Hard],
+//!     QpSettings::default(),
+//! )?;
+//! let s = qp.solve();
+//! assert_eq!(s.status(), QpStatus::Solved);
+//! assert!((s.z()[0] - 0.5).abs() < 1e-12 && (s.lambda()[0] - 0.5).abs() < 1e-12);
+//! assert!(s.kkt().max() < 1e-12);
+//! # Ok::<(), colift::qp::QpError>(())
+//! ```
 
 use crate::Real;
 use serde::Serialize;
@@ -40,8 +69,9 @@ pub enum QpStatus {
     /// Optimal to the tolerance.
     Solved,
     /// Stopped at the iteration budget: the multipliers are feasible but not optimal; they
-    /// are the best of the iterates in the second half of the budget (smallest hard-row
-    /// violation, then smallest duality gap), never worse than the last one. (Tracking
+    /// are the best of the iterates in the second half of the budget (smallest duality gap
+    /// `P_W(z) - q(lambda)` of the problem with hard rows as L1 penalties of weight `W`, the
+    /// largest finite weight), never worse than the last one. (Tracking
     /// every iterate would cost an `O(m)` pass per iteration on the solves that converge.)
     MaxIterations,
     /// A hard row cannot be satisfied together with the others.
@@ -159,30 +189,10 @@ pub struct DualBoxQp {
     slack: Vec<Real>,
     col: Vec<Real>,
     budget: u32,
+    /// Weight of a hard row's violation in the merit of an iterate.
+    hard_weight: Real,
     best_lambda: Vec<Real>,
     best_status: Vec<Bound>,
-}
-
-/// How good an iterate is: its largest hard-row violation, then its duality gap
-/// `sum_i lambda_i s_i + sum_i w_i max(0, -s_i)` (finite `w_i`), which is
-/// `P(z(lambda)) - q(lambda) >= 0`, the primal penalty objective at `z(lambda)` less the
-/// dual objective.
-#[derive(Debug, Clone, Copy)]
-struct Merit {
-    hard_violation: Real,
-    gap: Real,
-}
-
-impl Merit {
-    fn better_than(&self, other: &Merit, tolerance: Real) -> bool {
-        if self.hard_violation < other.hard_violation - tolerance {
-            true
-        } else if self.hard_violation > other.hard_violation + tolerance {
-            false
-        } else {
-            self.gap < other.gap
-        }
-    }
 }
 
 /// `a . b` with four independent partial sums (a float sum in one chain cannot be
@@ -218,6 +228,7 @@ impl DualBoxQp {
     pub fn new(dmat: Vec<Real>, upper: Vec<Real>, n_primal: usize, settings: QpSettings) -> Self {
         let m = upper.len();
         assert_eq!(dmat.len(), m * m, "D must be m x m");
+        let hard_weight = upper.iter().copied().filter(|w| w.is_finite()).fold(1.0, Real::max);
         DualBoxQp {
             m,
             max_free: n_primal.min(m),
@@ -235,6 +246,7 @@ impl DualBoxQp {
             slack: vec![0.0; m],
             col: vec![0.0; m],
             budget: settings.budget(m, n_primal),
+            hard_weight,
             best_lambda: vec![0.0; m],
             best_status: vec![Bound::Lower; m],
         }
@@ -265,20 +277,22 @@ impl DualBoxQp {
         }
     }
 
-    fn merit(&self) -> Merit {
-        let (mut hard_violation, mut gap): (Real, Real) = (0.0, 0.0);
+    /// How good an iterate is: the duality gap `P_W(z(lambda)) - q(lambda) =
+    /// sum_i lambda_i s_i + sum_i w_i max(0, -s_i) >= 0` of the penalty problem in which a
+    /// hard row costs `W max(0, -s_i)`, `W` the largest finite weight (at least 1): `P_W`
+    /// at `z(lambda)` less the dual objective, the bound on the suboptimality of `z(lambda)`
+    /// when `W` exceeds the optimal multipliers. (Measured on the oscillating masses with
+    /// the budget cut to 200: the kept iterate has smaller KKT residuals than the last
+    /// one and its `U_0` is as close to the optimum; ranking by hard violation first gave
+    /// a `U_0` further away.)
+    fn merit(&self) -> Real {
+        let mut gap = 0.0;
         for ((l, s), w) in self.lambda.iter().zip(&self.slack).zip(&self.upper) {
             gap += l * s;
-            if w.is_finite() {
-                gap += w * (-s).max(0.0);
-            } else {
-                hard_violation = hard_violation.max(-s);
-            }
+            let weight = if w.is_finite() { *w } else { self.hard_weight };
+            gap += weight * (-s).max(0.0);
         }
-        Merit {
-            hard_violation,
-            gap,
-        }
+        gap
     }
 
     /// Number of rows.
@@ -509,7 +523,7 @@ impl DualBoxQp {
         }
         self.compute_slack(d);
         let mut iterations = 0;
-        let mut best: Option<Merit> = None;
+        let mut best: Option<Real> = None;
         loop {
             // Newton step on the free multipliers with the others held: the minimizer is
             // y = lambda_W - D_WW^-1 slack_W.
@@ -549,7 +563,7 @@ impl DualBoxQp {
             if iterations >= self.budget {
                 // Keep the best iterate seen (the current one included).
                 let now = self.merit();
-                if best.is_some_and(|b| b.better_than(&now, self.settings.tolerance)) {
+                if best.is_some_and(|b| b < now) {
                     self.lambda.copy_from_slice(&self.best_lambda);
                     self.status.copy_from_slice(&self.best_status);
                 }
@@ -560,7 +574,7 @@ impl DualBoxQp {
             // that converge (nearly all) pay nothing for it.
             if 2 * iterations >= self.budget {
                 let now = self.merit();
-                if best.is_none_or(|b| now.better_than(&b, self.settings.tolerance)) {
+                if best.is_none_or(|b| now < b) {
                     best = Some(now);
                     self.best_lambda.copy_from_slice(&self.lambda);
                     self.best_status.copy_from_slice(&self.status);

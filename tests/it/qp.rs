@@ -276,11 +276,15 @@ pub fn closed_loop(
 #[ignore]
 fn convergence_table() {
     for variant in [Variant::Soft, Variant::Hard] {
-        for (n, steps) in [(10, 30), (30, 30), (100, 10)] {
+        for (n, steps) in [(10, 40), (30, 40), (100, 12)] {
             let start = std::env::var("START").map_or(8.0, |s| s.parse().unwrap());
             let mut qp = QpSettings::default();
+            // The base commit's budget: MAXIT=200 PER_RANK=0.
             if let Ok(v) = std::env::var("MAXIT") {
                 qp.max_iterations = v.parse().unwrap();
+            }
+            if let Ok(v) = std::env::var("PER_RANK") {
+                qp.iterations_per_rank = v.parse().unwrap();
             }
             let c = closed_loop(n, steps, variant, qp, 1, start);
             eprintln!("{variant:?} {c:?}");
