@@ -228,7 +228,11 @@ impl DualBoxQp {
     pub fn new(dmat: Vec<Real>, upper: Vec<Real>, n_primal: usize, settings: QpSettings) -> Self {
         let m = upper.len();
         assert_eq!(dmat.len(), m * m, "D must be m x m");
-        let hard_weight = upper.iter().copied().filter(|w| w.is_finite()).fold(1.0, Real::max);
+        let hard_weight = upper
+            .iter()
+            .copied()
+            .filter(|w| w.is_finite())
+            .fold(1.0, Real::max);
         DualBoxQp {
             m,
             max_free: n_primal.min(m),
