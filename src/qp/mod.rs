@@ -23,9 +23,44 @@
 //! falls linearly, until a free multiplier reaches a bound. Each iteration lowers the dual
 //! objective, so under non-degeneracy the method terminates; the iteration count is
 //! bounded all the same. All memory is allocated in [`DualBoxQp::new`].
+//!
+//! The iteration budget scales with the problem ([`QpSettings::budget`]); a solve that
+//! reaches it returns `MaxIterations` with the best multipliers of the late iterates.
+//!
+//! [`QpProblem`] is the primal front door: `H`, `f`, rows `lower <= G z <= upper` (one-sided
+//! where a side is infinite), each row hard or soft (L1 and quadratic weights), dualized by
+//! [`Dualization`], solved in place, and reported as a [`QpSolution`] with KKT residuals
+//! recomputed from the primal solution. A problem saves to JSON and replays ([`QpFile`],
+//! [`replay`]).
+//!
+//! ```
+//! use colift::qp::{QpProblem, QpSettings, QpStatus, RowSoftness};
+//! use nalgebra::{DMatrix, DVector};
+//! // min 1/2 |z|^2 - z_0 - z_1  s.t.  z_0 + z_1 <= 1 (hard): z = (1/2, 1/2).
+//! let mut qp = QpProblem::new(
+//!     DMatrix::identity(2, 2),
+//!     DVector::from_vec(vec![-1.0, -1.0]),
+//!     DMatrix::from_row_slice(1, 2, &[1.0, 1.0]),
+//!     vec![f64::NEG_INFINITY],
+//!     vec![1.0],
+//!     vec![RowSoftness::Hard],
+//!     QpSettings::default(),
+//! )?;
+//! let s = qp.solve();
+//! assert_eq!(s.status(), QpStatus::Solved);
+//! assert!((s.z()[0] - 0.5).abs() < 1e-12 && (s.lambda()[0] - 0.5).abs() < 1e-12);
+//! assert!(s.kkt().max() < 1e-12);
+//! # Ok::<(), colift::qp::QpError>(())
+//! ```
 
 use crate::Real;
 use serde::Serialize;
+
+mod problem;
+mod replay;
+
+pub use problem::{Dualization, QpError, QpKkt, QpProblem, QpSolution, RowSoftness};
+pub use replay::{replay, replay_str, QpFile, Replay};
 
 /// Outcome of a solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -33,7 +68,11 @@ use serde::Serialize;
 pub enum QpStatus {
     /// Optimal to the tolerance.
     Solved,
-    /// Stopped at the iteration limit (the multipliers are feasible but not optimal).
+    /// Stopped at the iteration budget: the multipliers are feasible but not optimal; they
+    /// are the best of the iterates in the second half of the budget (smallest duality gap
+    /// `P_W(z) - q(lambda)` of the problem with hard rows as L1 penalties of weight `W`, the
+    /// largest finite weight), never worse than the last one. (Tracking
+    /// every iterate would cost an `O(m)` pass per iteration on the solves that converge.)
     MaxIterations,
     /// A hard row cannot be satisfied together with the others.
     Infeasible,
@@ -53,21 +92,69 @@ pub enum Bound {
 }
 
 /// Solver settings.
+///
+/// A solve may take `budget = min(max_iterations, base_iterations + iterations_per_rank * r)`
+/// active-set changes, `r = min(m, n_primal)` the largest possible size of the free set: a
+/// problem whose optimum has many active rows needs at least one change per active row
+/// from a cold start (measured on the oscillating-masses benchmark: up to about
+/// `2.8 r` changes, so the default `8 r` leaves a margin).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct QpSettings {
-    /// Largest number of active-set changes per solve.
+    /// Hard cap on active-set changes per solve (>= 1).
     pub max_iterations: u32,
-    /// Optimality tolerance on the primal slack of a row, in the row's units.
+    /// Optimality tolerance on the primal slack of a row, in the row's units (finite, > 0).
     pub tolerance: Real,
+    /// Changes allowed whatever the size of the problem.
+    #[serde(default = "default_base_iterations")]
+    pub base_iterations: u32,
+    /// Further changes allowed per unit of the largest free-set size `min(m, n_primal)`.
+    #[serde(default = "default_iterations_per_rank")]
+    pub iterations_per_rank: u32,
+}
+
+fn default_base_iterations() -> u32 {
+    200
+}
+
+fn default_iterations_per_rank() -> u32 {
+    8
 }
 
 impl Default for QpSettings {
     fn default() -> Self {
         QpSettings {
-            max_iterations: 200,
+            max_iterations: 100_000,
             tolerance: 1e-10,
+            base_iterations: default_base_iterations(),
+            iterations_per_rank: default_iterations_per_rank(),
         }
+    }
+}
+
+impl QpSettings {
+    /// Checks every field; the error names the field, its value and what is allowed.
+    pub fn validate(&self) -> Result<(), QpError> {
+        if self.max_iterations == 0 {
+            return Err(QpError::field("max_iterations", 0, ">= 1"));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(QpError::field(
+                "tolerance",
+                self.tolerance,
+                "finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The iteration budget for `m` rows and `n_primal` primal variables (see the type).
+    pub fn budget(&self, m: usize, n_primal: usize) -> u32 {
+        let rank = u32::try_from(m.min(n_primal)).unwrap_or(u32::MAX);
+        self.max_iterations.min(
+            self.base_iterations
+                .saturating_add(self.iterations_per_rank.saturating_mul(rank)),
+        )
     }
 }
 
@@ -101,6 +188,11 @@ pub struct DualBoxQp {
     y: Vec<Real>,
     slack: Vec<Real>,
     col: Vec<Real>,
+    budget: u32,
+    /// Weight of a hard row's violation in the merit of an iterate.
+    hard_weight: Real,
+    best_lambda: Vec<Real>,
+    best_status: Vec<Bound>,
 }
 
 /// `a . b` with four independent partial sums (a float sum in one chain cannot be
@@ -136,6 +228,11 @@ impl DualBoxQp {
     pub fn new(dmat: Vec<Real>, upper: Vec<Real>, n_primal: usize, settings: QpSettings) -> Self {
         let m = upper.len();
         assert_eq!(dmat.len(), m * m, "D must be m x m");
+        let hard_weight = upper
+            .iter()
+            .copied()
+            .filter(|w| w.is_finite())
+            .fold(1.0, Real::max);
         DualBoxQp {
             m,
             max_free: n_primal.min(m),
@@ -152,7 +249,54 @@ impl DualBoxQp {
             y: vec![0.0; m],
             slack: vec![0.0; m],
             col: vec![0.0; m],
+            budget: settings.budget(m, n_primal),
+            hard_weight,
+            best_lambda: vec![0.0; m],
+            best_status: vec![Bound::Lower; m],
         }
+    }
+
+    /// The iteration budget of a solve ([`QpSettings::budget`]).
+    pub fn budget(&self) -> u32 {
+        self.budget
+    }
+
+    /// Warm start from given multipliers (clamped to `[0, w_i]`): a multiplier at a bound
+    /// is fixed there, any other is free. Ignores a slice of the wrong length or with a
+    /// value that is not a number.
+    pub fn warm_start(&mut self, lambda: &[Real]) {
+        if lambda.len() != self.m || lambda.iter().any(|v| v.is_nan()) {
+            return;
+        }
+        for (i, &l) in lambda.iter().enumerate() {
+            let l = l.clamp(0.0, self.upper[i]);
+            self.lambda[i] = l;
+            self.status[i] = if l <= 0.0 {
+                Bound::Lower
+            } else if l >= self.upper[i] {
+                Bound::Upper
+            } else {
+                Bound::Free
+            };
+        }
+    }
+
+    /// How good an iterate is: the duality gap `P_W(z(lambda)) - q(lambda) =
+    /// sum_i lambda_i s_i + sum_i w_i max(0, -s_i) >= 0` of the penalty problem in which a
+    /// hard row costs `W max(0, -s_i)`, `W` the largest finite weight (at least 1): `P_W`
+    /// at `z(lambda)` less the dual objective, the bound on the suboptimality of `z(lambda)`
+    /// when `W` exceeds the optimal multipliers. (Measured on the oscillating masses with
+    /// the budget cut to 200: the kept iterate has smaller KKT residuals than the last
+    /// one and its `U_0` is as close to the optimum; ranking by hard violation first gave
+    /// a `U_0` further away.)
+    fn merit(&self) -> Real {
+        let mut gap = 0.0;
+        for ((l, s), w) in self.lambda.iter().zip(&self.slack).zip(&self.upper) {
+            gap += l * s;
+            let weight = if w.is_finite() { *w } else { self.hard_weight };
+            gap += weight * (-s).max(0.0);
+        }
+        gap
     }
 
     /// Number of rows.
@@ -383,6 +527,7 @@ impl DualBoxQp {
         }
         self.compute_slack(d);
         let mut iterations = 0;
+        let mut best: Option<Real> = None;
         loop {
             // Newton step on the free multipliers with the others held: the minimizer is
             // y = lambda_W - D_WW^-1 slack_W.
@@ -419,9 +564,25 @@ impl DualBoxQp {
             if self.lambda.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, iterations);
             }
-            if iterations >= self.settings.max_iterations {
+            if iterations >= self.budget {
+                // Keep the best iterate seen (the current one included).
+                let now = self.merit();
+                if best.is_some_and(|b| b < now) {
+                    self.lambda.copy_from_slice(&self.best_lambda);
+                    self.status.copy_from_slice(&self.best_status);
+                }
                 self.compute_slack(d);
                 return done(QpStatus::MaxIterations, iterations);
+            }
+            // Remember the best iterate only in the second half of the budget: the solves
+            // that converge (nearly all) pay nothing for it.
+            if 2 * iterations >= self.budget {
+                let now = self.merit();
+                if best.is_none_or(|b| now < b) {
+                    best = Some(now);
+                    self.best_lambda.copy_from_slice(&self.lambda);
+                    self.best_status.copy_from_slice(&self.status);
+                }
             }
             iterations += 1;
             if let Some((pos, bound)) = block {

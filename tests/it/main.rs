@@ -8,5 +8,6 @@ mod model;
 mod mpc;
 mod multibody;
 mod oracle;
+mod qp;
 mod report;
 mod sim;
