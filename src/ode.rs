@@ -129,7 +129,9 @@ impl Dopri5 {
     /// Integrates `y' = f(t, y)` from `t0` to `t1`, calling `accepted(t, y, self)` after
     /// every accepted step; the callback may modify `y` (a projection) and may read the
     /// dense output of the step through [`Dopri5::dense`]. `f` returns `false` where it
-    /// cannot be evaluated: the integration then stops with [`OdeError::Rhs`]. Returns the
+    /// cannot be evaluated: at a trial stage the step is retried shorter, at an accepted
+    /// state (or once the step has shrunk to nothing) the integration stops with
+    /// [`OdeError::Rhs`]. Returns the
     /// number of steps.
     pub fn integrate(
         &mut self,
@@ -157,6 +159,9 @@ impl Dopri5 {
             if h <= 1e-14 * t.abs().max(1.0) {
                 return Err(OdeError::StepUnderflow(t));
             }
+            // A stage the right-hand side cannot evaluate is a trial point, not a state:
+            // the step is rejected and retried shorter, as for a non-finite error estimate.
+            let mut evaluable = true;
             for s in 1..7 {
                 for i in 0..n {
                     let mut acc = 0.0;
@@ -167,9 +172,16 @@ impl Dopri5 {
                 }
                 let (_, rest) = self.k.split_at_mut(s);
                 if !f(t + C[s] * h, &self.stage, &mut rest[0]) {
-                    self.fsal = false;
-                    return Err(OdeError::Rhs(t + C[s] * h));
+                    evaluable = false;
+                    break;
                 }
+            }
+            if !evaluable {
+                if h <= 1e-12 * t.abs().max(1.0) {
+                    return Err(OdeError::Rhs(t));
+                }
+                self.h = 0.25 * h;
+                continue;
             }
             // Stage 7 was evaluated at the 5th-order solution (FSAL): y_new = stage.
             self.y_new.copy_from_slice(&self.stage);
