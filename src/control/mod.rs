@@ -9,8 +9,9 @@ mod mpc;
 
 pub use lqr::{dare, dlqr, riccati_residual, Dare, Lqr, LqrController, LqrError};
 pub use mpc::{
-    CondensedQp, Mpc, MpcError, MpcSettings, Softness, StateBound, Terminal, DEFAULT_BALL_L1,
-    MAX_HORIZON,
+    CondensedQp, Kkt, Mpc, MpcBuilder, MpcError, MpcSettings, Plan, Reference, Softness,
+    StateBound, SteadyState, StepParams, Terminal, TerminalWeight, DEFAULT_BALL_L1, HARD_PENALTY,
+    MAX_HORIZON, TARGET_TOLERANCE,
 };
 
 use crate::Real;

@@ -92,6 +92,8 @@ impl ScenarioError {
                 MpcError::Index(..) => run(index, ".state_bounds"),
                 MpcError::Terminal(_) => run(index, ".terminal"),
                 MpcError::Hessian => run(index, ".r"),
+                MpcError::Invalid { key, .. } => run(index, &format!(".{key}")),
+                MpcError::Prestabilization(_) | MpcError::NoTarget { .. } => "design".into(),
             }),
             ScenarioError::Invalid { key, .. } => Some(key.clone()),
             ScenarioError::Multibody(_) => Some("design".into()),

@@ -6,6 +6,7 @@ mod files;
 mod lqr;
 mod model;
 mod mpc;
+mod mpc_builder;
 mod multibody;
 mod report;
 mod sim;

@@ -1,0 +1,717 @@
+//! Condensing in named parts: [`Prediction`] (states and inputs as affine maps of the
+//! decision variables and parameters), [`ConstraintRows`] (every row `G z <= h(p, q)`),
+//! [`Cost`] (`H`, `F`, `fc`), [`Dual`] (the dualization the solver sees) and the warm-start
+//! [`shift_map`]; [`Condensed`] holds their step-time part and the solver.
+//!
+//! Parameters of a step: `p = [X_0; X_ref]` (`2 nx`) and `q = [U_ref; U_prev]` (`2 nu`).
+//! Decision variables: `z = [v; s]`, the pre-stabilized inputs `v_0..v_{N-1}` and the
+//! explicit slacks of soft rows with a quadratic weight.
+
+use super::builder::Design;
+use super::{MpcError, Softness, StateBound, HARD_PENALTY};
+use crate::control::dlqr;
+use crate::qp::{DualBoxQp, QpInfo, QpStatus};
+use crate::Real;
+use nalgebra::{DMatrix, DVector};
+use std::collections::HashMap;
+use std::ops::AddAssign;
+
+/// `X_k = sx_k p + sv_k v` (`k = 0..=N`) and `U_k = ux_k p + uv_k v` (`k = 0..N-1`) under the
+/// pre-stabilized inputs `U_k = -K (X_k - X_ref) + v_k`.
+///
+/// `K` is the LQR gain of `(Q, R)` so that the predictions are powers of the stable `A - BK`
+/// (plain condensing in powers of an unstable `A` loses the Hessian's positive definiteness
+/// at long horizons); with pre-stabilization off, `K = 0`.
+#[derive(Debug, Clone)]
+pub(super) struct Prediction {
+    /// Pre-stabilizing gain `K` (`nu x nx`).
+    pub k: DMatrix<Real>,
+    /// `X_ref = ref_sel p`.
+    pub ref_sel: DMatrix<Real>,
+    pub sx: Vec<DMatrix<Real>>,
+    pub sv: Vec<DMatrix<Real>>,
+    pub ux: Vec<DMatrix<Real>>,
+    pub uv: Vec<DMatrix<Real>>,
+}
+
+impl Prediction {
+    /// The prediction of `design`; a failed LQR design is [`MpcError::Prestabilization`].
+    pub fn new(design: &Design) -> Result<Self, MpcError> {
+        let sys = &design.sys;
+        let (nx, nu, n) = (sys.n_states(), sys.n_inputs(), design.horizon);
+        let np = 2 * nx;
+        let k = if design.prestabilize {
+            dlqr(sys, &design.q, &design.r)
+                .map_err(MpcError::Prestabilization)?
+                .k
+        } else {
+            DMatrix::zeros(nu, nx)
+        };
+        let nv = nu * n;
+        let mut ref_sel = DMatrix::zeros(nx, np);
+        ref_sel.view_mut((0, nx), (nx, nx)).fill_with_identity();
+        let mut sx = vec![DMatrix::zeros(nx, np)];
+        sx[0].view_mut((0, 0), (nx, nx)).fill_with_identity();
+        let mut sv = vec![DMatrix::zeros(nx, nv)];
+        let (mut ux, mut uv) = (vec![], vec![]);
+        for step in 0..n {
+            let uxk = -&k * (&sx[step] - &ref_sel);
+            let mut uvk = -&k * &sv[step];
+            uvk.view_mut((0, step * nu), (nu, nu))
+                .add_assign(&DMatrix::identity(nu, nu));
+            sx.push(&sys.a * &sx[step] + &sys.b * &uxk);
+            sv.push(&sys.a * &sv[step] + &sys.b * &uvk);
+            ux.push(uxk);
+            uv.push(uvk);
+        }
+        Ok(Prediction {
+            k,
+            ref_sel,
+            sx,
+            sv,
+            ux,
+            uv,
+        })
+    }
+}
+
+/// One signal component at one step as an affine map `a' v + b' p + c' q`.
+struct Affine {
+    a: DVector<Real>,
+    b: DVector<Real>,
+    c: DVector<Real>,
+}
+
+/// Which signal a group of rows bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Signal {
+    State,
+    Output,
+    Rate,
+}
+
+/// Key of a row for the warm-start shift: its group, predicted step and side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct RowKey {
+    group: usize,
+    step: usize,
+    side: u8,
+}
+
+/// The explicit slack of a soft row with a quadratic weight.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ExplicitSlack {
+    /// The row of the other side sharing the slack (none for a one-sided bound).
+    pub other: Option<usize>,
+    /// The row `-s <= 0`.
+    pub nonneg: usize,
+    pub l1: Real,
+    pub quadratic: Real,
+}
+
+/// A row of a state, output or rate bound, for the predicted violation.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SoftRow {
+    pub row: usize,
+    pub explicit: Option<ExplicitSlack>,
+}
+
+/// Every constraint row `G z <= h0 + Hx p + Hq q`, in the order: input bounds (step,
+/// input, side), then state, output and rate bounds (bound, step, sides, the slack's
+/// `s >= 0` row).
+///
+/// A hard input row has multiplier bound `+inf`. A hard state, output or rate row is an L1
+/// row of weight [`HARD_PENALTY`] (see there). A soft row with only an L1 weight `w` has
+/// multiplier bound `w`; one with a quadratic weight gets an explicit slack `s >= 0`,
+/// shared by the two sides of its step, with cost `w s + rho s^2`.
+#[derive(Debug, Clone)]
+pub(super) struct ConstraintRows {
+    pub g: DMatrix<Real>,
+    pub h0: DVector<Real>,
+    pub hx: DMatrix<Real>,
+    pub hq: DMatrix<Real>,
+    /// Multiplier bound of each row (`INFINITY`: hard).
+    pub weight: Vec<Real>,
+    /// `(l1, quadratic)` of each explicit slack `z[nv + i]`.
+    pub slacks: Vec<(Real, Real)>,
+    pub soft: Vec<SoftRow>,
+    /// Rows of hard bounds (violated at the optimum: the hard problem is infeasible).
+    pub hard: Vec<usize>,
+    keys: Vec<RowKey>,
+    last_step: Vec<usize>,
+}
+
+struct RowsBuilder {
+    nz: usize,
+    np: usize,
+    nq: usize,
+    g: Vec<DVector<Real>>,
+    h0: Vec<Real>,
+    hx: Vec<DVector<Real>>,
+    hq: Vec<DVector<Real>>,
+    weight: Vec<Real>,
+    keys: Vec<RowKey>,
+}
+
+impl RowsBuilder {
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        a: &DVector<Real>,
+        slack: Option<usize>,
+        h0: Real,
+        b: &DVector<Real>,
+        c: &DVector<Real>,
+        sign: Real,
+        weight: Real,
+        key: RowKey,
+    ) -> usize {
+        let nv = a.len();
+        let mut g = DVector::zeros(self.nz);
+        g.rows_mut(0, nv).copy_from(&(a * sign));
+        if let Some(s) = slack {
+            g[nv + s] = -1.0;
+        }
+        self.g.push(g);
+        self.h0.push(h0);
+        self.hx.push(b * -sign);
+        self.hq.push(c * -sign);
+        self.weight.push(weight);
+        self.keys.push(key);
+        self.h0.len() - 1
+    }
+
+    fn push_nonneg(&mut self, nv: usize, slack: usize, key: RowKey) -> usize {
+        let mut g = DVector::zeros(self.nz);
+        g[nv + slack] = -1.0;
+        self.g.push(g);
+        self.h0.push(0.0);
+        self.hx.push(DVector::zeros(self.np));
+        self.hq.push(DVector::zeros(self.nq));
+        self.weight.push(Real::INFINITY);
+        self.keys.push(key);
+        self.h0.len() - 1
+    }
+}
+
+impl ConstraintRows {
+    /// The rows of `design`; with `hard`, every soft bound is made hard.
+    pub fn new(design: &Design, pred: &Prediction, hard: bool) -> Self {
+        let sys = &design.sys;
+        let (nx, nu, n) = (sys.n_states(), sys.n_inputs(), design.horizon);
+        let (np, nq, nv) = (2 * nx, 2 * nu, nu * n);
+        let softness = |b: &StateBound| if hard { Softness::Hard } else { b.softness };
+        let explicit = |b: &StateBound| matches!(softness(b), Softness::Soft { quadratic, .. } if quadratic > 0.0);
+        // The bounded signals, one group of steps per bound.
+        let mut groups: Vec<(Signal, &StateBound, Vec<usize>)> = vec![];
+        for b in &design.state_bounds {
+            groups.push((Signal::State, b, (1..=n).collect()));
+        }
+        for b in &design.output_bounds {
+            let d_row_zero = design.d.row(b.index).iter().all(|&v| v == 0.0);
+            let first = usize::from(d_row_zero);
+            groups.push((Signal::Output, b, (first..n).collect()));
+        }
+        for b in &design.rate_bounds {
+            groups.push((Signal::Rate, b, (0..n).collect()));
+        }
+        let ns: usize = groups
+            .iter()
+            .filter(|(_, b, _)| explicit(b))
+            .map(|(_, _, steps)| steps.len())
+            .sum();
+        let nz = nv + ns;
+        let mut rb = RowsBuilder {
+            nz,
+            np,
+            nq,
+            g: vec![],
+            h0: vec![],
+            hx: vec![],
+            hq: vec![],
+            weight: vec![],
+            keys: vec![],
+        };
+        let mut last_step = vec![];
+        let zq = DVector::zeros(nq);
+        for k in 0..n {
+            for j in 0..nu {
+                let (a, b) = (pred.uv[k].row(j).transpose(), pred.ux[k].row(j).transpose());
+                for (side, sign, hv) in [
+                    (0, 1.0, design.input_bounds.upper[j]),
+                    (1, -1.0, -design.input_bounds.lower[j]),
+                ] {
+                    if hv.is_finite() {
+                        let key = RowKey {
+                            group: j,
+                            step: k,
+                            side,
+                        };
+                        rb.push(&a, None, hv, &b, &zq, sign, Real::INFINITY, key);
+                    }
+                }
+            }
+        }
+        last_step.extend(std::iter::repeat_n(n - 1, nu));
+        let (mut soft, mut hard_rows, mut slacks) = (vec![], vec![], vec![]);
+        for (signal, b, steps) in &groups {
+            let group = last_step.len();
+            last_step.push(*steps.last().unwrap_or(&0));
+            last_step.push(*steps.last().unwrap_or(&0));
+            let (w, rho) = match softness(b) {
+                Softness::Hard => (HARD_PENALTY, 0.0),
+                Softness::Soft { l1, quadratic } => (l1, quadratic),
+            };
+            for &k in steps {
+                let row = Self::affine(design, pred, *signal, b.index, k);
+                let slack = explicit(b).then_some(slacks.len());
+                let mut sides = vec![];
+                for (side, sign, hv) in [(0, 1.0, b.upper), (1, -1.0, -b.lower)] {
+                    if !hv.is_finite() {
+                        continue;
+                    }
+                    if softness(b) == Softness::Hard {
+                        hard_rows.push(rb.h0.len());
+                    }
+                    let weight = if slack.is_some() { Real::INFINITY } else { w };
+                    let key = RowKey {
+                        group,
+                        step: k,
+                        side,
+                    };
+                    sides.push(rb.push(&row.a, slack, hv, &row.b, &row.c, sign, weight, key));
+                }
+                match slack {
+                    Some(s) => {
+                        let key = RowKey {
+                            group: group + 1,
+                            step: k,
+                            side: 0,
+                        };
+                        let nonneg = rb.push_nonneg(nv, s, key);
+                        slacks.push((w, rho));
+                        for (i, &r) in sides.iter().enumerate() {
+                            soft.push(SoftRow {
+                                row: r,
+                                explicit: Some(ExplicitSlack {
+                                    other: sides.get(1 - i).copied(),
+                                    nonneg,
+                                    l1: w,
+                                    quadratic: rho,
+                                }),
+                            });
+                        }
+                    }
+                    None => soft.extend(sides.iter().map(|&row| SoftRow {
+                        row,
+                        explicit: None,
+                    })),
+                }
+            }
+        }
+        let m = rb.h0.len();
+        let mut g = DMatrix::zeros(m, nz);
+        let mut hx = DMatrix::zeros(m, np);
+        let mut hq = DMatrix::zeros(m, nq);
+        for i in 0..m {
+            g.row_mut(i).copy_from(&rb.g[i].transpose());
+            hx.row_mut(i).copy_from(&rb.hx[i].transpose());
+            hq.row_mut(i).copy_from(&rb.hq[i].transpose());
+        }
+        ConstraintRows {
+            g,
+            h0: DVector::from_vec(rb.h0),
+            hx,
+            hq,
+            weight: rb.weight,
+            slacks,
+            soft: if hard { vec![] } else { soft },
+            hard: hard_rows,
+            keys: rb.keys,
+            last_step,
+        }
+    }
+
+    /// Component `index` of `signal` at step `k` as an affine map of `(v, p, q)`.
+    fn affine(
+        design: &Design,
+        pred: &Prediction,
+        signal: Signal,
+        index: usize,
+        k: usize,
+    ) -> Affine {
+        let nq = 2 * design.sys.n_inputs();
+        let nu = design.sys.n_inputs();
+        let mut c = DVector::zeros(nq);
+        let (a, b) = match signal {
+            Signal::State => (
+                pred.sv[k].row(index).transpose(),
+                pred.sx[k].row(index).transpose(),
+            ),
+            Signal::Output => {
+                let (ci, di) = (design.c.row(index), design.d.row(index));
+                (
+                    (ci * &pred.sv[k] + di * &pred.uv[k]).transpose(),
+                    (ci * &pred.sx[k] + di * &pred.ux[k]).transpose(),
+                )
+            }
+            Signal::Rate if k == 0 => {
+                c[nu + index] = -1.0;
+                (
+                    pred.uv[0].row(index).transpose(),
+                    pred.ux[0].row(index).transpose(),
+                )
+            }
+            Signal::Rate => (
+                (pred.uv[k].row(index) - pred.uv[k - 1].row(index)).transpose(),
+                (pred.ux[k].row(index) - pred.ux[k - 1].row(index)).transpose(),
+            ),
+        };
+        Affine { a, b, c }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.weight.len()
+    }
+}
+
+/// Warm-start map: row `i` takes the multiplier of the row one step later in the previous
+/// solve (the same row at the group's last step), `None` if there is none.
+pub(super) fn shift_map(rows: &ConstraintRows) -> Vec<Option<usize>> {
+    let at: HashMap<RowKey, usize> = rows.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+    rows.keys
+        .iter()
+        .map(|&key| {
+            let step = (key.step + 1).min(rows.last_step[key.group]);
+            at.get(&RowKey { step, ..key }).copied()
+        })
+        .collect()
+}
+
+/// `1/2 z'Hz + z'(F p + Fq q + fc) + [p; q]' C [p; q]`: the MPC cost
+///
+/// ```text
+/// sum_{k=1..N} e_k' Q_k e_k + sum_{k<N} (U_k - U_ref)' R (U_k - U_ref)
+///   + sum_{k<N} (U_k - U_{k-1})' S (U_k - U_{k-1}) + sum w s + rho s^2
+/// ```
+/// with `e_k = X_k - X_ref`, `Q_N` the terminal weight, `U_{-1} = U_prev`.
+#[derive(Debug, Clone)]
+pub(super) struct Cost {
+    pub h: DMatrix<Real>,
+    pub f: DMatrix<Real>,
+    pub fq: DMatrix<Real>,
+    pub fc: DVector<Real>,
+    /// Constant over `[p; q]`.
+    pub c: DMatrix<Real>,
+}
+
+impl Cost {
+    pub fn new(design: &Design, pred: &Prediction, rows: &ConstraintRows) -> Self {
+        let (nx, nu, n) = (design.sys.n_states(), design.sys.n_inputs(), design.horizon);
+        let (np, nq, nv) = (2 * nx, 2 * nu, nu * n);
+        let nz = nv + rows.slacks.len();
+        let (q, r) = (&design.q, &design.r);
+        let mut h = DMatrix::zeros(nz, nz);
+        let mut f = DMatrix::zeros(nz, np);
+        let mut fq = DMatrix::zeros(nz, nq);
+        let mut fc = DVector::zeros(nz);
+        let mut c = DMatrix::zeros(np + nq, np + nq);
+        let mut add_constant = |lp: &DMatrix<Real>, w: &DMatrix<Real>| c += lp.transpose() * w * lp;
+        let widen = |m: &DMatrix<Real>, qpart: Option<(usize, Real)>| {
+            let mut out = DMatrix::zeros(m.nrows(), np + nq);
+            out.view_mut((0, 0), (m.nrows(), np)).copy_from(m);
+            if let Some((col, sign)) = qpart {
+                for i in 0..m.nrows() {
+                    out[(i, np + col + i)] = sign;
+                }
+            }
+            out
+        };
+        for k in 0..=n {
+            if k >= 1 {
+                let qk = if k == n { &design.qn } else { q };
+                let ek = &pred.sx[k] - &pred.ref_sel;
+                let sq = pred.sv[k].transpose() * qk;
+                h.view_mut((0, 0), (nv, nv))
+                    .add_assign(&(&sq * &pred.sv[k] * 2.0));
+                f.view_mut((0, 0), (nv, np)).add_assign(&(&sq * &ek * 2.0));
+                add_constant(&widen(&ek, None), qk);
+            }
+            if k < n {
+                let ur = pred.uv[k].transpose() * r;
+                h.view_mut((0, 0), (nv, nv))
+                    .add_assign(&(&ur * &pred.uv[k] * 2.0));
+                f.view_mut((0, 0), (nv, np))
+                    .add_assign(&(&ur * &pred.ux[k] * 2.0));
+                fq.view_mut((0, 0), (nv, nu)).add_assign(&(&ur * -2.0));
+                add_constant(&widen(&pred.ux[k], Some((0, -1.0))), r);
+            }
+        }
+        if let Some(s) = &design.rate_weight {
+            for k in 0..n {
+                let (dv, dp, prev) = if k == 0 {
+                    (pred.uv[0].clone(), pred.ux[0].clone(), true)
+                } else {
+                    (
+                        &pred.uv[k] - &pred.uv[k - 1],
+                        &pred.ux[k] - &pred.ux[k - 1],
+                        false,
+                    )
+                };
+                let ds = dv.transpose() * s;
+                h.view_mut((0, 0), (nv, nv)).add_assign(&(&ds * &dv * 2.0));
+                f.view_mut((0, 0), (nv, np)).add_assign(&(&ds * &dp * 2.0));
+                if prev {
+                    fq.view_mut((0, nu), (nv, nu)).add_assign(&(&ds * -2.0));
+                }
+                add_constant(&widen(&dp, prev.then_some((nu, -1.0))), s);
+            }
+        }
+        for (i, &(w, rho)) in rows.slacks.iter().enumerate() {
+            h[(nv + i, nv + i)] = 2.0 * rho;
+            fc[nv + i] = w;
+        }
+        let h = (&h + h.transpose()) * 0.5;
+        Cost { h, f, fq, fc, c }
+    }
+}
+
+/// The dual the solver sees, `min 1/2 lambda' D lambda + d' lambda, 0 <= lambda <= w`:
+///
+/// ```text
+/// D = G H^-1 G',   d = h0 + Hx p + Hq q + G H^-1 (F p + Fq q + fc) = d0 + E p + Eq q
+/// z = -H^-1 (F p + Fq q + fc + G' lambda)
+/// ```
+#[derive(Debug, Clone)]
+pub(super) struct Dual {
+    pub dmat: DMatrix<Real>,
+    pub e: DMatrix<Real>,
+    pub eq: DMatrix<Real>,
+    pub d0: DVector<Real>,
+    pub hinv_gt: DMatrix<Real>,
+    pub hinv_f: DMatrix<Real>,
+    pub hinv_fq: DMatrix<Real>,
+    pub hinv_fc: DVector<Real>,
+}
+
+impl Dual {
+    pub fn new(cost: &Cost, rows: &ConstraintRows) -> Result<Self, MpcError> {
+        let chol = cost.h.clone().cholesky().ok_or(MpcError::Hessian)?;
+        let g = &rows.g;
+        let hinv_gt = chol.solve(&g.transpose());
+        let hinv_f = chol.solve(&cost.f);
+        let hinv_fc = chol.solve(&cost.fc);
+        let hinv_fq = chol.solve(&cost.fq);
+        let dmat = g * &hinv_gt;
+        let dmat = (&dmat + dmat.transpose()) * 0.5;
+        let e = &rows.hx + g * &hinv_f;
+        let d0 = &rows.h0 + g * &hinv_fc;
+        let eq = &rows.hq + g * &hinv_fq;
+        Ok(Dual {
+            dmat,
+            e,
+            eq,
+            d0,
+            hinv_gt,
+            hinv_f,
+            hinv_fq,
+            hinv_fc,
+        })
+    }
+}
+
+/// Data of the condensed QP kept for [`super::CondensedQp`] (tests and oracles).
+#[derive(Debug, Clone)]
+pub(super) struct QpParts {
+    pub cost: Cost,
+    pub g: DMatrix<Real>,
+    pub h0: DVector<Real>,
+    pub hx: DMatrix<Real>,
+    pub hq: DMatrix<Real>,
+    pub row_weight: Vec<Real>,
+    pub nu: usize,
+}
+
+fn rowmajor(m: &DMatrix<Real>) -> Vec<Real> {
+    m.transpose().as_slice().to_vec()
+}
+
+/// `y += A x` for row-major `A`.
+pub(super) fn add_matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
+    if x.is_empty() {
+        return;
+    }
+    for (yi, row) in y.iter_mut().zip(a.chunks_exact(x.len())) {
+        *yi += crate::qp::dot(row, x);
+    }
+}
+
+/// The columns of `m` listed in `cols`, row-major.
+fn columns(m: &DMatrix<Real>, cols: &[usize]) -> Vec<Real> {
+    let mut out = Vec::with_capacity(m.nrows() * cols.len());
+    for i in 0..m.nrows() {
+        out.extend(cols.iter().map(|&j| m[(i, j)]));
+    }
+    out
+}
+
+/// The step-time part of a condensed problem and its solver.
+#[derive(Debug, Clone)]
+pub(super) struct Condensed {
+    /// `d = d0 + E p + Eq q`: row-major, `Eq` over the used columns of `q` only.
+    e: Vec<Real>,
+    eq: Vec<Real>,
+    d0: Vec<Real>,
+    /// `U_0 = u0c + U0 p + Mu lambda + U0q q`, row-major.
+    u0: Vec<Real>,
+    u0c: Vec<Real>,
+    u0q: Vec<Real>,
+    mu: Vec<Real>,
+    /// `v = vc + Vp p + Vq q + Vl lambda` (the whole plan), row-major.
+    vc: Vec<Real>,
+    vp: Vec<Real>,
+    vq: Vec<Real>,
+    vl: Vec<Real>,
+    /// The columns of `q` that enter the problem, and their values at the last solve.
+    q_cols: Vec<usize>,
+    q_used: Vec<Real>,
+    q_zero: bool,
+    pub solver: DualBoxQp,
+    d: Vec<Real>,
+    shift: Vec<Option<usize>>,
+    soft_rows: Vec<SoftRow>,
+    hard_rows: Vec<usize>,
+    pub parts: QpParts,
+}
+
+impl Condensed {
+    /// Condenses `design` (with `hard`: every soft bound made hard).
+    pub fn build(design: &Design, pred: &Prediction, hard: bool) -> Result<Self, MpcError> {
+        let nu = design.sys.n_inputs();
+        let nv = nu * design.horizon;
+        let rows = ConstraintRows::new(design, pred, hard);
+        let cost = Cost::new(design, pred, &rows);
+        let dual = Dual::new(&cost, &rows)?;
+        let nz = cost.h.nrows();
+        let q_cols: Vec<usize> = (0..2 * nu)
+            .filter(|&j| {
+                cost.fq.column(j).iter().any(|&v| v != 0.0)
+                    || rows.hq.column(j).iter().any(|&v| v != 0.0)
+            })
+            .collect();
+        let u0 = &pred.ux[0] - dual.hinv_f.rows(0, nu);
+        let neg = |m: DMatrix<Real>| -m;
+        let shift = shift_map(&rows);
+        Ok(Condensed {
+            e: rowmajor(&dual.e),
+            eq: columns(&dual.eq, &q_cols),
+            d0: dual.d0.as_slice().to_vec(),
+            u0: rowmajor(&u0),
+            u0c: (-dual.hinv_fc.rows(0, nu)).as_slice().to_vec(),
+            u0q: columns(&neg(dual.hinv_fq.rows(0, nu).into_owned()), &q_cols),
+            mu: rowmajor(&(-dual.hinv_gt.rows(0, nu))),
+            vc: (-dual.hinv_fc.rows(0, nv)).as_slice().to_vec(),
+            vp: rowmajor(&(-dual.hinv_f.rows(0, nv))),
+            vq: columns(&neg(dual.hinv_fq.rows(0, nv).into_owned()), &q_cols),
+            vl: rowmajor(&(-dual.hinv_gt.rows(0, nv))),
+            q_used: vec![0.0; q_cols.len()],
+            q_cols,
+            q_zero: true,
+            solver: DualBoxQp::new(rowmajor(&dual.dmat), rows.weight.clone(), nz, design.qp),
+            d: vec![0.0; rows.len()],
+            shift,
+            soft_rows: rows.soft.clone(),
+            hard_rows: rows.hard.clone(),
+            parts: QpParts {
+                row_weight: rows.weight,
+                g: rows.g,
+                h0: rows.h0,
+                hx: rows.hx,
+                hq: rows.hq,
+                cost,
+                nu,
+            },
+        })
+    }
+
+    /// Solves for the parameters `(p, q)`, warm-started by shifting the previous solution;
+    /// a warm start that does not end `Solved` is retried cold. A hard row violated at the
+    /// optimum makes the status `Infeasible`.
+    pub fn solve(&mut self, p: &[Real], q: &[Real], warm: bool) -> QpInfo {
+        for (u, &j) in self.q_used.iter_mut().zip(&self.q_cols) {
+            *u = q[j];
+        }
+        self.q_zero = self.q_used.iter().all(|&v| v == 0.0);
+        let mut info = self.solve_relaxed(p, warm);
+        if info.status == QpStatus::Solved
+            && self
+                .hard_rows
+                .iter()
+                .any(|&i| self.solver.slack()[i] < -1e-9)
+        {
+            info.status = QpStatus::Infeasible;
+        }
+        info
+    }
+
+    fn solve_relaxed(&mut self, p: &[Real], warm: bool) -> QpInfo {
+        self.d.copy_from_slice(&self.d0);
+        add_matvec(&self.e, p, &mut self.d);
+        if !self.q_zero {
+            add_matvec(&self.eq, &self.q_used, &mut self.d);
+        }
+        if warm {
+            self.solver.shift(&self.shift);
+            let first = self.solver.solve(&self.d);
+            if first.status == QpStatus::Solved {
+                return first;
+            }
+            self.solver.reset();
+            let mut second = self.solver.solve(&self.d);
+            second.iterations += first.iterations;
+            return second;
+        }
+        self.solver.reset();
+        self.solver.solve(&self.d)
+    }
+
+    /// `U_0` from the current multipliers (for the `p` of the last solve).
+    pub fn first_input(&self, p: &[Real], u: &mut [Real]) {
+        u.copy_from_slice(&self.u0c);
+        add_matvec(&self.u0, p, u);
+        add_matvec(&self.mu, self.solver.lambda(), u);
+        if !self.q_zero {
+            add_matvec(&self.u0q, &self.q_used, u);
+        }
+    }
+
+    /// The pre-stabilized plan `v` from the current multipliers.
+    pub fn plan(&self, p: &[Real], v: &mut [Real]) {
+        v.copy_from_slice(&self.vc);
+        add_matvec(&self.vp, p, v);
+        add_matvec(&self.vl, self.solver.lambda(), v);
+        if !self.q_zero {
+            add_matvec(&self.vq, &self.q_used, v);
+        }
+    }
+
+    /// Largest predicted violation of a state, output or rate bound.
+    pub fn predicted_violation(&self) -> Real {
+        let (slack, lambda) = (self.solver.slack(), self.solver.lambda());
+        self.soft_rows
+            .iter()
+            .map(|r| match r.explicit {
+                None => -slack[r.row],
+                Some(x) => {
+                    let sum = match x.other {
+                        Some(o) => lambda[r.row] + lambda[o] + lambda[x.nonneg],
+                        None => lambda[r.row] + lambda[x.nonneg],
+                    };
+                    let s = ((sum - x.l1) / (2.0 * x.quadratic)).max(0.0);
+                    s - slack[r.row]
+                }
+            })
+            .fold(0.0, Real::max)
+    }
+}
