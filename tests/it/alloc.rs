@@ -114,3 +114,75 @@ fn control_steps_allocate_nothing() {
         );
     }
 }
+
+/// A builder-made MPC with output, rate and soft state bounds and a rate weight: its
+/// steps (both entry points) and its plan allocate nothing.
+#[test]
+fn builder_mpc_steps_allocate_nothing() {
+    use colift::control::{Reference, Softness, StateBound, StepParams};
+    use nalgebra::DMatrix;
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let bound = |index, lower, upper, softness| StateBound {
+        index,
+        lower,
+        upper,
+        softness,
+    };
+    let mut c = DMatrix::zeros(2, 10);
+    c[(0, 5)] = 1.0;
+    c[(1, 6)] = 1.0;
+    let mut mpc = Mpc::builder(&sys, 12)
+        .weights(DMatrix::identity(10, 10), DMatrix::identity(2, 2) * 0.004)
+        .outputs(c, DMatrix::zeros(2, 2))
+        .input_bounds(InputBounds::study(2))
+        .state_bound(bound(
+            5,
+            -1.0,
+            1.0,
+            Softness::Soft {
+                l1: 100.0,
+                quadratic: 10.0,
+            },
+        ))
+        .output_bound(bound(
+            1,
+            0.5,
+            f64::INFINITY,
+            Softness::Soft {
+                l1: 50.0,
+                quadratic: 0.0,
+            },
+        ))
+        .rate_bound(bound(0, -8.0, 8.0, Softness::Hard))
+        .rate_bound(bound(
+            1,
+            -8.0,
+            8.0,
+            Softness::Soft {
+                l1: 20.0,
+                quadratic: 1.0,
+            },
+        ))
+        .rate_weight(DMatrix::identity(2, 2) * 0.001)
+        .build("builder")
+        .unwrap();
+    let x = [0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 4.5, 3.5, 0.0, 0.0];
+    let mut x_ref = [0.0; 10];
+    (x_ref[6], x_ref[7]) = (2.0, 2.0);
+    let mut u = [0.0; 2];
+    let n = count(|| {
+        for _ in 0..20 {
+            mpc.step(&x, &x_ref, &mut u);
+            let _ = mpc.plan().map(|p| p.inputs[0]);
+            let _ = mpc.step_with(
+                &StepParams {
+                    x: &x,
+                    reference: Reference::Output(&[0.0, 2.0]),
+                    u_prev: &[1.0, -1.0],
+                },
+                &mut u,
+            );
+        }
+    });
+    assert_eq!(n, 0, "the builder-made MPC allocated {n} times");
+}

@@ -11,7 +11,7 @@ use colift::control::{
     StateBound, StepParams, StepStatus, TerminalWeight,
 };
 use colift::lti::DiscreteSs;
-use nalgebra::{dmatrix, DMatrix, DVector};
+use nalgebra::{DMatrix, DVector};
 
 /// SplitMix64: a seeded generator for reproducible random problems.
 struct Rng(u64);
@@ -304,7 +304,10 @@ impl Sparse<'_> {
 
 fn max_gap(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Output, rate, one-sided state and input bounds (hard, L1, L1 + quadratic), full
@@ -412,7 +415,10 @@ fn output_and_rate_bounds_match_the_sparse_problem() {
             let (want_u, want_x) = sparse.solve(&x0, &xr, &ur, &uprev);
             let plan = mpc.plan().unwrap();
             let gap = max_gap(plan.inputs, &want_u).max(max_gap(plan.states, &want_x));
-            assert!(gap <= 1e-6, "case {case} trial {trial}: plan off by {gap:e}");
+            assert!(
+                gap <= 1e-6,
+                "case {case} trial {trial}: plan off by {gap:e}"
+            );
             assert!(max_gap(&u, plan.input(0)) <= 1e-9);
             worst = worst.max(gap);
             active_rates += usize::from(
@@ -425,7 +431,10 @@ fn output_and_rate_bounds_match_the_sparse_problem() {
         }
     }
     eprintln!("worst plan gap to Clarabel {worst:e}, {active_rates} with an active hard rate bound, {active_outputs} with a violated soft bound");
-    assert!(active_rates > 5 && active_outputs > 5, "the bounds must be active");
+    assert!(
+        active_rates > 5 && active_outputs > 5,
+        "the bounds must be active"
+    );
 }
 
 /// A given terminal weight equal to the Riccati `P`: the unconstrained MPC is the LQR
@@ -444,13 +453,17 @@ fn given_riccati_weight_gives_the_lqr_at_any_horizon() {
             .build("p")
             .unwrap();
         for _ in 0..5 {
-            let (x, xr) = (rng.vector(5, 2.0), rng.vector(5, 1.0));
+            // The LQR law tracks an equilibrium: for this A only the origin.
+            let (x, xr) = (rng.vector(5, 2.0), vec![0.0; 5]);
             let mut u = [0.0; 2];
             assert_eq!(mpc.step(&x, &xr, &mut u).status, StepStatus::Solved);
             let e = DVector::from_vec(x.iter().zip(&xr).map(|(a, b)| a - b).collect());
             let want = -&k * e;
             let gap = max_gap(&u, want.as_slice());
-            assert!(gap <= 1e-8 * want.amax().max(1.0), "N = {n}: {u:?} vs {want}");
+            assert!(
+                gap <= 1e-8 * want.amax().max(1.0),
+                "N = {n}: {u:?} vs {want}"
+            );
         }
     }
 }
@@ -460,9 +473,12 @@ fn given_riccati_weight_gives_the_lqr_at_any_horizon() {
 /// the closed loop tracks `r` without offset.
 #[test]
 fn output_reference_is_tracked_without_offset() {
-    let a = dmatrix![0.9, 0.2; 0.0, 0.7];
-    let b = dmatrix![0.0; 1.0];
-    let (c, d) = (dmatrix![1.0, 0.0], dmatrix![0.5]);
+    let a = DMatrix::from_row_slice(2, 2, &[0.9, 0.2, 0.0, 0.7]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    let (c, d) = (
+        DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+        DMatrix::from_row_slice(1, 1, &[0.5]),
+    );
     let sys = DiscreteSs::new(a.clone(), b.clone(), 0.1).unwrap();
     let inv = (DMatrix::identity(2, 2) - &a).try_inverse().unwrap();
     let gain = (&c * &inv * &b + &d)[(0, 0)];
@@ -470,7 +486,10 @@ fn output_reference_is_tracked_without_offset() {
     let us = r[0] / gain;
     let xs = &inv * &b * us;
     let mut mpc = Mpc::builder(&sys, 15)
-        .weights(DMatrix::identity(2, 2), dmatrix![0.1])
+        .weights(
+            DMatrix::identity(2, 2),
+            DMatrix::from_row_slice(1, 1, &[0.1]),
+        )
         .outputs(c.clone(), d.clone())
         .input_bounds(InputBounds {
             lower: vec![-5.0],
@@ -505,7 +524,10 @@ fn output_reference_is_tracked_without_offset() {
             )
             .unwrap();
         assert_eq!(info.status, StepStatus::Solved);
-        assert!((u[0] - u_prev[0]).abs() <= 0.3 + 1e-9, "step {step}: rate bound");
+        assert!(
+            (u[0] - u_prev[0]).abs() <= 0.3 + 1e-9,
+            "step {step}: rate bound"
+        );
         y = (&c * &x)[0] + d[(0, 0)] * u[0];
         x = &a * &x + &b * u[0];
         u_prev = u.to_vec();
@@ -529,17 +551,28 @@ fn output_reference_is_tracked_without_offset() {
             &mut u,
         )
         .unwrap_err();
-    assert!(matches!(e, MpcError::NoTarget { residual, .. } if residual > 1e-3), "{e}");
+    assert!(
+        matches!(e, MpcError::NoTarget { residual, .. } if residual > 1e-3),
+        "{e}"
+    );
 }
 
-/// One-sided bounds act on their finite side only: an input bounded above alone is
-/// clipped above and free below, equal to the unconstrained MPC where inactive.
+/// One-sided bounds act on their finite side only: an input bounded above alone keeps
+/// its upper bound over the whole plan and is free below.
 #[test]
 fn one_sided_bounds_act_on_their_finite_side() {
-    let sys = DiscreteSs::new(dmatrix![1.0, 0.1; 0.0, 1.0], dmatrix![0.005; 0.1], 0.1).unwrap();
+    let sys = DiscreteSs::new(
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.0]),
+        DMatrix::from_row_slice(2, 1, &[0.005, 0.1]),
+        0.1,
+    )
+    .unwrap();
     let build = |upper: f64| {
         Mpc::builder(&sys, 20)
-            .weights(DMatrix::identity(2, 2), dmatrix![0.01])
+            .weights(
+                DMatrix::identity(2, 2),
+                DMatrix::from_row_slice(1, 1, &[0.01]),
+            )
             .input_bounds(InputBounds {
                 lower: vec![f64::NEG_INFINITY],
                 upper: vec![upper],
@@ -554,12 +587,16 @@ fn one_sided_bounds_act_on_their_finite_side() {
     bounded.step(&[-2.0, 0.0], &[0.0, 0.0], &mut ub);
     free.step(&[-2.0, 0.0], &[0.0, 0.0], &mut uf);
     assert!(uf[0] > 1.0 && (ub[0] - 0.3).abs() <= 1e-9, "{ub:?} {uf:?}");
-    // Far above: a large negative input, the same with and without the upper bound.
+    // Far above: a large negative input, far below the mirror of the upper bound, while
+    // every planned input keeps the upper bound.
     bounded.reset();
     free.reset();
     bounded.step(&[2.0, 0.0], &[0.0, 0.0], &mut ub);
     free.step(&[2.0, 0.0], &[0.0, 0.0], &mut uf);
-    assert!(uf[0] < -1.0 && (ub[0] - uf[0]).abs() <= 1e-9, "{ub:?} {uf:?}");
+    assert!(uf[0] < -5.0 && ub[0] < -5.0, "{ub:?} {uf:?}");
+    let plan = bounded.plan().unwrap();
+    assert!(plan.inputs.iter().all(|&v| v <= 0.3 + 1e-9), "{:?}", plan.inputs);
+    assert!(free.plan().unwrap().inputs.iter().any(|&v| v > 0.3 + 1e-3));
 }
 
 /// The plan follows the model: `X_{k+1} = A X_k + B U_k` from the measured state.
@@ -595,10 +632,18 @@ fn plan_follows_the_dynamics() {
 /// silence; asked for explicitly, plain condensing works.
 #[test]
 fn failed_prestabilization_is_an_error() {
-    let sys = DiscreteSs::new(dmatrix![2.0, 0.0; 0.0, 0.5], dmatrix![0.0; 1.0], 0.1).unwrap();
+    let sys = DiscreteSs::new(
+        DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 0.5]),
+        DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+        0.1,
+    )
+    .unwrap();
     let e = Mpc::builder(&sys, 5).build("x").unwrap_err();
     assert!(matches!(e, MpcError::Prestabilization(_)), "{e}");
-    let mut plain = Mpc::builder(&sys, 5).prestabilize(false).build("x").unwrap();
+    let mut plain = Mpc::builder(&sys, 5)
+        .prestabilize(false)
+        .build("x")
+        .unwrap();
     let mut u = [0.0];
     assert_eq!(
         plain.step(&[0.1, 1.0], &[0.0, 0.0], &mut u).status,
@@ -616,7 +661,12 @@ fn names(e: MpcError, key: &str, value: &str) {
 
 #[test]
 fn each_validation_error_names_its_field() {
-    let sys = DiscreteSs::new(dmatrix![1.0, 0.1; 0.0, 1.0], dmatrix![0.005; 0.1], 0.1).unwrap();
+    let sys = DiscreteSs::new(
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.0]),
+        DMatrix::from_row_slice(2, 1, &[0.005, 0.1]),
+        0.1,
+    )
+    .unwrap();
     let b = || Mpc::builder(&sys, 10);
     let bound = |index, lower, upper, softness| StateBound {
         index,
@@ -627,21 +677,49 @@ fn each_validation_error_names_its_field() {
     let soft = |l1| Softness::Soft { l1, quadratic: 0.0 };
     let err = |m: MpcBuilder| m.validate().unwrap_err();
     assert_eq!(err(Mpc::builder(&sys, 0)), MpcError::Horizon(0));
-    names(err(b().weights(DMatrix::identity(3, 3), dmatrix![1.0])), "q", "3 x 3");
-    names(err(b().weights(DMatrix::identity(2, 2), dmatrix![0.0])), "`r`", "0");
     names(
-        err(b().weights(dmatrix![1.0, 2.0; 0.0, 1.0], dmatrix![1.0])),
+        err(b().weights(
+            DMatrix::identity(3, 3),
+            DMatrix::from_row_slice(1, 1, &[1.0]),
+        )),
+        "q",
+        "2 x 2",
+    );
+    names(
+        err(b().weights(
+            DMatrix::identity(2, 2),
+            DMatrix::from_row_slice(1, 1, &[0.0]),
+        )),
+        "`r`",
+        "0",
+    );
+    names(
+        err(b().weights(
+            DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 0.0, 1.0]),
+            DMatrix::from_row_slice(1, 1, &[1.0]),
+        )),
         "`q`",
         "not symmetric",
     );
     names(
-        err(b().terminal(TerminalWeight::Given(dmatrix![1.0, 0.0; 0.0, -1.0]))),
+        err(b().terminal(TerminalWeight::Given(DMatrix::from_row_slice(
+            2,
+            2,
+            &[1.0, 0.0, 0.0, -1.0],
+        )))),
         "terminal",
         "-1",
     );
-    names(err(b().rate_weight(dmatrix![-2.0])), "rate_weight", "-2");
     names(
-        err(b().outputs(dmatrix![1.0, 0.0], dmatrix![1.0, 1.0])),
+        err(b().rate_weight(DMatrix::from_row_slice(1, 1, &[-2.0]))),
+        "rate_weight",
+        "-2",
+    );
+    names(
+        err(b().outputs(
+            DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+            DMatrix::from_row_slice(1, 2, &[1.0, 1.0]),
+        )),
         "outputs.d",
         "(1, 2)",
     );
@@ -678,7 +756,11 @@ fn each_validation_error_names_its_field() {
         "input_bounds[0]",
         "2",
     );
-    names(err(b().input_reference(vec![0.0, 1.0])), "input_reference", "1 finite");
+    names(
+        err(b().input_reference(vec![0.0, 1.0])),
+        "input_reference",
+        "1 finite",
+    );
     let mut qp = colift::qp::QpSettings::default();
     qp.tolerance = -1.0;
     names(err(b().qp(qp)), "qp.tolerance", "-1");
@@ -701,7 +783,11 @@ fn each_validation_error_names_its_field() {
         u: None,
     };
     names(step(&mut m, &[0.0], r, &[0.0], &mut u), "`x`", "length 1");
-    names(step(&mut m, &[0.0; 2], r, &[], &mut u), "u_prev", "length 0");
+    names(
+        step(&mut m, &[0.0; 2], r, &[], &mut u),
+        "u_prev",
+        "length 0",
+    );
     names(
         step(&mut m, &[0.0; 2], Reference::Output(&[1.0]), &[0.0], &mut u),
         "reference",

@@ -50,11 +50,11 @@ impl From<super::Terminal> for TerminalWeight {
 /// ```
 /// use colift::control::{InputBounds, Mpc, Softness, StateBound};
 /// use colift::lti::DiscreteSs;
-/// use nalgebra::{dmatrix, DMatrix};
+/// use nalgebra::DMatrix;
 ///
-/// let sys = DiscreteSs::new(dmatrix![1.0, 0.1; 0.0, 1.0], dmatrix![0.005; 0.1], 0.1).unwrap();
+/// let sys = DiscreteSs::new(DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.0]), DMatrix::from_row_slice(2, 1, &[0.005, 0.1]), 0.1).unwrap();
 /// let mpc = Mpc::builder(&sys, 20)
-///     .weights(DMatrix::identity(2, 2), dmatrix![0.1])
+///     .weights(DMatrix::identity(2, 2), DMatrix::from_row_slice(1, 1, &[0.1]))
 ///     .input_bounds(InputBounds { lower: vec![-1.0], upper: vec![1.0] })
 ///     .state_bound(StateBound { index: 1, lower: -0.5, upper: 0.5,
 ///         softness: Softness::Soft { l1: 100.0, quadratic: 0.0 } })
