@@ -524,6 +524,7 @@ impl Mpc {
         u: &mut [Real],
     ) -> Result<StepInfo, MpcError> {
         let (nx, nu) = (self.nx, self.nu);
+        self.planned = false;
         let len = |key: &str, got: usize, want: usize| {
             if got == want {
                 Ok(())
