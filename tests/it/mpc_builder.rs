@@ -595,7 +595,11 @@ fn one_sided_bounds_act_on_their_finite_side() {
     free.step(&[2.0, 0.0], &[0.0, 0.0], &mut uf);
     assert!(uf[0] < -5.0 && ub[0] < -5.0, "{ub:?} {uf:?}");
     let plan = bounded.plan().unwrap();
-    assert!(plan.inputs.iter().all(|&v| v <= 0.3 + 1e-9), "{:?}", plan.inputs);
+    assert!(
+        plan.inputs.iter().all(|&v| v <= 0.3 + 1e-9),
+        "{:?}",
+        plan.inputs
+    );
     assert!(free.plan().unwrap().inputs.iter().any(|&v| v > 0.3 + 1e-3));
 }
 

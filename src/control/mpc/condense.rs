@@ -143,6 +143,7 @@ pub(super) struct ConstraintRows {
 
 struct RowsBuilder {
     nz: usize,
+    n_slacks: usize,
     np: usize,
     nq: usize,
     g: Vec<DVector<Real>>,
@@ -194,6 +195,85 @@ impl RowsBuilder {
     }
 }
 
+/// The rows of state, output and rate bounds as they are pushed: their explicit slacks,
+/// the rows of each for the predicted violation, the rows of hard bounds.
+#[derive(Default)]
+struct BoundRows {
+    soft: Vec<SoftRow>,
+    hard: Vec<usize>,
+    slacks: Vec<(Real, Real)>,
+}
+
+impl BoundRows {
+    /// Pushes bound `b`'s rows at each step of `rows` (step, affine map): its finite sides
+    /// and, with an explicit slack, the slack's `s >= 0` row.
+    fn group(
+        &mut self,
+        rb: &mut RowsBuilder,
+        last_step: &mut Vec<usize>,
+        b: &StateBound,
+        softness: Softness,
+        explicit: bool,
+        rows: impl Iterator<Item = (usize, Affine)>,
+    ) {
+        let group = last_step.len();
+        let nv = rb.nz - rb.n_slacks;
+        let (w, rho) = match softness {
+            Softness::Hard => (HARD_PENALTY, 0.0),
+            Softness::Soft { l1, quadratic } => (l1, quadratic),
+        };
+        let mut last = 0;
+        for (k, row) in rows {
+            last = k;
+            let slack = explicit.then_some(self.slacks.len());
+            let mut sides = vec![];
+            for (side, sign, hv) in [(0, 1.0, b.upper), (1, -1.0, -b.lower)] {
+                if !hv.is_finite() {
+                    continue;
+                }
+                if softness == Softness::Hard {
+                    self.hard.push(rb.h0.len());
+                }
+                let weight = if slack.is_some() { Real::INFINITY } else { w };
+                let key = RowKey {
+                    group,
+                    step: k,
+                    side,
+                };
+                sides.push(rb.push(&row.a, slack, hv, &row.b, &row.c, sign, weight, key));
+            }
+            match slack {
+                Some(s) => {
+                    let key = RowKey {
+                        group: group + 1,
+                        step: k,
+                        side: 0,
+                    };
+                    let nonneg = rb.push_nonneg(nv, s, key);
+                    self.slacks.push((w, rho));
+                    for (i, &r) in sides.iter().enumerate() {
+                        self.soft.push(SoftRow {
+                            row: r,
+                            explicit: Some(ExplicitSlack {
+                                other: sides.get(1 - i).copied(),
+                                nonneg,
+                                l1: w,
+                                quadratic: rho,
+                            }),
+                        });
+                    }
+                }
+                None => self.soft.extend(sides.iter().map(|&row| SoftRow {
+                    row,
+                    explicit: None,
+                })),
+            }
+        }
+        last_step.push(last);
+        last_step.push(last);
+    }
+}
+
 impl ConstraintRows {
     /// The rows of `design`; with `hard`, every soft bound is made hard.
     pub fn new(design: &Design, pred: &Prediction, hard: bool) -> Self {
@@ -223,6 +303,7 @@ impl ConstraintRows {
         let nz = nv + ns;
         let mut rb = RowsBuilder {
             nz,
+            n_slacks: ns,
             np,
             nq,
             g: vec![],
@@ -253,62 +334,19 @@ impl ConstraintRows {
             }
         }
         last_step.extend(std::iter::repeat_n(n - 1, nu));
-        let (mut soft, mut hard_rows, mut slacks) = (vec![], vec![], vec![]);
+        let mut bounds = BoundRows::default();
         for (signal, b, steps) in &groups {
-            let group = last_step.len();
-            last_step.push(*steps.last().unwrap_or(&0));
-            last_step.push(*steps.last().unwrap_or(&0));
-            let (w, rho) = match softness(b) {
-                Softness::Hard => (HARD_PENALTY, 0.0),
-                Softness::Soft { l1, quadratic } => (l1, quadratic),
-            };
-            for &k in steps {
-                let row = Self::affine(design, pred, *signal, b.index, k);
-                let slack = explicit(b).then_some(slacks.len());
-                let mut sides = vec![];
-                for (side, sign, hv) in [(0, 1.0, b.upper), (1, -1.0, -b.lower)] {
-                    if !hv.is_finite() {
-                        continue;
-                    }
-                    if softness(b) == Softness::Hard {
-                        hard_rows.push(rb.h0.len());
-                    }
-                    let weight = if slack.is_some() { Real::INFINITY } else { w };
-                    let key = RowKey {
-                        group,
-                        step: k,
-                        side,
-                    };
-                    sides.push(rb.push(&row.a, slack, hv, &row.b, &row.c, sign, weight, key));
-                }
-                match slack {
-                    Some(s) => {
-                        let key = RowKey {
-                            group: group + 1,
-                            step: k,
-                            side: 0,
-                        };
-                        let nonneg = rb.push_nonneg(nv, s, key);
-                        slacks.push((w, rho));
-                        for (i, &r) in sides.iter().enumerate() {
-                            soft.push(SoftRow {
-                                row: r,
-                                explicit: Some(ExplicitSlack {
-                                    other: sides.get(1 - i).copied(),
-                                    nonneg,
-                                    l1: w,
-                                    quadratic: rho,
-                                }),
-                            });
-                        }
-                    }
-                    None => soft.extend(sides.iter().map(|&row| SoftRow {
-                        row,
-                        explicit: None,
-                    })),
-                }
-            }
+            let (softness, explicit) = (softness(b), explicit(b));
+            let rows = steps
+                .iter()
+                .map(|&k| (k, Self::affine(design, pred, *signal, b.index, k)));
+            bounds.group(&mut rb, &mut last_step, b, softness, explicit, rows);
         }
+        let BoundRows {
+            soft,
+            hard: hard_rows,
+            slacks,
+        } = bounds;
         let m = rb.h0.len();
         let mut g = DMatrix::zeros(m, nz);
         let mut hx = DMatrix::zeros(m, np);
