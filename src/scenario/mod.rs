@@ -160,6 +160,8 @@ fn mpc_key(index: usize, e: &MpcError) -> String {
         MpcError::Index(..) => run(".state_bounds"),
         MpcError::Terminal(_) => run(".terminal"),
         MpcError::Hessian => run(".r"),
+        MpcError::Invalid { key, .. } => run(&format!(".{key}")),
+        MpcError::Prestabilization(_) | MpcError::NoTarget { .. } => "design".into(),
     }
 }
 

@@ -169,7 +169,7 @@ fn kkt_and_clarabel_agree_on_random_states() {
                 infeasible += 1;
                 if infeasible % 20 == 1 {
                     let what = format!("{name} trial {trial} at {x:?} ref {r:?}");
-                    match Sparse::new(&sys, &bounds, m.settings(), &x, &r, false).solve() {
+                    match Sparse::new(&sys, &bounds, m.settings().unwrap(), &x, &r, false).solve() {
                         Verdict::Infeasible { margin } => sparse.confirm(&what, margin),
                         other => panic!("{what}: colift says Infeasible, Clarabel {other:?}"),
                     }

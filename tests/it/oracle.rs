@@ -558,7 +558,7 @@ impl Agreement {
         (x, x_ref): (&[f64], &[f64]),
         (info, u): (&StepInfo, &[f64]),
     ) {
-        let s = mpc.settings();
+        let s = mpc.settings().expect("built from MpcSettings");
         let oracle = Sparse::new(sys, bounds, s, x, x_ref, false);
         match oracle.solve() {
             Verdict::Optimal(raw) => {
@@ -907,7 +907,14 @@ impl Controller for Checked<'_> {
         // A step whose soft plan meets the bounds is hard-feasible by that plan: only the
         // reports of a second (hard) solve are checked.
         if let (Some(feasible), true) = (info.hard_feasible, info.predicted_violation > 1e-9) {
-            let hard = Sparse::new(self.sys, self.bounds, self.mpc.settings(), x, x_ref, true);
+            let hard = Sparse::new(
+                self.sys,
+                self.bounds,
+                self.mpc.settings().unwrap(),
+                x,
+                x_ref,
+                true,
+            );
             match (feasible, hard.solve()) {
                 (true, Verdict::Optimal(_)) => self.hard.solved += 1,
                 (false, Verdict::Infeasible { margin }) => self.hard.confirm(&what, margin),
