@@ -20,6 +20,7 @@
 
 pub mod cli;
 pub mod control;
+pub mod linalg;
 pub mod lti;
 pub mod model;
 pub mod ode;

@@ -4,6 +4,7 @@
 //! ZOH by the augmented-matrix exponential:
 //! `exp([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]`.
 
+use crate::linalg::{self, LinalgError};
 use crate::Real;
 use nalgebra::{Complex, DMatrix};
 
@@ -67,13 +68,25 @@ impl ContinuousSs {
         Ok(ContinuousSs { a, b })
     }
 
-    /// Eigenvalues of `A`.
+    /// Eigenvalues of `A` (see [`sorted_eigenvalues`]; NaN entries where the bounded Schur
+    /// iteration fails, [`ContinuousSs::try_poles`] says why).
     pub fn poles(&self) -> Vec<Complex<Real>> {
         sorted_eigenvalues(&self.a)
     }
 
-    /// Rank of the controllability matrix `[B, AB, .., A^(n-1) B]` (SVD, relative tolerance).
+    /// Eigenvalues of `A` by decreasing modulus, or why the bounded Schur iteration failed.
+    pub fn try_poles(&self) -> Result<Vec<Complex<Real>>, LinalgError> {
+        linalg::eigenvalues(&self.a)
+    }
+
+    /// Rank of the controllability matrix `[B, AB, .., A^(n-1) B]` (SVD, relative tolerance;
+    /// 0 where the bounded SVD fails, [`ContinuousSs::try_controllability_rank`] says why).
     pub fn controllability_rank(&self) -> usize {
+        controllability_rank(&self.a, &self.b).unwrap_or(0)
+    }
+
+    /// Rank of the controllability matrix, or why the bounded SVD failed.
+    pub fn try_controllability_rank(&self) -> Result<usize, LinalgError> {
         controllability_rank(&self.a, &self.b)
     }
 }
@@ -98,13 +111,23 @@ impl DiscreteSs {
         self.b.ncols()
     }
 
-    /// Eigenvalues of `A`.
+    /// Eigenvalues of `A` (NaN entries where the bounded Schur iteration fails).
     pub fn poles(&self) -> Vec<Complex<Real>> {
         sorted_eigenvalues(&self.a)
     }
 
-    /// Rank of the controllability matrix.
+    /// Eigenvalues of `A` by decreasing modulus, or why the bounded Schur iteration failed.
+    pub fn try_poles(&self) -> Result<Vec<Complex<Real>>, LinalgError> {
+        linalg::eigenvalues(&self.a)
+    }
+
+    /// Rank of the controllability matrix (0 where the bounded SVD fails).
     pub fn controllability_rank(&self) -> usize {
+        controllability_rank(&self.a, &self.b).unwrap_or(0)
+    }
+
+    /// Rank of the controllability matrix, or why the bounded SVD failed.
+    pub fn try_controllability_rank(&self) -> Result<usize, LinalgError> {
         controllability_rank(&self.a, &self.b)
     }
 }
@@ -126,19 +149,22 @@ pub fn c2d(sys: &ContinuousSs, ts: Real) -> Result<DiscreteSs, LtiError> {
     )
 }
 
-/// Eigenvalues of a real square matrix, sorted by decreasing modulus, then by argument.
+/// Eigenvalues of a real square matrix, sorted by decreasing modulus, then by argument
+/// (bounded Schur iteration, [`linalg::eigenvalues`]). Never loops: where the iteration fails
+/// or the input is not finite, every entry is NaN; use [`try_sorted_eigenvalues`] for the
+/// reason.
 pub fn sorted_eigenvalues(a: &DMatrix<Real>) -> Vec<Complex<Real>> {
-    let mut ev: Vec<Complex<Real>> = a.complex_eigenvalues().iter().copied().collect();
-    ev.sort_by(|x, y| {
-        y.norm()
-            .total_cmp(&x.norm())
-            .then(y.im.total_cmp(&x.im))
-            .then(y.re.total_cmp(&x.re))
-    });
-    ev
+    try_sorted_eigenvalues(a)
+        .unwrap_or_else(|_| vec![Complex::new(Real::NAN, Real::NAN); a.nrows()])
 }
 
-fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> usize {
+/// Eigenvalues of a real square matrix, sorted by decreasing modulus, or why the bounded
+/// Schur iteration failed.
+pub fn try_sorted_eigenvalues(a: &DMatrix<Real>) -> Result<Vec<Complex<Real>>, LinalgError> {
+    linalg::eigenvalues(a)
+}
+
+fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<usize, LinalgError> {
     let (n, m) = (a.nrows(), b.ncols());
     let mut c = DMatrix::zeros(n, n * m);
     let mut blk = b.clone();
@@ -153,9 +179,9 @@ fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> usize {
             col /= nrm;
         }
     }
-    let sv = c.singular_values();
+    let sv = linalg::singular_values(&c)?;
     let tol = sv.max() * (n.max(n * m) as Real) * 1e-12;
-    sv.iter().filter(|&&s| s > tol).count()
+    Ok(sv.iter().filter(|&&s| s > tol).count())
 }
 
 #[cfg(test)]

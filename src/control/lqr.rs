@@ -1,20 +1,33 @@
-//! Discrete LQR: the stabilizing solution of the discrete algebraic Riccati equation
+//! Discrete LQR: the stabilizing solution of the discrete algebraic Riccati equation with a
+//! cross term,
 //!
 //! ```text
-//! P = A'PA - A'PB (R + B'PB)^-1 B'PA + Q,     K = (R + B'PB)^-1 B'PA,     U = -K (X - X_ref)
+//! cost  sum x'Qx + 2 x'Su + u'Ru,        [[Q, S], [S', R]] >= 0,  R + B'PB > 0
+//! P = A'PA - (A'PB + S)(R + B'PB)^-1 (B'PA + S') + Q,   K = (R + B'PB)^-1 (B'PA + S'),
+//! U = -K (X - X_ref),   rho(A - BK) < 1 (checked before anything is returned)
 //! ```
 //!
-//! solved by the structured doubling algorithm (SDA, Chu-Fan-Lin 2005), which converges
-//! quadratically to the stabilizing solution when `(A, B)` is stabilizable and `(Q, A)`
-//! detectable:
+//! Method, chosen on the DAREX collection (tests/it/darex.rs):
+//! 1. The data are scaled by `sigma = max |[Q, S; S', R]|` (P scales with it), so that
+//!    weights near the overflow limit are solved in range and `P = sigma P~` is checked.
+//! 2. Structured doubling (SDA, Chu-Fan-Lin 2005) on the problem without cross term
+//!    (`A_s = A - B R^-1 S'`, `Q_s = Q - S R^-1 S'`, `G = B R^-1 B'`):
+//!    `W = I + G_k H_k`, `A_{k+1} = A_k W^-1 A_k`, `G_{k+1} = G_k + A_k W^-1 G_k A_k'`,
+//!    `H_{k+1} = H_k + A_k' H_k W^-1 A_k`; quadratic to the stabilizing solution when
+//!    `R > 0` and `(Q_s, A_s)` is detectable.
+//! 3. Where that is not the case (`R` singular, an unstable mode that `Q` does not see, a
+//!    breakdown), doubling on the regularized weights `[Q, S; S', R] + delta I` gives a
+//!    stabilizing gain `K0`, and Newton's method (Hewer 1971) on the true equation starts from
+//!    it: it needs `R + B'PB > 0` only, never `R^-1`, and converges to the maximal solution,
+//!    which is the stabilizing one where one exists.
+//! 4. Newton steps in correction form polish every result: with `F(P)` and `A_cl = A - BK`,
+//!    solve the Stein equation `A_cl' X A_cl - X = -F(P)` and take `P + X`.
 //!
-//! ```text
-//! A0 = A, G0 = B R^-1 B', H0 = Q,   W = I + G_k H_k
-//! A_{k+1} = A_k W^-1 A_k,  G_{k+1} = G_k + A_k W^-1 G_k A_k',  H_{k+1} = H_k + A_k' H_k W^-1 A_k
-//! ```
+//! Every loop has a limit and every decomposition is bounded ([`crate::linalg`]).
 
 use super::{Controller, InputBounds, StepInfo, StepStatus};
-use crate::lti::{sorted_eigenvalues, DiscreteSs};
+use crate::linalg::{self, LinalgError};
+use crate::lti::DiscreteSs;
 use crate::Real;
 use nalgebra::{Complex, DMatrix};
 
@@ -24,29 +37,69 @@ pub enum LqrError {
     /// Weight sizes do not fit the system.
     #[error("dimension mismatch: {0}")]
     Dimension(String),
-    /// `R` is not symmetric positive definite.
-    #[error("R is not symmetric positive definite")]
+    /// `R` is not symmetric positive semidefinite (it may be singular where `R + B'PB` is
+    /// positive definite at the solution).
+    #[error("R is not symmetric positive semidefinite")]
     RNotPositiveDefinite,
     /// `Q` is not symmetric positive semidefinite.
     #[error("Q is not symmetric positive semidefinite")]
     QNotPositiveSemidefinite,
+    /// The joint weight `[[Q, S], [S', R]]` has a negative eigenvalue.
+    #[error("the cost [[Q, S], [S', R]] is not positive semidefinite (smallest eigenvalue {0:e})")]
+    CostNotPositiveSemidefinite(Real),
+    /// A matrix of the problem has a NaN or infinite entry.
+    #[error("matrix `{0}` has a non-finite entry")]
+    NonFinite(&'static str),
     /// An unstable mode of `A` cannot be moved by `B` (PBH test).
     #[error("(A, B) is not stabilizable: the mode at {0} is uncontrollable")]
     NotStabilizable(Complex<Real>),
-    /// The doubling iteration did not converge (e.g. `(Q, A)` not detectable).
-    #[error("the Riccati iteration did not converge in {0} steps (is (Q, A) detectable?)")]
+    /// The iteration did not converge within its limit.
+    #[error("the Riccati iteration did not converge in {0} steps")]
     NoConvergence(usize),
+    /// The equation has no stabilizing solution: the best solution found leaves a closed-loop
+    /// mode on or outside the unit circle (typically a mode on the unit circle that `Q` does
+    /// not weight, where Newton's method converges only linearly).
+    #[error(
+        "no stabilizing solution: the best closed loop found has spectral radius \
+         {spectral_radius} and tends to the unit circle; does Q weight every mode on the unit \
+         circle?"
+    )]
+    NoStabilizingSolution {
+        /// Spectral radius of `A - BK` at the best solution.
+        spectral_radius: Real,
+    },
+    /// `R + B'PB` is not positive definite at an iterate: the problem is not well posed with
+    /// this `R` (for instance `R` singular on inputs that do not act on the state).
+    #[error("R + B'PB is not positive definite: R is too singular for this system")]
+    SingularGain,
+    /// `P = sigma P~` overflows: the weights are too large for floating point.
+    #[error("the Riccati solution overflows (weights of size {0:e} are too large)")]
+    Overflow(Real),
+    /// A bounded decomposition failed.
+    #[error(transparent)]
+    Linalg(#[from] LinalgError),
 }
+
+/// Closed-loop spectral radius allowed at most `1 - STABILITY_MARGIN`.
+pub const STABILITY_MARGIN: Real = 1e-10;
+/// Doubling steps allowed.
+pub const MAX_DOUBLING: usize = 60;
+/// Newton steps allowed.
+pub const MAX_NEWTON: usize = 50;
 
 /// Stabilizing solution of the DARE.
 #[derive(Debug, Clone)]
 pub struct Dare {
     /// Cost-to-go matrix `P`.
     pub p: DMatrix<Real>,
-    /// Doubling steps taken.
+    /// Gain `K = (R + B'PB)^-1 (B'PA + S')`.
+    pub k: DMatrix<Real>,
+    /// Spectral radius of `A - BK` (< 1).
+    pub spectral_radius: Real,
+    /// Doubling plus Newton steps taken.
     pub iterations: usize,
-    /// Relative residual `||A'PA - P - A'PB (R+B'PB)^-1 B'PA + Q||_F` over the sum of the
-    /// norms of the terms `||Q|| + ||A'PA|| + ||A'PB (R+B'PB)^-1 B'PA||` (backward-error form).
+    /// Relative residual `||F(P)||_F / (||Q|| + ||A'PA|| + ||(A'PB + S) K||)` with
+    /// `F(P) = A'PA - P - (A'PB + S) K + Q` (backward-error form).
     pub residual: Real,
 }
 
@@ -65,46 +118,88 @@ pub struct Lqr {
     pub iterations: usize,
 }
 
+/// A DARE `(A, B, Q, R, S)` to solve (see the module documentation).
+#[derive(Debug, Clone, Copy)]
+pub struct DareProblem<'a> {
+    /// The system (its `A`, `B`).
+    pub sys: &'a DiscreteSs,
+    /// State weight `Q`, n x n.
+    pub q: &'a DMatrix<Real>,
+    /// Input weight `R`, m x m (positive semidefinite).
+    pub r: &'a DMatrix<Real>,
+    /// Cross weight `S`, n x m (`None` is zero).
+    pub s: Option<&'a DMatrix<Real>>,
+}
+
 fn is_symmetric(m: &DMatrix<Real>) -> bool {
     (m - m.transpose()).amax() <= 1e-12 * m.amax().max(1.0)
 }
 
-/// At `p`: the gain `K = (R + B'PB)^-1 B'PA` (NaN if `R + B'PB` is singular), the
-/// residual `F(P) = A'PA - P - A'PB K + Q` and its relative size (see [`Dare::residual`]).
-fn riccati_terms(
-    sys: &DiscreteSs,
-    q: &DMatrix<Real>,
-    r: &DMatrix<Real>,
-    p: &DMatrix<Real>,
-) -> (DMatrix<Real>, DMatrix<Real>, Real) {
-    let (a, b) = (&sys.a, &sys.b);
-    let bpa = b.transpose() * p * a;
-    let s = r + b.transpose() * p * b;
-    let gain = s
-        .lu()
-        .solve(&bpa)
-        .unwrap_or_else(|| DMatrix::from_element(bpa.nrows(), bpa.ncols(), Real::NAN));
-    let (apa, correction) = (a.transpose() * p * a, bpa.transpose() * &gain);
-    let res = &apa - p - &correction + q;
-    let relative = res.norm() / (q.norm() + apa.norm() + correction.norm()).max(Real::MIN_POSITIVE);
-    (gain, res, relative)
+/// The Riccati map at `p`.
+struct Terms {
+    /// `K = (R + B'PB)^-1 (B'PA + S')` (NaN if `R + B'PB` is singular).
+    k: DMatrix<Real>,
+    /// `F(P) = A'PA - P - (A'PB + S) K + Q`.
+    f: DMatrix<Real>,
+    /// Relative size of `F(P)` (see [`Dare::residual`]).
+    relative: Real,
 }
 
-/// Relative residual of the DARE at `p` (see [`Dare::residual`]).
+/// Scaled data of one problem: `A`, `B`, and the weights divided by `sigma`.
+struct Data {
+    a: DMatrix<Real>,
+    b: DMatrix<Real>,
+    q: DMatrix<Real>,
+    r: DMatrix<Real>,
+    s: DMatrix<Real>,
+}
+
+impl Data {
+    fn terms(&self, p: &DMatrix<Real>) -> Terms {
+        let (a, b) = (&self.a, &self.b);
+        let bpa_s = b.transpose() * p * a + self.s.transpose();
+        let g = &self.r + b.transpose() * p * b;
+        let k = g
+            .lu()
+            .solve(&bpa_s)
+            .unwrap_or_else(|| DMatrix::from_element(bpa_s.nrows(), bpa_s.ncols(), Real::NAN));
+        let (apa, correction) = (a.transpose() * p * a, bpa_s.transpose() * &k);
+        let f = &apa - p - &correction + &self.q;
+        let relative =
+            f.norm() / (self.q.norm() + apa.norm() + correction.norm()).max(Real::MIN_POSITIVE);
+        Terms { k, f, relative }
+    }
+
+    /// `R + B'PB` positive definite.
+    fn gain_definite(&self, p: &DMatrix<Real>) -> bool {
+        (&self.r + self.b.transpose() * p * &self.b).cholesky().is_some()
+    }
+}
+
+/// Relative residual of the DARE (S = 0) at `p` (see [`Dare::residual`]).
 pub fn riccati_residual(
     sys: &DiscreteSs,
     q: &DMatrix<Real>,
     r: &DMatrix<Real>,
     p: &DMatrix<Real>,
 ) -> Real {
-    riccati_terms(sys, q, r, p).2
+    let m = sys.n_inputs();
+    Data {
+        a: sys.a.clone(),
+        b: sys.b.clone(),
+        q: q.clone(),
+        r: r.clone(),
+        s: DMatrix::zeros(sys.n_states(), m),
+    }
+    .terms(p)
+    .relative
 }
 
 /// PBH test: every eigenvalue `l` with `|l| >= 1` must leave `[A - l I, B]` with full row rank.
 fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrError> {
     let n = a.nrows();
     let scale = a.norm().max(b.norm()).max(1.0);
-    for l in sorted_eigenvalues(a) {
+    for l in linalg::eigenvalues(a)? {
         if l.norm() < 1.0 - 1e-10 {
             continue;
         }
@@ -118,7 +213,7 @@ fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrErr
                 m[(i, n + j)] = Complex::new(b[(i, j)], 0.0);
             }
         }
-        let smin = m.singular_values().min();
+        let smin = linalg::singular_values_complex(&m)?.min();
         if smin <= 1e-10 * scale {
             return Err(LqrError::NotStabilizable(l));
         }
@@ -126,127 +221,310 @@ fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrErr
     Ok(())
 }
 
-/// Largest state dimension for which the doubling result is polished by Newton steps
-/// (each solves an `n^2 x n^2` Stein equation).
-const NEWTON_MAX_STATES: usize = 24;
+/// Largest state dimension for which the Stein equation is solved by its Kronecker form
+/// (an `n^2 x n^2` LU); above it by Smith's doubling.
+const KRONECKER_MAX_STATES: usize = 24;
 
-/// Polishes `p` by up to eight Newton steps in correction form: with `F(P)` and
-/// `A_cl = A - B K` at `p`, solve the Stein equation `A_cl' X A_cl - X = -F(P)` and take
-/// `P + X`, keeping an iterate only while it lowers the residual. (The equivalent form that
-/// solves for `P` itself stalls near 1e-9 on ill-conditioned instances: it recomputes the
-/// large terms that the correction form leaves out.) Returns the best `p` and its residual.
-fn newton_refine(
-    sys: &DiscreteSs,
-    q: &DMatrix<Real>,
-    r: &DMatrix<Real>,
-    mut p: DMatrix<Real>,
-) -> (DMatrix<Real>, Real) {
-    let (mut k, mut f, mut best) = riccati_terms(sys, q, r, &p);
-    let n = sys.n_states();
-    if n > NEWTON_MAX_STATES {
-        return (p, best);
-    }
-    let (a, b) = (&sys.a, &sys.b);
-    for _ in 0..8 {
-        if k.iter().any(|v| !v.is_finite()) {
-            break;
-        }
-        let acl = a - b * &k;
-        let lhs =
-            DMatrix::<Real>::identity(n * n, n * n) - acl.transpose().kronecker(&acl.transpose());
-        let Some(sol) = lhs
+/// Solves `A' X A - X = -F` for a stable `A` (`X = sum_k A'^k F A^k`): Kronecker LU for
+/// small `n`, else Smith's doubling `X <- X + A_j' X A_j`, `A_{j+1} = A_j^2` (bounded).
+fn stein(a: &DMatrix<Real>, f: &DMatrix<Real>) -> Option<DMatrix<Real>> {
+    let n = a.nrows();
+    if n <= KRONECKER_MAX_STATES {
+        let lhs = DMatrix::<Real>::identity(n * n, n * n) - a.transpose().kronecker(&a.transpose());
+        let sol = lhs
             .lu()
-            .solve(&DMatrix::from_column_slice(n * n, 1, f.as_slice()))
-        else {
-            break;
-        };
-        let x = DMatrix::from_column_slice(n, n, sol.as_slice());
-        let next = &p + (&x + x.transpose()) * 0.5;
-        let (k_next, f_next, res) = riccati_terms(sys, q, r, &next);
-        if !(res < best) {
-            break;
-        }
-        (p, k, f, best) = (next, k_next, f_next, res);
+            .solve(&DMatrix::from_column_slice(n * n, 1, f.as_slice()))?;
+        return Some(DMatrix::from_column_slice(n, n, sol.as_slice()));
     }
-    (p, best)
+    let (mut x, mut aj) = (f.clone(), a.clone());
+    for _ in 0..MAX_DOUBLING {
+        let step = aj.transpose() * &x * &aj;
+        x += &step;
+        aj = &aj * &aj;
+        if !aj.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        if step.norm() <= Real::EPSILON * x.norm() * 1e-2 || aj.amax() < 1e-300 {
+            return Some(x);
+        }
+    }
+    None
 }
 
-/// Solves the DARE for its stabilizing solution by structured doubling (polished by Newton
-/// steps for systems of up to 24 states).
-pub fn dare(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Dare, LqrError> {
-    let (n, m) = (sys.n_states(), sys.n_inputs());
-    if q.shape() != (n, n) || r.shape() != (m, m) {
-        return Err(LqrError::Dimension(format!(
-            "Q is {}x{}, R is {}x{}; the system needs Q {n}x{n} and R {m}x{m}",
-            q.nrows(),
-            q.ncols(),
-            r.nrows(),
-            r.ncols()
-        )));
-    }
-    if !is_symmetric(r) || r.iter().any(|v| !v.is_finite()) {
-        return Err(LqrError::RNotPositiveDefinite);
-    }
-    let r_chol = r.clone().cholesky().ok_or(LqrError::RNotPositiveDefinite)?;
-    if !is_symmetric(q)
-        || q.iter().any(|v| !v.is_finite())
-        || q.symmetric_eigenvalues().min() < -1e-12 * q.amax().max(1.0)
-    {
-        return Err(LqrError::QNotPositiveSemidefinite);
-    }
-    check_stabilizable(&sys.a, &sys.b)?;
-
-    const MAX_ITER: usize = 60;
-    let mut ak = sys.a.clone();
-    let mut gk = &sys.b * r_chol.solve(&sys.b.transpose());
-    let mut hk = q.clone();
-    let eye = DMatrix::<Real>::identity(n, n);
-    for it in 1..=MAX_ITER {
-        let w = (&eye + &gk * &hk).lu();
-        let (Some(w_a), Some(w_g)) = (w.solve(&ak), w.solve(&gk)) else {
-            return Err(LqrError::NoConvergence(it));
+/// Newton steps in correction form from `p` (whose gain must be stabilizing): solve
+/// `A_cl' X A_cl - X = -F(P)` and take `P + X` while the residual falls. (The form that
+/// solves for `P` itself stalls near 1e-9 on ill-conditioned instances: it recomputes the
+/// large terms that the correction form leaves out.) Returns the best `p`, its terms and
+/// the steps taken.
+fn newton(
+    d: &Data,
+    mut p: DMatrix<Real>,
+    max_steps: usize,
+) -> (DMatrix<Real>, Terms, usize) {
+    let mut t = d.terms(&p);
+    let mut steps = 0;
+    while steps < max_steps {
+        if t.k.iter().any(|v| !v.is_finite()) || t.relative == 0.0 {
+            break;
+        }
+        let acl = &d.a - &d.b * &t.k;
+        let Some(x) = stein(&acl, &t.f) else {
+            break;
         };
+        let next = &p + (&x + x.transpose()) * 0.5;
+        let tn = d.terms(&next);
+        // Strict decrease, or a correction that is still large (the first steps of Hewer's
+        // iteration from a far start may raise the residual before it falls quadratically).
+        let large = x.norm() > 1e-6 * next.norm();
+        if !(tn.relative < t.relative || (large && tn.relative.is_finite())) {
+            break;
+        }
+        steps += 1;
+        (p, t) = (next, tn);
+        if !large && t.relative <= 1e-15 {
+            break;
+        }
+    }
+    (p, t, steps)
+}
+
+/// Structured doubling on `(A_s, G, H)`; returns `H_inf` and the steps, or `None` on a
+/// breakdown, a non-finite iterate or no convergence within [`MAX_DOUBLING`].
+fn doubling(
+    a: DMatrix<Real>,
+    g: DMatrix<Real>,
+    h: DMatrix<Real>,
+) -> Option<(DMatrix<Real>, usize)> {
+    let n = a.nrows();
+    let (mut ak, mut gk, mut hk) = (a, g, h);
+    let eye = DMatrix::<Real>::identity(n, n);
+    for it in 1..=MAX_DOUBLING {
+        let w = (&eye + &gk * &hk).lu();
+        let (w_a, w_g) = (w.solve(&ak)?, w.solve(&gk)?);
         let h_next = &hk + ak.transpose() * &hk * &w_a;
         let g_next = &gk + &ak * w_g * ak.transpose();
         ak = &ak * w_a;
         let change = (&h_next - &hk).norm();
         hk = (&h_next + h_next.transpose()) * 0.5;
         gk = (&g_next + g_next.transpose()) * 0.5;
-        if hk.iter().any(|v| !v.is_finite()) {
-            return Err(LqrError::NoConvergence(it));
+        if hk.iter().chain(gk.iter()).chain(ak.iter()).any(|v| !v.is_finite()) {
+            return None;
         }
         if change <= 1e-15 * hk.norm() || ak.norm() <= 1e-300 {
-            let (p, residual) = newton_refine(sys, q, r, hk);
-            return Ok(Dare {
-                p,
-                iterations: it,
-                residual,
-            });
+            return Some((hk, it));
         }
     }
-    Err(LqrError::NoConvergence(MAX_ITER))
+    None
 }
 
-/// Designs the discrete LQR for `sys` with weights `q`, `r`.
-pub fn dlqr(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Lqr, LqrError> {
-    let d = dare(sys, q, r)?;
-    let (a, b) = (&sys.a, &sys.b);
-    let s = r + b.transpose() * &d.p * b;
-    let k = s
-        .cholesky()
-        .ok_or(LqrError::RNotPositiveDefinite)?
-        .solve(&(b.transpose() * &d.p * a));
-    let closed_loop_poles = sorted_eigenvalues(&(a - b * &k));
-    if closed_loop_poles.iter().any(|p| !(p.norm() < 1.0)) {
-        return Err(LqrError::NoConvergence(d.iterations));
+/// Doubling on `(A, B, Q + delta I, R + delta I, S)`: `None` if `R + delta I` is not
+/// positive definite or the doubling fails.
+fn doubling_with(d: &Data, delta: Real) -> Option<(DMatrix<Real>, usize)> {
+    let (n, m) = (d.a.nrows(), d.b.ncols());
+    let r = &d.r + DMatrix::<Real>::identity(m, m) * delta;
+    let q = &d.q + DMatrix::<Real>::identity(n, n) * delta;
+    let chol = r.cholesky()?;
+    let rinv_st = chol.solve(&d.s.transpose());
+    let a_s = &d.a - &d.b * &rinv_st;
+    let q_s = &q - &d.s * &rinv_st;
+    let g = &d.b * chol.solve(&d.b.transpose());
+    doubling(a_s, g, (&q_s + q_s.transpose()) * 0.5)
+}
+
+/// Spectral radius of `A - BK`, or infinity for a non-finite gain.
+fn closed_loop_radius(d: &Data, k: &DMatrix<Real>) -> Result<Real, LqrError> {
+    if k.iter().any(|v| !v.is_finite()) {
+        return Ok(Real::INFINITY);
     }
+    Ok(linalg::spectral_radius(&(&d.a - &d.b * k))?)
+}
+
+fn validate(pb: &DareProblem) -> Result<(), LqrError> {
+    let (n, m) = (pb.sys.n_states(), pb.sys.n_inputs());
+    let s_shape = pb.s.map_or((n, m), |s| s.shape());
+    if pb.q.shape() != (n, n) || pb.r.shape() != (m, m) || s_shape != (n, m) {
+        return Err(LqrError::Dimension(format!(
+            "Q is {}x{}, R is {}x{}, S is {}x{}; the system needs Q {n}x{n}, R {m}x{m}, S {n}x{m}",
+            pb.q.nrows(),
+            pb.q.ncols(),
+            pb.r.nrows(),
+            pb.r.ncols(),
+            s_shape.0,
+            s_shape.1
+        )));
+    }
+    let finite = |name, x: &DMatrix<Real>| {
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(LqrError::NonFinite(name))
+        }
+    };
+    finite("A", &pb.sys.a)?;
+    finite("B", &pb.sys.b)?;
+    finite("Q", pb.q)?;
+    finite("R", pb.r)?;
+    if let Some(s) = pb.s {
+        finite("S", s)?;
+    }
+    if !is_symmetric(pb.r) {
+        return Err(LqrError::RNotPositiveDefinite);
+    }
+    if !is_symmetric(pb.q) {
+        return Err(LqrError::QNotPositiveSemidefinite);
+    }
+    Ok(())
+}
+
+/// Checks the signs of the scaled weights: `R >= 0`, `Q >= 0`, and with a cross term the
+/// joint weight.
+fn check_definite(d: &Data, has_s: bool) -> Result<(), LqrError> {
+    let tol = 1e-12;
+    let min = |m: &DMatrix<Real>| -> Result<Real, LqrError> {
+        Ok(linalg::symmetric_eigenvalues(m)?.min())
+    };
+    if d.r.nrows() > 0 && min(&d.r)? < -tol {
+        return Err(LqrError::RNotPositiveDefinite);
+    }
+    if min(&d.q)? < -tol {
+        return Err(LqrError::QNotPositiveSemidefinite);
+    }
+    if has_s {
+        let (n, m) = (d.q.nrows(), d.r.nrows());
+        let mut joint = DMatrix::zeros(n + m, n + m);
+        joint.view_mut((0, 0), (n, n)).copy_from(&d.q);
+        joint.view_mut((0, n), (n, m)).copy_from(&d.s);
+        joint.view_mut((n, 0), (m, n)).copy_from(&d.s.transpose());
+        joint.view_mut((n, n), (m, m)).copy_from(&d.r);
+        let lowest = min(&joint)?;
+        if lowest < -tol {
+            return Err(LqrError::CostNotPositiveSemidefinite(lowest));
+        }
+    }
+    Ok(())
+}
+
+/// Regularizations tried, relative to the scaled weights, when plain doubling does not give
+/// a stabilizing solution.
+const REGULARIZATIONS: [Real; 3] = [1e-8, 1e-4, 1.0];
+
+/// Solves the DARE with cross term for its stabilizing solution (see the module
+/// documentation for the method); never returns a `P` whose closed loop is not stable.
+pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
+    validate(&pb)?;
+    let (n, m) = (pb.sys.n_states(), pb.sys.n_inputs());
+    let s0 = DMatrix::zeros(n, m);
+    let s = pb.s.unwrap_or(&s0);
+    let sigma = pb.q.amax().max(pb.r.amax()).max(s.amax());
+    let sigma = if sigma > 0.0 { sigma } else { 1.0 };
+    let d = Data {
+        a: pb.sys.a.clone(),
+        b: pb.sys.b.clone(),
+        q: pb.q / sigma,
+        r: pb.r / sigma,
+        s: s / sigma,
+    };
+    check_definite(&d, pb.s.is_some_and(|s| s.amax() > 0.0))?;
+    check_stabilizable(&d.a, &d.b)?;
+
+    // Plain doubling where R is definite; else, or if it does not stabilize, doubling on
+    // regularized weights for a stabilizing start, then Newton on the true equation.
+    let mut best: Option<(DMatrix<Real>, Terms, usize, Real)> = None;
+    for delta in std::iter::once(0.0).chain(REGULARIZATIONS) {
+        let Some((p0, it)) = doubling_with(&d, delta) else {
+            continue;
+        };
+        // A start from a regularized problem: the first Newton step from its gain.
+        let budget = if delta == 0.0 { 8 } else { MAX_NEWTON };
+        let p0 = if delta == 0.0 {
+            p0
+        } else {
+            let (q, r) = (
+                &d.q + DMatrix::<Real>::identity(n, n) * delta,
+                &d.r + DMatrix::<Real>::identity(m, m) * delta,
+            );
+            let reg = Data {
+                a: d.a.clone(),
+                b: d.b.clone(),
+                q,
+                r,
+                s: d.s.clone(),
+            };
+            let k0 = reg.terms(&p0).k;
+            if closed_loop_radius(&d, &k0)? >= 1.0 {
+                continue;
+            }
+            // Hewer: P1 solves A_cl' P A_cl - P = -(Q - S K0 - K0'S' + K0' R K0).
+            let acl = &d.a - &d.b * &k0;
+            let w = &d.q - &d.s * &k0 - k0.transpose() * d.s.transpose()
+                + k0.transpose() * &d.r * &k0;
+            let Some(p1) = stein(&acl, &w) else {
+                continue;
+            };
+            (&p1 + p1.transpose()) * 0.5
+        };
+        let (p, t, steps) = if n <= KRONECKER_MAX_STATES || delta != 0.0 {
+            newton(&d, p0, budget)
+        } else {
+            let t = d.terms(&p0);
+            (p0, t, 0)
+        };
+        if !d.gain_definite(&p) {
+            continue;
+        }
+        let rho = closed_loop_radius(&d, &t.k)?;
+        let iterations = it + steps + usize::from(delta != 0.0);
+        // Newton that uses its whole budget converges linearly: the maximal solution has a
+        // closed-loop mode on the unit circle, so it is not accepted as stabilizing.
+        let converged = delta == 0.0 || steps < budget;
+        if converged && rho < 1.0 - STABILITY_MARGIN && t.relative.is_finite() {
+            let pf = &p * sigma;
+            if pf.iter().any(|v| !v.is_finite()) {
+                return Err(LqrError::Overflow(sigma));
+            }
+            return Ok(Dare {
+                p: pf,
+                k: t.k,
+                spectral_radius: rho,
+                iterations,
+                residual: t.relative,
+            });
+        }
+        if best.as_ref().is_none_or(|b| rho < b.3) {
+            best = Some((p, t, iterations, rho));
+        }
+    }
+    match best {
+        Some((_, _, _, rho)) if rho.is_finite() => Err(LqrError::NoStabilizingSolution {
+            spectral_radius: rho,
+        }),
+        Some((_, _, it, _)) => Err(LqrError::NoConvergence(it)),
+        None if d.r.clone().cholesky().is_none() => Err(LqrError::SingularGain),
+        None => Err(LqrError::NoConvergence(MAX_DOUBLING)),
+    }
+}
+
+/// Solves the DARE (`S = 0`) for its stabilizing solution; see [`dare_cross`].
+pub fn dare(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Dare, LqrError> {
+    dare_cross(DareProblem { sys, q, r, s: None })
+}
+
+/// Designs the discrete LQR with cross term `S` (cost `x'Qx + 2x'Su + u'Ru`).
+pub fn dlqr_cross(pb: DareProblem) -> Result<Lqr, LqrError> {
+    let d = dare_cross(pb)?;
+    let closed_loop_poles = linalg::eigenvalues(&(&pb.sys.a - &pb.sys.b * &d.k))?;
     Ok(Lqr {
-        k,
+        k: d.k,
         p: d.p,
         closed_loop_poles,
         residual: d.residual,
         iterations: d.iterations,
     })
+}
+
+/// Designs the discrete LQR for `sys` with weights `q`, `r`.
+pub fn dlqr(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Lqr, LqrError> {
+    dlqr_cross(DareProblem { sys, q, r, s: None })
 }
 
 /// The LQR law `U = -K (X - X_ref)`, optionally saturated to input bounds.

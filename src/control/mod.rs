@@ -7,7 +7,10 @@
 mod lqr;
 mod mpc;
 
-pub use lqr::{dare, dlqr, riccati_residual, Dare, Lqr, LqrController, LqrError};
+pub use lqr::{
+    dare, dare_cross, dlqr, dlqr_cross, riccati_residual, Dare, DareProblem, Lqr, LqrController,
+    LqrError,
+};
 pub use mpc::{
     CondensedQp, Mpc, MpcError, MpcSettings, Softness, StateBound, Terminal, DEFAULT_BALL_L1,
     MAX_HORIZON,

@@ -81,7 +81,7 @@ impl ScenarioError {
                 LqrError::RNotPositiveDefinite => run(index, ".r"),
                 LqrError::QNotPositiveSemidefinite => run(index, ".q"),
                 LqrError::Dimension(_) => run(index, ""),
-                LqrError::NotStabilizable(_) | LqrError::NoConvergence(_) => "design".into(),
+                _ => "design".into(),
             }),
             ScenarioError::Mpc { index, source, .. } => Some(match source {
                 MpcError::Horizon(_) => run(index, ".horizon"),

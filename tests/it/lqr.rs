@@ -1,6 +1,6 @@
 //! The Riccati solver by its residual and by the closed-loop poles, never by copied numbers.
 
-use colift::control::{dare, dlqr, riccati_residual, LqrError};
+use colift::control::{dare, dare_cross, dlqr, riccati_residual, DareProblem, LqrError};
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Params};
 use nalgebra::DMatrix;
@@ -66,7 +66,6 @@ fn unstabilizable_pair_is_a_typed_error() {
 fn non_positive_definite_r_is_a_typed_error() {
     let sys = study();
     for r in [
-        DMatrix::identity(2, 2) * 0.0,
         DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]),
         DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]),
     ] {
@@ -151,4 +150,121 @@ fn ill_conditioned_instance_is_polished() {
     )
     .unwrap();
     assert!(l.residual <= 1e-11, "residual {:e}", l.residual);
+}
+
+fn scalar(a: f64, b: f64) -> DiscreteSs {
+    DiscreteSs::new(
+        DMatrix::from_element(1, 1, a),
+        DMatrix::from_element(1, 1, b),
+        1.0,
+    )
+    .unwrap()
+}
+
+fn one(v: f64) -> DMatrix<f64> {
+    DMatrix::from_element(1, 1, v)
+}
+
+/// Stabilizing root of the scalar DARE `b^2 p^2 + (r - a^2 r - q b^2) p - q r = 0`.
+fn scalar_root(a: f64, b: f64, q: f64, r: f64) -> f64 {
+    let (qa, qb, qc) = (b * b, r - a * a * r - q * b * b, -q * r);
+    (-qb + (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa)
+}
+
+/// R = 0 on the study: singular R, but R + B'PB > 0 (B has full column rank, P >= Q > 0).
+#[test]
+fn singular_r_on_the_study_solves() {
+    let sys = study();
+    let (q, r) = (DMatrix::identity(10, 10), DMatrix::zeros(2, 2));
+    let l = dlqr(&sys, &q, &r).unwrap();
+    assert!(l.residual <= 1e-10, "residual {:e}", l.residual);
+    assert!((riccati_residual(&sys, &q, &r, &l.p) - l.residual).abs() <= 1e-10);
+    assert!(l.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
+}
+
+/// x+ = 2x + u with Q = 0: the mode is unstable and unweighted. P = 0 solves the equation but
+/// leaves the closed loop at 2; the stabilizing solution is p = 3 (p^2 - 3p = 0).
+#[test]
+fn unweighted_unstable_mode_gets_the_stabilizing_solution() {
+    let d = dare(&scalar(2.0, 1.0), &one(0.0), &one(1.0)).unwrap();
+    assert!((d.p[(0, 0)] - 3.0).abs() < 1e-12, "p = {}", d.p[(0, 0)]);
+    assert!((d.spectral_radius - 0.5).abs() < 1e-12);
+    let l = dlqr(&scalar(2.0, 1.0), &one(0.0), &one(1.0)).unwrap();
+    assert!((l.k[(0, 0)] - 1.5).abs() < 1e-12);
+}
+
+/// x+ = x + u with Q = 0: the only solution is p = 0 with the closed loop at 1: no
+/// stabilizing solution, a typed error (also on the study with Q = 0, its altitudes being
+/// integrators).
+#[test]
+fn unit_circle_mode_without_weight_has_no_stabilizing_solution() {
+    let e = dare(&scalar(1.0, 1.0), &one(0.0), &one(1.0)).unwrap_err();
+    assert!(matches!(e, LqrError::NoStabilizingSolution { .. }), "{e:?}");
+    let e = dlqr(&study(), &DMatrix::zeros(10, 10), &(DMatrix::identity(2, 2) * 0.004))
+        .unwrap_err();
+    assert!(matches!(e, LqrError::NoStabilizingSolution { .. }), "{e:?}");
+}
+
+/// Cross term: with `u = v - (s/r) x` the problem becomes `a_s = a - b s / r`,
+/// `q_s = q - s^2 / r` without cross term, whose closed form is known.
+#[test]
+fn cross_term_matches_the_transformed_closed_form() {
+    let (a, b, q, r, s) = (1.3, 0.5, 2.0, 0.7, 0.4);
+    let sys = scalar(a, b);
+    let d = dare_cross(DareProblem {
+        sys: &sys,
+        q: &one(q),
+        r: &one(r),
+        s: Some(&one(s)),
+    })
+    .unwrap();
+    let p = scalar_root(a - b * s / r, b, q - s * s / r, r);
+    assert!((d.p[(0, 0)] - p).abs() < 1e-12 * p, "{} vs {p}", d.p[(0, 0)]);
+    // An indefinite joint weight is refused.
+    let e = dare_cross(DareProblem {
+        sys: &sys,
+        q: &one(q),
+        r: &one(r),
+        s: Some(&one(2.0)),
+    })
+    .unwrap_err();
+    assert!(matches!(e, LqrError::CostNotPositiveSemidefinite(_)), "{e:?}");
+}
+
+/// Weights near the overflow limit are solved in scale (the residual stays finite) and
+/// non-finite data are named.
+#[test]
+fn extreme_weights_are_solved_or_named() {
+    let sys = study();
+    let r = DMatrix::identity(2, 2) * 0.004;
+    let l = dlqr(&sys, &(DMatrix::identity(10, 10) * 1e300), &r).unwrap();
+    assert!(l.residual <= 1e-10 && l.p.iter().all(|v| v.is_finite()));
+    assert!(l.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
+    let e = dlqr(&sys, &(DMatrix::identity(10, 10) * 1e308), &(&r * 1e308)).unwrap_err();
+    assert!(matches!(e, LqrError::Overflow(_)), "{e:?}");
+    let e = dlqr(&sys, &(DMatrix::identity(10, 10) * f64::INFINITY), &r).unwrap_err();
+    assert_eq!(e, LqrError::NonFinite("Q"));
+}
+
+/// `gravity = 1e-300` looped forever in nalgebra's Schur form (the PBH test): every
+/// decomposition is bounded now, so the design returns (an error: the ball no longer feels
+/// the beam's tilt).
+#[test]
+fn vanishing_gravity_returns() {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        // The study's model at g = 1e-300: its gravity terms are linear in g.
+        let mut a = paper_linear(&Params::study()).unwrap().a;
+        a.view_mut((0, 5), (5, 5)).scale_mut(1e-300 / 9.81);
+        let sys = colift::lti::ContinuousSs::new(a, paper_linear(&Params::study()).unwrap().b)
+            .unwrap();
+        let d = c2d(&sys, 0.2).unwrap();
+        let q = DMatrix::identity(10, 10);
+        let r = DMatrix::identity(2, 2) * 0.004;
+        let _ = tx.send(dlqr(&d, &q, &r).map(|l| l.residual));
+    });
+    let res = rx
+        .recv_timeout(std::time::Duration::from_secs(60))
+        .expect("dlqr did not return within 60 s");
+    assert!(res.is_err() || res.is_ok_and(|r| r <= 1e-10));
 }
