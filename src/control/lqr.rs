@@ -37,9 +37,9 @@ pub enum LqrError {
     /// Weight sizes do not fit the system.
     #[error("dimension mismatch: {0}")]
     Dimension(String),
-    /// `R` is not symmetric positive semidefinite (it may be singular where `R + B'PB` is
-    /// positive definite at the solution).
-    #[error("R is not symmetric positive semidefinite")]
+    /// `R` is not symmetric positive definite ([`dare`], [`dlqr`]) or not symmetric positive
+    /// semidefinite ([`dare_cross`], where it may be singular if `R + B'PB > 0`).
+    #[error("R is not symmetric positive definite")]
     RNotPositiveDefinite,
     /// `Q` is not symmetric positive semidefinite.
     #[error("Q is not symmetric positive semidefinite")]
@@ -504,9 +504,22 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
     }
 }
 
-/// Solves the DARE (`S = 0`) for its stabilizing solution; see [`dare_cross`].
+/// Solves the DARE (`S = 0`, `R` positive definite: the classic LQR) for its stabilizing
+/// solution; see [`dare_cross`], which also takes a cross term and a singular `R`.
 pub fn dare(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Dare, LqrError> {
+    classic_r(r)?;
     dare_cross(DareProblem { sys, q, r, s: None })
+}
+
+/// `R` of the classic problem: finite, symmetric and positive definite.
+fn classic_r(r: &DMatrix<Real>) -> Result<(), LqrError> {
+    if r.iter().any(|v| !v.is_finite()) {
+        return Err(LqrError::NonFinite("R"));
+    }
+    if !is_symmetric(r) || r.clone().cholesky().is_none() {
+        return Err(LqrError::RNotPositiveDefinite);
+    }
+    Ok(())
 }
 
 /// Designs the discrete LQR with cross term `S` (cost `x'Qx + 2x'Su + u'Ru`).
@@ -522,8 +535,10 @@ pub fn dlqr_cross(pb: DareProblem) -> Result<Lqr, LqrError> {
     })
 }
 
-/// Designs the discrete LQR for `sys` with weights `q`, `r`.
+/// Designs the discrete LQR for `sys` with weights `q`, `r` (`R` positive definite; see
+/// [`dlqr_cross`] for a cross term or a singular `R`).
 pub fn dlqr(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Lqr, LqrError> {
+    classic_r(r)?;
     dlqr_cross(DareProblem { sys, q, r, s: None })
 }
 

@@ -19,7 +19,7 @@ pub fn paper_linear(p: &Params) -> Result<ContinuousSs, ParamError> {
         return Err(ParamError {
             field: "m_drones".into(),
             value: p.n_drones() as f64,
-            allowed: "exactly two drones for the study's closed-form model",
+            allowed: "exactly two drones for the study's closed-form model".into(),
         });
     }
     let (mb, m_beam, l, h, g, mu) = (
@@ -65,5 +65,53 @@ pub fn paper_linear(p: &Params) -> Result<ContinuousSs, ParamError> {
     b[(1, 1)] = b12;
     b[(2, 0)] = b12;
     b[(2, 1)] = b22;
-    Ok(ContinuousSs::new(a, b).expect("dimensions are consistent by construction"))
+    // Within the validated ranges every entry is finite; this keeps that true by check, and
+    // names the parameter whose size made a derived entry overflow.
+    if let Some(v) = a.iter().chain(b.iter()).find(|v| !v.is_finite()) {
+        let (field, value) = blame(p);
+        return Err(ParamError {
+            field: field.into(),
+            value,
+            allowed: format!("a value that keeps the linear model finite (an entry became {v})"),
+        });
+    }
+    ContinuousSs::new(a, b).map_err(|e| ParamError {
+        field: "m_drones".into(),
+        value: p.n_drones() as f64,
+        allowed: format!("parameters that give a valid state space ({e})"),
+    })
+}
+
+/// The parameter farthest from 1 in magnitude (the likeliest cause of an overflow).
+fn blame(p: &Params) -> (&'static str, f64) {
+    [
+        ("m_ball", p.m_ball),
+        ("m_beam", p.m_beam),
+        ("half_length", p.half_length),
+        ("cable", p.cable),
+        ("gravity", p.gravity),
+        ("damping", p.damping),
+        ("m_drones[0]", p.m_drones[0]),
+        ("m_drones[1]", p.m_drones[1]),
+    ]
+    .into_iter()
+    .max_by_key(|&(_, v)| if v == 0.0 { 0 } else { v.abs().ln().abs() as i64 })
+    .unwrap_or(("m_ball", p.m_ball))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn huge_ball_mass_is_a_typed_error_naming_it() {
+        for m in [1e160, 1e200, 1e300] {
+            let p = Params {
+                m_ball: m,
+                ..Params::study()
+            };
+            let e = paper_linear(&p).unwrap_err();
+            assert_eq!(e.field, "m_ball", "{e}");
+        }
+    }
 }

@@ -5,6 +5,16 @@ use serde::{Deserialize, Serialize};
 
 /// Most drones a model may have (the dense linear algebra grows as the cube).
 pub const MAX_DRONES: usize = 16;
+/// Fewest drones a model may have.
+pub const MIN_DRONES: usize = 2;
+/// Allowed masses (ball, beam, drones), kg: a gram-scale toy to a heavy-lift rig.
+pub const MASS_RANGE: (Real, Real) = (1e-4, 1e5);
+/// Allowed lengths (half beam length, cable), m.
+pub const LENGTH_RANGE: (Real, Real) = (1e-3, 1e3);
+/// Allowed gravity, m/s^2: a small asteroid's 0.01 to ten times Jupiter's.
+pub const GRAVITY_RANGE: (Real, Real) = (1e-2, 250.0);
+/// Allowed viscous damping on the cable angles, 1/s.
+pub const DAMPING_RANGE: (Real, Real) = (0.0, 1e3);
 
 /// A parameter that is out of its allowed range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -15,7 +25,7 @@ pub struct ParamError {
     /// The value given.
     pub value: Real,
     /// What is allowed, in words.
-    pub allowed: &'static str,
+    pub allowed: String,
 }
 
 /// Masses in kg, lengths in m, damping in 1/s, gravity in m/s^2.
@@ -63,42 +73,41 @@ impl Params {
         self.m_drones.len()
     }
 
-    /// Checks every field: masses and lengths finite and > 0, damping finite and >= 0,
-    /// gravity finite and > 0, 2 to [`MAX_DRONES`] drones.
+    /// Checks every field against its physical range: masses in [`MASS_RANGE`], lengths in
+    /// [`LENGTH_RANGE`], gravity in [`GRAVITY_RANGE`], damping in [`DAMPING_RANGE`],
+    /// [`MIN_DRONES`] to [`MAX_DRONES`] drones. The message spells the range.
     pub fn validate(&self) -> Result<(), ParamError> {
-        let positive = |field: String, value: Real| {
-            if value.is_finite() && value > 0.0 {
+        let within = |field: String, value: Real, (lo, hi): (Real, Real), unit: &str| {
+            if value.is_finite() && (lo..=hi).contains(&value) {
                 Ok(())
             } else {
                 Err(ParamError {
                     field,
                     value,
-                    allowed: "finite and > 0",
+                    allowed: if lo > 0.0 {
+                        format!("finite and > 0, from {lo:e} to {hi:e} {unit}")
+                    } else {
+                        format!("finite and >= 0, from {lo} to {hi:e} {unit}")
+                    },
                 })
             }
         };
-        positive("m_ball".into(), self.m_ball)?;
-        positive("m_beam".into(), self.m_beam)?;
-        positive("half_length".into(), self.half_length)?;
-        positive("cable".into(), self.cable)?;
-        positive("gravity".into(), self.gravity)?;
-        if !(2..=MAX_DRONES).contains(&self.m_drones.len()) {
+        within("m_ball".into(), self.m_ball, MASS_RANGE, "kg")?;
+        within("m_beam".into(), self.m_beam, MASS_RANGE, "kg")?;
+        within("half_length".into(), self.half_length, LENGTH_RANGE, "m")?;
+        within("cable".into(), self.cable, LENGTH_RANGE, "m")?;
+        within("gravity".into(), self.gravity, GRAVITY_RANGE, "m/s^2")?;
+        if !(MIN_DRONES..=MAX_DRONES).contains(&self.m_drones.len()) {
             return Err(ParamError {
                 field: "m_drones".into(),
                 value: self.m_drones.len() as Real,
-                allowed: "a list of 2 to 16 drone masses",
+                allowed: format!("a list of {MIN_DRONES} to {MAX_DRONES} drone masses"),
             });
         }
         for (i, &m) in self.m_drones.iter().enumerate() {
-            positive(format!("m_drones[{i}]"), m)?;
+            within(format!("m_drones[{i}]"), m, MASS_RANGE, "kg")?;
         }
-        if !(self.damping.is_finite() && self.damping >= 0.0) {
-            return Err(ParamError {
-                field: "damping".into(),
-                value: self.damping,
-                allowed: "finite and >= 0",
-            });
-        }
+        within("damping".into(), self.damping, DAMPING_RANGE, "1/s")?;
         Ok(())
     }
 
@@ -106,5 +115,42 @@ impl Params {
     pub fn hover_lift(&self, i: usize) -> Real {
         let n = self.n_drones() as Real;
         self.m_drones[i] * self.gravity + (self.m_ball + self.m_beam) * self.gravity / n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn study_is_inside_every_range() {
+        assert!(Params::study().validate().is_ok());
+        let mut three = Params::study();
+        three.m_drones = vec![10.0; 3];
+        assert!(three.validate().is_ok());
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_field_and_the_range() {
+        for (field, set) in [
+            ("m_ball", (|p: &mut Params| p.m_ball = 1e160) as fn(&mut Params)),
+            ("gravity", |p| p.gravity = 1e-300),
+            ("cable", |p| p.cable = 1e300),
+            ("damping", |p| p.damping = -1.0),
+            ("m_drones[1]", |p| p.m_drones[1] = 0.0),
+        ] {
+            let mut p = Params::study();
+            set(&mut p);
+            let e = p.validate().unwrap_err();
+            assert_eq!(e.field, field);
+            assert!(e.to_string().contains(" to "), "{e}");
+        }
+        let e = Params {
+            m_drones: vec![1.0; MAX_DRONES + 1],
+            ..Params::study()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.allowed.contains(&MAX_DRONES.to_string()));
     }
 }

@@ -1,6 +1,8 @@
 //! The Riccati solver by its residual and by the closed-loop poles, never by copied numbers.
 
-use colift::control::{dare, dare_cross, dlqr, riccati_residual, DareProblem, LqrError};
+use colift::control::{
+    dare, dare_cross, dlqr, dlqr_cross, riccati_residual, DareProblem, LqrError,
+};
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Params};
 use nalgebra::DMatrix;
@@ -66,6 +68,7 @@ fn unstabilizable_pair_is_a_typed_error() {
 fn non_positive_definite_r_is_a_typed_error() {
     let sys = study();
     for r in [
+        DMatrix::identity(2, 2) * 0.0,
         DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]),
         DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]),
     ] {
@@ -171,12 +174,19 @@ fn scalar_root(a: f64, b: f64, q: f64, r: f64) -> f64 {
     (-qb + (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa)
 }
 
-/// R = 0 on the study: singular R, but R + B'PB > 0 (B has full column rank, P >= Q > 0).
+/// R = 0 on the study: singular R, but R + B'PB > 0 (B has full column rank, P >= Q > 0);
+/// the classic `dlqr` refuses it, the general problem solves it.
 #[test]
 fn singular_r_on_the_study_solves() {
     let sys = study();
     let (q, r) = (DMatrix::identity(10, 10), DMatrix::zeros(2, 2));
-    let l = dlqr(&sys, &q, &r).unwrap();
+    let l = dlqr_cross(DareProblem {
+        sys: &sys,
+        q: &q,
+        r: &r,
+        s: None,
+    })
+    .unwrap();
     assert!(l.residual <= 1e-10, "residual {:e}", l.residual);
     assert!((riccati_residual(&sys, &q, &r, &l.p) - l.residual).abs() <= 1e-10);
     assert!(l.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
