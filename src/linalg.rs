@@ -112,9 +112,7 @@ pub fn singular_values(a: &DMatrix<Real>) -> Result<DVector<Real>, LinalgError> 
 }
 
 /// Singular values of a complex matrix, in decreasing order (bounded SVD).
-pub fn singular_values_complex(
-    a: &DMatrix<Complex<Real>>,
-) -> Result<DVector<Real>, LinalgError> {
+pub fn singular_values_complex(a: &DMatrix<Complex<Real>>) -> Result<DVector<Real>, LinalgError> {
     const WHAT: &str = "singular values (complex SVD)";
     if a.iter().any(|v| !(v.re.is_finite() && v.im.is_finite())) {
         return Err(LinalgError::NonFinite { what: WHAT });
@@ -160,8 +158,14 @@ mod tests {
     fn non_finite_and_non_square_inputs_are_errors() {
         let mut a = DMatrix::<Real>::identity(2, 2);
         a[(0, 1)] = Real::NAN;
-        assert!(matches!(eigenvalues(&a), Err(LinalgError::NonFinite { .. })));
-        assert!(matches!(singular_values(&a), Err(LinalgError::NonFinite { .. })));
+        assert!(matches!(
+            eigenvalues(&a),
+            Err(LinalgError::NonFinite { .. })
+        ));
+        assert!(matches!(
+            singular_values(&a),
+            Err(LinalgError::NonFinite { .. })
+        ));
         assert!(matches!(
             symmetric_eigenvalues(&DMatrix::zeros(2, 3)),
             Err(LinalgError::NotSquare { .. })

@@ -44,9 +44,6 @@ pub enum LqrError {
     /// `Q` is not symmetric positive semidefinite.
     #[error("Q is not symmetric positive semidefinite")]
     QNotPositiveSemidefinite,
-    /// The joint weight `[[Q, S], [S', R]]` has a negative eigenvalue.
-    #[error("the cost [[Q, S], [S', R]] is not positive semidefinite (smallest eigenvalue {0:e})")]
-    CostNotPositiveSemidefinite(Real),
     /// A matrix of the problem has a NaN or infinite entry.
     #[error("matrix `{0}` has a non-finite entry")]
     NonFinite(&'static str),
@@ -68,9 +65,9 @@ pub enum LqrError {
         /// Spectral radius of `A - BK` at the best solution.
         spectral_radius: Real,
     },
-    /// `R + B'PB` is not positive definite at an iterate: the problem is not well posed with
-    /// this `R` (for instance `R` singular on inputs that do not act on the state).
-    #[error("R + B'PB is not positive definite: R is too singular for this system")]
+    /// `R + B'PB` is not positive definite at any solution found: the problem is not well posed
+    /// with this `R` (singular on inputs that do not act on the state, or indefinite).
+    #[error("R + B'PB is not positive definite: R is too singular or indefinite for this system")]
     SingularGain,
     /// `P = sigma P~` overflows: the weights are too large for floating point.
     #[error("the Riccati solution overflows (weights of size {0:e} are too large)")]
@@ -172,7 +169,9 @@ impl Data {
 
     /// `R + B'PB` positive definite.
     fn gain_definite(&self, p: &DMatrix<Real>) -> bool {
-        (&self.r + self.b.transpose() * p * &self.b).cholesky().is_some()
+        (&self.r + self.b.transpose() * p * &self.b)
+            .cholesky()
+            .is_some()
     }
 }
 
@@ -256,11 +255,7 @@ fn stein(a: &DMatrix<Real>, f: &DMatrix<Real>) -> Option<DMatrix<Real>> {
 /// solves for `P` itself stalls near 1e-9 on ill-conditioned instances: it recomputes the
 /// large terms that the correction form leaves out.) Returns the best `p`, its terms and
 /// the steps taken.
-fn newton(
-    d: &Data,
-    mut p: DMatrix<Real>,
-    max_steps: usize,
-) -> (DMatrix<Real>, Terms, usize) {
+fn newton(d: &Data, mut p: DMatrix<Real>, max_steps: usize) -> (DMatrix<Real>, Terms, usize) {
     let mut t = d.terms(&p);
     let mut steps = 0;
     while steps < max_steps {
@@ -307,7 +302,12 @@ fn doubling(
         let change = (&h_next - &hk).norm();
         hk = (&h_next + h_next.transpose()) * 0.5;
         gk = (&g_next + g_next.transpose()) * 0.5;
-        if hk.iter().chain(gk.iter()).chain(ak.iter()).any(|v| !v.is_finite()) {
+        if hk
+            .iter()
+            .chain(gk.iter())
+            .chain(ak.iter())
+            .any(|v| !v.is_finite())
+        {
             return None;
         }
         if change <= 1e-15 * hk.norm() || ak.norm() <= 1e-300 {
@@ -376,36 +376,20 @@ fn validate(pb: &DareProblem) -> Result<(), LqrError> {
     Ok(())
 }
 
-/// Checks the signs of the scaled weights: `R >= 0`, `Q >= 0`, and with a cross term the
-/// joint weight.
-fn check_definite(d: &Data, has_s: bool) -> Result<(), LqrError> {
-    let tol = 1e-12;
-    let min = |m: &DMatrix<Real>| -> Result<Real, LqrError> {
-        Ok(linalg::symmetric_eigenvalues(m)?.min())
-    };
-    if d.r.nrows() > 0 && min(&d.r)? < -tol {
-        return Err(LqrError::RNotPositiveDefinite);
-    }
-    if min(&d.q)? < -tol {
-        return Err(LqrError::QNotPositiveSemidefinite);
-    }
-    if has_s {
-        let (n, m) = (d.q.nrows(), d.r.nrows());
-        let mut joint = DMatrix::zeros(n + m, n + m);
-        joint.view_mut((0, 0), (n, n)).copy_from(&d.q);
-        joint.view_mut((0, n), (n, m)).copy_from(&d.s);
-        joint.view_mut((n, 0), (m, n)).copy_from(&d.s.transpose());
-        joint.view_mut((n, n), (m, m)).copy_from(&d.r);
-        let lowest = min(&joint)?;
-        if lowest < -tol {
-            return Err(LqrError::CostNotPositiveSemidefinite(lowest));
-        }
-    }
-    Ok(())
+/// Smallest eigenvalue of the joint weight `[[Q, S], [S', R]]`.
+fn joint_min_eigenvalue(d: &Data) -> Result<Real, LqrError> {
+    let (n, m) = (d.q.nrows(), d.r.nrows());
+    let mut joint = DMatrix::zeros(n + m, n + m);
+    joint.view_mut((0, 0), (n, n)).copy_from(&d.q);
+    joint.view_mut((0, n), (n, m)).copy_from(&d.s);
+    joint.view_mut((n, 0), (m, n)).copy_from(&d.s.transpose());
+    joint.view_mut((n, n), (m, m)).copy_from(&d.r);
+    Ok(linalg::symmetric_eigenvalues(&joint)?.min())
 }
 
-/// Regularizations tried, relative to the scaled weights, when plain doubling does not give
-/// a stabilizing solution.
+/// Regularizations tried, relative to the scaled weights (beyond the shift that makes an
+/// indefinite joint weight semidefinite), when plain doubling does not give a stabilizing
+/// solution.
 const REGULARIZATIONS: [Real; 3] = [1e-8, 1e-4, 1.0];
 
 /// Solves the DARE with cross term for its stabilizing solution (see the module
@@ -424,13 +408,14 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
         r: pb.r / sigma,
         s: s / sigma,
     };
-    check_definite(&d, pb.s.is_some_and(|s| s.amax() > 0.0))?;
     check_stabilizable(&d.a, &d.b)?;
+    let shift = (-joint_min_eigenvalue(&d)?).max(0.0);
 
     // Plain doubling where R is definite; else, or if it does not stabilize, doubling on
     // regularized weights for a stabilizing start, then Newton on the true equation.
     let mut best: Option<(DMatrix<Real>, Terms, usize, Real)> = None;
-    for delta in std::iter::once(0.0).chain(REGULARIZATIONS) {
+    let mut indefinite_gain = false;
+    for delta in std::iter::once(0.0).chain(REGULARIZATIONS.map(|r| r + shift)) {
         let Some((p0, it)) = doubling_with(&d, delta) else {
             continue;
         };
@@ -456,8 +441,8 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             }
             // Hewer: P1 solves A_cl' P A_cl - P = -(Q - S K0 - K0'S' + K0' R K0).
             let acl = &d.a - &d.b * &k0;
-            let w = &d.q - &d.s * &k0 - k0.transpose() * d.s.transpose()
-                + k0.transpose() * &d.r * &k0;
+            let w =
+                &d.q - &d.s * &k0 - k0.transpose() * d.s.transpose() + k0.transpose() * &d.r * &k0;
             let Some(p1) = stein(&acl, &w) else {
                 continue;
             };
@@ -470,6 +455,7 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             (p0, t, 0)
         };
         if !d.gain_definite(&p) {
+            indefinite_gain = true;
             continue;
         }
         let rho = closed_loop_radius(&d, &t.k)?;
@@ -498,8 +484,8 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
         Some((_, _, _, rho)) if rho.is_finite() => Err(LqrError::NoStabilizingSolution {
             spectral_radius: rho,
         }),
+        _ if indefinite_gain => Err(LqrError::SingularGain),
         Some((_, _, it, _)) => Err(LqrError::NoConvergence(it)),
-        None if d.r.clone().cholesky().is_none() => Err(LqrError::SingularGain),
         None => Err(LqrError::NoConvergence(MAX_DOUBLING)),
     }
 }
@@ -507,17 +493,19 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
 /// Solves the DARE (`S = 0`, `R` positive definite: the classic LQR) for its stabilizing
 /// solution; see [`dare_cross`], which also takes a cross term and a singular `R`.
 pub fn dare(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Dare, LqrError> {
-    classic_r(r)?;
+    classic(sys, q, r)?;
     dare_cross(DareProblem { sys, q, r, s: None })
 }
 
-/// `R` of the classic problem: finite, symmetric and positive definite.
-fn classic_r(r: &DMatrix<Real>) -> Result<(), LqrError> {
-    if r.iter().any(|v| !v.is_finite()) {
-        return Err(LqrError::NonFinite("R"));
-    }
-    if !is_symmetric(r) || r.clone().cholesky().is_none() {
+/// Weights of the classic problem: `R` symmetric positive definite, `Q` symmetric positive
+/// semidefinite (sizes and finiteness are checked by [`dare_cross`] first).
+fn classic(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<(), LqrError> {
+    validate(&DareProblem { sys, q, r, s: None })?;
+    if r.clone().cholesky().is_none() {
         return Err(LqrError::RNotPositiveDefinite);
+    }
+    if linalg::symmetric_eigenvalues(q)?.min() < -1e-12 * q.amax().max(1.0) {
+        return Err(LqrError::QNotPositiveSemidefinite);
     }
     Ok(())
 }
@@ -538,7 +526,7 @@ pub fn dlqr_cross(pb: DareProblem) -> Result<Lqr, LqrError> {
 /// Designs the discrete LQR for `sys` with weights `q`, `r` (`R` positive definite; see
 /// [`dlqr_cross`] for a cross term or a singular `R`).
 pub fn dlqr(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<Lqr, LqrError> {
-    classic_r(r)?;
+    classic(sys, q, r)?;
     dlqr_cross(DareProblem { sys, q, r, s: None })
 }
 

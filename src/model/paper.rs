@@ -95,7 +95,13 @@ fn blame(p: &Params) -> (&'static str, f64) {
         ("m_drones[1]", p.m_drones[1]),
     ]
     .into_iter()
-    .max_by_key(|&(_, v)| if v == 0.0 { 0 } else { v.abs().ln().abs() as i64 })
+    .max_by_key(|&(_, v)| {
+        if v == 0.0 {
+            0
+        } else {
+            v.abs().ln().abs() as i64
+        }
+    })
     .unwrap_or(("m_ball", p.m_ball))
 }
 

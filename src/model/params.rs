@@ -133,7 +133,10 @@ mod tests {
     #[test]
     fn out_of_range_values_name_the_field_and_the_range() {
         for (field, set) in [
-            ("m_ball", (|p: &mut Params| p.m_ball = 1e160) as fn(&mut Params)),
+            (
+                "m_ball",
+                (|p: &mut Params| p.m_ball = 1e160) as fn(&mut Params),
+            ),
             ("gravity", |p| p.gravity = 1e-300),
             ("cable", |p| p.cable = 1e300),
             ("damping", |p| p.damping = -1.0),

@@ -2,6 +2,7 @@
 
 pub mod alloc;
 mod cli;
+mod darex;
 mod files;
 mod lqr;
 mod model;
