@@ -4,9 +4,10 @@
 //! without a limit, and its unshifted-restart QR has inputs on which it never converges
 //! (nalgebra issues 611 and 1528). Every call here checks that its input is finite, gives the
 //! iteration a limit of [`SWEEPS_PER_DIMENSION`] `x n` (LAPACK allows 30 `n`), and returns a
-//! [`LinalgError`] instead of looping. A Schur iteration that stalls is retried on two similar
-//! matrices (`A'`, then `H A H` with a fixed Householder reflector `H`), which have the same
-//! eigenvalues and break the cycles of the unexceptional shift.
+//! [`LinalgError`] instead of looping. A Schur iteration that stalls is retried on `A - cI`
+//! (`c` the mean of the diagonal, eigenvalues shifted back) and on two similar matrices (`A'`,
+//! then `H A H` with a fixed Householder reflector `H`), which break the cycles of the
+//! unexceptional shift.
 
 use crate::Real;
 use nalgebra::{Complex, DMatrix, DVector, Schur, SymmetricEigen, SVD};
@@ -73,14 +74,25 @@ pub fn eigenvalues(a: &DMatrix<Real>) -> Result<Vec<Complex<Real>>, LinalgError>
         let h = DMatrix::identity(n, n) - &v * v.transpose() * (2.0 / v.norm_squared());
         &h * a * &h
     };
-    let schur = Schur::try_new(a.clone(), Real::EPSILON, budget(n))
-        .or_else(|| Schur::try_new(a.transpose(), Real::EPSILON, budget(n)))
-        .or_else(|| Schur::try_new(reflected(), Real::EPSILON, budget(n)))
+    // A - c I with c the mean of the diagonal: a matrix near c I (a fast sampled system,
+    // A = I + Ts Ac) keeps its eigenvalues' spread instead of their round-off.
+    let c = a.trace() / n.max(1) as Real;
+    let centred = || a - DMatrix::<Real>::identity(n, n) * c;
+    let try_schur = |m: DMatrix<Real>| Schur::try_new(m, Real::EPSILON, budget(n));
+    let (schur, shift) = try_schur(a.clone())
+        .map(|s| (s, 0.0))
+        .or_else(|| try_schur(centred()).map(|s| (s, c)))
+        .or_else(|| try_schur(a.transpose()).map(|s| (s, 0.0)))
+        .or_else(|| try_schur(reflected()).map(|s| (s, 0.0)))
         .ok_or(LinalgError::NoConvergence {
             what: WHAT,
             iterations: budget(n),
         })?;
-    let mut ev: Vec<Complex<Real>> = schur.complex_eigenvalues().iter().copied().collect();
+    let mut ev: Vec<Complex<Real>> = schur
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l + Complex::new(shift, 0.0))
+        .collect();
     if ev.iter().any(|l| !(l.re.is_finite() && l.im.is_finite())) {
         return Err(LinalgError::NonFinite { what: WHAT });
     }

@@ -16,10 +16,14 @@
 //!    `H_{k+1} = H_k + A_k' H_k W^-1 A_k`; quadratic to the stabilizing solution when
 //!    `R > 0` and `(Q_s, A_s)` is detectable.
 //! 3. Where that is not the case (`R` singular, an unstable mode that `Q` does not see, a
-//!    breakdown), doubling on the regularized weights `[Q, S; S', R] + delta I` gives a
+//!    breakdown), doubling on the regularized weights `[Q, S; S', R] + delta I` (`delta`
+//!    beyond the shift that makes an indefinite joint weight semidefinite) gives a
 //!    stabilizing gain `K0`, and Newton's method (Hewer 1971) on the true equation starts from
 //!    it: it needs `R + B'PB > 0` only, never `R^-1`, and converges to the maximal solution,
-//!    which is the stabilizing one where one exists.
+//!    which is the stabilizing one where one exists. Newton that uses its whole budget
+//!    converges linearly, the sign of a closed-loop mode on the unit circle: refused.
+//! 5. Accepted only with `R + B'PB > 0`, `rho(A - BK) < 1 - STABILITY_MARGIN` and a finite
+//!    `P`; otherwise a typed [`LqrError`] says which condition failed.
 //! 4. Newton steps in correction form polish every result: with `F(P)` and `A_cl = A - BK`,
 //!    solve the Stein equation `A_cl' X A_cl - X = -F(P)` and take `P + X`.
 //!
@@ -167,11 +171,14 @@ impl Data {
         Terms { k, f, relative }
     }
 
-    /// `R + B'PB` positive definite.
-    fn gain_definite(&self, p: &DMatrix<Real>) -> bool {
-        (&self.r + self.b.transpose() * p * &self.b)
-            .cholesky()
-            .is_some()
+    /// `K = (R + B'PB)^-1 (B'PA + S')` by Cholesky, `None` unless `R + B'PB > 0`.
+    fn gain(&self, p: &DMatrix<Real>) -> Option<DMatrix<Real>> {
+        let bpa_s = self.b.transpose() * p * &self.a + self.s.transpose();
+        Some(
+            (&self.r + self.b.transpose() * p * &self.b)
+                .cholesky()?
+                .solve(&bpa_s),
+        )
     }
 }
 
@@ -276,9 +283,6 @@ fn newton(d: &Data, mut p: DMatrix<Real>, max_steps: usize) -> (DMatrix<Real>, T
         }
         steps += 1;
         (p, t) = (next, tn);
-        if !large && t.relative <= 1e-15 {
-            break;
-        }
     }
     (p, t, steps)
 }
@@ -454,11 +458,12 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             let t = d.terms(&p0);
             (p0, t, 0)
         };
-        if !d.gain_definite(&p) {
+        // The gain by Cholesky: it exists exactly when R + B'PB > 0.
+        let Some(k) = d.gain(&p) else {
             indefinite_gain = true;
             continue;
-        }
-        let rho = closed_loop_radius(&d, &t.k)?;
+        };
+        let rho = closed_loop_radius(&d, &k)?;
         let iterations = it + steps + usize::from(delta != 0.0);
         // Newton that uses its whole budget converges linearly: the maximal solution has a
         // closed-loop mode on the unit circle, so it is not accepted as stabilizing.
@@ -470,7 +475,7 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             }
             return Ok(Dare {
                 p: pf,
-                k: t.k,
+                k,
                 spectral_radius: rho,
                 iterations,
                 residual: t.relative,
