@@ -7,9 +7,10 @@ use serde::{Deserialize, Serialize};
 pub const MAX_DRONES: usize = 16;
 /// Fewest drones a model may have.
 pub const MIN_DRONES: usize = 2;
-/// Allowed masses (ball, beam, drones), kg: down to a near-massless ball (the pendulum limit
-/// the multibody tests use) and up to a heavy-lift rig.
-pub const MASS_RANGE: (Real, Real) = (1e-9, 1e5);
+/// Allowed masses (ball, beam, drones), kg: wide enough for the limit cases the models are
+/// checked in (a massless ball, drones so heavy they stay put), narrow enough that every
+/// derived quantity stays finite.
+pub const MASS_RANGE: (Real, Real) = (1e-9, 1e9);
 /// Allowed lengths (half beam length, cable), m.
 pub const LENGTH_RANGE: (Real, Real) = (1e-3, 1e3);
 /// Allowed gravity, m/s^2: a small asteroid's 0.01 to ten times Jupiter's.
