@@ -201,6 +201,11 @@ pub fn riccati_residual(
     .relative
 }
 
+/// Relative size of the smallest singular value of `[A - l I, B]` below which a mode counts
+/// as uncontrollable: a few hundred round-offs of the data, so that a small but exact `B`
+/// (a short sampling period) is not mistaken for none.
+const PBH_TOLERANCE: Real = 1e-13;
+
 /// PBH test: every eigenvalue `l` with `|l| >= 1` must leave `[A - l I, B]` with full row rank.
 fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrError> {
     let n = a.nrows();
@@ -220,7 +225,7 @@ fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrErr
             }
         }
         let smin = linalg::singular_values_complex(&m)?.min();
-        if smin <= 1e-10 * scale {
+        if smin <= PBH_TOLERANCE * scale {
             return Err(LqrError::NotStabilizable(l));
         }
     }

@@ -293,3 +293,18 @@ fn vanishing_gravity_returns() {
         .expect("dlqr did not return within 60 s");
     assert!(res.is_err() || res.is_ok_and(|r| r <= 1e-10));
 }
+
+/// A short sampling period makes `B` small but not zero: the PBH tolerance counts round-offs
+/// of the data, so `Ts = 1e-9` was "not stabilizable" and now solves.
+#[test]
+fn short_sampling_period_is_not_called_unstabilizable() {
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 1e-9).unwrap();
+    let l = dlqr(
+        &sys,
+        &DMatrix::identity(10, 10),
+        &(DMatrix::identity(2, 2) * 0.004),
+    )
+    .unwrap();
+    assert!(l.residual <= 1e-12, "residual {:e}", l.residual);
+    assert!(l.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
+}
