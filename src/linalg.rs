@@ -68,6 +68,9 @@ pub fn eigenvalues(a: &DMatrix<Real>) -> Result<Vec<Complex<Real>>, LinalgError>
     const WHAT: &str = "eigenvalues (Schur)";
     check_real(WHAT, a, true)?;
     let n = a.nrows();
+    if n == 0 {
+        return Ok(Vec::new());
+    }
     let reflected = || {
         // H = I - 2 v v' / v'v with v = (1, 2, .., n): orthogonal, so H A H ~ A.
         let v = DVector::from_fn(n, |i, _| (i + 1) as Real);
@@ -115,6 +118,9 @@ pub fn singular_values(a: &DMatrix<Real>) -> Result<DVector<Real>, LinalgError> 
     const WHAT: &str = "singular values (SVD)";
     check_real(WHAT, a, false)?;
     let n = a.nrows().max(a.ncols());
+    if a.nrows().min(a.ncols()) == 0 {
+        return Ok(DVector::zeros(0));
+    }
     SVD::try_new(a.clone(), false, false, Real::EPSILON, budget(n))
         .map(|s| s.singular_values)
         .ok_or(LinalgError::NoConvergence {
@@ -144,6 +150,9 @@ pub fn symmetric_eigenvalues(a: &DMatrix<Real>) -> Result<DVector<Real>, LinalgE
     const WHAT: &str = "symmetric eigenvalues";
     check_real(WHAT, a, true)?;
     let n = a.nrows();
+    if n == 0 {
+        return Ok(DVector::zeros(0));
+    }
     SymmetricEigen::try_new(a.clone(), Real::EPSILON, budget(n))
         .map(|e| e.eigenvalues)
         .ok_or(LinalgError::NoConvergence {
@@ -164,6 +173,11 @@ mod tests {
         assert!((ev[1] - Complex::new(0.0, -2.0)).norm() < 1e-14);
         assert!((ev[2] - Complex::new(0.5, 0.0)).norm() < 1e-14);
         assert!((spectral_radius(&a).unwrap() - 2.0).abs() < 1e-14);
+        assert!(eigenvalues(&DMatrix::zeros(0, 0)).unwrap().is_empty());
+        assert_eq!(
+            symmetric_eigenvalues(&DMatrix::zeros(0, 0)).unwrap().len(),
+            0
+        );
     }
 
     #[test]
