@@ -23,6 +23,7 @@
 //! ```
 
 pub mod control;
+pub mod linalg;
 pub mod lti;
 pub mod model;
 pub mod ode;

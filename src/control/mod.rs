@@ -7,7 +7,10 @@
 mod lqr;
 mod mpc;
 
-pub use lqr::{dare, dlqr, riccati_residual, Dare, Lqr, LqrController, LqrError};
+pub use lqr::{
+    dare, dare_cross, dlqr, dlqr_cross, riccati_residual, Dare, DareProblem, Lqr, LqrController,
+    LqrError,
+};
 pub use mpc::{
     CondensedQp, Kkt, Mpc, MpcBuilder, MpcError, MpcSettings, Plan, Reference, Softness,
     StateBound, SteadyState, StepParams, Terminal, TerminalWeight, DEFAULT_BALL_L1, HARD_PENALTY,

@@ -142,7 +142,15 @@ fn lqr_key(index: usize, e: &LqrError) -> String {
         LqrError::RNotPositiveDefinite => run(".r"),
         LqrError::QNotPositiveSemidefinite => run(".q"),
         LqrError::Dimension(_) => run(""),
-        LqrError::NotStabilizable(_) | LqrError::NoConvergence(_) => "design".into(),
+        LqrError::NonFinite("Q") => run(".q"),
+        LqrError::NonFinite("R") => run(".r"),
+        LqrError::Overflow(_) => run(""),
+        LqrError::NotStabilizable(_)
+        | LqrError::NoConvergence(_)
+        | LqrError::NoStabilizingSolution { .. }
+        | LqrError::SingularGain
+        | LqrError::NonFinite(_)
+        | LqrError::Linalg(_) => "design".into(),
     }
 }
 
