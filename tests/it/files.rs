@@ -921,8 +921,10 @@ fn fuzz(params: bool) {
                 passed += 1;
                 let work = sc.work_estimate();
                 assert!(work.recorded_steps <= MAX_RECORDED_STEPS, "{what}");
-                // A sample of the mutants that pass, spread over them (each run ~0.1 s).
-                if work.recorded_steps <= 1_000 && passed % 16 == 1 {
+                // A sample of the mutants that pass, spread over them (each run ~0.1 s);
+                // parameter mutants mostly fail their ranges, so more of the few left run.
+                let every = if params { 2 } else { 16 };
+                if work.recorded_steps <= 1_000 && passed % every == 1 {
                     ran += 1;
                     let code = simulate_confined(&text, &what);
                     assert!(matches!(code, Some(0 | 2)), "{what}: exit {code:?}");
@@ -954,11 +956,10 @@ fn extreme_numbers_names_and_counts_are_caught_or_run_confined() {
     fuzz(false);
 }
 
-/// The same over `[params]`: today `m_ball = 1e300` panics in the study's model and
-/// `gravity = 1e-300` hangs in the stabilizability check (issue 11, items 1 and 2, on the
-/// `dare` branch); run it with `--ignored` once those are merged, then drop the `ignore`.
+/// The same over `[params]` (before the parameter ranges and the bounded eigenvalue
+/// routines, `m_ball = 1e300` panicked in the study's model and `gravity = 1e-300` hung in
+/// the stabilizability check).
 #[test]
-#[ignore = "issue 11 items 1-2 (params ranges, non-finite models) are fixed on the dare branch"]
 fn extreme_parameters_are_caught_or_run_confined() {
     fuzz(true);
 }
