@@ -1015,13 +1015,12 @@ fn infeasible_steps_have_clarabel_certificates() {
     assert!(agree.margin >= MARGIN);
 }
 
-/// Two random problems (found by this module's generator) on which colift's QP stops at its
-/// default 200-iteration cap: a 3-state, 1-input problem at N = 23 that needs 209
+/// Two random problems (found by this module's generator) on which colift's QP stopped at
+/// its former fixed 200-iteration cap (the budget now scales with the free-set rank): a 3-state, 1-input problem at N = 23 that needs 209
 /// iterations, and a 4-state, 3-input one at N = 20 (hard and soft bounds) whose warm and
 /// cold solves both stop at the cap, returning an input 0.31 away from the least-violating
 /// plan that 281 iterations find (then `Infeasible`, as Clarabel certifies).
 #[test]
-#[ignore = "issue 10 item 4 (the qp helper's): the QP needs more than its default 200 iterations"]
 fn random_problems_solve_within_the_default_iteration_cap() {
     let soft = |l1, quadratic| Softness::Soft { l1, quadratic };
     let bound = |index, lower, upper, softness| StateBound {
