@@ -18,4 +18,7 @@ pub use multibody::{
     Ball, Linearization, Multibody, MultibodyError, Slips, Variant, CONSTRAINT_DECAY,
 };
 pub use paper::paper_linear;
-pub use params::{ParamError, Params, MAX_DRONES};
+pub use params::{
+    ParamError, Params, DAMPING_RANGE, GRAVITY_RANGE, LENGTH_RANGE, MASS_RANGE, MAX_DRONES,
+    MIN_DRONES,
+};

@@ -426,15 +426,17 @@ fn linearization_at_rest_agrees_with_the_study_coordinates_model_on_allowed_moti
 
 #[test]
 fn hopeless_geometry_is_a_typed_error_not_a_hang() {
-    // A cable of 1e300 m: the SVDs of the linearization used to loop for ever.
+    // A cable of 1e300 m: the SVDs of the linearization used to loop for ever. The length is
+    // now refused by its range, naming the parameter; at the longest allowed cable the
+    // three-drone model linearizes (bounded SVDs).
     let mut p = Params::study();
     p.m_drones = vec![10.0; 3];
     p.cable = 1e300;
+    let e = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap_err();
+    assert_eq!(e.field, "cable", "{e}");
+    p.cable = colift::model::LENGTH_RANGE.1;
     let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
-    assert!(matches!(
-        model.linearize(),
-        Err(colift::model::MultibodyError::Singular(_))
-    ));
+    assert!(model.linearize().is_ok());
 }
 
 mod user_mechanisms {
