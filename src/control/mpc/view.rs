@@ -24,6 +24,38 @@ pub struct CondensedQp {
 }
 
 impl CondensedQp {
+    /// The same problem through the QP's primal front door (rows `G z <= h`, soft rows with
+    /// their L1 weight, hard rows hard), e.g. to save a step's QP with
+    /// [`crate::qp::QpFile::from_problem`] and replay it as a regression test.
+    pub fn to_problem(
+        &self,
+        settings: crate::qp::QpSettings,
+    ) -> Result<crate::qp::QpProblem, crate::qp::QpError> {
+        let softness = self
+            .row_weight
+            .iter()
+            .map(|&w| {
+                if w.is_finite() {
+                    crate::qp::RowSoftness::Soft {
+                        l1: w,
+                        quadratic: 0.0,
+                    }
+                } else {
+                    crate::qp::RowSoftness::Hard
+                }
+            })
+            .collect();
+        crate::qp::QpProblem::new(
+            self.h.clone(),
+            self.f.clone(),
+            self.g.clone(),
+            vec![Real::NEG_INFINITY; self.g.nrows()],
+            self.hvec.as_slice().to_vec(),
+            softness,
+            settings,
+        )
+    }
+
     /// The MPC cost at `z`: `1/2 z'Hz + f'z + sum_i w_i max(0, G_i z - h_i) + constant`.
     pub fn objective(&self, z: &DVector<Real>) -> Real {
         let viol = &self.g * z - &self.hvec;
