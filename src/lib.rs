@@ -22,6 +22,8 @@
 //! assert!(lqr.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
 //! ```
 
+#![deny(missing_docs)]
+
 pub mod control;
 pub mod lti;
 pub mod model;

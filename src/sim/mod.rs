@@ -56,9 +56,19 @@ use std::time::Instant;
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EventAction {
     /// Overwrite state component `index` (state order) with `value`.
-    SetState { index: usize, value: Real },
+    SetState {
+        /// State component (state order).
+        index: usize,
+        /// New value, in that component's unit.
+        value: Real,
+    },
     /// Overwrite reference component `index` (state order) with `value`.
-    SetReference { index: usize, value: Real },
+    SetReference {
+        /// Reference component (state order).
+        index: usize,
+        /// New value, in that component's unit.
+        value: Real,
+    },
 }
 
 /// An action at time `t` (applied at the first sample `t_k >= t`, before the controller reads).
