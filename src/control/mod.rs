@@ -3,6 +3,30 @@
 //! A controller maps the measured state `X` and the reference `X_ref` to the lift
 //! deviations `U`, writing into the caller's buffer; all work memory is allocated
 //! when the controller is built, so a step allocates nothing.
+//!
+//! The Riccati solution checked against the scalar closed form: for `x+ = a x + b u` the
+//! DARE `p = a^2 p - a^2 b^2 p^2 / (r + b^2 p) + q` is the quadratic
+//! `b^2 p^2 + (r - a^2 r - q b^2) p - q r = 0`, whose positive root is the stabilizing `p`.
+//!
+//! ```
+//! use colift::control::{dare, dlqr, riccati_residual};
+//! use colift::lti::DiscreteSs;
+//! use nalgebra::DMatrix;
+//!
+//! let (a, b, q, r) = (1.2, 0.5, 2.0, 0.1); // an unstable scalar plant
+//! let m = |v: f64| DMatrix::from_element(1, 1, v);
+//! let sys = DiscreteSs::new(m(a), m(b), 0.1).unwrap();
+//! let d = dare(&sys, &m(q), &m(r)).unwrap();
+//! let h = r - a * a * r - q * b * b;
+//! let p = (-h + (h * h + 4.0 * b * b * q * r).sqrt()) / (2.0 * b * b);
+//! assert!((d.p[(0, 0)] - p).abs() < 1e-12 * p);
+//! assert!(riccati_residual(&sys, &m(q), &m(r), &d.p) < 1e-14);
+//!
+//! // The gain K = (r + b^2 p)^-1 b p a puts the closed-loop pole a - b K inside the unit circle.
+//! let lqr = dlqr(&sys, &m(q), &m(r)).unwrap();
+//! assert!((lqr.k[(0, 0)] - b * p * a / (r + b * b * p)).abs() < 1e-12);
+//! assert!(lqr.closed_loop_poles[0].norm() < 1.0);
+//! ```
 
 mod lqr;
 mod mpc;

@@ -382,6 +382,20 @@ impl Multibody {
     /// order and the static force is zero, so `M(q0) dq'' = -K dq - mu M P dq' + B du +
     /// G' dlambda` with `K` the Hessian of `V - lambda0' C` from hyper-dual numbers.
     /// Any other operating point: [`Multibody::linearize_at`].
+    ///
+    /// ```
+    /// use colift::model::{paper_linear, Ball, Multibody, Params, Variant};
+    ///
+    /// let p = Params::study();
+    /// // The study's variant at rest is the study's linear model.
+    /// let lin = Multibody::new(&p, Variant::Paper, Ball::Sliding).unwrap().linearize().unwrap();
+    /// let paper = paper_linear(&p).unwrap();
+    /// assert!((&lin.full.a - &paper.a).amax() < 1e-9 * paper.a.amax());
+    /// assert!((&lin.full.b - &paper.b).amax() < 1e-9 * paper.b.amax());
+    /// // The exact variant closes the chain: two degrees of freedom fewer, 8 minimal states.
+    /// let exact = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap().linearize().unwrap();
+    /// assert_eq!((exact.minimal.n_states(), exact.full.n_states()), (8, 10));
+    /// ```
     pub fn linearize(&self) -> Result<Linearization, MultibodyError> {
         let nq = self.n_coordinates();
         let n = self.layout.n_drones;

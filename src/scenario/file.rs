@@ -704,6 +704,29 @@ fn path_at(doc: &toml_edit::Document<String>, offset: usize) -> Option<String> {
 
 /// Parses scenario text (`file` names it in errors) and checks it as a run does under the
 /// default [`WorkLimits`].
+///
+/// ```
+/// use colift::scenario::{parse, LoadError};
+///
+/// let text = r#"
+/// name = "settle"
+/// duration = 4.0
+/// plant = "discrete"
+/// initial = { z1 = 2.5, z2 = 2.5 }
+/// reference = { z1 = 2.0, z2 = 2.0 }
+/// [[runs]]
+/// label = "lqr"
+/// controller = { type = "lqr" }
+/// "#;
+/// let scenario = parse("settle.toml", text).unwrap();
+/// let runs = scenario.execute().unwrap();
+/// let (label, run) = &runs[0];
+/// assert_eq!((label.as_str(), run.samples.len(), run.stopped.is_none()), ("lqr", 20, true));
+///
+/// // Errors are located: file, line and column of the key at fault.
+/// let err = parse("bad.toml", &text.replace("4.0", "-4.0")).unwrap_err();
+/// assert!(matches!(err, LoadError::Invalid { line: 3, .. }), "{err}");
+/// ```
 pub fn parse(file: &str, text: &str) -> Result<Scenario, LoadError> {
     parse_with(file, text, &WorkLimits::default())
 }

@@ -362,6 +362,32 @@ fn rowmajor(m: &DMatrix<Real>) -> Vec<Real> {
 impl Mpc {
     /// Builds the MPC of `settings` for `sys` with hard input `bounds`: the builder
     /// [`MpcSettings::builder`] after [`MpcSettings::validate`].
+    ///
+    /// ```
+    /// use colift::control::{Controller, InputBounds, Mpc, MpcError, MpcSettings, StepStatus};
+    /// use colift::lti::c2d;
+    /// use colift::model::{paper_linear, Layout, Params};
+    ///
+    /// let params = Params::study();
+    /// let sys = c2d(&paper_linear(&params).unwrap(), 0.2).unwrap();
+    /// let bounds = InputBounds { lower: vec![-20.0; 2], upper: vec![20.0; 2] };
+    /// let settings = MpcSettings::study(Layout::new(2), params.half_length);
+    /// let mut mpc = Mpc::new("mpc", &sys, &bounds, settings.clone()).unwrap();
+    ///
+    /// // From the study's start (z1 = 4.5 m, z2 = 3.5 m) towards z1 = z2 = 2 m.
+    /// let (mut x, mut x_ref) = ([0.0; 10], [0.0; 10]);
+    /// (x[6], x[7], x_ref[6], x_ref[7]) = (4.5, 3.5, 2.0, 2.0);
+    /// let mut u = [0.0; 2];
+    /// let info = mpc.step(&x, &x_ref, &mut u);
+    /// assert_eq!(info.status, StepStatus::Solved);
+    /// // Both lifts at their bound (to the QP's tolerance) on this first step.
+    /// assert!(u.iter().all(|ui| (ui.abs() - 20.0).abs() < 1e-9), "{u:?}");
+    ///
+    /// // Construction validates: a negative state weight is refused, naming the field.
+    /// let bad = MpcSettings { q: vec![-1.0; 10], ..settings };
+    /// let err = Mpc::new("mpc", &sys, &bounds, bad).unwrap_err();
+    /// assert!(matches!(err, MpcError::Weight { ref key, .. } if key == "q"));
+    /// ```
     pub fn new(
         label: impl Into<String>,
         sys: &DiscreteSs,
