@@ -6,7 +6,7 @@
 //! vertical. Points: the cart `(s, 0)` (mass `m_c`) and the bob `(s + l sin theta,
 //! l cos theta)` (mass `m_p`, on a massless rod). Input: the horizontal force on the cart.
 //!
-//! Run: `cargo run --example cart_pole`
+//! Run: `cargo run --release --example cart_pole`
 
 use colift::control::dlqr;
 use colift::lti::{c2d, ctrb, matrix_rank};
@@ -65,7 +65,7 @@ impl Mechanism for CartPole {
     }
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+pub fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut engine = Engine::new(CartPole::new(1.0, 0.2, 0.5, 9.81));
     // x = [s', theta', s, theta]; the upright equilibrium is x = 0, u = 0.
     let lin = engine.linearize_at(&[0.0; 4], &[0.0])?;

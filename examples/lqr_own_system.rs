@@ -18,7 +18,7 @@ use colift::lti::{c2d, ctrb, matrix_rank, obsv, ContinuousSs};
 use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use nalgebra::{DMatrix, DVector};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+pub fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (m, c, k) = (1.0, 0.4, 4.0); // kg, N s/m, N/m
     let sys = ContinuousSs::with_output(
         DMatrix::from_row_slice(2, 2, &[-c / m, -k / m, 1.0, 0.0]),

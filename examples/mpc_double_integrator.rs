@@ -2,13 +2,13 @@
 //! `[-1, 1]`, its rate bounded to `0.25` per step, and a soft bound `v <= 0.6` on the
 //! velocity; the loop moves the mass from `p = -3` to the origin.
 //!
-//! Run: `cargo run --example mpc_double_integrator`
+//! Run: `cargo run --release --example mpc_double_integrator`
 
-use colift::control::{Controller, InputBounds, Mpc, Softness, StateBound};
+use colift::control::{Controller, InputBounds, Mpc, Softness, StateBound, StepStatus};
 use colift::lti::DiscreteSs;
 use nalgebra::{DMatrix, DVector};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+pub fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ts = 0.2;
     // x = [p, v], x+ = A x + B u (zero-order hold of p'' = u).
     let sys = DiscreteSs::new(
@@ -46,9 +46,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "{:>5} {:>8} {:>8} {:>8} {:>10} {:>5}",
         "t", "p", "v", "u", "violation", "iter"
     );
+    // What the run must show: every step solved, the hard input and rate bounds held, the
+    // soft velocity bound met (it is feasible here) and the mass at the origin.
+    let (mut u_prev, mut worst) = (0.0, 0.0f64);
     for k in 0..40 {
         let mut u = [0.0];
         let info = mpc.step(x.as_slice(), &x_ref, &mut u);
+        if info.status != StepStatus::Solved {
+            return Err(format!("step {k}: {:?}", info.status).into());
+        }
+        worst = worst
+            .max(u[0].abs() - 1.0)
+            .max((u[0] - u_prev).abs() - 0.25)
+            .max(x[1] - 0.6);
+        u_prev = u[0];
         if k % 2 == 0 {
             println!(
                 "{:>5.1} {:>8.4} {:>8.4} {:>8.4} {:>10.2e} {:>5}",
@@ -61,6 +72,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         x = &sys.a * &x + &sys.b * u[0];
+    }
+    println!(
+        "after {:.0} s: p = {:.4}, largest bound excess {worst:.1e}",
+        40.0 * ts,
+        x[0]
+    );
+    if worst > 1e-9 || x[0].abs() > 0.02 {
+        return Err("the MPC did not move the mass within its bounds".into());
     }
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 pub mod alloc;
 mod cli;
+mod examples;
 mod files;
 mod lqr;
 mod model;
