@@ -461,6 +461,9 @@ impl<M: Mechanism> Engine<M> {
     }
 
     /// Writes `x' = [q''; q']` at state `x = [q', q]` with input `u` (no allocation).
+    ///
+    /// # Panics
+    /// If `x` or `dx` is not `2 n` long or `u` not `n_inputs` long (a programming error).
     pub fn derivative(
         &mut self,
         x: &[Real],
@@ -471,6 +474,9 @@ impl<M: Mechanism> Engine<M> {
     }
 
     /// Generalized accelerations `q''` and multipliers `lambda` at `x`, `u`.
+    ///
+    /// # Panics
+    /// If `x` is not `2 n` long or `u` not `n_inputs` long (a programming error).
     pub fn accelerations(
         &mut self,
         x: &[Real],
@@ -484,11 +490,17 @@ impl<M: Mechanism> Engine<M> {
     }
 
     /// Largest constraint residual `|C(q)|` and velocity residual `|G q'|`.
+    ///
+    /// # Panics
+    /// If `x` is not `2 n` long (a programming error).
     pub fn constraint_residual(&self, x: &[Real]) -> (Real, Real) {
         constraint_residual(&self.mech, x)
     }
 
     /// Mechanical energy `T + V` (inputs and damping excluded).
+    ///
+    /// # Panics
+    /// If `x` is not `2 n` long (a programming error).
     pub fn energy(&self, x: &[Real]) -> Real {
         energy(&self.mech, x)
     }
@@ -496,6 +508,9 @@ impl<M: Mechanism> Engine<M> {
     /// Projects `x` onto `C(q) = 0` (least-norm moves of the dependent coordinates, or of
     /// the movable ones where those cannot close the constraints) and `G q' = 0` (least
     /// change of the rates). Returns the largest change.
+    ///
+    /// # Panics
+    /// If `x` is not `2 n` long (a programming error).
     pub fn project(&self, x: &mut [Real]) -> Result<Real, MultibodyError> {
         project(&self.mech, x)
     }

@@ -274,6 +274,9 @@ impl Multibody {
     /// more parallel cables; `M` alone is singular whenever a middle cable's angle carries no
     /// mass) the minimum-norm least-squares solution, which still gives the unique `q''`.
     /// A singular, inconsistent system is [`MultibodyError::Singular`].
+    ///
+    /// # Panics
+    /// If `x` is not `2 n_coordinates()` long or `u` not one per drone (a programming error).
     pub fn accelerations(
         &self,
         x: &[Real],
@@ -289,6 +292,10 @@ impl Multibody {
 
     /// The state derivative `[q''; q']` (allocates a workspace; see
     /// [`Multibody::derivative_in`]).
+    ///
+    /// # Panics
+    /// If `x` or `dx` is not `2 n_coordinates()` long or `u` not one per drone (a
+    /// programming error).
     pub fn derivative(
         &self,
         x: &[Real],
@@ -301,6 +308,10 @@ impl Multibody {
 
     /// The state derivative `[q''; q']` in a workspace from [`Multibody::workspace`]: no
     /// allocation.
+    ///
+    /// # Panics
+    /// If `x` or `dx` is not `2 n_coordinates()` long, `u` not one per drone, or `ws` not
+    /// from this model (a programming error).
     pub fn derivative_in(
         &self,
         x: &[Real],
@@ -319,6 +330,9 @@ impl Multibody {
     }
 
     /// Largest constraint residual `|C(q)|` (m) and velocity residual `|G q'|` (m/s).
+    ///
+    /// # Panics
+    /// If `x` is not `2 n_coordinates()` long (a programming error).
     pub fn constraint_residual(&self, x: &[Real]) -> (Real, Real) {
         let (q, v) = self.split(x);
         let kin = kinematics(self, q);
@@ -328,6 +342,9 @@ impl Multibody {
 
     /// Total mechanical energy with constant lifts `hover + u`, their work counted as a
     /// potential: `T + V - sum_i f_i z_i`.
+    ///
+    /// # Panics
+    /// If `x` is not `2 n_coordinates()` long or `u` not one per drone (a programming error).
     pub fn energy(&self, x: &[Real], u: &[Real]) -> Real {
         let (q, v) = self.split(x);
         let kin = kinematics(self, q);
@@ -355,6 +372,9 @@ impl Multibody {
     /// angles alone cannot close the chain to first order (three or more drones with
     /// vertical cables: the drone altitudes are then coupled), the altitudes move too. A
     /// no-op without constraints. Returns the largest change.
+    ///
+    /// # Panics
+    /// If `x` is not `2 n_coordinates()` long (a programming error).
     pub fn project(&self, x: &mut [Real]) -> Result<Real, MultibodyError> {
         mechanism::project(self, x)
     }

@@ -510,6 +510,9 @@ impl DualBoxQp {
     /// The slacks `D lambda + d` are kept current by rank-one updates as multipliers move
     /// and recomputed from scratch before optimality is declared, so round-off cannot
     /// accumulate into the certificate.
+    ///
+    /// # Panics
+    /// If `d` is not `m` long (one entry per multiplier).
     pub fn solve(&mut self, d: &[Real]) -> QpInfo {
         assert_eq!(d.len(), self.m);
         let done = |status, iterations| QpInfo { status, iterations };

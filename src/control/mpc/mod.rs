@@ -308,11 +308,17 @@ pub struct Plan<'a> {
 
 impl Plan<'_> {
     /// `U_k`, `k < N`.
+    ///
+    /// # Panics
+    /// If `k >= N`.
     pub fn input(&self, k: usize) -> &[Real] {
         &self.inputs[k * self.nu..(k + 1) * self.nu]
     }
 
     /// `X_k`, `1 <= k <= N`.
+    ///
+    /// # Panics
+    /// If `k == 0` or `k > N` (`X_0` is the measured state, not part of the plan).
     pub fn state(&self, k: usize) -> &[Real] {
         &self.states[(k - 1) * self.nx..k * self.nx]
     }
@@ -464,6 +470,9 @@ impl Mpc {
 
     /// The condensed QP for state `x` and reference `x_ref`, with the input parameters
     /// `q = [U_ref; U_prev]` of the last step (allocates; for tests and oracles).
+    ///
+    /// # Panics
+    /// If `x` or `x_ref` is not `nx` long.
     pub fn qp(&self, x: &[Real], x_ref: &[Real]) -> CondensedQp {
         let parts = &self.main.parts;
         let p = DVector::from_iterator(x.len() * 2, x.iter().chain(x_ref).copied());
@@ -483,6 +492,9 @@ impl Mpc {
     /// The whole plan `z` (pre-stabilized inputs `v`, then explicit slacks) and the
     /// multipliers of the last solve, which was for `x`, `x_ref` (allocates; for tests and
     /// oracles).
+    ///
+    /// # Panics
+    /// If `x` or `x_ref` is not `nx` long.
     pub fn last_solution(&self, x: &[Real], x_ref: &[Real]) -> (DVector<Real>, DVector<Real>) {
         let qp = self.qp(x, x_ref);
         let lambda = DVector::from_column_slice(self.main.solver.lambda());
@@ -682,6 +694,9 @@ impl Controller for Mpc {
     /// Documented fallback: when the solve does not end `Solved`, the input is the one the
     /// last iterate implies, clipped to the input bounds (hover, `U = 0`, clipped, if not
     /// finite), and the next step starts cold.
+    ///
+    /// # Panics
+    /// If `x` or `x_ref` is not `nx` long or `u` not `nu` long (a programming error).
     fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
         let (nx, nu) = (self.nx, self.nu);
         assert!(x.len() == nx && x_ref.len() == nx && u.len() == nu);
