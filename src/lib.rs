@@ -30,9 +30,10 @@
 //!
 //! One policy holds throughout the crate:
 //!
-//! * **Construction validates.** Every constructor, builder and `validate()` returns a
-//!   `Result`; its error (a `thiserror` enum per module) names the field or key, the value
-//!   given and what is allowed (`q[3] = -1: finite and >= 0`). What is built is then valid.
+//! * **Construction validates.** A constructor that takes data (systems, settings and their
+//!   `validate()`, builders, scenarios, simulators) checks it and returns a `Result`; its
+//!   error (a `thiserror` enum per module) names the field or key, the value given and what
+//!   is allowed (`q[3] = -1: finite and >= 0`). What is built is then valid.
 //! * **A solver outcome is data, not an error.** A QP that stops at its iteration limit or is
 //!   infeasible, an MPC step that falls back, a run that diverges: these are statuses inside
 //!   `Ok` ([`qp::QpStatus`], [`control::StepStatus`] in a step's [`control::StepInfo`],
@@ -41,8 +42,9 @@
 //!   Riccati equation without a stabilizing solution, an integrator that cannot advance:
 //!   `Err` with what failed (in a run, the chained error inside
 //!   [`sim::StopReason::PlantFailed`]).
-//! * **Misuse is a panic, documented.** Slices of the wrong length handed to a step are a
-//!   programming error, listed under `# Panics` on the method; bad *data* never panics.
+//! * **Misuse is a panic, documented.** Slices of the wrong length handed to a step or an
+//!   evaluation are a programming error, listed under `# Panics` on the method; bad *data*
+//!   (a file, a setting, a state) never panics.
 //! * **No NaN leaves the crate unreported.** Non-finite inputs are refused at construction or
 //!   reported by status (`StepStatus::BadInput`, a divergence stop), never passed on silently.
 //! * **No heap allocation in a control step.** Work memory is allocated when a controller,
