@@ -3,6 +3,7 @@
 pub mod alloc;
 mod cli;
 mod darex;
+mod examples;
 mod files;
 mod lqr;
 mod model;

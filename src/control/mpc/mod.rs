@@ -308,11 +308,17 @@ pub struct Plan<'a> {
 
 impl Plan<'_> {
     /// `U_k`, `k < N`.
+    ///
+    /// # Panics
+    /// If `k >= N`.
     pub fn input(&self, k: usize) -> &[Real] {
         &self.inputs[k * self.nu..(k + 1) * self.nu]
     }
 
     /// `X_k`, `1 <= k <= N`.
+    ///
+    /// # Panics
+    /// If `k == 0` or `k > N` (`X_0` is the measured state, not part of the plan).
     pub fn state(&self, k: usize) -> &[Real] {
         &self.states[(k - 1) * self.nx..k * self.nx]
     }
@@ -362,6 +368,32 @@ fn rowmajor(m: &DMatrix<Real>) -> Vec<Real> {
 impl Mpc {
     /// Builds the MPC of `settings` for `sys` with hard input `bounds`: the builder
     /// [`MpcSettings::builder`] after [`MpcSettings::validate`].
+    ///
+    /// ```
+    /// use colift::control::{Controller, InputBounds, Mpc, MpcError, MpcSettings, StepStatus};
+    /// use colift::lti::c2d;
+    /// use colift::model::{paper_linear, Layout, Params};
+    ///
+    /// let params = Params::study();
+    /// let sys = c2d(&paper_linear(&params).unwrap(), 0.2).unwrap();
+    /// let bounds = InputBounds { lower: vec![-20.0; 2], upper: vec![20.0; 2] };
+    /// let settings = MpcSettings::study(Layout::new(2), params.half_length);
+    /// let mut mpc = Mpc::new("mpc", &sys, &bounds, settings.clone()).unwrap();
+    ///
+    /// // From the study's start (z1 = 4.5 m, z2 = 3.5 m) towards z1 = z2 = 2 m.
+    /// let (mut x, mut x_ref) = ([0.0; 10], [0.0; 10]);
+    /// (x[6], x[7], x_ref[6], x_ref[7]) = (4.5, 3.5, 2.0, 2.0);
+    /// let mut u = [0.0; 2];
+    /// let info = mpc.step(&x, &x_ref, &mut u);
+    /// assert_eq!(info.status, StepStatus::Solved);
+    /// // Both lifts at their bound (to the QP's tolerance) on this first step.
+    /// assert!(u.iter().all(|ui| (ui.abs() - 20.0).abs() < 1e-9), "{u:?}");
+    ///
+    /// // Construction validates: a negative state weight is refused, naming the field.
+    /// let bad = MpcSettings { q: vec![-1.0; 10], ..settings };
+    /// let err = Mpc::new("mpc", &sys, &bounds, bad).unwrap_err();
+    /// assert!(matches!(err, MpcError::Weight { ref key, .. } if key == "q"));
+    /// ```
     pub fn new(
         label: impl Into<String>,
         sys: &DiscreteSs,
@@ -438,6 +470,9 @@ impl Mpc {
 
     /// The condensed QP for state `x` and reference `x_ref`, with the input parameters
     /// `q = [U_ref; U_prev]` of the last step (allocates; for tests and oracles).
+    ///
+    /// # Panics
+    /// If `x` or `x_ref` is not `nx` long.
     pub fn qp(&self, x: &[Real], x_ref: &[Real]) -> CondensedQp {
         let parts = &self.main.parts;
         let p = DVector::from_iterator(x.len() * 2, x.iter().chain(x_ref).copied());
@@ -457,6 +492,9 @@ impl Mpc {
     /// The whole plan `z` (pre-stabilized inputs `v`, then explicit slacks) and the
     /// multipliers of the last solve, which was for `x`, `x_ref` (allocates; for tests and
     /// oracles).
+    ///
+    /// # Panics
+    /// If `x` or `x_ref` is not `nx` long.
     pub fn last_solution(&self, x: &[Real], x_ref: &[Real]) -> (DVector<Real>, DVector<Real>) {
         let qp = self.qp(x, x_ref);
         let lambda = DVector::from_column_slice(self.main.solver.lambda());
@@ -656,6 +694,9 @@ impl Controller for Mpc {
     /// Documented fallback: when the solve does not end `Solved`, the input is the one the
     /// last iterate implies, clipped to the input bounds (hover, `U = 0`, clipped, if not
     /// finite), and the next step starts cold.
+    ///
+    /// # Panics
+    /// If `x` or `x_ref` is not `nx` long or `u` not `nu` long (a programming error).
     fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
         let (nx, nu) = (self.nx, self.nu);
         assert!(x.len() == nx && x_ref.len() == nx && u.len() == nu);
