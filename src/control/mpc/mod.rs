@@ -34,7 +34,7 @@ pub use view::{CondensedQp, Kkt};
 
 use super::{Controller, InputBounds, LqrError, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
-use crate::model::{Layout, Quantity};
+use crate::model::{Quantity, StateLayout};
 use crate::qp::{QpSettings, QpStatus};
 use crate::Real;
 use builder::Design;
@@ -175,7 +175,7 @@ pub const DEFAULT_BALL_L1: Real = 100.0;
 impl MpcSettings {
     /// The study's MPC for `layout`'s drones: `N = 12`, `Q = I`, `R = 0.004 I`, no terminal
     /// cost, the ball bound `|x| <= half_length` soft with L1 weight [`DEFAULT_BALL_L1`].
-    pub fn study(layout: Layout, half_length: Real) -> Self {
+    pub fn study(layout: StateLayout, half_length: Real) -> Self {
         MpcSettings {
             horizon: 12,
             q: vec![1.0; layout.n_states()],
@@ -372,12 +372,12 @@ impl Mpc {
     /// ```
     /// use colift::control::{Controller, InputBounds, Mpc, MpcError, MpcSettings, StepStatus};
     /// use colift::lti::c2d;
-    /// use colift::model::{paper_linear, Layout, Params};
+    /// use colift::model::{paper_linear, StateLayout, Params};
     ///
     /// let params = Params::study();
     /// let sys = c2d(&paper_linear(&params).unwrap(), 0.2).unwrap();
     /// let bounds = InputBounds { lower: vec![-20.0; 2], upper: vec![20.0; 2] };
-    /// let settings = MpcSettings::study(Layout::new(2), params.half_length);
+    /// let settings = MpcSettings::study(StateLayout::new(2), params.half_length);
     /// let mut mpc = Mpc::new("mpc", &sys, &bounds, settings.clone()).unwrap();
     ///
     /// // From the study's start (z1 = 4.5 m, z2 = 3.5 m) towards z1 = z2 = 2 m.
