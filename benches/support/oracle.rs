@@ -18,7 +18,9 @@ pub struct Standard {
     pub b: Vec<f64>,
 }
 
-fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
+/// `m` in compressed sparse columns, without its zeros (and below its diagonal when
+/// `upper_only`, as Clarabel takes `P`).
+pub fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
     let (mut colptr, mut rowval, mut nzval) = (vec![0], vec![], vec![]);
     for j in 0..m.ncols() {
         for i in 0..m.nrows() {

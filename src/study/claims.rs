@@ -354,14 +354,18 @@ fn kept(m: &Metrics) -> bool {
     m.crossings.is_empty() && !m.input_bounds_exceeded
 }
 
-fn f1(m: &Metrics) -> (String, Vec<ClaimValue>) {
+/// The claim that F1 leaves its bounds: reproduced when an input exceeded them; shows F1's
+/// range `[min, max]`.
+fn f1_out_of_bounds(m: &Metrics) -> Verdict {
     let r = m.input_range.first().copied().unwrap_or([Real::NAN; 2]);
-    (
+    verdict(
         format!("F1 in [{:.1}, {:.1}] N", r[0], r[1]),
         vec![
             value("F1 min", "N", Some(r[0])),
             value("F1 max", "N", Some(r[1])),
         ],
+        m.input_bounds_exceeded,
+        "F1 stays within the bounds",
     )
 }
 
@@ -408,14 +412,7 @@ fn fig3_lqr_falls(e: &Evidence) -> Option<Verdict> {
 }
 
 fn fig3_lqr_force(e: &Evidence) -> Option<Verdict> {
-    let m = e.metrics(RunKey::Fig3Lqr)?;
-    let (ours, values) = f1(m);
-    Some(verdict(
-        ours,
-        values,
-        m.input_bounds_exceeded,
-        "F1 stays within the bounds",
-    ))
+    e.metrics(RunKey::Fig3Lqr).map(f1_out_of_bounds)
 }
 
 fn fig3_mpc_bounds(e: &Evidence) -> Option<Verdict> {
@@ -487,17 +484,11 @@ fn fig4_only_r0004(e: &Evidence) -> Option<Verdict> {
 }
 
 fn fig4_r0004_force(e: &Evidence) -> Option<Verdict> {
-    let m = e.metrics(RunKey::Fig4Lqr {
+    e.metrics(RunKey::Fig4Lqr {
         weight: LqrWeight::R0004,
         saturated: false,
-    })?;
-    let (ours, values) = f1(m);
-    Some(verdict(
-        ours,
-        values,
-        m.input_bounds_exceeded,
-        "F1 stays within the bounds",
-    ))
+    })
+    .map(f1_out_of_bounds)
 }
 
 fn fig5_lqr_falls(e: &Evidence) -> Option<Verdict> {

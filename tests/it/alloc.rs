@@ -69,7 +69,7 @@ fn control_steps_allocate_nothing() {
         .iter()
         .map(|s| (s.x.clone(), s.x_ref.clone()))
         .collect();
-    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let sys = study_sys();
     let mut soft = Mpc::new(
         "mpc",
         &sys,
@@ -84,14 +84,7 @@ fn control_steps_allocate_nothing() {
     };
     let mut quadratic =
         Mpc::new("mpc-q", &sys, &InputBounds::study(2), quadratic_settings).unwrap();
-    let k = colift::control::dlqr(
-        &sys,
-        &nalgebra::DMatrix::identity(10, 10),
-        &(nalgebra::DMatrix::identity(2, 2) * 0.004),
-    )
-    .unwrap()
-    .k;
-    let mut lqr = LqrController::new("lqr", &k, Some(InputBounds::study(2)));
+    let mut lqr = study_lqr(Some(InputBounds::study(2)));
     let controllers: [&mut dyn Controller; 3] = [&mut soft, &mut quadratic, &mut lqr];
     assert_eq!(
         count(|| drop(std::hint::black_box(vec![1u8]))),
@@ -120,17 +113,22 @@ fn live_bytes() -> isize {
     LIVE.with(|c| c.get().0)
 }
 
-/// The study's LQR (`Q = I`, `R = 0.004 I`, unsaturated: the ball stays on the beam).
-fn study_lqr() -> LqrController {
-    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+/// The study's plant, held over `Ts = 0.2`.
+fn study_sys() -> colift::lti::DiscreteSs {
+    c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap()
+}
+
+/// The study's LQR (`Q = I`, `R = 0.004 I`), saturated at `saturation` if given (without:
+/// the ball stays on the beam).
+fn study_lqr(saturation: Option<InputBounds>) -> LqrController {
     let k = colift::control::dlqr(
-        &sys,
+        &study_sys(),
         &nalgebra::DMatrix::identity(10, 10),
         &(nalgebra::DMatrix::identity(2, 2) * 0.004),
     )
     .unwrap()
     .k;
-    LqrController::new("lqr", &k, None)
+    LqrController::new("lqr", &k, saturation)
 }
 
 #[test]
@@ -144,7 +142,7 @@ fn a_linear_run_allocates_nothing_per_step() {
     for substeps in [1, 40] {
         for duration in [10.0, 1000.0] {
             let mut plant = LinearPlant::new("p", &sys, 0.2, substeps).unwrap();
-            let mut lqr = study_lqr();
+            let mut lqr = study_lqr(None);
             // 0.5 m above the reference: the ball stays on the beam (no crossing to record).
             let mut x0 = sc.x_ref.clone();
             x0[6] += 0.5;
@@ -233,7 +231,7 @@ fn memory_of_a_streamed_run_is_independent_of_its_length() {
 fn builder_mpc_steps_allocate_nothing() {
     use colift::control::{Reference, Softness, StateBound, StepParams};
     use nalgebra::DMatrix;
-    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let sys = study_sys();
     let bound = |index, lower, upper, softness| StateBound {
         index,
         lower,

@@ -3,6 +3,7 @@
 
 use super::alloc::peak_bytes;
 use super::cli::colift;
+use super::support::Rng;
 use colift::scenario::{
     builtin, parse, parse_with, LoadError, PlantKind, ScenarioFile, WorkLimits, BUILTINS,
     MAX_RECORDED_STEPS, PATH_NAME_MAX,
@@ -760,19 +761,6 @@ const EXTREMES: [&str; 12] = [
     "0.30000000000000004",
 ];
 
-/// A fixed-seed SplitMix64 stream (the fuzz is reproducible without proptest's seed).
-struct Stream(u64);
-
-impl Stream {
-    fn next(&mut self, n: usize) -> usize {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) % n as u64) as usize
-    }
-}
-
 /// Byte ranges of the numbers in `text` (values of `key = number` lines and list items),
 /// with whether they lie in the `[params]` table.
 fn number_spans(text: &str) -> Vec<(std::ops::Range<usize>, bool)> {
@@ -815,17 +803,18 @@ fn mutants(params: bool) -> Vec<(String, String)> {
             out.push((format!("{} -> {v}", &text[s.clone()]), put(&text, s, v)));
         }
     }
-    let mut rng = Stream(20261212);
+    // A fixed seed: the fuzz is reproducible without proptest's.
+    let mut rng = Rng(20261212);
     for _ in 0..100 {
         // Two numbers at once (the later span first, so offsets stay valid).
-        let (a, b) = (rng.next(spans.len()), rng.next(spans.len()));
+        let (a, b) = (rng.below(spans.len()), rng.below(spans.len()));
         let (lo, hi) = (a.min(b), a.max(b));
         if lo == hi {
             continue;
         }
         let (va, vb) = (
-            EXTREMES[rng.next(EXTREMES.len())],
-            EXTREMES[rng.next(EXTREMES.len())],
+            EXTREMES[rng.below(EXTREMES.len())],
+            EXTREMES[rng.below(EXTREMES.len())],
         );
         let t = put(&put(&text, &spans[hi], vb), &spans[lo], va);
         out.push((format!("#{lo} -> {va}, #{hi} -> {vb}"), t));

@@ -13,3 +13,4 @@ mod oracle;
 mod qp;
 mod report;
 mod sim;
+mod support;

@@ -2,10 +2,8 @@
 //! solve, against Clarabel on the condensed problem, and against the sparse oracle of
 //! `oracle.rs` (built from `A, B, Q, R`, which can see a formulation error).
 
-#[path = "../../benches/support/oracle.rs"]
-mod oracle;
-
 use crate::oracle::{certify, Agreement, Certificate, Sparse, Verdict};
+use crate::support::{condensed, Rng};
 use colift::control::{
     dlqr, Controller, InputBounds, Mpc, MpcError, MpcSettings, Softness, StateBound, StepInfo,
     StepStatus, Terminal,
@@ -101,21 +99,8 @@ fn kkt_holds_on_every_step_of_fig3_and_fig5() {
     }
 }
 
-/// SplitMix64: a seeded generator for reproducible random problems.
-struct Rng(u64);
-
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 fn random_state(rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
-    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.unit();
+    let mut u = |lo: f64, hi: f64| rng.range(lo, hi);
     let x = vec![
         u(-1.0, 1.0),
         u(-2.0, 2.0),
@@ -191,11 +176,11 @@ fn kkt_and_clarabel_agree_on_random_states() {
             assert!(k.max() <= 1e-9, "{name} trial {trial}: {k:?}");
             assert!(c.max() <= 1e-9, "{name} trial {trial}: {c:?}");
             if trial % 40 == 0 {
-                let std = oracle::standard(&qp);
-                let (zc, ok) = oracle::clarabel(
+                let std = condensed::standard(&qp);
+                let (zc, ok) = condensed::clarabel(
                     &std,
                     qp.h.nrows(),
-                    oracle::clarabel_settings(Some(oracle::REFERENCE_TOLERANCE)),
+                    condensed::clarabel_settings(Some(condensed::REFERENCE_TOLERANCE)),
                 );
                 assert!(ok);
                 let (ours, theirs) = (qp.objective(&z), qp.objective(&zc));

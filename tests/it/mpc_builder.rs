@@ -2,43 +2,15 @@
 //! sparse problem (states and inputs as variables, dynamics as equalities) solved by
 //! Clarabel, the LQR, closed forms — and every validation error naming its field.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
-};
+use crate::support::condensed::{clarabel_settings, csc};
+use crate::support::{clarabel_solve, Rng};
+use clarabel::solver::{NonnegativeConeT, ZeroConeT};
 use colift::control::{
     dare, dlqr, Controller, InputBounds, Mpc, MpcBuilder, MpcError, Reference, Softness,
     StateBound, StepParams, StepStatus, TerminalWeight,
 };
 use colift::lti::DiscreteSs;
 use nalgebra::{DMatrix, DVector};
-
-/// SplitMix64: a seeded generator for reproducible random problems.
-struct Rng(u64);
-
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn sym(&mut self, scale: f64) -> f64 {
-        scale * (2.0 * self.unit() - 1.0)
-    }
-    fn matrix(&mut self, r: usize, c: usize, scale: f64) -> DMatrix<f64> {
-        DMatrix::from_fn(r, c, |_, _| self.sym(scale))
-    }
-    fn vector(&mut self, n: usize, scale: f64) -> Vec<f64> {
-        (0..n).map(|_| self.sym(scale)).collect()
-    }
-    /// `M M' + floor I`.
-    fn spd(&mut self, n: usize, floor: f64) -> DMatrix<f64> {
-        let m = self.matrix(n, n, 1.0);
-        &m * m.transpose() + DMatrix::identity(n, n) * floor
-    }
-}
 
 /// A random system with spectral radius about 1.1 (unstable) and outputs with `D != 0`.
 fn random_system(rng: &mut Rng, nx: usize, nu: usize) -> DiscreteSs {
@@ -76,20 +48,6 @@ struct Sparse<'a> {
     state_bounds: Vec<StateBound>,
     output_bounds: Vec<StateBound>,
     rate_bounds: Vec<StateBound>,
-}
-
-fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
-    let (mut colptr, mut rowval, mut nzval) = (vec![0], vec![], vec![]);
-    for j in 0..m.ncols() {
-        for i in 0..m.nrows() {
-            if m[(i, j)] != 0.0 && (!upper_only || i <= j) {
-                rowval.push(i);
-                nzval.push(m[(i, j)]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(m.nrows(), m.ncols(), colptr, rowval, nzval)
 }
 
 impl Sparse<'_> {
@@ -268,36 +226,14 @@ impl Sparse<'_> {
         }
         let mut bvec = beq.as_slice().to_vec();
         bvec.extend(h);
-        let cones = [ZeroConeT(neq), NonnegativeConeT(nin)];
-        let tol = 1e-11;
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
-            .tol_ktratio(1e-10)
-            .max_iter(400)
-            .build()
-            .unwrap();
-        let mut solver = DefaultSolver::new(
+        let w = clarabel_solve(
             &csc(&p, true),
             q.as_slice(),
             &csc(&amat, false),
             &bvec,
-            &cones,
-            settings,
-        )
-        .unwrap();
-        solver.solve();
-        assert!(
-            matches!(
-                solver.solution.status,
-                SolverStatus::Solved | SolverStatus::AlmostSolved
-            ),
-            "Clarabel: {:?}",
-            solver.solution.status
+            &[ZeroConeT(neq), NonnegativeConeT(nin)],
+            clarabel_settings(Some(1e-11)),
         );
-        let w = &solver.solution.x;
         (w[n * nx..nw0].to_vec(), w[..n * nx].to_vec())
     }
 }
@@ -557,16 +493,22 @@ fn output_reference_is_tracked_without_offset() {
     );
 }
 
-/// One-sided bounds act on their finite side only: an input bounded above alone keeps
-/// its upper bound over the whole plan and is free below.
-#[test]
-fn one_sided_bounds_act_on_their_finite_side() {
-    let sys = DiscreteSs::new(
+/// The double integrator `p' = v, v' = u` held over `Ts = 0.1`: `A = [1 Ts; 0 1]`,
+/// `B = [Ts^2/2; Ts]`.
+fn double_integrator() -> DiscreteSs {
+    DiscreteSs::new(
         DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.0]),
         DMatrix::from_row_slice(2, 1, &[0.005, 0.1]),
         0.1,
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// One-sided bounds act on their finite side only: an input bounded above alone keeps
+/// its upper bound over the whole plan and is free below.
+#[test]
+fn one_sided_bounds_act_on_their_finite_side() {
+    let sys = double_integrator();
     let build = |upper: f64| {
         Mpc::builder(&sys, 20)
             .weights(
@@ -665,12 +607,7 @@ fn names(e: MpcError, key: &str, value: &str) {
 
 #[test]
 fn each_validation_error_names_its_field() {
-    let sys = DiscreteSs::new(
-        DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.0]),
-        DMatrix::from_row_slice(2, 1, &[0.005, 0.1]),
-        0.1,
-    )
-    .unwrap();
+    let sys = double_integrator();
     let b = || Mpc::builder(&sys, 10);
     let bound = |index, lower, upper, softness| StateBound {
         index,

@@ -23,10 +23,11 @@
 //! With an L1 weight only, colift gives each side of a soft bound its own multiplier box;
 //! the one slack per step here costs the same, `w max(0, x - hi, lo - x)`, as `lo < hi`.
 
+use crate::support::condensed::{clarabel_settings, csc};
+use crate::support::Rng;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-    SupportedConeT, ZeroConeT,
+    DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
 use colift::control::{
     CondensedQp, Controller, InputBounds, Mpc, MpcSettings, Softness, StateBound, StepInfo,
@@ -252,18 +253,8 @@ impl Sparse {
             + states
             + n_soft as f64 * (states + n as f64 * widest);
         let m = b.len();
-        let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
-        for j in 0..nw {
-            for i in 0..=j {
-                if p[(i, j)] != 0.0 {
-                    pi.push(i);
-                    pj.push(j);
-                    pv.push(p[(i, j)]);
-                }
-            }
-        }
         Sparse {
-            p: CscMatrix::new_from_triplets(nw, nw, pi, pj, pv),
+            p: csc(&p, true),
             q: qv,
             a: CscMatrix::new_from_triplets(m, nw, t.i, t.j, t.v),
             b,
@@ -307,17 +298,7 @@ impl Sparse {
     }
 
     fn solve_with(&self, tight: bool) -> Verdict {
-        let mut settings = DefaultSettingsBuilder::default();
-        settings.verbose(false);
-        if tight {
-            settings
-                .tol_gap_abs(1e-12)
-                .tol_gap_rel(1e-12)
-                .tol_feas(1e-12)
-                .tol_ktratio(1e-10)
-                .max_iter(400);
-        }
-        let settings = settings.build().expect("valid Clarabel settings");
+        let settings = clarabel_settings(tight.then_some(1e-12));
         let cones: [SupportedConeT<f64>; 2] = [
             ZeroConeT(self.n_eq),
             NonnegativeConeT(self.b.len() - self.n_eq),
@@ -481,35 +462,6 @@ pub fn certify(qp: &CondensedQp, z: &DVector<f64>, lambda: &DVector<f64>) -> Cer
         primal: primal / (1.0 + qp.hvec.amax()),
         dual: dual / (1.0 + wmax),
         gap: (p_cost - d_cost) / (1.0 + p_cost.abs()),
-    }
-}
-
-/// SplitMix64: a seeded generator for reproducible random problems.
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// Uniform in `[0, 1)`.
-    pub fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Uniform in `[lo, hi)`.
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    /// Log-uniform in `[lo, hi)`.
-    pub fn log(&mut self, lo: f64, hi: f64) -> f64 {
-        (lo.ln() + (hi.ln() - lo.ln()) * self.unit()).exp()
-    }
-
-    /// Uniform integer in `lo..=hi`.
-    pub fn int(&mut self, lo: usize, hi: usize) -> usize {
-        lo + ((hi - lo + 1) as f64 * self.unit()) as usize
     }
 }
 

@@ -2,31 +2,15 @@
 //! benchmark (Wang and Boyd, "Fast model predictive control using online optimization",
 //! 2010), every step's first input checked against Clarabel on the sparse problem.
 
+use crate::support::condensed::{clarabel_settings, csc};
+use crate::support::{clarabel_solve, Rng};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
-};
+use clarabel::solver::{DefaultSettings, NonnegativeConeT, ZeroConeT};
 use colift::control::{Controller, InputBounds, Mpc, MpcSettings, Softness, StateBound, Terminal};
 use colift::lti::{c2d, ContinuousSs, DiscreteSs};
 use colift::qp::{QpError, QpFile, QpProblem, QpSettings, QpStatus, RowSoftness};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
-
-/// SplitMix64: seeded, reproducible.
-struct Rng(u64);
-
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-}
 
 /// Six unit masses in a chain of unit springs between two walls, no damping; state
 /// `(positions, velocities)`; three actuators exert tensions between masses 1-2, 3-5 and
@@ -184,27 +168,12 @@ pub fn clarabel_u0(sys: &DiscreteSs, horizon: usize, variant: Variant, x0: &[f64
     }
     let p = CscMatrix::new_from_triplets(nvar, nvar, pi, pj, pv);
     let a = CscMatrix::new_from_triplets(row, nvar, ai, aj, av);
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-14)
-        .tol_feas(1e-12)
-        .tol_ktratio(1e-10)
-        .max_iter(400)
-        .build()
-        .unwrap();
+    let settings = DefaultSettings {
+        tol_gap_rel: 1e-14,
+        ..clarabel_settings(Some(1e-12))
+    };
     let cones = [ZeroConeT(n_eq), NonnegativeConeT(row - n_eq)];
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
-    solver.solve();
-    assert!(
-        matches!(
-            solver.solution.status,
-            SolverStatus::Solved | SolverStatus::AlmostSolved
-        ),
-        "Clarabel: {:?}",
-        solver.solution.status
-    );
-    solver.solution.x[..nu].to_vec()
+    clarabel_solve(&p, &q, &a, &b, &cones, settings)[..nu].to_vec()
 }
 
 /// One closed-loop run's convergence figures.
@@ -233,7 +202,7 @@ pub fn closed_loop(
     let sys = masses();
     let mut mpc = masses_mpc(horizon, variant, qp);
     let mut rng = Rng(seed);
-    let mut x: Vec<f64> = (0..12).map(|_| rng.uniform(-start, start)).collect();
+    let mut x: Vec<f64> = (0..12).map(|_| rng.range(-start, start)).collect();
     let x_ref = vec![0.0; 12];
     let mut out = Convergence {
         horizon,
@@ -264,7 +233,7 @@ pub fn closed_loop(
         let mut next = &sys.a * nalgebra::DVector::from_column_slice(&x)
             + &sys.b * nalgebra::DVector::from_column_slice(&u);
         for i in 6..12 {
-            next[i] += rng.uniform(-0.5, 0.5);
+            next[i] += rng.range(-0.5, 0.5);
         }
         x = next.as_slice().to_vec();
     }
@@ -388,16 +357,8 @@ fn clarabel_general(
         .filter(|&i| softness[i] != RowSoftness::Hard)
         .collect();
     let nv = n + soft.len();
-    let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
-    for j in 0..n {
-        for i in 0..=j {
-            if h[(i, j)] != 0.0 {
-                pi.push(i);
-                pj.push(j);
-                pv.push(h[(i, j)]);
-            }
-        }
-    }
+    let mut p = DMatrix::zeros(nv, nv);
+    p.view_mut((0, 0), (n, n)).copy_from(h);
     let mut q: Vec<f64> = f.iter().copied().chain(soft.iter().map(|_| 0.0)).collect();
     let (mut ai, mut aj, mut av, mut b) = (vec![], vec![], vec![], vec![]);
     let mut row = 0;
@@ -405,11 +366,7 @@ fn clarabel_general(
         let t = soft.iter().position(|&s| s == i).map(|k| n + k);
         if let (Some(t), RowSoftness::Soft { l1, quadratic }) = (t, softness[i]) {
             q[t] = l1;
-            if quadratic > 0.0 {
-                pi.push(t);
-                pj.push(t);
-                pv.push(2.0 * quadratic);
-            }
+            p[(t, t)] = 2.0 * quadratic;
             ai.push(row);
             aj.push(t);
             av.push(-1.0);
@@ -434,25 +391,13 @@ fn clarabel_general(
             row += 1;
         }
     }
-    let p = CscMatrix::new_from_triplets(nv, nv, pi, pj, pv);
+    let p = csc(&p, true);
     let a = CscMatrix::new_from_triplets(row, nv, ai, aj, av);
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-13)
-        .tol_feas(1e-12)
-        .tol_ktratio(1e-10)
-        .max_iter(400)
-        .build()
-        .unwrap();
-    let cones = [NonnegativeConeT(row)];
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
-    solver.solve();
-    assert!(matches!(
-        solver.solution.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ));
-    solver.solution.x[..n].to_vec()
+    let settings = DefaultSettings {
+        tol_gap_rel: 1e-13,
+        ..clarabel_settings(Some(1e-12))
+    };
+    clarabel_solve(&p, &q, &a, &b, &[NonnegativeConeT(row)], settings)[..n].to_vec()
 }
 
 proptest! {
@@ -468,16 +413,16 @@ proptest! {
         seed in any::<u64>(),
     ) {
         let mut rng = Rng(seed);
-        let l = DMatrix::from_fn(n, n, |_, _| rng.uniform(-1.0, 1.0));
+        let l = DMatrix::from_fn(n, n, |_, _| rng.range(-1.0, 1.0));
         let h = &l * l.transpose() + DMatrix::identity(n, n) * 0.1;
-        let f = DVector::from_fn(n, |_, _| rng.uniform(-5.0, 5.0));
-        let g = DMatrix::from_fn(m, n, |_, _| rng.uniform(-1.0, 1.0));
-        let z0 = DVector::from_fn(n, |_, _| rng.uniform(-1.0, 1.0));
+        let f = DVector::from_fn(n, |_, _| rng.range(-5.0, 5.0));
+        let g = DMatrix::from_fn(m, n, |_, _| rng.range(-1.0, 1.0));
+        let z0 = DVector::from_fn(n, |_, _| rng.range(-1.0, 1.0));
         let gz0 = &g * &z0;
         let (mut lower, mut upper, mut softness) = (vec![], vec![], vec![]);
         for i in 0..m {
             let kind = rng.unit();
-            let (lo, up) = (gz0[i] - rng.uniform(0.0, 1.0), gz0[i] + rng.uniform(0.0, 1.0));
+            let (lo, up) = (gz0[i] - rng.range(0.0, 1.0), gz0[i] + rng.range(0.0, 1.0));
             let (lo, up) = if kind < 0.25 { (f64::NEG_INFINITY, up) }
                 else if kind < 0.5 { (lo, f64::INFINITY) }
                 else if kind < 0.55 { (f64::NEG_INFINITY, f64::INFINITY) }
@@ -486,8 +431,8 @@ proptest! {
             upper.push(up);
             let s = rng.unit();
             softness.push(if s < 0.4 { RowSoftness::Hard }
-                else if s < 0.7 { RowSoftness::Soft { l1: rng.uniform(0.1, 10.0), quadratic: 0.0 } }
-                else { RowSoftness::Soft { l1: rng.uniform(0.1, 10.0), quadratic: rng.uniform(0.1, 5.0) } });
+                else if s < 0.7 { RowSoftness::Soft { l1: rng.range(0.1, 10.0), quadratic: 0.0 } }
+                else { RowSoftness::Soft { l1: rng.range(0.1, 10.0), quadratic: rng.range(0.1, 5.0) } });
         }
         let mut p = QpProblem::new(h.clone(), f.clone(), g.clone(), lower.clone(), upper.clone(),
             softness.clone(), QpSettings::default()).unwrap();
