@@ -618,30 +618,19 @@ fn each_validation_error_names_its_field() {
     let soft = |l1| Softness::Soft { l1, quadratic: 0.0 };
     let err = |m: MpcBuilder| m.validate().unwrap_err();
     assert_eq!(err(Mpc::builder(&sys, 0)), MpcError::Horizon(0));
-    names(
-        err(b().weights(
-            DMatrix::identity(3, 3),
-            DMatrix::from_row_slice(1, 1, &[1.0]),
-        )),
-        "q",
-        "2 x 2",
-    );
-    names(
-        err(b().weights(
-            DMatrix::identity(2, 2),
-            DMatrix::from_row_slice(1, 1, &[0.0]),
-        )),
-        "`r`",
-        "0",
-    );
-    names(
-        err(b().weights(
+    let r = |v: f64| DMatrix::from_row_slice(1, 1, &[v]);
+    for (q, r, key, value) in [
+        (DMatrix::identity(3, 3), r(1.0), "q", "2 x 2"),
+        (DMatrix::identity(2, 2), r(0.0), "`r`", "0"),
+        (
             DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 0.0, 1.0]),
-            DMatrix::from_row_slice(1, 1, &[1.0]),
-        )),
-        "`q`",
-        "not symmetric",
-    );
+            r(1.0),
+            "`q`",
+            "not symmetric",
+        ),
+    ] {
+        names(err(b().weights(q, r)), key, value);
+    }
     names(
         err(b().terminal(TerminalWeight::Given(DMatrix::from_row_slice(
             2,

@@ -93,3 +93,21 @@ pub fn clarabel_solve(
     );
     solver.solution.x.clone()
 }
+
+/// The generator is SplitMix64 value for value: its published first outputs from seed 0
+/// (Vigna's reference `splitmix64.c`), and `unit` their top 53 bits.
+#[test]
+fn the_generator_is_splitmix64() {
+    let mut rng = Rng(0);
+    let want = [
+        0xe220_a839_7b1d_cdaf,
+        0x6e78_9e6a_a1b9_65f4,
+        0x06c4_5d18_8009_454f,
+    ];
+    for w in want {
+        assert_eq!(rng.bits(), w);
+    }
+    let mut rng = Rng(0);
+    assert_eq!(rng.unit(), (want[0] >> 11) as f64 / 2f64.powi(53));
+    assert_eq!(rng.below(10), (want[1] % 10) as usize);
+}
