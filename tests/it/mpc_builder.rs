@@ -33,6 +33,19 @@ struct SparseRow {
     softness: Softness,
 }
 
+impl SparseRow {
+    /// The row of a state, output or rate bound `bound` on `row' w + constant`.
+    fn of(row: DVector<f64>, constant: f64, bound: &StateBound) -> Self {
+        SparseRow {
+            row,
+            constant,
+            lower: bound.lower,
+            upper: bound.upper,
+            softness: bound.softness,
+        }
+    }
+}
+
 /// The MPC problem written directly in states and inputs:
 /// `w = [X_1..X_N, U_0..U_{N-1}, slacks]`, `X_{k+1} = A X_k + B U_k` as equalities.
 struct Sparse<'a> {
@@ -79,13 +92,7 @@ impl Sparse<'_> {
         }
         for bnd in &self.state_bounds {
             for k in 1..=n {
-                rows.push(SparseRow {
-                    row: unit(xi(k, bnd.index)),
-                    constant: 0.0,
-                    lower: bnd.lower,
-                    upper: bnd.upper,
-                    softness: bnd.softness,
-                });
+                rows.push(SparseRow::of(unit(xi(k, bnd.index)), 0.0, bnd));
             }
         }
         for bnd in &self.output_bounds {
@@ -104,13 +111,7 @@ impl Sparse<'_> {
                 for j in 0..nu {
                     row[ui(k, j)] += self.d[(i, j)];
                 }
-                rows.push(SparseRow {
-                    row,
-                    constant,
-                    lower: bnd.lower,
-                    upper: bnd.upper,
-                    softness: bnd.softness,
-                });
+                rows.push(SparseRow::of(row, constant, bnd));
             }
         }
         for bnd in &self.rate_bounds {
@@ -123,13 +124,7 @@ impl Sparse<'_> {
                     row[ui(k - 1, j)] = -1.0;
                     0.0
                 };
-                rows.push(SparseRow {
-                    row,
-                    constant,
-                    lower: bnd.lower,
-                    upper: bnd.upper,
-                    softness: bnd.softness,
-                });
+                rows.push(SparseRow::of(row, constant, bnd));
             }
         }
         let soft: Vec<usize> = (0..rows.len())
