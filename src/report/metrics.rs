@@ -1,7 +1,7 @@
 //! Figures of merit of a run, as the study discusses them.
 
 use crate::control::InputBounds;
-use crate::model::{Layout, Quantity};
+use crate::model::{StateLayout, Quantity};
 use crate::sim::{Crossing, Observer, Peak, Run, Step};
 use crate::Real;
 use serde::Serialize;
@@ -209,7 +209,7 @@ impl Observer for StepTimes {
 /// its samples.
 #[derive(Debug, Clone)]
 pub struct MetricsAccumulator {
-    layout: Layout,
+    layout: StateLayout,
     bounds: InputBounds,
     input_range: Vec<[Real; 2]>,
     exceeded: bool,
@@ -221,7 +221,7 @@ pub struct MetricsAccumulator {
 
 impl MetricsAccumulator {
     /// An empty accumulator.
-    pub fn new(layout: Layout, bounds: &InputBounds) -> Self {
+    pub fn new(layout: StateLayout, bounds: &InputBounds) -> Self {
         MetricsAccumulator {
             layout,
             bounds: bounds.clone(),
@@ -275,7 +275,7 @@ impl MetricsAccumulator {
 
 impl Metrics {
     /// Computes the metrics of a run with its samples.
-    pub fn of(run: &Run, layout: Layout, bounds: &InputBounds) -> Self {
+    pub fn of(run: &Run, layout: StateLayout, bounds: &InputBounds) -> Self {
         let mut acc = MetricsAccumulator::new(layout, bounds);
         for (k, s) in run.samples.iter().enumerate() {
             acc.add(&s.view(k));

@@ -284,7 +284,7 @@ fn fig5_steps_for_callgrind() {
         "mpc",
         &sys,
         &colift::control::InputBounds::study(2),
-        colift::control::MpcSettings::study(colift::model::Layout::new(2), 1.0),
+        colift::control::MpcSettings::study(colift::model::StateLayout::new(2), 1.0),
     )
     .unwrap();
     #[inline(never)]
