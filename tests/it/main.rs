@@ -14,3 +14,4 @@ mod oracle;
 mod qp;
 mod report;
 mod sim;
+mod support;
