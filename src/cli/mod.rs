@@ -1,7 +1,9 @@
 //! The `colift` command line: `reproduce`, `simulate`, `compare`, `scenario`, `sweep-slack`,
 //! `bench`, `model`, `lqr`.
 //!
-//! Exit codes: 0 success, 2 bad input, 1 internal failure.
+//! Exit codes: 0 success, 2 bad input (including a bad output location and an output folder
+//! another process is writing), 1 internal failure, 130 / 143 interrupted by SIGINT / SIGTERM
+//! (temporary files and staging folders removed).
 
 mod study;
 mod values;
@@ -12,12 +14,17 @@ use clap::{Parser, Subcommand};
 use colift::control::dlqr;
 use colift::control::Softness;
 use colift::lti::c2d;
+use colift::model::Quantity;
 use colift::model::{paper_linear, Layout, Params};
+use colift::report::output::{self, OutputDir, OutputError};
 use colift::report::{
     fmt, metric_cells, run_columns, write_atomic, AtomicFile, CsvWriter, Metrics,
     MetricsAccumulator, StepTimes, Table, TimingStats,
 };
-use colift::scenario::{builtin, load, ControllerSpec, Scenario, ScenarioError, ScenarioFile};
+use colift::scenario::{
+    builtin, load_with, ControllerSpec, PlantKind, Prepared, Scenario, ScenarioError, ScenarioFile,
+    WorkEstimate, WorkLimits,
+};
 use colift::study::SweepOptions;
 use colift::Real;
 use nalgebra::{Complex, DMatrix};
@@ -41,19 +48,19 @@ enum Command {
     /// Print the study's model: A_sys, B_sys, the discrete matrices and the eigenvalues.
     Model {
         /// Sampling period of the discrete model, s.
-        #[arg(long, default_value_t = 0.2)]
+        #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
         ts: Real,
     },
     /// Design the LQR (Q = q I, R = r I) and print K, the closed-loop poles and the residual.
     Lqr {
         /// Sampling period, s.
-        #[arg(long, default_value_t = 0.2)]
+        #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
         ts: Real,
         /// State weight multiple of the identity.
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
         q: Real,
         /// Input weight multiple of the identity.
-        #[arg(long, default_value_t = 0.004)]
+        #[arg(long, default_value_t = 0.004, allow_negative_numbers = true)]
         r: Real,
     },
     /// Run a built-in scenario (fig3, fig4, fig5) or a scenario file: CSV per run, a JSON
@@ -68,6 +75,9 @@ enum Command {
         out: Option<PathBuf>,
         #[command(flatten)]
         softening: Softening,
+        /// Run even when the work estimate is above the limits (steps, CSV size).
+        #[arg(long)]
+        allow_large: bool,
     },
     /// Scenario files: print a built-in as a file, or check a file.
     Scenario {
@@ -121,6 +131,9 @@ enum ScenarioAction {
     Check {
         /// The file.
         file: PathBuf,
+        /// Accept a work estimate above the limits (steps, CSV size), as `simulate --allow-large`.
+        #[arg(long)]
+        allow_large: bool,
     },
 }
 
@@ -134,7 +147,7 @@ struct Setup {
     #[arg(long, value_enum)]
     design: Option<DesignArg>,
     /// Sampling period, s [default: the scenario's, 0.2].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     ts: Option<Real>,
     /// The ball of the nonlinear plants [default: the scenario's, sliding].
     #[arg(long, value_enum)]
@@ -161,16 +174,16 @@ impl Setup {
 #[derive(clap::Args, Debug, Clone, Copy)]
 struct Softening {
     /// L1 weight of the soft ball bound.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     slack_l1: Option<Real>,
     /// Quadratic weight of the soft ball bound.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     slack_quadratic: Option<Real>,
-    /// Make the ball bound hard at this value, m (no slack).
-    #[arg(long)]
+    /// Make the ball bound hard at this value, m (no slack; so no slack weight either).
+    #[arg(long, allow_negative_numbers = true, conflicts_with_all = ["slack_l1", "slack_quadratic"])]
     hard_bound: Option<Real>,
     /// MPC horizon.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     horizon: Option<usize>,
     /// On steps with a predicted violation, also solve the hard problem to report whether it was feasible.
     #[arg(long)]
@@ -215,6 +228,52 @@ impl From<ScenarioError> for Failure {
     }
 }
 
+impl From<OutputError> for Failure {
+    /// A bad location or a second writer is bad input; a failed write is internal.
+    fn from(e: OutputError) -> Self {
+        match e {
+            OutputError::Io { .. } => Failure::Internal(e.into()),
+            e => Failure::Input(e.into()),
+        }
+    }
+}
+
+/// Exit code of a run ended by a signal: `128 + signal`.
+const SIGNAL_EXIT_BASE: i32 = 128;
+
+/// On SIGINT or SIGTERM: remove this process's temporary files, staging folders and locks,
+/// then exit `128 + signal` (130, 143). The handler runs on its own thread, so it may lock
+/// and remove; it keeps the registry locked until the process is gone.
+fn handle_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            let _held = output::remove_registered();
+            std::process::exit(SIGNAL_EXIT_BASE + signal);
+        }
+    });
+}
+
+/// An error and its causes, each printed once: a cause whose text its parent already shows
+/// (a thiserror `{source}` in the message, or `#[error(transparent)]`) is skipped.
+fn causes(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.contains(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
+}
+
 /// Entry point of the binary.
 pub(crate) fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -225,14 +284,15 @@ pub(crate) fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    handle_signals();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Input(e)) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", causes(&e));
             ExitCode::from(2)
         }
         Err(Failure::Internal(e)) => {
-            eprintln!("internal error: {e:#}");
+            eprintln!("internal error: {}", causes(&e));
             ExitCode::from(1)
         }
     }
@@ -240,19 +300,36 @@ pub(crate) fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Model { ts } => model(ts),
-        Command::Lqr { ts, q, r } => lqr(ts, q, r),
+        Command::Model { ts } => {
+            check_range("--ts", ts, TS_RANGE, "s")?;
+            model(ts)
+        }
+        Command::Lqr { ts, q, r } => {
+            check_range("--ts", ts, TS_RANGE, "s")?;
+            check_range("--q", q, WEIGHT_RANGE, "")?;
+            check_range("--r", r, WEIGHT_RANGE, "")?;
+            lqr(ts, q, r)
+        }
         Command::Simulate {
             scenario,
             setup,
             out,
             softening,
+            allow_large,
         } => {
-            let mut sc = scenario_by_name_or_file(&scenario)?;
+            setup.check()?;
+            softening.check()?;
+            let limits = WorkLimits::allowing_large(allow_large);
+            let mut sc = scenario_by_name_or_file(&scenario, &limits)?;
+            softening.check_applies(&sc)?;
             setup.apply(&mut sc);
             softening.apply(&mut sc);
             let out = out.unwrap_or_else(|| PathBuf::from(sc.output.as_deref().unwrap_or("out")));
-            simulate(&sc, &out)
+            output::probe(&out)?;
+            let prepared = sc
+                .prepare(&limits)
+                .map_err(|e| flag_error(e, &setup, &softening))?;
+            simulate(&sc, prepared, &out)
         }
         Command::Scenario { action } => match action {
             ScenarioAction::Show { name } => {
@@ -262,10 +339,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 );
                 Ok(())
             }
-            ScenarioAction::Check { file } => {
-                let sc = load(&file).map_err(input)?;
+            ScenarioAction::Check { file, allow_large } => {
+                let limits = WorkLimits::allowing_large(allow_large);
+                let sc = load_file(&file, &limits)?;
+                let work = sc.check_work(&limits)?;
                 println!(
-                    "{}: scenario `{}`, {} runs, {} events, {} s on the {} plant: valid",
+                    "{}: scenario `{}`, {} runs, {} events, {} s on the {} plant: valid ({work})",
                     file.display(),
                     sc.name,
                     sc.runs.len(),
@@ -276,20 +355,223 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 Ok(())
             }
         },
-        Command::SweepSlack { setup, out } => study::sweep_slack(&setup.overrides(), &out),
-        Command::Compare { out } => study::compare(&out),
-        Command::Reproduce { out, repeat } => study::reproduce(&out, repeat.max(1)),
-        Command::Bench { repeat, out } => study::bench(repeat.max(1), &out),
+        Command::SweepSlack { setup, out } => {
+            setup.check()?;
+            output::probe(&out)?;
+            study::sweep_slack(&setup.overrides(), &out)
+        }
+        Command::Compare { out } => {
+            output::probe(&out)?;
+            study::compare(&out)
+        }
+        Command::Reproduce { out, repeat } => {
+            output::probe(&out)?;
+            study::reproduce(&out, repeat.max(1))
+        }
+        Command::Bench { repeat, out } => {
+            output::probe(&out)?;
+            study::bench(repeat.max(1), &out)
+        }
     }
 }
 
-/// A built-in scenario by name, or a scenario file by path (`*.toml`, or any existing file).
-fn scenario_by_name_or_file(arg: &str) -> Result<Scenario, Failure> {
+/// Sampling periods `--ts` accepts, s: from 10 us (a hundred thousand steps a second) to 2 s
+/// (ten times the study's; beyond, the study's model is no longer controllable from samples
+/// that far apart).
+const TS_RANGE: (Real, Real) = (1e-5, 2.0);
+
+/// Weights `--q` and `--r` accept (multiples of the identity): six decades either side of 1,
+/// so `Q` and `R` stay within the range where the Riccati equation is well conditioned.
+const WEIGHT_RANGE: (Real, Real) = (1e-6, 1e6);
+
+/// `value` of `flag` within `[lo, hi]`, else bad input naming the flag, the value and the range.
+fn check_range(flag: &str, value: Real, (lo, hi): (Real, Real), unit: &str) -> Result<(), Failure> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        return Ok(());
+    }
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    Err(input(anyhow::anyhow!(
+        "`{flag}` = {value:?}: allowed from {lo:?} to {hi:?}{unit}"
+    )))
+}
+
+/// A scenario file, with "is a directory" and "no such file" said as such.
+fn load_file(path: &Path, limits: &WorkLimits) -> Result<Scenario, Failure> {
+    if path.is_dir() {
+        return Err(input(anyhow::anyhow!(
+            "`{}` is a directory, not a scenario file",
+            path.display()
+        )));
+    }
+    load_with(path, limits).map_err(input)
+}
+
+/// A built-in scenario by name, or a scenario file by path (`*.toml`, anything with a path
+/// separator, or any existing path), checked under `limits`.
+fn scenario_by_name_or_file(arg: &str, limits: &WorkLimits) -> Result<Scenario, Failure> {
     let path = Path::new(arg);
-    if arg.ends_with(".toml") || path.is_file() {
-        load(path).map_err(input)
+    if arg.ends_with(".toml") || arg.contains(std::path::MAIN_SEPARATOR) || path.exists() {
+        load_file(path, limits)
     } else {
         Ok(builtin(arg)?)
+    }
+}
+
+impl Setup {
+    /// `--ts` within [`TS_RANGE`].
+    fn check(&self) -> Result<(), Failure> {
+        match self.ts {
+            Some(ts) => check_range("--ts", ts, TS_RANGE, "s"),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Softening {
+    /// `--hard-bound` positive and finite (a bound `|x| <= h`).
+    fn check(&self) -> Result<(), Failure> {
+        match self.hard_bound {
+            Some(h) if !(h.is_finite() && h > 0.0) => Err(input(anyhow::anyhow!(
+                "`--hard-bound` = {h:?}: the bound |x| <= h needs a finite h > 0, m"
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    /// The MPC options given, by flag.
+    fn given(&self) -> Vec<&'static str> {
+        let mut v = vec![];
+        if self.horizon.is_some() {
+            v.push("--horizon");
+        }
+        if self.slack_l1.is_some() {
+            v.push("--slack-l1");
+        }
+        if self.slack_quadratic.is_some() {
+            v.push("--slack-quadratic");
+        }
+        if self.hard_bound.is_some() {
+            v.push("--hard-bound");
+        }
+        if self.check_feasibility {
+            v.push("--check-feasibility");
+        }
+        v
+    }
+
+    /// Every MPC option given applies to something in `sc`: an MPC run for all of them, a
+    /// soft state bound for the slack weights, a state bound for `--hard-bound`; otherwise
+    /// the option would be ignored, so it is refused, naming it and the scenario.
+    fn check_applies(&self, sc: &Scenario) -> Result<(), Failure> {
+        let mpcs: Vec<_> = sc
+            .runs
+            .iter()
+            .filter_map(|r| match &r.controller {
+                ControllerSpec::Mpc(s) => Some(s),
+                ControllerSpec::Lqr { .. } => None,
+            })
+            .collect();
+        let refuse = |flag: &str, why: String| {
+            Err(input(anyhow::anyhow!(
+                "`{flag}` does not apply to scenario `{}`: {why}",
+                sc.name
+            )))
+        };
+        if let Some(flag) = self.given().first() {
+            if mpcs.is_empty() {
+                let labels: Vec<&str> = sc.runs.iter().map(|r| r.label.as_str()).collect();
+                return refuse(
+                    flag,
+                    format!(
+                        "it has no MPC run (its runs {} are LQR), so the option would be ignored",
+                        labels.join(", ")
+                    ),
+                );
+            }
+        }
+        let soft = mpcs.iter().any(|s| {
+            s.state_bounds
+                .iter()
+                .any(|b| matches!(b.softness, Softness::Soft { .. }))
+        });
+        for (flag, given) in [
+            ("--slack-l1", self.slack_l1.is_some()),
+            ("--slack-quadratic", self.slack_quadratic.is_some()),
+        ] {
+            if given && !soft {
+                return refuse(
+                    flag,
+                    "its MPC runs have no soft state bound, so the weight would be ignored".into(),
+                );
+            }
+        }
+        if self.hard_bound.is_some() && mpcs.iter().all(|s| s.state_bounds.is_empty()) {
+            return refuse(
+                "--hard-bound",
+                "its MPC runs bound no state, so there is no bound to make hard".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The command-line flag that set a scenario key, if one was given: an error after the
+/// flags were applied names the flag (`--ts`), not the file key (`ts`).
+fn flag_of(key: &str, setup: &Setup, softening: &Softening) -> Option<(&'static str, String)> {
+    let shown = |v: Option<Real>| v.map(|v| v.to_string());
+    let flag = match key {
+        "ts" | "duration" => shown(setup.ts).map(|v| ("--ts", v)),
+        "plant" => setup
+            .plant
+            .map(|p| ("--plant", PlantKind::from(p).name().into())),
+        "design" => setup
+            .design
+            .map(|d| ("--design", format!("{d:?}").to_lowercase())),
+        "ball" => setup
+            .ball
+            .map(|b| ("--ball", format!("{b:?}").to_lowercase())),
+        _ if key.ends_with(".controller.horizon") => {
+            softening.horizon.map(|n| ("--horizon", n.to_string()))
+        }
+        _ if key.contains(".controller.state_bounds") && key.ends_with(".l1") => {
+            shown(softening.slack_l1).map(|v| ("--slack-l1", v))
+        }
+        _ if key.contains(".controller.state_bounds") && key.ends_with(".quadratic") => {
+            shown(softening.slack_quadratic).map(|v| ("--slack-quadratic", v))
+        }
+        _ if key.contains(".controller.state_bounds") => {
+            shown(softening.hard_bound).map(|v| ("--hard-bound", v))
+        }
+        _ => None,
+    };
+    flag
+}
+
+/// A scenario error after the flags were applied, naming the flag that caused it.
+fn flag_error(e: ScenarioError, setup: &Setup, softening: &Softening) -> Failure {
+    let keys = e.key_paths();
+    let Some((key, (flag, value))) = keys
+        .iter()
+        .find_map(|k| flag_of(k, setup, softening).map(|f| (k, f)))
+    else {
+        return e.into();
+    };
+    // The file key the flag sets (`duration` is blamed with `ts`: the flag is `--ts`).
+    let key = match flag {
+        "--ts" | "--plant" | "--design" | "--ball" => &flag[2..],
+        _ => key.as_str(),
+    };
+    let message = e
+        .to_string()
+        .replace(&format!("`{key}`"), &format!("`{flag}`"));
+    if message.contains(&format!("`{flag}`")) {
+        input(anyhow::anyhow!("{message}"))
+    } else {
+        input(anyhow::anyhow!("`{flag}` = {value}: {message}"))
     }
 }
 
@@ -379,17 +661,84 @@ struct RunSummary<'a> {
 #[derive(Serialize)]
 struct Summary<'a> {
     scenario: &'a Scenario,
+    /// The work estimated before the run.
+    work: WorkEstimate,
     runs: Vec<RunSummary<'a>>,
 }
 
+/// Counts the steps whose hard problem was infeasible, when steps checked it.
+#[derive(Default)]
+struct HardFeasibility {
+    checked: usize,
+    infeasible: usize,
+}
+
+impl colift::sim::Observer for HardFeasibility {
+    fn sample(&mut self, step: &colift::sim::Step<'_>) {
+        if let Some(feasible) = step.info.hard_feasible {
+            self.checked += 1;
+            self.infeasible += usize::from(!feasible);
+        }
+    }
+}
+
+/// The ball bounds of a scenario in words: the beam's `|x| <= L` and every MPC bound on `x`.
+fn ball_bounds(scenario: &Scenario) -> String {
+    let x = scenario.layout().position(Quantity::BallPosition);
+    let mut mpc: Vec<String> = vec![];
+    for run in &scenario.runs {
+        if let ControllerSpec::Mpc(s) = &run.controller {
+            for b in s.state_bounds.iter().filter(|b| b.index == x) {
+                let kind = match b.softness {
+                    Softness::Hard => "hard",
+                    Softness::Soft { .. } => "soft",
+                };
+                let text = if b.lower == -b.upper {
+                    format!("|x| <= {} m {kind}", fmt(b.upper))
+                } else {
+                    format!("x in [{}, {}] m {kind}", fmt(b.lower), fmt(b.upper))
+                };
+                if !mpc.contains(&text) {
+                    mpc.push(text);
+                }
+            }
+        }
+    }
+    let beam = format!("beam |x| <= {} m", fmt(scenario.params.half_length));
+    if mpc.is_empty() {
+        beam
+    } else {
+        format!("{beam}, MPC bound {}", mpc.join(" / "))
+    }
+}
+
 /// Runs every run of a scenario, streaming each trajectory to its CSV file (memory does
-/// not grow with the duration: CSV, metrics and step times are observers).
-fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
-    let mut controllers = scenario.controllers()?;
+/// not grow with the duration: CSV, metrics and step times are observers). The scenario's
+/// folder is built beside its place and renamed into place at the end ([`OutputDir`]), so it
+/// appears whole or not at all.
+fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), Failure> {
+    let Prepared {
+        mut controllers,
+        work,
+    } = prepared;
     let layout = scenario.layout();
-    let dir = out.join(&scenario.name);
-    let mut table =
-        Table::new(std::iter::once("run".to_string()).chain(run_columns(layout.n_drones)));
+    let folder = OutputDir::begin(&out.join(&scenario.name))?;
+    for note in folder.notes() {
+        eprintln!("note: {note}");
+    }
+    let dir = folder.path().to_path_buf();
+    let checks_feasibility = scenario
+        .runs
+        .iter()
+        .any(|r| matches!(&r.controller, ControllerSpec::Mpc(s) if s.check_hard_feasibility));
+    let mut columns: Vec<String> = std::iter::once("run".to_string())
+        .chain(run_columns(layout.n_drones))
+        .collect();
+    columns.push("unsolved".into());
+    if checks_feasibility {
+        columns.push("hard infeasible".into());
+    }
+    let mut table = Table::new(columns);
     let mut runs = vec![];
     let mut messages = vec![];
     for (spec, controller) in scenario.runs.iter().zip(&mut controllers) {
@@ -399,16 +748,28 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
         let mut csv = CsvWriter::new(file, layout, scenario.ts).map_err(internal)?;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
         let mut timing = StepTimes::new();
+        let mut hard = HardFeasibility::default();
         let run = scenario.run_observed(
             controller.as_mut(),
-            &mut [&mut csv, &mut metrics, &mut timing],
+            &mut [&mut csv, &mut metrics, &mut timing, &mut hard],
         )?;
         csv.into_inner()
             .map_err(internal)?
             .commit()
             .map_err(internal)?;
         let m = metrics.finish(&run);
-        table.row(std::iter::once(label.to_string()).chain(metric_cells(&m)));
+        let mut cells: Vec<String> = std::iter::once(label.to_string())
+            .chain(metric_cells(&m))
+            .collect();
+        cells.push(m.unsolved_steps.to_string());
+        if checks_feasibility {
+            cells.push(if hard.checked > 0 {
+                format!("{} of {}", hard.infeasible, hard.checked)
+            } else {
+                "-".into()
+            });
+        }
+        table.row(cells);
         messages.extend(run.notes.iter().map(|n| format!("note ({label}): {n}")));
         if let Some(why) = &run.stopped {
             messages.push(format!(
@@ -424,9 +785,17 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
             timing: timing.stats(),
         });
     }
-    write_json(&dir.join("summary.json"), &Summary { scenario, runs })?;
+    write_json(
+        &dir.join("summary.json"),
+        &Summary {
+            scenario,
+            work,
+            runs,
+        },
+    )?;
+    folder.commit()?;
     println!(
-        "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, |x| <= {} m\n",
+        "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, {}\n",
         scenario.name,
         scenario.description,
         scenario.plant.name(),
@@ -434,13 +803,13 @@ fn simulate(scenario: &Scenario, out: &Path) -> Result<(), Failure> {
         fmt(scenario.ts),
         fmt(scenario.input_bounds.lower[0]),
         fmt(scenario.input_bounds.upper[0]),
-        fmt(scenario.params.half_length)
+        ball_bounds(scenario)
     );
     print!("{table}");
     for m in &messages {
         println!("{m}");
     }
-    println!("\nwrote {}", dir.display());
+    println!("\nwrote {}", out.join(&scenario.name).display());
     Ok(())
 }
 

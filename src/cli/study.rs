@@ -3,6 +3,7 @@
 //! [`colift::study`] and prints.
 
 use super::{internal, Failure};
+use colift::report::output::OutputDir;
 use colift::study::{
     self, claims_short, compare_markdown, runs_table, write_json, write_run_csvs, Progress,
     Setting, SlackSweep, StudyOptions, SweepOptions, Table2,
@@ -27,6 +28,15 @@ fn advance(bar: &indicatif::ProgressBar) -> impl FnMut(Progress) + '_ {
     }
 }
 
+/// The output folder `target`, locked and staged; what was cleaned up is printed as a note.
+fn begin(target: &Path) -> Result<OutputDir, Failure> {
+    let folder = OutputDir::begin(target)?;
+    for note in folder.notes() {
+        eprintln!("note: {note}");
+    }
+    Ok(folder)
+}
+
 fn failed(e: study::StudyError) -> Failure {
     match e {
         study::StudyError::Scenario(e) => e.into(),
@@ -43,11 +53,14 @@ pub(super) fn compare(out: &Path) -> Result<(), Failure> {
     let bar = progress(options.work())?;
     let study = study::reproduce(&options, &mut advance(&bar)).map_err(failed)?;
     bar.finish_and_clear();
-    let dir = out.join("compare");
-    write_run_csvs(&study.settings, &dir).map_err(failed)?;
+    let folder = begin(&out.join("compare"))?;
+    let dir = folder.path();
+    write_run_csvs(&study.settings, dir).map_err(failed)?;
     let md = compare_markdown(&study.settings);
     colift::report::write_atomic(&dir.join("compare.md"), md.as_bytes()).map_err(internal)?;
     write_json(&dir.join("compare.json"), &study.settings).map_err(failed)?;
+    let dir = folder.target().to_path_buf();
+    folder.commit()?;
     println!("The study's claims in each setting (plant/design model)\n");
     print!("{}", study::claims_by_setting(&study.settings));
     println!("\nEvery run\n");
@@ -60,10 +73,13 @@ pub(super) fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
     let bar = progress(2 * repeat)?;
     let t2 = Table2::measure(repeat, &mut advance(&bar)).map_err(failed)?;
     bar.finish_and_clear();
-    let dir = out.join("bench");
+    let folder = begin(&out.join("bench"))?;
+    let dir = folder.path();
     colift::report::write_atomic(&dir.join("table2.md"), t2.markdown().as_bytes())
         .map_err(internal)?;
     write_json(&dir.join("table2.json"), &t2).map_err(failed)?;
+    let dir = folder.target().to_path_buf();
+    folder.commit()?;
     println!("{}\n", t2.legend());
     print!("{}", t2.table());
     println!("\nwrote {}", dir.display());
@@ -79,11 +95,18 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     let figures = options.settings.len() * study::Experiment::ALL.len();
     let bar = progress(options.work() + figures)?;
     let study = study::reproduce(&options, &mut advance(&bar)).map_err(failed)?;
+    // Built in `out/.reproduce.staging-PID`, then each of its entries (REPORT.md,
+    // summary.json, runs/, figures/) renamed into `out`: `out` is shared with other commands.
+    let folder = OutputDir::begin_contents(out, "reproduce")?;
+    for note in folder.notes() {
+        eprintln!("note: {note}");
+    }
     study
-        .write_figures(out, &mut advance(&bar))
+        .write_figures(folder.path(), &mut advance(&bar))
         .map_err(failed)?;
     bar.finish_and_clear();
-    study.write(out).map_err(failed)?;
+    study.write(folder.path()).map_err(failed)?;
+    folder.commit()?;
     println!(
         "The study's claims on its own model (full report: {})\n",
         out.join("REPORT.md").display()
@@ -110,10 +133,13 @@ pub(super) fn sweep_slack(options: &SweepOptions, out: &Path) -> Result<(), Fail
     let sweep: SlackSweep = study::sweep_slack(options, &mut advance(&bar)).map_err(failed)?;
     bar.finish_and_clear();
     let table = sweep.table();
-    let dir = out.join("sweep-slack");
+    let folder = begin(&out.join("sweep-slack"))?;
+    let dir = folder.path();
     colift::report::write_atomic(&dir.join("sweep.md"), table.markdown().as_bytes())
         .map_err(internal)?;
     write_json(&dir.join("sweep.json"), &sweep).map_err(failed)?;
+    let dir = folder.target().to_path_buf();
+    folder.commit()?;
     let plant = options.plant.unwrap_or_default().name();
     println!("MPC ball-bound softening, fig3 and fig5 on the {plant} plant (err: final max |z - z_ref|; off: time with |x| > L; min z: lowest altitude)\n");
     print!("{table}");

@@ -6,6 +6,11 @@ use crate::sim::{Crossing, Observer, Peak, Run, Step};
 use crate::Real;
 use serde::Serialize;
 
+/// How far an applied input may lie outside its bounds before the run counts as leaving
+/// them, N: a QP solution on a bound carries round-off of order `1e-8` N, which is not a
+/// violation.
+pub const INPUT_BOUND_TOLERANCE: Real = 1e-6;
+
 /// What a run did, in the study's terms.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Metrics {
@@ -17,7 +22,7 @@ pub struct Metrics {
     pub peak_ball: Peak,
     /// Per input: smallest and largest value applied, N.
     pub input_range: Vec<[Real; 2]>,
-    /// Whether any applied input left its bounds (by more than 1e-9 N).
+    /// Whether any applied input left its bounds (by more than [`INPUT_BOUND_TOLERANCE`]).
     pub input_bounds_exceeded: bool,
     /// Lowest altitude of any drone at the samples, m.
     pub lowest_altitude: Real,
@@ -27,6 +32,10 @@ pub struct Metrics {
     pub max_predicted_violation: Real,
     /// Steps whose status was not `solved`.
     pub unsolved_steps: usize,
+    /// Steps whose problem with every soft bound made hard was infeasible, when steps
+    /// checked it (`check_hard_feasibility`); `None` (and absent from JSON) when none did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hard_infeasible_steps: Option<usize>,
 }
 
 /// Controller step wall times, microseconds (machine dependent: excluded from golden files).
@@ -216,6 +225,7 @@ pub struct MetricsAccumulator {
     lowest: Real,
     max_violation: Real,
     unsolved: usize,
+    hard_infeasible: Option<usize>,
     reference: Vec<Real>,
 }
 
@@ -230,6 +240,7 @@ impl MetricsAccumulator {
             lowest: Real::INFINITY,
             max_violation: 0.0,
             unsolved: 0,
+            hard_infeasible: None,
             reference: vec![],
         }
     }
@@ -239,7 +250,8 @@ impl MetricsAccumulator {
         for (j, &u) in s.u.iter().enumerate() {
             let r = &mut self.input_range[j];
             (r[0], r[1]) = (r[0].min(u), r[1].max(u));
-            self.exceeded |= u < self.bounds.lower[j] - 1e-9 || u > self.bounds.upper[j] + 1e-9;
+            self.exceeded |= u < self.bounds.lower[j] - INPUT_BOUND_TOLERANCE
+                || u > self.bounds.upper[j] + INPUT_BOUND_TOLERANCE;
         }
         for i in 0..self.layout.n_drones {
             self.lowest = self
@@ -248,6 +260,9 @@ impl MetricsAccumulator {
         }
         self.max_violation = self.max_violation.max(s.info.predicted_violation);
         self.unsolved += usize::from(s.info.status != crate::control::StepStatus::Solved);
+        if let Some(feasible) = s.info.hard_feasible {
+            *self.hard_infeasible.get_or_insert(0) += usize::from(!feasible);
+        }
         self.reference.clear();
         self.reference.extend_from_slice(s.x_ref);
     }
@@ -269,6 +284,7 @@ impl MetricsAccumulator {
             final_tracking_error,
             max_predicted_violation: self.max_violation,
             unsolved_steps: self.unsolved,
+            hard_infeasible_steps: self.hard_infeasible,
         }
     }
 }

@@ -3,12 +3,13 @@
 //! written atomically (temporary file, then rename).
 
 mod metrics;
+pub mod output;
 #[cfg(feature = "plot")]
 mod plot;
 mod response;
 mod table;
 
-pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats};
+pub use metrics::{INPUT_BOUND_TOLERANCE, Metrics, MetricsAccumulator, StepTimes, TimingStats};
 #[cfg(feature = "plot")]
 pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
 pub use response::{rise_time, settling_time};
@@ -23,7 +24,9 @@ use std::path::Path;
 
 /// A file written under a temporary name in its folder and renamed into place by
 /// [`AtomicFile::commit`]; dropped without a commit (an error, a panic), the temporary file
-/// is removed, so a reader never sees a half-written file.
+/// is removed, so a reader never sees a half-written file. The temporary name carries the
+/// PID (`.name.tmp-PID`) and is registered for [`output::remove_registered`] (a signal
+/// handler) until the commit; [`output::remove_stale`] removes those of dead processes.
 pub struct AtomicFile {
     path: std::path::PathBuf,
     tmp: std::path::PathBuf,
@@ -40,7 +43,14 @@ impl AtomicFile {
         std::fs::create_dir_all(dir)?;
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
         let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-        let file = std::fs::File::create(&tmp)?;
+        output::register(&tmp);
+        let file = match std::fs::File::create(&tmp) {
+            Ok(f) => f,
+            Err(e) => {
+                output::unregister(&tmp);
+                return Err(e);
+            }
+        };
         Ok(AtomicFile {
             path: path.to_path_buf(),
             tmp,
@@ -50,10 +60,20 @@ impl AtomicFile {
 
     /// Flushes, syncs and renames the file into place.
     pub fn commit(mut self) -> std::io::Result<()> {
-        let file = self.file.take().expect("not yet committed");
-        let file = file.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        std::fs::rename(&self.tmp, &self.path)
+        let Some(file) = self.file.take() else {
+            return Ok(());
+        };
+        let renamed = file
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&self.tmp, &self.path));
+        if renamed.is_err() {
+            // Never leak the temporary file on a failed write, sync or rename.
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        output::unregister(&self.tmp);
+        renamed
     }
 }
 
@@ -70,6 +90,7 @@ impl Drop for AtomicFile {
     fn drop(&mut self) {
         if self.file.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
+            output::unregister(&self.tmp);
         }
     }
 }
@@ -82,14 +103,23 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// CSV header: `t`, the positions and rates in reading order, the inputs, the altitude
-/// references, the step report (status, iterations, predicted violation), then `k`, the
-/// sample index (empty on a final row inside a hold, where a plant failed).
+/// references, the step report (status, iterations, predicted violation), `k`, the
+/// sample index (empty on a final row inside a hold, where a plant failed), then
+/// `hard_feasible`: `1` or `0` when the step checked whether its problem with every soft
+/// bound made hard was feasible (`--check-feasibility`), empty when it did not.
 pub fn csv_header(layout: Layout) -> Vec<String> {
     let mut h = vec!["t".to_string()];
     h.extend(layout.reading_order().into_iter().map(|(n, _)| n));
     h.extend(layout.input_names());
     h.extend((1..=layout.n_drones).map(|i| format!("z{i}_ref")));
-    h.extend(["status", "iterations", "predicted_violation", "k"].map(String::from));
+    h.extend([
+            "status",
+            "iterations",
+            "predicted_violation",
+            "k",
+            "hard_feasible",
+        ]
+        .map(String::from));
     h
 }
 
@@ -179,6 +209,12 @@ impl<W: Write> CsvWriter<W> {
         line.push(',');
         if let Some(k) = k {
             let _ = write!(line, "{k}");
+        }
+        line.push(',');
+        match info.and_then(|i| i.hard_feasible) {
+            Some(true) => line.push('1'),
+            Some(false) => line.push('0'),
+            None => {}
         }
         line.push('\n');
         self.out.write_all(self.line.as_bytes())

@@ -162,7 +162,8 @@ impl Table2 {
             "study avg us",
             "study max us",
             "study min us",
-            "avg ratio",
+            "median ratio",
+            "preempted",
         ]);
         for (name, study, s) in [
             ("LQR", self.study_ms.lqr, &self.lqr),
@@ -181,7 +182,9 @@ impl Table2 {
                 format!("{:.2}", us[0]),
                 format!("{:.2}", us[1]),
                 format!("{:.2}", us[2]),
-                format!("{:.0}x", us[0] / s.mean_us),
+                // The median: preemptions move the mean by a factor of five between runs.
+                format!("{:.0}x", us[0] / s.median_us),
+                super::timing::preempted(s).map_or("no".into(), |f| format!("max {f:.0}x p99")),
             ]);
         }
         table
@@ -190,8 +193,8 @@ impl Table2 {
     /// What the table's numbers are, in one paragraph.
     pub fn legend(&self) -> String {
         format!(
-            "{} repetitions of fig3 and fig5 on the discrete plant, on {}; the study: MATLAB on an Intel i7. Worst step: the slowest step's median over the repetitions (max includes the operating system's preemptions).",
-            self.repeat, self.machine
+            "{} repetitions of fig3 and fig5 on the discrete plant, on {}; the study: MATLAB on an Intel i7. Worst step: the slowest step's median over the repetitions (max includes the operating system's preemptions). Ratio: the study's average over colift's median. Preempted: the maximum is above {} times p99, a step the operating system interrupted.",
+            self.repeat, self.machine, super::timing::PREEMPTION_FACTOR
         )
     }
 
@@ -226,8 +229,13 @@ impl SlackSweep {
         for r in &self.rows {
             let mut cells = vec![r.softening.clone()];
             for f in [&r.fig3, &r.fig5] {
+                // A run that stopped early: its final error is no result, say why instead.
+                let err = match f.mark() {
+                    Some(mark) => mark.to_string(),
+                    None => format!("{:.2e}", f.final_tracking_error),
+                };
                 cells.extend([
-                    format!("{:.2e}", f.final_tracking_error),
+                    err,
                     f.crossings.to_string(),
                     format!("{:.1}", f.time_off_beam),
                     format!("{:.3}", f.peak_ball),

@@ -106,6 +106,19 @@ pub struct SweepFigures {
     pub peak_ball: Real,
     /// Lowest altitude, m.
     pub lowest_altitude: Real,
+    /// Why the run stopped early (`diverged`, a plant failure), `None` if it ran to the end;
+    /// the figures then cover the steps before.
+    pub stopped: Option<crate::sim::StopReason>,
+}
+
+impl SweepFigures {
+    /// `diverged` or `stopped` when the run ended early, else `None`.
+    pub fn mark(&self) -> Option<&'static str> {
+        self.stopped.as_ref().map(|s| match s {
+            crate::sim::StopReason::Diverged { .. } => "diverged",
+            _ => "stopped",
+        })
+    }
 }
 
 /// One softening: fig3 and fig5.
@@ -176,6 +189,7 @@ pub fn sweep_slack(
                 time_off_beam: time_off_beam(&run, ball, sc.params.half_length, sc.ts),
                 peak_ball: m.peak_ball.value,
                 lowest_altitude: m.lowest_altitude,
+                stopped: run.stopped.clone(),
             });
         }
         let mut figures = figures.into_iter();

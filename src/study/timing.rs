@@ -14,6 +14,16 @@ pub const STUDY_TABLE2_MS: StudyTimes = StudyTimes {
     mpc: [5.8, 6.8, 4.9],
 };
 
+/// A maximum step time above this multiple of the 99th percentile is taken as an operating
+/// system preemption, not the controller's own cost, and flagged in the table.
+pub const PREEMPTION_FACTOR: Real = 10.0;
+
+/// `max / p99` when it is above [`PREEMPTION_FACTOR`] (the run was preempted), else `None`.
+pub fn preempted(s: &TimingStats) -> Option<Real> {
+    let ratio = s.max_us / s.p99_us;
+    (s.p99_us > 0.0 && ratio > PREEMPTION_FACTOR).then_some(ratio)
+}
+
 /// The study's per-step times, ms: `[average, maximum, minimum]` per controller.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct StudyTimes {

@@ -1,6 +1,8 @@
 //! The command line as a user runs it.
 
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 pub fn colift(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_colift"))
@@ -77,10 +79,12 @@ fn bad_input_exits_with_code_2_and_says_why() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown scenario `fig9`"));
     let o = colift(&["model", "--ts=-1"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("Ts = -1"));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("`--ts` = -1.0: allowed from 1e-5 to 2.0 s")
+    );
     let o = colift(&["lqr", "--r", "0"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("R is not symmetric positive definite"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("`--r` = 0.0: allowed from 1e-6"));
 }
 
 #[test]
@@ -130,4 +134,335 @@ fn compare_checks_every_claim_in_every_setting() {
         assert_eq!(s["runs"].as_array().unwrap().len(), 10);
     }
     assert!(dir.path().join("compare/exact-exact/fig5/mpc.csv").exists());
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Exit 2, and stderr holds every needle.
+fn refused(args: &[&str], needles: &[&str]) -> String {
+    let o = colift(args);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{args:?}: missing {n:?} in {e}");
+    }
+    e
+}
+
+/// A scenario file of one LQR run on the exact plant that runs for minutes at `--ts 1e-3`.
+fn long_scenario(dir: &Path) -> PathBuf {
+    let path = dir.join("long.toml");
+    std::fs::write(
+        &path,
+        "name = \"long\"\ndescription = \"A run to interrupt.\"\nduration = 500.0\nplant = \"exact\"\n\n[initial]\nz1 = 2.5\nz2 = 2.5\n\n[reference]\nz1 = 2.0\nz2 = 2.0\n\n[[runs]]\nlabel = \"lqr\"\n\n[runs.controller]\ntype = \"lqr\"\nr = 0.004\n",
+    )
+    .unwrap();
+    path
+}
+
+/// Starts the long run into `out` and waits until its staging folder exists.
+fn start_long(file: &Path, out: &Path) -> Child {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_colift"))
+        .args([
+            "simulate",
+            file.to_str().unwrap(),
+            "--ts",
+            "1e-3",
+            "--allow-large",
+            "--out",
+        ])
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let staging = out.join(format!(".long.staging-{}", child.id()));
+    let start = Instant::now();
+    while !staging.is_dir() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the long run ended early: {status}");
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no staging folder"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Let it write rows into its temporary CSV.
+    std::thread::sleep(Duration::from_millis(300));
+    child
+}
+
+/// Everything under `dir`, relative.
+fn entries(dir: &Path) -> Vec<String> {
+    let mut out = vec![];
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            out.push(p.strip_prefix(dir).unwrap().display().to_string());
+            if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    out
+}
+
+fn signal(child: &Child, name: &str) {
+    let ok = Command::new("kill")
+        .args([name, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+#[test]
+fn a_signal_mid_run_leaves_no_temp_file_and_no_half_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = long_scenario(dir.path());
+    let out = dir.path().join("out");
+    for (sig, code) in [("-TERM", 143), ("-INT", 130)] {
+        let mut child = start_long(&file, &out);
+        assert!(entries(&out).iter().any(|e| e.contains(".lqr.csv.tmp-")));
+        signal(&child, sig);
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(code), "{sig}");
+        assert_eq!(
+            entries(&out),
+            Vec::<String>::new(),
+            "{sig} left files behind"
+        );
+    }
+}
+
+#[test]
+fn a_second_writer_on_the_same_folder_is_refused_with_the_lock() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = long_scenario(dir.path());
+    let out = dir.path().join("out");
+    let mut first = start_long(&file, &out);
+    let o = colift(&[
+        "simulate",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    signal(&first, "-TERM");
+    first.wait().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains(&format!("is being written by process {}", first.id()))
+            && e.contains(".long.lock"),
+        "{e}"
+    );
+    assert_eq!(entries(&out), Vec::<String>::new());
+}
+
+#[test]
+fn a_dead_writers_leftovers_are_removed_and_a_folder_is_replaced_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    // A PID that ran and is gone.
+    let mut gone = Command::new("true").spawn().unwrap();
+    gone.wait().unwrap();
+    let dead = gone.id();
+    std::fs::create_dir_all(out.join("fig4")).unwrap();
+    std::fs::create_dir_all(out.join(format!(".fig4.staging-{dead}"))).unwrap();
+    std::fs::write(out.join(format!(".fig4.lock")), format!("{dead}\n")).unwrap();
+    std::fs::write(out.join(format!("fig4/.lqr.csv.tmp-{dead}")), "t\n").unwrap();
+    // A file of an older run that this run does not write.
+    std::fs::write(out.join("fig4/old.csv"), "t\n").unwrap();
+    let o = colift(&["simulate", "fig4", "--out", out.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert!(
+        e.contains(&format!("broke the stale lock")) && e.contains(&format!("staging-{dead}")),
+        "{e}"
+    );
+    let mut left = entries(&out);
+    left.sort();
+    let mut want: Vec<String> = ["fig4".to_string(), "fig4/summary.json".into()]
+        .into_iter()
+        .chain(["0.008", "0.004", "0.001"].iter().flat_map(|r| {
+            [
+                format!("fig4/lqr-r{r}.csv"),
+                format!("fig4/lqr-r{r}-sat.csv"),
+            ]
+        }))
+        .collect();
+    want.sort();
+    assert_eq!(left, want);
+}
+
+#[test]
+fn bad_output_locations_are_bad_input_naming_the_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let under = file.join("x");
+    for (out, why) in [
+        ("/proc/colift-x", "is under /proc"),
+        ("/sys/colift-x", "is under /sys"),
+        ("/dev/null/x", "`/dev/null` is a file, not a folder"),
+        ("/dev/null", "is a file, not a folder"),
+        (file.to_str().unwrap(), "is a file, not a folder"),
+        (under.to_str().unwrap(), "is a file, not a folder"),
+    ] {
+        refused(
+            &["simulate", "fig4", "--out", out],
+            &[&format!("output `{out}`"), why],
+        );
+    }
+    refused(
+        &["reproduce", "--repeat", "1", "--out", "/proc/colift-x"],
+        &["output `/proc/colift-x`"],
+    );
+    refused(
+        &["bench", "--repeat", "1", "--out", "/dev/null"],
+        &["output `/dev/null`"],
+    );
+}
+
+#[test]
+fn conflicting_and_inapplicable_options_are_refused() {
+    refused(
+        &[
+            "simulate",
+            "fig3",
+            "--hard-bound",
+            "1.5",
+            "--slack-l1",
+            "10",
+        ],
+        &["'--hard-bound <HARD_BOUND>' cannot be used with '--slack-l1"],
+    );
+    for args in [
+        &["simulate", "fig4", "--horizon", "0"][..],
+        &["simulate", "fig4", "--slack-l1=-1"],
+        &["simulate", "fig4", "--check-feasibility"],
+    ] {
+        refused(
+            args,
+            &["does not apply to scenario `fig4`: it has no MPC run"],
+        );
+    }
+    // hard-bound.toml without its soft run: no weight to set.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string("examples/hard-bound.toml").unwrap();
+    let second = text.match_indices("[[runs]]").nth(1).unwrap().0;
+    let hard = dir.path().join("hard.toml");
+    std::fs::write(&hard, &text[..second]).unwrap();
+    refused(
+        &["simulate", hard.to_str().unwrap(), "--slack-l1", "5"],
+        &["`--slack-l1` does not apply to scenario `hard-bound`: its MPC runs have no soft state bound"],
+    );
+    // Errors after the flags were applied name the flag, not the file key.
+    refused(
+        &["simulate", "fig3", "--ball", "rolling"],
+        &["`--ball` = \"rolling\""],
+    );
+    refused(
+        &["simulate", "fig3", "--horizon", "0"],
+        &["`--horizon` = 0", "must be 1 to 500"],
+    );
+    refused(
+        &["simulate", "fig3", "--slack-l1", "-1"],
+        &["`--slack-l1` = -1"],
+    );
+    refused(
+        &["simulate", "fig3", "--hard-bound", "-1"],
+        &["`--hard-bound` = -1.0"],
+    );
+    // Too much work, named with the flag that asked for it and the option that allows it.
+    refused(
+        &["simulate", "fig3", "--ts", "1e-5"],
+        &["`duration` = 30 s at `--ts` = 0.00001 s", "--allow-large"],
+    );
+}
+
+#[test]
+fn every_cause_is_printed_once() {
+    let e = refused(&["simulate", "fig3", "--horizon", "0"], &[]);
+    assert_eq!(e.matches("must be 1 to 500").count(), 1, "{e}");
+    let e = refused(&["simulate", "/no/such.toml"], &["/no/such.toml"]);
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+    let e = refused(&["scenario", "check", "/no/such.toml"], &[]);
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    refused(
+        &["simulate", dir.path().to_str().unwrap()],
+        &["is a directory, not a scenario file"],
+    );
+}
+
+#[test]
+fn lqr_options_are_checked_against_their_ranges_and_take_negative_values() {
+    for (args, needle) in [
+        (
+            &["lqr", "--q", "1e300"][..],
+            "`--q` = 1e300: allowed from 1e-6 to 1000000.0",
+        ),
+        (&["lqr", "--q", "0"], "`--q` = 0.0: allowed from 1e-6"),
+        (&["lqr", "--q", "-1"], "`--q` = -1.0: allowed from 1e-6"),
+        (&["lqr", "--r", "nan"], "`--r` = NaN"),
+        (
+            &["lqr", "--ts", "30"],
+            "`--ts` = 30.0: allowed from 1e-5 to 2.0 s",
+        ),
+        (&["simulate", "fig3", "--ts", "-0.2"], "`--ts` = -0.2"),
+    ] {
+        refused(args, &[needle]);
+    }
+}
+
+#[test]
+fn hard_feasibility_is_shown_in_the_csv_the_summary_and_the_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = colift(&[
+        "simulate",
+        "examples/hard-bound.toml",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    // The scenario's bound, not the default.
+    assert!(
+        table.contains("beam |x| <= 1 m, MPC bound |x| <= 0.8 m hard"),
+        "{table}"
+    );
+    assert!(table.contains("hard infeasible"), "{table}");
+    let csv = std::fs::read_to_string(dir.path().join("hard-bound/mpc-hard.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "hard_feasible")
+        .expect("a hard_feasible column");
+    let cells: Vec<&str> = lines
+        .map(|l| l.split(',').nth(col).unwrap_or("?"))
+        .collect();
+    assert!(
+        cells.iter().all(|c| ["", "0", "1"].contains(c)),
+        "{cells:?}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("hard-bound/summary.json")).unwrap())
+            .unwrap();
+    let counted = json["runs"][0]["metrics"]["hard_infeasible_steps"].as_u64();
+    let zeros = cells.iter().filter(|c| **c == "0").count() as u64;
+    if cells.iter().any(|c| !c.is_empty()) {
+        assert_eq!(
+            counted,
+            Some(zeros),
+            "the metric counts the CSV's infeasible steps"
+        );
+    } else {
+        assert_eq!(counted, None);
+    }
+    assert!(json["work"]["recorded_steps"].as_u64().unwrap() > 0);
 }
