@@ -422,11 +422,17 @@ fn scenario_by_name_or_file(arg: &str, limits: &WorkLimits) -> Result<Scenario, 
 }
 
 impl Setup {
-    /// `--ts` within [`TS_RANGE`].
+    /// `--ts` finite, above 0 and at most the top of [`TS_RANGE`]; a small one is bounded by
+    /// the work limits instead (its estimate, and `--allow-large` to lift them).
     fn check(&self) -> Result<(), Failure> {
         match self.ts {
-            Some(ts) => check_range("--ts", ts, TS_RANGE, "s"),
-            None => Ok(()),
+            Some(ts) if !(ts.is_finite() && ts > 0.0 && ts <= TS_RANGE.1) => {
+                Err(input(anyhow::anyhow!(
+                    "`--ts` = {ts:?}: allowed above 0 up to {:?} s",
+                    TS_RANGE.1
+                )))
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -654,6 +660,10 @@ struct RunSummary<'a> {
     notes: Vec<colift::sim::Note>,
     /// Why the run stopped early, if it did.
     stopped: Option<colift::sim::StopReason>,
+    /// Steps whose problem with every soft bound made hard was infeasible, of those that
+    /// checked it (`--check-feasibility`, `check_hard_feasibility`); absent when none did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hard_infeasible_steps: Option<usize>,
     /// Machine-dependent: excluded from golden comparisons.
     timing: TimingStats,
 }
@@ -782,6 +792,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
             metrics: m,
             notes: run.notes.clone(),
             stopped: run.stopped.clone(),
+            hard_infeasible_steps: (hard.checked > 0).then_some(hard.infeasible),
             timing: timing.stats(),
         });
     }

@@ -32,10 +32,6 @@ pub struct Metrics {
     pub max_predicted_violation: Real,
     /// Steps whose status was not `solved`.
     pub unsolved_steps: usize,
-    /// Steps whose problem with every soft bound made hard was infeasible, when steps
-    /// checked it (`check_hard_feasibility`); `None` (and absent from JSON) when none did.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub hard_infeasible_steps: Option<usize>,
 }
 
 /// Controller step wall times, microseconds (machine dependent: excluded from golden files).
@@ -225,7 +221,6 @@ pub struct MetricsAccumulator {
     lowest: Real,
     max_violation: Real,
     unsolved: usize,
-    hard_infeasible: Option<usize>,
     reference: Vec<Real>,
 }
 
@@ -240,7 +235,6 @@ impl MetricsAccumulator {
             lowest: Real::INFINITY,
             max_violation: 0.0,
             unsolved: 0,
-            hard_infeasible: None,
             reference: vec![],
         }
     }
@@ -260,9 +254,6 @@ impl MetricsAccumulator {
         }
         self.max_violation = self.max_violation.max(s.info.predicted_violation);
         self.unsolved += usize::from(s.info.status != crate::control::StepStatus::Solved);
-        if let Some(feasible) = s.info.hard_feasible {
-            *self.hard_infeasible.get_or_insert(0) += usize::from(!feasible);
-        }
         self.reference.clear();
         self.reference.extend_from_slice(s.x_ref);
     }
@@ -284,7 +275,6 @@ impl MetricsAccumulator {
             final_tracking_error,
             max_predicted_violation: self.max_violation,
             unsolved_steps: self.unsolved,
-            hard_infeasible_steps: self.hard_infeasible,
         }
     }
 }

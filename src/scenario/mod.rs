@@ -673,9 +673,8 @@ impl Scenario {
             PlantKind::PaperLinear => CONTINUOUS_SUBSTEPS as Real,
             PlantKind::PaperNonlinear | PlantKind::Exact => self.ts / MULTIBODY_TOLERANCES.max_step,
         };
-        // The CSV row: t, the states, the inputs, the altitude references, and the
-        // controller's status, iterations and predicted violation.
-        let fields = 1 + layout.n_states() + layout.n_inputs() + layout.n_drones + 3;
+        // The CSV row: every column of the CSV writer's header.
+        let fields = crate::report::csv_header(layout).len();
         WorkEstimate::new(self.runs.len(), self.duration, self.ts, substeps, fields)
     }
 

@@ -413,7 +413,8 @@ fn lqr_options_are_checked_against_their_ranges_and_take_negative_values() {
             &["lqr", "--ts", "30"],
             "`--ts` = 30.0: allowed from 1e-5 to 2.0 s",
         ),
-        (&["simulate", "fig3", "--ts", "-0.2"], "`--ts` = -0.2"),
+        (&["simulate", "fig3", "--ts", "-0.2"], "`--ts` = -0.2: allowed above 0 up to 2.0 s"),
+        (&["simulate", "fig3", "--ts", "30"], "`--ts` = 30.0: allowed above 0 up to 2.0 s"),
     ] {
         refused(args, &[needle]);
     }
@@ -453,7 +454,7 @@ fn hard_feasibility_is_shown_in_the_csv_the_summary_and_the_table() {
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("hard-bound/summary.json")).unwrap())
             .unwrap();
-    let counted = json["runs"][0]["metrics"]["hard_infeasible_steps"].as_u64();
+    let counted = json["runs"][0]["hard_infeasible_steps"].as_u64();
     let zeros = cells.iter().filter(|c| **c == "0").count() as u64;
     if cells.iter().any(|c| !c.is_empty()) {
         assert_eq!(
