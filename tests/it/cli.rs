@@ -413,8 +413,14 @@ fn lqr_options_are_checked_against_their_ranges_and_take_negative_values() {
             &["lqr", "--ts", "30"],
             "`--ts` = 30.0: allowed from 1e-5 to 2.0 s",
         ),
-        (&["simulate", "fig3", "--ts", "-0.2"], "`--ts` = -0.2: allowed above 0 up to 2.0 s"),
-        (&["simulate", "fig3", "--ts", "30"], "`--ts` = 30.0: allowed above 0 up to 2.0 s"),
+        (
+            &["simulate", "fig3", "--ts", "-0.2"],
+            "`--ts` = -0.2: allowed above 0 up to 2.0 s",
+        ),
+        (
+            &["simulate", "fig3", "--ts", "30"],
+            "`--ts` = 30.0: allowed above 0 up to 2.0 s",
+        ),
     ] {
         refused(args, &[needle]);
     }
@@ -466,4 +472,69 @@ fn hard_feasibility_is_shown_in_the_csv_the_summary_and_the_table() {
         assert_eq!(counted, None);
     }
     assert!(json["work"]["recorded_steps"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn a_diverged_sweep_run_is_marked_and_its_json_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = colift(&["sweep-slack", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("sweep-slack/sweep.json")).unwrap())
+            .unwrap();
+    let rows = json.as_array().unwrap();
+    let mut diverged = 0;
+    for row in rows {
+        let label = row["softening"].as_str().unwrap();
+        let line = table.lines().find(|l| l.starts_with(label)).unwrap();
+        for fig in ["fig3", "fig5"] {
+            let stopped = &row[fig]["stopped"];
+            assert!(row[fig].get("stopped").is_some(), "a stop field");
+            let is_diverged = stopped.to_string().contains("iverged");
+            diverged += usize::from(is_diverged);
+            // The row's error cell says so exactly when the JSON does.
+            assert_eq!(
+                line.contains("diverged"),
+                is_diverged || {
+                    let other = if fig == "fig3" { "fig5" } else { "fig3" };
+                    row[other]["stopped"].to_string().contains("iverged")
+                },
+                "{line}"
+            );
+        }
+    }
+    assert!(diverged > 0, "the sweep has a diverged run: {table}");
+}
+
+#[test]
+fn table_ii_ratio_is_on_the_median_and_preemption_is_flagged() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = colift(&[
+        "bench",
+        "--repeat",
+        "1",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("median ratio") && s.contains("preempted"), "{s}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("bench/table2.json")).unwrap())
+            .unwrap();
+    for (name, c) in [("LQR", "lqr"), ("MPC", "mpc")] {
+        let median = json[c]["median_us"].as_f64().unwrap();
+        let study_avg = json["study_ms"][c][0].as_f64().unwrap() * 1000.0;
+        let line = s.lines().find(|l| l.starts_with(name)).unwrap();
+        assert!(
+            line.contains(&format!("{:.0}x", study_avg / median)),
+            "{line}"
+        );
+        let (max, p99) = (
+            json[c]["max_us"].as_f64().unwrap(),
+            json[c]["p99_us"].as_f64().unwrap(),
+        );
+        assert_eq!(line.contains("p99"), max > 10.0 * p99, "{line}");
+    }
 }
