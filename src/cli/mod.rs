@@ -529,7 +529,7 @@ impl Softening {
 /// flags were applied names the flag (`--ts`), not the file key (`ts`).
 fn flag_of(key: &str, setup: &Setup, softening: &Softening) -> Option<(&'static str, String)> {
     let shown = |v: Option<Real>| v.map(|v| v.to_string());
-    let flag = match key {
+    match key {
         "ts" | "duration" => shown(setup.ts).map(|v| ("--ts", v)),
         "plant" => setup
             .plant
@@ -553,8 +553,7 @@ fn flag_of(key: &str, setup: &Setup, softening: &Softening) -> Option<(&'static 
             shown(softening.hard_bound).map(|v| ("--hard-bound", v))
         }
         _ => None,
-    };
-    flag
+    }
 }
 
 /// A scenario error after the flags were applied, naming the flag that caused it.
@@ -637,6 +636,13 @@ fn lqr(ts: Real, q: Real, r: Real) -> Result<(), Failure> {
         &(DMatrix::identity(2, 2) * r),
     )
     .map_err(input)?;
+    // Nothing non-finite is printed as a result.
+    if !(lqr.residual.is_finite() && lqr.k.iter().all(|v| v.is_finite())) {
+        return Err(internal(anyhow::anyhow!(
+            "the LQR at Ts = {ts} s, Q = {q} I, R = {r} I came out non-finite (Riccati residual {}); try weights nearer 1",
+            lqr.residual
+        )));
+    }
     println!("Discrete LQR on the study's model, Ts = {ts} s, Q = {q} I, R = {r} I\n");
     print!("{}", matrix("K", &lqr.k));
     println!("\nClosed-loop poles (eig(A_d - B_d K)):");

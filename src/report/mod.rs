@@ -103,10 +103,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// CSV header: `t`, the positions and rates in reading order, the inputs, the altitude
-/// references, the step report (status, iterations, predicted violation), `k`, the
-/// sample index (empty on a final row inside a hold, where a plant failed), then
+/// references, the step report (status, iterations, predicted violation, and
 /// `hard_feasible`: `1` or `0` when the step checked whether its problem with every soft
-/// bound made hard was feasible (`--check-feasibility`), empty when it did not.
+/// bound made hard was feasible (`--check-feasibility`), empty when it did not), then `k`,
+/// the sample index (empty on a final row inside a hold, where a plant failed).
 pub fn csv_header(layout: Layout) -> Vec<String> {
     let mut h = vec!["t".to_string()];
     h.extend(layout.reading_order().into_iter().map(|(n, _)| n));
@@ -116,8 +116,8 @@ pub fn csv_header(layout: Layout) -> Vec<String> {
             "status",
             "iterations",
             "predicted_violation",
-            "k",
             "hard_feasible",
+            "k",
         ]
         .map(String::from));
     h
@@ -207,14 +207,14 @@ impl<W: Write> CsvWriter<W> {
             None => line.push_str(",,,"),
         }
         line.push(',');
-        if let Some(k) = k {
-            let _ = write!(line, "{k}");
-        }
-        line.push(',');
         match info.and_then(|i| i.hard_feasible) {
             Some(true) => line.push('1'),
             Some(false) => line.push('0'),
             None => {}
+        }
+        line.push(',');
+        if let Some(k) = k {
+            let _ = write!(line, "{k}");
         }
         line.push('\n');
         self.out.write_all(self.line.as_bytes())

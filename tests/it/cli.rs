@@ -538,3 +538,19 @@ fn table_ii_ratio_is_on_the_median_and_preemption_is_flagged() {
         assert_eq!(line.contains("p99"), max > 10.0 * p99, "{line}");
     }
 }
+
+#[test]
+fn scenario_check_takes_allow_large_as_simulate_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("big.toml");
+    std::fs::write(
+        &file,
+        "name = \"big\"\ndescription = \"Long.\"\nduration = 100000.0\nts = 0.001\nplant = \"discrete\"\n\n[[runs]]\nlabel = \"lqr\"\n\n[runs.controller]\ntype = \"lqr\"\nr = 0.004\n",
+    )
+    .unwrap();
+    let f = file.to_str().unwrap();
+    refused(&["scenario", "check", f], &["big.toml:", "recorded steps", "--allow-large"]);
+    let o = colift(&["scenario", "check", f, "--allow-large"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("100,000,001 rows"));
+}
