@@ -426,12 +426,9 @@ impl Setup {
     /// the work limits instead (its estimate, and `--allow-large` to lift them).
     fn check(&self) -> Result<(), Failure> {
         match self.ts {
-            Some(ts) if !(ts.is_finite() && ts > 0.0 && ts <= TS_RANGE.1) => {
-                Err(input(anyhow::anyhow!(
-                    "`--ts` = {ts:?}: allowed above 0 up to {:?} s",
-                    TS_RANGE.1
-                )))
-            }
+            Some(ts) if !(ts.is_finite() && ts > 0.0 && ts <= TS_RANGE.1) => Err(input(
+                anyhow::anyhow!("`--ts` = {ts:?}: allowed above 0 up to {:?} s", TS_RANGE.1),
+            )),
             _ => Ok(()),
         }
     }
@@ -812,7 +809,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     )?;
     folder.commit()?;
     println!(
-        "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, {}\n",
+        "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, {}\nwork: {work}\n",
         scenario.name,
         scenario.description,
         scenario.plant.name(),

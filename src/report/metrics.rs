@@ -301,6 +301,35 @@ mod tests {
     use super::{StepTimes, TimingStats};
 
     #[test]
+    fn inputs_on_a_bound_up_to_the_tolerance_are_within_it() {
+        use super::{MetricsAccumulator, INPUT_BOUND_TOLERANCE};
+        use crate::control::{InputBounds, StepInfo};
+        use crate::model::Layout;
+        use crate::sim::Step;
+        let layout = Layout::new(2);
+        let bounds = InputBounds::study(2);
+        let exceeded = |u1: f64| {
+            let mut acc = MetricsAccumulator::new(layout, &bounds);
+            let x = vec![0.0; layout.n_states()];
+            acc.add(&Step {
+                k: 0,
+                t: 0.0,
+                x: &x,
+                u: &[u1, -35.0],
+                x_ref: &x,
+                info: StepInfo::static_law(false),
+                step_ns: 0,
+            });
+            acc.exceeded
+        };
+        // A QP solution on the bound with round-off (the 6e-8 N of issue 11) is within it.
+        assert!(!exceeded(30.0 + 6e-8));
+        assert!(!exceeded(30.0 + 0.5 * INPUT_BOUND_TOLERANCE));
+        assert!(exceeded(30.0 + 2.0 * INPUT_BOUND_TOLERANCE));
+        assert!(exceeded(-35.0 - 2.0 * INPUT_BOUND_TOLERANCE));
+    }
+
+    #[test]
     fn streamed_step_times_match_the_exact_statistics() {
         // SplitMix64 times over four decades, plus a block of small exact ones.
         let mut state = 7u64;

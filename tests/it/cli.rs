@@ -549,7 +549,10 @@ fn scenario_check_takes_allow_large_as_simulate_does() {
     )
     .unwrap();
     let f = file.to_str().unwrap();
-    refused(&["scenario", "check", f], &["big.toml:", "recorded steps", "--allow-large"]);
+    refused(
+        &["scenario", "check", f],
+        &["big.toml:", "recorded steps", "--allow-large"],
+    );
     let o = colift(&["scenario", "check", f, "--allow-large"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("100,000,001 rows"));
