@@ -172,12 +172,22 @@ fn why(e: &std::io::Error) -> String {
     }
 }
 
-/// Whether process `pid` runs (`/proc/PID` exists; on systems without `/proc` every PID is
-/// taken as running, so nothing of another process is removed).
+/// Whether process `pid` runs as the same program as this one (`/proc/PID/comm` names
+/// it), so a PID reused by an unrelated process does not hold a stale lock forever. On
+/// systems without `/proc` every PID is taken as running, so nothing of another process is
+/// removed.
 pub fn is_running(pid: u32) -> bool {
-    pid == std::process::id()
-        || !Path::new("/proc/self").exists()
-        || Path::new(&format!("/proc/{pid}")).exists()
+    if pid == std::process::id() {
+        return true;
+    }
+    let Ok(me) = std::fs::read_to_string("/proc/self/comm") else {
+        return true;
+    };
+    match std::fs::read_to_string(format!("/proc/{pid}/comm")) {
+        Ok(comm) => comm == me,
+        // Gone, or a process we may not look at (then taken as running).
+        Err(e) => e.kind() != std::io::ErrorKind::NotFound,
+    }
 }
 
 /// The PID a temporary name carries (`.x.tmp-PID`, `.x.staging-PID`, `.x.old-PID`), if any.
