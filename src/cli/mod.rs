@@ -171,7 +171,7 @@ impl Setup {
 }
 
 /// Softening of the MPC's ball bound, applied to every MPC run of a scenario.
-#[derive(clap::Args, Debug, Clone, Copy)]
+#[derive(clap::Args, Debug, Clone, Copy, Default)]
 struct Softening {
     /// L1 weight of the soft ball bound.
     #[arg(long, allow_negative_numbers = true)]
@@ -358,7 +358,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::SweepSlack { setup, out } => {
             setup.check()?;
             output::probe(&out)?;
-            study::sweep_slack(&setup.overrides(), &out)
+            study::sweep_slack(&setup, &out)
         }
         Command::Compare { out } => {
             output::probe(&out)?;

@@ -2,11 +2,11 @@
 //! (the study's Table II), `reproduce` (the report) and `sweep-slack`; each calls
 //! [`colift::study`] and prints.
 
-use super::{internal, Failure};
+use super::{flag_error, internal, Failure, Setup, Softening};
 use colift::report::output::OutputDir;
 use colift::study::{
     self, claims_short, compare_markdown, runs_table, write_json, write_run_csvs, Progress,
-    Setting, SlackSweep, StudyOptions, SweepOptions, Table2,
+    Setting, SlackSweep, StudyOptions, Table2,
 };
 use std::path::Path;
 
@@ -127,10 +127,16 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     Ok(())
 }
 
-pub(super) fn sweep_slack(options: &SweepOptions, out: &Path) -> Result<(), Failure> {
+pub(super) fn sweep_slack(setup: &Setup, out: &Path) -> Result<(), Failure> {
+    let options = &setup.overrides();
     let cases = study::SweepSoftening::cases().len();
     let bar = progress(cases)?;
-    let sweep: SlackSweep = study::sweep_slack(options, &mut advance(&bar)).map_err(failed)?;
+    // A scenario error names the flag that caused it (`--ball`, `--ts`), as `simulate` does.
+    let sweep: SlackSweep =
+        study::sweep_slack(options, &mut advance(&bar)).map_err(|e| match e {
+            study::StudyError::Scenario(e) => flag_error(e, setup, &Softening::default()),
+            e => internal(e),
+        })?;
     bar.finish_and_clear();
     let table = sweep.table();
     let folder = begin(&out.join("sweep-slack"))?;
