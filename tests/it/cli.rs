@@ -366,6 +366,10 @@ fn conflicting_and_inapplicable_options_are_refused() {
         &["`--ball` = \"rolling\""],
     );
     refused(
+        &["sweep-slack", "--ball", "rolling"],
+        &["`--ball` = \"rolling\""],
+    );
+    refused(
         &["simulate", "fig3", "--horizon", "0"],
         &["`--horizon` = 0", "must be 1 to 500"],
     );
