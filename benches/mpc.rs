@@ -11,7 +11,7 @@ use colift::control::{
     dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings, StepStatus,
 };
 use colift::lti::c2d;
-use colift::model::{paper_linear, Ball, Layout, Multibody, Params, Quantity, Variant};
+use colift::model::{paper_linear, Ball, StateLayout, Multibody, Params, Quantity, Variant};
 use colift::scenario::{builtin, PlantKind};
 use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -33,7 +33,7 @@ fn fig5_states() -> States {
 
 fn mpc(horizon: usize) -> Mpc {
     let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
-    let mut s = MpcSettings::study(Layout::new(2), 1.0);
+    let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
     s.horizon = horizon;
     Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
 }
@@ -196,7 +196,7 @@ fn drones(c: &mut Criterion) {
     for n in [2, 3, 4, 6, 8] {
         let mut p = Params::study();
         p.m_drones = vec![10.0; n];
-        let layout = Layout::new(n);
+        let layout = StateLayout::new(n);
         let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
         let full = model.linearize().unwrap().full;
         let sys = c2d(&full, 0.2).unwrap();

@@ -15,7 +15,7 @@ use colift::control::dlqr;
 use colift::control::Softness;
 use colift::lti::c2d;
 use colift::model::Quantity;
-use colift::model::{paper_linear, Layout, Params};
+use colift::model::{paper_linear, StateLayout, Params};
 use colift::report::output::{self, OutputDir, OutputError};
 use colift::report::{
     fmt, metric_cells, run_columns, write_atomic, AtomicFile, CsvWriter, Metrics,
@@ -603,7 +603,7 @@ fn complex(c: &Complex<Real>) -> String {
 fn model(ts: Real) -> Result<(), Failure> {
     let sys = paper_linear(&Params::study()).map_err(input)?;
     let d = c2d(&sys, ts).map_err(input)?;
-    let names = Layout::new(2).state_names();
+    let names = StateLayout::new(2).state_names();
     println!(
         "The study's linear model (Table I parameters), state order [{}], U = [F1, F2]\n",
         names.join(", ")

@@ -18,7 +18,7 @@
 
 use super::{dare, dlqr, Controller, InputBounds, LqrError, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
-use crate::model::{Layout, Quantity};
+use crate::model::{StateLayout, Quantity};
 use crate::qp::{DualBoxQp, QpSettings, QpStatus};
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -132,7 +132,7 @@ pub const DEFAULT_BALL_L1: Real = 100.0;
 impl MpcSettings {
     /// The study's MPC for `layout`'s drones: `N = 12`, `Q = I`, `R = 0.004 I`, no terminal
     /// cost, the ball bound `|x| <= half_length` soft with L1 weight [`DEFAULT_BALL_L1`].
-    pub fn study(layout: Layout, half_length: Real) -> Self {
+    pub fn study(layout: StateLayout, half_length: Real) -> Self {
         MpcSettings {
             horizon: 12,
             q: vec![1.0; layout.n_states()],

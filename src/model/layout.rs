@@ -14,15 +14,15 @@ pub enum Quantity {
 /// Index map of the study's state vector for `n` drones:
 /// `[x', z', phi', x, z, phi]` with `z` and `phi` of length `n`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Layout {
+pub struct StateLayout {
     /// Number of drones.
     pub n_drones: usize,
 }
 
-impl Layout {
-    /// Layout for `n_drones` drones.
+impl StateLayout {
+    /// StateLayout for `n_drones` drones.
     pub fn new(n_drones: usize) -> Self {
-        Layout { n_drones }
+        StateLayout { n_drones }
     }
 
     /// Number of positions (generalized coordinates) `1 + 2n`.
@@ -121,7 +121,7 @@ mod tests {
 
     #[test]
     fn study_order_matches_design() {
-        let l = Layout::new(2);
+        let l = StateLayout::new(2);
         assert_eq!(
             l.state_names(),
             [

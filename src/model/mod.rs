@@ -12,10 +12,10 @@ mod multibody;
 mod paper;
 mod params;
 
-pub use layout::{Layout, Quantity};
+pub use layout::{StateLayout, Quantity};
 pub use mechanism::{Engine, Mechanism, PointMass, Scalar, Workspace};
 pub use multibody::{
-    Ball, Linearization, Multibody, MultibodyError, Slips, Variant, CONSTRAINT_DECAY,
+    Ball, Linearization, Multibody, MultibodyError, PaperSwitches, Variant, CONSTRAINT_DECAY,
 };
 pub use paper::paper_linear;
 pub use params::{ParamError, Params, MAX_DRONES};

@@ -39,7 +39,7 @@ use super::mechanism::{
     self, gravity_force, kinematics, least_squares, mass, null_space, potential_hessian, Mechanism,
     PointMass, Scalar, Workspace,
 };
-use super::{Layout, ParamError, Params};
+use super::{StateLayout, ParamError, Params};
 use crate::lti::ContinuousSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -69,7 +69,7 @@ pub enum Ball {
 /// The two physical slips of the study's model (DESIGN.md section 2), each switchable so
 /// that its effect can be measured alone.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct Slips {
+pub struct PaperSwitches {
     /// The beam's kinetic energy taken with `rho = m_B / L`: twice its mass.
     pub double_beam_mass: bool,
     /// The beam-length closure `|e_n - e_1| = 2L` not enforced.
@@ -78,9 +78,9 @@ pub struct Slips {
 
 impl Variant {
     /// The slips of the variant: both in the study's model, none in the exact one.
-    pub fn slips(self) -> Slips {
+    pub fn switches(self) -> PaperSwitches {
         let paper = self == Variant::Paper;
-        Slips {
+        PaperSwitches {
             double_beam_mass: paper,
             open_chain: paper,
         }
@@ -105,9 +105,9 @@ pub enum MultibodyError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Multibody {
     params: Params,
-    slips: Slips,
+    switches: PaperSwitches,
     ball: Ball,
-    layout: Layout,
+    layout: StateLayout,
     /// Abscissa of drone `i` (and of its cable's attachment on the beam, at rest).
     anchors: Vec<Real>,
     inward: Vec<Real>,
@@ -136,11 +136,11 @@ pub const CONSTRAINT_DECAY: Real = 5.0;
 impl Multibody {
     /// Builds the model of `variant` for the given parameters (validated).
     pub fn new(params: &Params, variant: Variant, ball: Ball) -> Result<Self, ParamError> {
-        Self::with_slips(params, variant.slips(), ball)
+        Self::with_switches(params, variant.switches(), ball)
     }
 
     /// Builds the model with any combination of the study's slips.
-    pub fn with_slips(params: &Params, slips: Slips, ball: Ball) -> Result<Self, ParamError> {
+    pub fn with_switches(params: &Params, slips: PaperSwitches, ball: Ball) -> Result<Self, ParamError> {
         params.validate()?;
         let n = params.n_drones();
         let l = params.half_length;
@@ -182,9 +182,9 @@ impl Multibody {
         Ok(Multibody {
             hover: (0..n).map(|i| params.hover_lift(i)).collect(),
             params: params.clone(),
-            slips,
+            switches: slips,
             ball,
-            layout: Layout::new(n),
+            layout: StateLayout::new(n),
             anchors,
             inward,
             points,
@@ -192,12 +192,12 @@ impl Multibody {
     }
 
     /// The slips of this model.
-    pub fn slips(&self) -> Slips {
-        self.slips
+    pub fn switches(&self) -> PaperSwitches {
+        self.switches
     }
 
     /// The state layout.
-    pub fn layout(&self) -> Layout {
+    pub fn layout(&self) -> StateLayout {
         self.layout
     }
 
@@ -213,7 +213,7 @@ impl Multibody {
 
     /// Number of holonomic constraints.
     pub fn n_constraints(&self) -> usize {
-        usize::from(!self.slips.open_chain) + 2 * (self.layout.n_drones - 2)
+        usize::from(!self.switches.open_chain) + 2 * (self.layout.n_drones - 2)
     }
 
     /// Lift of each drone at hover (the inputs are deviations from these), N.
@@ -512,7 +512,7 @@ impl Mechanism for Multibody {
             p[k + 7] = D::from(0.0);
         }
         let mut r = 0;
-        if !self.slips.open_chain {
+        if !self.switches.open_chain {
             let (dx, dz) = (last[0] - first[0], last[1] - first[1]);
             c[0] = (dx * dx + dz * dz - 4.0 * l * l) * (0.25 / l);
             r = 1;

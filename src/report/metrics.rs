@@ -1,7 +1,7 @@
 //! Figures of merit of a run, as the study discusses them.
 
 use crate::control::InputBounds;
-use crate::model::{Layout, Quantity};
+use crate::model::{StateLayout, Quantity};
 use crate::sim::{Crossing, Observer, Peak, Run, Step};
 use crate::Real;
 use serde::Serialize;
@@ -214,7 +214,7 @@ impl Observer for StepTimes {
 /// its samples.
 #[derive(Debug, Clone)]
 pub struct MetricsAccumulator {
-    layout: Layout,
+    layout: StateLayout,
     bounds: InputBounds,
     input_range: Vec<[Real; 2]>,
     exceeded: bool,
@@ -226,7 +226,7 @@ pub struct MetricsAccumulator {
 
 impl MetricsAccumulator {
     /// An empty accumulator.
-    pub fn new(layout: Layout, bounds: &InputBounds) -> Self {
+    pub fn new(layout: StateLayout, bounds: &InputBounds) -> Self {
         MetricsAccumulator {
             layout,
             bounds: bounds.clone(),
@@ -281,7 +281,7 @@ impl MetricsAccumulator {
 
 impl Metrics {
     /// Computes the metrics of a run with its samples.
-    pub fn of(run: &Run, layout: Layout, bounds: &InputBounds) -> Self {
+    pub fn of(run: &Run, layout: StateLayout, bounds: &InputBounds) -> Self {
         let mut acc = MetricsAccumulator::new(layout, bounds);
         for (k, s) in run.samples.iter().enumerate() {
             acc.add(&s.view(k));
@@ -304,9 +304,9 @@ mod tests {
     fn inputs_on_a_bound_up_to_the_tolerance_are_within_it() {
         use super::{MetricsAccumulator, INPUT_BOUND_TOLERANCE};
         use crate::control::{InputBounds, StepInfo};
-        use crate::model::Layout;
+        use crate::model::StateLayout;
         use crate::sim::Step;
-        let layout = Layout::new(2);
+        let layout = StateLayout::new(2);
         let bounds = InputBounds::study(2);
         let exceeded = |u1: f64| {
             let mut acc = MetricsAccumulator::new(layout, &bounds);

@@ -16,7 +16,7 @@ pub use response::{rise_time, settling_time};
 pub use table::{metric_cells, run_columns, Table};
 
 use crate::control::{StepInfo, StepStatus};
-use crate::model::Layout;
+use crate::model::StateLayout;
 use crate::sim::{End, Observer, Run, SampleClock, Step};
 use crate::Real;
 use std::io::Write;
@@ -107,7 +107,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// `hard_feasible`: `1` or `0` when the step checked whether its problem with every soft
 /// bound made hard was feasible (`--check-feasibility`), empty when it did not), then `k`,
 /// the sample index (empty on a final row inside a hold, where a plant failed).
-pub fn csv_header(layout: Layout) -> Vec<String> {
+pub fn csv_header(layout: StateLayout) -> Vec<String> {
     let mut h = vec!["t".to_string()];
     h.extend(layout.reading_order().into_iter().map(|(n, _)| n));
     h.extend(layout.input_names());
@@ -131,7 +131,7 @@ pub fn csv_header(layout: Layout) -> Vec<String> {
 /// once the line buffer has grown to a row's length.
 pub struct CsvWriter<W: Write> {
     out: W,
-    layout: Layout,
+    layout: StateLayout,
     clock: SampleClock,
     /// State indices in reading order (the header's order).
     columns: Vec<usize>,
@@ -147,7 +147,7 @@ pub struct CsvWriter<W: Write> {
 
 impl<W: Write> CsvWriter<W> {
     /// Writes the header; `ts` is the sampling period of the run.
-    pub fn new(mut out: W, layout: Layout, ts: Real) -> std::io::Result<Self> {
+    pub fn new(mut out: W, layout: StateLayout, ts: Real) -> std::io::Result<Self> {
         writeln!(out, "{}", csv_header(layout).join(","))?;
         Ok(CsvWriter {
             out,
@@ -278,7 +278,7 @@ fn push_num(line: &mut String, v: Real) {
 }
 
 /// The trajectory of a recorded run as CSV text.
-pub fn run_csv(layout: Layout, run: &Run) -> String {
+pub fn run_csv(layout: StateLayout, run: &Run) -> String {
     let write = || -> std::io::Result<Vec<u8>> {
         let mut w = CsvWriter::new(Vec::new(), layout, run.ts)?;
         for (k, s) in run.samples.iter().enumerate() {

@@ -4,7 +4,7 @@
 
 use super::write_atomic;
 use crate::control::InputBounds;
-use crate::model::{Layout, Quantity};
+use crate::model::{StateLayout, Quantity};
 use crate::sim::Run;
 use crate::Real;
 use plotters::coord::Shift;
@@ -24,7 +24,7 @@ pub struct Figure<'a> {
     /// Title above the panels.
     pub title: String,
     /// State layout of the runs.
-    pub layout: Layout,
+    pub layout: StateLayout,
     /// Half beam length `L`, m.
     pub half_length: Real,
     /// Input bounds, N.

@@ -4,13 +4,13 @@
 //! Rise: the first `t >= t0` with `|z(t) - z_ref| <= 0.1 |z(t0) - z_ref|`. Settling: the
 //! time after which, until the window ends, `|x| < 0.1 m` and `|z_i - z_i,ref| < 0.1 m`.
 
-use crate::model::{Layout, Quantity};
+use crate::model::{StateLayout, Quantity};
 use crate::sim::Run;
 use crate::Real;
 
 /// Time from `from` until drone `drone`'s altitude first comes within 10 % of its step to
 /// the reference in force at `from` (from the altitude at `from`).
-pub fn rise_time(run: &Run, layout: Layout, drone: usize, from: Real) -> Option<Real> {
+pub fn rise_time(run: &Run, layout: StateLayout, drone: usize, from: Real) -> Option<Real> {
     let k = layout.position(Quantity::Altitude(drone));
     let start = run.samples.iter().find(|s| s.t >= from - 1e-9)?;
     let target = start.x_ref[k];
@@ -27,7 +27,7 @@ pub fn rise_time(run: &Run, layout: Layout, drone: usize, from: Real) -> Option<
 
 /// Time from `from` after which, until `until`, the ball stays within 0.1 m of the centre
 /// and every altitude within 0.1 m of its reference; `None` if it does not settle.
-pub fn settling_time(run: &Run, layout: Layout, from: Real, until: Real) -> Option<Real> {
+pub fn settling_time(run: &Run, layout: StateLayout, from: Real, until: Real) -> Option<Real> {
     let ball = layout.position(Quantity::BallPosition);
     let unsettled = |s: &crate::sim::Sample| {
         s.x[ball].abs() >= 0.1

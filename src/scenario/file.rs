@@ -31,7 +31,7 @@
 
 use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, WorkLimits};
 use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};
-use crate::model::{Ball, Layout, Params, Variant};
+use crate::model::{Ball, StateLayout, Params, Variant};
 use crate::qp::QpSettings;
 use crate::sim::{Event, EventAction};
 use crate::Real;
@@ -311,11 +311,11 @@ fn key_prefix(key: Option<&str>, message: &str) -> String {
 }
 
 /// Index of every state name (`x`, `z1`, `x_dot`, ..) in state order.
-fn state_index(layout: Layout, name: &str) -> Option<usize> {
+fn state_index(layout: StateLayout, name: &str) -> Option<usize> {
     layout.state_names().iter().position(|n| n == name)
 }
 
-fn names(layout: Layout) -> String {
+fn names(layout: StateLayout) -> String {
     layout.state_names().join(", ")
 }
 
@@ -336,7 +336,7 @@ impl ScenarioFile {
     /// The scenario this file describes, unchecked but for what the conversion needs.
     fn convert(&self) -> Result<Scenario, ScenarioError> {
         self.params.validate()?;
-        let layout = Layout::new(self.params.n_drones());
+        let layout = StateLayout::new(self.params.n_drones());
         let (n, m) = (layout.n_states(), layout.n_inputs());
         let invalid = |key: String, value: String, allowed: String| ScenarioError::Invalid {
             key,
@@ -603,7 +603,7 @@ impl ScenarioFile {
         format!(
             "# colift scenario `{}`: run it with `colift simulate <this file>`.\n# States by name: {}.\n\n{body}",
             self.name,
-            names(Layout::new(self.params.n_drones()))
+            names(StateLayout::new(self.params.n_drones()))
         )
     }
 }

@@ -24,7 +24,7 @@ use crate::control::{
 };
 use crate::lti::{c2d, ContinuousSs, DiscreteSs, LtiError};
 use crate::model::{
-    paper_linear, Ball, Layout, Multibody, MultibodyError, ParamError, Params, Quantity, Variant,
+    paper_linear, Ball, StateLayout, Multibody, MultibodyError, ParamError, Params, Quantity, Variant,
 };
 use crate::sim::{
     BallBound, Event, EventAction, LinearPlant, MultibodyPlant, Observer, OnSample, Plant, Run,
@@ -307,7 +307,7 @@ fn paper_design() -> Variant {
     Variant::Paper
 }
 
-fn study_start(layout: Layout) -> (Vec<Real>, Vec<Real>) {
+fn study_start(layout: StateLayout) -> (Vec<Real>, Vec<Real>) {
     let mut x0 = vec![0.0; layout.n_states()];
     x0[layout.position(Quantity::Altitude(0))] = 4.5;
     x0[layout.position(Quantity::Altitude(1))] = 3.5;
@@ -332,14 +332,14 @@ fn mpc_run() -> RunSpec {
     RunSpec {
         label: "mpc".into(),
         controller: ControllerSpec::Mpc(MpcSettings::study(
-            Layout::new(2),
+            StateLayout::new(2),
             Params::study().half_length,
         )),
     }
 }
 
 fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSpec>) -> Scenario {
-    let layout = Layout::new(2);
+    let layout = StateLayout::new(2);
     let (x0, x_ref) = study_start(layout);
     Scenario {
         name: name.into(),
@@ -386,7 +386,7 @@ pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
             ))
         }
         "fig5" => {
-            let l = Layout::new(2);
+            let l = StateLayout::new(2);
             let (x, z1, z2) = (l.position(Quantity::BallPosition), l.position(Quantity::Altitude(0)), l.position(Quantity::Altitude(1)));
             let mut s = study_scenario(
                 "fig5",
@@ -436,8 +436,8 @@ fn on_grid(t: Real) -> Real {
 
 impl Scenario {
     /// Number-of-drones layout.
-    pub fn layout(&self) -> Layout {
-        Layout::new(self.params.n_drones())
+    pub fn layout(&self) -> StateLayout {
+        StateLayout::new(self.params.n_drones())
     }
 
     /// Control steps of each run, `K = ceil(duration / Ts - 1e-9)`: samples at `k Ts` for

@@ -252,7 +252,7 @@ impl Observer for DivergenceGuard {
             None => ControlFlow::Continue(()),
             Some(i) => {
                 let n = held.x.len();
-                let name = crate::model::Layout::new((n / 2).saturating_sub(1) / 2)
+                let name = crate::model::StateLayout::new((n / 2).saturating_sub(1) / 2)
                     .state_names()
                     .get(i)
                     .cloned()

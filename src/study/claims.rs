@@ -9,7 +9,7 @@
 
 use super::{Experiment, LqrWeight, RunKey};
 use crate::control::InputBounds;
-use crate::model::Layout;
+use crate::model::StateLayout;
 use crate::report::{rise_time, settling_time, Metrics};
 use crate::sim::Run;
 use crate::Real;
@@ -25,7 +25,7 @@ pub struct RunView<'a> {
     /// The trajectory.
     pub run: &'a Run,
     /// Its state layout.
-    pub layout: Layout,
+    pub layout: StateLayout,
     /// Its figures of merit against the scenario's input bounds.
     pub metrics: Metrics,
 }
@@ -38,7 +38,7 @@ pub struct Evidence<'a> {
 
 impl<'a> Evidence<'a> {
     /// Adds (or replaces) a run, measured against `bounds`.
-    pub fn insert(&mut self, key: RunKey, run: &'a Run, layout: Layout, bounds: &InputBounds) {
+    pub fn insert(&mut self, key: RunKey, run: &'a Run, layout: StateLayout, bounds: &InputBounds) {
         let metrics = Metrics::of(run, layout, bounds);
         self.runs.insert(
             key,
@@ -594,8 +594,8 @@ mod tests {
 
     const TS: Real = 0.2;
 
-    fn layout() -> Layout {
-        Layout::new(2)
+    fn layout() -> StateLayout {
+        StateLayout::new(2)
     }
 
     fn bounds() -> InputBounds {

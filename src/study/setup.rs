@@ -2,7 +2,7 @@
 //! weights, bounds, start and references (REPORT.md's first table).
 
 use crate::control::{InputBounds, MpcSettings, Softness, Terminal};
-use crate::model::{Layout, Params};
+use crate::model::{StateLayout, Params};
 use crate::scenario::{ControllerSpec, Scenario};
 use crate::Real;
 use serde::Serialize;
@@ -108,29 +108,29 @@ pub struct SetUp {
 }
 
 /// State components in reading order (positions, then rates) with names and units.
-fn components(layout: Layout) -> Vec<(usize, String, String)> {
+fn components(layout: StateLayout) -> Vec<(usize, String, String)> {
     let qs = layout.quantities();
     let mut out: Vec<(usize, String, String)> = qs
         .iter()
         .map(|&q| {
             (
                 layout.position(q),
-                Layout::name(q),
-                Layout::unit(q).to_string(),
+                StateLayout::name(q),
+                StateLayout::unit(q).to_string(),
             )
         })
         .collect();
     out.extend(qs.iter().map(|&q| {
         (
             layout.rate(q),
-            format!("{}_dot", Layout::name(q)),
-            format!("{}/s", Layout::unit(q)),
+            format!("{}_dot", StateLayout::name(q)),
+            format!("{}/s", StateLayout::unit(q)),
         )
     }));
     out
 }
 
-fn nonzero(layout: Layout, x: &[Real]) -> Vec<StateValue> {
+fn nonzero(layout: StateLayout, x: &[Real]) -> Vec<StateValue> {
     components(layout)
         .into_iter()
         .filter_map(|(i, name, unit)| {

@@ -4,27 +4,27 @@
 //! those slips.
 
 use super::{Experiment, Progress, RunKey, StudyError};
-use crate::model::{Ball, Multibody, Slips};
+use crate::model::{Ball, Multibody, PaperSwitches};
 use crate::report::Metrics;
 use crate::sim::{MultibodyPlant, Simulator, MULTIBODY_TOLERANCES};
 use crate::Real;
 use serde::Serialize;
 
 /// The four cases, the study's model first.
-pub const SLIP_CASES: [Slips; 4] = [
-    Slips {
+pub const SLIP_CASES: [PaperSwitches; 4] = [
+    PaperSwitches {
         double_beam_mass: true,
         open_chain: true,
     },
-    Slips {
+    PaperSwitches {
         double_beam_mass: false,
         open_chain: true,
     },
-    Slips {
+    PaperSwitches {
         double_beam_mass: true,
         open_chain: false,
     },
-    Slips {
+    PaperSwitches {
         double_beam_mass: false,
         open_chain: false,
     },
@@ -34,7 +34,7 @@ pub const SLIP_CASES: [Slips; 4] = [
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SlipEffect {
     /// Which slips are on.
-    pub slips: Slips,
+    pub slips: PaperSwitches,
     /// Largest real part of the linearization's poles, 1/s (the ball's divergence).
     pub unstable_pole: Real,
     /// Largest imaginary part, rad/s (the load's swing).
@@ -59,7 +59,7 @@ pub fn slip_effects(progress: &mut dyn FnMut(Progress)) -> Result<Vec<SlipEffect
         progress(Progress {
             message: "the study's slips".into(),
         });
-        let model = Multibody::with_slips(&sc.params, slips, Ball::Sliding)?;
+        let model = Multibody::with_switches(&sc.params, slips, Ball::Sliding)?;
         let poles = crate::lti::sorted_eigenvalues(&model.linearize()?.minimal.a);
         let mut plant = MultibodyPlant::new("slips", model, sc.ts, MULTIBODY_TOLERANCES);
         let mut controller = sc.controller(0, &design)?;

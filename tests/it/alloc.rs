@@ -3,7 +3,7 @@
 
 use colift::control::{Controller, InputBounds, LqrController, Mpc, MpcSettings};
 use colift::lti::c2d;
-use colift::model::{paper_linear, Layout as StateLayout, Params};
+use colift::model::{paper_linear, StateLayout, Params};
 use colift::scenario::{builtin, PlantKind};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

@@ -11,7 +11,7 @@ use colift::control::{
     StepStatus, Terminal,
 };
 use colift::lti::{c2d, DiscreteSs};
-use colift::model::{paper_linear, Layout, Params};
+use colift::model::{paper_linear, StateLayout, Params};
 use colift::scenario::{builtin, ControllerSpec};
 use colift::sim::{LinearPlant, Simulator};
 use nalgebra::{DMatrix, DVector};
@@ -22,7 +22,7 @@ fn study() -> DiscreteSs {
 }
 
 fn settings() -> MpcSettings {
-    MpcSettings::study(Layout::new(2), 1.0)
+    MpcSettings::study(StateLayout::new(2), 1.0)
 }
 
 fn mpc(s: MpcSettings) -> Mpc {
