@@ -6,6 +6,11 @@ use crate::sim::{Crossing, Observer, Peak, Run, Step};
 use crate::Real;
 use serde::Serialize;
 
+/// How far an applied input may lie outside its bounds before the run counts as leaving
+/// them, N: a QP solution on a bound carries round-off of order `1e-8` N, which is not a
+/// violation.
+pub const INPUT_BOUND_TOLERANCE: Real = 1e-6;
+
 /// What a run did, in the study's terms.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Metrics {
@@ -17,7 +22,7 @@ pub struct Metrics {
     pub peak_ball: Peak,
     /// Per input: smallest and largest value applied, N.
     pub input_range: Vec<[Real; 2]>,
-    /// Whether any applied input left its bounds (by more than 1e-9 N).
+    /// Whether any applied input left its bounds (by more than [`INPUT_BOUND_TOLERANCE`]).
     pub input_bounds_exceeded: bool,
     /// Lowest altitude of any drone at the samples, m.
     pub lowest_altitude: Real,
@@ -239,7 +244,8 @@ impl MetricsAccumulator {
         for (j, &u) in s.u.iter().enumerate() {
             let r = &mut self.input_range[j];
             (r[0], r[1]) = (r[0].min(u), r[1].max(u));
-            self.exceeded |= u < self.bounds.lower[j] - 1e-9 || u > self.bounds.upper[j] + 1e-9;
+            self.exceeded |= u < self.bounds.lower[j] - INPUT_BOUND_TOLERANCE
+                || u > self.bounds.upper[j] + INPUT_BOUND_TOLERANCE;
         }
         for i in 0..self.layout.n_drones {
             self.lowest = self
@@ -293,6 +299,35 @@ impl Observer for MetricsAccumulator {
 #[cfg(test)]
 mod tests {
     use super::{StepTimes, TimingStats};
+
+    #[test]
+    fn inputs_on_a_bound_up_to_the_tolerance_are_within_it() {
+        use super::{MetricsAccumulator, INPUT_BOUND_TOLERANCE};
+        use crate::control::{InputBounds, StepInfo};
+        use crate::model::StateLayout;
+        use crate::sim::Step;
+        let layout = StateLayout::new(2);
+        let bounds = InputBounds::study(2);
+        let exceeded = |u1: f64| {
+            let mut acc = MetricsAccumulator::new(layout, &bounds);
+            let x = vec![0.0; layout.n_states()];
+            acc.add(&Step {
+                k: 0,
+                t: 0.0,
+                x: &x,
+                u: &[u1, -35.0],
+                x_ref: &x,
+                info: StepInfo::static_law(false),
+                step_ns: 0,
+            });
+            acc.exceeded
+        };
+        // A QP solution on the bound with round-off (the 6e-8 N of issue 11) is within it.
+        assert!(!exceeded(30.0 + 6e-8));
+        assert!(!exceeded(30.0 + 0.5 * INPUT_BOUND_TOLERANCE));
+        assert!(exceeded(30.0 + 2.0 * INPUT_BOUND_TOLERANCE));
+        assert!(exceeded(-35.0 - 2.0 * INPUT_BOUND_TOLERANCE));
+    }
 
     #[test]
     fn streamed_step_times_match_the_exact_statistics() {
