@@ -109,6 +109,12 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         repeat: usize,
     },
+    /// QP files: a problem saved as JSON (`colift::qp::QpFile`, e.g. from one MPC step by
+    /// `CondensedQp::to_problem`), replayed so that a bad step becomes a regression test.
+    Qp {
+        #[command(subcommand)]
+        action: QpAction,
+    },
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
         /// Repetitions of each run.
@@ -117,6 +123,19 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum QpAction {
+    /// Solve a saved QP and print its status, iterations, objective, KKT residuals (from the
+    /// primal solution) and the distance to the solution stored in the file, if any.
+    Replay {
+        /// The QP file (JSON).
+        file: PathBuf,
+        /// Print the result as JSON instead of text.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -367,6 +386,18 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Reproduce { out, repeat } => {
             output::probe(&out)?;
             study::reproduce(&out, repeat.max(1))
+        }
+        Command::Qp {
+            action: QpAction::Replay { file, json },
+        } => {
+            let replay = colift::qp::replay(&file).map_err(input)?;
+            if json {
+                let text = serde_json::to_string_pretty(&replay).map_err(internal)?;
+                println!("{text}");
+            } else {
+                print!("{replay}");
+            }
+            Ok(())
         }
         Command::Bench { repeat, out } => {
             output::probe(&out)?;

@@ -561,3 +561,26 @@ fn scenario_check_takes_allow_large_as_simulate_does() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("100,000,001 rows"));
 }
+
+#[test]
+fn qp_replay_solves_a_saved_step_and_refuses_a_bad_file() {
+    // A QP saved from one MPC step (the masses benchmark, hard bounds, N = 4) with Clarabel's
+    // solution: replayed, it is solved to the KKT tolerance and lands on the stored solution.
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/qp/masses_hard_n4.json");
+    let o = colift(&["qp", "replay", file, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["status"], "solved", "{r}");
+    let kkt = &r["kkt"];
+    for k in ["stationarity", "primal", "dual", "complementarity"] {
+        assert!(kkt[k].as_f64().unwrap() <= 1e-9, "{k}: {kkt}");
+    }
+    assert!(r["distance"].as_f64().unwrap() <= 1e-8, "{r}");
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{\"h\": [[1.0]]}").unwrap();
+    refused(
+        &["qp", "replay", bad.to_str().unwrap()],
+        &["bad.json", "missing field `f`"],
+    );
+}
