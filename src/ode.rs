@@ -279,6 +279,46 @@ impl Dopri5 {
 mod tests {
     use super::*;
 
+    /// y' = -50 (y - 1) from y = 0 with a first step far too long: trial stages overshoot
+    /// past y = 2, where the right-hand side refuses to evaluate. Those are rejected steps,
+    /// retried shorter, and the integration reaches y = 1 - exp(-50 t); at an accepted state
+    /// the same refusal ends it with `Rhs`.
+    #[test]
+    fn an_unevaluable_trial_stage_is_a_rejected_step() {
+        let tol = Tolerances {
+            rtol: 1e-8,
+            atol: 1e-8,
+            max_step: 10.0,
+        };
+        let mut ode = Dopri5::new(1, tol);
+        ode.h = 1.0;
+        let mut refused = 0;
+        let mut f = |_t: Real, y: &[Real], dy: &mut [Real]| {
+            if y[0] > 2.0 {
+                refused += 1;
+                return false;
+            }
+            dy[0] = -50.0 * (y[0] - 1.0);
+            true
+        };
+        let mut y = [0.0];
+        ode.integrate(&mut f, 0.0, 0.2, &mut y, &mut |_, _, _| {})
+            .unwrap();
+        assert!(
+            refused > 0,
+            "no trial stage was refused: the test shows nothing"
+        );
+        assert!((y[0] - (1.0 - (-10.0f64).exp())).abs() < 1e-6, "{}", y[0]);
+        let mut ode = Dopri5::new(1, tol);
+        let mut g = |_t: Real, y: &[Real], dy: &mut [Real]| {
+            dy[0] = 1.0;
+            y[0] < 0.5
+        };
+        let mut y = [0.0];
+        let e = ode.integrate(&mut g, 0.0, 1.0, &mut y, &mut |_, _, _| {});
+        assert!(matches!(e, Err(OdeError::Rhs(_))), "{e:?}");
+    }
+
     /// y'' = -y from (1, 0): y = cos t. Steps, the end point and the dense output between
     /// steps against the closed form; the error falls with the tolerance.
     #[test]

@@ -223,6 +223,10 @@ impl Plant for MultibodyPlant {
                 }
             };
         let mut accepted = |t: Real, y: &mut [Real], ode: &Dopri5| {
+            // After a failed projection no state of this hold is one the plant accepts.
+            if failure.is_some() {
+                return;
+            }
             let (t0, t1) = ode.last_step();
             ode.dense(t0, dense);
             let start = dense[ball].abs();
@@ -241,16 +245,19 @@ impl Plant for MultibodyPlant {
                 ode.dense(hi, dense);
                 observe(hi, dense);
             }
-            if let Err(e) = model.project(y) {
-                failure.get_or_insert(e.to_string());
+            match model.project(y) {
+                Ok(_) => observe(t, y),
+                Err(e) => failure = Some(e.to_string()),
             }
-            observe(t, y);
         };
         let run = self.ode.integrate(&mut f, 0.0, self.ts, x, &mut accepted);
-        if let Some(e) = singular {
-            return Err(PlantError::Model(e));
+        match (run, singular) {
+            // A trial stage the model could not evaluate was retried shorter by the
+            // integrator: only a failure that ended the hold is the model's.
+            (Err(crate::ode::OdeError::Rhs(_)), Some(e)) => return Err(PlantError::Model(e)),
+            (Err(e), _) => return Err(PlantError::Integration(e.to_string())),
+            (Ok(_), _) => {}
         }
-        run.map_err(|e| PlantError::Integration(e.to_string()))?;
         match failure {
             Some(e) => Err(PlantError::Inconsistent(e)),
             None => Ok(()),
