@@ -20,7 +20,7 @@ pub const DAMPING_RANGE: (Real, Real) = (0.0, 1e3);
 
 /// A parameter that is out of its allowed range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("parameter `{field}` = {value}: must be {allowed}")]
+#[error("parameter `{field}` = {value:?}: must be {allowed}")]
 pub struct ParamError {
     /// Name of the offending field, as in the configuration files.
     pub field: String,

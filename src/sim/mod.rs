@@ -189,7 +189,7 @@ pub struct Setup<'s> {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A scalar of the set-up is out of range.
-    #[error("`{field}` = {value}: must be {allowed}")]
+    #[error("`{field}` = {value:?}: must be {allowed}")]
     Value {
         /// Field name (`ts`, `duration`, `ball.half_length`).
         field: &'static str,
@@ -239,7 +239,7 @@ pub enum SimError {
         n: usize,
     },
     /// An event's value is not finite.
-    #[error("`events[{index}].value` = {value}: must be finite")]
+    #[error("`events[{index}].value` = {value:?}: must be finite")]
     EventValue {
         /// Event index.
         index: usize,

@@ -191,7 +191,7 @@ fn a_bad_setup_is_refused_at_construction_naming_the_field() {
     let cases: Vec<(Setup, &str, &str)> = vec![
         (
             Setup { ts: 0.0, ..base },
-            "`ts` = 0: must be finite and > 0",
+            "`ts` = 0.0: must be finite and > 0",
             "ts",
         ),
         (
@@ -207,7 +207,7 @@ fn a_bad_setup_is_refused_at_construction_naming_the_field() {
                 duration: -1.0,
                 ..base
             },
-            "`duration` = -1: must be finite and >= 0",
+            "`duration` = -1.0: must be finite and >= 0",
             "duration",
         ),
         (
@@ -283,7 +283,7 @@ fn a_bad_setup_is_refused_at_construction_naming_the_field() {
                 },
                 ..base
             },
-            "`ball.half_length` = 0: must be finite and > 0",
+            "`ball.half_length` = 0.0: must be finite and > 0",
             "params.half_length",
         ),
     ];
