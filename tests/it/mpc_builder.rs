@@ -689,6 +689,9 @@ fn each_validation_error_names_its_field() {
     let mut qp = colift::qp::QpSettings::default();
     qp.tolerance = -1.0;
     names(err(b().qp(qp)), "qp.tolerance", "-1");
+    let mut qp = colift::qp::QpSettings::default();
+    qp.max_iterations = 0;
+    names(err(b().qp(qp)), "qp.max_iterations", "0");
     // Step arguments.
     let mut m = b().build("m").unwrap();
     let mut u = [0.0];

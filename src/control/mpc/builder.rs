@@ -391,13 +391,7 @@ impl MpcBuilder {
                 ));
             }
         }
-        if !(self.qp.tolerance.is_finite() && self.qp.tolerance > 0.0) {
-            return Err(MpcError::Weight {
-                key: "qp.tolerance".into(),
-                value: self.qp.tolerance.to_string(),
-                allowed: "finite and > 0".into(),
-            });
-        }
+        check_qp(&self.qp)?;
         Ok(())
     }
 
@@ -464,4 +458,24 @@ impl MpcBuilder {
             target,
         ))
     }
+}
+
+/// The QP settings' own validation ([`QpSettings::validate`]), its error keyed `qp.<field>`.
+pub(super) fn check_qp(qp: &crate::qp::QpSettings) -> Result<(), MpcError> {
+    qp.validate().map_err(|e| match e {
+        crate::qp::QpError::Field {
+            field,
+            value,
+            allowed,
+        } => MpcError::Weight {
+            key: format!("qp.{field}"),
+            value,
+            allowed,
+        },
+        other => MpcError::Weight {
+            key: "qp".into(),
+            value: String::new(),
+            allowed: other.to_string(),
+        },
+    })
 }

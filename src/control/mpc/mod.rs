@@ -216,13 +216,7 @@ impl MpcSettings {
             builder::check_bound(format!("state_bounds[{i}]"), b.lower, b.upper)?;
             builder::check_softness(&format!("state_bounds[{i}]"), b.softness)?;
         }
-        if !(self.qp.tolerance.is_finite() && self.qp.tolerance > 0.0) {
-            return Err(MpcError::Weight {
-                key: "qp.tolerance".into(),
-                value: self.qp.tolerance.to_string(),
-                allowed: "finite and > 0".into(),
-            });
-        }
+        builder::check_qp(&self.qp)?;
         Ok(())
     }
 
