@@ -115,18 +115,35 @@ pub fn spectral_radius(a: &DMatrix<Real>) -> Result<Real, LinalgError> {
 
 /// Singular values of a real matrix, in decreasing order (bounded SVD).
 pub fn singular_values(a: &DMatrix<Real>) -> Result<DVector<Real>, LinalgError> {
+    if a.nrows().min(a.ncols()) == 0 {
+        check_real("singular values (SVD)", a, false)?;
+        return Ok(DVector::zeros(0));
+    }
+    svd(a, false, false).map(|s| s.singular_values)
+}
+
+/// The singular value decomposition of a real matrix (bounded), with `U` and `V'` where asked.
+pub fn svd(
+    a: &DMatrix<Real>,
+    compute_u: bool,
+    compute_v: bool,
+) -> Result<SVD<Real, nalgebra::Dyn, nalgebra::Dyn>, LinalgError> {
     const WHAT: &str = "singular values (SVD)";
     check_real(WHAT, a, false)?;
     let n = a.nrows().max(a.ncols());
-    if a.nrows().min(a.ncols()) == 0 {
-        return Ok(DVector::zeros(0));
-    }
-    SVD::try_new(a.clone(), false, false, Real::EPSILON, budget(n))
-        .map(|s| s.singular_values)
-        .ok_or(LinalgError::NoConvergence {
+    SVD::try_new(a.clone(), compute_u, compute_v, Real::EPSILON, budget(n)).ok_or(
+        LinalgError::NoConvergence {
             what: WHAT,
             iterations: budget(n),
-        })
+        },
+    )
+}
+
+/// Numerical rank from singular values `sv` of a `rows x cols` matrix: those above
+/// `max(rows, cols) 1e-12` times the largest.
+pub fn rank_of(sv: &DVector<Real>, rows: usize, cols: usize) -> usize {
+    let tol = sv.max() * (rows.max(cols) as Real) * 1e-12;
+    sv.iter().filter(|&&s| s > tol).count()
 }
 
 /// Singular values of a complex matrix, in decreasing order (bounded SVD).

@@ -246,6 +246,11 @@ pub fn c2d(sys: &ContinuousSs, ts: Real) -> Result<DiscreteSs, LtiError> {
 /// Controllability matrix `[B, AB, .., A^(n-1) B]` (n x nm), as python-control's `ctrb`.
 pub fn ctrb(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<DMatrix<Real>, LtiError> {
     check(a, b)?;
+    Ok(controllability_matrix(a, b))
+}
+
+/// `[B, AB, .., A^(n-1) B]` of a checked pair.
+fn controllability_matrix(a: &DMatrix<Real>, b: &DMatrix<Real>) -> DMatrix<Real> {
     let (n, m) = (a.nrows(), b.ncols());
     let mut c = DMatrix::zeros(n, n * m);
     let mut blk = b.clone();
@@ -255,7 +260,7 @@ pub fn ctrb(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<DMatrix<Real>, LtiEr
             blk = a * &blk;
         }
     }
-    Ok(c)
+    c
 }
 
 /// Observability matrix `[C; CA; ..; C A^(n-1)]` (pn x n), as python-control's `obsv`.
@@ -264,23 +269,15 @@ pub fn obsv(a: &DMatrix<Real>, c: &DMatrix<Real>) -> Result<DMatrix<Real>, LtiEr
     Ok(ctrb(&a.transpose(), &c.transpose())?.transpose())
 }
 
-/// Iteration cap of the singular value decompositions in [`matrix_rank`].
-pub const SVD_MAX_ITERATIONS: usize = 1000;
-
 /// Numerical rank of `m`: singular values above `max(rows, cols) 1e-12` times the largest
-/// (bounded SVD; `None` if it did not converge in [`SVD_MAX_ITERATIONS`] sweeps or `m` has a
-/// non-finite entry).
+/// ([`linalg::rank_of`] of the bounded [`linalg::singular_values`]; `None` if the SVD did not
+/// converge or `m` has a non-finite entry).
 pub fn matrix_rank(m: &DMatrix<Real>) -> Option<usize> {
-    if m.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
     if m.is_empty() {
         return Some(0);
     }
-    let svd = nalgebra::SVD::try_new(m.clone(), false, false, Real::EPSILON, SVD_MAX_ITERATIONS)?;
-    let sv = svd.singular_values;
-    let tol = sv.max() * (m.nrows().max(m.ncols()) as Real) * 1e-12;
-    Some(sv.iter().filter(|&&s| s > tol).count())
+    let sv = linalg::singular_values(m).ok()?;
+    Some(linalg::rank_of(&sv, m.nrows(), m.ncols()))
 }
 
 /// Eigenvalues of a real square matrix, sorted by decreasing modulus, then by argument
@@ -299,13 +296,7 @@ pub fn try_sorted_eigenvalues(a: &DMatrix<Real>) -> Result<Vec<Complex<Real>>, L
 }
 
 fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<usize, LinalgError> {
-    let (n, m) = (a.nrows(), b.ncols());
-    let mut c = DMatrix::zeros(n, n * m);
-    let mut blk = b.clone();
-    for k in 0..n {
-        c.view_mut((0, k * m), (n, m)).copy_from(&blk);
-        blk = a * &blk;
-    }
+    let mut c = controllability_matrix(a, b);
     // Scale columns so that the growth of A^k does not swamp the rank decision.
     for mut col in c.column_iter_mut() {
         let nrm = col.norm();
@@ -314,8 +305,7 @@ fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<usize, L
         }
     }
     let sv = linalg::singular_values(&c)?;
-    let tol = sv.max() * (n.max(n * m) as Real) * 1e-12;
-    Ok(sv.iter().filter(|&&s| s > tol).count())
+    Ok(linalg::rank_of(&sv, c.nrows(), c.ncols()))
 }
 
 #[cfg(test)]

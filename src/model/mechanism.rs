@@ -29,9 +29,6 @@ use num_dual::{Dual, Dual64, DualNum, HyperDual};
 pub trait Scalar: DualNum<Primitive = Real> + Copy {}
 impl<T: DualNum<Primitive = Real> + Copy> Scalar for T {}
 
-/// Iteration cap of every singular value decomposition of the engine.
-pub const SVD_MAX_ITERATIONS: usize = 1000;
-
 /// A point of a body: kinetic weight `w` (kg, or kg m^2 for a direction vector) in
 /// `T = 1/2 w |p'|^2` and gravity mass `m` (kg) in `V = m g p_z`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -325,13 +322,13 @@ fn solve_assembled<D: Scalar>(ws: &mut Workspace<D>) -> Result<(), NeedsLeastSqu
 }
 
 /// The minimum-norm least-squares solution of `a y = b` (singular values below `1e-12` of the
-/// largest count as zero), by an SVD bounded to [`SVD_MAX_ITERATIONS`] sweeps; `None` if it
-/// does not converge or the solution is not finite.
+/// largest count as zero), by a bounded SVD ([`crate::linalg::svd`]); `None` if it does not
+/// converge, an input is not finite or the solution is not finite.
 pub(crate) fn least_squares(a: &DMatrix<Real>, b: &DVector<Real>) -> Option<DVector<Real>> {
-    if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
+    if b.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let svd = nalgebra::SVD::try_new(a.clone(), true, true, Real::EPSILON, SVD_MAX_ITERATIONS)?;
+    let svd = crate::linalg::svd(a, true, true).ok()?;
     let eps = 1e-12 * svd.singular_values.max();
     svd.solve(b, eps)
         .ok()
@@ -340,11 +337,7 @@ pub(crate) fn least_squares(a: &DMatrix<Real>, b: &DVector<Real>) -> Option<DVec
 
 /// Singular values of `a` by a bounded SVD (`None`: no convergence or a non-finite entry).
 pub(crate) fn singular_values(a: &DMatrix<Real>) -> Option<DVector<Real>> {
-    if a.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
-    nalgebra::SVD::try_new(a.clone(), false, false, Real::EPSILON, SVD_MAX_ITERATIONS)
-        .map(|s| s.singular_values)
+    crate::linalg::singular_values(a).ok()
 }
 
 /// Orthonormal basis of the null space of `g`: the column space of `g'` (its left singular
@@ -352,16 +345,7 @@ pub(crate) fn singular_values(a: &DMatrix<Real>) -> Option<DVector<Real>> {
 /// to an orthonormal basis by Gram-Schmidt on the identity. `None` if the bounded SVD fails.
 pub(crate) fn null_space(g: &DMatrix<Real>) -> Option<DMatrix<Real>> {
     let n = g.ncols();
-    if g.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
-    let svd = nalgebra::SVD::try_new(
-        g.transpose(),
-        true,
-        false,
-        Real::EPSILON,
-        SVD_MAX_ITERATIONS,
-    )?;
+    let svd = crate::linalg::svd(&g.transpose(), true, false).ok()?;
     let largest = svd.singular_values.max();
     let rank = svd
         .singular_values

@@ -454,7 +454,7 @@ impl Scenario {
     /// Control steps of each run, `K = ceil(duration / Ts - 1e-9)`: samples at `k Ts` for
     /// `k = 0 .. K - 1` (the simulator's count), saturating.
     pub fn samples(&self) -> u64 {
-        WorkEstimate::new(1, self.duration, self.ts, 1.0, 0).samples_per_run
+        work::saturating(crate::sim::step_count(self.duration, self.ts))
     }
 
     /// Checks sizes, ranges, names and combinations that the types do not, without building

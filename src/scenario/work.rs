@@ -64,7 +64,7 @@ impl WorkEstimate {
     /// The estimate for `runs` runs of `duration` at `ts`, `substeps` plant sub-steps per
     /// hold (`substeps_per_sample` is then `max(1, substeps)`) and `csv_fields` per row.
     pub fn new(runs: usize, duration: Real, ts: Real, substeps: Real, csv_fields: usize) -> Self {
-        let samples = saturating((duration / ts - 1e-9).ceil().max(0.0));
+        let samples = saturating(crate::sim::step_count(duration, ts));
         let rows = samples.saturating_add(1);
         let runs = runs as u64;
         let substeps = saturating(substeps.ceil().max(1.0));
@@ -87,7 +87,7 @@ impl WorkEstimate {
 
 /// `v` as a count, `u64::MAX` when it does not fit (also for NaN, which cannot occur on
 /// validated input).
-fn saturating(v: Real) -> u64 {
+pub(crate) fn saturating(v: Real) -> u64 {
     if v >= u64::MAX as Real || v.is_nan() {
         u64::MAX
     } else {

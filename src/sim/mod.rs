@@ -185,6 +185,13 @@ pub struct Setup<'s> {
     pub ball: BallBound,
 }
 
+/// Control steps of a run of `duration` at `ts`: `K = ceil(duration / Ts - 1e-9)`, samples
+/// at `k Ts` for `k = 0 .. K - 1` (a duration within round-off of a multiple of `Ts` does
+/// not add a step); as a float, so a caller can saturate it.
+pub fn step_count(duration: Real, ts: Real) -> Real {
+    (duration / ts - 1e-9).ceil().max(0.0)
+}
+
 /// Why a simulator could not be built; each names the field, the value and what is allowed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
@@ -384,7 +391,7 @@ impl<'a> Simulator<'a> {
             plant,
             controller,
             clock: SampleClock::new(setup.ts),
-            steps: (setup.duration / setup.ts - 1e-9).ceil().max(0.0) as usize,
+            steps: step_count(setup.duration, setup.ts) as usize,
             ball,
             x0: setup.x0.to_vec(),
             x_ref0: setup.x_ref.to_vec(),

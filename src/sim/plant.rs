@@ -218,7 +218,7 @@ impl Plant for MultibodyPlant {
             |_t: Real, y: &[Real], dy: &mut [Real]| match model.derivative_in(y, u, dy, work) {
                 Ok(()) => true,
                 Err(e) => {
-                    singular.get_or_insert(e);
+                    singular = Some(e);
                     false
                 }
             };
@@ -251,16 +251,16 @@ impl Plant for MultibodyPlant {
             }
         };
         let run = self.ode.integrate(&mut f, 0.0, self.ts, x, &mut accepted);
+        if let Some(e) = failure {
+            // The cause: every later state of the hold came from an unprojected one.
+            return Err(PlantError::Inconsistent(e));
+        }
         match (run, singular) {
             // A trial stage the model could not evaluate was retried shorter by the
             // integrator: only a failure that ended the hold is the model's.
-            (Err(crate::ode::OdeError::Rhs(_)), Some(e)) => return Err(PlantError::Model(e)),
-            (Err(e), _) => return Err(PlantError::Integration(e.to_string())),
-            (Ok(_), _) => {}
-        }
-        match failure {
-            Some(e) => Err(PlantError::Inconsistent(e)),
-            None => Ok(()),
+            (Err(crate::ode::OdeError::Rhs(_)), Some(e)) => Err(PlantError::Model(e)),
+            (Err(e), _) => Err(PlantError::Integration(e.to_string())),
+            (Ok(_), _) => Ok(()),
         }
     }
 }

@@ -39,7 +39,17 @@ pub struct Evidence<'a> {
 impl<'a> Evidence<'a> {
     /// Adds (or replaces) a run, measured against `bounds`.
     pub fn insert(&mut self, key: RunKey, run: &'a Run, layout: StateLayout, bounds: &InputBounds) {
-        let metrics = Metrics::of(run, layout, bounds);
+        self.insert_measured(key, run, layout, Metrics::of(run, layout, bounds));
+    }
+
+    /// Adds (or replaces) a run whose metrics are already computed.
+    pub fn insert_measured(
+        &mut self,
+        key: RunKey,
+        run: &'a Run,
+        layout: StateLayout,
+        metrics: Metrics,
+    ) {
         self.runs.insert(
             key,
             RunView {

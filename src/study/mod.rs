@@ -455,7 +455,7 @@ pub fn run_setting(
             .find(|s| s.experiment == r.key.experiment())
             .map(|s| &s.scenario)
         {
-            evidence.insert(r.key, &r.trajectory, sc.layout(), &sc.input_bounds);
+            evidence.insert_measured(r.key, &r.trajectory, sc.layout(), r.metrics.clone());
         }
     }
     let claims = check_claims(&evidence);

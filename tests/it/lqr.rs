@@ -291,7 +291,8 @@ fn vanishing_gravity_returns() {
     let res = rx
         .recv_timeout(std::time::Duration::from_secs(60))
         .expect("dlqr did not return within 60 s");
-    assert!(res.is_err() || res.is_ok_and(|r| r <= 1e-10));
+    // Without gravity the ball's mode is a double integrator B cannot reach.
+    assert!(matches!(res, Err(LqrError::NotStabilizable(_))), "{res:?}");
 }
 
 /// A short sampling period makes `B` small but not zero: the PBH tolerance counts round-offs

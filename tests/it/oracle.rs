@@ -490,9 +490,8 @@ pub struct Agreement {
 /// worst seen: 7e-10 on the study's runs and random study states, 3e-10 on random systems,
 /// against the polished oracle (raw Clarabel at 1e-12 reaches only 6e-9 on some steps).
 pub const U0_TOLERANCE: f64 = 1e-8;
-/// Relative cost difference allowed, ten times under the README's 1e-7 against Clarabel on
-/// the condensed problem (the worst seen is 1.1e-9, on a random system with a hard and a
-/// quadratic soft bound; Clarabel's own primal-dual gap there is 1e-13).
+/// Relative cost difference allowed: the README's "cost to 1e-8" (the worst seen is 1.1e-9,
+/// on a random system with a hard and a quadratic soft bound; Clarabel's own primal-dual gap there is 1e-13).
 pub const COST_TOLERANCE: f64 = 1e-8;
 /// Smallest margin a certificate must have: 10, so that round-off in `b'y` and `A'y`
 /// cannot make the proof.

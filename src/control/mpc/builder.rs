@@ -139,7 +139,9 @@ pub(super) fn check_weight_matrix(
     if (m - m.transpose()).amax() > 1e-12 * scale {
         return Err(err("not symmetric"));
     }
-    let min_eig = m.clone().symmetric_eigen().eigenvalues.min();
+    let min_eig = crate::linalg::symmetric_eigenvalues(m)
+        .map_err(|_| err("without convergent eigenvalues"))?
+        .min();
     let ok = if strict {
         min_eig > 0.0 && m.clone().cholesky().is_some()
     } else {

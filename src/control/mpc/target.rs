@@ -48,7 +48,11 @@ impl SteadyState {
         m.view_mut((0, nx), (nx, nu)).copy_from(&sys.b);
         m.view_mut((nx, 0), (ny, nx)).copy_from(c);
         m.view_mut((nx, nx), (ny, nu)).copy_from(d);
-        let svd = m.clone().svd(true, true);
+        let svd = crate::linalg::svd(&m, true, true).map_err(|e| MpcError::Invalid {
+            key: "outputs".into(),
+            value: "[[A - I, B], [C, D]]".into(),
+            allowed: format!("finite entries and a convergent SVD ({e})"),
+        })?;
         let smax = svd.singular_values.iter().copied().fold(0.0, Real::max);
         let eps = 1e-12 * smax * (nx + ny).max(nx + nu) as Real;
         let pinv = svd.pseudo_inverse(eps).map_err(|e| MpcError::Invalid {
