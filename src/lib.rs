@@ -24,7 +24,8 @@
 //! report    metrics, Markdown, CSV, figures (feature `plot`)
 //! ```
 //!
-//! `ode` holds the adaptive Dormand-Prince integrator the nonlinear plants use.
+//! `ode` holds the adaptive Dormand-Prince integrator the nonlinear plants use; `random` the
+//! counter-based random streams (one per `(seed, sample, name)`) every random draw comes from.
 //!
 //! # Failure policy
 //!
@@ -114,6 +115,7 @@ pub mod lti;
 pub mod model;
 pub mod ode;
 pub mod qp;
+pub mod random;
 pub mod report;
 pub mod scenario;
 pub mod sim;
