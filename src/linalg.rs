@@ -161,6 +161,26 @@ pub fn singular_values_complex(a: &DMatrix<Complex<Real>>) -> Result<DVector<Rea
         })
 }
 
+/// The singular value decomposition of a complex matrix (bounded), with `U` and `V^H` where
+/// asked (the singular values unordered: find the one wanted by value).
+pub fn svd_complex(
+    a: &DMatrix<Complex<Real>>,
+    compute_u: bool,
+    compute_v: bool,
+) -> Result<SVD<Complex<Real>, nalgebra::Dyn, nalgebra::Dyn>, LinalgError> {
+    const WHAT: &str = "singular values (complex SVD)";
+    if a.iter().any(|v| !(v.re.is_finite() && v.im.is_finite())) {
+        return Err(LinalgError::NonFinite { what: WHAT });
+    }
+    let n = a.nrows().max(a.ncols());
+    SVD::try_new(a.clone(), compute_u, compute_v, Real::EPSILON, budget(n)).ok_or(
+        LinalgError::NoConvergence {
+            what: WHAT,
+            iterations: budget(n),
+        },
+    )
+}
+
 /// Eigenvalues of a symmetric matrix (its lower triangle is read), unordered (bounded
 /// Jacobi-free implicit QR).
 pub fn symmetric_eigenvalues(a: &DMatrix<Real>) -> Result<DVector<Real>, LinalgError> {

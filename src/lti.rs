@@ -164,6 +164,36 @@ impl ContinuousSs {
     }
 }
 
+impl ContinuousSs {
+    /// The modes the input cannot move (PBH test, [`UncontrollableMode`]).
+    pub fn uncontrollable_modes(&self) -> Result<Vec<UncontrollableMode>, LinalgError> {
+        uncontrollable_modes(&self.a, &self.b)
+    }
+
+    /// Stabilizable: every uncontrollable mode is stable (`Re l < 0`).
+    pub fn is_stabilizable(&self) -> Result<bool, LinalgError> {
+        Ok(self
+            .uncontrollable_modes()?
+            .iter()
+            .all(|m| m.eigenvalue.re < 0.0))
+    }
+}
+
+impl DiscreteSs {
+    /// The modes the input cannot move (PBH test, [`UncontrollableMode`]).
+    pub fn uncontrollable_modes(&self) -> Result<Vec<UncontrollableMode>, LinalgError> {
+        uncontrollable_modes(&self.a, &self.b)
+    }
+
+    /// Stabilizable: every uncontrollable mode is stable (`|l| < 1`).
+    pub fn is_stabilizable(&self) -> Result<bool, LinalgError> {
+        Ok(self
+            .uncontrollable_modes()?
+            .iter()
+            .all(|m| m.eigenvalue.norm() < 1.0))
+    }
+}
+
 impl DiscreteSs {
     /// Checked constructor with the whole state as output: `C = I`, `D = 0`.
     pub fn new(a: DMatrix<Real>, b: DMatrix<Real>, ts: Real) -> Result<Self, LtiError> {
@@ -308,9 +338,147 @@ fn controllability_rank(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<usize, L
     Ok(linalg::rank_of(&sv, c.nrows(), c.ncols()))
 }
 
+/// A mode of `A` that the input cannot move, found by the PBH test: an eigenvalue `l` with
+/// `rank [A - l I, B] < n`, and the direction `w` (`|w| = 1`) with `w^H [A - l I, B] = 0`: a
+/// left eigenvector of `A` orthogonal to every column of `B`, so `w^H x` evolves as
+/// `e^(l t)` (continuous) or `l^k` (discrete) whatever the input.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UncontrollableMode {
+    /// The eigenvalue.
+    pub eigenvalue: Complex<Real>,
+    /// How many independent directions the input cannot reach at it (the rank deficiency).
+    pub multiplicity: usize,
+    /// `w`, unit length, its largest entry real and positive.
+    pub direction: Vec<Complex<Real>>,
+    /// `sigma_min([A - l I, B]) / max(1, sigma_max([A, B]))`: how close to exact the test is.
+    pub residual: Real,
+}
+
+/// Relative tolerance of [`uncontrollable_modes`]: a singular value of `[A - l I, B]` below
+/// this times `max(1, sigma_max([A, B]))` counts as zero. Loose against round-off on purpose:
+/// a computed eigenvalue of multiplicity two carries an error near `sqrt(eps)`.
+pub const PBH_TOLERANCE: Real = 1e-7;
+
+/// Every uncontrollable mode of a checked pair `(A, B)` by the PBH test on each distinct
+/// eigenvalue (the bounded eigenvalues and complex SVD of [`linalg`]); for a complex pair both
+/// members are listed. Their multiplicities add up to `n - rank(ctrb(A, B))` when `A` is
+/// diagonalizable.
+fn uncontrollable_modes(
+    a: &DMatrix<Real>,
+    b: &DMatrix<Real>,
+) -> Result<Vec<UncontrollableMode>, LinalgError> {
+    let n = a.nrows();
+    let mut ab = DMatrix::zeros(n, n + b.ncols());
+    ab.view_mut((0, 0), (n, n)).copy_from(a);
+    ab.view_mut((0, n), (n, b.ncols())).copy_from(b);
+    let scale = linalg::singular_values(&ab)?.max().max(1.0);
+    // Distinct eigenvalues: within 1e-6 of each other (relative) they are one.
+    let mut distinct: Vec<Complex<Real>> = vec![];
+    for l in linalg::eigenvalues(a)? {
+        if !distinct
+            .iter()
+            .any(|d| (d - l).norm() <= 1e-6 * l.norm().max(1.0))
+        {
+            distinct.push(l);
+        }
+    }
+    let mut modes = vec![];
+    for l in distinct {
+        let mut m: DMatrix<Complex<Real>> = ab.map(|v| Complex::new(v, 0.0));
+        for i in 0..n {
+            m[(i, i)] -= l;
+        }
+        let svd = linalg::svd_complex(&m, true, false)?;
+        let sv = &svd.singular_values;
+        let small = sv.iter().filter(|&&s| s <= PBH_TOLERANCE * scale).count();
+        if small == 0 {
+            continue;
+        }
+        let (k, smin) = sv
+            .iter()
+            .enumerate()
+            .min_by(|x, y| x.1.total_cmp(y.1))
+            .map(|(k, &s)| (k, s))
+            .unwrap_or((0, 0.0));
+        let Some(u) = svd.u.as_ref() else { continue };
+        let mut w: Vec<Complex<Real>> = u.column(k).iter().copied().collect();
+        // Phase: the largest entry real and positive.
+        if let Some(big) = w
+            .iter()
+            .copied()
+            .max_by(|x, y| x.norm().total_cmp(&y.norm()))
+        {
+            if big.norm() > 0.0 {
+                let phase = big.conj() / big.norm();
+                w.iter_mut().for_each(|v| *v *= phase);
+            }
+        }
+        modes.push(UncontrollableMode {
+            eigenvalue: l,
+            multiplicity: small,
+            direction: w,
+            residual: smin / scale,
+        });
+    }
+    Ok(modes)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pbh_finds_the_mode_the_input_cannot_reach() {
+        // x1' = -x1 + u, x2' = -2 x2, x3' = 3 x3 + u: the mode -2 along x2 is uncontrollable.
+        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-1.0, -2.0, 3.0]));
+        let b = DMatrix::from_column_slice(3, 1, &[1.0, 0.0, 1.0]);
+        let sys = ContinuousSs::new(a.clone(), b.clone()).unwrap();
+        let modes = sys.uncontrollable_modes().unwrap();
+        assert_eq!(modes.len(), 1);
+        assert!((modes[0].eigenvalue - Complex::new(-2.0, 0.0)).norm() < 1e-12);
+        assert_eq!(modes[0].multiplicity, 1);
+        let w = &modes[0].direction;
+        assert!((w[1] - Complex::new(1.0, 0.0)).norm() < 1e-12, "{w:?}");
+        assert!(w[0].norm() < 1e-12 && w[2].norm() < 1e-12);
+        assert!(sys.is_stabilizable().unwrap());
+        assert_eq!(sys.controllability_rank(), 2);
+        // The same mode unstable: not stabilizable.
+        let mut a2 = a;
+        a2[(1, 1)] = 0.5;
+        assert!(!ContinuousSs::new(a2, b).unwrap().is_stabilizable().unwrap());
+    }
+
+    #[test]
+    fn pbh_on_a_rotation_no_input_reaches() {
+        // x' = [[0, 1], [-1, 0]] x (an oscillator with no input) beside x3' = -x3 + u.
+        let a = DMatrix::from_row_slice(3, 3, &[-0.1, 1.0, 0.0, -1.0, -0.1, 0.0, 0.0, 0.0, -1.0]);
+        let b = DMatrix::from_column_slice(3, 1, &[0.0, 0.0, 1.0]);
+        let modes = DiscreteSs::new(a, b, 1.0)
+            .unwrap()
+            .uncontrollable_modes()
+            .unwrap();
+        assert_eq!(modes.len(), 2, "{modes:?}");
+        for m in &modes {
+            assert!(
+                (m.eigenvalue.re + 0.1).abs() < 1e-12
+                    && (m.eigenvalue.im.abs() - 1.0).abs() < 1e-12
+            );
+            assert!(m.direction[2].norm() < 1e-12);
+            // w^H A = l w^H: a left eigenvector.
+            let resid: Real = (0..3)
+                .map(|j| {
+                    let wa: Complex<Real> = (0..3)
+                        .map(|i| {
+                            m.direction[i].conj()
+                                * [[-0.1, 1.0, 0.0], [-1.0, -0.1, 0.0], [0.0, 0.0, -1.0]][i][j]
+                        })
+                        .sum();
+                    (wa - m.eigenvalue * m.direction[j].conj()).norm()
+                })
+                .sum();
+            assert!(resid < 1e-12, "{resid}");
+        }
+    }
 
     #[test]
     fn zoh_scalar_closed_form() {

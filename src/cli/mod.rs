@@ -5,17 +5,15 @@
 //! another process is writing), 1 internal failure, 130 / 143 interrupted by SIGINT / SIGTERM
 //! (temporary files and staging folders removed).
 
+mod linear;
 mod study;
 mod values;
 
 use values::{BallArg, DesignArg, PlantArg};
 
 use clap::{Parser, Subcommand};
-use colift::control::dlqr;
 use colift::control::Softness;
-use colift::lti::c2d;
 use colift::model::Quantity;
-use colift::model::{paper_linear, Params, StateLayout};
 use colift::report::output::{self, OutputDir, OutputError};
 use colift::report::{
     fmt, metric_cells, run_columns, write_atomic, AtomicFile, CsvWriter, Metrics,
@@ -27,7 +25,6 @@ use colift::scenario::{
 };
 use colift::study::SweepOptions;
 use colift::Real;
-use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -50,6 +47,9 @@ enum Command {
         /// Sampling period of the discrete model, s.
         #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
         ts: Real,
+        /// Print the matrices as JSON at full precision.
+        #[arg(long)]
+        json: bool,
     },
     /// Design the LQR (Q = q I, R = r I) and print K, the closed-loop poles and the residual.
     Lqr {
@@ -62,6 +62,9 @@ enum Command {
         /// Input weight multiple of the identity.
         #[arg(long, default_value_t = 0.004, allow_negative_numbers = true)]
         r: Real,
+        /// Print K, P and the poles as JSON at full precision.
+        #[arg(long)]
+        json: bool,
     },
     /// Run a built-in scenario (fig3, fig4, fig5) or a scenario file: CSV per run, a JSON
     /// summary, a table.
@@ -319,15 +322,15 @@ pub(crate) fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Model { ts } => {
+        Command::Model { ts, json } => {
             check_range("--ts", ts, TS_RANGE, "s")?;
-            model(ts)
+            linear::model(ts, json)
         }
-        Command::Lqr { ts, q, r } => {
+        Command::Lqr { ts, q, r, json } => {
             check_range("--ts", ts, TS_RANGE, "s")?;
             check_range("--q", q, WEIGHT_RANGE, "")?;
             check_range("--r", r, WEIGHT_RANGE, "")?;
-            lqr(ts, q, r)
+            linear::lqr(ts, q, r, json)
         }
         Command::Simulate {
             scenario,
@@ -610,78 +613,6 @@ fn flag_error(e: ScenarioError, setup: &Setup, softening: &Softening) -> Failure
 
 fn input<E: Into<anyhow::Error>>(e: E) -> Failure {
     Failure::Input(e.into())
-}
-
-fn matrix(name: &str, m: &DMatrix<Real>) -> String {
-    let mut s = format!("{name} ({}x{}):\n", m.nrows(), m.ncols());
-    for row in m.row_iter() {
-        let cells: Vec<String> = row.iter().map(|v| format!("{v:>11.5}")).collect();
-        s.push_str(&format!("  {}\n", cells.join(" ")));
-    }
-    s
-}
-
-fn complex(c: &Complex<Real>) -> String {
-    format!(
-        "{:>10.6} {} {:.6}i   |.| = {:.6}",
-        c.re,
-        if c.im < 0.0 { '-' } else { '+' },
-        c.im.abs(),
-        c.norm()
-    )
-}
-
-fn model(ts: Real) -> Result<(), Failure> {
-    let sys = paper_linear(&Params::study()).map_err(input)?;
-    let d = c2d(&sys, ts).map_err(input)?;
-    let names = StateLayout::new(2).state_names();
-    println!(
-        "The study's linear model (Table I parameters), state order [{}], U = [F1, F2]\n",
-        names.join(", ")
-    );
-    print!("{}\n{}", matrix("A_sys", &sys.a), matrix("B_sys", &sys.b));
-    println!("\nZOH at Ts = {ts} s:");
-    print!("{}\n{}", matrix("A_d", &d.a), matrix("B_d", &d.b));
-    println!("\nEigenvalues of A_sys:");
-    sys.poles()
-        .iter()
-        .for_each(|p| println!("  {}", complex(p)));
-    println!("Eigenvalues of A_d:");
-    d.poles().iter().for_each(|p| println!("  {}", complex(p)));
-    println!(
-        "Controllability rank: {} of {}",
-        sys.controllability_rank(),
-        sys.a.nrows()
-    );
-    Ok(())
-}
-
-fn lqr(ts: Real, q: Real, r: Real) -> Result<(), Failure> {
-    let d = c2d(&paper_linear(&Params::study()).map_err(input)?, ts).map_err(input)?;
-    let lqr = dlqr(
-        &d,
-        &(DMatrix::identity(10, 10) * q),
-        &(DMatrix::identity(2, 2) * r),
-    )
-    .map_err(input)?;
-    // Nothing non-finite is printed as a result.
-    if !(lqr.residual.is_finite() && lqr.k.iter().all(|v| v.is_finite())) {
-        return Err(internal(anyhow::anyhow!(
-            "the LQR at Ts = {ts} s, Q = {q} I, R = {r} I came out non-finite (Riccati residual {}); try weights nearer 1",
-            lqr.residual
-        )));
-    }
-    println!("Discrete LQR on the study's model, Ts = {ts} s, Q = {q} I, R = {r} I\n");
-    print!("{}", matrix("K", &lqr.k));
-    println!("\nClosed-loop poles (eig(A_d - B_d K)):");
-    lqr.closed_loop_poles
-        .iter()
-        .for_each(|p| println!("  {}", complex(p)));
-    println!(
-        "\nRiccati residual (relative): {:.3e} after {} doubling steps",
-        lqr.residual, lqr.iterations
-    );
-    Ok(())
 }
 
 /// One run's figures in the JSON summary.

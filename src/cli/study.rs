@@ -61,8 +61,14 @@ pub(super) fn compare(out: &Path) -> Result<(), Failure> {
     write_json(&dir.join("compare.json"), &study.settings).map_err(failed)?;
     let dir = folder.target().to_path_buf();
     folder.commit()?;
-    println!("The study's claims in each setting (plant/design model)\n");
-    print!("{}", study::claims_by_setting(&study.settings));
+    println!(
+        "The study's claims in each setting (plant/design model): reproduced yes, partly or no\n"
+    );
+    print!("{}", study::verdicts_by_setting(&study.settings));
+    println!(
+        "\nThe statements, colift's figures and why: {}",
+        dir.join("compare.md").display()
+    );
     println!("\nEvery run\n");
     print!("{}", runs_table(&study.settings));
     println!("\nwrote {}", dir.display());

@@ -6,6 +6,11 @@
 //! (`|z1(t) - z_ref| <= 0.1 |z1(t0) - z_ref|`) and settling times (`|x| < 0.1 m` and
 //! `|z_i - z_i,ref| < 0.1 m` until the next event); "similar rise times" means
 //! `|t_LQR - t_MPC| <= 0.25 max(t_LQR, t_MPC)`.
+//!
+//! A verdict is an [`Outcome`]: `Reproduced`, `Partly` (part of the claim holds and part
+//! does not, e.g. the ball falls as claimed but not at the claimed time) or
+//! `NotReproduced`, with the reason for anything short of `Reproduced`, and a [`Cause`]
+//! where the evidence points to one shared by several claims.
 
 use super::{Experiment, LqrWeight, RunKey};
 use crate::control::InputBounds;
@@ -156,6 +161,73 @@ fn value(name: impl Into<String>, unit: &'static str, colift: Option<Real>) -> C
     }
 }
 
+/// How far the runs agree with a claim.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    /// Every part of the claim holds.
+    Reproduced,
+    /// Part of the claim holds, part does not (the reason says which).
+    Partly,
+    /// The claim does not hold.
+    NotReproduced,
+}
+
+impl Outcome {
+    /// Every outcome, best first.
+    pub const ALL: [Outcome; 3] = [Outcome::Reproduced, Outcome::Partly, Outcome::NotReproduced];
+
+    /// The word in tables: `yes`, `partly`, `no`.
+    pub fn word(self) -> &'static str {
+        match self {
+            Outcome::Reproduced => "yes",
+            Outcome::Partly => "partly",
+            Outcome::NotReproduced => "no",
+        }
+    }
+
+    /// As prose: `reproduced`, `partly reproduced`, `not reproduced`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Reproduced => "reproduced",
+            Outcome::Partly => "partly reproduced",
+            Outcome::NotReproduced => "not reproduced",
+        }
+    }
+
+    /// `Reproduced` when `ok`, else `NotReproduced`.
+    pub fn of(ok: bool) -> Outcome {
+        if ok {
+            Outcome::Reproduced
+        } else {
+            Outcome::NotReproduced
+        }
+    }
+}
+
+/// A cause shared by several claims that are not (fully) reproduced, decided by the checkers
+/// from their runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cause {
+    /// The ball leaves the beam before [`EARLY_FALL`]: from the study's start no input within
+    /// the force bounds keeps `|x| <= L`.
+    InfeasibleStart,
+}
+
+impl Cause {
+    /// The cause in one sentence.
+    pub fn sentence(self) -> &'static str {
+        match self {
+            Cause::InfeasibleStart => "from the study's start (a 1 m altitude offset that tilts the beam at once, four integrations from F to x) no input within the force bounds keeps |x| <= L: the hard MPC problem is infeasible at the first steps, and the ball leaves the beam within the first second",
+        }
+    }
+}
+
+/// A first fall before this time (s) comes from the start: earlier than the study's first
+/// fall (1.75 s) by more than [`CROSSING_TOLERANCE`].
+pub const EARLY_FALL: Real = FIG3_FALL - CROSSING_TOLERANCE;
+
 /// What a checker found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Verdict {
@@ -163,10 +235,12 @@ pub struct Verdict {
     pub ours: String,
     /// The numbers behind it.
     pub values: Vec<ClaimValue>,
-    /// Whether the runs agree with the claim.
-    pub reproduced: bool,
-    /// Why not, where they do not (dropped when they do).
-    pub why_not: String,
+    /// How far the runs agree with the claim.
+    pub outcome: Outcome,
+    /// Why not (or which part not), where the outcome is not `Reproduced` (dropped when it is).
+    pub why: String,
+    /// The shared cause the runs point to, if any (dropped when reproduced).
+    pub cause: Option<Cause>,
 }
 
 /// One claim, checked.
@@ -184,10 +258,54 @@ pub struct Claim {
     pub ours: String,
     /// The numbers behind `ours` (and the study's, where it gives them).
     pub values: Vec<ClaimValue>,
-    /// Whether colift's runs agree with the claim.
+    /// How far colift's runs agree with the claim.
+    pub verdict: Outcome,
+    /// `verdict == Reproduced` (the key summary.json had before `verdict`; `Partly` is `false`).
     pub reproduced: bool,
-    /// Why, where they differ (empty where they agree).
+    /// Why, where the verdict is not `Reproduced` (empty where it is).
     pub why: String,
+    /// The shared cause, where the verdict is not `Reproduced` and the runs point to one.
+    pub cause: Option<Cause>,
+}
+
+/// How many claims came out each way.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Tally {
+    /// Claims checked.
+    pub claims: usize,
+    /// Verdict `Reproduced`.
+    pub reproduced: usize,
+    /// Verdict `Partly`.
+    pub partly: usize,
+    /// Verdict `NotReproduced`.
+    pub not_reproduced: usize,
+}
+
+impl Tally {
+    /// The verdicts of `claims`, counted.
+    pub fn of(claims: &[Claim]) -> Tally {
+        let mut t = Tally {
+            claims: claims.len(),
+            ..Tally::default()
+        };
+        for c in claims {
+            match c.verdict {
+                Outcome::Reproduced => t.reproduced += 1,
+                Outcome::Partly => t.partly += 1,
+                Outcome::NotReproduced => t.not_reproduced += 1,
+            }
+        }
+        t
+    }
+
+    /// The count of one outcome.
+    pub fn count(&self, outcome: Outcome) -> usize {
+        match outcome {
+            Outcome::Reproduced => self.reproduced,
+            Outcome::Partly => self.partly,
+            Outcome::NotReproduced => self.not_reproduced,
+        }
+    }
 }
 
 /// A claim's checker: the runs it needs and the check itself.
@@ -315,6 +433,7 @@ pub fn check_claims(evidence: &Evidence) -> Vec<Claim> {
         .filter(|c| c.runs.iter().all(|&k| evidence.get(k).is_some()))
         .filter_map(|c| {
             let v = (c.check)(evidence)?;
+            let reproduced = v.outcome == Outcome::Reproduced;
             Some(Claim {
                 id: c.id,
                 experiment: c.id.experiment(),
@@ -322,15 +441,22 @@ pub fn check_claims(evidence: &Evidence) -> Vec<Claim> {
                 study: c.study.into(),
                 ours: v.ours,
                 values: v.values,
-                reproduced: v.reproduced,
-                why: if v.reproduced {
-                    String::new()
-                } else {
-                    v.why_not
-                },
+                verdict: v.outcome,
+                reproduced,
+                why: if reproduced { String::new() } else { v.why },
+                cause: if reproduced { None } else { v.cause },
             })
         })
         .collect()
+}
+
+/// `a`, `a and b`, `a, b and c`.
+fn and_list(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [one] => one.clone(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
+    }
 }
 
 /// Crossing times as `0.74, 21.03` (`none` without one).
@@ -374,7 +500,7 @@ fn f1_out_of_bounds(m: &Metrics) -> Verdict {
             value("F1 min", "N", Some(r[0])),
             value("F1 max", "N", Some(r[1])),
         ],
-        m.input_bounds_exceeded,
+        Outcome::of(m.input_bounds_exceeded),
         "F1 stays within the bounds",
     )
 }
@@ -382,15 +508,30 @@ fn f1_out_of_bounds(m: &Metrics) -> Verdict {
 fn verdict(
     ours: String,
     values: Vec<ClaimValue>,
-    reproduced: bool,
-    why_not: impl Into<String>,
+    outcome: Outcome,
+    why: impl Into<String>,
 ) -> Verdict {
     Verdict {
         ours,
         values,
-        reproduced,
-        why_not: why_not.into(),
+        outcome,
+        why: why.into(),
+        cause: None,
     }
+}
+
+impl Verdict {
+    /// The same verdict with `cause`.
+    fn because(self, cause: Option<Cause>) -> Verdict {
+        Verdict { cause, ..self }
+    }
+}
+
+/// [`Cause::InfeasibleStart`] when the run's first fall comes before [`EARLY_FALL`].
+fn start_cause(m: &Metrics) -> Option<Cause> {
+    m.first_crossing
+        .filter(|&t| t < EARLY_FALL)
+        .map(|_| Cause::InfeasibleStart)
 }
 
 /// The study's time of fig3's fall, s.
@@ -399,26 +540,34 @@ const FIG3_FALL: Real = 1.75;
 const FIG5_FALLS: [Real; 3] = [1.75, 21.0, 29.0];
 
 fn fig3_lqr_falls(e: &Evidence) -> Option<Verdict> {
-    let t = e.metrics(RunKey::Fig3Lqr)?.first_crossing;
-    let ok = t.is_some_and(|t| (t - FIG3_FALL).abs() <= CROSSING_TOLERANCE);
-    let why = match t {
-        Some(t) => format!(
-            "the ball falls {:.2} s {}: the 1 m altitude offset tilts the beam from t = 0, and with F four integrations from x no input within the bounds can level it in time",
-            (FIG3_FALL - t).abs(),
-            if t < FIG3_FALL { "earlier" } else { "later" }
+    let m = e.metrics(RunKey::Fig3Lqr)?;
+    let t = m.first_crossing;
+    // The violation is the claim's first part, the time its second.
+    let (outcome, why) = match t {
+        Some(t) if (t - FIG3_FALL).abs() <= CROSSING_TOLERANCE => (Outcome::Reproduced, String::new()),
+        Some(t) => (
+            Outcome::Partly,
+            format!(
+                "the ball leaves the beam as claimed, but {:.2} s {}: the 1 m altitude offset tilts the beam from t = 0, and with F four integrations from x no input within the bounds can level it in time",
+                (FIG3_FALL - t).abs(),
+                if t < FIG3_FALL { "earlier" } else { "later" }
+            ),
         ),
-        None => "the ball stays on the beam".into(),
+        None => (Outcome::NotReproduced, "the ball stays on the beam".into()),
     };
     let values = vec![ClaimValue {
         study: Some(FIG3_FALL),
         ..value("first fall", "s", t)
     }];
-    Some(verdict(
-        t.map_or("no fall".into(), |t| format!("{t:.2} s")),
-        values,
-        ok,
-        why,
-    ))
+    Some(
+        verdict(
+            t.map_or("no fall".into(), |t| format!("{t:.2} s")),
+            values,
+            outcome,
+            why,
+        )
+        .because(start_cause(m)),
+    )
 }
 
 fn fig3_lqr_force(e: &Evidence) -> Option<Verdict> {
@@ -432,9 +581,9 @@ fn fig3_mpc_bounds(e: &Evidence) -> Option<Verdict> {
     Some(verdict(
         format!("falls at {}; peak |x| {:.2} m", times(m), m.peak_ball.value),
         values,
-        kept(m),
+        Outcome::of(kept(m)),
         "from the study's start no input within the force bounds keeps |x| <= L: with the bound hard the MPC's problem is infeasible at the first steps, so the bound is soft and the ball leaves the beam",
-    ))
+    ).because(start_cause(m)))
 }
 
 /// z1's 90 % rise time from `from`.
@@ -453,7 +602,7 @@ fn fig3_mpc_slower(e: &Evidence) -> Option<Verdict> {
             value("MPC z1 rise", "s", Some(tm)),
             value("LQR z1 rise", "s", Some(tl)),
         ],
-        tm >= tl,
+        Outcome::of(tm >= tl),
         "the MPC's altitudes settle first",
     ))
 }
@@ -476,21 +625,25 @@ fn fig4_only_r0004(e: &Evidence) -> Option<Verdict> {
         .iter()
         .map(|(l, m)| value(format!("{l} first fall"), "s", m.first_crossing))
         .collect();
-    let only = RunKey::Fig4Lqr {
+    let key = RunKey::Fig4Lqr {
         weight: LqrWeight::R0004,
         saturated: false,
-    }
-    .label();
-    Some(verdict(
-        if on.is_empty() {
-            "none keeps it".into()
-        } else {
-            on.join(", ")
-        },
-        values,
-        on == [only.as_str()],
-        format!("first falls at {} s", falls.join(" / ")),
-    ))
+    };
+    let only = key.label();
+    let cause = e.metrics(key).and_then(start_cause);
+    Some(
+        verdict(
+            if on.is_empty() {
+                "none keeps it".into()
+            } else {
+                on.join(", ")
+            },
+            values,
+            Outcome::of(on == [only.as_str()]),
+            format!("first falls at {} s", falls.join(" / ")),
+        )
+        .because(cause),
+    )
 }
 
 fn fig4_r0004_force(e: &Evidence) -> Option<Verdict> {
@@ -503,17 +656,55 @@ fn fig4_r0004_force(e: &Evidence) -> Option<Verdict> {
 
 fn fig5_lqr_falls(e: &Evidence) -> Option<Verdict> {
     let m = e.metrics(RunKey::Fig5LqrSat)?;
-    let ok = m.crossings.len() == FIG5_FALLS.len()
-        && m.crossings
+    let matched: Vec<bool> = FIG5_FALLS
+        .iter()
+        .map(|&t| {
+            m.crossings
+                .iter()
+                .any(|c| (c.t - t).abs() <= CROSSING_TOLERANCE)
+        })
+        .collect();
+    let at = |want: bool| -> Vec<String> {
+        FIG5_FALLS
             .iter()
-            .zip(FIG5_FALLS)
-            .all(|(c, t)| (c.t - t).abs() <= CROSSING_TOLERANCE);
-    Some(verdict(
-        format!("{} s", times(m)),
-        crossing_values(m, &FIG5_FALLS),
-        ok,
-        "the first fall comes from the start, where no input within the bounds keeps the ball on; the later ones follow the disturbances",
-    ))
+            .zip(&matched)
+            .filter(|(_, &m)| m == want)
+            .map(|(t, _)| format!("{t}"))
+            .collect()
+    };
+    let (hit, miss) = (and_list(&at(true)), and_list(&at(false)));
+    let all = m.crossings.len() == FIG5_FALLS.len() && matched.iter().all(|&m| m);
+    // Falls as claimed, some at the study's times: the violation reproduces, not every time.
+    let outcome = if all {
+        Outcome::Reproduced
+    } else if !m.crossings.is_empty() && matched.iter().any(|&m| m) {
+        Outcome::Partly
+    } else {
+        Outcome::NotReproduced
+    };
+    let why = format!(
+        "{} falls{}{}; the first fall comes from the start, where no input within the bounds keeps the ball on; the later ones follow the disturbances",
+        m.crossings.len(),
+        if hit.is_empty() {
+            String::new()
+        } else {
+            format!(", within {CROSSING_TOLERANCE} s of the study's {hit} s")
+        },
+        if miss.is_empty() {
+            String::new()
+        } else {
+            format!(", none near its {miss} s")
+        },
+    );
+    Some(
+        verdict(
+            format!("{} s", times(m)),
+            crossing_values(m, &FIG5_FALLS),
+            outcome,
+            why,
+        )
+        .because(start_cause(m)),
+    )
 }
 
 fn fig5_mpc_bounds(e: &Evidence) -> Option<Verdict> {
@@ -521,9 +712,9 @@ fn fig5_mpc_bounds(e: &Evidence) -> Option<Verdict> {
     Some(verdict(
         format!("falls at {} s", times(m)),
         crossing_values(m, &[]),
-        kept(m),
+        Outcome::of(kept(m)),
         "the first fall comes from the start, infeasible for any controller within the force bounds; the later ones follow the drone displacements at 20 s and 28 s",
-    ))
+    ).because(start_cause(m)))
 }
 
 /// The windows between fig5's disturbances (15, 20, 28 s) and the next event, s.
@@ -538,11 +729,32 @@ fn fig5_mpc_recovers_faster(e: &Evidence) -> Option<Verdict> {
             .collect()
     };
     let (sl, sm) = (settle(lqr), settle(mpc));
-    let faster = sl.iter().zip(&sm).all(|(l, m)| match (l, m) {
-        (_, None) => false,
-        (None, Some(_)) => true,
-        (Some(l), Some(m)) => m <= l,
-    });
+    // Per window: is the MPC at least as fast, and strictly faster?
+    let faster: Vec<(bool, bool)> = sl
+        .iter()
+        .zip(&sm)
+        .map(|(l, m)| match (l, m) {
+            (_, None) => (false, false),
+            (None, Some(_)) => (true, true),
+            (Some(l), Some(m)) => (m <= l, m < l),
+        })
+        .collect();
+    let outcome = if faster.iter().all(|f| f.0) {
+        Outcome::Reproduced
+    } else if faster.iter().any(|f| f.1) {
+        Outcome::Partly
+    } else {
+        Outcome::NotReproduced
+    };
+    let windows = |want: bool| -> String {
+        let w: Vec<String> = FIG5_WINDOWS
+            .iter()
+            .zip(&faster)
+            .filter(|(_, f)| f.0 == want)
+            .map(|((a, _), _)| format!("{a}"))
+            .collect();
+        and_list(&w)
+    };
     let show = |v: &[Option<Real>]| {
         v.iter()
             .map(|t| t.map_or("-".into(), |t| format!("{t:.1}")))
@@ -555,6 +767,16 @@ fn fig5_mpc_recovers_faster(e: &Evidence) -> Option<Verdict> {
             values.push(value(format!("{who} settling after {from} s"), "s", *t));
         }
     }
+    let definition =
+        "settling: |x| < 0.1 m and |z - z_ref| < 0.1 m until the next event; '-' = not settled";
+    let why = match outcome {
+        Outcome::Partly => format!(
+            "the MPC settles first after {} s, not after {} s ({definition})",
+            windows(true),
+            windows(false)
+        ),
+        _ => definition.to_string(),
+    };
     Some(verdict(
         format!(
             "settling after 15 / 20 / 28 s: MPC {} s, LQR {} s",
@@ -562,8 +784,8 @@ fn fig5_mpc_recovers_faster(e: &Evidence) -> Option<Verdict> {
             show(&sl)
         ),
         values,
-        faster,
-        "settling: |x| < 0.1 m and |z - z_ref| < 0.1 m until the next event; '-' = not settled",
+        outcome,
+        why,
     ))
 }
 
@@ -579,7 +801,7 @@ fn fig5_similar_rise(e: &Evidence) -> Option<Verdict> {
             value("MPC z1 rise after 30 s", "s", Some(tm)),
             value("LQR z1 rise after 30 s", "s", Some(tl)),
         ],
-        (tl - tm).abs() <= 0.25 * tl.max(tm),
+        Outcome::of((tl - tm).abs() <= 0.25 * tl.max(tm)),
         "rise times differ by more than 25 %",
     ))
 }
@@ -684,19 +906,35 @@ mod tests {
     fn fig3_lqr_falls_within_the_tolerance_of_1_75_s() {
         let at = |t: Real| run(10, approach(1.0), |_| 2.0, still, 0.0, &[t]);
         let yes = check(ClaimId::Fig3LqrFalls, &[(RunKey::Fig3Lqr, &at(1.9))]);
-        assert!(yes.reproduced);
+        assert_eq!(yes.outcome, Outcome::Reproduced);
         assert_eq!(yes.ours, "1.90 s");
         assert_eq!(yes.values[0].colift, Some(1.9));
-        let no = check(ClaimId::Fig3LqrFalls, &[(RunKey::Fig3Lqr, &at(0.79))]);
-        assert!(!no.reproduced);
-        assert!(
-            no.why_not.starts_with("the ball falls 0.96 s earlier"),
-            "{}",
-            no.why_not
-        );
+        assert_eq!(yes.cause, None);
         let none = run(10, approach(1.0), |_| 2.0, still, 0.0, &[]);
         let v = check(ClaimId::Fig3LqrFalls, &[(RunKey::Fig3Lqr, &none)]);
-        assert!(!v.reproduced && v.ours == "no fall");
+        assert!(v.outcome == Outcome::NotReproduced && v.ours == "no fall");
+        assert_eq!(v.cause, None);
+    }
+
+    #[test]
+    fn fig3_lqr_falls_at_another_time_is_partly_reproduced() {
+        // The violation reproduces, the time does not.
+        let early = run(10, approach(1.0), |_| 2.0, still, 0.0, &[0.79]);
+        let v = check(ClaimId::Fig3LqrFalls, &[(RunKey::Fig3Lqr, &early)]);
+        assert_eq!(v.outcome, Outcome::Partly);
+        assert!(
+            v.why
+                .starts_with("the ball leaves the beam as claimed, but 0.96 s earlier"),
+            "{}",
+            v.why
+        );
+        // Before 1.5 s: the fall comes from the start.
+        assert_eq!(v.cause, Some(Cause::InfeasibleStart));
+        let late = run(10, approach(1.0), |_| 2.0, still, 0.0, &[2.5]);
+        let v = check(ClaimId::Fig3LqrFalls, &[(RunKey::Fig3Lqr, &late)]);
+        assert_eq!(v.outcome, Outcome::Partly);
+        assert!(v.why.contains("0.75 s later"), "{}", v.why);
+        assert_eq!(v.cause, None);
     }
 
     #[test]
@@ -725,9 +963,9 @@ mod tests {
                 check(id, &runs)
             };
             let yes = with(&out);
-            assert!(yes.reproduced, "{id:?}");
+            assert_eq!(yes.outcome, Outcome::Reproduced, "{id:?}");
             assert_eq!(yes.ours, "F1 in [-40.0, -40.0] N");
-            assert!(!with(&within).reproduced, "{id:?}");
+            assert_eq!(with(&within).outcome, Outcome::NotReproduced, "{id:?}");
         }
     }
 
@@ -741,10 +979,14 @@ mod tests {
             let fell = run(5, approach(1.0), |_| 2.0, still, 0.0, &[0.74]);
             let other = run(5, approach(1.0), |_| 2.0, still, 0.0, &[]);
             let v = |r: &Run| check(id, &[(key, r), (RunKey::Fig5LqrSat, &other)]);
-            assert!(v(&kept).reproduced, "{id:?}");
+            assert_eq!(v(&kept).outcome, Outcome::Reproduced, "{id:?}");
             let no = v(&fell);
-            assert!(!no.reproduced, "{id:?}");
+            assert_eq!(no.outcome, Outcome::NotReproduced, "{id:?}");
+            assert_eq!(no.cause, Some(Cause::InfeasibleStart), "{id:?}");
             assert!(no.ours.starts_with("falls at 0.74"), "{}", no.ours);
+            // A fall after 1.5 s is not the start's.
+            let later = run(5, approach(1.0), |_| 2.0, still, 0.0, &[21.0]);
+            assert_eq!(v(&later).cause, None, "{id:?}");
         }
     }
 
@@ -763,8 +1005,8 @@ mod tests {
         let yes = v(&fast, &slow);
         // 90 % of the way: t = tau ln 10, rounded up to the sample grid.
         assert_eq!(yes.ours, "z1 90 % rise: MPC 3.60 s, LQR 1.20 s");
-        assert!(yes.reproduced);
-        assert!(!v(&slow, &fast).reproduced);
+        assert_eq!(yes.outcome, Outcome::Reproduced);
+        assert_eq!(v(&slow, &fast).outcome, Outcome::NotReproduced);
     }
 
     #[test]
@@ -780,12 +1022,17 @@ mod tests {
             .map(|&k| (k, if k == only { &kept } else { &fell }))
             .collect();
         let v = check(ClaimId::Fig4OnlyR0004, &yes);
-        assert!(v.reproduced && v.ours == "lqr-r0.004", "{}", v.ours);
+        assert!(
+            v.outcome == Outcome::Reproduced && v.ours == "lqr-r0.004",
+            "{}",
+            v.ours
+        );
         let none: Vec<(RunKey, &Run)> = FIG4.iter().map(|&k| (k, &fell)).collect();
         let v = check(ClaimId::Fig4OnlyR0004, &none);
-        assert!(!v.reproduced && v.ours == "none keeps it");
+        assert!(v.outcome == Outcome::NotReproduced && v.ours == "none keeps it");
+        assert_eq!(v.cause, Some(Cause::InfeasibleStart));
         assert_eq!(
-            v.why_not,
+            v.why,
             "first falls at 0.80 / 0.80 / 0.80 / 0.80 / 0.80 / 0.80 s"
         );
         let two: Vec<(RunKey, &Run)> = FIG4
@@ -801,7 +1048,10 @@ mod tests {
                 )
             })
             .collect();
-        assert!(!check(ClaimId::Fig4OnlyR0004, &two).reproduced);
+        let v = check(ClaimId::Fig4OnlyR0004, &two);
+        assert_eq!(v.outcome, Outcome::NotReproduced);
+        // lqr-r0.004 keeps the ball: no fall from the start to blame.
+        assert_eq!(v.cause, None);
     }
 
     #[test]
@@ -815,11 +1065,46 @@ mod tests {
             )
         };
         let yes = v(&[1.9, 21.1, 28.8]);
-        assert!(yes.reproduced);
+        assert_eq!(yes.outcome, Outcome::Reproduced);
         assert_eq!(yes.ours, "1.90, 21.10, 28.80 s");
         assert_eq!(yes.values[1].study, Some(21.0));
-        assert!(!v(&[0.72, 20.91, 29.10]).reproduced);
-        assert!(!v(&[1.75, 21.0]).reproduced);
+        // No fall near any of the study's times.
+        let no = v(&[5.0, 10.0]);
+        assert_eq!(no.outcome, Outcome::NotReproduced);
+        assert!(
+            no.why
+                .starts_with("2 falls, none near its 1.75, 21 and 29 s"),
+            "{}",
+            no.why
+        );
+        assert_eq!(v(&[]).outcome, Outcome::NotReproduced);
+    }
+
+    #[test]
+    fn fig5_lqr_falls_at_some_of_the_studys_times_is_partly_reproduced() {
+        let mpc = run(5, approach(1.0), |_| 2.0, still, 0.0, &[]);
+        let v = |falls: &[Real]| {
+            let lqr = run(5, approach(1.0), |_| 2.0, still, 0.0, falls);
+            check(
+                ClaimId::Fig5LqrFalls,
+                &[(RunKey::Fig5LqrSat, &lqr), (RunKey::Fig5Mpc, &mpc)],
+            )
+        };
+        // colift's figures on the study's model: the later falls match, the first does not.
+        let p = v(&[0.72, 20.91, 29.10]);
+        assert_eq!(p.outcome, Outcome::Partly);
+        assert!(
+            p.why.starts_with(
+                "3 falls, within 0.25 s of the study's 21 and 29 s, none near its 1.75 s"
+            ),
+            "{}",
+            p.why
+        );
+        assert_eq!(p.cause, Some(Cause::InfeasibleStart));
+        // Two of the three falls, at their times.
+        let two = v(&[1.75, 21.0]);
+        assert_eq!(two.outcome, Outcome::Partly);
+        assert_eq!(two.cause, None);
     }
 
     /// fig5-like runs: the ball at 0 and z1 at its reference except for a disturbance
@@ -850,15 +1135,36 @@ mod tests {
             )
         };
         let yes = v(&slow, &quick);
-        assert!(yes.reproduced, "{}", yes.ours);
+        assert_eq!(yes.outcome, Outcome::Reproduced, "{}", yes.ours);
         assert_eq!(
             yes.ours,
             "settling after 15 / 20 / 28 s: MPC 0.6 / 0.6 / 0.6 s, LQR 1.2 / 1.2 / 1.2 s"
         );
-        assert!(!v(&quick, &slow).reproduced);
-        // An MPC that never settles after 28 s is not faster.
+        assert_eq!(v(&quick, &slow).outcome, Outcome::NotReproduced);
+        // An MPC that never settles after 28 s, and is slower before, is not faster.
         let never = disturbed(3.0);
-        assert!(!v(&slow, &never).reproduced);
+        assert_eq!(v(&slow, &never).outcome, Outcome::NotReproduced);
+    }
+
+    #[test]
+    fn faster_after_some_disturbances_only_is_partly_reproduced() {
+        // Neither settles within the 2 s after 28 s; the MPC is faster after 15 and 20 s.
+        let (quick, slow) = (disturbed(2.5), disturbed(3.0));
+        let v = check(
+            ClaimId::Fig5MpcRecoversFaster,
+            &[(RunKey::Fig5LqrSat, &slow), (RunKey::Fig5Mpc, &quick)],
+        );
+        assert_eq!(v.outcome, Outcome::Partly, "{}", v.ours);
+        assert_eq!(
+            v.ours,
+            "settling after 15 / 20 / 28 s: MPC 2.6 / 2.6 / - s, LQR 3.0 / 3.0 / - s"
+        );
+        assert!(
+            v.why
+                .starts_with("the MPC settles first after 15 and 20 s, not after 28 s"),
+            "{}",
+            v.why
+        );
     }
 
     #[test]
@@ -886,9 +1192,9 @@ mod tests {
             )
         };
         let (a, b, c) = (step(1.0), step(1.1), step(2.0));
-        assert!(v(&a, &b).reproduced);
+        assert_eq!(v(&a, &b).outcome, Outcome::Reproduced);
         let no = v(&a, &c);
-        assert!(!no.reproduced);
+        assert_eq!(no.outcome, Outcome::NotReproduced);
         assert_eq!(
             no.ours,
             "z1 90 % rise after the 30 s step: MPC 4.80 s, LQR 2.40 s"
@@ -903,7 +1209,19 @@ mod tests {
         assert_eq!(ids, [ClaimId::Fig3LqrFalls, ClaimId::Fig3LqrForce]);
         // A reproduced claim carries no explanation; the other keeps its own.
         assert!(claims[0].reproduced && claims[0].why.is_empty());
+        assert_eq!(claims[0].verdict, Outcome::Reproduced);
         assert_eq!(claims[1].why, "F1 stays within the bounds");
+        assert!(!claims[1].reproduced && claims[1].verdict == Outcome::NotReproduced);
+        // Partly is not `reproduced` (the old boolean key).
+        let early = run(5, approach(1.0), |_| 2.0, still, 0.0, &[0.8]);
+        let claims = check_claims(&evidence(&[(RunKey::Fig3Lqr, &early)]));
+        assert_eq!(claims[0].verdict, Outcome::Partly);
+        assert!(!claims[0].reproduced);
+        assert_eq!(claims[0].cause, Some(Cause::InfeasibleStart));
+        let json = serde_json::to_value(&claims[0]).unwrap();
+        assert_eq!(json["verdict"], "partly");
+        assert_eq!(json["reproduced"], false);
+        assert_eq!(json["cause"], "infeasible-start");
         assert_eq!(claims[0].experiment, Experiment::Fig3);
     }
 

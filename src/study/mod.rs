@@ -18,7 +18,8 @@
 //! let study = reproduce(&options, &mut |_| {}).unwrap();
 //! let fig3_lqr = &study.settings[0].claims[0];
 //! assert_eq!(fig3_lqr.id.as_str(), "fig3-lqr-falls");
-//! assert!(!fig3_lqr.reproduced); // the ball falls at 0.79 s, not 1.75 s
+//! // The ball falls, as claimed, but at 0.79 s, not 1.75 s.
+//! assert_eq!(fig3_lqr.verdict, colift::study::Outcome::Partly);
 //! assert!(study.markdown().contains("## The study's claims on the study's model"));
 //! let json = serde_json::to_value(&study).unwrap(); // summary.json
 //! assert_eq!(json["settings"][0]["plant"], "paper-linear");
@@ -28,6 +29,7 @@
 //! ```
 
 mod claims;
+mod provenance;
 mod render;
 mod setup;
 mod slips;
@@ -35,12 +37,13 @@ mod sweep;
 mod timing;
 
 pub use claims::{
-    check_claims, Checker, Claim, ClaimId, ClaimValue, Evidence, RunView, Verdict, CHECKERS,
-    CROSSING_TOLERANCE,
+    check_claims, Cause, Checker, Claim, ClaimId, ClaimValue, Evidence, Outcome, RunView, Tally,
+    Verdict, CHECKERS, CROSSING_TOLERANCE, EARLY_FALL,
 };
+pub use provenance::{command_line, utc_date, Provenance, PROVENANCE_BEGIN, PROVENANCE_END};
 pub use render::{
-    claims_by_setting, claims_short, claims_table, compare_markdown, runs_table, slips_table,
-    TIMING_BEGIN, TIMING_END,
+    claims_by_setting, claims_short, claims_table, compare_markdown, describe, runs_table,
+    slips_table, summary_markdown, tally_table, verdicts_by_setting, TIMING_BEGIN, TIMING_END,
 };
 pub use setup::{BoundSetUp, MpcSetUp, SetUp, StateValue, Weights};
 pub use slips::{slip_effects, SlipEffect, SLIP_CASES};
@@ -387,16 +390,43 @@ impl SettingResult {
     }
 }
 
+/// One setting's verdicts, counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct SettingTally {
+    /// The plant.
+    pub plant: PlantKind,
+    /// The design model.
+    pub design: Variant,
+    /// The counts.
+    #[serde(flatten)]
+    pub tally: Tally,
+}
+
+impl SettingTally {
+    /// The verdicts of one setting's claims, counted.
+    pub fn of(set: &SettingResult) -> SettingTally {
+        SettingTally {
+            plant: set.plant,
+            design: set.design,
+            tally: Tally::of(&set.claims),
+        }
+    }
+}
+
 /// The study, reproduced: `summary.json` is its serde form, `REPORT.md` its
 /// [`Study::markdown`].
 #[derive(Debug, Clone, Serialize)]
 pub struct Study {
     /// colift's version.
     pub colift_version: &'static str,
+    /// Version, commit, compiler, command line and date (they differ between runs).
+    pub provenance: Provenance,
     /// The set-up, read from the scenarios.
     pub setup: SetUp,
     /// Every setting's runs and claims.
     pub settings: Vec<SettingResult>,
+    /// The verdicts counted, per setting (in `settings`' order).
+    pub summary: Vec<SettingTally>,
     /// The effect of each slip alone (empty if not measured).
     pub slips: Vec<SlipEffect>,
     /// The figure files, relative to the output folder (PNG; an SVG beside each).
@@ -494,8 +524,11 @@ pub fn reproduce(
             Experiment::ALL.map(|e| format!("figures/{}.png", s.setting().figure_stem(e)))
         })
         .collect();
+    let summary = settings.iter().map(SettingTally::of).collect();
     Ok(Study {
+        summary,
         colift_version: env!("CARGO_PKG_VERSION"),
+        provenance: Provenance::current(),
         setup: SetUp::of(&Experiment::Fig3.scenario()?, &Experiment::Fig4.scenario()?),
         settings,
         slips,

@@ -28,6 +28,119 @@ fn model_prints_matrices_and_eigenvalues() {
     }
 }
 
+/// The matrix under `"key"` of a JSON text, its numbers read by `str::parse::<f64>` (correctly
+/// rounded, unlike a best-effort JSON float parser), as rows.
+fn json_matrix(text: &str, key: &str) -> Vec<Vec<f64>> {
+    let start = text.find(&format!("\"{key}\":")).expect("key") + key.len() + 3;
+    let rest = &text[start..];
+    let (mut depth, mut end) = (0, 0);
+    for (i, c) in rest.char_indices() {
+        match c {
+            '[' => depth += 1,
+            ']' => {
+                depth -= 1;
+                if depth == 0 {
+                    end = i;
+                    break;
+                }
+            }
+            _ => {}
+        }
+    }
+    rest[..end]
+        .split(']')
+        .map(|row| {
+            row.split(|c: char| c == ',' || c == '[' || c.is_whitespace())
+                .filter(|t| !t.is_empty())
+                .map(|t| t.parse::<f64>().expect("a number"))
+                .collect::<Vec<_>>()
+        })
+        .filter(|r| !r.is_empty())
+        .collect()
+}
+
+fn assert_bits(name: &str, got: &[Vec<f64>], want: &nalgebra::DMatrix<f64>) {
+    assert_eq!(
+        (got.len(), got[0].len()),
+        (want.nrows(), want.ncols()),
+        "{name}"
+    );
+    for (i, row) in got.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            assert_eq!(
+                v.to_bits(),
+                want[(i, j)].to_bits(),
+                "{name}[{i}][{j}]: {v} vs {}",
+                want[(i, j)]
+            );
+        }
+    }
+}
+
+#[test]
+fn model_json_has_the_librarys_matrices_to_the_bit() {
+    use colift::model::{paper_linear, Params};
+    let o = colift(&["model", "--json", "--ts", "0.1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).expect("model --json parses");
+    let sys = paper_linear(&Params::study()).unwrap();
+    let d = colift::lti::c2d(&sys, 0.1).unwrap();
+    assert_bits("a_sys", &json_matrix(&text, "a_sys"), &sys.a);
+    assert_bits("b_sys", &json_matrix(&text, "b_sys"), &sys.b);
+    assert_bits("a_d", &json_matrix(&text, "a_d"), &d.a);
+    assert_bits("b_d", &json_matrix(&text, "b_d"), &d.b);
+    assert_eq!(v["ts"], 0.1);
+    assert_eq!(v["states"].as_array().unwrap().len(), 10);
+    assert_eq!(v["controllability_rank"], 8);
+    // The two uncontrollable modes: a stable complex pair, the cables' common swing.
+    let modes = v["uncontrollable_modes_sys"].as_array().unwrap();
+    assert_eq!(modes.len(), 2, "{modes:?}");
+    for m in modes {
+        assert_eq!(m["stable"], true);
+        assert!(m["eigenvalue"]["re"].as_f64().unwrap() < 0.0);
+        let dom: Vec<&str> = m["dominant_states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap())
+            .collect();
+        assert!(dom.contains(&"phi1") && dom.contains(&"phi2"), "{dom:?}");
+    }
+    assert_eq!(v["uncontrollable_modes_d"].as_array().unwrap().len(), 2);
+    assert_eq!(v["stabilizable"], true);
+    // The text form says so too.
+    let o = colift(&["model"]);
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("Uncontrollable modes (PBH test"), "{s}");
+    assert!(
+        s.contains("l = -0.2500 + 3.8756i (and its conjugate): stable (Re l < 0)"),
+        "{s}"
+    );
+    assert!(s.contains("the model is stabilizable"), "{s}");
+}
+
+#[test]
+fn lqr_json_gain_is_the_librarys() {
+    use colift::model::{paper_linear, Params};
+    let o = colift(&["lqr", "--json", "--r", "0.001"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).expect("lqr --json parses");
+    let d = colift::lti::c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let lqr = colift::control::dlqr(
+        &d,
+        &nalgebra::DMatrix::identity(10, 10),
+        &(nalgebra::DMatrix::identity(2, 2) * 0.001),
+    )
+    .unwrap();
+    assert_bits("k", &json_matrix(&text, "k"), &lqr.k);
+    assert_bits("p", &json_matrix(&text, "p"), &lqr.p);
+    assert_eq!(v["r"], 0.001);
+    assert_eq!(v["closed_loop_poles"].as_array().unwrap().len(), 10);
+    assert!(v["riccati_residual"].as_f64().unwrap() < 1e-10);
+}
+
 #[test]
 fn lqr_prints_gain_poles_and_residual() {
     let o = colift(&["lqr", "--r", "0.004"]);
@@ -120,10 +233,30 @@ fn compare_checks_every_claim_in_every_setting() {
         "exact/paper",
         "exact/exact",
         "falls at 1.75 s",
+        "## Summary",
         "## Consistent starts",
     ] {
         assert!(md.contains(needle), "missing {needle}");
     }
+    // The terminal shows claim ids and verdicts in a bounded table; the statements are in
+    // compare.md.
+    let out = String::from_utf8_lossy(&o.stdout);
+    let claims = out.split("\n\n").nth(1).expect("the claims table");
+    assert!(claims.contains("fig5-mpc-recovers-faster"), "{claims}");
+    assert!(
+        !out.contains("the MPC keeps the bounds throughout"),
+        "{out}"
+    );
+    assert!(md.contains("the MPC keeps the bounds throughout"));
+    for line in claims.lines() {
+        assert!(
+            line.chars().count() <= 100,
+            "{} wide: {line}",
+            line.chars().count()
+        );
+    }
+    assert_eq!(claims.lines().count(), 2 + 10, "{claims}");
+    assert!(out.lines().all(|l| l.chars().count() <= 140), "{out}");
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("compare/compare.json")).unwrap())
             .unwrap();
