@@ -354,7 +354,7 @@ pub struct UncontrollableMode {
     pub residual: Real,
 }
 
-/// Relative tolerance of [`uncontrollable_modes`]: a singular value of `[A - l I, B]` below
+/// Relative tolerance of [`ContinuousSs::uncontrollable_modes`] (and the discrete one): a singular value of `[A - l I, B]` below
 /// this times `max(1, sigma_max([A, B]))` counts as zero. Loose against round-off on purpose:
 /// a computed eigenvalue of multiplicity two carries an error near `sqrt(eps)`.
 pub const PBH_TOLERANCE: Real = 1e-7;

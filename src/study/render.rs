@@ -234,11 +234,17 @@ pub fn summary_markdown(settings: &[SettingResult]) -> String {
                 (crate::Real::INFINITY, crate::Real::NEG_INFINITY),
                 |(a, b), &t| (a.min(t), b.max(t)),
             );
-            format!(
-                " ({} of the setting's {} runs fall first at {lo:.2}-{hi:.2} s)",
-                falls.len(),
-                first.runs.len()
-            )
+            let n = first.runs.len();
+            let who = if falls.len() == n {
+                format!("all {n} runs of `{}`", first.setting().name())
+            } else {
+                format!(
+                    "{} of the {n} runs of `{}`",
+                    falls.len(),
+                    first.setting().name()
+                )
+            };
+            format!(" ({who} fall first at {lo:.2}-{hi:.2} s)")
         };
         s.push_str(&format!(
             "\n**Why, for {} of the {} claims not fully reproduced** ({}): {}{range}.\n\n",
@@ -278,14 +284,48 @@ pub fn summary_markdown(settings: &[SettingResult]) -> String {
             ));
         }
     }
+    // Same verdict, but colift's finding differs in more than its numbers.
+    let words = |t: &str| -> String {
+        t.chars()
+            .filter(|c| !(c.is_ascii_digit() || *c == '.' || *c == '-'))
+            .collect()
+    };
+    let mut changed = vec![];
+    for c in &first.claims {
+        let other: Vec<String> = settings[1..]
+            .iter()
+            .filter_map(|set| {
+                let d = set.claims.iter().find(|d| d.id == c.id)?;
+                (d.verdict == c.verdict && words(&d.ours) != words(&c.ours))
+                    .then(|| format!("{} on `{}`", d.ours, set.setting().name()))
+            })
+            .collect();
+        if !other.is_empty() {
+            changed.push(format!(
+                "`{}`: {} on `{}`, {}",
+                c.id.as_str(),
+                c.ours,
+                first.setting().name(),
+                other.join(", ")
+            ));
+        }
+    }
     if settings.len() > 1 {
         s.push('\n');
         if differ.is_empty() {
-            s.push_str("On the exact plant, with either design, every verdict is the same (the figures differ: see below).\n");
+            s.push_str("In the other settings every verdict is the same");
         } else {
             s.push_str(&format!(
-                "The verdicts that differ between settings: {}.\n",
+                "The verdicts that differ between settings: {}",
                 differ.join("; ")
+            ));
+        }
+        if changed.is_empty() {
+            s.push_str(" (the figures differ: see below).\n");
+        } else {
+            s.push_str(&format!(
+                "; a finding that changes within the same verdict: {}.\n",
+                changed.join("; ")
             ));
         }
     }
@@ -729,12 +769,24 @@ mod tests {
             "{s}"
         );
         assert!(
-            s.contains("The verdicts that differ between settings: `fig3-lqr-falls` (partly on `paper-linear/paper`, yes on `exact/paper`)."),
+            s.contains("The verdicts that differ between settings: `fig3-lqr-falls` (partly on `paper-linear/paper`, yes on `exact/paper`) (the figures differ: see below)."),
             "{s}"
         );
         // The same verdicts everywhere are said so.
         let same = summary_markdown(&[study.clone(), study.clone()]);
-        assert!(same.contains("every verdict is the same"), "{same}");
+        assert!(
+            same.contains("In the other settings every verdict is the same (the figures"),
+            "{same}"
+        );
+        // A finding that changes in words, not numbers, is named.
+        let mut kept = study.clone();
+        kept.plant = PlantKind::Exact;
+        kept.claims[2].ours = "lqr-r0.001".into();
+        let changed = summary_markdown(&[study.clone(), kept]);
+        assert!(
+            changed.contains("; a finding that changes within the same verdict: `fig3-mpc-bounds`: o on `paper-linear/paper`, lqr-r0.001 on `exact/paper`."),
+            "{changed}"
+        );
         // The counts are the typed tally's.
         let t = Tally::of(&study.claims);
         assert_eq!(
