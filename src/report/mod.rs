@@ -5,13 +5,19 @@
 mod metrics;
 pub mod output;
 #[cfg(feature = "plot")]
+pub mod figure;
+#[cfg(feature = "plot")]
 mod plot;
+#[cfg(feature = "plot")]
+mod vector;
 mod response;
 mod table;
 
 pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats, INPUT_BOUND_TOLERANCE};
 #[cfg(feature = "plot")]
-pub use plot::{write_figure, Figure, PlotError, FIGURE_SIZE};
+pub use figure::{FigureData, FigureRun, FigureSpec, RunTable};
+#[cfg(feature = "plot")]
+pub use plot::{figure_size, render, tick, write_figure, Format, PlotError, FIGURE_SIZE};
 pub use response::{rise_time, settling_time};
 pub use table::{metric_cells, run_columns, Table};
 

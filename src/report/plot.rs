@@ -1,59 +1,67 @@
-//! Figures shaped like the study's (plotters, PNG and SVG): (a) the ball position with the
-//! beam ends `+/-L`, (b), (c) the altitudes with their references, (d), (e) the lift
-//! deviations with their bounds; every run of an experiment overlaid, events marked.
+//! Drawing a [`FigureData`] with plotters: PNG (bitmap), SVG and PDF (the vector backend
+//! of [`super::vector`], text as glyph outlines of the embedded typeface, DejaVu Sans).
+//! One drawing routine serves the three formats, so they show the same figure.
 
+use super::figure::{Dash, FigureData, Panel, Rgb};
+use super::vector::{Drawing, VectorBackend};
 use super::write_atomic;
-use crate::control::InputBounds;
-use crate::model::{Quantity, StateLayout};
-use crate::sim::Run;
 use crate::Real;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-/// Pixel size of every figure.
-pub const FIGURE_SIZE: (u32, u32) = (1200, 1000);
+/// Width of every figure, px.
+pub const FIGURE_WIDTH: u32 = 1200;
+/// Height of the title band, px.
+const TITLE_HEIGHT: u32 = 72;
+/// Height of the first row (the ball), px.
+const FIRST_ROW: u32 = 340;
+/// Height of every further row, px.
+const ROW: u32 = 250;
 
-/// Ball positions beyond this many half lengths are clipped (the ball keeps its course after
-/// it leaves the beam; the interesting part is near the beam).
-const BALL_CLIP: Real = 2.5;
+/// Pixel size of a figure of the usual five rows (ball, altitudes, forces, cable angles,
+/// tilt); [`figure_size`] gives any figure's.
+pub const FIGURE_SIZE: (u32, u32) = (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + 4 * ROW);
 
-/// What one figure shows.
-pub struct Figure<'a> {
-    /// Title above the panels.
-    pub title: String,
-    /// State layout of the runs.
-    pub layout: StateLayout,
-    /// Half beam length `L`, m.
-    pub half_length: Real,
-    /// Input bounds, N.
-    pub bounds: &'a InputBounds,
-    /// The runs, with their legend labels.
-    pub runs: Vec<(&'a str, &'a Run)>,
-    /// Times of the events, s (dashed vertical lines).
-    pub events: Vec<Real>,
+/// Pixel size of `fig`.
+pub fn figure_size(fig: &FigureData) -> (u32, u32) {
+    let rows = fig.rows.len().max(1) as u32;
+    (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + (rows - 1) * ROW)
 }
 
-/// Line colours of the runs, in order.
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
+/// A file format of a figure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Bitmap.
+    Png,
+    /// Vector, text as outlines.
+    Svg,
+    /// Vector, one page, text as outlines.
+    Pdf,
+}
+
+impl Format {
+    /// The file extension.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Png => "png",
+            Format::Svg => "svg",
+            Format::Pdf => "pdf",
+        }
+    }
+}
+
+/// The figures' typeface.
+fn font() -> &'static [u8] {
+    dejavu::sans::regular()
+}
 
 fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font bytes are a valid TrueType file shipped with the crate.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, font());
     });
 }
 
@@ -62,141 +70,152 @@ fn register_font() {
 #[error("figure: {0}")]
 pub struct PlotError(String);
 
+impl From<super::figure::FigureError> for PlotError {
+    fn from(e: super::figure::FigureError) -> Self {
+        PlotError(e.to_string())
+    }
+}
+
 fn failed<E: std::fmt::Debug>(e: E) -> PlotError {
     PlotError(format!("{e:?}"))
 }
 
-/// Writes `<stem>.png` and `<stem>.svg` (each atomically); returns their paths.
-pub fn write_figure(stem: &Path, fig: &Figure) -> Result<Vec<PathBuf>, PlotError> {
+/// `fig` in `format`, as the bytes of the file.
+pub fn render(fig: &FigureData, format: Format) -> Result<Vec<u8>, PlotError> {
     register_font();
-    let (w, h) = FIGURE_SIZE;
-    let mut pixels = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut pixels, (w, h)).into_drawing_area();
-        draw(&root, fig)?;
-        root.present().map_err(failed)?;
-    }
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
-        draw(&root, fig)?;
-        root.present().map_err(failed)?;
-    }
-    let image = image::RgbImage::from_raw(w, h, pixels)
-        .ok_or_else(|| failed("pixel buffer of the wrong size"))?;
-    let mut png = std::io::Cursor::new(Vec::new());
-    image
-        .write_to(&mut png, image::ImageFormat::Png)
-        .map_err(failed)?;
-    let paths = [stem.with_extension("png"), stem.with_extension("svg")];
-    write_atomic(&paths[0], png.get_ref()).map_err(failed)?;
-    write_atomic(&paths[1], svg.as_bytes()).map_err(failed)?;
-    Ok(paths.to_vec())
-}
-
-/// One panel: a caption, axis names, series `(label, colour, points)`, dashed guide lines
-/// (horizontal at the given values) and the event times.
-struct Panel<'a> {
-    caption: String,
-    /// Whether the runs' legend is drawn here (once per figure, in panel (a)).
-    legend: bool,
-    y_desc: String,
-    series: Vec<(&'a str, RGBColor, Vec<(Real, Real)>)>,
-    guides: Vec<Real>,
-    references: Vec<Vec<(Real, Real)>>,
-}
-
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), PlotError> {
-    root.fill(&WHITE).map_err(failed)?;
-    let root = root
-        .titled(&fig.title, ("sans-serif", 24))
-        .map_err(failed)?;
-    let rows = root.split_evenly((3, 1));
-    let n = fig.layout.n_drones;
-    let t_end = fig
-        .runs
-        .iter()
-        .map(|(_, r)| r.final_time)
-        .fold(0.0, Real::max)
-        .max(1e-9);
-    let ball = fig.layout.position(Quantity::BallPosition);
-    let l = fig.half_length;
-    let colour = |i: usize| PALETTE[i % PALETTE.len()];
-    let held = |r: &Run, j: usize| {
-        let ts = r.samples.get(1).map_or(t_end, |s| s.t) - r.samples.first().map_or(0.0, |s| s.t);
-        r.samples
-            .iter()
-            .flat_map(|s| [(s.t, s.u[j]), (s.t + ts, s.u[j])])
-            .collect::<Vec<_>>()
-    };
-    let mut panels: Vec<Panel> = vec![Panel {
-        caption: "(a) ball position".into(),
-        legend: true,
-        y_desc: "x [m]".into(),
-        series: fig
-            .runs
-            .iter()
-            .enumerate()
-            .map(|(i, (label, r))| {
-                let pts = r
-                    .samples
-                    .iter()
-                    .map(|s| (s.t, s.x[ball].clamp(-BALL_CLIP * l, BALL_CLIP * l)))
-                    .collect();
-                (*label, colour(i), pts)
+    let (w, h) = figure_size(fig);
+    match format {
+        Format::Png => {
+            let mut pixels = vec![0u8; (w * h * 3) as usize];
+            {
+                let root = BitMapBackend::with_buffer(&mut pixels, (w, h)).into_drawing_area();
+                draw(&root, fig)?;
+                root.present().map_err(failed)?;
+            }
+            let image = image::RgbImage::from_raw(w, h, pixels)
+                .ok_or_else(|| failed("pixel buffer of the wrong size"))?;
+            let mut png = std::io::Cursor::new(Vec::new());
+            image
+                .write_to(&mut png, image::ImageFormat::Png)
+                .map_err(failed)?;
+            Ok(png.into_inner())
+        }
+        Format::Svg | Format::Pdf => {
+            let mut drawing = Drawing::new((w, h), font()).map_err(failed)?;
+            {
+                let root = VectorBackend::new(&mut drawing).into_drawing_area();
+                draw(&root, fig)?;
+                root.present().map_err(failed)?;
+            }
+            Ok(match format {
+                Format::Svg => drawing.svg().into_bytes(),
+                _ => drawing.pdf(),
             })
-            .collect(),
-        guides: vec![-l, l],
-        references: vec![],
-    }];
-    let letter = |k: usize| (b'b' + k as u8) as char;
-    for i in 0..n {
-        let k = fig.layout.position(Quantity::Altitude(i));
-        panels.push(Panel {
-            caption: format!("({}) altitude of drone {}", letter(i), i + 1),
-            legend: false,
-            y_desc: format!("z{} [m]", i + 1),
-            series: fig
-                .runs
-                .iter()
-                .enumerate()
-                .map(|(c, (label, r))| {
-                    (
-                        *label,
-                        colour(c),
-                        r.samples.iter().map(|s| (s.t, s.x[k])).collect(),
-                    )
-                })
-                .collect(),
-            guides: vec![],
-            references: fig
-                .runs
-                .first()
-                .map(|(_, r)| r.samples.iter().map(|s| (s.t, s.x_ref[k])).collect())
-                .into_iter()
-                .collect(),
-        });
+        }
     }
-    for j in 0..n {
-        panels.push(Panel {
-            caption: format!("({}) lift deviation of drone {}", letter(n + j), j + 1),
-            legend: false,
-            y_desc: format!("F{} [N]", j + 1),
-            series: fig
-                .runs
-                .iter()
-                .enumerate()
-                .map(|(c, (label, r))| (*label, colour(c), held(r, j)))
-                .collect(),
-            guides: vec![fig.bounds.lower[j], fig.bounds.upper[j]],
-            references: vec![],
-        });
+}
+
+/// Writes `<stem>.<ext>` for every format (each atomically); returns their paths.
+pub fn write_figure(
+    stem: &Path,
+    fig: &FigureData,
+    formats: &[Format],
+) -> Result<Vec<PathBuf>, PlotError> {
+    let mut paths = vec![];
+    for &f in formats {
+        let bytes = render(fig, f)?;
+        let mut name = stem.as_os_str().to_owned();
+        name.push(".");
+        name.push(f.extension());
+        let path = PathBuf::from(name);
+        write_atomic(&path, &bytes).map_err(failed)?;
+        paths.push(path);
     }
-    let mut areas = vec![rows[0].clone()];
-    areas.extend(rows[1].split_evenly((1, n)));
-    areas.extend(rows[2].split_evenly((1, n)));
-    for (area, panel) in areas.iter().zip(&panels) {
-        draw_panel(area, panel, t_end, &fig.events)?;
+    Ok(paths)
+}
+
+fn rgb((r, g, b): Rgb) -> RGBColor {
+    RGBColor(r, g, b)
+}
+
+/// A tick label without useless decimals: the value rounded to 6 significant decimals in
+/// its shortest form (`5`, `0.5`, `-35`, not `5.0` or `0.30000000000000004`).
+pub fn tick(v: Real) -> String {
+    let scale = 10f64.powi(6 - v.abs().max(1e-12).log10().floor() as i32);
+    let r = (v * scale).round() / scale;
+    if r == 0.0 {
+        "0".into()
+    } else {
+        format!("{r}")
+    }
+}
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> Result<(), PlotError> {
+    root.fill(&WHITE).map_err(failed)?;
+    let (w, h) = root.dim_in_pixel();
+    let (title, body) = root.split_vertically(TITLE_HEIGHT);
+    title
+        .draw(&Text::new(
+            fig.title.as_str(),
+            ((w / 2) as i32, 20),
+            ("sans-serif", 22)
+                .into_font()
+                .color(&BLACK)
+                .pos(plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Center,
+                )),
+        ))
+        .map_err(failed)?;
+    // The legend, centred under the title: a sample of each line, then its label.
+    let font = ("sans-serif", 14).into_font();
+    let widths: Vec<i32> = fig
+        .legend
+        .iter()
+        .map(|(label, _)| {
+            let (tw, _) = title.estimate_text_size(label, &TextStyle::from(font.clone())).unwrap_or((0, 0));
+            34 + tw as i32 + 22
+        })
+        .collect();
+    let mut x = (w as i32 - widths.iter().sum::<i32>()) / 2;
+    let y = 52;
+    for ((label, style), width) in fig.legend.iter().zip(&widths) {
+        let c = rgb(style.colour);
+        let segments: Vec<(i32, i32)> = match style.dash {
+            Dash::Solid => vec![(0, 28)],
+            Dash::Dashed => vec![(0, 10), (16, 28)],
+            Dash::Dotted => vec![(0, 3), (8, 11), (16, 19), (24, 27)],
+        };
+        for (a, b) in segments {
+            title
+                .draw(&PathElement::new(
+                    vec![(x + a, y), (x + b, y)],
+                    c.stroke_width(style.width),
+                ))
+                .map_err(failed)?;
+        }
+        title
+            .draw(&Text::new(
+                label.as_str(),
+                (x + 34, y),
+                font.color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Left,
+                    plotters::style::text_anchor::VPos::Center,
+                )),
+            ))
+            .map_err(failed)?;
+        x += width;
+    }
+    let mut rest = body;
+    let _ = h;
+    for (r, row) in fig.rows.iter().enumerate() {
+        let height = if r == 0 { FIRST_ROW } else { ROW };
+        let (this, below) = rest.split_vertically(height);
+        rest = below;
+        let cells = this.split_evenly((1, row.len().max(1)));
+        for (area, panel) in cells.iter().zip(row) {
+            draw_panel(area, panel, fig)?;
+        }
     }
     Ok(())
 }
@@ -204,95 +223,164 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
-    t_end: Real,
-    events: &[Real],
+    fig: &FigureData,
 ) -> Result<(), PlotError> {
+    let (t0, t1) = fig.t_range;
     let values = p
         .series
         .iter()
-        .flat_map(|(_, _, pts)| pts.iter().map(|q| q.1))
-        .chain(p.guides.iter().copied())
-        .chain(p.references.iter().flatten().map(|q| q.1))
+        .flat_map(|s| s.points.iter().map(|q| q.1))
+        .chain(p.guides.iter().map(|g| g.value))
+        .chain(p.markers.iter().map(|m| m.y))
         .filter(|v| v.is_finite());
-    let (lo, hi) = values.fold((Real::INFINITY, Real::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
+    let (lo, hi) = match p.y_range {
+        Some(r) => r,
+        None => values.fold((Real::INFINITY, Real::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        }),
+    };
     let (lo, hi) = if lo < hi {
         (lo, hi)
-    } else {
+    } else if lo.is_finite() {
         (lo - 1.0, lo + 1.0)
+    } else {
+        (-1.0, 1.0)
     };
-    let pad = 0.06 * (hi - lo);
+    // Room above for the legend and the event labels.
+    let top_room = if p.event_labels { 0.30 } else { 0.08 };
+    let bottom_room = if p.guides.is_empty() { 0.06 } else { 0.12 };
+    let (ylo, yhi) = (lo - bottom_room * (hi - lo), hi + top_room * (hi - lo));
     let mut chart = ChartBuilder::on(area)
-        .caption(&p.caption, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
-        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+        .caption(&p.caption, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(34)
+        .y_label_area_size(58)
+        .build_cartesian_2d(t0..t1, ylo..yhi)
         .map_err(failed)?;
     chart
         .configure_mesh()
         .x_desc("t [s]")
-        .y_desc(p.y_desc.as_str())
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 15))
+        .y_desc(p.y_label.as_str())
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .x_labels(8)
+        .y_labels(6)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
         .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(RGBColor(225, 225, 225))
         .draw()
         .map_err(failed)?;
-    let grey = RGBColor(110, 110, 110);
-    for &g in &p.guides {
+    for s in &p.shades {
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(s.from, ylo), (s.to, yhi)],
+                rgb(s.colour).mix(0.10).filled(),
+            )))
+            .map_err(failed)?;
+    }
+    let grey = RGBColor(120, 120, 120);
+    let event_grey = RGBColor(150, 150, 150);
+    // Event lines, with labels staggered so neighbours do not overlap.
+    let mut levels: Vec<i32> = vec![];
+    for e in &fig.events {
         chart
             .draw_series(DashedLineSeries::new(
-                [(0.0, g), (t_end, g)],
+                [(e.t, ylo), (e.t, yhi)],
+                4,
+                4,
+                event_grey.stroke_width(1),
+            ))
+            .map_err(failed)?;
+        if p.event_labels {
+            let (x, _) = chart.backend_coord(&(e.t, yhi));
+            let text = format!("{} s: {}", tick(e.t), e.label);
+            let width = (text.chars().count() as i32) * 7 + 8;
+            let level = match levels.iter().position(|&right| right < x) {
+                Some(i) => i,
+                None => {
+                    levels.push(i32::MIN);
+                    levels.len() - 1
+                }
+            };
+            levels[level] = x + width;
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((e.t, yhi))
+                        + Text::new(text, (3, 3 + 15 * level as i32), ("sans-serif", 12).into_font().color(&RGBColor(70, 70, 70))),
+                ))
+                .map_err(failed)?;
+        }
+    }
+    for g in &p.guides {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(t0, g.value), (t1, g.value)],
                 8,
                 5,
                 grey.stroke_width(1),
             ))
             .map_err(failed)?;
-    }
-    for &t in events {
+        let above = g.value >= 0.0;
         chart
-            .draw_series(DashedLineSeries::new(
-                [(t, lo - pad), (t, hi + pad)],
-                4,
-                4,
-                RGBColor(160, 160, 160).stroke_width(1),
+            .draw_series(std::iter::once(
+                EmptyElement::at((t1, g.value))
+                    + Text::new(
+                        g.label.clone(),
+                        (-4, if above { -16 } else { 3 }),
+                        ("sans-serif", 12)
+                            .into_font()
+                            .color(&RGBColor(80, 80, 80))
+                            .pos(plotters::style::text_anchor::Pos::new(
+                                plotters::style::text_anchor::HPos::Right,
+                                plotters::style::text_anchor::VPos::Top,
+                            )),
+                    ),
             ))
             .map_err(failed)?;
     }
-    for r in &p.references {
-        chart
-            .draw_series(DashedLineSeries::new(
-                r.iter().copied(),
-                10,
-                5,
-                BLACK.stroke_width(2),
-            ))
-            .map_err(failed)?
-            .label("reference")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-    }
-    for (label, colour, pts) in &p.series {
-        let c = *colour;
-        let drawn = chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
-            .map_err(failed)?;
-        if p.legend {
-            drawn.label(*label).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-            });
+    for s in &p.series {
+        let style = s.style;
+        let stroke = rgb(style.colour).stroke_width(style.width);
+        let pts = s.points.iter().copied();
+        match style.dash {
+            Dash::Solid => chart.draw_series(LineSeries::new(pts, stroke)),
+            Dash::Dashed => chart.draw_series(DashedLineSeries::new(pts, 10, 6, stroke)),
+            Dash::Dotted => chart.draw_series(DashedLineSeries::new(pts, 2, 4, stroke)),
         }
-    }
-    if !p.legend && p.references.is_empty() {
-        return Ok(());
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(grey)
-        .draw()
         .map_err(failed)?;
+    }
+    for (i, m) in p.markers.iter().enumerate() {
+        let c = rgb(m.colour);
+        let above = m.y >= 0.0;
+        // Labels of markers close in time alternate in height.
+        let dy = if above { -18 - 13 * (i as i32 % 2) } else { 6 + 13 * (i as i32 % 2) };
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((m.t, m.y))
+                    + Circle::new((0, 0), 5, c.filled())
+                    + Circle::new((0, 0), 5, BLACK.stroke_width(1))
+                    + Text::new(
+                        m.label.clone(),
+                        (6, dy),
+                        ("sans-serif", 12).into_font().color(&c),
+                    ),
+            ))
+            .map_err(failed)?;
+    }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_carry_no_useless_decimals() {
+        assert_eq!(tick(5.0), "5");
+        assert_eq!(tick(0.30000000000000004), "0.3");
+        assert_eq!(tick(-35.0), "-35");
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(12.5), "12.5");
+    }
 }

@@ -558,37 +558,42 @@ impl Study {
                 progress(Progress {
                     message: format!("figure {stem}"),
                 });
-                let runs: Vec<(&str, &Run)> = set
-                    .runs_of(*experiment)
-                    .map(|r| (r.run.as_str(), &r.trajectory))
+                use crate::report::{FigureData, FigureRun, FigureSpec, Format, RunTable};
+                let runs: Vec<&RunResult> = set.runs_of(*experiment).collect();
+                let tables: Vec<RunTable> = runs
+                    .iter()
+                    .map(|r| RunTable::of_run(sc.layout(), &r.trajectory))
                     .collect();
-                let fig = crate::report::Figure {
-                    title: format!(
-                        "{}: plant {}, controllers designed on the {} model",
-                        sc.name,
-                        set.plant.name(),
-                        design_name(set.design)
-                    ),
-                    layout: sc.layout(),
-                    half_length: sc.params.half_length,
-                    bounds: &sc.input_bounds,
-                    runs,
-                    events: event_times(sc),
-                };
-                crate::report::write_figure(&out.join("figures").join(&stem), &fig)?;
+                let mut figure_runs = vec![];
+                for (r, table) in runs.iter().zip(&tables) {
+                    let Some(spec) = sc.runs.iter().find(|s| s.label == r.run) else {
+                        continue;
+                    };
+                    figure_runs.push(FigureRun {
+                        label: r.run.as_str(),
+                        controller: &spec.controller,
+                        table,
+                        crossings: Some(&r.trajectory.crossings),
+                    });
+                }
+                let fig = FigureData::build(&FigureSpec {
+                    title: crate::report::figure::title_of(sc),
+                    scenario: sc,
+                    runs: figure_runs,
+                    range: None,
+                })
+                .map_err(|e| crate::report::PlotError::from(e))?;
+                crate::report::write_figure(
+                    &out.join("figures").join(&stem),
+                    &fig,
+                    &[Format::Png, Format::Svg],
+                )?;
             }
         }
         Ok(())
     }
 }
 
-/// Distinct times of a scenario's events.
-#[cfg(feature = "plot")]
-fn event_times(sc: &Scenario) -> Vec<crate::Real> {
-    let mut t: Vec<crate::Real> = sc.events.iter().map(|e| e.t).collect();
-    t.dedup();
-    t
-}
 
 #[cfg(test)]
 mod tests {
