@@ -5,6 +5,8 @@
 //! another process is writing), 1 internal failure, 130 / 143 interrupted by SIGINT / SIGTERM
 //! (temporary files and staging folders removed).
 
+mod plot;
+mod progress;
 mod study;
 mod values;
 
@@ -79,6 +81,9 @@ enum Command {
         #[arg(long)]
         allow_large: bool,
     },
+    /// Re-draw the figure of a run folder (simulate's or reproduce's), over a time range,
+    /// as PNG, SVG or PDF.
+    Plot(plot::PlotArgs),
     /// Scenario files: print a built-in as a file, or check a file.
     Scenario {
         #[command(subcommand)]
@@ -350,6 +355,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 .map_err(|e| flag_error(e, &setup, &softening))?;
             simulate(&sc, prepared, &out)
         }
+        Command::Plot(args) => plot::plot(&args),
         Command::Scenario { action } => match action {
             ScenarioAction::Show { name } => {
                 print!(
@@ -785,8 +791,11 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     let mut table = Table::new(columns);
     let mut runs = vec![];
     let mut messages = vec![];
+    let steps = colift::sim::step_count(scenario.duration, scenario.ts) as u64;
+    let mut bar = progress::StepProgress::new(steps * scenario.runs.len() as u64, &scenario.name);
     for (spec, controller) in scenario.runs.iter().zip(&mut controllers) {
         let label = spec.label.as_str();
+        bar.run(label);
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
         let mut csv = CsvWriter::new(file, layout, scenario.ts).map_err(internal)?;
@@ -795,7 +804,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
         let mut hard = HardFeasibility::default();
         let run = scenario.run_observed(
             controller.as_mut(),
-            &mut [&mut csv, &mut metrics, &mut timing, &mut hard],
+            &mut [&mut csv, &mut metrics, &mut timing, &mut hard, &mut bar],
         )?;
         csv.into_inner()
             .map_err(internal)?
@@ -830,6 +839,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
             timing: timing.stats(),
         });
     }
+    bar.finish();
     write_json(
         &dir.join("summary.json"),
         &Summary {
@@ -838,6 +848,8 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
             runs,
         },
     )?;
+    // The figure, from the files just written (as `colift plot` draws it).
+    plot::simulate_figure(&dir)?;
     folder.commit()?;
     println!(
         "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, {}\nwork: {work}\n",
