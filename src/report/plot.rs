@@ -27,7 +27,38 @@ pub const FIGURE_SIZE: (u32, u32) = (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + 4 
 /// Pixel size of `fig`.
 pub fn figure_size(fig: &FigureData) -> (u32, u32) {
     let rows = fig.rows.len().max(1) as u32;
-    (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + (rows - 1) * ROW)
+    let extra = (legend_lines(fig).len().max(1) as u32 - 1) * LEGEND_LINE;
+    (FIGURE_WIDTH, TITLE_HEIGHT + extra + FIRST_ROW + (rows - 1) * ROW)
+}
+
+/// Height of a further line of the legend, px.
+const LEGEND_LINE: u32 = 22;
+
+/// Width a legend entry takes, px: the line sample, the label (estimated from its length
+/// at the legend's size, so the layout does not depend on a backend) and a gap.
+fn legend_width(label: &str) -> i32 {
+    34 + label.chars().count() as i32 * 8 + 22
+}
+
+/// The legend's entries, line by line, each line at most the figure's width less margins.
+fn legend_lines(fig: &FigureData) -> Vec<Vec<usize>> {
+    let max = FIGURE_WIDTH as i32 - 60;
+    let mut lines: Vec<Vec<usize>> = vec![];
+    let mut width = 0;
+    for (i, (label, _)) in fig.legend.iter().enumerate() {
+        let w = legend_width(label);
+        match lines.last_mut() {
+            Some(line) if width + w <= max => {
+                line.push(i);
+                width += w;
+            }
+            _ => {
+                lines.push(vec![i]);
+                width = w;
+            }
+        }
+    }
+    lines
 }
 
 /// A file format of a figure.
@@ -141,7 +172,14 @@ fn rgb((r, g, b): Rgb) -> RGBColor {
 /// A tick label without useless decimals: the value rounded to 6 significant decimals in
 /// its shortest form (`5`, `0.5`, `-35`, not `5.0` or `0.30000000000000004`).
 pub fn tick(v: Real) -> String {
-    let scale = 10f64.powi(6 - v.abs().max(1e-12).log10().floor() as i32);
+    tick_on(v, v.abs())
+}
+
+/// A tick label on an axis spanning `span`: rounded to a millionth of the span, so a tick
+/// at round-off from zero reads `0`.
+fn tick_on(v: Real, span: Real) -> String {
+    let span = if span.is_finite() && span > 0.0 { span } else { 1.0 };
+    let scale = 10f64.powi(6 - span.log10().floor() as i32);
     let r = (v * scale).round() / scale;
     if r == 0.0 {
         "0".into()
@@ -153,7 +191,8 @@ pub fn tick(v: Real) -> String {
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> Result<(), PlotError> {
     root.fill(&WHITE).map_err(failed)?;
     let (w, h) = root.dim_in_pixel();
-    let (title, body) = root.split_vertically(TITLE_HEIGHT);
+    let extra = (legend_lines(fig).len().max(1) as u32 - 1) * LEGEND_LINE;
+    let (title, body) = root.split_vertically(TITLE_HEIGHT + extra);
     title
         .draw(&Text::new(
             fig.title.as_str(),
@@ -167,44 +206,41 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> 
                 )),
         ))
         .map_err(failed)?;
-    // The legend, centred under the title: a sample of each line, then its label.
+    // The legend, centred under the title, on as many lines as it needs: a sample of each
+    // line, then its label.
     let font = ("sans-serif", 14).into_font();
-    let widths: Vec<i32> = fig
-        .legend
-        .iter()
-        .map(|(label, _)| {
-            let (tw, _) = title.estimate_text_size(label, &TextStyle::from(font.clone())).unwrap_or((0, 0));
-            34 + tw as i32 + 22
-        })
-        .collect();
-    let mut x = (w as i32 - widths.iter().sum::<i32>()) / 2;
-    let y = 52;
-    for ((label, style), width) in fig.legend.iter().zip(&widths) {
-        let c = rgb(style.colour);
-        let segments: Vec<(i32, i32)> = match style.dash {
-            Dash::Solid => vec![(0, 28)],
-            Dash::Dashed => vec![(0, 10), (16, 28)],
-            Dash::Dotted => vec![(0, 3), (8, 11), (16, 19), (24, 27)],
-        };
-        for (a, b) in segments {
+    for (row, line) in legend_lines(fig).iter().enumerate() {
+        let total: i32 = line.iter().map(|&i| legend_width(&fig.legend[i].0)).sum();
+        let mut x = (w as i32 - total) / 2;
+        let y = 52 + row as i32 * LEGEND_LINE as i32;
+        for &i in line {
+            let (label, style) = &fig.legend[i];
+            let c = rgb(style.colour);
+            let segments: Vec<(i32, i32)> = match style.dash {
+                Dash::Solid => vec![(0, 28)],
+                Dash::Dashed => vec![(0, 10), (16, 28)],
+                Dash::Dotted => vec![(0, 3), (8, 11), (16, 19), (24, 27)],
+            };
+            for (a, b) in segments {
+                title
+                    .draw(&PathElement::new(
+                        vec![(x + a, y), (x + b, y)],
+                        c.stroke_width(style.width),
+                    ))
+                    .map_err(failed)?;
+            }
             title
-                .draw(&PathElement::new(
-                    vec![(x + a, y), (x + b, y)],
-                    c.stroke_width(style.width),
+                .draw(&Text::new(
+                    label.as_str(),
+                    (x + 34, y),
+                    font.color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Left,
+                        plotters::style::text_anchor::VPos::Center,
+                    )),
                 ))
                 .map_err(failed)?;
+            x += legend_width(label);
         }
-        title
-            .draw(&Text::new(
-                label.as_str(),
-                (x + 34, y),
-                font.color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
-                    plotters::style::text_anchor::HPos::Left,
-                    plotters::style::text_anchor::VPos::Center,
-                )),
-            ))
-            .map_err(failed)?;
-        x += width;
     }
     let mut rest = body;
     let _ = h;
@@ -261,8 +297,8 @@ fn draw_panel<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("t [s]")
         .y_desc(p.y_label.as_str())
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .x_label_formatter(&|v| tick_on(*v, t1 - t0))
+        .y_label_formatter(&|v| tick_on(*v, yhi - ylo))
         .x_labels(8)
         .y_labels(6)
         .label_style(("sans-serif", 13))
@@ -271,11 +307,17 @@ fn draw_panel<DB: DrawingBackend>(
         .bold_line_style(RGBColor(225, 225, 225))
         .draw()
         .map_err(failed)?;
+    // Light enough that the shades of several runs overlapping stay readable.
+    let shade_alpha = if p.shades.iter().map(|s| s.colour).collect::<std::collections::BTreeSet<_>>().len() > 2 {
+        0.05
+    } else {
+        0.10
+    };
     for s in &p.shades {
         chart
             .draw_series(std::iter::once(Rectangle::new(
                 [(s.from, ylo), (s.to, yhi)],
-                rgb(s.colour).mix(0.10).filled(),
+                rgb(s.colour).mix(shade_alpha).filled(),
             )))
             .map_err(failed)?;
     }
@@ -304,10 +346,27 @@ fn draw_panel<DB: DrawingBackend>(
                 }
             };
             levels[level] = x + width;
+            let (right, _) = chart.backend_coord(&(t1, yhi));
+            // A label that would leave the panel is written to the left of its line.
+            let (dx, h_pos) = if x + width > right {
+                (-3, plotters::style::text_anchor::HPos::Right)
+            } else {
+                (3, plotters::style::text_anchor::HPos::Left)
+            };
             chart
                 .draw_series(std::iter::once(
                     EmptyElement::at((e.t, yhi))
-                        + Text::new(text, (3, 3 + 15 * level as i32), ("sans-serif", 12).into_font().color(&RGBColor(70, 70, 70))),
+                        + Text::new(
+                            text,
+                            (dx, 3 + 15 * level as i32),
+                            ("sans-serif", 12)
+                                .into_font()
+                                .color(&RGBColor(70, 70, 70))
+                                .pos(plotters::style::text_anchor::Pos::new(
+                                    h_pos,
+                                    plotters::style::text_anchor::VPos::Top,
+                                )),
+                        ),
                 ))
                 .map_err(failed)?;
         }
@@ -350,11 +409,29 @@ fn draw_panel<DB: DrawingBackend>(
         }
         .map_err(failed)?;
     }
-    for (i, m) in p.markers.iter().enumerate() {
+    // Crossing markers; labels of neighbours on one side are stacked so none overlap.
+    let mut markers: Vec<&super::figure::Marker> = p.markers.iter().collect();
+    markers.sort_by(|a, b| a.t.total_cmp(&b.t));
+    let mut sides: [Vec<i32>; 2] = [vec![], vec![]];
+    for m in markers {
         let c = rgb(m.colour);
         let above = m.y >= 0.0;
-        // Labels of markers close in time alternate in height.
-        let dy = if above { -18 - 13 * (i as i32 % 2) } else { 6 + 13 * (i as i32 % 2) };
+        let (x, _) = chart.backend_coord(&(m.t, m.y));
+        let width = m.label.chars().count() as i32 * 7 + 10;
+        let levels = &mut sides[usize::from(above)];
+        let level = match levels.iter().position(|&right| right < x) {
+            Some(i) => i,
+            None => {
+                levels.push(i32::MIN);
+                levels.len() - 1
+            }
+        };
+        levels[level] = x + width;
+        let dy = if above {
+            -20 - 14 * level as i32
+        } else {
+            7 + 14 * level as i32
+        };
         chart
             .draw_series(std::iter::once(
                 EmptyElement::at((m.t, m.y))
@@ -382,5 +459,8 @@ mod tests {
         assert_eq!(tick(-35.0), "-35");
         assert_eq!(tick(0.0), "0");
         assert_eq!(tick(12.5), "12.5");
+        // Round-off from zero on an axis of span 0.08 reads as zero.
+        assert_eq!(tick_on(6.9e-18, 0.08), "0");
+        assert_eq!(tick_on(-0.02, 0.08), "-0.02");
     }
 }

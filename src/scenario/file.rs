@@ -597,9 +597,12 @@ impl ScenarioFile {
         }
     }
 
-    /// The file as TOML text, with a comment on how to run it.
+    /// The file as TOML text, with a comment on how to run it, numbers as a person writes
+    /// them and units as comments (`scenario::pretty`).
     pub fn to_toml(&self) -> String {
-        let body = toml::to_string_pretty(self).expect("a scenario serializes to TOML");
+        let body = super::pretty::humanize(
+            &toml::to_string_pretty(self).expect("a scenario serializes to TOML"),
+        );
         format!(
             "# colift scenario `{}`: run it with `colift simulate <this file>`.\n# States by name: {}.\n\n{body}",
             self.name,

@@ -6,6 +6,7 @@
 
 mod file;
 mod names;
+pub mod pretty;
 mod work;
 
 pub use file::{
