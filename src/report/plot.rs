@@ -13,21 +13,21 @@ use std::sync::Once;
 
 /// Width of every figure, px.
 pub const FIGURE_WIDTH: u32 = 1200;
-/// Height of the title band, px.
-const TITLE_HEIGHT: u32 = 72;
+/// Height of the title band, with room for two lines of legend, px.
+const TITLE_HEIGHT: u32 = 94;
 /// Height of the first row (the ball), px.
 const FIRST_ROW: u32 = 340;
 /// Height of every further row, px.
 const ROW: u32 = 250;
 
 /// Pixel size of a figure of the usual five rows (ball, altitudes, forces, cable angles,
-/// tilt); [`figure_size`] gives any figure's.
+/// tilt) with a legend of one or two lines; [`figure_size`] gives any figure's.
 pub const FIGURE_SIZE: (u32, u32) = (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + 4 * ROW);
 
 /// Pixel size of `fig`.
 pub fn figure_size(fig: &FigureData) -> (u32, u32) {
     let rows = fig.rows.len().max(1) as u32;
-    let extra = (legend_lines(fig).len().max(1) as u32 - 1) * LEGEND_LINE;
+    let extra = (legend_lines(fig).len().max(2) as u32 - 2) * LEGEND_LINE;
     (FIGURE_WIDTH, TITLE_HEIGHT + extra + FIRST_ROW + (rows - 1) * ROW)
 }
 
@@ -191,7 +191,7 @@ fn tick_on(v: Real, span: Real) -> String {
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> Result<(), PlotError> {
     root.fill(&WHITE).map_err(failed)?;
     let (w, h) = root.dim_in_pixel();
-    let extra = (legend_lines(fig).len().max(1) as u32 - 1) * LEGEND_LINE;
+    let extra = (legend_lines(fig).len().max(2) as u32 - 2) * LEGEND_LINE;
     let (title, body) = root.split_vertically(TITLE_HEIGHT + extra);
     title
         .draw(&Text::new(

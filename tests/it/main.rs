@@ -11,6 +11,7 @@ mod mpc;
 mod mpc_builder;
 mod multibody;
 mod oracle;
+mod plot;
 mod qp;
 mod report;
 mod sim;

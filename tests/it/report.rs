@@ -107,7 +107,12 @@ fn reproduce_is_complete_golden_and_deterministic() {
         } else if name.ends_with(".svg") {
             let s = std::str::from_utf8(bytes).unwrap();
             assert!(
-                s.contains("<svg") && s.contains("width=\"1200\"") && s.contains("height=\"1000\""),
+                s.contains("<svg")
+                    && s.contains(&format!(
+                        "width=\"{}\" height=\"{}\"",
+                        colift::report::FIGURE_SIZE.0,
+                        colift::report::FIGURE_SIZE.1
+                    )),
                 "{name}"
             );
             assert!(s.trim_end().ends_with("</svg>"), "{name} is complete");

@@ -1,0 +1,124 @@
+//! `colift plot` and the figures `simulate` writes: the files exist and decode at the size
+//! drawn, vector files carry their text as outlines (no font requested), a tension column
+//! adds its panels, and bad folders, files and ranges are bad input (exit 2).
+
+use super::cli::colift;
+use std::path::Path;
+
+fn simulate(out: &Path, scenario: &str) {
+    let o = colift(&["simulate", scenario, "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let img = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    (img.width(), img.height())
+}
+
+#[test]
+fn simulate_writes_the_figure_and_plot_redraws_it_in_every_format() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "fig3");
+    let run = dir.path().join("fig3");
+    let figures = run.join("figures");
+    let (w, h) = png_size(&figures.join("fig3.png"));
+    assert_eq!((w, h), colift::report::FIGURE_SIZE);
+    let svg = std::fs::read_to_string(figures.join("fig3.svg")).unwrap();
+    assert!(svg.contains(&format!("width=\"{w}\" height=\"{h}\"")));
+    // Text as glyph outlines: no text element, no font asked of the viewer.
+    assert!(!svg.contains("<text") && !svg.contains("font-family"), "SVG asks for a font");
+    assert!(svg.trim_end().ends_with("</svg>"));
+
+    // Re-drawn from the folder, the whole run: the same PNG, byte for byte.
+    let out = dir.path().join("again.png");
+    let o = colift(&["plot", run.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(figures.join("fig3.png")).unwrap());
+
+    // A time range, as PDF, to the default place.
+    let o = colift(&["plot", run.to_str().unwrap(), "--from", "0.5", "--to", "5", "--format", "pdf"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pdf = std::fs::read(figures.join("fig3-0.5-5s.pdf")).unwrap();
+    assert!(pdf.starts_with(b"%PDF-") && pdf.ends_with(b"%%EOF\n") || pdf.ends_with(b"%%EOF"));
+    assert!(!String::from_utf8_lossy(&pdf).contains("/Font"), "PDF needs a font");
+    // SVG from the extension of --out.
+    let out = dir.path().join("range.svg");
+    let o = colift(&["plot", run.to_str().unwrap(), "--to", "3", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read_to_string(&out).unwrap().starts_with("<svg"));
+}
+
+#[test]
+fn reproduce_run_folders_plot_too() {
+    // A folder laid out as reproduce's runs/<plant>-<design>/<figN>: the built-in scenario
+    // in that setting, each run's CSV by label.
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "fig5");
+    let run = dir.path().join("runs").join("paper-linear-paper").join("fig5");
+    std::fs::create_dir_all(&run).unwrap();
+    for f in ["mpc.csv", "lqr-sat.csv"] {
+        std::fs::copy(dir.path().join("fig5").join(f), run.join(f)).unwrap();
+    }
+    let out = dir.path().join("f.png");
+    let o = colift(&["plot", run.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(png_size(&out), colift::report::FIGURE_SIZE);
+}
+
+#[test]
+fn a_tension_column_adds_the_tension_panels() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "fig3");
+    let run = dir.path().join("fig3");
+    // Add T1, T2 to one run's CSV (as the multibody plant with tensions writes them).
+    let csv = run.join("lqr.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let mut out = format!("{},T1,T2\n", lines.next().unwrap());
+    for (k, l) in lines.enumerate() {
+        out.push_str(&format!("{l},{},{}\n", 70.0 + k as f64 * 0.01, 71.0));
+    }
+    std::fs::write(&csv, out).unwrap();
+    let png = dir.path().join("t.png");
+    let o = colift(&["plot", run.to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (w, h) = png_size(&png);
+    // One more row of panels than the usual figure.
+    assert_eq!(w, colift::report::FIGURE_SIZE.0);
+    assert!(h > colift::report::FIGURE_SIZE.1 + 200, "{h}");
+}
+
+#[test]
+fn bad_folders_files_and_ranges_are_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "fig3");
+    let run = dir.path().join("fig3");
+    let r = run.to_str().unwrap();
+    let missing = dir.path().join("nothing");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let file = run.join("lqr.csv");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["plot", missing.to_str().unwrap()], "no such folder"),
+        (vec!["plot", empty.to_str().unwrap()], "not a run folder"),
+        (vec!["plot", file.to_str().unwrap()], "is not a folder"),
+        (vec!["plot", r, "--from", "20", "--to", "10"], "the end must come after the start"),
+        (vec!["plot", r, "--from", "40"], "the runs end at 30 s"),
+        (vec!["plot", r, "--from", "-1"], "`--from` = -1"),
+        (vec!["plot", r, "--to", "nan"], "`--to` = NaN"),
+        (vec!["plot", r, "--out", "x.gif"], ".gif"),
+        (vec!["plot", r, "--format", "svg", "--out", "x.png"], "make them agree"),
+    ];
+    for (args, needle) in cases {
+        let o = colift(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    // A damaged CSV is named with its line.
+    std::fs::write(&file, "t,x\n0,1\n0.2\n").unwrap();
+    let o = colift(&["plot", r]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("lqr.csv") && err.contains("line 3"), "{err}");
+}
