@@ -360,7 +360,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             ScenarioAction::Show { name } => {
                 print!(
                     "{}",
-                    ScenarioFile::from_scenario(&builtin(&name)?).to_toml()
+                    ScenarioFile::from_scenario(&builtin(&name)?).to_toml_for_people()
                 );
                 Ok(())
             }

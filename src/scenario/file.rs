@@ -597,17 +597,23 @@ impl ScenarioFile {
         }
     }
 
-    /// The file as TOML text, with a comment on how to run it, numbers as a person writes
-    /// them and units as comments (`scenario::pretty`).
+    /// The file as TOML text, with a comment on how to run it.
     pub fn to_toml(&self) -> String {
-        let body = super::pretty::humanize(
-            &toml::to_string_pretty(self).expect("a scenario serializes to TOML"),
-        );
+        let body = toml::to_string_pretty(self).expect("a scenario serializes to TOML");
         format!(
             "# colift scenario `{}`: run it with `colift simulate <this file>`.\n# States by name: {}.\n\n{body}",
             self.name,
             names(StateLayout::new(self.params.n_drones()))
         )
+    }
+}
+
+impl ScenarioFile {
+    /// [`ScenarioFile::to_toml`] as a person writes it (`colift scenario show`): numbers in
+    /// their shortest usual form and units as comments ([`super::pretty`]); it parses back
+    /// to the same scenario.
+    pub fn to_toml_for_people(&self) -> String {
+        super::pretty::humanize(&self.to_toml())
     }
 }
 

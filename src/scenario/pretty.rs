@@ -1,4 +1,5 @@
-//! The scenario file as a person writes it (`colift scenario show`): numbers in their
+//! The scenario file as a person writes it (`colift scenario show`,
+//! [`super::ScenarioFile::to_toml_for_people`]): numbers in their
 //! shortest usual form (`50`, `0.004`, `1e-10`, not `50.0` or `0.0000000001`) and the unit
 //! of every physical value as a comment (`duration = 50  # s`). Every number keeps its
 //! exact value: Rust's shortest round-trip digits, in plain or exponent notation.
@@ -151,7 +152,7 @@ mod tests {
     fn shown_files_have_units_and_parse_back_identically() {
         for name in BUILTINS {
             let sc = builtin(name).unwrap();
-            let text = ScenarioFile::from_scenario(&sc).to_toml();
+            let text = ScenarioFile::from_scenario(&sc).to_toml_for_people();
             assert_eq!(parse("shown.toml", &text).unwrap(), sc, "{name}");
             assert!(text.contains("duration = "), "{text}");
             assert!(!text.contains("0.0000000001"), "{text}");
@@ -162,7 +163,7 @@ mod tests {
             assert!(text.contains("m_beam = 4  # kg\n"), "{text}");
             assert!(text.contains("lower = -35  # N"), "{text}");
         }
-        let fig5 = ScenarioFile::from_scenario(&builtin("fig5").unwrap()).to_toml();
+        let fig5 = ScenarioFile::from_scenario(&builtin("fig5").unwrap()).to_toml_for_people();
         assert!(fig5.contains("set = \"x\"\nvalue = 0.5  # m\n"), "{fig5}");
         assert!(fig5.contains("z1 = 4.5  # m\n"), "{fig5}");
     }

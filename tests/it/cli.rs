@@ -285,8 +285,14 @@ fn a_dead_writers_leftovers_are_removed_and_a_folder_is_replaced_whole() {
     );
     let mut left = entries(&out);
     left.sort();
-    let mut want: Vec<String> = ["fig4".to_string(), "fig4/summary.json".into()]
-        .into_iter()
+    let mut want: Vec<String> = [
+        "fig4".to_string(),
+        "fig4/summary.json".into(),
+        "fig4/figures".into(),
+        "fig4/figures/fig4.png".into(),
+        "fig4/figures/fig4.svg".into(),
+    ]
+    .into_iter()
         .chain(["0.008", "0.004", "0.001"].iter().flat_map(|r| {
             [
                 format!("fig4/lqr-r{r}.csv"),
