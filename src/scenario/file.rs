@@ -608,6 +608,15 @@ impl ScenarioFile {
     }
 }
 
+impl ScenarioFile {
+    /// [`ScenarioFile::to_toml`] as a person writes it (`colift scenario show`): numbers in
+    /// their shortest usual form and units as comments ([`super::pretty`]); it parses back
+    /// to the same scenario.
+    pub fn to_toml_for_people(&self) -> String {
+        super::pretty::humanize(&self.to_toml())
+    }
+}
+
 /// `line:column` (1-based) of a byte offset.
 fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
