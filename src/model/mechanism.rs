@@ -7,6 +7,7 @@
 //! ```text
 //! T = 1/2 sum_k w_k |J_k q'|^2,   V = g sum_k m_k p_k,z,   J_k = dp_k/dq,   G = dC/dq
 //! M(q) q'' - G' lambda = Q_u(q, u) - dV/dq - sum_k w_k J_k' (q' . d^2 p_k/dq^2 . q') + Q_v(q, q')
+//!                        + sum_k J_k' F_k(u, p, p')       (forces at the points: drag)
 //! G q''               = -q' . d^2 C/dq^2 . q'
 //! ```
 //!
@@ -62,6 +63,17 @@ pub trait Mechanism {
     /// Adds the velocity-dependent generalized force `Q_v(q, q')` (damping) to `force`;
     /// `mass` is `M(q)`, column-major `n x n`, for forces defined through it. Default: none.
     fn dissipation<D: Scalar>(&self, _q: &[D], _v: &[D], _mass: &[D], _force: &mut [D]) {}
+    /// Whether [`Mechanism::point_forces`] applies anything (the engine skips it otherwise).
+    /// Default: no.
+    fn has_point_forces(&self) -> bool {
+        false
+    }
+    /// Adds forces `F_k` applied at the points (drag, for instance) to `forces` (`[F_1x,
+    /// F_1z, ..]`, `2 K` long), given the points' positions `p` and velocities `p' = J q'`
+    /// in the same layout and the input vector `u` (which may carry environment data after
+    /// the `n_inputs` inputs, such as the wind); the engine adds `sum_k J_k' F_k` to the
+    /// generalized force. Default: none.
+    fn point_forces<D: Scalar>(&self, _u: &[D], _p: &[D], _pv: &[D], _forces: &mut [D]) {}
     /// Coordinates that the projection and the hanging start move (the others are held).
     fn dependent(&self) -> Vec<usize> {
         (0..self.n_coordinates()).collect()
@@ -93,6 +105,10 @@ pub struct Workspace<D> {
     ch: Vec<HyperDual<D>>,
     /// Points' Jacobian, column-major `2K x n`.
     j: Vec<D>,
+    /// Point positions, velocities and applied forces (`2K` each).
+    pp: Vec<D>,
+    pv: Vec<D>,
+    pf: Vec<D>,
     /// Constraint Jacobian, column-major `nc x n`.
     g: Vec<D>,
     conv: Vec<D>,
@@ -128,6 +144,9 @@ impl<D: Scalar> Workspace<D> {
             ph: vec![HyperDual::new(z, z, z, z); np],
             ch: vec![HyperDual::new(z, z, z, z); nc],
             j: vec![z; np * nq],
+            pp: vec![z; np],
+            pv: vec![z; np],
+            pf: vec![z; np],
             g: vec![z; nc * nq],
             conv: vec![z; np],
             conv_c: vec![z; nc],
@@ -225,6 +244,20 @@ fn assemble<M: Mechanism, D: Scalar>(mech: &M, q: &[D], v: &[D], u: &[D], ws: &m
         }
     }
     mech.force(q, u, rhs);
+    if mech.has_point_forces() {
+        // Positions and velocities J q' are the hyper-dual evaluation's value and eps1.
+        for (r, h) in ws.ph.iter().enumerate() {
+            ws.pp[r] = h.re;
+            ws.pv[r] = h.eps1;
+            ws.pf[r] = D::zero();
+        }
+        mech.point_forces(u, &ws.pp, &ws.pv, &mut ws.pf);
+        for a in 0..nq {
+            for r in 0..np {
+                rhs[a] += jm[a * np + r] * ws.pf[r];
+            }
+        }
+    }
     for (k, pt) in mech.points().iter().enumerate() {
         let (c0, c1) = (ws.conv[2 * k], ws.conv[2 * k + 1]);
         for a in 0..nq {

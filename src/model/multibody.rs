@@ -22,7 +22,9 @@
 //! accelerations `J_k' q' = q'' . d^2 p_k / dq^2 . q'` from one hyper-dual evaluation
 //! seeded with `q'` twice (num-dual: exact to round-off, no finite differences).
 //! Generalized forces: lifts on `z_i`, gravity, and the cable damping `-mu M(q) P q'` (`P`
-//! selects the angle rates), which linearizes to exactly the study's `phi'' += -mu phi'`.
+//! selects the angle rates), which linearizes to exactly the study's `phi'' += -mu phi'`,
+//! and, with [`Multibody::with_drag`], the aerodynamic drag on every body from its velocity
+//! relative to the wind ([`crate::air::drag`]), as point forces through the Jacobians.
 //!
 //! The engine (Jacobians, convective terms, multipliers, projection, hanging start,
 //! linearization at any point) is the general one of [`super::mechanism`]: `Multibody`
@@ -40,6 +42,7 @@ use super::mechanism::{
     PointMass, Scalar, Workspace,
 };
 use super::{ParamError, Params, StateLayout};
+use crate::air::{drag, TeamDrag};
 use crate::lti::ContinuousSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -114,6 +117,8 @@ pub struct Multibody {
     inward: Vec<Real>,
     points: Vec<PointMass>,
     hover: Vec<Real>,
+    /// Aerodynamic drag of the bodies, if any ([`Multibody::with_drag`]).
+    drag: Option<TeamDrag>,
 }
 
 /// A linear model of the multibody system at rest (`q' = 0`, `x = 0`, cables vertical).
@@ -193,7 +198,70 @@ impl Multibody {
             anchors,
             inward,
             points,
+            drag: None,
         })
+    }
+
+    /// The model with aerodynamic drag on its bodies ([`crate::air::drag`]): the wind comes
+    /// in the input vector after the lifts, `u = [F_1, .., F_n, w_x, w_z]` (without it, still
+    /// air). Drag that is zero on every body leaves the model as it was.
+    pub fn with_drag(mut self, drag: TeamDrag) -> Self {
+        self.drag = drag.is_active().then_some(drag);
+        self
+    }
+
+    /// The drag of the bodies, if any.
+    pub fn drag(&self) -> Option<&TeamDrag> {
+        self.drag.as_ref()
+    }
+
+    /// The wind `(w_x, w_z)` carried by an input vector `[F_1, .., F_n, w_x, w_z]` (zero if it
+    /// carries none).
+    fn wind<D: Scalar>(&self, u: &[D]) -> [D; 2] {
+        let n = self.layout.n_drones;
+        if u.len() >= n + 2 {
+            [u[n], u[n + 1]]
+        } else {
+            [D::zero(), D::zero()]
+        }
+    }
+
+    /// Tension of every cable, N, at state `x` with input `u` (the lifts, optionally followed
+    /// by the wind `w_x, w_z`), in a workspace from [`Multibody::workspace`]: from drone `i`'s
+    /// equation of motion along its rail, `m_di z_i'' = f_i - m_di g + D_zi - T_i cos phi_i`
+    /// (`f_i` its lift, `D_zi` the vertical drag on it, the cable pulling it toward the
+    /// cable's end), so `T_i = (f_i + D_zi - m_di (g + z_i'')) / cos phi_i`. A negative
+    /// tension is a cable that would have to push: the rigid-cable model is not valid there.
+    ///
+    /// # Panics
+    /// If `x` is not `2 n_coordinates()` long, `u` shorter than one per drone, `out` not one
+    /// per drone, or `ws` not from this model (a programming error).
+    pub fn cable_tensions_in(
+        &self,
+        x: &[Real],
+        u: &[Real],
+        ws: &mut Workspace<Real>,
+        out: &mut [Real],
+    ) -> Result<(), MultibodyError> {
+        mechanism::accelerations_into(self, x, u, ws)?;
+        let n = self.layout.n_drones;
+        let nq = self.n_coordinates();
+        let g = self.params.gravity;
+        let w = self.wind(u);
+        let acc = ws.accelerations();
+        for i in 0..n {
+            let m = self.params.m_drones[i];
+            let dz = match &self.drag {
+                Some(d) => {
+                    let k = 0.5 * d.rho * d.drone.drag_area();
+                    drag::quadratic(k, [-w[0], x[1 + i] - w[1]])[1]
+                }
+                None => 0.0,
+            };
+            let phi = x[nq + 1 + n + i];
+            out[i] = (self.hover[i] + u[i] + dz - m * (g + acc[1 + i])) / phi.cos();
+        }
+        Ok(())
     }
 
     /// The switches this model was built with.
@@ -588,6 +656,53 @@ impl Mechanism for Multibody {
 
     fn dependent(&self) -> Vec<usize> {
         self.angles().collect()
+    }
+
+    fn has_point_forces(&self) -> bool {
+        self.drag.is_some()
+    }
+
+    /// Drag on the drones, the ball and (distributed) the beam, from each point's velocity
+    /// relative to the wind `u[n..n + 2]` (see [`crate::air::drag`]).
+    fn point_forces<D: Scalar>(&self, u: &[D], _p: &[D], pv: &[D], f: &mut [D]) {
+        let Some(d) = &self.drag else { return };
+        let n = self.layout.n_drones;
+        let w = self.wind(u);
+        let half = 0.5 * d.rho;
+        let rel = |k: usize| [pv[2 * k] - w[0], pv[2 * k + 1] - w[1]];
+        let kd = half * d.drone.drag_area();
+        if kd > 0.0 {
+            for i in 0..n {
+                let fd = drag::quadratic(kd, rel(i));
+                f[2 * i] += fd[0];
+                f[2 * i + 1] += fd[1];
+            }
+        }
+        let (centre, dir, ball) = (n, n + 1, n + 2);
+        let kb = half * d.ball.drag_area();
+        if kb > 0.0 {
+            let fd = drag::quadratic(kb, rel(ball));
+            f[2 * ball] += fd[0];
+            f[2 * ball + 1] += fd[1];
+        }
+        let kbeam = half * d.beam.drag_area();
+        if kbeam > 0.0 {
+            // f(s) = -(k / 2L) |r(s)| r(s), r(s) = O' + s c' - w; on O: int f ds, on c:
+            // int s f ds, by Gauss-Legendre on [-L, L].
+            let l = self.params.half_length;
+            let per_length = kbeam / (2.0 * l);
+            let (o, c) = (rel(centre), [pv[2 * dir], pv[2 * dir + 1]]);
+            for &(xi, wt) in drag::GAUSS_8.iter() {
+                let s = xi * l;
+                let r = [o[0] + c[0] * s, o[1] + c[1] * s];
+                let fd = drag::quadratic(per_length, r);
+                let wl = wt * l;
+                f[2 * centre] += fd[0] * wl;
+                f[2 * centre + 1] += fd[1] * wl;
+                f[2 * dir] += fd[0] * (wl * s);
+                f[2 * dir + 1] += fd[1] * (wl * s);
+            }
+        }
     }
 
     fn movable(&self) -> Vec<usize> {

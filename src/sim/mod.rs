@@ -38,12 +38,14 @@
 mod observer;
 mod outcome;
 mod plant;
+mod tension;
 
 pub use observer::{
     BallWatch, DivergenceGuard, End, Held, Observer, OnSample, Recorder, Start, Step, Substep,
 };
 pub use outcome::{Note, SampleClock, StopReason};
 pub use plant::{LinearPlant, MultibodyPlant, Plant, PlantError, MULTIBODY_TOLERANCES};
+pub use tension::{Push, TensionPeak, TensionSummary, TensionWatch};
 
 use crate::control::{Controller, StepInfo};
 use crate::Real;

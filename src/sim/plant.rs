@@ -140,6 +140,10 @@ pub struct MultibodyPlant {
     ball: usize,
     half_length: Real,
     dense: Vec<Real>,
+    /// The wind the model's drag sees, the input with the wind after it, and the holds
+    /// since the start (the plant's clock) ([`MultibodyPlant::with_wind`]).
+    wind: Option<(crate::air::WindField, Vec<Real>)>,
+    holds: usize,
 }
 
 impl MultibodyPlant {
@@ -156,7 +160,18 @@ impl MultibodyPlant {
             ode: Dopri5::new(n, tol),
             ts,
             dense: vec![0.0; n],
+            wind: None,
+            holds: 0,
         }
+    }
+
+    /// The plant flying in `wind` (for a model with drag, [`Multibody::with_drag`]): the
+    /// right-hand side at time `t` gets `[u, w(t)]`, `t` counted from the start in holds of
+    /// `Ts`.
+    pub fn with_wind(mut self, wind: crate::air::WindField) -> Self {
+        let m = self.model.layout().n_inputs();
+        self.wind = Some((wind, vec![0.0; m + 2]));
+        self
     }
 }
 
@@ -170,6 +185,9 @@ impl Plant for MultibodyPlant {
     }
 
     fn prepare(&mut self, x: &mut [Real], at_start: bool) -> Result<Option<String>, PlantError> {
+        if at_start {
+            self.holds = 0;
+        }
         let (c, v) = self.model.constraint_residual(x);
         if c <= 1e-12 && v <= 1e-12 {
             return Ok(None);
@@ -214,14 +232,24 @@ impl Plant for MultibodyPlant {
         let mut failure = None;
         let mut singular = None;
         self.ode.restart();
-        let mut f =
-            |_t: Real, y: &[Real], dy: &mut [Real]| match model.derivative_in(y, u, dy, work) {
+        let (t0, wind) = (self.holds as Real * self.ts, &mut self.wind);
+        self.holds += 1;
+        let mut f = |t: Real, y: &[Real], dy: &mut [Real]| {
+            let input = match wind {
+                Some((field, ext)) => {
+                    crate::air::wind::with_wind(field, t0 + t, u, ext);
+                    &ext[..]
+                }
+                None => u,
+            };
+            match model.derivative_in(y, input, dy, work) {
                 Ok(()) => true,
                 Err(e) => {
                     singular = Some(e);
                     false
                 }
-            };
+            }
+        };
         let mut accepted = |t: Real, y: &mut [Real], ode: &Dopri5| {
             // After a failed projection no state of this hold is one the plant accepts.
             if failure.is_some() {
