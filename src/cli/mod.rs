@@ -143,7 +143,7 @@ enum QpAction {
 enum ScenarioAction {
     /// Print a built-in scenario (fig3, fig4, fig5) as a TOML file that runs identically.
     Show {
-        /// Built-in name.
+        /// Built-in name, or a scenario file.
         name: String,
     },
     /// Load a scenario file and build every controller, without running it.
@@ -352,10 +352,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Scenario { action } => match action {
             ScenarioAction::Show { name } => {
-                print!(
-                    "{}",
-                    ScenarioFile::from_scenario(&builtin(&name)?).to_toml()
-                );
+                // A built-in by name, or a file (written back whole, `[air]`/`[drag]` too).
+                let sc = match Path::new(&name).is_file() {
+                    true => load_file(Path::new(&name), &WorkLimits::default())?,
+                    false => builtin(&name)?,
+                };
+                print!("{}", ScenarioFile::from_scenario(&sc).to_toml());
                 Ok(())
             }
             ScenarioAction::Check { file, allow_large } => {
@@ -698,6 +700,9 @@ struct RunSummary<'a> {
     /// checked it (`--check-feasibility`, `check_hard_feasibility`); absent when none did.
     #[serde(skip_serializing_if = "Option::is_none")]
     hard_infeasible_steps: Option<usize>,
+    /// Cable tensions (multibody plants): each cable's minimum, and where one would push.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tension: Option<colift::sim::TensionSummary>,
     /// Machine-dependent: excluded from golden comparisons.
     timing: TimingStats,
 }
@@ -793,10 +798,13 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
         let mut timing = StepTimes::new();
         let mut hard = HardFeasibility::default();
-        let run = scenario.run_observed(
-            controller.as_mut(),
-            &mut [&mut csv, &mut metrics, &mut timing, &mut hard],
-        )?;
+        let mut tension = scenario.tension_watch()?;
+        let mut observers: Vec<&mut dyn colift::sim::Observer> =
+            vec![&mut csv, &mut metrics, &mut timing, &mut hard];
+        observers.extend(tension.as_mut().map(|t| t as &mut dyn colift::sim::Observer));
+        let run = scenario.run_observed(controller.as_mut(), &mut observers)?;
+        let tension = tension.map(|t| t.into_summary());
+        messages.extend(colift_tension_lines(label, tension.as_ref()));
         csv.into_inner()
             .map_err(internal)?
             .commit()
@@ -827,6 +835,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
             notes: run.notes.clone(),
             stopped: run.stopped.clone(),
             hard_infeasible_steps: (hard.checked > 0).then_some(hard.infeasible),
+            tension,
             timing: timing.stats(),
         });
     }
@@ -856,6 +865,23 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     }
     println!("\nwrote {}", out.join(&scenario.name).display());
     Ok(())
+}
+
+/// The tension lines of a run: its least tension, and every interval a cable would push.
+fn colift_tension_lines(label: &str, t: Option<&colift::sim::TensionSummary>) -> Vec<String> {
+    let Some(t) = t else { return vec![] };
+    let mut lines: Vec<String> = t
+        .least()
+        .map(|p| {
+            format!(
+                "tension ({label}): least {:.4} N (cable {} at t = {:.3} s)",
+                p.value, p.cable, p.t
+            )
+        })
+        .into_iter()
+        .collect();
+    lines.extend(t.pushes.iter().map(|p| format!("warning ({label}): {p}")));
+    lines
 }
 
 fn internal<E: Into<anyhow::Error>>(e: E) -> Failure {

@@ -140,6 +140,12 @@ pub struct ScenarioFile {
     pub events: Vec<EventFile>,
     /// The runs to compare.
     pub runs: Vec<RunFile>,
+    /// Wind, turbulence and gusts (`[air]`, see [`super::AirSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub air: Option<super::AirSpec>,
+    /// Drag per body (`[drag]`, see [`super::DragSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag: Option<super::DragSpec>,
 }
 
 fn default_ts() -> Real {
@@ -493,6 +499,8 @@ impl ScenarioFile {
             ball: self.ball,
             output: self.output.clone(),
             runs,
+            air: self.air.clone(),
+            drag: self.drag,
         })
     }
 
@@ -594,6 +602,8 @@ impl ScenarioFile {
             }),
             events,
             runs,
+            air: sc.air.clone(),
+            drag: sc.drag,
         }
     }
 

@@ -4,6 +4,7 @@
 //! The built-ins start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s` (DESIGN.md section 4).
 
+mod air;
 mod file;
 mod names;
 mod work;
@@ -11,6 +12,7 @@ mod work;
 pub use file::{
     load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
 };
+pub use air::{AirSpec, DragSpec, TurbulenceSpec, AIR_KEYS, DRAG_KEYS, TURBULENCE_DT};
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
 };
@@ -28,7 +30,7 @@ use crate::model::{
     Variant,
 };
 use crate::sim::{
-    BallBound, Event, EventAction, LinearPlant, MultibodyPlant, Observer, OnSample, Plant, Run,
+    BallBound, Event, EventAction, LinearPlant, Observer, OnSample, Plant, Run,
     Setup, SimError, Simulator, Step, MULTIBODY_TOLERANCES,
 };
 use crate::Real;
@@ -281,6 +283,12 @@ pub struct Scenario {
     pub output: Option<String>,
     /// Runs to compare.
     pub runs: Vec<RunSpec>,
+    /// Wind, turbulence and gusts (multibody plants only; see [`AirSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub air: Option<AirSpec>,
+    /// Drag of the bodies (multibody plants only; see [`DragSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag: Option<DragSpec>,
 }
 
 /// Which plant advances the state between samples.
@@ -367,6 +375,8 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         ball: Ball::Sliding,
         output: None,
         runs,
+        air: None,
+        drag: None,
     }
 }
 
@@ -566,6 +576,7 @@ impl Scenario {
             }
         }
         self.validate_events()?;
+        self.validate_air()?;
         if self.runs.is_empty() {
             return Err(invalid("runs", "[]".into(), "at least one run"));
         }
@@ -808,12 +819,7 @@ impl Scenario {
         };
         let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
             let model = Multibody::new(&self.params, variant, self.ball)?;
-            Ok(Box::new(MultibodyPlant::new(
-                self.plant.name(),
-                model,
-                ts,
-                MULTIBODY_TOLERANCES,
-            )))
+            Ok(Box::new(self.air_plant(self.plant.name(), model, ts)?))
         };
         match self.plant {
             PlantKind::Discrete => linear(1),
