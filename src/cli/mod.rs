@@ -353,10 +353,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Scenario { action } => match action {
             ScenarioAction::Show { name } => {
                 // A built-in by name, or a file (written back whole, `[air]`/`[drag]` too).
-                let sc = match Path::new(&name).is_file() {
-                    true => load_file(Path::new(&name), &WorkLimits::default())?,
-                    false => builtin(&name)?,
-                };
+                let sc = scenario_by_name_or_file(&name, &WorkLimits::default())?;
                 print!("{}", ScenarioFile::from_scenario(&sc).to_toml());
                 Ok(())
             }

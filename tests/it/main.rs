@@ -1,6 +1,7 @@
 //! One integration-test binary (links once).
 
 pub mod alloc;
+mod air;
 mod cli;
 mod darex;
 mod examples;
