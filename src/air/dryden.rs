@@ -199,7 +199,10 @@ impl Filter {
         let k = eye.kronecker(&self.a) + self.a.kronecker(&eye);
         let q = &self.b * self.b.transpose();
         let rhs = -DMatrix::from_column_slice(n * n, 1, q.as_slice());
-        let p = k.lu().solve(&rhs).ok_or(AirError::Numerics("Lyapunov equation"))?;
+        let p = k
+            .lu()
+            .solve(&rhs)
+            .ok_or(AirError::Numerics("Lyapunov equation"))?;
         let p = DMatrix::from_column_slice(n, n, p.as_slice());
         Ok((&p + p.transpose()) * 0.5)
     }
@@ -357,7 +360,10 @@ mod tests {
         assert!((d.filter_w().variance().unwrap() - d.sigma_w.powi(2)).abs() < 1e-12);
         // |H(j omega)|^2 / pi is the one-sided PSD.
         for omega in [0.0, 0.3, 1.0, 3.0, 10.0] {
-            for (f, psd) in [(d.filter_u(), d.psd_u(omega)), (d.filter_w(), d.psd_w(omega))] {
+            for (f, psd) in [
+                (d.filter_u(), d.psd_u(omega)),
+                (d.filter_w(), d.psd_w(omega)),
+            ] {
                 let n = f.a.nrows();
                 // H = C (j omega I - A)^-1 B, in real arithmetic on the 2n system.
                 let mut m = DMatrix::zeros(2 * n, 2 * n);

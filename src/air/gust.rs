@@ -40,11 +40,13 @@ pub struct Gust {
 impl Gust {
     /// Checks the fields: `t >= 0`, `duration > 0`, `hold >= 0`, all finite.
     pub fn validate(&self) -> Result<(), AirError> {
-        let bad = |key, value, allowed| Err(AirError::Value {
-            key,
-            value,
-            allowed,
-        });
+        let bad = |key, value, allowed| {
+            Err(AirError::Value {
+                key,
+                value,
+                allowed,
+            })
+        };
         if !(self.t.is_finite() && self.t >= 0.0) {
             return bad("t", self.t, "finite and >= 0");
         }
@@ -111,7 +113,10 @@ mod tests {
         assert_eq!(g.speed(3.0), 4.0);
         assert_eq!(g.speed(100.0), 4.0);
         let v = g.velocity(2.5);
-        assert!(v[0].abs() < 1e-12 && (v[1] - 2.0).abs() < 1e-12, "an updraught");
+        assert!(
+            v[0].abs() < 1e-12 && (v[1] - 2.0).abs() < 1e-12,
+            "an updraught"
+        );
         let pulse = Gust {
             hold: Some(0.5),
             ..g

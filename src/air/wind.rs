@@ -104,10 +104,9 @@ impl Turbulence {
         for c in 0..2 {
             // Catmull-Rom on the uniform grid.
             let (a, b, cc, d) = (p0[c], p1[c], p2[c], p3[c]);
-            out[c] = b
-                + 0.5
-                    * s
-                    * (cc - a + s * (2.0 * a - 5.0 * b + 4.0 * cc - d + s * (3.0 * (b - cc) + d - a)));
+            out[c] = b + 0.5
+                * s
+                * (cc - a + s * (2.0 * a - 5.0 * b + 4.0 * cc - d + s * (3.0 * (b - cc) + d - a)));
         }
         out
     }
@@ -239,7 +238,11 @@ mod tests {
             let w = g.turbulence_at(k as Real * 0.01);
             assert!((w[0] - s[0]).abs() < 1e-12 && (w[1] - s[1]).abs() < 1e-12);
         }
-        let mut other = WindField::new(&WindSpec { sample: 3, ..spec() }).unwrap();
+        let mut other = WindField::new(&WindSpec {
+            sample: 3,
+            ..spec()
+        })
+        .unwrap();
         assert_ne!(other.at(1.0), forward[27]);
     }
 }

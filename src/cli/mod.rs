@@ -798,7 +798,11 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
         let mut tension = scenario.tension_watch()?;
         let mut observers: Vec<&mut dyn colift::sim::Observer> =
             vec![&mut csv, &mut metrics, &mut timing, &mut hard];
-        observers.extend(tension.as_mut().map(|t| t as &mut dyn colift::sim::Observer));
+        observers.extend(
+            tension
+                .as_mut()
+                .map(|t| t as &mut dyn colift::sim::Observer),
+        );
         let run = scenario.run_observed(controller.as_mut(), &mut observers)?;
         let tension = tension.map(|t| t.into_summary());
         messages.extend(colift_tension_lines(label, tension.as_ref()));

@@ -36,8 +36,8 @@
 
 use super::{PlantKind, Scenario, ScenarioError};
 use crate::air::{
-    self, convection_speed, dryden::low_altitude_scales, dryden::low_altitude_sigmas,
-    dryden::FOOT, BodyDrag, Dryden, Gust, Intensity, TeamDrag, WindField, WindSpec,
+    self, convection_speed, dryden::low_altitude_scales, dryden::low_altitude_sigmas, dryden::FOOT,
+    BodyDrag, Dryden, Gust, Intensity, TeamDrag, WindField, WindSpec,
 };
 use crate::model::Multibody;
 use crate::sim::{MultibodyPlant, TensionWatch};
@@ -234,7 +234,11 @@ impl TurbulenceSpec {
                 .filter(|g| g.1)
                 .map(|g| g.0)
                 .collect();
-                let blamed = given.get(1).or(given.first()).copied().unwrap_or("intensity");
+                let blamed = given
+                    .get(1)
+                    .or(given.first())
+                    .copied()
+                    .unwrap_or("intensity");
                 return Err(invalid(
                     key(blamed),
                     format!("given: [{}]", given.join(", ")),
@@ -269,7 +273,12 @@ impl TurbulenceSpec {
 impl AirSpec {
     /// The wind field of this section (checked; errors keyed `air.<field>`).
     pub fn wind_spec(&self) -> Result<WindSpec, ScenarioError> {
-        finite("air.rho", self.rho, Real::MIN_POSITIVE, "finite and > 0 (kg/m^3)")?;
+        finite(
+            "air.rho",
+            self.rho,
+            Real::MIN_POSITIVE,
+            "finite and > 0 (kg/m^3)",
+        )?;
         for (k, v) in [("air.wind_x", self.wind_x), ("air.wind_z", self.wind_z)] {
             if !v.is_finite() || v.abs() > 100.0 {
                 return Err(invalid(k.into(), v, "finite, |w| <= 100 m/s"));
@@ -305,7 +314,11 @@ impl AirSpec {
 impl DragSpec {
     /// The team's drag in air of density `rho`; errors keyed `drag.<body>.<field>`.
     pub fn team(&self, rho: Real) -> Result<TeamDrag, ScenarioError> {
-        for (body, b) in [("drones", self.drones), ("beam", self.beam), ("ball", self.ball)] {
+        for (body, b) in [
+            ("drones", self.drones),
+            ("beam", self.beam),
+            ("ball", self.ball),
+        ] {
             b.validate().map_err(|e| match e {
                 air::AirError::Value {
                     key,

@@ -9,10 +9,10 @@ mod file;
 mod names;
 mod work;
 
+pub use air::{AirSpec, DragSpec, TurbulenceSpec, AIR_KEYS, DRAG_KEYS, TURBULENCE_DT};
 pub use file::{
     load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
 };
-pub use air::{AirSpec, DragSpec, TurbulenceSpec, AIR_KEYS, DRAG_KEYS, TURBULENCE_DT};
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
 };
@@ -30,8 +30,8 @@ use crate::model::{
     Variant,
 };
 use crate::sim::{
-    BallBound, Event, EventAction, LinearPlant, Observer, OnSample, Plant, Run,
-    Setup, SimError, Simulator, Step, MULTIBODY_TOLERANCES,
+    BallBound, Event, EventAction, LinearPlant, Observer, OnSample, Plant, Run, Setup, SimError,
+    Simulator, Step, MULTIBODY_TOLERANCES,
 };
 use crate::Real;
 use nalgebra::DMatrix;

@@ -82,7 +82,8 @@ fn welch(x: &[f64], dt: f64, m: usize) -> Vec<f64> {
 
 /// A long record of both components (23 h of turbulence at 50 Hz).
 fn record(model: &Dryden, dt: f64, n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut g = DrydenGenerator::new(model, dt, Stream::new(20261213, 0, "air.turbulence")).unwrap();
+    let mut g =
+        DrydenGenerator::new(model, dt, Stream::new(20261213, 0, "air.turbulence")).unwrap();
     let (mut u, mut w) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for _ in 0..n {
         let s = g.next_sample();
@@ -92,13 +93,15 @@ fn record(model: &Dryden, dt: f64, n: usize) -> (Vec<f64>, Vec<f64>) {
     (u, w)
 }
 
-/// Welch over 2^22 samples (1023 Hann segments of 8192, 50 % overlap) against the analytic
-/// Dryden PSDs, averaged over 16 logarithmic bands from 0.5 to 15 rad/s (the band of this
-/// system: the pendulum mode near 3.1 rad/s, the controllers' Nyquist 15.7 rad/s); every
-/// band within 10 % (seen: a few per cent). Per bin the estimate's relative standard
-/// deviation is about 3 %, per band at most about 1.6 %: 10 % is more than 6 of them. The
-/// variances against sigma^2 within 4 standard errors of the sample variance of a
-/// correlated Gaussian record, `Var(s^2) = 2 pi int Phi^2 d omega / T`, i.e.
+/// Welch over 2^22 samples at 50 Hz (23 h; 1023 Hann segments of 8192, 50 % overlap)
+/// against the analytic Dryden PSDs, averaged over 16 logarithmic bands from 0.5 to
+/// 15 rad/s (the band of this system: the pendulum mode near 3.1 rad/s, the controllers'
+/// Nyquist frequency 15.7 rad/s); every band within 10 %. A band of width `B` holds about
+/// `B T / 2 pi` independent periodogram values, so its relative standard error is about
+/// `sqrt(2 pi / (B T))`: 2.5 % in the lowest band, below 1 % above 2 rad/s, and 10 % is
+/// at least 4 of them (seen: worst 7.0 %, u's 0.62-0.77 rad/s band, 2.8 of them; the rest
+/// within 3 %). The variances against sigma^2 within 4 standard errors of the sample
+/// variance of a correlated Gaussian record, `Var(s^2) = 2 pi int Phi^2 d omega / T`, i.e.
 /// `2 a_u sigma_u^4 / T` and `5/4 a_w sigma_w^4 / T` (a false alarm below 1e-4 each).
 #[test]
 fn dryden_record_has_the_analytic_spectrum_and_variance() {
@@ -129,6 +132,11 @@ fn dryden_record_has_the_analytic_spectrum_and_variance() {
             let a: f64 =
                 bins.iter().map(|&k| psd(k as f64 * domega)).sum::<f64>() / bins.len() as f64;
             let rel = (e - a).abs() / a;
+            eprintln!(
+                "dryden {name}: band {lo:.3}-{hi:.3} rad/s ({} bins): {:+.2} %",
+                bins.len(),
+                100.0 * (e - a) / a
+            );
             worst = worst.max(rel);
             assert!(
                 rel < 0.10,
@@ -149,9 +157,16 @@ fn dryden_record_has_the_analytic_spectrum_and_variance() {
             "dryden {name}: variance {var:.5} (m/s)^2, sigma^2 {:.5}, {z:+.2} standard errors",
             sigma * sigma
         );
-        assert!(z.abs() < 4.0, "{name}: variance {var}, sigma^2 {}, z = {z}", sigma * sigma);
+        assert!(
+            z.abs() < 4.0,
+            "{name}: variance {var}, sigma^2 {}, z = {z}",
+            sigma * sigma
+        );
     }
-    eprintln!("dryden: worst band of the Welch estimate {:.2} % off the analytic PSD", 100.0 * worst);
+    eprintln!(
+        "dryden: worst band of the Welch estimate {:.2} % off the analytic PSD",
+        100.0 * worst
+    );
 }
 
 // ---------------------------------------------------------------- drag
@@ -190,7 +205,10 @@ fn drag_at_a_known_relative_velocity_is_the_formula() {
         rho: 1.225,
         drone: BodyDrag { cd: 1.0, area: 0.2 },
         beam: BodyDrag { cd: 1.2, area: 0.3 },
-        ball: BodyDrag { cd: 0.5, area: 0.01 },
+        ball: BodyDrag {
+            cd: 0.5,
+            area: 0.01,
+        },
     };
     let calm = Multibody::new(&p, Variant::Paper, Ball::Sliding).unwrap();
     let model = calm.clone().with_drag(team);
@@ -305,7 +323,12 @@ fn a_load_in_a_steady_crosswind_settles_at_the_static_angle() {
     let mut sim = Simulator::new(&mut plant, &mut still, setup).unwrap();
     let run = sim.run_with(&mut [&mut watch]);
     assert!(run.stopped.is_none(), "{:?}", run.stopped);
-    assert!(run.crossings.is_empty(), "the ball stays on the beam: {:?} {:?}", run.crossings, run.final_state);
+    assert!(
+        run.crossings.is_empty(),
+        "the ball stays on the beam: {:?} {:?}",
+        run.crossings,
+        run.final_state
+    );
     let xf = &run.final_state;
     let (l, g) = (p.half_length, p.gravity);
     let weight = (p.m_beam + p.m_ball) * g;
@@ -317,9 +340,21 @@ fn a_load_in_a_steady_crosswind_settles_at_the_static_angle() {
     );
     // Downwind: end 1 moved toward +x (phi1 > 0 tilts cable 1 inward).
     assert!(phi > 0.1);
-    assert!((xf[8] - phi).abs() < 1e-6, "phi1 = {}, statics {phi}", xf[8]);
-    assert!((xf[9] + phi).abs() < 1e-6, "phi2 = {}, statics {}", xf[9], -phi);
-    assert!((xf[6] - 2.0).abs() < 1e-6 && (xf[7] - 2.0).abs() < 1e-6, "{xf:?}");
+    assert!(
+        (xf[8] - phi).abs() < 1e-6,
+        "phi1 = {}, statics {phi}",
+        xf[8]
+    );
+    assert!(
+        (xf[9] + phi).abs() < 1e-6,
+        "phi2 = {}, statics {}",
+        xf[9],
+        -phi
+    );
+    assert!(
+        (xf[6] - 2.0).abs() < 1e-6 && (xf[7] - 2.0).abs() < 1e-6,
+        "{xf:?}"
+    );
     // The tensions at the end, from the drones' equations, are the static ones.
     let x = xf[5];
     let share = |s: f64| (0.5 * p.m_beam * g + p.m_ball * g * s) / phi.cos();
@@ -437,7 +472,10 @@ fn air_sections_are_written_back_and_run_the_same() {
     assert_eq!((air.wind_x, air.seed), (5.0, 12));
     assert_eq!(sc.drag.unwrap().beam.area, 0.08);
     let text = ScenarioFile::from_scenario(&sc).to_toml();
-    assert!(text.contains("[air.turbulence]") && text.contains("[drag.beam]"), "{text}");
+    assert!(
+        text.contains("[air.turbulence]") && text.contains("[drag.beam]"),
+        "{text}"
+    );
     let back = parse("shown.toml", &text).unwrap();
     assert_eq!(back, sc);
     // The wind field is seeded: the same file gives the same wind, another seed another.
@@ -465,12 +503,15 @@ fn simulate_in_a_crosswind_reports_tensions() {
         out.to_str().unwrap(),
     ]);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(stdout.contains("tension (mpc): least"), "{stdout}");
-    let json: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("crosswind/summary.json")).unwrap(),
-    )
-    .unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("crosswind/summary.json")).unwrap())
+            .unwrap();
     let t = &json["runs"][0]["tension"];
     let least = t["min"][0]["value"].as_f64().unwrap();
     assert!(least > 0.0 && least < 25.0, "{t}");
@@ -483,14 +524,44 @@ fn simulate_in_a_crosswind_reports_tensions() {
 fn bad_air_and_drag_keys_are_located_errors() {
     let dir = tempfile::tempdir().unwrap();
     let cases: &[(&str, &str, &str, &[&str])] = &[
-        ("intensity = \"moderate\"", "intensity = \"extreme\"", "air.turbulence.intensity", &["light", "moderate", "severe"]),
-        ("beam = { cd = 1.2, area = 0.08 }", "beam = { cd = -1.2, area = 0.08 }", "drag.beam.cd", &["finite and >= 0"]),
+        (
+            "intensity = \"moderate\"",
+            "intensity = \"extreme\"",
+            "air.turbulence.intensity",
+            &["light", "moderate", "severe"],
+        ),
+        (
+            "beam = { cd = 1.2, area = 0.08 }",
+            "beam = { cd = -1.2, area = 0.08 }",
+            "drag.beam.cd",
+            &["finite and >= 0"],
+        ),
         ("wind_z = 0.0", "wnd_z = 0.0", "wnd_z", &["unknown field"]),
-        ("amplitude = 2.0", "amplitude = 2.0\nspeed = 3.0", "speed", &["unknown field"]),
-        ("duration = 1.0           # rise", "duration = 0.0           # rise", "air.gusts[0].duration", &["finite and > 0"]),
-        ("intensity = \"moderate\"", "intensity = \"moderate\"\nsigma_u = 1.0", "air.turbulence.sigma_u", &["exactly one of"]),
+        (
+            "amplitude = 2.0",
+            "amplitude = 2.0\nspeed = 3.0",
+            "speed",
+            &["unknown field"],
+        ),
+        (
+            "duration = 1.0           # rise",
+            "duration = 0.0           # rise",
+            "air.gusts[0].duration",
+            &["finite and > 0"],
+        ),
+        (
+            "intensity = \"moderate\"",
+            "intensity = \"moderate\"\nsigma_u = 1.0",
+            "air.turbulence.sigma_u",
+            &["exactly one of"],
+        ),
         ("rho = 1.225", "rho = -1.0", "air.rho", &["> 0"]),
-        ("plant = \"exact\"", "plant = \"paper-linear\"", "air", &["multibody plants only"]),
+        (
+            "plant = \"exact\"",
+            "plant = \"paper-linear\"",
+            "air",
+            &["multibody plants only"],
+        ),
         ("dt = 0.01 ", "dt = 0.0 ", "air.turbulence.dt", &["> 0"]),
     ];
     for (from, to, key, needles) in cases {
@@ -523,7 +594,10 @@ fn bad_air_and_drag_keys_are_located_errors() {
 fn the_altitude_default_is_ten_feet() {
     let sc = parse(
         "t.toml",
-        &CROSSWIND.replace("altitude = 3.0           # m (the model is clamped to 10..1000 ft)\n", ""),
+        &CROSSWIND.replace(
+            "altitude = 3.0           # m (the model is clamped to 10..1000 ft)\n",
+            "",
+        ),
     )
     .unwrap();
     assert_eq!(sc.air.unwrap().turbulence.unwrap().altitude, 10.0 * FOOT);

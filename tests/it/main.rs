@@ -1,7 +1,7 @@
 //! One integration-test binary (links once).
 
-pub mod alloc;
 mod air;
+pub mod alloc;
 mod cli;
 mod darex;
 mod examples;
