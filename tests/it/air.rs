@@ -602,3 +602,30 @@ fn the_altitude_default_is_ten_feet() {
     .unwrap();
     assert_eq!(sc.air.unwrap().turbulence.unwrap().altitude, 10.0 * FOOT);
 }
+
+/// Drag is quadratic: at rest in still air it and its derivatives vanish, so the
+/// linearization (dual numbers through `|r| r`, guarded at `r = 0`) is finite and the same
+/// with and without drag.
+#[test]
+fn drag_leaves_the_still_air_linearization_unchanged() {
+    let p = study();
+    let team = TeamDrag {
+        rho: 1.225,
+        drone: BodyDrag { cd: 1.0, area: 0.2 },
+        beam: BodyDrag { cd: 1.2, area: 0.3 },
+        ball: BodyDrag {
+            cd: 0.5,
+            area: 0.01,
+        },
+    };
+    let calm = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    let with = calm.clone().with_drag(team);
+    let x0 = with
+        .hanging_start(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 2.0, 2.0, 0.0, 0.0])
+        .unwrap();
+    let a = calm.linearize_at(&x0, &[0.0, 0.0]).unwrap();
+    let b = with.linearize_at(&x0, &[0.0, 0.0]).unwrap();
+    assert!(b.a.iter().all(|v| v.is_finite()));
+    assert_eq!(a.a, b.a);
+    assert_eq!(a.b, b.b);
+}
