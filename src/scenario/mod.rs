@@ -4,11 +4,13 @@
 //! The built-ins start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s` (DESIGN.md section 4).
 
+mod air;
 mod file;
 mod names;
 pub mod pretty;
 mod work;
 
+pub use air::{AirSpec, DragSpec, TurbulenceSpec, AIR_KEYS, DRAG_KEYS, TURBULENCE_DT};
 pub use file::{
     load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
 };
@@ -29,8 +31,8 @@ use crate::model::{
     Variant,
 };
 use crate::sim::{
-    BallBound, Event, EventAction, LinearPlant, MultibodyPlant, Observer, OnSample, Plant, Run,
-    Setup, SimError, Simulator, Step, MULTIBODY_TOLERANCES,
+    BallBound, Event, EventAction, LinearPlant, Observer, OnSample, Plant, Run, Setup, SimError,
+    Simulator, Step, MULTIBODY_TOLERANCES,
 };
 use crate::Real;
 use nalgebra::DMatrix;
@@ -282,6 +284,12 @@ pub struct Scenario {
     pub output: Option<String>,
     /// Runs to compare.
     pub runs: Vec<RunSpec>,
+    /// Wind, turbulence and gusts (multibody plants only; see [`AirSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub air: Option<AirSpec>,
+    /// Drag of the bodies (multibody plants only; see [`DragSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag: Option<DragSpec>,
 }
 
 /// Which plant advances the state between samples.
@@ -368,6 +376,8 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         ball: Ball::Sliding,
         output: None,
         runs,
+        air: None,
+        drag: None,
     }
 }
 
@@ -567,6 +577,7 @@ impl Scenario {
             }
         }
         self.validate_events()?;
+        self.validate_air()?;
         if self.runs.is_empty() {
             return Err(invalid("runs", "[]".into(), "at least one run"));
         }
@@ -809,12 +820,7 @@ impl Scenario {
         };
         let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
             let model = Multibody::new(&self.params, variant, self.ball)?;
-            Ok(Box::new(MultibodyPlant::new(
-                self.plant.name(),
-                model,
-                ts,
-                MULTIBODY_TOLERANCES,
-            )))
+            Ok(Box::new(self.air_plant(self.plant.name(), model, ts)?))
         };
         match self.plant {
             PlantKind::Discrete => linear(1),

@@ -1,5 +1,6 @@
 //! One integration-test binary (links once).
 
+mod air;
 pub mod alloc;
 mod cli;
 mod darex;
