@@ -29,6 +29,7 @@
 //! * The `discrete` and `paper-linear` plants have exactly two drones and the sliding ball.
 //! * A key is given once (a duplicate names its first definition).
 
+use super::actuator::{self as imperfect, ActuatorFile, MeasurementFile};
 use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, WorkLimits};
 use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};
 use crate::model::{Ball, Params, StateLayout, Variant};
@@ -140,6 +141,15 @@ pub struct ScenarioFile {
     pub events: Vec<EventFile>,
     /// The runs to compare.
     pub runs: Vec<RunFile>,
+    /// The run seed of every random stream (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Imperfect drones (`[actuator]`, see [`ActuatorFile`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuator: Option<ActuatorFile>,
+    /// Measurement noise (`[measurement]`, see [`MeasurementFile`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<MeasurementFile>,
 }
 
 fn default_ts() -> Real {
@@ -493,6 +503,9 @@ impl ScenarioFile {
             ball: self.ball,
             output: self.output.clone(),
             runs,
+            seed: self.seed.unwrap_or(0),
+            actuator: imperfect::actuator_from_file(self.actuator.as_ref(), layout.n_drones)?,
+            measurement: imperfect::measurement_from_file(self.measurement.as_ref(), layout)?,
         })
     }
 
@@ -594,6 +607,9 @@ impl ScenarioFile {
             }),
             events,
             runs,
+            seed: (sc.seed != 0).then_some(sc.seed),
+            actuator: imperfect::actuator_to_file(&sc.actuator),
+            measurement: imperfect::measurement_to_file(&sc.measurement, layout),
         }
     }
 

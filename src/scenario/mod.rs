@@ -4,10 +4,14 @@
 //! The built-ins start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s` (DESIGN.md section 4).
 
+mod actuator;
 mod file;
 mod names;
 mod work;
 
+pub use actuator::{
+    ActuatorFile, MeasurementFile, PerDrone, PerDroneCount, ACTUATOR_KEYS, MEASUREMENT_KEY_PREFIX,
+};
 pub use file::{
     load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
 };
@@ -29,7 +33,7 @@ use crate::model::{
 };
 use crate::sim::{
     BallBound, Event, EventAction, LinearPlant, MultibodyPlant, Observer, OnSample, Plant, Run,
-    Setup, SimError, Simulator, Step, MULTIBODY_TOLERANCES,
+    Setup, SimError, Step, MULTIBODY_TOLERANCES,
 };
 use crate::Real;
 use nalgebra::DMatrix;
@@ -281,6 +285,15 @@ pub struct Scenario {
     pub output: Option<String>,
     /// Runs to compare.
     pub runs: Vec<RunSpec>,
+    /// The run seed: every random stream is `(seed, sample, name)` (default 0).
+    #[serde(default, skip_serializing_if = "actuator::skip_seed")]
+    pub seed: u64,
+    /// Imperfect drones, one per drone (empty: perfect drones; [`crate::sim::actuator`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub actuator: Vec<crate::sim::DroneActuator>,
+    /// Measurement noise sigma per state, state order (empty: none; [`crate::sim::sensing`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub measurement: Vec<Real>,
 }
 
 /// Which plant advances the state between samples.
@@ -367,6 +380,9 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         ball: Ball::Sliding,
         output: None,
         runs,
+        seed: 0,
+        actuator: vec![],
+        measurement: vec![],
     }
 }
 
@@ -566,6 +582,7 @@ impl Scenario {
             }
         }
         self.validate_events()?;
+        actuator::validate(self)?;
         if self.runs.is_empty() {
             return Err(invalid("runs", "[]".into(), "at least one run"));
         }
@@ -854,9 +871,7 @@ impl Scenario {
         controller: &mut dyn Controller,
         observers: &mut [&mut dyn Observer],
     ) -> Result<Run, ScenarioError> {
-        let mut plant = self.build_plant(self.ts)?;
-        let mut sim = Simulator::new(plant.as_mut(), controller, self.sim_setup())?;
-        Ok(sim.run_with(observers))
+        self.run_sample(controller, observers, 0)
     }
 
     /// The simulator's set-up of the scenario: `Ts`, duration, start, reference, events

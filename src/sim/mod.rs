@@ -35,15 +35,19 @@
 //! assert_eq!((steps, run.final_time, run.stopped), (10, 2.0, None));
 //! ```
 
+pub mod actuator;
 mod observer;
 mod outcome;
 mod plant;
+pub mod sensing;
 
+pub use actuator::{Actuator, ActuatorError, DroneActuator, InputProfile};
 pub use observer::{
     BallWatch, DivergenceGuard, End, Held, Observer, OnSample, Recorder, Start, Step, Substep,
 };
 pub use outcome::{Note, SampleClock, StopReason};
 pub use plant::{LinearPlant, MultibodyPlant, Plant, PlantError, MULTIBODY_TOLERANCES};
+pub use sensing::{Sensing, SensingError};
 
 use crate::control::{Controller, StepInfo};
 use crate::Real;
@@ -253,6 +257,14 @@ pub enum SimError {
         /// Value given.
         value: Real,
     },
+    /// The plant cannot take inputs that vary inside the hold.
+    #[error("`{field}`: the {plant} plant takes held inputs only (no lift lag or rate limit)")]
+    Unsupported {
+        /// Field name (`actuator`).
+        field: &'static str,
+        /// The plant's label.
+        plant: String,
+    },
     /// The ball index is not a position of the state.
     #[error("`ball.index` = {index}: must be a position index, {lo} to {hi}")]
     BallIndex {
@@ -275,6 +287,7 @@ impl SimError {
             SimError::Value { field, .. }
             | SimError::Length { field, .. }
             | SimError::NotFinite { field, .. } => (*field).into(),
+            SimError::Unsupported { field, .. } => (*field).into(),
             SimError::EventTime { index, .. } => format!("events[{index}].t"),
             SimError::EventIndex { index, .. } => format!("events[{index}]"),
             SimError::EventValue { index, .. } => format!("events[{index}].value"),
@@ -298,6 +311,11 @@ pub struct Simulator<'a> {
     x_ref: Vec<Real>,
     u: Vec<Real>,
     last: Vec<Real>,
+    /// Imperfect drones (`None`: the lift is the command, the path of a perfect drone).
+    actuator: Option<Actuator>,
+    /// Measurement noise (`None`: the controller reads the state).
+    sensing: Option<(Sensing, Vec<Real>)>,
+    u_held: Vec<Real>,
 }
 
 impl<'a> Simulator<'a> {
@@ -400,7 +418,46 @@ impl<'a> Simulator<'a> {
             x_ref: vec![0.0; n],
             u: vec![0.0; m],
             last: vec![0.0; n],
+            actuator: None,
+            sensing: None,
+            u_held: vec![0.0; m],
         })
+    }
+
+    /// Puts `actuator` between the controller's command and the plant ([`actuator`]); an
+    /// actuator whose lift varies inside the hold needs a plant that takes input profiles
+    /// ([`Plant::prepare_profiles`]).
+    pub fn with_actuator(mut self, actuator: Actuator) -> Result<Self, SimError> {
+        if actuator.n_inputs() != self.u.len() {
+            return Err(SimError::Length {
+                field: "actuator",
+                len: actuator.n_inputs(),
+                want: self.u.len().to_string(),
+            });
+        }
+        if actuator.has_dynamics() && !self.plant.prepare_profiles(&actuator.rates()) {
+            return Err(SimError::Unsupported {
+                field: "actuator",
+                plant: self.plant.label().to_string(),
+            });
+        }
+        self.actuator = Some(actuator);
+        Ok(self)
+    }
+
+    /// Makes the controller read the state through `sensing` ([`sensing`]); observers keep
+    /// seeing the true state.
+    pub fn with_sensing(mut self, sensing: Sensing) -> Result<Self, SimError> {
+        if sensing.n_states() != self.x.len() {
+            return Err(SimError::Length {
+                field: "measurement",
+                len: sensing.n_states(),
+                want: self.x.len().to_string(),
+            });
+        }
+        let n = self.x.len();
+        self.sensing = Some((sensing, vec![0.0; n]));
+        Ok(self)
     }
 
     /// Number of control steps of a run that does not stop early.
@@ -447,6 +504,12 @@ impl<'a> Simulator<'a> {
         self.x_ref.copy_from_slice(&self.x_ref0);
         self.u.fill(0.0);
         self.controller.reset();
+        if let Some(a) = &mut self.actuator {
+            a.reset();
+        }
+        if let Some((s, _)) = &mut self.sensing {
+            s.reset();
+        }
         let (mut notes, mut stopped) = (Vec::new(), None);
         match self.plant.prepare(&mut self.x, true) {
             Ok(note) => {
@@ -506,8 +569,15 @@ impl<'a> Simulator<'a> {
                     }
                 }
             }
+            let seen = match &mut self.sensing {
+                None => &self.x[..],
+                Some((sensing, y)) => {
+                    sensing.measure(&self.x, y);
+                    &y[..]
+                }
+            };
             let start = Instant::now();
-            let info = self.controller.step(&self.x, &self.x_ref, &mut self.u);
+            let info = self.controller.step(seen, &self.x_ref, &mut self.u);
             let step_ns = start.elapsed().as_nanos() as u64;
             let step = Step {
                 k,
@@ -524,7 +594,7 @@ impl<'a> Simulator<'a> {
             (last_t, last_k) = (clock.time(k), Some(k));
             let t_grid = last_t;
             let last = &mut self.last;
-            let advanced = self.plant.advance(&mut self.x, &self.u, &mut |tau, xs| {
+            let mut observe = |tau, xs: &[Real]| {
                 let sub = Substep {
                     k,
                     t_k: t,
@@ -536,7 +606,21 @@ impl<'a> Simulator<'a> {
                     last.copy_from_slice(xs);
                     (last_t, last_k) = (t_grid + tau, None);
                 }
-            });
+            };
+            let advanced = match &mut self.actuator {
+                None => self.plant.advance(&mut self.x, &self.u, &mut observe),
+                Some(actuator) => {
+                    let profile = actuator.command(&self.u);
+                    let advanced = if profile.constant(&mut self.u_held) {
+                        self.plant.advance(&mut self.x, &self.u_held, &mut observe)
+                    } else {
+                        self.plant
+                            .advance_profile(&mut self.x, profile, &mut observe)
+                    };
+                    actuator.end_hold();
+                    advanced
+                }
+            };
             match advanced {
                 Err(error) => {
                     self.x.copy_from_slice(&self.last);

@@ -1,5 +1,6 @@
 //! Plants: what advances the state over one hold of the input.
 
+use super::actuator::{AugmentedHold, InputProfile};
 use crate::lti::{c2d, ContinuousSs, LtiError};
 use crate::model::{Multibody, MultibodyError, Quantity, Workspace};
 use crate::ode::{Dopri5, Tolerances};
@@ -47,6 +48,24 @@ pub trait Plant {
         u: &[Real],
         observe: &mut dyn FnMut(Real, &[Real]),
     ) -> Result<(), PlantError>;
+    /// Prepares the plant for inputs that vary inside the hold ([`InputProfile`]s whose
+    /// inputs decay at `rates`, `1/tau` or 0); `false` if it takes held inputs only.
+    fn prepare_profiles(&mut self, _rates: &[Real]) -> bool {
+        false
+    }
+    /// Advances `x` over one hold with the input `input(s)` ([`InputProfile`]), observing
+    /// as [`Plant::advance`] does. Called only after [`Plant::prepare_profiles`] returned
+    /// `true`; the default (a plant of held inputs) holds the input of the hold's start.
+    fn advance_profile(
+        &mut self,
+        x: &mut [Real],
+        input: &InputProfile,
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError> {
+        let mut u = vec![0.0; input.n_inputs()];
+        input.at(0.0, &mut u);
+        self.advance(x, &u, observe)
+    }
 }
 
 /// A linear plant stepped exactly (ZOH exponential) in `substeps` equal sub-steps per hold:
@@ -59,6 +78,9 @@ pub struct LinearPlant {
     substeps: usize,
     dt: Real,
     scratch: Vec<Real>,
+    /// The continuous model, for inputs that vary inside the hold.
+    continuous: (DMatrix<Real>, DMatrix<Real>),
+    profiles: Option<AugmentedHold>,
 }
 
 impl LinearPlant {
@@ -80,6 +102,8 @@ impl LinearPlant {
             substeps,
             dt,
             scratch: vec![0.0; n],
+            continuous: (sys.a.clone(), sys.b.clone()),
+            profiles: None,
         })
     }
 }
@@ -115,6 +139,30 @@ impl Plant for LinearPlant {
         }
         Ok(())
     }
+
+    fn prepare_profiles(&mut self, rates: &[Real]) -> bool {
+        let (a, b) = &self.continuous;
+        self.profiles = Some(AugmentedHold::new(a, b, rates, self.dt, self.substeps));
+        true
+    }
+
+    /// Exact: the lag and the ramps as extra states of the exponential ([`AugmentedHold`]).
+    fn advance_profile(
+        &mut self,
+        x: &mut [Real],
+        input: &InputProfile,
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError> {
+        match &mut self.profiles {
+            Some(hold) => {
+                hold.advance(x, input, observe);
+                Ok(())
+            }
+            None => Err(PlantError::Integration(
+                "an input profile before prepare_profiles".into(),
+            )),
+        }
+    }
 }
 
 /// Integrator tolerances of the nonlinear plant: the state to about 1e-10 of its scale,
@@ -140,6 +188,8 @@ pub struct MultibodyPlant {
     ball: usize,
     half_length: Real,
     dense: Vec<Real>,
+    /// The input at a stage time, when it varies inside the hold.
+    u: Vec<Real>,
 }
 
 impl MultibodyPlant {
@@ -156,6 +206,7 @@ impl MultibodyPlant {
             ode: Dopri5::new(n, tol),
             ts,
             dense: vec![0.0; n],
+            u: vec![0.0; layout.n_inputs()],
         }
     }
 }
@@ -207,21 +258,63 @@ impl Plant for MultibodyPlant {
         u: &[Real],
         observe: &mut dyn FnMut(Real, &[Real]),
     ) -> Result<(), PlantError> {
+        self.hold(x, Input::Held(u), observe)
+    }
+
+    fn prepare_profiles(&mut self, _rates: &[Real]) -> bool {
+        true
+    }
+
+    /// The force evaluated at every stage time, integrated piece by piece between the
+    /// profile's kinks (the right-hand side is smooth on each).
+    fn advance_profile(
+        &mut self,
+        x: &mut [Real],
+        input: &InputProfile,
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError> {
+        self.hold(x, Input::Profile(input), observe)
+    }
+}
+
+/// The input of a hold: held, or a function of time.
+#[derive(Clone, Copy)]
+enum Input<'a> {
+    Held(&'a [Real]),
+    Profile(&'a InputProfile),
+}
+
+impl MultibodyPlant {
+    fn hold(
+        &mut self,
+        x: &mut [Real],
+        input: Input<'_>,
+        observe: &mut dyn FnMut(Real, &[Real]),
+    ) -> Result<(), PlantError> {
         let model = &self.model;
+        let ubuf = &mut self.u;
         let (ball, half) = (self.ball, self.half_length);
         let dense = &mut self.dense;
         let work = &mut self.work;
         let mut failure = None;
         let mut singular = None;
         self.ode.restart();
-        let mut f =
-            |_t: Real, y: &[Real], dy: &mut [Real]| match model.derivative_in(y, u, dy, work) {
+        let mut f = |t: Real, y: &[Real], dy: &mut [Real]| {
+            let u = match input {
+                Input::Held(u) => u,
+                Input::Profile(p) => {
+                    p.at(t, ubuf);
+                    &ubuf[..]
+                }
+            };
+            match model.derivative_in(y, u, dy, work) {
                 Ok(()) => true,
                 Err(e) => {
                     singular = Some(e);
                     false
                 }
-            };
+            }
+        };
         let mut accepted = |t: Real, y: &mut [Real], ode: &Dopri5| {
             // After a failed projection no state of this hold is one the plant accepts.
             if failure.is_some() {
@@ -250,7 +343,20 @@ impl Plant for MultibodyPlant {
                 Err(e) => failure = Some(e.to_string()),
             }
         };
-        let run = self.ode.integrate(&mut f, 0.0, self.ts, x, &mut accepted);
+        let kinks = match input {
+            Input::Held(_) => &[][..],
+            Input::Profile(p) => p.kinks(),
+        };
+        let mut run = Ok(0);
+        let mut from = 0.0;
+        let ts = self.ts;
+        for &to in kinks.iter().chain(std::iter::once(&ts)) {
+            if run.is_err() {
+                break;
+            }
+            run = self.ode.integrate(&mut f, from, to, x, &mut accepted);
+            from = to;
+        }
         if let Some(e) = failure {
             // The cause: every later state of the hold came from an unprojected one.
             return Err(PlantError::Inconsistent(e));
