@@ -1,5 +1,6 @@
 //! One integration-test binary (links once).
 
+mod actuator;
 pub mod alloc;
 mod cli;
 mod darex;
