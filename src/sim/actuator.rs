@@ -502,7 +502,7 @@ impl Expm {
         self.result.fill_with_identity();
         self.term.fill_with_identity();
         for k in 1..=30 {
-            self.tmp.gemm(1.0 / k as Real, &self.term, &self.a, 0.0);
+            mul_into(&mut self.tmp, &self.term, &self.a, 1.0 / k as Real);
             std::mem::swap(&mut self.term, &mut self.tmp);
             self.result += &self.term;
             if self.term.amax() <= 1e-18 * self.result.amax() {
@@ -510,10 +510,27 @@ impl Expm {
             }
         }
         for _ in 0..s {
-            self.tmp.gemm(1.0, &self.result, &self.result, 0.0);
+            mul_into(&mut self.tmp, &self.result, &self.result, 1.0);
             std::mem::swap(&mut self.result, &mut self.tmp);
         }
         debug_assert_eq!(self.result.nrows(), n);
+    }
+}
+
+/// `out = alpha a b` for square matrices by plain loops (nalgebra's `gemm` on dynamic
+/// sizes packs its operands in buffers it allocates on every call).
+fn mul_into(out: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>, alpha: Real) {
+    let n = a.nrows();
+    out.fill(0.0);
+    for j in 0..n {
+        for k in 0..n {
+            let bkj = alpha * b[(k, j)];
+            if bkj != 0.0 {
+                for i in 0..n {
+                    out[(i, j)] += a[(i, k)] * bkj;
+                }
+            }
+        }
     }
 }
 

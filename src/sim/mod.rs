@@ -4,6 +4,10 @@
 //!
 //! Step `k` at `t_k = k Ts`: events due at `t_k` overwrite the state or the reference, the
 //! controller reads the state, the plant advances over `[t_k, t_k + Ts]` with the input held.
+//! Optionally ([`Simulator::with_sensing`], [`Simulator::with_actuator`]) the controller
+//! reads the state through measurement noise ([`sensing`]) and imperfect drones turn its
+//! command into the lift the plant receives, which may vary inside the hold ([`actuator`]);
+//! without them the loop is the plain one, bit for bit.
 //! The [`Simulator`] is the executor: it owns the loop and its buffers (allocated once in
 //! [`Simulator::new`], which validates the set-up), calls the [`Observer`] hooks, and ends
 //! with a [`Run`] whose stop reason and consistency notes are data ([`StopReason`],
@@ -91,9 +95,10 @@ pub struct Event {
 pub struct Sample {
     /// Time of the sample, s.
     pub t: Real,
-    /// State read by the controller (after events).
+    /// The true state (after events; the controller read it through the measurement noise,
+    /// if any).
     pub x: Vec<Real>,
-    /// Input applied over the hold.
+    /// The controller's command (what the drones deliver differs when they are imperfect).
     pub u: Vec<Real>,
     /// Reference in force.
     pub x_ref: Vec<Real>,

@@ -25,9 +25,11 @@ pub struct Step<'a> {
     pub k: usize,
     /// Time `k * Ts` in floating point, s (the CSV prints the grid value instead).
     pub t: Real,
-    /// State read by the controller (after events).
+    /// The true state (after events); the controller read it through the measurement
+    /// noise, if any ([`crate::sim::sensing`]).
     pub x: &'a [Real],
-    /// Input applied over the hold.
+    /// The controller's command (the lift the drones deliver differs when they are
+    /// imperfect, [`crate::sim::actuator`]).
     pub u: &'a [Real],
     /// Reference in force.
     pub x_ref: &'a [Real],

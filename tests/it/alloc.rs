@@ -296,3 +296,107 @@ fn builder_mpc_steps_allocate_nothing() {
     });
     assert_eq!(n, 0, "the builder-made MPC allocated {n} times");
 }
+
+/// An LQR designed for a one-sample delay: on `[x; u_prev]`, `u = -K [x - r; u_prev]`.
+struct DelayLqr {
+    k: nalgebra::DMatrix<f64>,
+    prev: [f64; 2],
+}
+
+impl DelayLqr {
+    fn new() -> Self {
+        use nalgebra::DMatrix;
+        let sys = study_sys();
+        let mut a = DMatrix::zeros(12, 12);
+        a.view_mut((0, 0), (10, 10)).copy_from(&sys.a);
+        a.view_mut((0, 10), (10, 2)).copy_from(&sys.b);
+        let mut b = DMatrix::zeros(12, 2);
+        b[(10, 0)] = 1.0;
+        b[(11, 1)] = 1.0;
+        let d = colift::lti::DiscreteSs::new(a, b, 0.2).unwrap();
+        let mut q = DMatrix::identity(12, 12);
+        (q[(10, 10)], q[(11, 11)]) = (0.0, 0.0);
+        let k = colift::control::dlqr(&d, &q, &(DMatrix::identity(2, 2) * 0.004))
+            .unwrap()
+            .k;
+        DelayLqr { k, prev: [0.0; 2] }
+    }
+}
+
+impl Controller for DelayLqr {
+    fn label(&self) -> &str {
+        "delay-lqr"
+    }
+    fn step(&mut self, x: &[f64], r: &[f64], u: &mut [f64]) -> colift::control::StepInfo {
+        for (i, ui) in u.iter_mut().enumerate() {
+            let mut v = 0.0;
+            for j in 0..10 {
+                v -= self.k[(i, j)] * (x[j] - r[j]);
+            }
+            for j in 0..2 {
+                v -= self.k[(i, 10 + j)] * self.prev[j];
+            }
+            *ui = v;
+        }
+        self.prev = [u[0], u[1]];
+        colift::control::StepInfo::static_law(false)
+    }
+    fn reset(&mut self) {
+        self.prev = [0.0; 2];
+    }
+}
+
+/// Imperfect drones and noisy measurements on the linear plants: a lift lag with a rate
+/// limit (ramps split sub-steps at their kinks), bias, lift noise, a one-sample delay and
+/// noise on every state, under an LQR designed for the delay. The loop allocates nothing
+/// per step: the counts over 10 s and 1000 s are the same.
+#[test]
+fn a_run_with_imperfect_drones_and_noise_allocates_nothing_per_step() {
+    use colift::sim::{Actuator, DroneActuator, LinearPlant, Sensing, Simulator};
+    let sc = builtin("fig3").unwrap();
+    let sys = paper_linear(&Params::study()).unwrap();
+    let drone = DroneActuator {
+        tau: 0.02,
+        rate_limit: 200.0,
+        bias: 0.4,
+        noise_sd: 0.3,
+        delay: 1,
+    };
+    let mut counts = vec![];
+    for substeps in [1, 40] {
+        for duration in [10.0, 1000.0] {
+            let mut plant = LinearPlant::new("p", &sys, 0.2, substeps).unwrap();
+            let mut lqr = DelayLqr::new();
+            let mut x0 = sc.x_ref.clone();
+            x0[6] += 0.2;
+            let setup = colift::sim::Setup {
+                duration,
+                x0: &x0,
+                ..sc.sim_setup()
+            };
+            let actuator = Actuator::new(&[drone; 2], 0.2, 3, 0).unwrap();
+            let sensing = Sensing::new(&[1e-3; 10], 3, 0).unwrap();
+            let mut sim = Simulator::new(&mut plant, &mut lqr, setup)
+                .unwrap()
+                .with_actuator(actuator)
+                .unwrap()
+                .with_sensing(sensing)
+                .unwrap();
+            let n = count(|| {
+                let run = sim.run_with(&mut []);
+                assert!(
+                    run.stopped.is_none() && run.crossings.is_empty(),
+                    "{:?} {:?} {:?}",
+                    run.stopped,
+                    run.crossings.first(),
+                    run.peak_ball
+                );
+            });
+            counts.push((substeps, duration, n));
+        }
+    }
+    for w in counts.chunks(2) {
+        assert_eq!(w[0].2, w[1].2, "{counts:?}");
+        assert!(w[0].2 <= 1, "{counts:?}");
+    }
+}
