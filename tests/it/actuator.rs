@@ -455,7 +455,7 @@ fn the_sections_round_trip_through_a_file() {
             rate_limit: 400.0,
             bias: 1.0,
             noise_sd: 0.5,
-            delay: 1
+            delay: 0
         }
     );
     assert_eq!(sc.actuator[1].bias, -1.0);
@@ -530,13 +530,13 @@ fn bad_actuator_and_measurement_keys_are_located() {
             &["a number (every drone)"],
         ),
         (
-            "delay = 1",
+            "delay = 0",
             "delay = 500",
             "delay",
             &["actuator.delay", "0 to 100"],
         ),
         (
-            "delay = 1",
+            "delay = 0",
             "delay = -1",
             "delay",
             &["whole number of samples"],
