@@ -50,7 +50,9 @@ pub const MAX_TAU: Real = 100.0;
 pub struct DroneActuator {
     /// Lift time constant `tau`, s (0: no lag).
     pub tau: Real,
-    /// Lift rate limit `r`, N/s (`inf`: none).
+    /// Lift rate limit `r`, N/s (`inf`: none; in JSON, which has no infinity, the string
+    /// `"inf"`).
+    #[serde(with = "rate_limit_serde")]
     pub rate_limit: Real,
     /// Additive lift bias `b`, N.
     pub bias: Real,
@@ -117,6 +119,37 @@ impl DroneActuator {
             );
         }
         Ok(())
+    }
+}
+
+/// The rate limit as a number, or `"inf"` where a format (JSON) has no infinity.
+mod rate_limit_serde {
+    use crate::Real;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &Real, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_infinite() && *v > 0.0 && s.is_human_readable() {
+            s.serialize_str("inf")
+        } else {
+            s.serialize_f64(*v)
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged, expecting = "a rate in N/s, or \"inf\"")]
+    enum NumberOrInf {
+        Number(Real),
+        Text(String),
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Real, D::Error> {
+        match NumberOrInf::deserialize(d)? {
+            NumberOrInf::Number(v) => Ok(v),
+            NumberOrInf::Text(t) if t == "inf" => Ok(Real::INFINITY),
+            NumberOrInf::Text(t) => Err(serde::de::Error::custom(format!(
+                "rate limit {t:?}: a rate in N/s, or \"inf\""
+            ))),
+        }
     }
 }
 
@@ -734,6 +767,26 @@ mod tests {
             "noise_sd"
         );
         assert_eq!(bad(DroneActuator { delay: 101, ..base }), "delay");
+    }
+
+    #[test]
+    fn an_unlimited_rate_survives_json() {
+        let d = DroneActuator {
+            tau: 0.05,
+            ..DroneActuator::default()
+        };
+        let json = serde_json::to_string(&d).unwrap();
+        assert!(json.contains("\"rate_limit\":\"inf\""), "{json}");
+        assert_eq!(serde_json::from_str::<DroneActuator>(&json).unwrap(), d);
+        let limited = DroneActuator {
+            rate_limit: 400.0,
+            ..d
+        };
+        let json = serde_json::to_string(&limited).unwrap();
+        assert_eq!(
+            serde_json::from_str::<DroneActuator>(&json).unwrap(),
+            limited
+        );
     }
 
     #[test]
