@@ -87,8 +87,8 @@ pub fn read_folder(dir: &Path) -> Result<Folder, Failure> {
         let path = dir.join(&csv);
         let text = std::fs::read_to_string(&path)
             .map_err(|e| bad(format!("`{}`: {e}", path.display())))?;
-        let table = RunTable::parse_csv(&text)
-            .map_err(|e| bad(format!("`{}`: {e}", path.display())))?;
+        let table =
+            RunTable::parse_csv(&text).map_err(|e| bad(format!("`{}`: {e}", path.display())))?;
         runs.push((label, table, crossings));
     }
     if runs.is_empty() {
@@ -138,7 +138,9 @@ fn read_summary(
         };
         let (label, csv) = (field("label")?, field("csv")?);
         if csv.contains('/') || csv.contains('\\') || csv.starts_with('.') {
-            return Err(at(format!("`runs[{i}].csv` = {csv:?}: must name a file in the folder")));
+            return Err(at(format!(
+                "`runs[{i}].csv` = {csv:?}: must name a file in the folder"
+            )));
         }
         let crossings = r["metrics"]["crossings"].as_array().map(|list| {
             list.iter()
@@ -266,7 +268,9 @@ pub fn plot(args: &PlotArgs) -> Result<(), Failure> {
     for (flag, v) in [("--from", args.from), ("--to", args.to)] {
         if let Some(v) = v {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(format!("`{flag}` = {v}: must be a time of 0 s or later")));
+                return Err(bad(format!(
+                    "`{flag}` = {v}: must be a time of 0 s or later"
+                )));
             }
         }
     }

@@ -65,7 +65,9 @@ impl Family {
     /// The family of a controller.
     pub fn of(spec: &ControllerSpec) -> Family {
         match spec {
-            ControllerSpec::Lqr { saturate: false, .. } => Family::Lqr,
+            ControllerSpec::Lqr {
+                saturate: false, ..
+            } => Family::Lqr,
             ControllerSpec::Lqr { saturate: true, .. } => Family::SaturatedLqr,
             ControllerSpec::Mpc(_) => Family::Mpc,
         }
@@ -120,9 +122,8 @@ pub fn run_styles(specs: &[&ControllerSpec]) -> Vec<LineStyle> {
         let shade = match spec {
             ControllerSpec::Lqr { q, r, .. } => {
                 let key = format!("{q:?}{r:?}");
-                let fixed = r.iter().all(|v| *v == r[0])
-                    && q.iter().all(|v| *v == 1.0)
-                    && !r.is_empty();
+                let fixed =
+                    r.iter().all(|v| *v == r[0]) && q.iter().all(|v| *v == 1.0) && !r.is_empty();
                 let known = LQR_WEIGHTS.iter().position(|w| fixed && r[0] == *w);
                 match (known, lqr_shades.iter().find(|(k, _)| *k == key)) {
                     (Some(i), _) => i,
@@ -211,11 +212,7 @@ impl RunTable {
             if cells.len() != names.len() {
                 return Err(FigureError::Csv {
                     line: i + 2,
-                    message: format!(
-                        "{} cells, the header has {}",
-                        cells.len(),
-                        names.len()
-                    ),
+                    message: format!("{} cells, the header has {}", cells.len(), names.len()),
                 });
             }
             for (c, cell) in cells.iter().enumerate() {
@@ -419,14 +416,20 @@ pub fn event_marks(sc: &Scenario) -> Vec<EventMark> {
     for e in &sc.events {
         let (name, value, u) = match e.action {
             EventAction::SetState { index, value } => (
-                names.get(index).cloned().unwrap_or_else(|| format!("state {index}")),
+                names
+                    .get(index)
+                    .cloned()
+                    .unwrap_or_else(|| format!("state {index}")),
                 value,
                 unit(index),
             ),
             EventAction::SetReference { index, value } => (
                 format!(
                     "{}_ref",
-                    names.get(index).cloned().unwrap_or_else(|| format!("state {index}"))
+                    names
+                        .get(index)
+                        .cloned()
+                        .unwrap_or_else(|| format!("state {index}"))
                 ),
                 value,
                 unit(index),
@@ -502,7 +505,11 @@ pub fn ball_trace(t: &[Real], x: &[Real], l: Real, given: Option<&[Crossing]>) -
         let now_off = xb.abs() > l;
         if now_off != off {
             // Where the segment meets the bound it crosses (the side of the off end).
-            let side: i8 = if (if now_off { xb } else { xa }) > 0.0 { 1 } else { -1 };
+            let side: i8 = if (if now_off { xb } else { xa }) > 0.0 {
+                1
+            } else {
+                -1
+            };
             let bound = Real::from(side) * l;
             let s = ((bound - xa) / (xb - xa)).clamp(0.0, 1.0);
             let mut tc = ta + s * (tb - ta);
@@ -663,15 +670,16 @@ impl FigureData {
             }
         };
         let in_range = |pts: &[(Real, Real)]| decimate(window(pts, range), BUCKETS);
-        let column_points = |table: &RunTable, name: &str, scale: Real| -> Result<Vec<(Real, Real)>, FigureError> {
-            let t = table.need("t")?;
-            let y = table.need(name)?;
-            Ok(t.iter()
-                .zip(y)
-                .filter(|(_, v)| v.is_finite())
-                .map(|(&a, &b)| (a, b * scale))
-                .collect())
-        };
+        let column_points =
+            |table: &RunTable, name: &str, scale: Real| -> Result<Vec<(Real, Real)>, FigureError> {
+                let t = table.need("t")?;
+                let y = table.need(name)?;
+                Ok(t.iter()
+                    .zip(y)
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(&a, &b)| (a, b * scale))
+                    .collect())
+            };
         let deg = 180.0 / std::f64::consts::PI;
 
         // (a) the ball.
@@ -772,11 +780,15 @@ impl FigureData {
             c
         };
         let per_drone = |what: &str,
-                             y_label: &dyn Fn(usize) -> String,
-                             points: &dyn Fn(&RunTable, usize) -> Result<Option<Vec<(Real, Real)>>, FigureError>,
-                             guides: &dyn Fn(usize) -> Vec<Guide>,
-                             reference: bool,
-                             caption: &mut dyn FnMut(String) -> String|
+                         y_label: &dyn Fn(usize) -> String,
+                         points: &dyn Fn(
+            &RunTable,
+            usize,
+        )
+            -> Result<Option<Vec<(Real, Real)>>, FigureError>,
+                         guides: &dyn Fn(usize) -> Vec<Guide>,
+                         reference: bool,
+                         caption: &mut dyn FnMut(String) -> String|
          -> Result<Vec<Panel>, FigureError> {
             let mut row = vec![];
             for i in 0..n {
@@ -1028,10 +1040,7 @@ mod tests {
         }
         assert_eq!(tr.on[0].last(), Some(&(1.5, 1.0)));
         // Crossings the simulation located inside the step are used as given.
-        let given = [
-            Crossing { t: 1.61, side: 1 },
-            Crossing { t: 4.4, side: -1 },
-        ];
+        let given = [Crossing { t: 1.61, side: 1 }, Crossing { t: 4.4, side: -1 }];
         let tr = ball_trace(&t, &x, 1.0, Some(&given));
         assert_eq!(tr.crossings, vec![(1.61, 1), (4.4, -1)]);
         assert_eq!(tr.intervals[0].0, 1.61);
@@ -1100,7 +1109,10 @@ mod tests {
         let fig = FigureData::build(&spec(None)).unwrap();
         assert_eq!(fig.rows.len(), 6);
         assert_eq!(fig.rows[5][1].y_label, "T2 [N]");
-        assert_eq!(fig.rows[5][1].series[0].points, vec![(0.0, 71.0), (0.2, 69.0)]);
+        assert_eq!(
+            fig.rows[5][1].series[0].points,
+            vec![(0.0, 71.0), (0.2, 69.0)]
+        );
         for (a, b) in [(1.0, 0.5), (-1.0, 0.1), (5.0, 9.0), (0.0, Real::NAN)] {
             let e = FigureData::build(&spec(Some((a, b)))).unwrap_err();
             assert!(matches!(e, FigureError::Range { .. }), "{e}");
@@ -1138,7 +1150,10 @@ mod tests {
         let e = RunTable::parse_csv("t,x\n0,1\n0.2\n").unwrap_err();
         assert_eq!(e.to_string(), "line 3: 1 cells, the header has 2");
         let e = RunTable::parse_csv("t,x\n1,0\n0.5,0\n").unwrap_err();
-        assert!(e.to_string().starts_with("line 3: `t` = 0.5 after 1"), "{e}");
+        assert!(
+            e.to_string().starts_with("line 3: `t` = 0.5 after 1"),
+            "{e}"
+        );
         assert!(RunTable::parse_csv("").is_err());
         assert!(RunTable::parse_csv("t,x\n").is_err());
         let e = RunTable::parse_csv("a,b\n1,2\n").unwrap_err();

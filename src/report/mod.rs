@@ -2,20 +2,20 @@
 //! trajectories (streamed), JSON summaries, aligned terminal and Markdown tables, all
 //! written atomically (temporary file, then rename).
 
+#[cfg(feature = "plot")]
+pub mod figure;
 mod metrics;
 pub mod output;
 #[cfg(feature = "plot")]
-pub mod figure;
-#[cfg(feature = "plot")]
 mod plot;
-#[cfg(feature = "plot")]
-mod vector;
 mod response;
 mod table;
+#[cfg(feature = "plot")]
+mod vector;
 
-pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats, INPUT_BOUND_TOLERANCE};
 #[cfg(feature = "plot")]
 pub use figure::{FigureData, FigureRun, FigureSpec, RunTable};
+pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats, INPUT_BOUND_TOLERANCE};
 #[cfg(feature = "plot")]
 pub use plot::{figure_size, render, tick, write_figure, Format, PlotError, FIGURE_SIZE};
 pub use response::{rise_time, settling_time};

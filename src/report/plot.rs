@@ -28,7 +28,10 @@ pub const FIGURE_SIZE: (u32, u32) = (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + 4 
 pub fn figure_size(fig: &FigureData) -> (u32, u32) {
     let rows = fig.rows.len().max(1) as u32;
     let extra = (legend_lines(fig).len().max(2) as u32 - 2) * LEGEND_LINE;
-    (FIGURE_WIDTH, TITLE_HEIGHT + extra + FIRST_ROW + (rows - 1) * ROW)
+    (
+        FIGURE_WIDTH,
+        TITLE_HEIGHT + extra + FIRST_ROW + (rows - 1) * ROW,
+    )
 }
 
 /// Height of a further line of the legend, px.
@@ -178,7 +181,11 @@ pub fn tick(v: Real) -> String {
 /// A tick label on an axis spanning `span`: rounded to a millionth of the span, so a tick
 /// at round-off from zero reads `0`.
 fn tick_on(v: Real, span: Real) -> String {
-    let span = if span.is_finite() && span > 0.0 { span } else { 1.0 };
+    let span = if span.is_finite() && span > 0.0 {
+        span
+    } else {
+        1.0
+    };
     let scale = 10f64.powi(6 - span.log10().floor() as i32);
     let r = (v * scale).round() / scale;
     if r == 0.0 {
@@ -188,7 +195,10 @@ fn tick_on(v: Real, span: Real) -> String {
     }
 }
 
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> Result<(), PlotError> {
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &FigureData,
+) -> Result<(), PlotError> {
     root.fill(&WHITE).map_err(failed)?;
     let (w, h) = root.dim_in_pixel();
     let extra = (legend_lines(fig).len().max(2) as u32 - 2) * LEGEND_LINE;
@@ -197,13 +207,12 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> 
         .draw(&Text::new(
             fig.title.as_str(),
             ((w / 2) as i32, 20),
-            ("sans-serif", 22)
-                .into_font()
-                .color(&BLACK)
-                .pos(plotters::style::text_anchor::Pos::new(
+            ("sans-serif", 22).into_font().color(&BLACK).pos(
+                plotters::style::text_anchor::Pos::new(
                     plotters::style::text_anchor::HPos::Center,
                     plotters::style::text_anchor::VPos::Center,
-                )),
+                ),
+            ),
         ))
         .map_err(failed)?;
     // The legend, centred under the title, on as many lines as it needs: a sample of each
@@ -233,10 +242,11 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &FigureData) -> 
                 .draw(&Text::new(
                     label.as_str(),
                     (x + 34, y),
-                    font.color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
-                        plotters::style::text_anchor::HPos::Left,
-                        plotters::style::text_anchor::VPos::Center,
-                    )),
+                    font.color(&BLACK)
+                        .pos(plotters::style::text_anchor::Pos::new(
+                            plotters::style::text_anchor::HPos::Left,
+                            plotters::style::text_anchor::VPos::Center,
+                        )),
                 ))
                 .map_err(failed)?;
             x += legend_width(label);
@@ -308,7 +318,14 @@ fn draw_panel<DB: DrawingBackend>(
         .draw()
         .map_err(failed)?;
     // Light enough that the shades of several runs overlapping stay readable.
-    let shade_alpha = if p.shades.iter().map(|s| s.colour).collect::<std::collections::BTreeSet<_>>().len() > 2 {
+    let shade_alpha = if p
+        .shades
+        .iter()
+        .map(|s| s.colour)
+        .collect::<std::collections::BTreeSet<_>>()
+        .len()
+        > 2
+    {
         0.05
     } else {
         0.10

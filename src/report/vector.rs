@@ -33,7 +33,10 @@ enum Shape {
         width: f32,
     },
     /// A filled path (non-zero winding).
-    Fill { segs: Vec<Seg>, colour: BackendColor },
+    Fill {
+        segs: Vec<Seg>,
+        colour: BackendColor,
+    },
 }
 
 /// What the backend's drawing calls could fail with (nothing does: it only records).
@@ -70,7 +73,12 @@ impl Drawing {
     }
 
     /// Text as glyph outlines: the same placement as plotters' bitmap text.
-    fn text_outline<S: BackendTextStyle>(&self, text: &str, style: &S, pos: BackendCoord) -> Vec<Seg> {
+    fn text_outline<S: BackendTextStyle>(
+        &self,
+        text: &str,
+        style: &S,
+        pos: BackendCoord,
+    ) -> Vec<Seg> {
         let size = style.size() as f32;
         let font = self.font.as_scaled(size);
         let (sx, sy) = (font.h_scale_factor(), font.v_scale_factor());
@@ -141,8 +149,14 @@ impl Drawing {
                         }
                         OutlineCurve::Quad(a, c, b) => {
                             // The quadratic as the cubic with control points 2/3 of the way.
-                            let c1 = ab_glyph::point(a.x + 2.0 / 3.0 * (c.x - a.x), a.y + 2.0 / 3.0 * (c.y - a.y));
-                            let c2 = ab_glyph::point(b.x + 2.0 / 3.0 * (c.x - b.x), b.y + 2.0 / 3.0 * (c.y - b.y));
+                            let c1 = ab_glyph::point(
+                                a.x + 2.0 / 3.0 * (c.x - a.x),
+                                a.y + 2.0 / 3.0 * (c.y - a.y),
+                            );
+                            let c2 = ab_glyph::point(
+                                b.x + 2.0 / 3.0 * (c.x - b.x),
+                                b.y + 2.0 / 3.0 * (c.y - b.y),
+                            );
                             let ((x1, y1), (x2, y2), (x, y)) = (pt(c1), pt(c2), pt(*b));
                             segs.push(Seg::Cubic(x1, y1, x2, y2, x, y));
                         }
@@ -215,7 +229,8 @@ impl Drawing {
     pub fn pdf(&self) -> Vec<u8> {
         use pdf_writer::{Content, Finish, Name, Pdf, Rect, Ref};
         let (w, h) = (self.size.0 as f32, self.size.1 as f32);
-        let (catalog, tree, page, content_id) = (Ref::new(1), Ref::new(2), Ref::new(3), Ref::new(4));
+        let (catalog, tree, page, content_id) =
+            (Ref::new(1), Ref::new(2), Ref::new(3), Ref::new(4));
         // One graphics state per opacity used (PDF sets opacity by named states).
         let mut alphas: Vec<u32> = vec![];
         for shape in &self.shapes {
@@ -357,7 +372,8 @@ impl DrawingBackend for VectorBackend<'_> {
         to: BackendCoord,
         style: &S,
     ) -> Result<(), DrawingErrorKind<VectorError>> {
-        self.0.push_stroke(&[c(from), c(to)], style.color(), style.stroke_width());
+        self.0
+            .push_stroke(&[c(from), c(to)], style.color(), style.stroke_width());
         Ok(())
     }
 
@@ -373,7 +389,12 @@ impl DrawingBackend for VectorBackend<'_> {
             return Ok(());
         }
         if fill {
-            let (x0, y0, x1, y1) = (ul.0 as f32, ul.1 as f32, br.0 as f32 + 1.0, br.1 as f32 + 1.0);
+            let (x0, y0, x1, y1) = (
+                ul.0 as f32,
+                ul.1 as f32,
+                br.0 as f32 + 1.0,
+                br.1 as f32 + 1.0,
+            );
             self.0.shapes.push(Shape::Fill {
                 segs: vec![
                     Seg::Move(x0, y0),
@@ -401,7 +422,8 @@ impl DrawingBackend for VectorBackend<'_> {
         style: &S,
     ) -> Result<(), DrawingErrorKind<VectorError>> {
         let points: Vec<(f32, f32)> = path.into_iter().map(c).collect();
-        self.0.push_stroke(&points, style.color(), style.stroke_width());
+        self.0
+            .push_stroke(&points, style.color(), style.stroke_width());
         Ok(())
     }
 
@@ -450,7 +472,11 @@ impl DrawingBackend for VectorBackend<'_> {
             return Ok(());
         }
         let mut segs = vec![Seg::Move(points[0].0 as f32, points[0].1 as f32)];
-        segs.extend(points[1..].iter().map(|p| Seg::Line(p.0 as f32, p.1 as f32)));
+        segs.extend(
+            points[1..]
+                .iter()
+                .map(|p| Seg::Line(p.0 as f32, p.1 as f32)),
+        );
         segs.push(Seg::Close);
         self.0.shapes.push(Shape::Fill { segs, colour });
         Ok(())

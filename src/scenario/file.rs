@@ -29,6 +29,7 @@
 //! * The `discrete` and `paper-linear` plants have exactly two drones and the sliding ball.
 //! * A key is given once (a duplicate names its first definition).
 
+use super::actuator::{self as imperfect, ActuatorFile, MeasurementFile};
 use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, WorkLimits};
 use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};
 use crate::model::{Ball, Params, StateLayout, Variant};
@@ -146,6 +147,15 @@ pub struct ScenarioFile {
     /// Drag per body (`[drag]`, see [`super::DragSpec`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drag: Option<super::DragSpec>,
+    /// The run seed of every random stream (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Imperfect drones (`[actuator]`, see [`ActuatorFile`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuator: Option<ActuatorFile>,
+    /// Measurement noise (`[measurement]`, see [`MeasurementFile`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<MeasurementFile>,
 }
 
 fn default_ts() -> Real {
@@ -501,6 +511,9 @@ impl ScenarioFile {
             runs,
             air: self.air.clone(),
             drag: self.drag,
+            seed: self.seed.unwrap_or(0),
+            actuator: imperfect::actuator_from_file(self.actuator.as_ref(), layout.n_drones)?,
+            measurement: imperfect::measurement_from_file(self.measurement.as_ref(), layout)?,
         })
     }
 
@@ -604,6 +617,9 @@ impl ScenarioFile {
             runs,
             air: sc.air.clone(),
             drag: sc.drag,
+            seed: (sc.seed != 0).then_some(sc.seed),
+            actuator: imperfect::actuator_to_file(&sc.actuator),
+            measurement: imperfect::measurement_to_file(&sc.measurement, layout),
         }
     }
 

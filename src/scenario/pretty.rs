@@ -94,7 +94,8 @@ fn walk(table: &mut Table, path: &str) {
             Item::Value(v) => {
                 let numeric = matches!(v, Value::Float(_) | Value::Integer(_))
                     || v.as_array().is_some_and(|a| {
-                        a.iter().all(|x| matches!(x, Value::Float(_) | Value::Integer(_)))
+                        a.iter()
+                            .all(|x| matches!(x, Value::Float(_) | Value::Integer(_)))
                     });
                 let u = if numeric {
                     unit(path, &key, state.as_deref())

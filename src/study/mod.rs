@@ -627,7 +627,6 @@ impl Study {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -426,13 +426,13 @@ fn a_dead_writers_leftovers_are_removed_and_a_folder_is_replaced_whole() {
         "fig4/figures/fig4.svg".into(),
     ]
     .into_iter()
-        .chain(["0.008", "0.004", "0.001"].iter().flat_map(|r| {
-            [
-                format!("fig4/lqr-r{r}.csv"),
-                format!("fig4/lqr-r{r}-sat.csv"),
-            ]
-        }))
-        .collect();
+    .chain(["0.008", "0.004", "0.001"].iter().flat_map(|r| {
+        [
+            format!("fig4/lqr-r{r}.csv"),
+            format!("fig4/lqr-r{r}-sat.csv"),
+        ]
+    }))
+    .collect();
     want.sort();
     assert_eq!(left, want);
 }

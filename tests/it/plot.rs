@@ -26,24 +26,54 @@ fn simulate_writes_the_figure_and_plot_redraws_it_in_every_format() {
     let svg = std::fs::read_to_string(figures.join("fig3.svg")).unwrap();
     assert!(svg.contains(&format!("width=\"{w}\" height=\"{h}\"")));
     // Text as glyph outlines: no text element, no font asked of the viewer.
-    assert!(!svg.contains("<text") && !svg.contains("font-family"), "SVG asks for a font");
+    assert!(
+        !svg.contains("<text") && !svg.contains("font-family"),
+        "SVG asks for a font"
+    );
     assert!(svg.trim_end().ends_with("</svg>"));
 
     // Re-drawn from the folder, the whole run: the same PNG, byte for byte.
     let out = dir.path().join("again.png");
-    let o = colift(&["plot", run.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let o = colift(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(figures.join("fig3.png")).unwrap());
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        std::fs::read(figures.join("fig3.png")).unwrap()
+    );
 
     // A time range, as PDF, to the default place.
-    let o = colift(&["plot", run.to_str().unwrap(), "--from", "0.5", "--to", "5", "--format", "pdf"]);
+    let o = colift(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--from",
+        "0.5",
+        "--to",
+        "5",
+        "--format",
+        "pdf",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let pdf = std::fs::read(figures.join("fig3-0.5-5s.pdf")).unwrap();
     assert!(pdf.starts_with(b"%PDF-") && pdf.ends_with(b"%%EOF\n") || pdf.ends_with(b"%%EOF"));
-    assert!(!String::from_utf8_lossy(&pdf).contains("/Font"), "PDF needs a font");
+    assert!(
+        !String::from_utf8_lossy(&pdf).contains("/Font"),
+        "PDF needs a font"
+    );
     // SVG from the extension of --out.
     let out = dir.path().join("range.svg");
-    let o = colift(&["plot", run.to_str().unwrap(), "--to", "3", "--out", out.to_str().unwrap()]);
+    let o = colift(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--to",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(std::fs::read_to_string(&out).unwrap().starts_with("<svg"));
 }
@@ -54,13 +84,22 @@ fn reproduce_run_folders_plot_too() {
     // in that setting, each run's CSV by label.
     let dir = tempfile::tempdir().unwrap();
     simulate(dir.path(), "fig5");
-    let run = dir.path().join("runs").join("paper-linear-paper").join("fig5");
+    let run = dir
+        .path()
+        .join("runs")
+        .join("paper-linear-paper")
+        .join("fig5");
     std::fs::create_dir_all(&run).unwrap();
     for f in ["mpc.csv", "lqr-sat.csv"] {
         std::fs::copy(dir.path().join("fig5").join(f), run.join(f)).unwrap();
     }
     let out = dir.path().join("f.png");
-    let o = colift(&["plot", run.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let o = colift(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(png_size(&out), colift::report::FIGURE_SIZE);
 }
@@ -80,7 +119,12 @@ fn a_tension_column_adds_the_tension_panels() {
     }
     std::fs::write(&csv, out).unwrap();
     let png = dir.path().join("t.png");
-    let o = colift(&["plot", run.to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    let o = colift(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (w, h) = png_size(&png);
     // One more row of panels than the usual figure.
@@ -102,12 +146,18 @@ fn bad_folders_files_and_ranges_are_bad_input() {
         (vec!["plot", missing.to_str().unwrap()], "no such folder"),
         (vec!["plot", empty.to_str().unwrap()], "not a run folder"),
         (vec!["plot", file.to_str().unwrap()], "is not a folder"),
-        (vec!["plot", r, "--from", "20", "--to", "10"], "the end must come after the start"),
+        (
+            vec!["plot", r, "--from", "20", "--to", "10"],
+            "the end must come after the start",
+        ),
         (vec!["plot", r, "--from", "40"], "the runs end at 30 s"),
         (vec!["plot", r, "--from", "-1"], "`--from` = -1"),
         (vec!["plot", r, "--to", "nan"], "`--to` = NaN"),
         (vec!["plot", r, "--out", "x.gif"], ".gif"),
-        (vec!["plot", r, "--format", "svg", "--out", "x.png"], "make them agree"),
+        (
+            vec!["plot", r, "--format", "svg", "--out", "x.png"],
+            "make them agree",
+        ),
     ];
     for (args, needle) in cases {
         let o = colift(&args);
