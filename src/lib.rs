@@ -109,6 +109,7 @@
 
 #![deny(missing_docs)]
 
+pub mod campaign;
 pub mod control;
 pub mod linalg;
 pub mod lti;

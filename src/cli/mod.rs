@@ -5,6 +5,7 @@
 //! another process is writing), 1 internal failure, 130 / 143 interrupted by SIGINT / SIGTERM
 //! (temporary files and staging folders removed).
 
+mod montecarlo;
 mod study;
 mod values;
 
@@ -115,6 +116,9 @@ enum Command {
         #[command(subcommand)]
         action: QpAction,
     },
+    /// Monte Carlo campaign of a scenario with distributions (or a built-in campaign), or
+    /// `merge` of its shards: per-sample table (CSV, Parquet), REPORT.md, report.json, figures.
+    Montecarlo(montecarlo::MonteCarlo),
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
         /// Repetitions of each run.
@@ -399,6 +403,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
+        Command::Montecarlo(args) => montecarlo::run(args),
         Command::Bench { repeat, out } => {
             output::probe(&out)?;
             study::bench(repeat.max(1), &out)

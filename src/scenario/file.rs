@@ -29,7 +29,7 @@
 //! * The `discrete` and `paper-linear` plants have exactly two drones and the sliding ball.
 //! * A key is given once (a duplicate names its first definition).
 
-use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, WorkLimits};
+use super::{ControllerSpec, PlantKind, RunSpec, Scenario, ScenarioError, Uncertainty, WorkLimits};
 use crate::control::{InputBounds, MpcSettings, Softness, StateBound, Terminal};
 use crate::model::{Ball, Params, StateLayout, Variant};
 use crate::qp::QpSettings;
@@ -735,7 +735,20 @@ pub fn parse(file: &str, text: &str) -> Result<Scenario, LoadError> {
 /// every error is located: `file:line:column` of the first key at fault that the file holds
 /// ([`ScenarioError::key_paths`]), else of the nearest table around it.
 pub fn parse_with(file: &str, text: &str, limits: &WorkLimits) -> Result<Scenario, LoadError> {
+    parse_uncertain(file, text, limits).map(|(scenario, _)| scenario)
+}
+
+/// [`parse_with`] that also returns the uncertain parameters: every distribution
+/// ([`super::distribution`]) is checked, located on error, and replaced by its nominal
+/// value in the returned scenario.
+pub fn parse_uncertain(
+    file: &str,
+    text: &str,
+    limits: &WorkLimits,
+) -> Result<(Scenario, Uncertainty), LoadError> {
+    let original = text;
     let at = |offset: usize, key: Option<String>, message: String| {
+        let text = original;
         let (line, column) = line_column(text, offset);
         LoadError::Invalid {
             file: file.to_string(),
@@ -745,6 +758,9 @@ pub fn parse_with(file: &str, text: &str, limits: &WorkLimits) -> Result<Scenari
             message,
         }
     };
+    let (nominal, uncertainty) = super::distribution::nominal_text(text)
+        .map_err(|e| at(e.offset, Some(e.key), e.message))?;
+    let text = nominal.as_str();
     let doc = toml_edit::Document::parse(text.to_string()).map_err(|e| {
         let offset = e.span().map_or(0, |s| s.start);
         let message = if e.message() == "duplicate key" {
@@ -769,7 +785,14 @@ pub fn parse_with(file: &str, text: &str, limits: &WorkLimits) -> Result<Scenari
     };
     let scenario = parsed.convert().map_err(locate_error)?;
     scenario.check(limits).map_err(locate_error)?;
-    Ok(scenario)
+    let mut probe = scenario.clone();
+    uncertainty
+        .apply(&mut probe, &uncertainty.nominal())
+        .map_err(|message| {
+            let key = message.split('`').nth(1).unwrap_or("").to_string();
+            at(exact(&doc, &key).unwrap_or(0), Some(key), message)
+        })?;
+    Ok((scenario, uncertainty))
 }
 
 /// Byte offset of the item at exactly `path`, if the document holds it.
@@ -860,4 +883,17 @@ pub fn load_with(path: &Path, limits: &WorkLimits) -> Result<Scenario, LoadError
         source,
     })?;
     parse_with(&file, &text, limits)
+}
+
+/// Reads a scenario file with its uncertain parameters ([`parse_uncertain`]).
+pub fn load_uncertain(
+    path: &Path,
+    limits: &WorkLimits,
+) -> Result<(Scenario, Uncertainty), LoadError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    parse_uncertain(&file, &text, limits)
 }

@@ -4,13 +4,15 @@
 //! The built-ins start from `z1 = 4.5 m, z2 = 3.5 m`, everything else zero, with references
 //! `z1 = z2 = 2 m`, on the study's model sampled at `Ts = 0.2 s` (DESIGN.md section 4).
 
+pub mod distribution;
 mod file;
 mod names;
 mod work;
 
 pub use file::{
-    load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
+    load, load_uncertain, load_with, parse, parse_uncertain, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
 };
+pub use distribution::{Distribution, Uncertainty};
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
 };

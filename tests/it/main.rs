@@ -1,6 +1,7 @@
 //! One integration-test binary (links once).
 
 pub mod alloc;
+mod campaign;
 mod cli;
 mod darex;
 mod examples;

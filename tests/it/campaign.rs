@@ -1,0 +1,223 @@
+//! Monte Carlo campaigns: collapsed distributions repeat the deterministic run bit for bit;
+//! results do not depend on jobs or sharding; Parquet holds the CSV's rows; bad
+//! distributions are located errors.
+
+use super::cli::colift;
+use colift::campaign::{Campaign, RunOptions};
+use colift::scenario::parse_uncertain;
+use colift::scenario::WorkLimits;
+use std::path::Path;
+
+/// A short scenario on `plant` with distributions `dists` in `[params]` and an initial `x`.
+fn scenario(plant: &str, duration: f64, params: &str, x0: &str) -> String {
+    format!(
+        r#"name = "mc-test"
+duration = {duration}
+plant = "{plant}"
+
+[params]
+{params}
+
+[initial]
+x = {x0}
+z1 = 3.0
+z2 = 2.5
+
+[reference]
+z1 = 2.0
+z2 = 2.0
+
+[[events]]
+t = 1.0
+set = "x"
+value = 0.5
+
+[[runs]]
+label = "mpc"
+controller = {{ type = "mpc" }}
+
+[[runs]]
+label = "lqr"
+controller = {{ type = "lqr", saturate = true }}
+"#
+    )
+}
+
+const UNCERTAIN: &str = r#"m_ball = { dist = "truncated-normal", mean = 0.1, sd = 0.02, low = 0.05, high = 0.15 }
+m_beam = { dist = "uniform", low = 3.6, high = 4.4 }
+cable = { dist = "log-uniform", low = 0.8, high = 1.25 }
+m_drones = [10.0, { dist = "normal", mean = 10.0, sd = 0.5 }]"#;
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+#[test]
+fn collapsed_distributions_repeat_the_deterministic_run_bit_for_bit() {
+    // Every distribution degenerate (sd = 0) at the value the deterministic file has.
+    let collapsed = r#"m_ball = { dist = "normal", mean = 0.1, sd = 0.0 }
+m_beam = { dist = "truncated-normal", mean = 4.0, sd = 0.0, low = 3.0, high = 5.0 }
+m_drones = [{ dist = "normal", mean = 10.0, sd = 0 }, 10.0]"#;
+    let fixed = "m_ball = 0.1\nm_beam = 4.0\nm_drones = [10.0, 10.0]";
+    for plant in ["paper-linear", "exact"] {
+        let text = scenario(plant, 4.0, collapsed, "{ dist = \"normal\", mean = 0.2, sd = 0.0 }");
+        let (sc, u) = parse_uncertain("c.toml", &text, &WorkLimits::default()).unwrap();
+        assert_eq!(u.params.len(), 4);
+        let det = colift::scenario::parse("d.toml", &scenario(plant, 4.0, fixed, "0.2")).unwrap();
+        assert_eq!(sc, det, "the nominal scenario is the deterministic one");
+        let runs = det.execute().unwrap();
+        let campaign = Campaign { scenario: sc, uncertainty: u, seed: 99 };
+        let results = campaign.collect(0..3, &RunOptions::default()).unwrap();
+        for r in &results {
+            for (row, (label, run)) in r.rows.iter().zip(&runs) {
+                assert_eq!(&row.run, label);
+                assert_eq!(row.get("peak_abs_x_m"), Some(run.peak_ball.value), "{plant}");
+                assert_eq!(row.get("crossings"), Some(run.crossings.len() as f64));
+                assert_eq!(row.get("first_crossing_s"), run.crossings.first().map(|c| c.t));
+                assert_eq!(row.get("final_time_s"), Some(run.final_time));
+            }
+            // The kept series are the deterministic trajectories, sample by sample.
+            for (i, (_, run)) in runs.iter().enumerate() {
+                let series: Vec<_> = r.series.iter().filter(|s| s.run == i).collect();
+                assert_eq!(series.len(), run.samples.len());
+                for (s, sample) in series.iter().zip(&run.samples) {
+                    assert_eq!(s.values, [sample.x[5], sample.x[6], sample.x[7]]);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_drawn_plant_differs_per_sample_and_the_controllers_see_the_same_draws() {
+    let text = scenario("paper-linear", 3.0, UNCERTAIN, "{ dist = \"uniform\", low = -0.2, high = 0.2 }");
+    let (sc, u) = parse_uncertain("u.toml", &text, &WorkLimits::default()).unwrap();
+    let keys: Vec<_> = u.params.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(keys, ["params.m_ball", "params.m_beam", "params.cable", "params.m_drones[1]", "initial.x"]);
+    // The controllers are designed on the nominal: mean, midpoint, geometric mean.
+    assert_eq!((sc.params.m_ball, sc.params.m_beam), (0.1, 4.0));
+    assert_eq!(sc.params.cable, (0.8f64 * 1.25).sqrt());
+    let c = Campaign { scenario: sc, uncertainty: u, seed: 7 };
+    let r = c.collect(0..4, &RunOptions::default()).unwrap();
+    assert_ne!(r[0].rows[0].params, r[1].rows[0].params);
+    for s in &r {
+        assert_eq!(s.rows[0].params, s.rows[1].params, "paired: same draws for every run");
+        for (p, v) in s.rows[0].params.iter().zip(&c.uncertainty.params) {
+            let _ = v;
+            assert!(p.is_finite());
+        }
+    }
+    // A sample's rows depend on (seed, index) only: sample 2 alone equals sample 2 of 0..4.
+    let alone = c.collect(2..3, &RunOptions { jobs: 2, ..RunOptions::default() }).unwrap();
+    assert_eq!(alone[0], r[2]);
+}
+
+fn files_of(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = vec![];
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().display().to_string();
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn assert_same_files(a: &Path, b: &Path) {
+    let (fa, fb) = (files_of(a), files_of(b));
+    let names = |f: &[(String, Vec<u8>)]| f.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&fa), names(&fb));
+    for ((n, x), (_, y)) in fa.iter().zip(&fb) {
+        assert!(x == y, "{n} differs between {} and {}", a.display(), b.display());
+    }
+}
+
+#[test]
+fn jobs_and_shards_give_identical_files_and_merge_recomputes_the_report() {
+    let dir = tmp();
+    let file = dir.path().join("u.toml");
+    let text = scenario("paper-linear", 3.0, UNCERTAIN, "{ dist = \"uniform\", low = -0.3, high = 0.3 }");
+    std::fs::write(&file, text).unwrap();
+    let f = file.to_str().unwrap();
+    let out = |n: &str| dir.path().join(n);
+    let run = |extra: &[&str], o: &str| {
+        let o = out(o);
+        let mut args = vec!["montecarlo", f, "--samples", "23", "--seed", "5", "--out", o.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let r = colift(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        o
+    };
+    let one = run(&["--jobs", "1"], "one");
+    let two = run(&["--jobs", "2"], "two");
+    assert_same_files(&one, &two);
+    let s1 = run(&["--jobs", "2", "--shard", "1/2"], "s1");
+    let s2 = run(&["--jobs", "1", "--shard", "2/2"], "s2");
+    let merged = out("merged");
+    let r = colift(&["montecarlo", "merge", s2.to_str().unwrap(), s1.to_str().unwrap(), "--out", merged.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_same_files(&one, &merged);
+    let csv = std::fs::read_to_string(one.join("samples.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 23 * 2);
+    assert!(csv.lines().next().unwrap().starts_with("sample,run,params.m_ball,params.m_beam,params.cable,params.m_drones[1],initial.x,fell,"));
+    let report = std::fs::read_to_string(one.join("REPORT.md")).unwrap();
+    assert!(report.contains("Wilson 95 %") && report.contains("Newcombe"), "{report}");
+    // A shard alone, or two overlapping shards, do not merge into a campaign with a gap.
+    let r = colift(&["montecarlo", "merge", s1.to_str().unwrap(), s1.to_str().unwrap(), "--out", out("bad").to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2), "{}", String::from_utf8_lossy(&r.stderr));
+    // The Parquet file holds the CSV's rows (read back with the parquet crate's reader).
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let reader = SerializedFileReader::new(std::fs::File::open(one.join("samples.parquet")).unwrap()).unwrap();
+    assert_eq!(reader.metadata().file_metadata().num_rows(), 46);
+    let first = reader.get_row_iter(None).unwrap().next().unwrap().unwrap();
+    let line: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    let m_ball = first.get_double(2).unwrap();
+    assert_eq!(m_ball, line[2].parse::<f64>().unwrap());
+}
+
+#[test]
+fn bad_distributions_exit_2_at_file_line_column() {
+    let dir = tmp();
+    // (line of [params], the token the error points at, a phrase of the message)
+    let cases = [
+        ("m_ball = { dist = \"normal\", mean = 0.1, sd = -0.01 }", "-0.01", "`sd` = -0.01"),
+        ("m_ball = { dist = \"uniform\", low = 0.2, high = 0.1 }", "0.2", "below `high`"),
+        ("m_ball = { dist = \"log-uniform\", low = 0, high = 0.1 }", "0,", "> 0"),
+        ("m_ball = { dist = \"gamma\", mean = 0.1 }", "\"gamma\"", "a distribution name"),
+        ("m_ball = { dist = \"normal\", mean = 0.1 }", "{", "needs mean, sd"),
+        ("m_ball = { dist = \"normal\", mean = 0.1, sd = 1, low = 0 }", "0 }", "unknown field `low`"),
+    ];
+    for (i, (line, token, needle)) in cases.iter().enumerate() {
+        let file = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&file, scenario("paper-linear", 2.0, line, "0.0")).unwrap();
+        let r = colift(&["montecarlo", file.to_str().unwrap(), "--samples", "2"]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{line}: {err}");
+        let at = format!("bad{i}.toml:6:{}:", line.find(token).unwrap() + 1);
+        assert!(err.contains(&at) && err.contains(needle), "{line}: want {at} {needle}: {err}");
+    }
+    // A distribution on a key that is not a parameter.
+    let file = dir.path().join("notparam.toml");
+    let text = scenario("paper-linear", 2.0, "m_ball = 0.1", "0.0").replace("duration = 2", "duration = { dist = \"normal\", mean = 2, sd = 0.1 }\nx_duration = 2");
+    std::fs::write(&file, text.replace("x_duration = 2\n", "")).unwrap();
+    let r = colift(&["montecarlo", file.to_str().unwrap(), "--samples", "2"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(err.contains("notparam.toml:2:12:") && err.contains("not an uncertain parameter"), "{err}");
+    // Bad flags.
+    let file = dir.path().join("ok.toml");
+    std::fs::write(&file, scenario("paper-linear", 2.0, "m_ball = 0.1", "0.0")).unwrap();
+    for args in [["--samples", "0"], ["--shard", "3/2"]] {
+        let mut a = vec!["montecarlo", file.to_str().unwrap(), "--samples", "4"];
+        a.extend_from_slice(&args);
+        let r = colift(&a);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
+    }
+}
