@@ -3,7 +3,7 @@
 //! over time (`envelope-<run>.svg/.png`), and the ECDFs of the key metrics with every run
 //! overlaid (`ecdf.svg/.png`).
 
-use super::report::{CampaignReport, KEY_METRICS};
+use super::report::CampaignReport;
 use super::table::CampaignMeta;
 use super::SampleResult;
 use std::path::{Path, PathBuf};
@@ -37,6 +37,7 @@ pub fn write(
 
 #[cfg(feature = "plot")]
 mod draw {
+    use super::super::report::KEY_METRICS;
     use super::*;
     use crate::report::write_atomic;
     use crate::Real;

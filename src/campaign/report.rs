@@ -19,7 +19,7 @@ use super::stats::{
 };
 use super::table::{CampaignMeta, METRICS};
 use super::SampleResult;
-use crate::scenario::ControllerSpec;
+use crate::scenario::ControllerKind;
 use crate::Real;
 use serde::Serialize;
 use std::fmt::Write;
@@ -271,7 +271,7 @@ impl CampaignReport {
             meta.scenario
                 .runs
                 .iter()
-                .find(|r| matches!(r.controller, ControllerSpec::Mpc(_)) == mpc)
+                .find(|r| (r.controller.kind == ControllerKind::Mpc) == mpc)
                 .map(|r| r.label.clone())
         };
         let (Some(mpc), Some(lqr)) = (kind(true), kind(false)) else {
@@ -487,12 +487,16 @@ fn f3(v: Real) -> String {
     }
 }
 
-/// Four significant figures.
+/// Four significant figures, in the shortest form that reads back as the rounded value.
 fn g(v: Real) -> String {
     if v.is_nan() {
-        "-".into()
+        return "-".into();
+    }
+    let rounded: Real = format!("{v:.3e}").parse().unwrap_or(v);
+    if rounded != 0.0 && (rounded.abs() < 1e-4 || rounded.abs() >= 1e6) {
+        format!("{rounded:e}")
     } else {
-        crate::report::fmt(v)
+        format!("{rounded}")
     }
 }
 

@@ -10,7 +10,7 @@
 
 use super::{ExtraValues, SampleResult};
 use crate::report::{write_atomic, AtomicFile, Metrics};
-use crate::scenario::{Distribution, Scenario};
+use crate::scenario::{Distribution, ScenarioFile};
 use crate::Real;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -117,8 +117,8 @@ pub struct ParamMeta {
 pub struct CampaignMeta {
     /// Format marker.
     pub format: String,
-    /// The nominal scenario (what the controllers are designed on).
-    pub scenario: Scenario,
+    /// The nominal scenario (what the controllers are designed on), as a scenario file.
+    pub scenario: ScenarioFile,
     /// Campaign seed.
     pub seed: u64,
     /// First sample index.

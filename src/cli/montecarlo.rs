@@ -204,7 +204,7 @@ fn shard_range(s: &str, n: u64) -> Result<std::ops::Range<u64>, Failure> {
 fn meta_of(c: &Campaign, range: &std::ops::Range<u64>) -> CampaignMeta {
     CampaignMeta {
         format: FORMAT.into(),
-        scenario: c.scenario.clone(),
+        scenario: colift::scenario::ScenarioFile::from_scenario(&c.scenario),
         seed: c.seed,
         start: range.start,
         end: range.end,

@@ -10,6 +10,21 @@ use std::path::Path;
 
 /// A short scenario on `plant` with distributions `dists` in `[params]` and an initial `x`.
 fn scenario(plant: &str, duration: f64, params: &str, x0: &str) -> String {
+    // `[params]` takes every field; the ones not given are the study's.
+    let mut params = params.to_string();
+    for (key, value) in [
+        ("m_ball", "0.1"),
+        ("m_beam", "4.0"),
+        ("half_length", "1.0"),
+        ("m_drones", "[10.0, 10.0]"),
+        ("cable", "1.0"),
+        ("damping", "0.5"),
+        ("gravity", "9.81"),
+    ] {
+        if !params.lines().any(|l| l.starts_with(&format!("{key} "))) {
+            params.push_str(&format!("\n{key} = {value}"));
+        }
+    }
     format!(
         r#"name = "mc-test"
 duration = {duration}
@@ -174,6 +189,7 @@ fn jobs_and_shards_give_identical_files_and_merge_recomputes_the_report() {
     assert_eq!(r.status.code(), Some(2), "{}", String::from_utf8_lossy(&r.stderr));
     // The Parquet file holds the CSV's rows (read back with the parquet crate's reader).
     use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::RowAccessor;
     let reader = SerializedFileReader::new(std::fs::File::open(one.join("samples.parquet")).unwrap()).unwrap();
     assert_eq!(reader.metadata().file_metadata().num_rows(), 46);
     let first = reader.get_row_iter(None).unwrap().next().unwrap().unwrap();
