@@ -1,4 +1,4 @@
-//! Campaign figures (feature `plot`; without it [`write`] writes nothing): per run, the
+//! Campaign figures (feature `plot`; without it [`write()`] writes nothing): per run, the
 //! percentile envelopes (5-95 % band, median line) of the ball position and the altitudes
 //! over time (`envelope-<run>.svg/.png`), and the ECDFs of the key metrics with every run
 //! overlaid (`ecdf.svg/.png`).

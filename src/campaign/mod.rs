@@ -36,7 +36,7 @@ pub use table::{merge, read_dir, write_dir, CampaignMeta, Row, SeriesRow, METRIC
 use crate::control::Controller;
 use crate::model::{Quantity, StateLayout};
 use crate::report::MetricsAccumulator;
-use crate::scenario::{Scenario, ScenarioError, Uncertainty};
+use crate::scenario::{Scenario, ScenarioError, Uncertainty, WorkLimits};
 use crate::sim::{EventAction, Observer, Run, Step};
 use crate::Real;
 use std::collections::BTreeMap;
@@ -117,8 +117,9 @@ impl Campaign {
         options: &RunOptions,
         sink: &mut dyn FnMut(SampleResult) -> Result<(), String>,
     ) -> Result<(), CampaignError> {
-        // Check the controllers once before any thread starts.
-        self.scenario.controllers()?;
+        // Check the controllers once before any thread starts (the work limits are the
+        // caller's: a campaign runs what it was allowed).
+        self.controllers()?;
         let jobs = options.jobs.max(1);
         let window = options.window.max(jobs as u64);
         let pool = rayon::ThreadPoolBuilder::new()
@@ -137,7 +138,7 @@ impl Campaign {
                 let (next, handed, moved, stop) = (&next, &handed, &moved, &stop);
                 let end = range.end;
                 scope.spawn(move |_| {
-                    let Ok(mut controllers) = self.scenario.controllers() else {
+                    let Ok(mut controllers) = self.controllers() else {
                         return;
                     };
                     loop {
@@ -185,6 +186,11 @@ impl Campaign {
             ),
             None => Ok(()),
         }
+    }
+
+    /// Every run's controller, designed on the nominal scenario.
+    fn controllers(&self) -> Result<Vec<Box<dyn Controller>>, ScenarioError> {
+        Ok(self.scenario.prepare(&WorkLimits::unlimited())?.controllers)
     }
 
     /// Collects [`Campaign::run`] over `range` (for tests and small campaigns).

@@ -358,7 +358,7 @@ impl CampaignReport {
             let _ = writeln!(
                 s,
                 "| {} | {} of {} | {} | [{}, {}] | {} |",
-                r.run, r.falls, r.n, f3(r.p_fall.estimate), f3(r.p_fall.low), f3(r.p_fall.high), r.stopped
+                r.run, r.falls, r.n, g(r.p_fall.estimate), g(r.p_fall.low), g(r.p_fall.high), r.stopped
             );
         }
         s.push_str("\n## Quantiles (5 / 50 / 95 %)\n\n| metric |");

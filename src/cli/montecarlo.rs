@@ -246,7 +246,7 @@ fn finish_report(dir: &Path, meta: &CampaignMeta, results: &[SampleResult]) -> R
 fn print_summary(report: &CampaignReport) {
     for r in &report.runs {
         println!(
-            "{}: P(ball leaves the beam) = {:.3} [{:.3}, {:.3}] ({} of {} samples)",
+            "{}: P(ball leaves the beam) = {:.4} [{:.4}, {:.4}] ({} of {} samples)",
             r.run, r.p_fall.estimate, r.p_fall.low, r.p_fall.high, r.falls, r.n
         );
     }
