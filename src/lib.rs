@@ -110,6 +110,7 @@
 #![deny(missing_docs)]
 
 pub mod air;
+pub mod campaign;
 pub mod control;
 pub mod linalg;
 pub mod lti;

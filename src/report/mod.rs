@@ -17,6 +17,8 @@ mod vector;
 pub use figure::{FigureData, FigureRun, FigureSpec, RunTable};
 pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats, INPUT_BOUND_TOLERANCE};
 #[cfg(feature = "plot")]
+pub(crate) use plot::register_font;
+#[cfg(feature = "plot")]
 pub use plot::{figure_size, render, tick, write_figure, Format, PlotError, FIGURE_SIZE};
 pub use response::{rise_time, settling_time};
 pub use table::{metric_cells, run_columns, Table};

@@ -91,7 +91,7 @@ fn font() -> &'static [u8] {
     dejavu::sans::regular()
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font bytes are a valid TrueType file shipped with the crate.

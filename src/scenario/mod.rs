@@ -6,6 +6,7 @@
 
 mod actuator;
 mod air;
+pub mod distribution;
 mod file;
 mod names;
 pub mod pretty;
@@ -15,8 +16,10 @@ pub use actuator::{
     ActuatorFile, MeasurementFile, PerDrone, PerDroneCount, ACTUATOR_KEYS, MEASUREMENT_KEY_PREFIX,
 };
 pub use air::{AirSpec, DragSpec, TurbulenceSpec, AIR_KEYS, DRAG_KEYS, TURBULENCE_DT};
+pub use distribution::{Distribution, Uncertainty};
 pub use file::{
-    load, load_with, parse, parse_with, ControllerFile, ControllerKind, LoadError, ScenarioFile,
+    load, load_uncertain, load_with, parse, parse_uncertain, parse_with, ControllerFile,
+    ControllerKind, LoadError, ScenarioFile,
 };
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,

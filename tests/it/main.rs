@@ -3,6 +3,7 @@
 mod actuator;
 mod air;
 pub mod alloc;
+mod campaign;
 mod cli;
 mod darex;
 mod examples;
