@@ -22,6 +22,7 @@
 //!             v
 //! study     the reference study: runs, claims, Table II, slips, slack sweep (typed results)
 //! report    metrics, Markdown, CSV, figures (feature `plot`)
+//! animate   runs as a scene: an HTML page and a GIF (feature `animate`)
 //! ```
 //!
 //! `ode` holds the adaptive Dormand-Prince integrator the nonlinear plants use; `random` the
@@ -109,6 +110,8 @@
 
 #![deny(missing_docs)]
 
+#[cfg(feature = "animate")]
+pub mod animate;
 pub mod control;
 pub mod linalg;
 pub mod lti;

@@ -5,6 +5,7 @@
 //! another process is writing), 1 internal failure, 130 / 143 interrupted by SIGINT / SIGTERM
 //! (temporary files and staging folders removed).
 
+mod animate;
 mod study;
 mod values;
 
@@ -78,6 +79,9 @@ enum Command {
         /// Run even when the work estimate is above the limits (steps, CSV size).
         #[arg(long)]
         allow_large: bool,
+        /// Also write the runs as an animation: `animation.html` (self-contained) and `.gif`.
+        #[arg(long)]
+        animate: bool,
     },
     /// Scenario files: print a built-in as a file, or check a file.
     Scenario {
@@ -108,6 +112,9 @@ enum Command {
         /// Repetitions of the timing runs.
         #[arg(long, default_value_t = 20)]
         repeat: usize,
+        /// Also write every experiment as an animation in `animations/` (HTML and GIF).
+        #[arg(long)]
+        animate: bool,
     },
     /// QP files: a problem saved as JSON (`colift::qp::QpFile`, e.g. from one MPC step by
     /// `CondensedQp::to_problem`), replayed so that a bad step becomes a regression test.
@@ -335,6 +342,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             out,
             softening,
             allow_large,
+            animate,
         } => {
             setup.check()?;
             softening.check()?;
@@ -348,7 +356,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let prepared = sc
                 .prepare(&limits)
                 .map_err(|e| flag_error(e, &setup, &softening))?;
-            simulate(&sc, prepared, &out)
+            simulate(&sc, prepared, &out, animate)
         }
         Command::Scenario { action } => match action {
             ScenarioAction::Show { name } => {
@@ -383,9 +391,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
             output::probe(&out)?;
             study::compare(&out)
         }
-        Command::Reproduce { out, repeat } => {
+        Command::Reproduce {
+            out,
+            repeat,
+            animate,
+        } => {
             output::probe(&out)?;
-            study::reproduce(&out, repeat.max(1))
+            study::reproduce(&out, repeat.max(1), animate)
         }
         Command::Qp {
             action: QpAction::Replay { file, json },
@@ -760,7 +772,12 @@ fn ball_bounds(scenario: &Scenario) -> String {
 /// not grow with the duration: CSV, metrics and step times are observers). The scenario's
 /// folder is built beside its place and renamed into place at the end ([`OutputDir`]), so it
 /// appears whole or not at all.
-fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), Failure> {
+fn simulate(
+    scenario: &Scenario,
+    prepared: Prepared,
+    out: &Path,
+    animate: bool,
+) -> Result<(), Failure> {
     let Prepared {
         mut controllers,
         work,
@@ -785,6 +802,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     let mut table = Table::new(columns);
     let mut runs = vec![];
     let mut messages = vec![];
+    let mut recorded = animate::Recorded::new(animate);
     for (spec, controller) in scenario.runs.iter().zip(&mut controllers) {
         let label = spec.label.as_str();
         let csv_name = format!("{label}.csv");
@@ -793,9 +811,16 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
         let mut timing = StepTimes::new();
         let mut hard = HardFeasibility::default();
+        let mut recorder = recorded.recorder();
         let run = scenario.run_observed(
             controller.as_mut(),
-            &mut [&mut csv, &mut metrics, &mut timing, &mut hard],
+            &mut [
+                &mut csv,
+                &mut metrics,
+                &mut timing,
+                &mut hard,
+                &mut recorder,
+            ],
         )?;
         csv.into_inner()
             .map_err(internal)?
@@ -820,6 +845,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
                 "stopped ({label}): {why}; {csv_name} holds the steps before"
             ));
         }
+        recorded.keep(label, &run, recorder);
         runs.push(RunSummary {
             label,
             csv: csv_name,
@@ -838,6 +864,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
             runs,
         },
     )?;
+    let animation = recorded.write(scenario, &dir)?;
     folder.commit()?;
     println!(
         "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, {}\nwork: {work}\n",
@@ -853,6 +880,9 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     print!("{table}");
     for m in &messages {
         println!("{m}");
+    }
+    if let Some(w) = animation {
+        println!("{}", animate::describe(&w, &out.join(&scenario.name)));
     }
     println!("\nwrote {}", out.join(&scenario.name).display());
     Ok(())

@@ -86,14 +86,15 @@ pub(super) fn bench(repeat: usize, out: &Path) -> Result<(), Failure> {
     Ok(())
 }
 
-pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
+pub(super) fn reproduce(out: &Path, repeat: usize, animate: bool) -> Result<(), Failure> {
     let started = std::time::Instant::now();
     let options = StudyOptions {
         timing_repeat: repeat,
         ..StudyOptions::default()
     };
     let figures = options.settings.len() * study::Experiment::ALL.len();
-    let bar = progress(options.work() + figures)?;
+    let animations = if animate { figures } else { 0 };
+    let bar = progress(options.work() + figures + animations)?;
     let study = study::reproduce(&options, &mut advance(&bar)).map_err(failed)?;
     // Built in `out/.reproduce.staging-PID`, then each of its entries (REPORT.md,
     // summary.json, runs/, figures/) renamed into `out`: `out` is shared with other commands.
@@ -104,6 +105,11 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     study
         .write_figures(folder.path(), &mut advance(&bar))
         .map_err(failed)?;
+    let animated = if animate {
+        super::animate::study(&study, folder.path(), &mut advance(&bar))?
+    } else {
+        vec![]
+    };
     bar.finish_and_clear();
     study.write(folder.path()).map_err(failed)?;
     folder.commit()?;
@@ -117,6 +123,16 @@ pub(super) fn reproduce(out: &Path, repeat: usize) -> Result<(), Failure> {
     if let Some(t2) = &study.timing {
         println!("\nTable II: {}\n", t2.legend());
         print!("{}", t2.table());
+    }
+    if !animated.is_empty() {
+        let kb = |n: usize| n.div_ceil(1024);
+        println!(
+            "\n{} animations in {}: {} KB of HTML, {} KB of GIF",
+            animated.len(),
+            out.join("animations").display(),
+            kb(animated.iter().map(|w| w.html_bytes).sum()),
+            kb(animated.iter().map(|w| w.gif_bytes).sum())
+        );
     }
     println!(
         "\n{} figures, {} runs; {:.1} s",
