@@ -17,8 +17,9 @@ fn escape(s: &str) -> String {
 
 /// The animation page of `scene`.
 pub fn page(scene: &Scene) -> Result<String, serde_json::Error> {
-    // `</` cannot end the script element early once written `<\/` (the same JSON string).
-    let json = serde_json::to_string(scene)?.replace("</", "<\\/");
+    // `<` occurs only inside JSON strings, where `\u003c` is the same character: nothing in
+    // the data can close or open a script element.
+    let json = serde_json::to_string(scene)?.replace('<', "\\u003c");
     let title = escape(&scene.title);
     Ok(format!(
         r#"<!doctype html>

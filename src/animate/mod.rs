@@ -152,3 +152,6 @@ pub fn write_animation(
         gif_frames,
     })
 }
+
+#[cfg(test)]
+mod tests;
