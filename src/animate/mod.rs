@@ -12,12 +12,16 @@
 //! * an animated GIF ([`gif_bytes`]): plotters' bitmap backend and the `gif` crate, a small
 //!   fixed palette and frames that store only what changed.
 //!
-//! [`write_animation`] writes both, each atomically.
+//! [`write_animation`] writes both, each atomically; [`write_study`] every experiment of a
+//! reproduced study; [`read_samples`] reads a run back from its CSV file, so a run folder
+//! can be animated without running it again.
 
+mod csv;
 mod html;
 mod raster;
 mod scene;
 
+pub use csv::{crossings, read_samples, CsvError};
 pub use html::page;
 pub use raster::{frames_at, gif_bytes, panel_size, render_rgb, GifError, GifOptions};
 pub use scene::{

@@ -310,3 +310,52 @@ fn long_runs_are_thinned_and_bad_samples_refused() {
         .unwrap_err();
     assert!(matches!(none, SceneError::Empty(_)));
 }
+
+#[test]
+fn a_run_read_back_from_its_csv_draws_the_same_scene() {
+    let sc = builtin("fig5").unwrap();
+    let runs = runs_of(&sc);
+    let layout = sc.layout();
+    let mut back = vec![];
+    for (label, run) in &runs {
+        let text = crate::report::run_csv(layout, run);
+        let samples = read_samples(&text, layout).unwrap();
+        assert_eq!(samples.len(), run.samples.len());
+        for (a, b) in samples.iter().zip(&run.samples) {
+            assert!((a.t - b.t).abs() < 1e-9);
+            assert_eq!((&a.x, &a.u), (&b.x, &b.u));
+            for i in 0..layout.n_drones {
+                let j = layout.position(Quantity::Altitude(i));
+                assert_eq!(a.x_ref[j], b.x_ref[j]);
+            }
+        }
+        // Crossings between samples: each within a sample of one of the simulator's own
+        // (which also sees excursions that start and end inside a hold: samples may not).
+        let found = crossings(&samples, layout, sc.params.half_length);
+        assert!(
+            !found.is_empty() && found.len() <= run.crossings.len(),
+            "{label}"
+        );
+        for a in &found {
+            assert!(
+                run.crossings
+                    .iter()
+                    .any(|b| (a.t - b.t).abs() <= sc.ts && a.side == b.side),
+                "{label}: {a:?}"
+            );
+        }
+        let mut r = run.clone();
+        r.samples = samples;
+        r.crossings = run.crossings.clone();
+        back.push((label.clone(), r));
+    }
+    let (a, b) = (scene_of(&sc, &runs), scene_of(&sc, &back));
+    for (ra, rb) in a.runs.iter().zip(&b.runs) {
+        assert_eq!(ra.frames, rb.frames);
+    }
+    let bad = "t,x\n0,1\n";
+    assert_eq!(
+        read_samples(bad, layout).unwrap_err(),
+        CsvError::Column("z1".into())
+    );
+}
