@@ -78,10 +78,10 @@ pub fn write_study(
                 .map(|r| (r.run.as_str(), &r.trajectory))
                 .collect();
             let title = format!(
-                "{}: plant {}, controllers designed on the {:?} model",
+                "{}: plant {}, controllers designed on the {} model",
                 es.scenario.name,
                 set.plant.name(),
-                set.design
+                format!("{:?}", set.design).to_lowercase()
             );
             let mut animation = Animation::of_scenario(title, &es.scenario, &runs);
             for (input, r) in animation.runs.iter_mut().zip(set.runs_of(es.experiment)) {

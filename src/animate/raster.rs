@@ -72,7 +72,6 @@ struct Transform {
     z1: Real,
     scale: Real,
     height: Real,
-    left: i32,
 }
 
 impl Transform {
@@ -80,7 +79,7 @@ impl Transform {
         // Far outside the picture is clamped, so huge states draw nothing and never overflow.
         let c = |v: Real| v.clamp(-20_000.0, 20_000.0).round() as i32;
         (
-            self.left + c((p[0] - self.x0) * self.scale),
+            c((p[0] - self.x0) * self.scale),
             c((self.z1 - p[1]) * self.scale),
         )
     }
@@ -206,7 +205,6 @@ pub fn render_rgb(scene: &Scene, t: Real, height: u32) -> Result<(u32, u32, Vec<
                 z1: v.z[1],
                 scale: ph as Real / (v.z[1] - v.z[0]),
                 height: ph as Real,
-                left: 0,
             };
             // Each panel clipped to its own rectangle, in its own pixel coordinates.
             let panel = root.clone().shrink((i as u32 * pw, 0), (pw, ph));

@@ -51,10 +51,10 @@ impl Recorded {
         }
         let runs: Vec<(&str, &Run)> = self.runs.iter().map(|(l, r)| (l.as_str(), r)).collect();
         let title = format!(
-            "{}: plant {}, controllers designed on the {:?} model",
+            "{}: plant {}, controllers designed on the {} model",
             sc.name,
             sc.plant.name(),
-            sc.design
+            format!("{:?}", sc.design).to_lowercase()
         );
         let mut animation = Animation::of_scenario(title, sc, &runs);
         let stopped: Vec<Option<String>> = self
