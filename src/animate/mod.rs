@@ -58,6 +58,71 @@ impl<'a> Animation<'a> {
     }
 }
 
+/// Writes `dir/animation.html` and `.gif` from the run CSV files of a `simulate` folder
+/// (`dir/<label>.csv` for each run of `sc`, in run order; a run without its file is left
+/// out). The falls are found between samples ([`crossings`]).
+pub fn write_folder(
+    dir: &Path,
+    sc: &Scenario,
+    options: &GifOptions,
+) -> Result<Written, AnimateError> {
+    let layout = sc.layout();
+    let mut runs: Vec<(String, Run)> = vec![];
+    for spec in &sc.runs {
+        let path = dir.join(format!("{}.csv", spec.label));
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(source) => return Err(AnimateError::Io { path, source }),
+        };
+        let samples = read_samples(&text, layout).map_err(|source| AnimateError::Csv {
+            path: path.clone(),
+            source,
+        })?;
+        let run = Run {
+            crossings: crossings(&samples, layout, sc.params.half_length),
+            final_state: samples.last().map(|s| s.x.clone()).unwrap_or_default(),
+            final_time: samples.last().map_or(0.0, |s| s.t),
+            final_sample: samples.len().checked_sub(1),
+            ts: sc.ts,
+            peak_ball: peak(&samples, layout),
+            notes: vec![],
+            stopped: None,
+            samples,
+        };
+        runs.push((spec.label.clone(), run));
+    }
+    let refs: Vec<(&str, &Run)> = runs.iter().map(|(l, r)| (l.as_str(), r)).collect();
+    let title = format!(
+        "{}: plant {}, controllers designed on the {} model",
+        sc.name,
+        sc.plant.name(),
+        format!("{:?}", sc.design).to_lowercase()
+    );
+    write_animation(
+        &dir.join("animation"),
+        &Animation::of_scenario(title, sc, &refs),
+        options,
+    )
+}
+
+/// The largest `|x|` over the samples, and when.
+fn peak(samples: &[crate::sim::Sample], layout: crate::model::StateLayout) -> crate::sim::Peak {
+    let i = layout.position(crate::model::Quantity::BallPosition);
+    samples
+        .iter()
+        .fold(crate::sim::Peak { t: 0.0, value: 0.0 }, |p, s| {
+            if s.x[i].abs() > p.value {
+                crate::sim::Peak {
+                    t: s.t,
+                    value: s.x[i].abs(),
+                }
+            } else {
+                p
+            }
+        })
+}
+
 /// Writes the animation of every experiment of every setting of `study` as
 /// `dir/<figure stem>.html` and `.gif` (`fig3`, `fig5-exact`, ..., the figures' names).
 pub fn write_study(
@@ -102,6 +167,15 @@ pub enum AnimateError {
     /// The GIF could not be made.
     #[error(transparent)]
     Gif(#[from] GifError),
+    /// A run's CSV file is not a run of the scenario's layout.
+    #[error("`{path}`: {source}")]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: CsvError,
+    },
     /// The page could not be serialized.
     #[error("animation page: {0}")]
     Json(#[from] serde_json::Error),

@@ -159,9 +159,9 @@
   // ---- plots ----------------------------------------------------------------------------
   const L = scene.half_length;
   const plots = [
-    { title: "ball x, m (beam ends at \u00b1L dashed; \u25bc the ball leaves the beam)", series: (r) => [r.x], clip: 2.5 * L, guides: [-L, L] },
-    { title: "altitudes z_i, m (references dashed)", series: (r) => r.z, refs: (r) => r.z_ref },
-    { title: "lift deviations F_i, N (bounds dashed)", series: (r) => r.f, guides: [...new Set([...scene.bounds[0], ...scene.bounds[1]])] },
+    { title: "ball x, m (beam ends at \u00b1L dashed; \u25bc the ball leaves the beam)", series: (r) => [r.x], clip: [-2.5 * L, 2.5 * L], guides: [-L, L], falls: true },
+    { title: "altitudes z_i, m (references dashed)", series: (r) => r.z, refs: (r) => r.z_ref, clip: [v.z[0], v.z[1]] },
+    { title: "lift deviations F_i, N (bounds dashed)", series: (r) => r.f, guides: [...new Set([...scene.bounds[0], ...scene.bounds[1]])], clip: [4 * Math.min(...scene.bounds[0]), 4 * Math.max(...scene.bounds[1])] },
   ];
   const plotBox = document.getElementById("plots");
   const PLOT_W = Math.max(640, Math.min(1100, canvases.reduce((s, c) => s + c.width + 16, 0)));
@@ -179,7 +179,7 @@
     for (const r of scene.runs) {
       for (const s of p.series(r).concat(p.refs ? p.refs(r) : [])) {
         for (let y of s) {
-          if (p.clip) y = Math.max(-p.clip, Math.min(p.clip, y));
+          if (p.clip) y = Math.max(p.clip[0], Math.min(p.clip[1], y));
           lo = Math.min(lo, y); hi = Math.max(hi, y);
         }
       }
@@ -244,7 +244,7 @@
         ctx.lineWidth = width;
         ctx.beginPath();
         ys.forEach((y, k) => {
-          if (p.clip) y = Math.max(-p.clip, Math.min(p.clip, y));
+          if (p.clip) y = Math.max(p.clip[0], Math.min(p.clip[1], y));
           const X = px(p, r.t[k]), Y = py(p, y);
           if (k === 0) ctx.moveTo(X, Y); else ctx.lineTo(X, Y);
         });
@@ -252,7 +252,7 @@
       };
       p.series(r).forEach((s, d) => line(s, DASHES[d % DASHES.length], 1.6));
       if (p.refs) p.refs(r).forEach((s) => line(s, [2, 4], 1));
-      if (p.clip) {
+      if (p.falls) {
         ctx.fillStyle = styles.ball_off.colour;
         for (const t of r.falls) {
           const X = px(p, t);
@@ -302,7 +302,7 @@
         ctx.fillStyle = runColour(i);
         for (const s of p.series(r)) {
           let y = valueAt(r, s, t);
-          if (p.clip) y = Math.max(-p.clip, Math.min(p.clip, y));
+          if (p.clip) y = Math.max(p.clip[0], Math.min(p.clip[1], y));
           ctx.beginPath(); ctx.arc(X, py(p, y), 3.5, 0, 2 * Math.PI); ctx.fill();
         }
       });

@@ -359,3 +359,24 @@ fn a_run_read_back_from_its_csv_draws_the_same_scene() {
         CsvError::Column("z1".into())
     );
 }
+
+#[test]
+fn a_simulate_folder_is_animated_from_its_csv_files() {
+    let sc = builtin("fig3").unwrap();
+    let runs = runs_of(&sc);
+    let dir = tempfile::tempdir().unwrap();
+    for (label, run) in &runs {
+        let text = crate::report::run_csv(sc.layout(), run);
+        std::fs::write(dir.path().join(format!("{label}.csv")), text).unwrap();
+    }
+    let w = write_folder(dir.path(), &sc, &GifOptions::default()).unwrap();
+    assert_eq!(w.gif_frames, 150);
+    let html = std::fs::read_to_string(&w.html).unwrap();
+    assert!(html.contains("\"label\":\"lqr\"") && html.contains("\"label\":\"mpc\""));
+    std::fs::write(dir.path().join("mpc.csv"), "t,x\n").unwrap();
+    let err = write_folder(dir.path(), &sc, &GifOptions::default()).unwrap_err();
+    assert!(
+        err.to_string().contains("mpc.csv") && err.to_string().contains("`z1` missing"),
+        "{err}"
+    );
+}
