@@ -5,6 +5,7 @@
 //! another process is writing), 1 internal failure, 130 / 143 interrupted by SIGINT / SIGTERM
 //! (temporary files and staging folders removed).
 
+mod animate;
 mod linear;
 mod montecarlo;
 mod plot;
@@ -84,6 +85,9 @@ enum Command {
         /// Run even when the work estimate is above the limits (steps, CSV size).
         #[arg(long)]
         allow_large: bool,
+        /// Also write the runs as an animation: `animation.html` (self-contained) and `.gif`.
+        #[arg(long)]
+        animate: bool,
     },
     /// Re-draw the figure of a run folder (simulate's or reproduce's), over a time range,
     /// as PNG, SVG or PDF.
@@ -117,6 +121,9 @@ enum Command {
         /// Repetitions of the timing runs.
         #[arg(long, default_value_t = 20)]
         repeat: usize,
+        /// Also write every experiment as an animation in `animations/` (HTML and GIF).
+        #[arg(long)]
+        animate: bool,
     },
     /// QP files: a problem saved as JSON (`colift::qp::QpFile`, e.g. from one MPC step by
     /// `CondensedQp::to_problem`), replayed so that a bad step becomes a regression test.
@@ -347,6 +354,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             out,
             softening,
             allow_large,
+            animate,
         } => {
             setup.check()?;
             softening.check()?;
@@ -360,7 +368,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let prepared = sc
                 .prepare(&limits)
                 .map_err(|e| flag_error(e, &setup, &softening))?;
-            simulate(&sc, prepared, &out)
+            simulate(&sc, prepared, &out, animate)
         }
         Command::Plot(args) => plot::plot(&args),
         Command::Scenario { action } => match action {
@@ -395,9 +403,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
             output::probe(&out)?;
             study::compare(&out)
         }
-        Command::Reproduce { out, repeat } => {
+        Command::Reproduce {
+            out,
+            repeat,
+            animate,
+        } => {
             output::probe(&out)?;
-            study::reproduce(&out, repeat.max(1))
+            study::reproduce(&out, repeat.max(1), animate)
         }
         Command::Qp {
             action: QpAction::Replay { file, json },
@@ -704,7 +716,12 @@ fn ball_bounds(scenario: &Scenario) -> String {
 /// not grow with the duration: CSV, metrics and step times are observers). The scenario's
 /// folder is built beside its place and renamed into place at the end ([`OutputDir`]), so it
 /// appears whole or not at all.
-fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), Failure> {
+fn simulate(
+    scenario: &Scenario,
+    prepared: Prepared,
+    out: &Path,
+    animate: bool,
+) -> Result<(), Failure> {
     let Prepared {
         mut controllers,
         work,
@@ -731,6 +748,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     let mut messages = vec![];
     let steps = colift::sim::step_count(scenario.duration, scenario.ts) as u64;
     let mut bar = progress::StepProgress::new(steps * scenario.runs.len() as u64, &scenario.name);
+    let mut recorded = animate::Recorded::new(animate);
     for (spec, controller) in scenario.runs.iter().zip(&mut controllers) {
         let label = spec.label.as_str();
         bar.run(label);
@@ -741,8 +759,15 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
         let mut timing = StepTimes::new();
         let mut hard = HardFeasibility::default();
         let mut tension = scenario.tension_watch()?;
-        let mut observers: Vec<&mut dyn colift::sim::Observer> =
-            vec![&mut csv, &mut metrics, &mut timing, &mut hard, &mut bar];
+        let mut recorder = recorded.recorder();
+        let mut observers: Vec<&mut dyn colift::sim::Observer> = vec![
+            &mut csv,
+            &mut metrics,
+            &mut timing,
+            &mut hard,
+            &mut bar,
+            &mut recorder,
+        ];
         observers.extend(
             tension
                 .as_mut()
@@ -774,6 +799,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
                 "stopped ({label}): {why}; {csv_name} holds the steps before"
             ));
         }
+        recorded.keep(label, &run, recorder);
         runs.push(RunSummary {
             label,
             csv: csv_name,
@@ -796,6 +822,7 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     )?;
     // The figure, from the files just written (as `colift plot` draws it).
     plot::simulate_figure(&dir)?;
+    let animation = recorded.write(scenario, &dir)?;
     folder.commit()?;
     println!(
         "{}: {}\nplant: {}, design model: {:?}, Ts = {} s; bounds F in [{}, {}] N, {}\nwork: {work}\n",
@@ -811,6 +838,9 @@ fn simulate(scenario: &Scenario, prepared: Prepared, out: &Path) -> Result<(), F
     print!("{table}");
     for m in &messages {
         println!("{m}");
+    }
+    if let Some(w) = animation {
+        println!("{}", animate::describe(&w, &out.join(&scenario.name)));
     }
     println!("\nwrote {}", out.join(&scenario.name).display());
     Ok(())
