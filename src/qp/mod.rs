@@ -56,9 +56,11 @@
 use crate::Real;
 use serde::Serialize;
 
+mod kernel;
 mod problem;
 mod replay;
 
+pub use kernel::Kernel;
 pub use problem::{Dualization, QpError, QpKkt, QpProblem, QpSolution, RowSoftness};
 pub use replay::{replay, replay_str, QpFile, Replay};
 
@@ -193,6 +195,10 @@ pub struct DualBoxQp {
     hard_weight: Real,
     best_lambda: Vec<Real>,
     best_status: Vec<Bound>,
+    /// The dense kernel (chosen at construction).
+    kernel: Kernel,
+    /// Every multiplier is zero (every row at `Lower`): the slack is `d` itself.
+    idle: bool,
 }
 
 /// `a . b` with four independent partial sums (a float sum in one chain cannot be
@@ -253,7 +259,29 @@ impl DualBoxQp {
             hard_weight,
             best_lambda: vec![0.0; m],
             best_status: vec![Bound::Lower; m],
+            kernel: Kernel::detect(),
+            idle: true,
         }
+    }
+
+    /// The dense kernel the solver uses ([`Kernel::detect`] unless set).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Uses `kernel` for the dense products (to compare the paths; [`Kernel::detect`] is
+    /// the default).
+    pub fn set_kernel(&mut self, kernel: Kernel) {
+        self.kernel = kernel;
+    }
+
+    /// Whether every multiplier is zero (no row active).
+    pub fn is_idle(&self) -> bool {
+        self.idle
+    }
+
+    fn update_idle(&mut self) {
+        self.idle = self.status.iter().all(|&b| b == Bound::Lower);
     }
 
     /// The iteration budget of a solve ([`QpSettings::budget`]).
@@ -279,6 +307,7 @@ impl DualBoxQp {
                 Bound::Free
             };
         }
+        self.update_idle();
     }
 
     /// How good an iterate is: the duality gap `P_W(z(lambda)) - q(lambda) =
@@ -326,14 +355,21 @@ impl DualBoxQp {
 
     /// Forgets the warm start: every multiplier to zero.
     pub fn reset(&mut self) {
-        self.lambda.fill(0.0);
-        self.status.fill(Bound::Lower);
+        if !self.idle {
+            self.lambda.fill(0.0);
+            self.status.fill(Bound::Lower);
+            self.idle = true;
+        }
         self.free.clear();
     }
 
     /// Warm start: row `i` takes the multiplier and bound of row `from[i]` of the last
     /// solve (`None`: inactive). Used to shift the previous MPC solution by one step.
     pub fn shift(&mut self, from: &[Option<usize>]) {
+        if self.idle {
+            // Every multiplier is zero and stays zero.
+            return;
+        }
         self.y.copy_from_slice(&self.lambda);
         self.previous.copy_from_slice(&self.status);
         for (i, src) in from.iter().enumerate() {
@@ -345,6 +381,7 @@ impl DualBoxQp {
                 Bound::Free => l.clamp(0.0, self.upper[i]),
             };
         }
+        self.update_idle();
     }
 
     #[inline]
@@ -434,9 +471,8 @@ impl DualBoxQp {
     fn add_column(&mut self, j: usize, factor: Real) {
         if factor != 0.0 {
             let m = self.m;
-            for (s, dij) in self.slack.iter_mut().zip(&self.dmat[j * m..(j + 1) * m]) {
-                *s += dij * factor;
-            }
+            self.kernel
+                .axpy(&self.dmat[j * m..(j + 1) * m], factor, &mut self.slack);
         }
     }
 
@@ -483,9 +519,20 @@ impl DualBoxQp {
     /// Slack `d + D lambda` of every row into `self.slack`, from scratch.
     fn compute_slack(&mut self, d: &[Real]) {
         self.slack.copy_from_slice(d);
-        for j in 0..self.m {
-            self.add_column(j, self.lambda[j]);
+        // The nonzero multipliers in row order and their values (`order`, `rhs` are free
+        // between iterations).
+        self.order.clear();
+        for (j, &l) in self.lambda.iter().enumerate() {
+            if l != 0.0 {
+                self.order.push(j);
+            }
         }
+        for (a, &j) in self.order.iter().enumerate() {
+            self.rhs[a] = self.lambda[j];
+        }
+        let k = self.order.len();
+        self.kernel
+            .gather_add(&self.dmat, &self.order, &self.rhs[..k], &mut self.slack);
     }
 
     /// The fixed multiplier that most wants to move (a row with `lambda = 0` violated, or a
@@ -516,56 +563,109 @@ impl DualBoxQp {
     pub fn solve(&mut self, d: &[Real]) -> QpInfo {
         assert_eq!(d.len(), self.m);
         let done = |status, iterations| QpInfo { status, iterations };
-        if d.iter().any(|v| !v.is_finite()) {
-            return done(QpStatus::NumericalError, 0);
-        }
-        self.free.clear();
-        for i in 0..self.m {
-            if self.status[i] == Bound::Free {
-                self.free.push(i);
-            }
-        }
-        if !self.refactor() {
-            return done(QpStatus::NumericalError, 0);
-        }
-        self.compute_slack(d);
         let mut iterations = 0;
+        // A row to add to the free set before the next Newton step.
+        let mut entering = None;
+        if self.idle && self.budget > 0 {
+            // Every multiplier is zero: the slack is `d`, the Newton step on the empty free
+            // set is no step, and one pass copies the slack, checks it is finite and finds
+            // the most violated row (the same iterate and count as the general path).
+            let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
+            let mut finite = 0.0;
+            for (i, (s, &v)) in self.slack.iter_mut().zip(d).enumerate() {
+                *s = v;
+                // `v - v` is 0 for a finite `v`, NaN otherwise.
+                finite += v - v;
+                if -v > best_score {
+                    (best, best_score) = (i, -v);
+                }
+            }
+            if finite != 0.0 {
+                return done(QpStatus::NumericalError, 0);
+            }
+            self.free.clear();
+            iterations = 1;
+            if best == usize::MAX {
+                return done(QpStatus::Solved, iterations);
+            }
+            entering = Some(best);
+        } else {
+            if d.iter().any(|v| !v.is_finite()) {
+                return done(QpStatus::NumericalError, 0);
+            }
+            self.free.clear();
+            for i in 0..self.m {
+                if self.status[i] == Bound::Free {
+                    self.free.push(i);
+                }
+            }
+            if !self.refactor() {
+                return done(QpStatus::NumericalError, 0);
+            }
+            self.compute_slack(d);
+        }
+        self.idle = false;
         let mut best: Option<Real> = None;
         loop {
-            // Newton step on the free multipliers with the others held: the minimizer is
-            // y = lambda_W - D_WW^-1 slack_W.
-            let k = self.free.len();
-            for a in 0..k {
-                self.rhs[a] = self.slack[self.free[a]];
-            }
-            self.chol_solve();
-            for a in 0..k {
-                self.y[a] = self.lambda[self.free[a]] - self.y[a];
-            }
-            // Longest step toward y that keeps every free multiplier within its bounds.
-            let (mut alpha, mut block) = (1.0, None);
-            for a in 0..k {
-                let (i, y) = (self.free[a], self.y[a]);
-                let l = self.lambda[i];
-                if y < 0.0 {
-                    let t = l / (l - y);
-                    if t < alpha {
-                        (alpha, block) = (t, Some((a, Bound::Lower)));
-                    }
-                } else if y > self.upper[i] {
-                    let t = (self.upper[i] - l) / (y - l);
-                    if t < alpha {
-                        (alpha, block) = (t, Some((a, Bound::Upper)));
+            if let Some(i) = entering.take() {
+                if !self.append(i) {
+                    // Row i depends on W: D_Wi = D_WW p. Moving lambda_i by sigma t and
+                    // lambda_W by -sigma t p leaves the slacks of W unchanged and lowers the
+                    // objective linearly.
+                    if !self.dependent_step(i) {
+                        return self.finish(QpStatus::Infeasible, iterations);
                     }
                 }
             }
-            for a in 0..k {
-                let i = self.free[a];
-                let l = self.lambda[i];
-                self.set_lambda(i, l + alpha * (self.y[a] - l));
-            }
-            if self.lambda.iter().any(|v| !v.is_finite()) {
-                return done(QpStatus::NumericalError, iterations);
+            // Newton step on the free multipliers with the others held: the minimizer is
+            // y = lambda_W - D_WW^-1 slack_W.
+            let k = self.free.len();
+            let mut block = None;
+            if k > 0 {
+                for a in 0..k {
+                    self.rhs[a] = self.slack[self.free[a]];
+                }
+                self.chol_solve();
+                for a in 0..k {
+                    self.y[a] = self.lambda[self.free[a]] - self.y[a];
+                }
+                // Longest step toward y that keeps every free multiplier within its bounds.
+                let mut alpha = 1.0;
+                for a in 0..k {
+                    let (i, y) = (self.free[a], self.y[a]);
+                    let l = self.lambda[i];
+                    if y < 0.0 {
+                        let t = l / (l - y);
+                        if t < alpha {
+                            (alpha, block) = (t, Some((a, Bound::Lower)));
+                        }
+                    } else if y > self.upper[i] {
+                        let t = (self.upper[i] - l) / (y - l);
+                        if t < alpha {
+                            (alpha, block) = (t, Some((a, Bound::Upper)));
+                        }
+                    }
+                }
+                // The step, and the slacks' change as one product over the free columns
+                // of D (rows of the symmetric D: contiguous).
+                let mut finite = 0.0;
+                for a in 0..k {
+                    let i = self.free[a];
+                    let l = self.lambda[i];
+                    let value = l + alpha * (self.y[a] - l);
+                    self.rhs[a] = value - l;
+                    self.lambda[i] = value;
+                    finite += value - value;
+                }
+                if finite != 0.0 {
+                    return self.finish(QpStatus::NumericalError, iterations);
+                }
+                self.kernel.gather_add(
+                    &self.dmat,
+                    &self.free,
+                    &self.rhs[..k],
+                    &mut self.slack,
+                );
             }
             if iterations >= self.budget {
                 // Keep the best iterate seen (the current one included).
@@ -575,7 +675,7 @@ impl DualBoxQp {
                     self.status.copy_from_slice(&self.best_status);
                 }
                 self.compute_slack(d);
-                return done(QpStatus::MaxIterations, iterations);
+                return self.finish(QpStatus::MaxIterations, iterations);
             }
             // Remember the best iterate only in the second half of the budget: the solves
             // that converge (nearly all) pay nothing for it.
@@ -590,30 +690,28 @@ impl DualBoxQp {
             iterations += 1;
             if let Some((pos, bound)) = block {
                 if !self.release(pos, bound) {
-                    return done(QpStatus::NumericalError, iterations);
+                    return self.finish(QpStatus::NumericalError, iterations);
                 }
                 continue;
             }
             // Optimal on the free set: look for the fixed multiplier that most wants to move.
-            let entering = match self.most_violated() {
-                Some(i) => i,
+            entering = match self.most_violated() {
+                Some(i) => Some(i),
                 None => {
                     self.compute_slack(d);
                     match self.most_violated() {
-                        Some(i) => i,
-                        None => return done(QpStatus::Solved, iterations),
+                        Some(i) => Some(i),
+                        None => return self.finish(QpStatus::Solved, iterations),
                     }
                 }
             };
-            if self.append(entering) {
-                continue;
-            }
-            // Row i depends on W: D_Wi = D_WW p. Moving lambda_i by sigma t and lambda_W by
-            // -sigma t p leaves the slacks of W unchanged and lowers the objective linearly.
-            if !self.dependent_step(entering) {
-                return done(QpStatus::Infeasible, iterations);
-            }
         }
+    }
+
+    /// The end of a solve that moved multipliers: notes whether any row is still active.
+    fn finish(&mut self, status: QpStatus, iterations: u32) -> QpInfo {
+        self.update_idle();
+        QpInfo { status, iterations }
     }
 
     /// The null-direction step for a row `i` that depends on the free set. Returns false if

@@ -594,10 +594,19 @@ fn columns(m: &DMatrix<Real>, cols: &[usize]) -> Vec<Real> {
     out
 }
 
+/// The columns of `m` listed in `cols`, column-major.
+fn colmajor_columns(m: &DMatrix<Real>, cols: &[usize]) -> Vec<Real> {
+    let mut out = Vec::with_capacity(m.nrows() * cols.len());
+    for &j in cols {
+        out.extend(m.column(j).iter().copied());
+    }
+    out
+}
+
 /// The step-time part of a condensed problem and its solver.
 #[derive(Debug, Clone)]
 pub(super) struct Condensed {
-    /// `d = d0 + E p + Eq q`: row-major, `Eq` over the used columns of `q` only.
+    /// `d = d0 + E p + Eq q`: column-major, `Eq` over the used columns of `q` only.
     e: Vec<Real>,
     eq: Vec<Real>,
     d0: Vec<Real>,
@@ -642,8 +651,8 @@ impl Condensed {
         let neg = |m: DMatrix<Real>| -m;
         let shift = shift_map(&rows);
         Ok(Condensed {
-            e: rowmajor(&dual.e),
-            eq: columns(&dual.eq, &q_cols),
+            e: dual.e.as_slice().to_vec(),
+            eq: colmajor_columns(&dual.eq, &q_cols),
             d0: dual.d0.as_slice().to_vec(),
             u0: rowmajor(&u0),
             u0c: (-dual.hinv_fc.rows(0, nu)).as_slice().to_vec(),
@@ -695,9 +704,10 @@ impl Condensed {
 
     fn solve_relaxed(&mut self, p: &[Real], warm: bool) -> QpInfo {
         self.d.copy_from_slice(&self.d0);
-        add_matvec(&self.e, p, &mut self.d);
+        let kernel = self.solver.kernel();
+        kernel.matvec_add(&self.e, p, &mut self.d);
         if !self.q_zero {
-            add_matvec(&self.eq, &self.q_used, &mut self.d);
+            kernel.matvec_add(&self.eq, &self.q_used, &mut self.d);
         }
         if warm {
             self.solver.shift(&self.shift);
@@ -718,7 +728,10 @@ impl Condensed {
     pub fn first_input(&self, p: &[Real], u: &mut [Real]) {
         u.copy_from_slice(&self.u0c);
         add_matvec(&self.u0, p, u);
-        add_matvec(&self.mu, self.solver.lambda(), u);
+        // With every multiplier zero the product adds nothing.
+        if !self.solver.is_idle() {
+            add_matvec(&self.mu, self.solver.lambda(), u);
+        }
         if !self.q_zero {
             add_matvec(&self.u0q, &self.q_used, u);
         }

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Instructions per step (callgrind) on the 250 fig5 steps: median, p99, worst and the cold
+# first step, for colift's MPC (N = 12, soft ball bound, the whole Controller::step) and LQR.
+# Instruction counts do not depend on the machine's load, so they compare across runs.
+#   bash benches/callgrind.sh            (needs valgrind)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v valgrind >/dev/null || { echo "callgrind.sh: valgrind not found, skipped"; exit 0; }
+bin=$(cargo bench --bench steps --no-run --message-format=json 2>/dev/null \
+  | python3 -c 'import json,sys
+for l in sys.stdin:
+    m = json.loads(l)
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "steps" and m.get("executable"):
+        print(m["executable"])')
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+for f in fig5_one_step fig5_one_lqr_step; do
+  valgrind --tool=callgrind --collect-atstart=no --toggle-collect="*$f*" --dump-after="*$f*" \
+    --callgrind-out-file="$out/$f.%p" "$bin" callgrind 2>/dev/null >/dev/null
+done
+python3 - "$out" <<'PY'
+import glob, os, re, sys
+out = sys.argv[1]
+for name, label in [("fig5_one_step", "MPC step"), ("fig5_one_lqr_step", "LQR step")]:
+    counts = []
+    for path in glob.glob(os.path.join(out, name + ".*")):
+        part = re.search(r"\.(\d+)$", path)
+        text = open(path).read()
+        if "Trigger: --dump-after" not in text and "dump-after" not in text:
+            continue
+        m = re.search(r"^(?:summary|totals): (\d+)", text, re.M)
+        pm = re.search(r"^part: (\d+)", text, re.M)
+        if m and pm:
+            counts.append((int(pm.group(1)), int(m.group(1))))
+    counts.sort()
+    v = [c for _, c in counts]
+    if not v:
+        print(f"{label}: no dumps"); continue
+    cold = v[0]
+    s = sorted(v)
+    q = lambda p: s[round((len(s) - 1) * p)]
+    print(f"{label}: {len(v)} steps, instructions median {q(0.5):,}, p99 {q(0.99):,}, worst {s[-1]:,}, cold first {cold:,}, mean {sum(v)//len(v):,}")
+PY

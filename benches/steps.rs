@@ -1,0 +1,165 @@
+//! Per-step measurement tools on the fig5 run (not a criterion bench; `benches/mpc.rs` is):
+//!
+//! ```text
+//! cargo bench --bench steps -- times [REPEAT]     per-step wall times: median, p99, worst, cold
+//! cargo bench --bench steps -- callgrind          the steps for benches/callgrind.sh (per-step
+//!                                                 instruction counts under valgrind)
+//! cargo bench --bench steps -- setup              Mpc::new time against the horizon
+//! cargo bench --bench steps -- export DIR         the 250 fig5 QPs as qp::QpFile JSON with
+//!                                                 colift's U_0 (for benches/daqp/run.sh)
+//! ```
+//!
+//! The states are those of the fig5 run on the discrete plant, in run order, so the warm
+//! starts are the run's.
+
+use colift::control::{dlqr, Controller, InputBounds, LqrController, Mpc, MpcSettings};
+use colift::lti::c2d;
+use colift::model::{paper_linear, Params, StateLayout};
+use colift::scenario::{builtin, PlantKind};
+use std::hint::black_box;
+use std::time::Instant;
+
+type States = Vec<(Vec<f64>, Vec<f64>)>;
+
+fn fig5_states() -> States {
+    let mut sc = builtin("fig5").unwrap();
+    sc.plant = PlantKind::Discrete;
+    sc.execute().unwrap()[0]
+        .1
+        .samples
+        .iter()
+        .map(|s| (s.x.clone(), s.x_ref.clone()))
+        .collect()
+}
+
+fn mpc(horizon: usize) -> Mpc {
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
+    s.horizon = horizon;
+    Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
+}
+
+fn lqr() -> LqrController {
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let k = dlqr(
+        &sys,
+        &nalgebra::DMatrix::identity(10, 10),
+        &(nalgebra::DMatrix::identity(2, 2) * 0.004),
+    )
+    .unwrap()
+    .k;
+    LqrController::new("lqr", &k, Some(InputBounds::study(2)))
+}
+
+/// One MPC step, never inlined and not a tail call, so callgrind's `--dump-after` sees it
+/// return (one profile dump per step).
+#[inline(never)]
+fn fig5_one_step(c: &mut dyn Controller, x: &[f64], r: &[f64], u: &mut [f64]) -> u32 {
+    let info = c.step(black_box(x), black_box(r), u);
+    black_box(info.iterations)
+}
+
+/// The same for the LQR (a separate symbol, so its dumps can be told apart).
+#[inline(never)]
+fn fig5_one_lqr_step(c: &mut dyn Controller, x: &[f64], r: &[f64], u: &mut [f64]) -> u32 {
+    let info = c.step(black_box(x), black_box(r), u);
+    black_box(info.iterations)
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+/// Per-step wall time (ns): each step's median over `repeat` passes of the whole run, then
+/// median, p99 and worst over the steps, and the cold first step.
+fn times(c: &mut dyn Controller, states: &States, repeat: usize) -> [f64; 4] {
+    let mut u = [0.0; 2];
+    let mut per_step = vec![Vec::with_capacity(repeat); states.len()];
+    for _ in 0..repeat {
+        c.reset();
+        for (k, (x, r)) in states.iter().enumerate() {
+            let t = Instant::now();
+            black_box(c.step(black_box(x), black_box(r), &mut u));
+            per_step[k].push(t.elapsed().as_nanos() as f64);
+        }
+    }
+    let mut med: Vec<f64> = per_step
+        .iter_mut()
+        .map(|v| {
+            v.sort_by(f64::total_cmp);
+            quantile(v, 0.5)
+        })
+        .collect();
+    let cold = med[0];
+    med.sort_by(f64::total_cmp);
+    [
+        quantile(&med, 0.5),
+        quantile(&med, 0.99),
+        *med.last().unwrap(),
+        cold,
+    ]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
+    let mode = args.first().map_or("times", String::as_str);
+    let states = fig5_states();
+    let mut u = [0.0; 2];
+    match mode {
+        "callgrind" => {
+            let mut m = mpc(12);
+            for (x, r) in &states {
+                fig5_one_step(&mut m, x, r, &mut u);
+            }
+            let mut l = lqr();
+            for (x, r) in &states {
+                fig5_one_lqr_step(&mut l, x, r, &mut u);
+            }
+            eprintln!("{} steps of each", states.len());
+        }
+        "times" => {
+            let repeat = args.get(1).map_or(200, |s| s.parse().unwrap());
+            println!("per-step ns over {repeat} passes: median p99 worst cold");
+            let [a, b, c, d] = times(&mut lqr(), &states, repeat);
+            println!("lqr        {a:8.0} {b:8.0} {c:8.0} {d:8.0}");
+            for n in [12, 6, 25, 50, 100, 200] {
+                let rep = if n >= 100 { repeat / 4 } else { repeat }.max(3);
+                let [a, b, c, d] = times(&mut mpc(n), &states, rep);
+                println!("mpc N={n:<4} {a:8.0} {b:8.0} {c:8.0} {d:8.0}");
+            }
+        }
+        "setup" => {
+            for n in [12, 50, 100, 200] {
+                let mut best = f64::INFINITY;
+                for _ in 0..3 {
+                    let t = Instant::now();
+                    black_box(mpc(n));
+                    best = best.min(t.elapsed().as_secs_f64());
+                }
+                println!("Mpc::new N = {n}: {:.2} ms (best of 3)", best * 1e3);
+            }
+        }
+        "export" => {
+            let dir = std::path::PathBuf::from(args.get(1).expect("export DIR"));
+            std::fs::create_dir_all(&dir).unwrap();
+            let mut m = mpc(12);
+            for (k, (x, r)) in states.iter().enumerate() {
+                // The QP of this step (its U_prev is the last step's input), then the step.
+                let qp = m.qp(x, r);
+                m.step(x, r, &mut u);
+                let z = m.last_solution(x, r).0;
+                let problem = qp.to_problem(Default::default()).unwrap();
+                let mut file = colift::qp::QpFile::from_problem(&problem, None, Some(z.as_slice()));
+                file.description = format!("fig5 step {k}, N = 12; solution: colift's z");
+                let path = dir.join(format!("{k:03}.json"));
+                std::fs::write(&path, serde_json::to_string(&file).unwrap()).unwrap();
+            }
+            eprintln!("{} QPs written to {}", states.len(), dir.display());
+        }
+        other => {
+            eprintln!("unknown mode {other}: times | callgrind | setup | export DIR");
+            std::process::exit(2);
+        }
+    }
+}
