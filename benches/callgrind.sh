@@ -14,26 +14,32 @@ for l in sys.stdin:
         print(m["executable"])')
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-for f in fig5_one_step fig5_one_lqr_step; do
-  valgrind --tool=callgrind --collect-atstart=no --toggle-collect="*$f*" --dump-after="*$f*" \
+# One profile dump per return of each controller's step.
+for f in mpc lqr; do
+  case $f in
+    mpc) sym='<colift::control::mpc::Mpc as colift::control::Controller>::step' ;;
+    lqr) sym='<colift::control::lqr::LqrController as colift::control::Controller>::step' ;;
+  esac
+  valgrind --tool=callgrind --collect-atstart=no --toggle-collect="$sym" --dump-after="$sym" \
     --callgrind-out-file="$out/$f.%p" "$bin" callgrind 2>/dev/null >/dev/null
 done
 python3 - "$out" <<'PY'
 import glob, os, re, sys
 out = sys.argv[1]
-for name, label in [("fig5_one_step", "MPC step"), ("fig5_one_lqr_step", "LQR step")]:
+for name, label in [("mpc", "MPC step"), ("lqr", "LQR step")]:
     counts = []
     for path in glob.glob(os.path.join(out, name + ".*")):
         part = re.search(r"\.(\d+)$", path)
         text = open(path).read()
-        if "Trigger: --dump-after" not in text and "dump-after" not in text:
+        if "dump-after" not in text[:3000]:
             continue
         m = re.search(r"^(?:summary|totals): (\d+)", text, re.M)
         pm = re.search(r"^part: (\d+)", text, re.M)
         if m and pm:
             counts.append((int(pm.group(1)), int(m.group(1))))
     counts.sort()
-    v = [c for _, c in counts]
+    # The last 250: the tool's own pass (the fig5 run that makes the states steps too).
+    v = [c for _, c in counts][-250:]
     if not v:
         print(f"{label}: no dumps"); continue
     cold = v[0]

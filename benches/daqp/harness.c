@@ -5,6 +5,7 @@
  * |z_0 - z_0 colift| (z_0 = the first input's pre-stabilized part, so this is |U_0 - U_0|).
  * Usage: harness FILE PASSES PRIMAL_TOL RHO_SOFT */
 #include "api.h"
+#include "utils.h"
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

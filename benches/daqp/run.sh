@@ -39,4 +39,4 @@ python3 "$here/convert.py" "$work/qps" "$work/qps.bin" 2
 "$work/harness" "$work/qps.bin" "$passes" 1e-6 1e12
 "$work/harness" "$work/qps.bin" "$passes" 1e-10 1e12
 echo "colift on the same steps (the whole Controller::step):"
-(cd "$root" && cargo bench --bench steps -- times "$passes" | head -3)
+(cd "$root" && cargo bench --bench steps -- times "$passes" >"$work/colift-times.txt") && head -3 "$work/colift-times.txt"
