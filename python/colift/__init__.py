@@ -1,0 +1,78 @@
+"""colift: modelling, control and simulation of drones that carry a load together.
+
+The Rust library behind the ``colift`` command line, with numpy arrays in and out and the
+names python-control uses::
+
+    import numpy as np
+    import colift
+
+    sys = colift.c2d(colift.paper_linear(), 0.2)          # the study's model, ZOH at 0.2 s
+    K, S, E = colift.dlqr(sys, np.eye(10), 0.004 * np.eye(2))
+    mpc = (colift.MpcBuilder(sys, 12)
+           .weights(np.eye(10), 0.004 * np.eye(2))
+           .input_bounds([-35, -35], [30, 30])
+           .state_bound(5, -1.0, 1.0, l1=100.0)             # the ball, soft
+           .build())
+    u, info = mpc.step(x, x_ref)
+    sim = colift.simulate("fig5")                         # or a path, TOML text, a dict
+    sim["mpc"].x, sim["mpc"].to_dataframe()
+
+Errors are :class:`ColiftValueError` (a ``ValueError`` with ``.key``, ``.value``,
+``.allowed``) and :class:`ColiftNumericalError`.
+"""
+
+from ._errors import ColiftError, ColiftNumericalError, ColiftValueError
+from ._colift import (
+    BUILTINS,
+    ContinuousSystem,
+    DareResult,
+    DiscreteSystem,
+    LqrResult,
+    Model,
+    Mpc,
+    MpcBuilder,
+    Params,
+    StepInfo,
+    c2d,
+    ctrb,
+    dare,
+    dlqr,
+    input_names,
+    obsv,
+    paper_linear,
+    state_names,
+)
+from ._simulation import Crossing, Note, Peak, RunResult, Simulation, StopReason, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BUILTINS",
+    "ColiftError",
+    "ColiftNumericalError",
+    "ColiftValueError",
+    "ContinuousSystem",
+    "Crossing",
+    "DareResult",
+    "DiscreteSystem",
+    "LqrResult",
+    "Model",
+    "Mpc",
+    "MpcBuilder",
+    "Note",
+    "Params",
+    "Peak",
+    "RunResult",
+    "Simulation",
+    "StepInfo",
+    "StopReason",
+    "c2d",
+    "ctrb",
+    "dare",
+    "dlqr",
+    "input_names",
+    "obsv",
+    "paper_linear",
+    "simulate",
+    "state_names",
+]

@@ -1,0 +1,36 @@
+//! colift's Python extension `colift._colift` (PyO3, abi3): the Rust library's models,
+//! linear systems, LQR, MPC and simulator with numpy arrays in and out. The pure-Python
+//! package `colift` (beside this crate) re-exports it with exceptions and result types.
+
+mod arrays;
+mod errors;
+mod linear;
+mod model;
+mod mpc;
+mod simulate;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _colift(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<model::PyParams>()?;
+    m.add_class::<model::PyModel>()?;
+    m.add_function(wrap_pyfunction!(model::paper_linear, m)?)?;
+    m.add_function(wrap_pyfunction!(model::state_names, m)?)?;
+    m.add_function(wrap_pyfunction!(model::input_names, m)?)?;
+    m.add_class::<linear::PyContinuous>()?;
+    m.add_class::<linear::PyDiscrete>()?;
+    m.add_class::<linear::DareResult>()?;
+    m.add_class::<linear::LqrResult>()?;
+    m.add_function(wrap_pyfunction!(linear::c2d, m)?)?;
+    m.add_function(wrap_pyfunction!(linear::ctrb, m)?)?;
+    m.add_function(wrap_pyfunction!(linear::obsv, m)?)?;
+    m.add_function(wrap_pyfunction!(linear::dare, m)?)?;
+    m.add_function(wrap_pyfunction!(linear::dlqr, m)?)?;
+    m.add_class::<mpc::PyStepInfo>()?;
+    m.add_class::<mpc::PyMpcBuilder>()?;
+    m.add_class::<mpc::PyMpc>()?;
+    m.add_function(wrap_pyfunction!(simulate::simulate_raw, m)?)?;
+    m.add("BUILTINS", colift::scenario::BUILTINS.to_vec())?;
+    Ok(())
+}

@@ -1,0 +1,498 @@
+//! The MPC from Python: `MpcBuilder` mirrors `colift::control::Mpc::builder` (weights,
+//! terminal weight, outputs, input / state / output / rate bounds hard or soft, rate weight,
+//! input reference, QP settings), `Mpc.step(x, x_ref, out=None) -> (u, StepInfo)`.
+//!
+//! The step reads float64 C-contiguous inputs in place and copies them into buffers the
+//! object owns, runs the Rust step (allocation-free) and writes `u` into `out` when given
+//! (otherwise a new array): no other allocation but the `StepInfo` and the result tuple.
+
+use crate::arrays::{matrix, read_into, table, vector, write_out};
+use crate::errors;
+use crate::linear::PyDiscrete;
+use crate::model::PyParams;
+use colift::control::{
+    Controller, InputBounds, Mpc, MpcBuilder, MpcSettings, Reference, Softness, StateBound, StepInfo,
+    StepParams, StepStatus, TerminalWeight,
+};
+use colift::lti::c2d;
+use colift::model::{paper_linear, Params, StateLayout};
+use numpy::PyArray1;
+use pyo3::prelude::*;
+
+/// What one MPC step reports beside the input.
+#[pyclass(module = "colift", name = "StepInfo", frozen)]
+#[derive(Clone, Copy)]
+pub struct PyStepInfo {
+    pub inner: StepInfo,
+}
+
+/// The status name (`solved`, `max_iterations`, `infeasible`, `numerical_error`, `bad_input`).
+pub fn status_name(s: StepStatus) -> &'static str {
+    match s {
+        StepStatus::Solved => "solved",
+        StepStatus::MaxIterations => "max_iterations",
+        StepStatus::Infeasible => "infeasible",
+        StepStatus::NumericalError => "numerical_error",
+        StepStatus::BadInput => "bad_input",
+    }
+}
+
+#[pymethods]
+impl PyStepInfo {
+    /// `"solved"`, `"max_iterations"`, `"infeasible"`, `"numerical_error"` or `"bad_input"`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.inner.status)
+    }
+    /// Whether the QP was solved to optimality.
+    #[getter]
+    fn solved(&self) -> bool {
+        self.inner.status == StepStatus::Solved
+    }
+    /// Solver iterations (active-set changes).
+    #[getter]
+    fn iterations(&self) -> u32 {
+        self.inner.iterations
+    }
+    /// Whether the input was clipped to its bounds.
+    #[getter]
+    fn saturated(&self) -> bool {
+        self.inner.saturated
+    }
+    /// Largest violation of a soft bound over the predicted horizon (0 if none).
+    #[getter]
+    fn predicted_violation(&self) -> f64 {
+        self.inner.predicted_violation
+    }
+    /// Violation of the state bounds by the current state (0 if none).
+    #[getter]
+    fn current_violation(&self) -> f64 {
+        self.inner.current_violation
+    }
+    /// Whether the problem with every soft bound made hard is feasible (None: not checked).
+    #[getter]
+    fn hard_feasible(&self) -> Option<bool> {
+        self.inner.hard_feasible
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "StepInfo(status={:?}, iterations={}, predicted_violation={}, hard_feasible={:?})",
+            self.status(),
+            self.inner.iterations,
+            self.inner.predicted_violation,
+            self.inner.hard_feasible
+        )
+    }
+}
+
+fn softness(py: Python<'_>, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<Softness> {
+    Ok(match (l1, quadratic) {
+        (None, None) => Softness::Hard,
+        (l1, q) => {
+            let s = Softness::Soft {
+                l1: l1.unwrap_or(0.0),
+                quadratic: q.unwrap_or(0.0),
+            };
+            if let Softness::Soft { l1, quadratic } = s {
+                if !(l1.is_finite() && l1 > 0.0) {
+                    return Err(errors::value_error(
+                        py,
+                        format!("`l1` = {l1}: the L1 weight of a soft bound must be finite and > 0"),
+                        Some("l1"),
+                        Some(l1.into_pyobject(py)?.into_any().unbind()),
+                        Some("finite and > 0"),
+                    ));
+                }
+                if !(quadratic.is_finite() && quadratic >= 0.0) {
+                    return Err(errors::value_error(
+                        py,
+                        format!("`quadratic` = {quadratic}: the quadratic weight must be finite and >= 0"),
+                        Some("quadratic"),
+                        Some(quadratic.into_pyobject(py)?.into_any().unbind()),
+                        Some("finite and >= 0"),
+                    ));
+                }
+            }
+            s
+        }
+    })
+}
+
+/// Builder of an MPC on a `DiscreteSystem` (the Rust `Mpc::builder`): chain the settings,
+/// then `build()`. Defaults: `Q = I`, `R = I`, no terminal cost, no bounds, `u_ref = 0`.
+/// Sizes are checked as each setting is given; the whole design when it is built
+/// (`ColiftValueError` naming the setting).
+#[pyclass(module = "colift", name = "MpcBuilder")]
+pub struct PyMpcBuilder {
+    inner: Option<MpcBuilder>,
+    nx: usize,
+    nu: usize,
+    ny: usize,
+}
+
+impl PyMpcBuilder {
+    fn map(&mut self, f: impl FnOnce(MpcBuilder) -> MpcBuilder) {
+        let b = self.inner.take().expect("builder present");
+        self.inner = Some(f(b));
+    }
+}
+
+#[pymethods]
+impl PyMpcBuilder {
+    #[new]
+    fn new(py: Python<'_>, sys: &PyDiscrete, horizon: i64) -> PyResult<Self> {
+        if !(1..=colift::control::MAX_HORIZON as i64).contains(&horizon) {
+            return Err(errors::mpc(py, &colift::control::MpcError::Horizon(horizon.max(0) as usize)));
+        }
+        let s = &sys.inner;
+        Ok(PyMpcBuilder {
+            inner: Some(Mpc::builder(s, horizon as usize)),
+            nx: s.n_states(),
+            nu: s.n_inputs(),
+            ny: s.n_outputs(),
+        })
+    }
+
+    /// Stage weights `Q` (n x n, symmetric >= 0) and `R` (m x m, symmetric > 0).
+    #[allow(non_snake_case)]
+    fn weights<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, Q: &Bound<'py, PyAny>, R: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+        let (nx, nu) = (slf.nx, slf.nu);
+        let q = matrix(py, Q, "Q", Some(nx), Some(nx), &format!("n x n with n = {nx}"))?;
+        let r = matrix(py, R, "R", Some(nu), Some(nu), &format!("m x m with m = {nu}"))?;
+        slf.map(|b| b.weights(q, r));
+        Ok(slf)
+    }
+
+    /// Terminal weight: `"stage"` (`Q_N = Q`), `"riccati"` (the LQR cost-to-go) or a
+    /// matrix `Q_N` (n x n, symmetric >= 0).
+    fn terminal<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, weight: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+        let t = if let Ok(name) = weight.extract::<String>() {
+            match name.as_str() {
+                "stage" | "none" => TerminalWeight::Stage,
+                "riccati" => TerminalWeight::Riccati,
+                other => {
+                    return Err(errors::value_error(
+                        py,
+                        format!("`terminal` = {other:?}: must be \"stage\", \"riccati\" or an n x n matrix"),
+                        Some("terminal"),
+                        Some(other.into_pyobject(py)?.into_any().unbind()),
+                        Some("\"stage\", \"riccati\" or an n x n matrix"),
+                    ))
+                }
+            }
+        } else {
+            let nx = slf.nx;
+            TerminalWeight::Given(matrix(py, weight, "terminal", Some(nx), Some(nx), &format!("n x n with n = {nx}"))?)
+        };
+        slf.map(|b| b.terminal(t));
+        Ok(slf)
+    }
+
+    /// Outputs `y = C x + D u` for output bounds and output references.
+    #[allow(non_snake_case)]
+    fn outputs<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, C: &Bound<'py, PyAny>, D: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+        let (nx, nu) = (slf.nx, slf.nu);
+        let c = matrix(py, C, "C", None, Some(nx), &format!("p x n with n = {nx}"))?;
+        let p = c.nrows();
+        let d = matrix(py, D, "D", Some(p), Some(nu), &format!("p x m with p = {p}, m = {nu}"))?;
+        slf.ny = p;
+        slf.map(|b| b.outputs(c, d));
+        Ok(slf)
+    }
+
+    /// Hard input bounds `lower <= u <= upper` (m each; a side may be +-inf).
+    fn input_bounds<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, lower: &Bound<'py, PyAny>, upper: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+        let nu = slf.nu;
+        let lower = bound_vector(py, lower, "lower", nu)?;
+        let upper = bound_vector(py, upper, "upper", nu)?;
+        slf.map(|b| b.input_bounds(InputBounds { lower, upper }));
+        Ok(slf)
+    }
+
+    /// Bound `lower <= x[index] <= upper` on the predicted states; hard unless `l1` (and
+    /// optionally `quadratic`) make it soft with slack cost `l1 s + quadratic s^2`.
+    #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
+    fn state_bound<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, index: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<PyRefMut<'py, Self>> {
+        let n = slf.nx;
+        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
+        slf.map(|x| x.state_bound(b));
+        Ok(slf)
+    }
+
+    /// Bound on output `index` of `y = C x + D u` (needs `outputs`), hard or soft.
+    #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
+    fn output_bound<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, index: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<PyRefMut<'py, Self>> {
+        let n = slf.ny;
+        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
+        slf.map(|x| x.output_bound(b));
+        Ok(slf)
+    }
+
+    /// Bound on the rate `u_k[index] - u_{k-1}[index]`, hard or soft.
+    #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
+    fn rate_bound<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, index: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<PyRefMut<'py, Self>> {
+        let n = slf.nu;
+        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
+        slf.map(|x| x.rate_bound(b));
+        Ok(slf)
+    }
+
+    /// Weight `S` (m x m, symmetric >= 0) on the input rate `u_k - u_{k-1}`.
+    #[allow(non_snake_case)]
+    fn rate_weight<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, S: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+        let nu = slf.nu;
+        let s = matrix(py, S, "S", Some(nu), Some(nu), &format!("m x m with m = {nu}"))?;
+        slf.map(|b| b.rate_weight(s));
+        Ok(slf)
+    }
+
+    /// Input reference `u_ref` (m) that the stage cost weighs `u` against.
+    fn input_reference<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, u_ref: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+        let nu = slf.nu;
+        let u = vector(py, u_ref, "u_ref", Some(nu), &format!("m = {nu} inputs"))?;
+        slf.map(|b| b.input_reference(u));
+        Ok(slf)
+    }
+
+    /// QP solver settings: most active-set changes per solve, optimality tolerance.
+    #[pyo3(signature = (*, max_iterations = None, tolerance = None))]
+    fn qp<'py>(mut slf: PyRefMut<'py, Self>, max_iterations: Option<u32>, tolerance: Option<f64>) -> PyRefMut<'py, Self> {
+        let mut s = colift::qp::QpSettings::default();
+        if let Some(m) = max_iterations {
+            s.max_iterations = m;
+        }
+        if let Some(t) = tolerance {
+            s.tolerance = t;
+        }
+        slf.map(|b| b.qp(s));
+        slf
+    }
+
+    /// Whether a step with a predicted violation also solves the hard problem, to report
+    /// `StepInfo.hard_feasible`.
+    #[pyo3(signature = (on = true))]
+    fn check_hard_feasibility(mut slf: PyRefMut<'_, Self>, on: bool) -> PyRefMut<'_, Self> {
+        slf.map(|b| b.check_hard_feasibility(on));
+        slf
+    }
+
+    /// Whether the prediction is pre-stabilized by the LQR gain of `(Q, R)` (default on).
+    #[pyo3(signature = (on = true))]
+    fn prestabilize(mut slf: PyRefMut<'_, Self>, on: bool) -> PyRefMut<'_, Self> {
+        slf.map(|b| b.prestabilize(on));
+        slf
+    }
+
+    /// Checks every setting without building.
+    fn validate(&self, py: Python<'_>) -> PyResult<()> {
+        self.inner.as_ref().expect("builder").validate().map_err(|e| errors::mpc(py, &e))
+    }
+
+    /// Validates and condenses: the `Mpc`.
+    #[pyo3(signature = (label = "mpc"))]
+    fn build(&self, py: Python<'_>, label: &str) -> PyResult<PyMpc> {
+        let b = self.inner.clone().expect("builder");
+        let label = label.to_string();
+        let mpc = py.allow_threads(move || b.build(label)).map_err(|e| errors::mpc(py, &e))?;
+        Ok(PyMpc::wrap(mpc, self.nx, self.nu, self.ny))
+    }
+}
+
+fn bound_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, n: usize) -> PyResult<Vec<f64>> {
+    // Bounds may be infinite; NaN is refused.
+    let arr = crate::arrays::as_f64(py, obj, key)?;
+    let ro = numpy::PyArrayMethods::readonly(&arr);
+    let view = ro.as_array();
+    let v: Vec<f64> = if view.ndim() == 0 { vec![view.iter().copied().next().unwrap_or(0.0); n] } else { view.iter().copied().collect() };
+    if view.ndim() > 1 || v.len() != n {
+        return Err(errors::value_error(
+            py,
+            format!("`{key}`: shape {:?}: must be ({n},) or a scalar", view.shape()),
+            Some(key),
+            None,
+            Some(&format!("shape ({n},) or a scalar")),
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| x.is_nan()) {
+        return Err(errors::value_error(
+            py,
+            format!("`{key}`: entry {i} is NaN: bounds are numbers or +-inf"),
+            Some(key),
+            Some(f64::NAN.into_pyobject(py)?.into_any().unbind()),
+            Some("numbers or +-inf"),
+        ));
+    }
+    Ok(v)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn state_bound(py: Python<'_>, key: &str, index: usize, n: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<StateBound> {
+    if index >= n {
+        return Err(errors::value_error(
+            py,
+            format!("`{key}` = {index}: out of range (0 to {})", n.saturating_sub(1)),
+            Some(key),
+            Some(index.into_pyobject(py)?.into_any().unbind()),
+            Some(&format!("0 to {}", n.saturating_sub(1))),
+        ));
+    }
+    if lower.is_nan() || upper.is_nan() {
+        return Err(errors::value_error(py, "bounds are numbers or +-inf, not NaN", Some(if lower.is_nan() { "lower" } else { "upper" }), None, Some("numbers or +-inf")));
+    }
+    Ok(StateBound { index, lower, upper, softness: softness(py, l1, quadratic)? })
+}
+
+/// A built MPC. `step(x, x_ref)` returns `(u, StepInfo)`; pass `out=` (a float64 array of
+/// length m) to have `u` written there instead of a new array.
+#[pyclass(module = "colift", name = "Mpc")]
+pub struct PyMpc {
+    inner: Mpc,
+    nx: usize,
+    nu: usize,
+    x: Vec<f64>,
+    r: Vec<f64>,
+    u: Vec<f64>,
+    u_prev: Vec<f64>,
+    u_ref: Vec<f64>,
+    y_ref: Vec<f64>,
+}
+
+impl PyMpc {
+    fn wrap(inner: Mpc, nx: usize, nu: usize, ny: usize) -> Self {
+        PyMpc { inner, nx, nu, x: vec![0.0; nx], r: vec![0.0; nx], u: vec![0.0; nu], u_prev: vec![0.0; nu], u_ref: vec![0.0; nu], y_ref: vec![0.0; ny] }
+    }
+
+    fn finish<'py>(&self, py: Python<'py>, info: StepInfo, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+        let u = match out {
+            Some(o) => {
+                write_out(py, o, &self.u)?;
+                o.clone()
+            }
+            None => PyArray1::from_slice(py, &self.u).into_any(),
+        };
+        Ok((u, PyStepInfo { inner: info }))
+    }
+}
+
+#[pymethods]
+impl PyMpc {
+    /// The study's MPC (N = 12, Q = I, R = 0.004 I, the ball bound |x| <= L soft with L1
+    /// weight 100, lifts in [-35, 30] N) on the study's linear model at `ts`.
+    #[staticmethod]
+    #[pyo3(signature = (params = None, ts = 0.2))]
+    fn study(py: Python<'_>, params: Option<&PyParams>, ts: f64) -> PyResult<Self> {
+        let p = params.map_or_else(Params::study, |p| p.inner.clone());
+        let sys = paper_linear(&p).map_err(|e| errors::param(py, &e))?;
+        let d = c2d(&sys, ts).map_err(|e| errors::lti(py, &e))?;
+        let layout = StateLayout::new(p.n_drones());
+        let settings = MpcSettings::study(layout, p.half_length);
+        let mpc = Mpc::new("mpc", &d, &InputBounds::study(p.n_drones()), settings).map_err(|e| errors::mpc(py, &e))?;
+        Ok(PyMpc::wrap(mpc, d.n_states(), d.n_inputs(), d.n_outputs()))
+    }
+
+    /// The builder on `sys` with horizon N (same as `MpcBuilder(sys, horizon)`).
+    #[staticmethod]
+    fn builder(py: Python<'_>, sys: &PyDiscrete, horizon: i64) -> PyResult<PyMpcBuilder> {
+        PyMpcBuilder::new(py, sys, horizon)
+    }
+
+    /// One step for state `x` and state reference `x_ref` (n each), with the builder's
+    /// input reference and, as `u_prev`, the input this controller returned last.
+    /// Returns `(u, info)`; `u` is `out` when given. NaN or infinity in `x` or `x_ref`
+    /// raises `ColiftValueError`.
+    #[pyo3(signature = (x, x_ref, out = None))]
+    fn step<'py>(&mut self, py: Python<'py>, x: &Bound<'py, PyAny>, x_ref: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+        let what = "n states in the system's order";
+        read_into(py, x, "x", &mut self.x, what)?;
+        read_into(py, x_ref, "x_ref", &mut self.r, what)?;
+        let info = self.inner.step(&self.x, &self.r, &mut self.u);
+        self.finish(py, info, out)
+    }
+
+    /// A step with everything given: state `x`, previous input `u_prev`, and either a
+    /// state reference `x_ref` (with an optional input reference `u_ref`) or an output
+    /// reference `y_ref` (tracked through its steady-state target; needs `outputs`).
+    #[pyo3(signature = (x, *, u_prev, x_ref = None, u_ref = None, y_ref = None, out = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn step_with<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u_prev: &Bound<'py, PyAny>,
+        x_ref: Option<&Bound<'py, PyAny>>,
+        u_ref: Option<&Bound<'py, PyAny>>,
+        y_ref: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+        read_into(py, x, "x", &mut self.x, "n states")?;
+        read_into(py, u_prev, "u_prev", &mut self.u_prev, "m inputs")?;
+        let info = match (x_ref, y_ref) {
+            (Some(r), None) => {
+                read_into(py, r, "x_ref", &mut self.r, "n states")?;
+                let ur = match u_ref {
+                    Some(u) => {
+                        read_into(py, u, "u_ref", &mut self.u_ref, "m inputs")?;
+                        Some(&self.u_ref[..])
+                    }
+                    None => None,
+                };
+                let p = StepParams { x: &self.x, reference: Reference::State { x: &self.r, u: ur }, u_prev: &self.u_prev };
+                self.inner.step_with(&p, &mut self.u)
+            }
+            (None, Some(y)) if u_ref.is_none() => {
+                read_into(py, y, "y_ref", &mut self.y_ref, "p outputs")?;
+                let p = StepParams { x: &self.x, reference: Reference::Output(&self.y_ref), u_prev: &self.u_prev };
+                self.inner.step_with(&p, &mut self.u)
+            }
+            _ => {
+                return Err(errors::value_error(
+                    py,
+                    "give either `x_ref` (and optionally `u_ref`) or `y_ref`",
+                    Some("x_ref"),
+                    None,
+                    Some("x_ref (with u_ref) or y_ref"),
+                ))
+            }
+        }
+        .map_err(|e| errors::mpc(py, &e))?;
+        self.finish(py, info, out)
+    }
+
+    /// Forgets the warm start (before a new run).
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// The plan of the last step: `(inputs (N, m), states (N, n))` (states `x_1..x_N`), or
+    /// None before a step.
+    fn plan<'py>(&mut self, py: Python<'py>) -> Option<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
+        let (nx, nu) = (self.nx, self.nu);
+        let plan = self.inner.plan()?;
+        let n = plan.inputs.len() / nu.max(1);
+        Some((table(py, plan.inputs.to_vec(), n, nu), table(py, plan.states.to_vec(), n, nx)))
+    }
+
+    /// Horizon N.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.horizon()
+    }
+    /// Number of states n.
+    #[getter]
+    fn n_states(&self) -> usize {
+        self.nx
+    }
+    /// Number of inputs m.
+    #[getter]
+    fn n_inputs(&self) -> usize {
+        self.nu
+    }
+    /// Label.
+    #[getter]
+    fn label(&self) -> String {
+        self.inner.label().to_string()
+    }
+    fn __repr__(&self) -> String {
+        format!("Mpc(label={:?}, horizon={}, n_states={}, n_inputs={})", self.inner.label(), self.inner.horizon(), self.nx, self.nu)
+    }
+}
