@@ -458,6 +458,26 @@ impl PyMpc {
         self.finish(py, info, out)
     }
 
+    /// Benchmark reference: resets, then runs the Rust step over the rows of `xs` and
+    /// `refs` (K x n each) in one Rust loop, and returns the elapsed nanoseconds (the same
+    /// steps `step` makes from Python, without the binding: their difference is the
+    /// binding's cost). Used by `bench/step_overhead.py`.
+    fn time_steps(&mut self, py: Python<'_>, xs: &Bound<'_, PyAny>, refs: &Bound<'_, PyAny>) -> PyResult<u64> {
+        let nx = self.nx;
+        let x = matrix(py, xs, "xs", None, Some(nx), &format!("K x n with n = {nx}"))?;
+        let r = matrix(py, refs, "refs", Some(x.nrows()), Some(nx), &format!("K x n with n = {nx}"))?;
+        // Row-major copies, so each step reads a contiguous row as from Python.
+        let xt: Vec<f64> = x.transpose().iter().copied().collect();
+        let rt: Vec<f64> = r.transpose().iter().copied().collect();
+        self.inner.reset();
+        let (inner, u) = (&mut self.inner, &mut self.u);
+        let start = std::time::Instant::now();
+        for (xk, rk) in xt.chunks_exact(nx).zip(rt.chunks_exact(nx)) {
+            std::hint::black_box(inner.step(std::hint::black_box(xk), rk, u));
+        }
+        Ok(start.elapsed().as_nanos() as u64)
+    }
+
     /// Forgets the warm start (before a new run).
     fn reset(&mut self) {
         self.inner.reset();

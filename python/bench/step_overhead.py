@@ -1,0 +1,170 @@
+"""What calling colift's MPC step from Python costs over the Rust step itself.
+
+The states are those of the fig5 MPC run (250 steps, in run order, so the warm start
+behaves as in the run). Three loops over them, each from a reset controller:
+
+* ``rust``: ``Mpc.time_steps`` -- the Rust step in a Rust loop (no binding);
+* ``python``: ``u, info = mpc.step(x, x_ref)`` (a new output array per step);
+* ``python-out``: ``u, info = mpc.step(x, x_ref, out)`` (a preallocated output array).
+
+Timing (default): the loops alternate ``--repeat`` times; per step, the median and the
+minimum over the repetitions, and the overhead = python - rust from the medians and from
+the minima. Times on a shared machine are noisy; ``--instructions`` counts instructions
+instead (valgrind's callgrind, deterministic): each loop runs under callgrind with 1 and
+with 1 + ``--reps`` passes, and the difference per step is the loop's cost.
+
+    python bench/step_overhead.py [--repeat 200] [--instructions [--reps 5]] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import colift
+
+
+def fig5_states():
+    run = colift.simulate("fig5")["mpc"]
+    return np.ascontiguousarray(run.x), np.ascontiguousarray(run.x_ref), run
+
+
+def loop_python(mpc, xs, rs):
+    mpc.reset()
+    step = mpc.step
+    t0 = time.perf_counter_ns()
+    for x, r in zip(xs, rs):
+        step(x, r)
+    return time.perf_counter_ns() - t0
+
+
+def loop_python_out(mpc, xs, rs, out):
+    mpc.reset()
+    step = mpc.step
+    t0 = time.perf_counter_ns()
+    for x, r in zip(xs, rs):
+        step(x, r, out)
+    return time.perf_counter_ns() - t0
+
+
+def timing(repeat: int) -> dict:
+    X, R, run = fig5_states()
+    xs, rs = list(X), list(R)  # row views: contiguous float64, read in place
+    mpc = colift.Mpc.study()
+    out = np.zeros(mpc.n_inputs)
+    k = len(xs)
+    # The Python loop's steps give the same inputs as the run's (a check, not a timing).
+    mpc.reset()
+    for j in range(k):
+        u, _ = mpc.step(xs[j], rs[j])
+        assert np.array_equal(u, run.u[j]), f"step {j}: {u} != {run.u[j]}"
+    res = {"rust": [], "python": [], "python-out": []}
+    for _ in range(repeat):
+        res["rust"].append(mpc.time_steps(X, R) / k)
+        res["python"].append(loop_python(mpc, xs, rs) / k)
+        res["python-out"].append(loop_python_out(mpc, xs, rs, out) / k)
+    summary = {m: {"median_ns": float(np.median(v)), "min_ns": float(np.min(v))} for m, v in res.items()}
+    for m in ("python", "python-out"):
+        d = np.array(res[m]) - np.array(res["rust"])
+        summary[m]["overhead_median_ns"] = float(np.median(d))
+        summary[m]["overhead_min_ns"] = summary[m]["min_ns"] - summary["rust"]["min_ns"]
+    summary["steps"] = k
+    summary["repeat"] = repeat
+    return summary
+
+
+def run_mode(mode: str, passes: int) -> None:
+    """One mode, ``passes`` times (what runs under callgrind)."""
+    X, R, _ = fig5_states()
+    xs, rs = list(X), list(R)
+    mpc = colift.Mpc.study()
+    out = np.zeros(mpc.n_inputs)
+    for _ in range(passes):
+        if mode == "rust":
+            mpc.time_steps(X, R)
+        elif mode == "python":
+            loop_python(mpc, xs, rs)
+        else:
+            loop_python_out(mpc, xs, rs, out)
+
+
+def callgrind_total(mode: str, passes: int) -> int:
+    with tempfile.TemporaryDirectory() as d:
+        outfile = os.path.join(d, "cg.out")
+        cmd = [
+            "valgrind", "--tool=callgrind", f"--callgrind-out-file={outfile}",
+            sys.executable, os.path.abspath(__file__), "--mode", mode, "--passes", str(passes),
+        ]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(p.stderr[-2000:])
+        m = re.search(r"Collected : (\d+)", p.stderr)
+        if not m:
+            raise RuntimeError("no instruction count in valgrind's output")
+        return int(m.group(1))
+
+
+def instructions(reps: int) -> dict:
+    k = len(fig5_states()[0])
+    out = {}
+    for mode in ("rust", "python", "python-out"):
+        one = callgrind_total(mode, 1)
+        many = callgrind_total(mode, 1 + reps)
+        out[mode] = {"instructions_per_step": (many - one) / (reps * k)}
+    for mode in ("python", "python-out"):
+        out[mode]["overhead_instructions_per_step"] = (
+            out[mode]["instructions_per_step"] - out["rust"]["instructions_per_step"]
+        )
+    out["steps"] = k
+    out["reps"] = reps
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=200)
+    ap.add_argument("--instructions", action="store_true", help="count instructions with callgrind")
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--json", help="write the figures to this file")
+    ap.add_argument("--mode", help=argparse.SUPPRESS)
+    ap.add_argument("--passes", type=int, default=1, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.mode:
+        run_mode(a.mode, a.passes)
+        return
+    result = {"timing": timing(a.repeat)}
+    t = result["timing"]
+    print(f"fig5 MPC, {t['steps']} steps x {t['repeat']} repetitions (ns per step)")
+    print(f"{'loop':<12}{'median':>10}{'min':>10}{'overhead med':>14}{'overhead min':>14}")
+    for m in ("rust", "python", "python-out"):
+        r = t[m]
+        print(
+            f"{m:<12}{r['median_ns']:>10.0f}{r['min_ns']:>10.0f}"
+            f"{r.get('overhead_median_ns', float('nan')):>14.0f}{r.get('overhead_min_ns', float('nan')):>14.0f}"
+        )
+    if a.instructions:
+        if shutil.which("valgrind") is None:
+            sys.exit("--instructions needs valgrind")
+        result["instructions"] = instructions(a.reps)
+        ins = result["instructions"]
+        print(f"\ninstructions per step (callgrind, {ins['reps']} passes)")
+        for m in ("rust", "python", "python-out"):
+            r = ins[m]
+            extra = r.get("overhead_instructions_per_step")
+            print(f"{m:<12}{r['instructions_per_step']:>10.0f}" + ("" if extra is None else f"   overhead {extra:.0f}"))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(result, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
