@@ -3,7 +3,8 @@
 The states are those of the fig5 MPC run (250 steps, in run order, so the warm start
 behaves as in the run). Three loops over them, each from a reset controller:
 
-* ``rust``: ``Mpc.time_steps`` -- the Rust step in a Rust loop (no binding);
+* ``rust``: ``Mpc.time_steps`` -- the Rust step in a Rust loop (no binding; under
+  callgrind only that loop, ``rust_steps``, is counted);
 * ``python``: ``u, info = mpc.step(x, x_ref)`` (a new output array per step);
 * ``python-out``: ``u, info = mpc.step(x, x_ref, out)`` (a preallocated output array).
 
@@ -100,8 +101,11 @@ def run_mode(mode: str, passes: int) -> None:
 def callgrind_total(mode: str, passes: int) -> int:
     with tempfile.TemporaryDirectory() as d:
         outfile = os.path.join(d, "cg.out")
+        # The Rust loop is counted alone (its function); a Python loop is counted whole
+        # (interpreter, binding and step), the set-up cancelling in the difference.
+        select = ["--toggle-collect=*rust_steps*"] if mode == "rust" else []
         cmd = [
-            "valgrind", "--tool=callgrind", f"--callgrind-out-file={outfile}",
+            "valgrind", "--tool=callgrind", f"--callgrind-out-file={outfile}", *select,
             sys.executable, os.path.abspath(__file__), "--mode", mode, "--passes", str(passes),
         ]
         p = subprocess.run(cmd, capture_output=True, text=True)

@@ -291,6 +291,9 @@ class Mpc:
         """A step with the previous input and a state or output reference."""
     def reset(self) -> None:
         """Forget the warm start."""
+    def time_steps(self, xs: ArrayLike, refs: ArrayLike) -> int:
+        """Benchmark reference: reset, run the Rust step over the rows of ``xs`` and
+        ``refs`` (K x n) in one Rust loop, return the elapsed nanoseconds."""
     def plan(self) -> Optional[Tuple[F64, F64]]:
         """``(inputs (N, m), states (N, n))`` of the last step."""
     @property

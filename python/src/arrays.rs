@@ -103,8 +103,13 @@ pub fn matrix(
             Some(&format!("shape {want}")),
         ));
     }
-    check_finite(py, key, view.iter().copied())?;
-    let flat: Vec<f64> = view.iter().copied().collect(); // row-major (logical order)
+    // Row-major (logical order): the slice itself when C-contiguous (as converted inputs are).
+    // (`as_slice` also accepts Fortran order, whose slice is column-major: check C order.)
+    let flat: Vec<f64> = match ro.as_slice() {
+        Ok(s) if arr.is_c_contiguous() => s.to_vec(),
+        _ => view.iter().copied().collect(),
+    };
+    check_finite(py, key, flat.iter().copied())?;
     Ok(DMatrix::from_row_slice(r, c, &flat))
 }
 

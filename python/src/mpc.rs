@@ -470,11 +470,8 @@ impl PyMpc {
         let xt: Vec<f64> = x.transpose().iter().copied().collect();
         let rt: Vec<f64> = r.transpose().iter().copied().collect();
         self.inner.reset();
-        let (inner, u) = (&mut self.inner, &mut self.u);
         let start = std::time::Instant::now();
-        for (xk, rk) in xt.chunks_exact(nx).zip(rt.chunks_exact(nx)) {
-            std::hint::black_box(inner.step(std::hint::black_box(xk), rk, u));
-        }
+        rust_steps(&mut self.inner, nx, &xt, &rt, &mut self.u);
         Ok(start.elapsed().as_nanos() as u64)
     }
 
@@ -514,5 +511,14 @@ impl PyMpc {
     }
     fn __repr__(&self) -> String {
         format!("Mpc(label={:?}, horizon={}, n_states={}, n_inputs={})", self.inner.label(), self.inner.horizon(), self.nx, self.nu)
+    }
+}
+
+/// The Rust loop of `Mpc.time_steps`, apart so an instruction counter can select it
+/// (`valgrind --tool=callgrind --toggle-collect='*rust_steps*'`).
+#[inline(never)]
+fn rust_steps(mpc: &mut Mpc, nx: usize, xs: &[f64], refs: &[f64], u: &mut [f64]) {
+    for (xk, rk) in xs.chunks_exact(nx).zip(refs.chunks_exact(nx)) {
+        std::hint::black_box(mpc.step(std::hint::black_box(xk), rk, u));
     }
 }
