@@ -110,6 +110,7 @@
 #![deny(missing_docs)]
 
 pub mod control;
+pub mod estimate;
 pub mod linalg;
 pub mod lti;
 pub mod model;

@@ -3,6 +3,7 @@
 pub mod alloc;
 mod cli;
 mod darex;
+mod estimate;
 mod examples;
 mod files;
 mod lqr;
