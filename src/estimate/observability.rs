@@ -53,13 +53,19 @@ impl Direction {
         let s = if big < 0.0 { -1.0 / norm } else { 1.0 / norm };
         let vector: Vec<Real> = v.iter().map(|x| x * s).collect();
         let amax = vector.iter().fold(0.0, |m: Real, x| m.max(x.abs()));
-        let mut dominant: Vec<(String, Real)> = vector
+        let mut dominant: Vec<(usize, String, Real)> = vector
             .iter()
             .zip(names)
-            .filter(|(x, _)| x.abs() >= DOMINANT_FRACTION * amax && x.abs() > 0.0)
-            .map(|(x, n)| (n.clone(), *x))
+            .enumerate()
+            .filter(|(_, (x, _))| x.abs() >= DOMINANT_FRACTION * amax && x.abs() > 0.0)
+            .map(|(i, (x, n))| (i, n.clone(), *x))
             .collect();
-        dominant.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+        // By decreasing magnitude (equal to 1e-9: in state order).
+        dominant.sort_by(|a, b| {
+            let key = |x: Real| (x.abs() * 1e9).round();
+            key(b.2).total_cmp(&key(a.2)).then(a.0.cmp(&b.0))
+        });
+        let dominant = dominant.into_iter().map(|(_, n, x)| (n, x)).collect();
         Direction { vector, dominant }
     }
 
@@ -304,7 +310,7 @@ fn gramian(
     )?;
     let (imin, imax) = (eig.eigenvalues.imin(), eig.eigenvalues.imax());
     let (lmin, lmax) = (eig.eigenvalues[imin], eig.eigenvalues[imax]);
-    let singular = !(lmin > lmax * (n as Real) * 1e-13);
+    let singular = lmin.is_nan() || lmin <= lmax * (n as Real) * 1e-13;
     let weakest: Vec<Real> = eig.eigenvectors.column(imin).iter().cloned().collect();
     Ok(Gramian {
         horizon,
