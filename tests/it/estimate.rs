@@ -213,7 +213,12 @@ fn minimal_sensor_sets_of_the_study_model() {
     // Independent check by the rank of obsv: each is observable, none without one sensor.
     for s in &obs {
         let g = observability(&sys, s).unwrap().gramian;
-        println!("{:?}: Gramian condition {:.2e}, weakest {}", s.names(), g.condition.unwrap(), g.weakest);
+        println!(
+            "{:?}: Gramian condition {:.2e}, weakest {}",
+            s.names(),
+            g.condition.unwrap(),
+            g.weakest
+        );
         assert_eq!(rank(&sys, s), 10, "{:?}", s.names());
         for drop in 0..s.len() {
             let keep: Vec<usize> = (0..s.len()).filter(|&i| i != drop).collect();
