@@ -196,6 +196,12 @@ fn full_set_observable_and_each_drone_alone_observes_the_team() {
     );
     assert_eq!(r.team.rank, rank(&sys, &alt));
     assert!(r.team.detectable && !r.observable());
+    // Detectable: a filter runs, keeps the unobservable (damped) directions on record, and
+    // its error dynamics (I - L C) A are stable.
+    let kf = SteadyStateKalman::new(&sys, &alt, &q_w(), &[0.0; 10]).unwrap();
+    assert_eq!(kf.unobservable().directions.len(), 2);
+    let e = (DMatrix::identity(10, 10) - kf.gain() * alt.c()) * &sys.a;
+    assert!(colift::linalg::spectral_radius(&e).unwrap() < 1.0);
 }
 
 #[test]
