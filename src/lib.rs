@@ -115,6 +115,7 @@ pub mod air;
 pub mod animate;
 pub mod campaign;
 pub mod control;
+pub mod estimate;
 pub mod linalg;
 pub mod lti;
 pub mod model;
