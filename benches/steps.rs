@@ -102,7 +102,10 @@ fn times(c: &mut dyn Controller, states: &States, repeat: usize) -> [f64; 4] {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
     let mode = args.first().map_or("times", String::as_str);
     let states = fig5_states();
     let mut u = [0.0; 2];

@@ -11,7 +11,11 @@ use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethod
 use pyo3::prelude::*;
 
 /// `obj` as a float64 numpy array (no copy when it already is one).
-pub fn as_f64<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, key: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+pub fn as_f64<'py>(
+    py: Python<'py>,
+    obj: &Bound<'py, PyAny>,
+    key: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     if let Ok(a) = obj.downcast::<PyArrayDyn<f64>>() {
         return Ok(a.clone());
     }
@@ -44,7 +48,13 @@ pub fn as_f64<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, key: &str) -> PyRes
 fn shape_text(shape: &[usize]) -> String {
     match shape {
         [n] => format!("({n},)"),
-        s => format!("({})", s.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")),
+        s => format!(
+            "({})",
+            s.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     }
 }
 
@@ -81,7 +91,11 @@ pub fn matrix(
         _ => {
             return Err(value_error(
                 py,
-                format!("`{key}`: {} dimensions (shape {}): must be a 2-D matrix, {what}", view.ndim(), shape_text(view.shape())),
+                format!(
+                    "`{key}`: {} dimensions (shape {}): must be a 2-D matrix, {what}",
+                    view.ndim(),
+                    shape_text(view.shape())
+                ),
                 Some(key),
                 Some(view.shape().to_vec().into_pyobject(py)?.into_any().unbind()),
                 Some(&format!("a 2-D matrix, {what}")),
@@ -114,7 +128,13 @@ pub fn matrix(
 }
 
 /// A vector argument: 1-D of length `len` where given (a scalar is length 1), finite.
-pub fn vector(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, len: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
+pub fn vector(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    key: &str,
+    len: Option<usize>,
+    what: &str,
+) -> PyResult<Vec<f64>> {
     let arr = as_f64(py, obj, key)?;
     let ro = arr.readonly();
     let view = ro.as_array();
@@ -124,7 +144,10 @@ pub fn vector(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, len: Option<usi
         _ => {
             return Err(value_error(
                 py,
-                format!("`{key}`: shape {}: must be a 1-D vector, {what}", shape_text(view.shape())),
+                format!(
+                    "`{key}`: shape {}: must be a 1-D vector, {what}",
+                    shape_text(view.shape())
+                ),
                 Some(key),
                 Some(view.shape().to_vec().into_pyobject(py)?.into_any().unbind()),
                 Some(&format!("a 1-D vector, {what}")),
@@ -134,7 +157,10 @@ pub fn vector(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, len: Option<usi
     if let Some(want) = len.filter(|&w| w != n) {
         return Err(value_error(
             py,
-            format!("`{key}`: shape {}: must be ({want},), {what}", shape_text(view.shape())),
+            format!(
+                "`{key}`: shape {}: must be ({want},), {what}",
+                shape_text(view.shape())
+            ),
             Some(key),
             Some(view.shape().to_vec().into_pyobject(py)?.into_any().unbind()),
             Some(&format!("shape ({want},)")),
@@ -150,8 +176,16 @@ pub fn to_py2<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64
 }
 
 /// A row-major table of `rows` x `cols` as a new float64 array.
-pub fn table<'py>(py: Python<'py>, data: Vec<f64>, rows: usize, cols: usize) -> Bound<'py, PyArray2<f64>> {
-    PyArray2::from_owned_array(py, Array2::from_shape_vec((rows, cols), data).expect("table shape"))
+pub fn table<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    rows: usize,
+    cols: usize,
+) -> Bound<'py, PyArray2<f64>> {
+    PyArray2::from_owned_array(
+        py,
+        Array2::from_shape_vec((rows, cols), data).expect("table shape"),
+    )
 }
 
 /// A vector as a new float64 array.
@@ -166,7 +200,13 @@ pub fn complex<'py>(py: Python<'py>, v: &[Complex<f64>]) -> Bound<'py, PyArray1<
 
 /// The fast path of the MPC step: a 1-D float64 array of length `len`, C-contiguous,
 /// copied into `dst` (no allocation); anything else goes through [`vector`].
-pub fn read_into(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, dst: &mut [f64], what: &str) -> PyResult<()> {
+pub fn read_into(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    key: &str,
+    dst: &mut [f64],
+    what: &str,
+) -> PyResult<()> {
     if let Ok(a) = obj.downcast::<PyArray1<f64>>() {
         if a.is_c_contiguous() && a.len() == dst.len() {
             // SAFETY: the GIL is held and no Rust reference into this array exists; the data
@@ -198,13 +238,21 @@ pub fn write_out(py: Python<'_>, out: &Bound<'_, PyAny>, src: &[f64]) -> PyResul
     let bad = |why: &str| {
         value_error(
             py,
-            format!("`out`: {why}: must be a writeable C-contiguous float64 array of shape ({},)", src.len()),
+            format!(
+                "`out`: {why}: must be a writeable C-contiguous float64 array of shape ({},)",
+                src.len()
+            ),
             Some("out"),
             None,
-            Some(&format!("a writeable C-contiguous float64 array of shape ({},)", src.len())),
+            Some(&format!(
+                "a writeable C-contiguous float64 array of shape ({},)",
+                src.len()
+            )),
         )
     };
-    let a = out.downcast::<PyArray1<f64>>().map_err(|_| bad("not a 1-D float64 numpy array"))?;
+    let a = out
+        .downcast::<PyArray1<f64>>()
+        .map_err(|_| bad("not a 1-D float64 numpy array"))?;
     if !a.is_c_contiguous() {
         return Err(bad("not C-contiguous"));
     }

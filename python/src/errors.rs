@@ -53,7 +53,9 @@ pub fn numerical_error(py: Python<'_>, message: impl Into<String>) -> PyErr {
 }
 
 fn obj<'py, T: IntoPyObject<'py>>(py: Python<'py>, v: T) -> Option<PyObject> {
-    v.into_pyobject(py).ok().map(|b| b.into_bound().into_any().unbind())
+    v.into_pyobject(py)
+        .ok()
+        .map(|b| b.into_bound().into_any().unbind())
 }
 
 /// A parameter out of range.
@@ -78,9 +80,13 @@ pub fn lti(py: Python<'_>, e: &LtiError) -> PyErr {
             None,
             Some("finite numbers (no NaN or infinity)"),
         ),
-        LtiError::SamplingPeriod(ts) => {
-            value_error(py, e.to_string(), Some("ts"), obj(py, *ts), Some("finite and > 0"))
-        }
+        LtiError::SamplingPeriod(ts) => value_error(
+            py,
+            e.to_string(),
+            Some("ts"),
+            obj(py, *ts),
+            Some("finite and > 0"),
+        ),
     }
 }
 
@@ -90,16 +96,24 @@ pub fn lqr(py: Python<'_>, e: &LqrError) -> PyErr {
     let msg = e.to_string();
     match e {
         LqrError::Dimension(_) => value_error(py, msg, None, None, None),
-        LqrError::RNotPositiveDefinite => {
-            value_error(py, msg, Some("R"), None, Some("symmetric positive definite"))
-        }
-        LqrError::QNotPositiveSemidefinite => {
-            value_error(py, msg, Some("Q"), None, Some("symmetric positive semidefinite"))
-        }
+        LqrError::RNotPositiveDefinite => value_error(
+            py,
+            msg,
+            Some("R"),
+            None,
+            Some("symmetric positive definite"),
+        ),
+        LqrError::QNotPositiveSemidefinite => value_error(
+            py,
+            msg,
+            Some("Q"),
+            None,
+            Some("symmetric positive semidefinite"),
+        ),
         LqrError::NonFinite(m) => value_error(py, msg, Some(m), None, Some("finite numbers")),
-        LqrError::NotStabilizable(_) | LqrError::NoStabilizingSolution { .. } | LqrError::SingularGain => {
-            value_error(py, msg, None, None, None)
-        }
+        LqrError::NotStabilizable(_)
+        | LqrError::NoStabilizingSolution { .. }
+        | LqrError::SingularGain => value_error(py, msg, None, None, None),
         LqrError::NoConvergence(_) | LqrError::Overflow(_) | LqrError::Linalg(_) => {
             numerical_error(py, msg)
         }
@@ -110,10 +124,19 @@ pub fn lqr(py: Python<'_>, e: &LqrError) -> PyErr {
 pub fn mpc(py: Python<'_>, e: &MpcError) -> PyErr {
     let msg = e.to_string();
     match e {
-        MpcError::Horizon(n) => value_error(py, msg, Some("horizon"), obj(py, *n), Some("1 to 500")),
-        MpcError::Weight { key, value, allowed } | MpcError::Invalid { key, value, allowed } => {
-            value_error(py, msg, Some(key), obj(py, value.as_str()), Some(allowed))
+        MpcError::Horizon(n) => {
+            value_error(py, msg, Some("horizon"), obj(py, *n), Some("1 to 500"))
         }
+        MpcError::Weight {
+            key,
+            value,
+            allowed,
+        }
+        | MpcError::Invalid {
+            key,
+            value,
+            allowed,
+        } => value_error(py, msg, Some(key), obj(py, value.as_str()), Some(allowed)),
         MpcError::Bound { key, lower, upper } => value_error(
             py,
             msg,
@@ -165,7 +188,8 @@ fn scenario_detail(py: Python<'_>, e: &ScenarioError) -> (Option<PyObject>, Opti
             (obj(py, value.as_str()), Some(allowed.clone()))
         }
         ScenarioError::Mpc {
-            source: MpcError::Weight { value, allowed, .. } | MpcError::Invalid { value, allowed, .. },
+            source:
+                MpcError::Weight { value, allowed, .. } | MpcError::Invalid { value, allowed, .. },
             ..
         } => (obj(py, value.as_str()), Some(allowed.clone())),
         ScenarioError::Mpc {
@@ -186,7 +210,12 @@ fn scenario_detail(py: Python<'_>, e: &ScenarioError) -> (Option<PyObject>, Opti
 /// A scenario file or text that does not load: the message keeps `file:line:column` (for
 /// a dict, whose text colift wrote, the location is left out); `detail` is the scenario
 /// error behind it, when known, for `.value` and `.allowed`.
-pub fn load(py: Python<'_>, e: &LoadError, from_dict: bool, detail: Option<&ScenarioError>) -> PyErr {
+pub fn load(
+    py: Python<'_>,
+    e: &LoadError,
+    from_dict: bool,
+    detail: Option<&ScenarioError>,
+) -> PyErr {
     let (value, allowed) = detail.map_or((None, None), |d| scenario_detail(py, d));
     match e {
         LoadError::Io { .. } => raise(py, "ColiftValueError", e.to_string(), None, None, None),
@@ -195,7 +224,9 @@ pub fn load(py: Python<'_>, e: &LoadError, from_dict: bool, detail: Option<&Scen
         } => {
             let msg = if from_dict {
                 match key {
-                    Some(k) if !message.contains(&format!("`{k}`")) => format!("{file}: `{k}`: {message}"),
+                    Some(k) if !message.contains(&format!("`{k}`")) => {
+                        format!("{file}: `{k}`: {message}")
+                    }
                     _ => format!("{file}: {message}"),
                 }
             } else {

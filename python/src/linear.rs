@@ -24,13 +24,24 @@ fn read_abcd(
     if a.ncols() != n {
         return Err(errors::value_error(
             py,
-            format!("`A`: shape ({}, {}): must be square (n x n)", a.nrows(), a.ncols()),
+            format!(
+                "`A`: shape ({}, {}): must be square (n x n)",
+                a.nrows(),
+                a.ncols()
+            ),
             Some("A"),
             None,
             Some("a square matrix"),
         ));
     }
-    let b = matrix(py, B, "B", Some(n), None, &format!("n x m with n = {n} (the rows of A)"))?;
+    let b = matrix(
+        py,
+        B,
+        "B",
+        Some(n),
+        None,
+        &format!("n x m with n = {n} (the rows of A)"),
+    )?;
     let m = b.ncols();
     let c = match C {
         Some(c) => matrix(py, c, "C", None, Some(n), &format!("p x n with n = {n}"))?,
@@ -38,7 +49,14 @@ fn read_abcd(
     };
     let p = c.nrows();
     let d = match D {
-        Some(d) => matrix(py, d, "D", Some(p), Some(m), &format!("p x m with p = {p}, m = {m}"))?,
+        Some(d) => matrix(
+            py,
+            d,
+            "D",
+            Some(p),
+            Some(m),
+            &format!("p x m with p = {p}, m = {m}"),
+        )?,
         None => DMatrix::zeros(p, m),
     };
     Ok((a, b, c, d))
@@ -106,16 +124,27 @@ impl PyContinuous {
     }
     /// Eigenvalues of `A` (complex128), by decreasing real part.
     fn poles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<Complex<f64>>>> {
-        let p = self.inner.try_poles().map_err(|e| errors::numerical_error(py, e.to_string()))?;
+        let p = self
+            .inner
+            .try_poles()
+            .map_err(|e| errors::numerical_error(py, e.to_string()))?;
         Ok(complex(py, &p))
     }
     /// Rank of the controllability matrix `[B, AB, .., A^(n-1) B]`.
     fn controllability_rank(&self, py: Python<'_>) -> PyResult<usize> {
-        self.inner.try_controllability_rank().map_err(|e| errors::numerical_error(py, e.to_string()))
+        self.inner
+            .try_controllability_rank()
+            .map_err(|e| errors::numerical_error(py, e.to_string()))
     }
     /// `(A, B, C, D)` as numpy arrays.
     fn matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        abcd(py, &self.inner.a, &self.inner.b, &self.inner.c, &self.inner.d)
+        abcd(
+            py,
+            &self.inner.a,
+            &self.inner.b,
+            &self.inner.c,
+            &self.inner.d,
+        )
     }
     fn __repr__(&self) -> String {
         format!(
@@ -135,7 +164,10 @@ pub fn abcd<'py>(
     c: &DMatrix<f64>,
     d: &DMatrix<f64>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    PyTuple::new(py, [to_py2(py, a), to_py2(py, b), to_py2(py, c), to_py2(py, d)])
+    PyTuple::new(
+        py,
+        [to_py2(py, a), to_py2(py, b), to_py2(py, c), to_py2(py, d)],
+    )
 }
 
 /// Discrete-time system `x[k+1] = A x[k] + B u[k]`, `y[k] = C x[k] + D u[k]`, sampling
@@ -211,16 +243,27 @@ impl PyDiscrete {
     }
     /// Eigenvalues of `A` (complex128), by decreasing modulus.
     fn poles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<Complex<f64>>>> {
-        let p = self.inner.try_poles().map_err(|e| errors::numerical_error(py, e.to_string()))?;
+        let p = self
+            .inner
+            .try_poles()
+            .map_err(|e| errors::numerical_error(py, e.to_string()))?;
         Ok(complex(py, &p))
     }
     /// Rank of the controllability matrix.
     fn controllability_rank(&self, py: Python<'_>) -> PyResult<usize> {
-        self.inner.try_controllability_rank().map_err(|e| errors::numerical_error(py, e.to_string()))
+        self.inner
+            .try_controllability_rank()
+            .map_err(|e| errors::numerical_error(py, e.to_string()))
     }
     /// `(A, B, C, D)` as numpy arrays.
     fn matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        abcd(py, &self.inner.a, &self.inner.b, &self.inner.c, &self.inner.d)
+        abcd(
+            py,
+            &self.inner.a,
+            &self.inner.b,
+            &self.inner.c,
+            &self.inner.d,
+        )
     }
     fn __repr__(&self) -> String {
         format!(
@@ -243,7 +286,11 @@ pub fn c2d(py: Python<'_>, sys: &PyContinuous, ts: f64) -> PyResult<PyDiscrete> 
 /// Controllability matrix `[B, AB, .., A^(n-1) B]`.
 #[pyfunction]
 #[allow(non_snake_case)]
-pub fn ctrb<'py>(py: Python<'py>, A: &Bound<'py, PyAny>, B: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn ctrb<'py>(
+    py: Python<'py>,
+    A: &Bound<'py, PyAny>,
+    B: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (a, b, _, _) = read_abcd(py, A, B, None, None)?;
     let m = lti::ctrb(&a, &b).map_err(|e| errors::lti(py, &e))?;
     Ok(to_py2(py, &m))
@@ -252,7 +299,11 @@ pub fn ctrb<'py>(py: Python<'py>, A: &Bound<'py, PyAny>, B: &Bound<'py, PyAny>) 
 /// Observability matrix `[C; CA; ..; C A^(n-1)]`.
 #[pyfunction]
 #[allow(non_snake_case)]
-pub fn obsv<'py>(py: Python<'py>, A: &Bound<'py, PyAny>, C: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn obsv<'py>(
+    py: Python<'py>,
+    A: &Bound<'py, PyAny>,
+    C: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let a = matrix(py, A, "A", None, None, "n x n")?;
     let n = a.nrows();
     let c = matrix(py, C, "C", None, Some(n), &format!("p x n with n = {n}"))?;
@@ -309,7 +360,14 @@ impl DareResult {
         3
     }
     fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let t = PyTuple::new(py, [self.x.bind(py).as_any(), self.l.bind(py).as_any(), self.g.bind(py).as_any()])?;
+        let t = PyTuple::new(
+            py,
+            [
+                self.x.bind(py).as_any(),
+                self.l.bind(py).as_any(),
+                self.g.bind(py).as_any(),
+            ],
+        )?;
         t.try_iter().map(|i| i.into_any())
     }
     fn __getitem__<'py>(&self, py: Python<'py>, i: isize) -> PyResult<Bound<'py, PyAny>> {
@@ -317,7 +375,9 @@ impl DareResult {
             0 | -3 => Ok(self.x.bind(py).clone().into_any()),
             1 | -2 => Ok(self.l.bind(py).clone().into_any()),
             2 | -1 => Ok(self.g.bind(py).clone().into_any()),
-            _ => Err(pyo3::exceptions::PyIndexError::new_err("DareResult has 3 items: X, L, G")),
+            _ => Err(pyo3::exceptions::PyIndexError::new_err(
+                "DareResult has 3 items: X, L, G",
+            )),
         }
     }
     fn __repr__(&self) -> String {
@@ -368,7 +428,14 @@ impl LqrResult {
         3
     }
     fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let t = PyTuple::new(py, [self.k.bind(py).as_any(), self.s.bind(py).as_any(), self.e.bind(py).as_any()])?;
+        let t = PyTuple::new(
+            py,
+            [
+                self.k.bind(py).as_any(),
+                self.s.bind(py).as_any(),
+                self.e.bind(py).as_any(),
+            ],
+        )?;
         t.try_iter().map(|i| i.into_any())
     }
     fn __getitem__<'py>(&self, py: Python<'py>, i: isize) -> PyResult<Bound<'py, PyAny>> {
@@ -376,11 +443,16 @@ impl LqrResult {
             0 | -3 => Ok(self.k.bind(py).clone().into_any()),
             1 | -2 => Ok(self.s.bind(py).clone().into_any()),
             2 | -1 => Ok(self.e.bind(py).clone().into_any()),
-            _ => Err(pyo3::exceptions::PyIndexError::new_err("LqrResult has 3 items: K, S, E")),
+            _ => Err(pyo3::exceptions::PyIndexError::new_err(
+                "LqrResult has 3 items: K, S, E",
+            )),
         }
     }
     fn __repr__(&self) -> String {
-        format!("LqrResult(residual={:e}, iterations={})", self.residual, self.iterations)
+        format!(
+            "LqrResult(residual={:e}, iterations={})",
+            self.residual, self.iterations
+        )
     }
 }
 
@@ -393,7 +465,9 @@ fn problem(
     name: &str,
 ) -> PyResult<(DiscreteSs, DMatrix<f64>, DMatrix<f64>, Option<DMatrix<f64>>)> {
     let first = args.get_item(0).map_err(|_| {
-        pyo3::exceptions::PyTypeError::new_err(format!("{name}() takes (A, B, Q, R[, S]) or (sys, Q, R[, S])"))
+        pyo3::exceptions::PyTypeError::new_err(format!(
+            "{name}() takes (A, B, Q, R[, S]) or (sys, Q, R[, S])"
+        ))
     })?;
     let (sys, rest) = if let Ok(d) = first.downcast::<PyDiscrete>() {
         (d.get().inner.clone(), 1)
@@ -404,7 +478,10 @@ fn problem(
             )));
         }
         let (a, b, _, _) = read_abcd(py, &first, &args.get_item(1)?, None, None)?;
-        (DiscreteSs::new(a, b, 1.0).map_err(|e| errors::lti(py, &e))?, 2)
+        (
+            DiscreteSs::new(a, b, 1.0).map_err(|e| errors::lti(py, &e))?,
+            2,
+        )
     };
     let left = args.len() - rest;
     if !(2..=3).contains(&left) || (left == 3 && S.is_some()) {
@@ -413,11 +490,36 @@ fn problem(
         )));
     }
     let (n, m) = (sys.n_states(), sys.n_inputs());
-    let q = matrix(py, &args.get_item(rest)?, "Q", Some(n), Some(n), &format!("n x n with n = {n}"))?;
-    let r = matrix(py, &args.get_item(rest + 1)?, "R", Some(m), Some(m), &format!("m x m with m = {m}"))?;
-    let s_obj = if left == 3 { Some(args.get_item(rest + 2)?) } else { S.cloned() };
+    let q = matrix(
+        py,
+        &args.get_item(rest)?,
+        "Q",
+        Some(n),
+        Some(n),
+        &format!("n x n with n = {n}"),
+    )?;
+    let r = matrix(
+        py,
+        &args.get_item(rest + 1)?,
+        "R",
+        Some(m),
+        Some(m),
+        &format!("m x m with m = {m}"),
+    )?;
+    let s_obj = if left == 3 {
+        Some(args.get_item(rest + 2)?)
+    } else {
+        S.cloned()
+    };
     let s = match s_obj {
-        Some(s) if !s.is_none() => Some(matrix(py, &s, "S", Some(n), Some(m), &format!("n x m with n = {n}, m = {m}"))?),
+        Some(s) if !s.is_none() => Some(matrix(
+            py,
+            &s,
+            "S",
+            Some(n),
+            Some(m),
+            &format!("n x m with n = {n}, m = {m}"),
+        )?),
         _ => None,
     };
     Ok((sys, q, r, s))
@@ -428,12 +530,24 @@ fn problem(
 #[pyfunction]
 #[pyo3(signature = (*args, S = None))]
 #[allow(non_snake_case)]
-pub fn dare(py: Python<'_>, args: &Bound<'_, PyTuple>, S: Option<&Bound<'_, PyAny>>) -> PyResult<DareResult> {
+pub fn dare(
+    py: Python<'_>,
+    args: &Bound<'_, PyTuple>,
+    S: Option<&Bound<'_, PyAny>>,
+) -> PyResult<DareResult> {
     let (sys, q, r, s) = problem(py, args, S, "dare")?;
-    let pb = DareProblem { sys: &sys, q: &q, r: &r, s: s.as_ref() };
-    let d = py.allow_threads(|| control::dare_cross(pb)).map_err(|e| errors::lqr(py, &e))?;
+    let pb = DareProblem {
+        sys: &sys,
+        q: &q,
+        r: &r,
+        s: s.as_ref(),
+    };
+    let d = py
+        .allow_threads(|| control::dare_cross(pb))
+        .map_err(|e| errors::lqr(py, &e))?;
     let acl = &sys.a - &sys.b * &d.k;
-    let poles = lti::try_sorted_eigenvalues(&acl).map_err(|e| errors::numerical_error(py, e.to_string()))?;
+    let poles = lti::try_sorted_eigenvalues(&acl)
+        .map_err(|e| errors::numerical_error(py, e.to_string()))?;
     Ok(DareResult {
         x: to_py2(py, &d.p).unbind(),
         l: complex(py, &poles).unbind(),
@@ -449,10 +563,21 @@ pub fn dare(py: Python<'_>, args: &Bound<'_, PyTuple>, S: Option<&Bound<'_, PyAn
 #[pyfunction]
 #[pyo3(signature = (*args, S = None))]
 #[allow(non_snake_case)]
-pub fn dlqr(py: Python<'_>, args: &Bound<'_, PyTuple>, S: Option<&Bound<'_, PyAny>>) -> PyResult<LqrResult> {
+pub fn dlqr(
+    py: Python<'_>,
+    args: &Bound<'_, PyTuple>,
+    S: Option<&Bound<'_, PyAny>>,
+) -> PyResult<LqrResult> {
     let (sys, q, r, s) = problem(py, args, S, "dlqr")?;
-    let pb = DareProblem { sys: &sys, q: &q, r: &r, s: s.as_ref() };
-    let l = py.allow_threads(|| control::dlqr_cross(pb)).map_err(|e| errors::lqr(py, &e))?;
+    let pb = DareProblem {
+        sys: &sys,
+        q: &q,
+        r: &r,
+        s: s.as_ref(),
+    };
+    let l = py
+        .allow_threads(|| control::dlqr_cross(pb))
+        .map_err(|e| errors::lqr(py, &e))?;
     Ok(LqrResult {
         k: to_py2(py, &l.k).unbind(),
         s: to_py2(py, &l.p).unbind(),

@@ -50,7 +50,9 @@ impl PyParams {
     /// The study's Table I.
     #[staticmethod]
     fn study() -> Self {
-        PyParams { inner: Params::study() }
+        PyParams {
+            inner: Params::study(),
+        }
     }
 
     /// A copy with the given fields changed (validated).
@@ -129,7 +131,10 @@ impl PyParams {
         if i >= self.inner.n_drones() {
             return Err(errors::value_error(
                 py,
-                format!("drone index {i}: the model has {} drones", self.inner.n_drones()),
+                format!(
+                    "drone index {i}: the model has {} drones",
+                    self.inner.n_drones()
+                ),
                 Some("i"),
                 Some(i.into_pyobject(py)?.into_any().unbind()),
                 Some(&format!("0 to {}", self.inner.n_drones() - 1)),
@@ -193,7 +198,11 @@ fn check_drones(py: Python<'_>, n: usize) -> PyResult<()> {
     } else {
         Err(errors::value_error(
             py,
-            format!("n_drones = {n}: must be {} to {}", model::MIN_DRONES, model::MAX_DRONES),
+            format!(
+                "n_drones = {n}: must be {} to {}",
+                model::MIN_DRONES,
+                model::MAX_DRONES
+            ),
             Some("n_drones"),
             Some(n.into_pyobject(py)?.into_any().unbind()),
             Some(&format!("{} to {}", model::MIN_DRONES, model::MAX_DRONES)),
@@ -242,8 +251,13 @@ impl PyModel {
                 ))
             }
         };
-        let inner = Multibody::new(&params_or_study(params), variant, ball).map_err(|e| errors::param(py, &e))?;
-        Ok(PyModel { inner, variant, ball })
+        let inner = Multibody::new(&params_or_study(params), variant, ball)
+            .map_err(|e| errors::param(py, &e))?;
+        Ok(PyModel {
+            inner,
+            variant,
+            ball,
+        })
     }
 
     /// `"exact"` or `"paper"`.
@@ -265,7 +279,9 @@ impl PyModel {
     /// The parameters.
     #[getter]
     fn params(&self) -> PyParams {
-        PyParams { inner: self.inner.params().clone() }
+        PyParams {
+            inner: self.inner.params().clone(),
+        }
     }
     /// Number of states (twice the coordinates).
     #[getter]
@@ -318,7 +334,9 @@ impl PyModel {
     /// coordinates, constraint-breaking motions decaying (as `colift simulate --design`).
     fn design_model(&self, py: Python<'_>) -> PyResult<PyContinuous> {
         let model = &self.inner;
-        let lin = py.allow_threads(|| model.linearize()).map_err(|e| errors::multibody(py, &e))?;
+        let lin = py
+            .allow_threads(|| model.linearize())
+            .map_err(|e| errors::multibody(py, &e))?;
         Ok(PyContinuous { inner: lin.full })
     }
 
@@ -333,12 +351,18 @@ impl PyModel {
         let x = vector(py, x, "x", Some(n), &format!("{n} states in state order"))?;
         let u = vector(py, u, "u", Some(m), &format!("{m} lifts, N"))?;
         let mut dx = vec![0.0; n];
-        self.inner.derivative(&x, &u, &mut dx).map_err(|e| errors::multibody(py, &e))?;
+        self.inner
+            .derivative(&x, &u, &mut dx)
+            .map_err(|e| errors::multibody(py, &e))?;
         Ok(PyArray1::from_vec(py, dx))
     }
 
     fn __repr__(&self) -> String {
-        format!("Model(variant={:?}, ball={:?}, n_drones={})", self.variant(), self.ball(), self.inner.layout().n_drones)
+        format!(
+            "Model(variant={:?}, ball={:?}, n_drones={})",
+            self.variant(),
+            self.ball(),
+            self.inner.layout().n_drones
+        )
     }
 }
-

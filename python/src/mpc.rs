@@ -11,8 +11,8 @@ use crate::errors;
 use crate::linear::PyDiscrete;
 use crate::model::PyParams;
 use colift::control::{
-    Controller, InputBounds, Mpc, MpcBuilder, MpcSettings, Reference, Softness, StateBound, StepInfo,
-    StepParams, StepStatus, TerminalWeight,
+    Controller, InputBounds, Mpc, MpcBuilder, MpcSettings, Reference, Softness, StateBound,
+    StepInfo, StepParams, StepStatus, TerminalWeight,
 };
 use colift::lti::c2d;
 use colift::model::{paper_linear, Params, StateLayout};
@@ -97,7 +97,9 @@ fn softness(py: Python<'_>, l1: Option<f64>, quadratic: Option<f64>) -> PyResult
                 if !(l1.is_finite() && l1 > 0.0) {
                     return Err(errors::value_error(
                         py,
-                        format!("`l1` = {l1}: the L1 weight of a soft bound must be finite and > 0"),
+                        format!(
+                            "`l1` = {l1}: the L1 weight of a soft bound must be finite and > 0"
+                        ),
                         Some("l1"),
                         Some(l1.into_pyobject(py)?.into_any().unbind()),
                         Some("finite and > 0"),
@@ -142,7 +144,10 @@ impl PyMpcBuilder {
     #[new]
     fn new(py: Python<'_>, sys: &PyDiscrete, horizon: i64) -> PyResult<Self> {
         if !(1..=colift::control::MAX_HORIZON as i64).contains(&horizon) {
-            return Err(errors::mpc(py, &colift::control::MpcError::Horizon(horizon.max(0) as usize)));
+            return Err(errors::mpc(
+                py,
+                &colift::control::MpcError::Horizon(horizon.max(0) as usize),
+            ));
         }
         let s = &sys.inner;
         Ok(PyMpcBuilder {
@@ -155,34 +160,64 @@ impl PyMpcBuilder {
 
     /// Stage weights `Q` (n x n, symmetric >= 0) and `R` (m x m, symmetric > 0).
     #[allow(non_snake_case)]
-    fn weights<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, Q: &Bound<'py, PyAny>, R: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+    fn weights<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        Q: &Bound<'py, PyAny>,
+        R: &Bound<'py, PyAny>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let (nx, nu) = (slf.nx, slf.nu);
-        let q = matrix(py, Q, "Q", Some(nx), Some(nx), &format!("n x n with n = {nx}"))?;
-        let r = matrix(py, R, "R", Some(nu), Some(nu), &format!("m x m with m = {nu}"))?;
+        let q = matrix(
+            py,
+            Q,
+            "Q",
+            Some(nx),
+            Some(nx),
+            &format!("n x n with n = {nx}"),
+        )?;
+        let r = matrix(
+            py,
+            R,
+            "R",
+            Some(nu),
+            Some(nu),
+            &format!("m x m with m = {nu}"),
+        )?;
         slf.map(|b| b.weights(q, r));
         Ok(slf)
     }
 
     /// Terminal weight: `"stage"` (`Q_N = Q`), `"riccati"` (the LQR cost-to-go) or a
     /// matrix `Q_N` (n x n, symmetric >= 0).
-    fn terminal<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, weight: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+    fn terminal<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        weight: &Bound<'py, PyAny>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let t = if let Ok(name) = weight.extract::<String>() {
             match name.as_str() {
                 "stage" | "none" => TerminalWeight::Stage,
                 "riccati" => TerminalWeight::Riccati,
-                other => {
-                    return Err(errors::value_error(
-                        py,
-                        format!("`terminal` = {other:?}: must be \"stage\", \"riccati\" or an n x n matrix"),
-                        Some("terminal"),
-                        Some(other.into_pyobject(py)?.into_any().unbind()),
-                        Some("\"stage\", \"riccati\" or an n x n matrix"),
-                    ))
-                }
+                other => return Err(errors::value_error(
+                    py,
+                    format!(
+                        "`terminal` = {other:?}: must be \"stage\", \"riccati\" or an n x n matrix"
+                    ),
+                    Some("terminal"),
+                    Some(other.into_pyobject(py)?.into_any().unbind()),
+                    Some("\"stage\", \"riccati\" or an n x n matrix"),
+                )),
             }
         } else {
             let nx = slf.nx;
-            TerminalWeight::Given(matrix(py, weight, "terminal", Some(nx), Some(nx), &format!("n x n with n = {nx}"))?)
+            TerminalWeight::Given(matrix(
+                py,
+                weight,
+                "terminal",
+                Some(nx),
+                Some(nx),
+                &format!("n x n with n = {nx}"),
+            )?)
         };
         slf.map(|b| b.terminal(t));
         Ok(slf)
@@ -190,18 +225,35 @@ impl PyMpcBuilder {
 
     /// Outputs `y = C x + D u` for output bounds and output references.
     #[allow(non_snake_case)]
-    fn outputs<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, C: &Bound<'py, PyAny>, D: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+    fn outputs<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        C: &Bound<'py, PyAny>,
+        D: &Bound<'py, PyAny>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let (nx, nu) = (slf.nx, slf.nu);
         let c = matrix(py, C, "C", None, Some(nx), &format!("p x n with n = {nx}"))?;
         let p = c.nrows();
-        let d = matrix(py, D, "D", Some(p), Some(nu), &format!("p x m with p = {p}, m = {nu}"))?;
+        let d = matrix(
+            py,
+            D,
+            "D",
+            Some(p),
+            Some(nu),
+            &format!("p x m with p = {p}, m = {nu}"),
+        )?;
         slf.ny = p;
         slf.map(|b| b.outputs(c, d));
         Ok(slf)
     }
 
     /// Hard input bounds `lower <= u <= upper` (m each; a side may be +-inf).
-    fn input_bounds<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, lower: &Bound<'py, PyAny>, upper: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+    fn input_bounds<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        lower: &Bound<'py, PyAny>,
+        upper: &Bound<'py, PyAny>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let nu = slf.nu;
         let lower = bound_vector(py, lower, "lower", nu)?;
         let upper = bound_vector(py, upper, "upper", nu)?;
@@ -212,7 +264,15 @@ impl PyMpcBuilder {
     /// Bound `lower <= x[index] <= upper` on the predicted states; hard unless `l1` (and
     /// optionally `quadratic`) make it soft with slack cost `l1 s + quadratic s^2`.
     #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
-    fn state_bound<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, index: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<PyRefMut<'py, Self>> {
+    fn state_bound<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        index: usize,
+        lower: f64,
+        upper: f64,
+        l1: Option<f64>,
+        quadratic: Option<f64>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let n = slf.nx;
         let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
         slf.map(|x| x.state_bound(b));
@@ -221,7 +281,15 @@ impl PyMpcBuilder {
 
     /// Bound on output `index` of `y = C x + D u` (needs `outputs`), hard or soft.
     #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
-    fn output_bound<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, index: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<PyRefMut<'py, Self>> {
+    fn output_bound<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        index: usize,
+        lower: f64,
+        upper: f64,
+        l1: Option<f64>,
+        quadratic: Option<f64>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let n = slf.ny;
         let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
         slf.map(|x| x.output_bound(b));
@@ -230,7 +298,15 @@ impl PyMpcBuilder {
 
     /// Bound on the rate `u_k[index] - u_{k-1}[index]`, hard or soft.
     #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
-    fn rate_bound<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, index: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<PyRefMut<'py, Self>> {
+    fn rate_bound<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        index: usize,
+        lower: f64,
+        upper: f64,
+        l1: Option<f64>,
+        quadratic: Option<f64>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let n = slf.nu;
         let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
         slf.map(|x| x.rate_bound(b));
@@ -239,15 +315,30 @@ impl PyMpcBuilder {
 
     /// Weight `S` (m x m, symmetric >= 0) on the input rate `u_k - u_{k-1}`.
     #[allow(non_snake_case)]
-    fn rate_weight<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, S: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+    fn rate_weight<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        S: &Bound<'py, PyAny>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let nu = slf.nu;
-        let s = matrix(py, S, "S", Some(nu), Some(nu), &format!("m x m with m = {nu}"))?;
+        let s = matrix(
+            py,
+            S,
+            "S",
+            Some(nu),
+            Some(nu),
+            &format!("m x m with m = {nu}"),
+        )?;
         slf.map(|b| b.rate_weight(s));
         Ok(slf)
     }
 
     /// Input reference `u_ref` (m) that the stage cost weighs `u` against.
-    fn input_reference<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>, u_ref: &Bound<'py, PyAny>) -> PyResult<PyRefMut<'py, Self>> {
+    fn input_reference<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        u_ref: &Bound<'py, PyAny>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let nu = slf.nu;
         let u = vector(py, u_ref, "u_ref", Some(nu), &format!("m = {nu} inputs"))?;
         slf.map(|b| b.input_reference(u));
@@ -256,7 +347,11 @@ impl PyMpcBuilder {
 
     /// QP solver settings: most active-set changes per solve, optimality tolerance.
     #[pyo3(signature = (*, max_iterations = None, tolerance = None))]
-    fn qp<'py>(mut slf: PyRefMut<'py, Self>, max_iterations: Option<u32>, tolerance: Option<f64>) -> PyRefMut<'py, Self> {
+    fn qp<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        max_iterations: Option<u32>,
+        tolerance: Option<f64>,
+    ) -> PyRefMut<'py, Self> {
         let mut s = colift::qp::QpSettings::default();
         if let Some(m) = max_iterations {
             s.max_iterations = m;
@@ -285,7 +380,11 @@ impl PyMpcBuilder {
 
     /// Checks every setting without building.
     fn validate(&self, py: Python<'_>) -> PyResult<()> {
-        self.inner.as_ref().expect("builder").validate().map_err(|e| errors::mpc(py, &e))
+        self.inner
+            .as_ref()
+            .expect("builder")
+            .validate()
+            .map_err(|e| errors::mpc(py, &e))
     }
 
     /// Validates and condenses: the `Mpc`.
@@ -293,7 +392,9 @@ impl PyMpcBuilder {
     fn build(&self, py: Python<'_>, label: &str) -> PyResult<PyMpc> {
         let b = self.inner.clone().expect("builder");
         let label = label.to_string();
-        let mpc = py.allow_threads(move || b.build(label)).map_err(|e| errors::mpc(py, &e))?;
+        let mpc = py
+            .allow_threads(move || b.build(label))
+            .map_err(|e| errors::mpc(py, &e))?;
         Ok(PyMpc::wrap(mpc, self.nx, self.nu, self.ny))
     }
 }
@@ -303,11 +404,18 @@ fn bound_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, n: usize) -> 
     let arr = crate::arrays::as_f64(py, obj, key)?;
     let ro = numpy::PyArrayMethods::readonly(&arr);
     let view = ro.as_array();
-    let v: Vec<f64> = if view.ndim() == 0 { vec![view.iter().copied().next().unwrap_or(0.0); n] } else { view.iter().copied().collect() };
+    let v: Vec<f64> = if view.ndim() == 0 {
+        vec![view.iter().copied().next().unwrap_or(0.0); n]
+    } else {
+        view.iter().copied().collect()
+    };
     if view.ndim() > 1 || v.len() != n {
         return Err(errors::value_error(
             py,
-            format!("`{key}`: shape {:?}: must be ({n},) or a scalar", view.shape()),
+            format!(
+                "`{key}`: shape {:?}: must be ({n},) or a scalar",
+                view.shape()
+            ),
             Some(key),
             None,
             Some(&format!("shape ({n},) or a scalar")),
@@ -326,20 +434,43 @@ fn bound_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, key: &str, n: usize) -> 
 }
 
 #[allow(clippy::too_many_arguments)]
-fn state_bound(py: Python<'_>, key: &str, index: usize, n: usize, lower: f64, upper: f64, l1: Option<f64>, quadratic: Option<f64>) -> PyResult<StateBound> {
+fn state_bound(
+    py: Python<'_>,
+    key: &str,
+    index: usize,
+    n: usize,
+    lower: f64,
+    upper: f64,
+    l1: Option<f64>,
+    quadratic: Option<f64>,
+) -> PyResult<StateBound> {
     if index >= n {
         return Err(errors::value_error(
             py,
-            format!("`{key}` = {index}: out of range (0 to {})", n.saturating_sub(1)),
+            format!(
+                "`{key}` = {index}: out of range (0 to {})",
+                n.saturating_sub(1)
+            ),
             Some(key),
             Some(index.into_pyobject(py)?.into_any().unbind()),
             Some(&format!("0 to {}", n.saturating_sub(1))),
         ));
     }
     if lower.is_nan() || upper.is_nan() {
-        return Err(errors::value_error(py, "bounds are numbers or +-inf, not NaN", Some(if lower.is_nan() { "lower" } else { "upper" }), None, Some("numbers or +-inf")));
+        return Err(errors::value_error(
+            py,
+            "bounds are numbers or +-inf, not NaN",
+            Some(if lower.is_nan() { "lower" } else { "upper" }),
+            None,
+            Some("numbers or +-inf"),
+        ));
     }
-    Ok(StateBound { index, lower, upper, softness: softness(py, l1, quadratic)? })
+    Ok(StateBound {
+        index,
+        lower,
+        upper,
+        softness: softness(py, l1, quadratic)?,
+    })
 }
 
 /// A built MPC. `step(x, x_ref)` returns `(u, StepInfo)`; pass `out=` (a float64 array of
@@ -359,10 +490,25 @@ pub struct PyMpc {
 
 impl PyMpc {
     fn wrap(inner: Mpc, nx: usize, nu: usize, ny: usize) -> Self {
-        PyMpc { inner, nx, nu, x: vec![0.0; nx], r: vec![0.0; nx], u: vec![0.0; nu], u_prev: vec![0.0; nu], u_ref: vec![0.0; nu], y_ref: vec![0.0; ny] }
+        PyMpc {
+            inner,
+            nx,
+            nu,
+            x: vec![0.0; nx],
+            r: vec![0.0; nx],
+            u: vec![0.0; nu],
+            u_prev: vec![0.0; nu],
+            u_ref: vec![0.0; nu],
+            y_ref: vec![0.0; ny],
+        }
     }
 
-    fn finish<'py>(&self, py: Python<'py>, info: StepInfo, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+    fn finish<'py>(
+        &self,
+        py: Python<'py>,
+        info: StepInfo,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
         let u = match out {
             Some(o) => {
                 write_out(py, o, &self.u)?;
@@ -386,7 +532,8 @@ impl PyMpc {
         let d = c2d(&sys, ts).map_err(|e| errors::lti(py, &e))?;
         let layout = StateLayout::new(p.n_drones());
         let settings = MpcSettings::study(layout, p.half_length);
-        let mpc = Mpc::new("mpc", &d, &InputBounds::study(p.n_drones()), settings).map_err(|e| errors::mpc(py, &e))?;
+        let mpc = Mpc::new("mpc", &d, &InputBounds::study(p.n_drones()), settings)
+            .map_err(|e| errors::mpc(py, &e))?;
         Ok(PyMpc::wrap(mpc, d.n_states(), d.n_inputs(), d.n_outputs()))
     }
 
@@ -401,7 +548,13 @@ impl PyMpc {
     /// Returns `(u, info)`; `u` is `out` when given. NaN or infinity in `x` or `x_ref`
     /// raises `ColiftValueError`.
     #[pyo3(signature = (x, x_ref, out = None))]
-    fn step<'py>(&mut self, py: Python<'py>, x: &Bound<'py, PyAny>, x_ref: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        x_ref: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
         let what = "n states in the system's order";
         read_into(py, x, "x", &mut self.x, what)?;
         read_into(py, x_ref, "x_ref", &mut self.r, what)?;
@@ -436,12 +589,20 @@ impl PyMpc {
                     }
                     None => None,
                 };
-                let p = StepParams { x: &self.x, reference: Reference::State { x: &self.r, u: ur }, u_prev: &self.u_prev };
+                let p = StepParams {
+                    x: &self.x,
+                    reference: Reference::State { x: &self.r, u: ur },
+                    u_prev: &self.u_prev,
+                };
                 self.inner.step_with(&p, &mut self.u)
             }
             (None, Some(y)) if u_ref.is_none() => {
                 read_into(py, y, "y_ref", &mut self.y_ref, "p outputs")?;
-                let p = StepParams { x: &self.x, reference: Reference::Output(&self.y_ref), u_prev: &self.u_prev };
+                let p = StepParams {
+                    x: &self.x,
+                    reference: Reference::Output(&self.y_ref),
+                    u_prev: &self.u_prev,
+                };
                 self.inner.step_with(&p, &mut self.u)
             }
             _ => {
@@ -462,10 +623,29 @@ impl PyMpc {
     /// `refs` (K x n each) in one Rust loop, and returns the elapsed nanoseconds (the same
     /// steps `step` makes from Python, without the binding: their difference is the
     /// binding's cost). Used by `bench/step_overhead.py`.
-    fn time_steps(&mut self, py: Python<'_>, xs: &Bound<'_, PyAny>, refs: &Bound<'_, PyAny>) -> PyResult<u64> {
+    fn time_steps(
+        &mut self,
+        py: Python<'_>,
+        xs: &Bound<'_, PyAny>,
+        refs: &Bound<'_, PyAny>,
+    ) -> PyResult<u64> {
         let nx = self.nx;
-        let x = matrix(py, xs, "xs", None, Some(nx), &format!("K x n with n = {nx}"))?;
-        let r = matrix(py, refs, "refs", Some(x.nrows()), Some(nx), &format!("K x n with n = {nx}"))?;
+        let x = matrix(
+            py,
+            xs,
+            "xs",
+            None,
+            Some(nx),
+            &format!("K x n with n = {nx}"),
+        )?;
+        let r = matrix(
+            py,
+            refs,
+            "refs",
+            Some(x.nrows()),
+            Some(nx),
+            &format!("K x n with n = {nx}"),
+        )?;
         // Row-major copies, so each step reads a contiguous row as from Python.
         let xt: Vec<f64> = x.transpose().iter().copied().collect();
         let rt: Vec<f64> = r.transpose().iter().copied().collect();
@@ -482,11 +662,20 @@ impl PyMpc {
 
     /// The plan of the last step: `(inputs (N, m), states (N, n))` (states `x_1..x_N`), or
     /// None before a step.
-    fn plan<'py>(&mut self, py: Python<'py>) -> Option<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
+    fn plan<'py>(
+        &mut self,
+        py: Python<'py>,
+    ) -> Option<(
+        Bound<'py, numpy::PyArray2<f64>>,
+        Bound<'py, numpy::PyArray2<f64>>,
+    )> {
         let (nx, nu) = (self.nx, self.nu);
         let plan = self.inner.plan()?;
         let n = plan.inputs.len() / nu.max(1);
-        Some((table(py, plan.inputs.to_vec(), n, nu), table(py, plan.states.to_vec(), n, nx)))
+        Some((
+            table(py, plan.inputs.to_vec(), n, nu),
+            table(py, plan.states.to_vec(), n, nx),
+        ))
     }
 
     /// Horizon N.
@@ -510,7 +699,13 @@ impl PyMpc {
         self.inner.label().to_string()
     }
     fn __repr__(&self) -> String {
-        format!("Mpc(label={:?}, horizon={}, n_states={}, n_inputs={})", self.inner.label(), self.inner.horizon(), self.nx, self.nu)
+        format!(
+            "Mpc(label={:?}, horizon={}, n_states={}, n_inputs={})",
+            self.inner.label(),
+            self.inner.horizon(),
+            self.nx,
+            self.nu
+        )
     }
 }
 

@@ -9,7 +9,9 @@ use crate::errors;
 use crate::mpc::status_name;
 use colift::control::StepStatus;
 use colift::model::{Ball, Quantity, Variant};
-use colift::scenario::{self, LoadError, PlantKind, Scenario, ScenarioError, ScenarioFile, WorkLimits};
+use colift::scenario::{
+    self, LoadError, PlantKind, Scenario, ScenarioError, ScenarioFile, WorkLimits,
+};
 use colift::sim::{Observer, Run, SampleClock, Step, StopReason};
 use colift::study::SweepOptions;
 use numpy::PyArray1;
@@ -21,7 +23,11 @@ use std::path::PathBuf;
 enum Source {
     Builtin(String),
     File(PathBuf),
-    Text { name: String, text: String, from_dict: bool },
+    Text {
+        name: String,
+        text: String,
+        from_dict: bool,
+    },
 }
 
 /// A Python value as TOML (dicts, lists, tuples, str, bool, int, float, numpy scalars).
@@ -31,9 +37,19 @@ fn to_toml(py: Python<'_>, v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Va
         let mut t = toml::Table::new();
         for (k, val) in d.iter() {
             let name: String = k.extract().map_err(|_| {
-                errors::value_error(py, format!("scenario dict: key {k} at `{key}` is not a string"), Some(key), None, Some("string keys"))
+                errors::value_error(
+                    py,
+                    format!("scenario dict: key {k} at `{key}` is not a string"),
+                    Some(key),
+                    None,
+                    Some("string keys"),
+                )
             })?;
-            let path = if key.is_empty() { name.clone() } else { format!("{key}.{name}") };
+            let path = if key.is_empty() {
+                name.clone()
+            } else {
+                format!("{key}.{name}")
+            };
             if val.is_none() {
                 continue; // None means "the default": leave the key out.
             }
@@ -70,7 +86,10 @@ fn to_toml(py: Python<'_>, v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Va
     }
     Err(errors::value_error(
         py,
-        format!("scenario dict: `{key}` has a value of type {} that TOML cannot hold", v.get_type().name()?),
+        format!(
+            "scenario dict: `{key}` has a value of type {} that TOML cannot hold",
+            v.get_type().name()?
+        ),
         Some(key),
         Some(v.clone().unbind()),
         Some("dict, list, str, bool, int or float"),
@@ -81,16 +100,30 @@ fn source(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<Source> {
     if obj.downcast::<PyDict>().is_ok() {
         let value = to_toml(py, obj, "")?;
         let text = toml::to_string(&value).map_err(|e| {
-            errors::value_error(py, format!("scenario dict: cannot be written as TOML: {e}"), None, None, None)
+            errors::value_error(
+                py,
+                format!("scenario dict: cannot be written as TOML: {e}"),
+                None,
+                None,
+                None,
+            )
         })?;
-        return Ok(Source::Text { name: "<dict>".into(), text, from_dict: true });
+        return Ok(Source::Text {
+            name: "<dict>".into(),
+            text,
+            from_dict: true,
+        });
     }
     if let Ok(s) = obj.extract::<String>() {
         if scenario::BUILTINS.contains(&s.as_str()) {
             return Ok(Source::Builtin(s));
         }
         if s.contains('\n') || s.contains('=') {
-            return Ok(Source::Text { name: "<string>".into(), text: s, from_dict: false });
+            return Ok(Source::Text {
+                name: "<string>".into(),
+                text: s,
+                from_dict: false,
+            });
         }
         return Ok(Source::File(PathBuf::from(s)));
     }
@@ -125,20 +158,31 @@ fn load(py: Python<'_>, src: &Source, limits: &WorkLimits) -> PyResult<Scenario>
             }
             scenario::load_with(path, limits).map_err(|e| {
                 let d = match &e {
-                    LoadError::Invalid { .. } => std::fs::read_to_string(path).ok().and_then(|t| detail(&t, limits)),
+                    LoadError::Invalid { .. } => std::fs::read_to_string(path)
+                        .ok()
+                        .and_then(|t| detail(&t, limits)),
                     LoadError::Io { .. } => None,
                 };
                 errors::load(py, &e, false, d.as_ref())
             })
         }
-        Source::Text { name, text, from_dict } => scenario::parse_with(name, text, limits).map_err(|e| {
+        Source::Text {
+            name,
+            text,
+            from_dict,
+        } => scenario::parse_with(name, text, limits).map_err(|e| {
             let d = detail(text, limits);
             errors::load(py, &e, *from_dict, d.as_ref())
         }),
     }
 }
 
-fn choice<T: Copy>(py: Python<'_>, key: &str, given: Option<&str>, table: &[(&str, T)]) -> PyResult<Option<T>> {
+fn choice<T: Copy>(
+    py: Python<'_>,
+    key: &str,
+    given: Option<&str>,
+    table: &[(&str, T)],
+) -> PyResult<Option<T>> {
     let Some(g) = given else { return Ok(None) };
     match table.iter().find(|(n, _)| *n == g) {
         Some((_, v)) => Ok(Some(*v)),
@@ -196,7 +240,13 @@ fn stop_dict<'py>(py: Python<'py>, s: &StopReason) -> PyResult<Bound<'py, PyDict
     d.set_item("message", s.to_string())?;
     d.set_item("t", s.t())?;
     match s {
-        StopReason::Diverged { state, name, value, bound, .. } => {
+        StopReason::Diverged {
+            state,
+            name,
+            value,
+            bound,
+            ..
+        } => {
             d.set_item("kind", "diverged")?;
             d.set_item("state", *state)?;
             d.set_item("name", name)?;
@@ -215,7 +265,13 @@ fn stop_dict<'py>(py: Python<'py>, s: &StopReason) -> PyResult<Bound<'py, PyDict
     Ok(d)
 }
 
-fn run_dict<'py>(py: Python<'py>, sc: &Scenario, label: &str, rec: Recorder, run: &Run) -> PyResult<Bound<'py, PyDict>> {
+fn run_dict<'py>(
+    py: Python<'py>,
+    sc: &Scenario,
+    label: &str,
+    rec: Recorder,
+    run: &Run,
+) -> PyResult<Bound<'py, PyDict>> {
     let layout = sc.layout();
     let (nx, nu) = (layout.n_states(), layout.n_inputs());
     let n = rec.t.len();
@@ -226,21 +282,45 @@ fn run_dict<'py>(py: Python<'py>, sc: &Scenario, label: &str, rec: Recorder, run
     d.set_item("x", table(py, rec.x, n, nx))?;
     d.set_item("u", table(py, rec.u, n, nu))?;
     d.set_item("x_ref", table(py, rec.x_ref, n, nx))?;
-    d.set_item("status", rec.status.iter().map(|s| status_name(*s)).collect::<Vec<_>>())?;
+    d.set_item(
+        "status",
+        rec.status
+            .iter()
+            .map(|s| status_name(*s))
+            .collect::<Vec<_>>(),
+    )?;
     d.set_item("iterations", PyArray1::from_vec(py, rec.iterations))?;
     d.set_item("predicted_violation", to_py1(py, &rec.violation))?;
     d.set_item("hard_feasible", PyArray1::from_vec(py, rec.hard))?;
     d.set_item("step_ns", PyArray1::from_vec(py, rec.step_ns))?;
     d.set_item("final_state", to_py1(py, &run.final_state))?;
     let clock = SampleClock::new(run.ts);
-    d.set_item("final_time", run.final_sample.map_or(run.final_time, |k| clock.time(k)))?;
+    d.set_item(
+        "final_time",
+        run.final_sample.map_or(run.final_time, |k| clock.time(k)),
+    )?;
     d.set_item("final_sample", run.final_sample)?;
     let last = if n > 0 { Some((n - 1) as usize) } else { None };
     d.set_item("end_row", last.is_some() && run.final_sample != last)?;
-    d.set_item("crossings", run.crossings.iter().map(|c| (c.t, c.side)).collect::<Vec<_>>())?;
+    d.set_item(
+        "crossings",
+        run.crossings
+            .iter()
+            .map(|c| (c.t, c.side))
+            .collect::<Vec<_>>(),
+    )?;
     d.set_item("peak_ball", (run.peak_ball.t, run.peak_ball.value))?;
-    d.set_item("notes", run.notes.iter().map(|n| (n.t, n.at_start, n.change.clone())).collect::<Vec<_>>())?;
-    d.set_item("stopped", run.stopped.as_ref().map(|s| stop_dict(py, s)).transpose()?)?;
+    d.set_item(
+        "notes",
+        run.notes
+            .iter()
+            .map(|n| (n.t, n.at_start, n.change.clone()))
+            .collect::<Vec<_>>(),
+    )?;
+    d.set_item(
+        "stopped",
+        run.stopped.as_ref().map(|s| stop_dict(py, s)).transpose()?,
+    )?;
     Ok(d)
 }
 
@@ -271,13 +351,29 @@ pub fn simulate_raw<'py>(
                 ("exact", PlantKind::Exact),
             ],
         )?,
-        design: choice(py, "design", design, &[("paper", Variant::Paper), ("exact", Variant::Exact)])?,
+        design: choice(
+            py,
+            "design",
+            design,
+            &[("paper", Variant::Paper), ("exact", Variant::Exact)],
+        )?,
         ts,
-        ball: choice(py, "ball", ball, &[("sliding", Ball::Sliding), ("rolling", Ball::Rolling)])?,
+        ball: choice(
+            py,
+            "ball",
+            ball,
+            &[("sliding", Ball::Sliding), ("rolling", Ball::Rolling)],
+        )?,
     };
     if let Some(t) = ts {
         if !(t.is_finite() && t > 0.0) {
-            return Err(errors::value_error(py, format!("`ts` = {t}: must be finite and > 0"), Some("ts"), Some(t.into_pyobject(py)?.into_any().unbind()), Some("finite and > 0")));
+            return Err(errors::value_error(
+                py,
+                format!("`ts` = {t}: must be finite and > 0"),
+                Some("ts"),
+                Some(t.into_pyobject(py)?.into_any().unbind()),
+                Some("finite and > 0"),
+            ));
         }
     }
     options.apply(&mut sc);
@@ -286,7 +382,10 @@ pub fn simulate_raw<'py>(
         let prepared = sc.prepare(&limits)?;
         let mut out = vec![];
         for mut c in prepared.controllers {
-            let mut rec = Recorder { clock: Some(SampleClock::new(sc.ts)), ..Default::default() };
+            let mut rec = Recorder {
+                clock: Some(SampleClock::new(sc.ts)),
+                ..Default::default()
+            };
             let run = sc.run_observed(c.as_mut(), &mut [&mut rec])?;
             out.push((rec, run));
         }
@@ -298,7 +397,13 @@ pub fn simulate_raw<'py>(
     d.set_item("name", &sc.name)?;
     d.set_item("description", &sc.description)?;
     d.set_item("plant", sc.plant.name())?;
-    d.set_item("design", match sc.design { Variant::Paper => "paper", Variant::Exact => "exact" })?;
+    d.set_item(
+        "design",
+        match sc.design {
+            Variant::Paper => "paper",
+            Variant::Exact => "exact",
+        },
+    )?;
     d.set_item("ts", sc.ts)?;
     d.set_item("duration", sc.duration)?;
     d.set_item("half_length", sc.params.half_length)?;
@@ -307,7 +412,9 @@ pub fn simulate_raw<'py>(
     d.set_item("reading_order", layout.reading_order())?;
     d.set_item(
         "altitudes",
-        (0..layout.n_drones).map(|i| layout.position(Quantity::Altitude(i))).collect::<Vec<_>>(),
+        (0..layout.n_drones)
+            .map(|i| layout.position(Quantity::Altitude(i)))
+            .collect::<Vec<_>>(),
     )?;
     let runs = PyList::empty(py);
     for ((rec, run), spec) in results.into_iter().zip(&sc.runs) {

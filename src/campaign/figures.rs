@@ -45,12 +45,25 @@ mod draw {
     use plotters::prelude::*;
 
     const SIZE: (u32, u32) = (1200, 900);
-    const PALETTE: [RGBColor; 4] = [
-        RGBColor(31, 119, 180),
-        RGBColor(214, 39, 40),
-        RGBColor(44, 160, 44),
-        RGBColor(255, 127, 14),
-    ];
+    /// The colour of each run: the one every colour figure gives its controller
+    /// ([`crate::report::figure::run_styles`]).
+    fn colours(meta: &CampaignMeta) -> Vec<RGBColor> {
+        let limits = crate::scenario::WorkLimits::unlimited();
+        let styles = match meta.scenario.to_scenario_with(&limits) {
+            Ok(sc) => {
+                let specs: Vec<_> = sc.runs.iter().map(|r| &r.controller).collect();
+                crate::report::figure::run_styles(&specs)
+            }
+            // The campaign ran this scenario, so it converts; keep a colour per run anyway.
+            Err(_) => vec![],
+        };
+        (0..meta.scenario.runs.len())
+            .map(|i| match styles.get(i) {
+                Some(s) => RGBColor(s.colour.0, s.colour.1, s.colour.2),
+                None => RGBColor(90, 90, 90),
+            })
+            .collect()
+    }
 
     fn failed<E: std::fmt::Debug>(e: E) -> FigureError {
         FigureError(format!("{e:?}"))
@@ -108,6 +121,7 @@ mod draw {
         root: &DrawingArea<DB, Shift>,
         report: &CampaignReport,
         run: &str,
+        colour: RGBColor,
         half_length: Real,
     ) -> Result<(), FigureError> {
         root.fill(&WHITE).map_err(failed)?;
@@ -139,6 +153,8 @@ mod draw {
                 .map_err(failed)?;
             chart
                 .configure_mesh()
+                .x_label_formatter(&|v| crate::report::tick(*v))
+                .y_label_formatter(&|v| crate::report::tick(*v))
                 .x_desc("t [s]")
                 .y_desc(format!("{} [m]", e.quantity))
                 .draw()
@@ -158,7 +174,7 @@ mod draw {
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     band,
-                    PALETTE[0].mix(0.25).filled(),
+                    colour.mix(0.25).filled(),
                 )))
                 .map_err(failed)?;
             chart
@@ -167,7 +183,7 @@ mod draw {
                         .zip(&e.p50)
                         .filter(|p| p.1.is_finite())
                         .map(|(&t, &v)| (t, v.clamp(lo, hi))),
-                    PALETTE[0].stroke_width(2),
+                    colour.stroke_width(2),
                 ))
                 .map_err(failed)?;
             if e.quantity == "x" {
@@ -186,6 +202,7 @@ mod draw {
         report: &CampaignReport,
         results: &[SampleResult],
         runs: &[String],
+        colours: &[RGBColor],
     ) -> Result<(), FigureError> {
         root.fill(&WHITE).map_err(failed)?;
         let root = root
@@ -222,13 +239,15 @@ mod draw {
                 .map_err(failed)?;
             chart
                 .configure_mesh()
+                .x_label_formatter(&|v| crate::report::tick(*v))
+                .y_label_formatter(&|v| crate::report::tick(*v))
                 .x_desc(m.to_string())
                 .y_desc("P")
                 .draw()
                 .map_err(failed)?;
             for (i, v) in columns.iter().enumerate() {
                 let n = v.len().max(1) as Real;
-                let colour = PALETTE[i % PALETTE.len()];
+                let colour = colours[i];
                 chart
                     .draw_series(LineSeries::new(
                         v.iter()
@@ -264,21 +283,22 @@ mod draw {
         let runs = meta.runs();
         let l = meta.scenario.params.half_length;
         let mut out = vec![];
-        for run in &runs {
+        let colours = colours(meta);
+        for (run, &colour) in runs.iter().zip(&colours) {
             if report.envelope_samples == 0 {
                 break;
             }
             out.extend(both(
                 &dir.join(format!("envelope-{run}")),
-                &|a| envelope(a, report, run, l),
-                &|a| envelope(a, report, run, l),
+                &|a| envelope(a, report, run, colour, l),
+                &|a| envelope(a, report, run, colour, l),
             )?);
         }
         if !results.is_empty() {
             out.extend(both(
                 &dir.join("ecdf"),
-                &|a| ecdf(a, report, results, &runs),
-                &|a| ecdf(a, report, results, &runs),
+                &|a| ecdf(a, report, results, &runs, &colours),
+                &|a| ecdf(a, report, results, &runs, &colours),
             )?);
         }
         Ok(out)

@@ -63,7 +63,10 @@ impl Kernel {
     pub fn gather_add(self, a: &[Real], cols: &[usize], x: &[Real], y: &mut [Real]) {
         assert_eq!(cols.len(), x.len());
         let n = y.len();
-        assert!(cols.iter().all(|&c| (c + 1) * n <= a.len()), "column out of A");
+        assert!(
+            cols.iter().all(|&c| (c + 1) * n <= a.len()),
+            "column out of A"
+        );
         let at = |k: usize| cols[k] * n;
         match self {
             #[cfg(target_arch = "x86_64")]

@@ -660,12 +660,8 @@ impl DualBoxQp {
                 if finite != 0.0 {
                     return self.finish(QpStatus::NumericalError, iterations);
                 }
-                self.kernel.gather_add(
-                    &self.dmat,
-                    &self.free,
-                    &self.rhs[..k],
-                    &mut self.slack,
-                );
+                self.kernel
+                    .gather_add(&self.dmat, &self.free, &self.rhs[..k], &mut self.slack);
             }
             if iterations >= self.budget {
                 // Keep the best iterate seen (the current one included).
