@@ -1,21 +1,52 @@
 //! Built-in campaigns: the study's Fig. 5 on the exact plant under uncertain masses and
-//! cable length, and a sweep of that uncertainty's spread.
+//! cable length, in a turbulent crosswind, with lagging lifts, and sweeps of the
+//! uncertainty's spread and of the turbulence's intensity.
 //!
-//! * `fig5-uncertain`: `fig5` (MPC and saturated LQR, designed on the study's model) on the
-//!   exact plant, with the ball, beam and both drone masses and the cable length each
-//!   uniform within +-10 % of the study's value.
+//! Every built-in is `fig5` (MPC and saturated LQR, designed on the study's model, which
+//! knows nothing of the air or the lag) on the exact plant with:
+//!
+//! * the ball, beam and both drone masses and the cable length each uniform within +-10 %
+//!   of the study's value (`params.*` draws, stream `params`);
+//! * a steady crosswind of [`CROSSWIND`] m/s toward drone 2 with Dryden turbulence
+//!   (MIL-HDBK-1797 low altitude at [`ALTITUDE`] m, moderate: `W20` = 30 kt, drawn per
+//!   sample from the stream `air.turbulence`), and the drag of `examples/crosswind.toml`
+//!   on every body (drones `Cd A` = 0.15 m^2, beam 0.096 m^2, ball 0.0014 m^2), without
+//!   which the air would not touch the team;
+//! * a first-order lift lag of [`LAG`] s on each drone (`[actuator] tau`).
+//!
+//! The built-ins:
+//!
+//! * `fig5-uncertain`: the above.
 //! * `fig5-spread-P` for `P` in [`SPREADS`]: the same with +-P %; run them in turn for the
 //!   sweep (`for p in 5 10 20; do colift montecarlo fig5-spread-$p ..; done`).
-//!
-//! AIR / ACTUATOR (to add when those branches merge): moderate Dryden turbulence, a steady
-//! crosswind and a 50 ms lift lag belong in `fig5_uncertain` below, as `[air]` and
-//! `[actuator]` settings of the scenario and, where uncertain, lines of `pairs`.
+//! * `fig5-turbulence-I` for `I` in `light`, `moderate`, `severe` (`W20` = 15, 30, 45 kt):
+//!   the same with that intensity (`fig5-turbulence-moderate` is `fig5-uncertain` under
+//!   another name).
 
 use super::Campaign;
+use crate::air::{BodyDrag, Intensity};
 use crate::scenario::{
-    builtin as scenario_builtin, Distribution, PlantKind, ScenarioError, Uncertainty,
+    builtin as scenario_builtin, AirSpec, Distribution, DragSpec, PlantKind, ScenarioError,
+    TurbulenceSpec, Uncertainty,
 };
+use crate::sim::DroneActuator;
 use crate::Real;
+
+/// Steady crosswind of the built-ins, m/s along `+x` (toward drone 2).
+pub const CROSSWIND: Real = 5.0;
+
+/// Altitude of the turbulence model, m (clamped by the model to 10 ft and up).
+pub const ALTITUDE: Real = 3.0;
+
+/// Lift time constant of every drone, s.
+pub const LAG: Real = 0.05;
+
+/// Intensities of the `fig5-turbulence-I` sweep, with their names.
+pub const INTENSITIES: [(&str, Intensity); 3] = [
+    ("light", Intensity::Light),
+    ("moderate", Intensity::Moderate),
+    ("severe", Intensity::Severe),
+];
 
 /// Spreads of the `fig5-spread-P` sweep, percent.
 pub const SPREADS: [u32; 3] = [5, 10, 20];
@@ -24,14 +55,65 @@ pub const SPREADS: [u32; 3] = [5, 10, 20];
 pub fn names() -> Vec<String> {
     std::iter::once("fig5-uncertain".to_string())
         .chain(SPREADS.iter().map(|p| format!("fig5-spread-{p}")))
+        .chain(INTENSITIES.iter().map(|(n, _)| format!("fig5-turbulence-{n}")))
         .collect()
 }
 
 /// Fig. 5 on the exact plant with masses and cable length uniform within `+-spread`
-/// (a fraction, `0 < spread < 1`).
+/// (a fraction, `0 < spread < 1`), in moderate turbulence (see the module documentation).
 pub fn fig5_with_spread(spread: Real, seed: u64) -> Result<Campaign, ScenarioError> {
+    fig5_campaign(spread, Intensity::Moderate, seed)
+}
+
+/// Fig. 5 on the exact plant with masses and cable length uniform within `+-spread`, in a
+/// crosswind with turbulence of `intensity`, with lagging lifts (the module documentation).
+pub fn fig5_campaign(
+    spread: Real,
+    intensity: Intensity,
+    seed: u64,
+) -> Result<Campaign, ScenarioError> {
     let mut scenario = scenario_builtin("fig5")?;
     scenario.plant = PlantKind::Exact;
+    scenario.air = Some(AirSpec {
+        rho: crate::air::RHO_SEA_LEVEL,
+        wind_x: CROSSWIND,
+        wind_z: 0.0,
+        seed: 0,
+        sample: 0,
+        turbulence: Some(TurbulenceSpec {
+            intensity: Some(intensity),
+            w20: None,
+            sigma_u: None,
+            sigma_w: None,
+            length_u: None,
+            length_w: None,
+            altitude: ALTITUDE,
+            speed: None,
+            dt: crate::scenario::TURBULENCE_DT,
+        }),
+        gusts: vec![],
+    });
+    scenario.drag = Some(DragSpec {
+        drones: BodyDrag {
+            cd: 1.0,
+            area: 0.15,
+        },
+        beam: BodyDrag {
+            cd: 1.2,
+            area: 0.08,
+        },
+        ball: BodyDrag {
+            cd: 0.47,
+            area: 0.003,
+        },
+    });
+    scenario.actuator = vec![
+        DroneActuator {
+            tau: LAG,
+            ..DroneActuator::default()
+        };
+        scenario.params.n_drones()
+    ];
     let p = scenario.params.clone();
     let around = |v: Real| Distribution::Uniform {
         low: v * (1.0 - spread),
@@ -43,7 +125,6 @@ pub fn fig5_with_spread(spread: Real, seed: u64) -> Result<Campaign, ScenarioErr
         ("params.m_drones[0]", around(p.m_drones[0])),
         ("params.m_drones[1]", around(p.m_drones[1])),
         ("params.cable", around(p.cable)),
-        // AIR / ACTUATOR: uncertain wind, turbulence and lag keys join here.
     ];
     let uncertainty = Uncertainty::from_keys(&pairs).map_err(|allowed| ScenarioError::Invalid {
         key: "spread".into(),
@@ -63,9 +144,14 @@ pub fn fig5_with_spread(spread: Real, seed: u64) -> Result<Campaign, ScenarioErr
     } else {
         format!("fig5-spread-{}", (spread * 100.0).round())
     };
+    let name = INTENSITIES
+        .iter()
+        .find(|(_, i)| *i == intensity)
+        .map_or("moderate", |(n, _)| n);
     scenario.description = format!(
-        "fig5 (MPC vs saturated LQR, designed on the study's model) on the exact plant, masses and cable length uniform within +-{} % of the study's values. Study (deterministic): the MPC keeps the ball and recovers faster.",
-        (spread * 100.0).round()
+        "fig5 (MPC vs saturated LQR, designed on the study's model) on the exact plant, masses and cable length uniform within +-{} % of the study's values, in a {CROSSWIND} m/s crosswind with {name} Dryden turbulence, lifts lagging by {} ms. Study (deterministic, still air, perfect drones): the MPC keeps the ball and recovers faster.",
+        (spread * 100.0).round(),
+        LAG * 1000.0
     );
     Ok(Campaign {
         scenario,
@@ -88,6 +174,14 @@ pub fn builtin(name: &str, seed: u64) -> Result<Campaign, ScenarioError> {
             c.scenario.name = name.into();
             return Ok(c);
         }
+    }
+    if let Some((n, i)) = name
+        .strip_prefix("fig5-turbulence-")
+        .and_then(|n| INTENSITIES.iter().find(|(m, _)| *m == n))
+    {
+        let mut c = fig5_campaign(0.1, *i, seed)?;
+        c.scenario.name = format!("fig5-turbulence-{n}");
+        return Ok(c);
     }
     Err(ScenarioError::Invalid {
         key: "campaign".into(),

@@ -1,11 +1,20 @@
 //! Monte Carlo campaigns: every run (controller) of a scenario on many draws of its
 //! uncertain plant, in parallel, reproducibly, in bounded memory.
 //!
-//! Sample `i` of a campaign seeded `s` draws its plant parameters from
-//! `Stream::new(s, i, "params")` ([`crate::scenario::distribution`]); nothing else about a
-//! sample is random yet (the air and actuator streams will join with their own names). Every
+//! Randomness: the campaign seed `s` is the run seed of every sample. Sample `i` draws its
+//! plant parameters from `Stream::new(s, i, "params")` ([`crate::scenario::distribution`])
+//! and then runs as [`Scenario::run_sample`]`(.., i)` with the scenario's `seed` and
+//! `[air].seed` both set to `s` and `[air]`'s sample set to `i`
+//! ([`crate::scenario::AirSpec::sample`]): the turbulence (`"air.turbulence"`), the lift noise
+//! (`"actuator-noise-<j>"`) and the measurement noise (`"measurement-noise-<state>"`) are
+//! the streams `(s, i, name)` ([`Campaign::streams`] lists the ones a campaign uses). The
+//! seeds a scenario file gives (`seed`, `[air].seed`) pick the realization of a plain
+//! `colift simulate`; a campaign replaces them by its own, so sample `i` of a campaign
+//! seeded `s` is exactly `colift simulate` of the drawn plant with `seed = s`,
+//! `[air].seed = s`, run as sample `i`. Every
 //! controller is designed once on the nominal scenario and runs on the same drawn plant of
-//! each sample (paired comparison). A sample's rows depend only on `(s, i)`, so
+//! each sample (paired comparison: every controller sees the same turbulence and noise
+//! streams too). A sample's rows depend only on `(s, i)`, so
 //! [`Campaign::run`] over any sample range, on any number of jobs, gives the same rows to the
 //! bit; shards of disjoint ranges merge ([`merge`]) into the unsharded table.
 //!
@@ -21,8 +30,13 @@
 //! error, recovery (the longest settling time after a state event, `|x| < 0.1 m` and
 //! `|z - z_ref| < 0.1 m` until the next event, censored at the window's length when it does
 //! not settle), peak `|F|`, control effort `sum_k |U_k|^2 Ts`, lowest altitude, bound
-//! excess, unsolved steps, the stop reason, and the minimum cable tension when the plant
-//! reports one (empty until a plant does: [`min_cable_tension`]).
+//! excess, unsolved steps, the stop reason, and on the multibody plants the cable tensions:
+//! the least tension of any cable over the run (`min_cable_tension_n`, N) and whether a
+//! cable would have had to push (`cable_pushed`: 1 when a tension went below zero, where
+//! the rigid-cable model does not hold, else 0), both from the scenario's
+//! [`crate::sim::TensionWatch`] observing the run ([`Scenario::tension_watch`], every sample
+//! and every accepted plant sub-step, in the sample's own wind); both are empty on the
+//! linear plants, which have no cables to watch.
 
 pub mod builtin;
 pub mod figures;
@@ -100,12 +114,6 @@ pub enum CampaignError {
     /// The caller's sink refused a result.
     #[error("{0}")]
     Sink(String),
-}
-
-/// The minimum cable tension of a run, N, if the plant reports tensions. Hook for the air
-/// helper's tension model: the rigid-cable plants do not compute it, so it is `None` here.
-pub fn min_cable_tension(_plant: &Scenario, _run: &Run) -> Option<Real> {
-    None
 }
 
 impl Campaign {
@@ -211,11 +219,39 @@ impl Campaign {
     pub fn plant_of(&self, i: u64) -> (Scenario, Vec<Real>, Result<(), String>) {
         let draws = self.uncertainty.draw(self.seed, i);
         let mut plant = self.scenario.clone();
+        plant.seed = self.seed;
+        if let Some(air) = &mut plant.air {
+            air.seed = self.seed;
+            air.sample = i;
+        }
         let applied = self
             .uncertainty
             .apply(&mut plant, &draws)
             .and_then(|()| plant.validate().map_err(|e| e.to_string()));
         (plant, draws, applied)
+    }
+
+    /// The random streams a sample uses, by name: `params` always, then the turbulence,
+    /// the lift noise of each drone and the measurement noise of each state, when the
+    /// scenario has them (every one opened at `(seed, sample)`).
+    pub fn streams(&self) -> Vec<String> {
+        let sc = &self.scenario;
+        let mut out = vec![crate::scenario::distribution::PARAMS_STREAM.to_string()];
+        if sc.air.as_ref().is_some_and(|a| a.turbulence.is_some()) {
+            out.push(crate::air::wind::TURBULENCE_STREAM.into());
+        }
+        for (j, d) in sc.actuator.iter().enumerate() {
+            if d.noise_sd > 0.0 {
+                out.push(format!("actuator-noise-{}", j + 1));
+            }
+        }
+        let names = sc.layout().state_names();
+        for (i, &s) in sc.measurement.iter().enumerate() {
+            if s > 0.0 {
+                out.push(format!("measurement-noise-{}", names[i]));
+            }
+        }
+        out
     }
 
     /// Runs every controller on sample `i`'s plant.
@@ -244,10 +280,22 @@ impl Campaign {
             }
             let mut metrics = MetricsAccumulator::new(layout, &plant.input_bounds);
             let mut extra = Extra::new(&plant, i < series_below);
-            match plant.run_observed(c.as_mut(), &mut [&mut metrics, &mut extra]) {
+            let mut watch = match plant.tension_watch() {
+                Ok(w) => w,
+                Err(e) => {
+                    row.stop = Some(format!("not run: {e}"));
+                    rows.push(row);
+                    continue;
+                }
+            };
+            let mut observers: Vec<&mut dyn Observer> = vec![&mut metrics, &mut extra];
+            if let Some(w) = watch.as_mut() {
+                observers.push(w);
+            }
+            match plant.run_sample(c.as_mut(), &mut observers, i) {
                 Ok(run) => {
                     let m = metrics.finish(&run);
-                    let tension = min_cable_tension(&plant, &run);
+                    let tension = watch.as_ref().map(|w| w.summary());
                     row.values = table::metric_values(&m, &extra.finish(&run), tension);
                     row.stop = run.stopped.as_ref().map(|s| s.to_string());
                     for (k, point) in extra.series.iter().enumerate() {

@@ -11,13 +11,14 @@
 use super::{ExtraValues, SampleResult};
 use crate::report::{write_atomic, AtomicFile, Metrics};
 use crate::scenario::{Distribution, ScenarioFile};
+use crate::sim::TensionSummary;
 use crate::Real;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The metric columns of a row, in order: name (with unit) and meaning.
-pub const METRICS: [(&str, &str); 17] = [
+pub const METRICS: [(&str, &str); 18] = [
     (
         "fell",
         "1 if the ball left the beam (|x| crossed L outward), else 0",
@@ -60,7 +61,11 @@ pub const METRICS: [(&str, &str); 17] = [
     ("stopped", "1 if the run stopped early"),
     (
         "min_cable_tension_n",
-        "smallest cable tension, N (when the plant reports it)",
+        "least tension of any cable over the run, N (multibody plants; empty on the linear ones)",
+    ),
+    (
+        "cable_pushed",
+        "1 if a cable would have had to push (tension < 0: the rigid-cable model does not hold there), else 0 (multibody plants; empty on the linear ones)",
     ),
 ];
 
@@ -76,7 +81,7 @@ pub fn metric_index(name: &str) -> usize {
 pub(crate) fn metric_values(
     m: &Metrics,
     e: &ExtraValues,
-    tension: Option<Real>,
+    tension: Option<&TensionSummary>,
 ) -> Vec<Option<Real>> {
     vec![
         Some(Real::from(u8::from(!m.crossings.is_empty()))),
@@ -95,7 +100,8 @@ pub(crate) fn metric_values(
         Some(m.max_predicted_violation),
         Some(e.final_time),
         Some(Real::from(u8::from(e.stopped))),
-        tension,
+        tension.and_then(|t| t.least()).map(|p| p.value),
+        tension.map(|t| Real::from(u8::from(!t.valid()))),
     ]
 }
 
@@ -165,7 +171,7 @@ pub struct CampaignMeta {
 }
 
 /// The format marker of `campaign.json`.
-pub const FORMAT: &str = "colift-campaign-1";
+pub const FORMAT: &str = "colift-campaign-2";
 
 impl CampaignMeta {
     /// Run labels.

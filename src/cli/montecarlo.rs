@@ -11,7 +11,7 @@ use colift::campaign::{
 use colift::report::output::{self, OutputDir};
 use colift::report::write_atomic;
 use colift::scenario::{
-    builtin as scenario_builtin, distribution::PARAMS_STREAM, load_uncertain, Uncertainty,
+    builtin as scenario_builtin, load_uncertain, Uncertainty,
     WorkLimits, ALLOW_LARGE_OPTION, BUILTINS, MAX_INTEGRATION_STEPS,
 };
 use std::io::IsTerminal;
@@ -48,7 +48,8 @@ enum MergeCommand {
 #[derive(clap::Args, Debug)]
 struct RunArgs {
     /// A scenario file with distributions, a built-in campaign (fig5-uncertain,
-    /// fig5-spread-5/10/20) or a built-in scenario (fig3, fig4, fig5: nothing drawn).
+    /// fig5-spread-5/10/20, fig5-turbulence-light/moderate/severe) or a built-in scenario
+    /// (fig3, fig4, fig5: nothing drawn).
     scenario: Option<String>,
     /// Number of samples.
     #[arg(long)]
@@ -235,7 +236,7 @@ fn meta_of(c: &Campaign, range: &std::ops::Range<u64>) -> CampaignMeta {
                 dist: p.dist,
             })
             .collect(),
-        streams: vec![PARAMS_STREAM.into()],
+        streams: c.streams(),
     }
 }
 

@@ -33,6 +33,27 @@
 //! `erfc`, `Phi^-1` by Acklam's rational approximation polished by Halley steps, at most
 //! [`HALLEY_STEPS`]); a log-uniform is `low (high / low)^u`.
 //!
+//! Besides `[params]` and `[initial]`, the numeric keys of `[air]` and `[drag]`
+//! ([`super::AIR_KEYS`], [`super::DRAG_KEYS`]: `air.wind_x`, `air.turbulence.sigma_u`,
+//! `air.gusts[0].amplitude`, `drag.beam.cd`, ..), of `[actuator]` ([`super::ACTUATOR_KEYS`],
+//! each for every drone, `actuator.tau`, or one, `actuator.tau[1]`) and the measurement
+//! noise `measurement.sigma.<state>` may be drawn:
+//!
+//! ```toml
+//! [air]
+//! wind_x = { dist = "normal", mean = 3.0, sd = 1.0 }
+//! [air.turbulence]
+//! sigma_u = { dist = "uniform", low = 0.5, high = 1.5 }
+//! sigma_w = 0.5
+//! [actuator]
+//! tau = { dist = "uniform", low = 0.03, high = 0.07 }
+//! [measurement]
+//! sigma = { x = { dist = "log-uniform", low = 0.001, high = 0.01 } }
+//! ```
+//!
+//! A drawn value outside what its key allows (a negative `tau`) refuses that sample
+//! (its rows say `draw refused` and why); the nominal must be allowed.
+//!
 //! To let a new section's key be uncertain, add one line to [`UNCERTAIN_KEYS`]: its dotted
 //! key pattern and the function that writes the drawn value into a [`Scenario`].
 
@@ -394,7 +415,7 @@ pub enum Slot {
 }
 
 /// An allowed uncertain key: its pattern (`params.m_ball`; `params.m_drones[]` for any
-/// element; `initial.*` for any name) and how a drawn value enters a scenario (an error
+/// element, `air.gusts[].t` for a field of any element; `initial.*` for any name) and how a drawn value enters a scenario (an error
 /// text when the slot does not exist).
 pub struct UncertainKey {
     /// Dotted key pattern.
@@ -419,7 +440,7 @@ fn state(sc: &mut Scenario, slot: &Slot, v: Real, initial: bool) -> Result<(), S
     Ok(())
 }
 
-/// The keys that may hold a distribution. One line per key: air and actuator keys join here.
+/// The keys that may hold a distribution, one entry per key pattern.
 pub const UNCERTAIN_KEYS: &[UncertainKey] = &[
     UncertainKey {
         pattern: "params.m_ball",
@@ -449,8 +470,209 @@ pub const UNCERTAIN_KEYS: &[UncertainKey] = &[
         pattern: "initial.*",
         apply: |s, slot, v| state(s, slot, v, true),
     },
-    // [air], [drag], [actuator], [measurement] keys go here (one line each).
+    // [air] (AIR_KEYS): the steady wind, the density, the turbulence's numbers, the gusts.
+    UncertainKey {
+        pattern: "air.rho",
+        apply: |s, _, v| Ok(air(s)?.rho = v),
+    },
+    UncertainKey {
+        pattern: "air.wind_x",
+        apply: |s, _, v| Ok(air(s)?.wind_x = v),
+    },
+    UncertainKey {
+        pattern: "air.wind_z",
+        apply: |s, _, v| Ok(air(s)?.wind_z = v),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.w20",
+        apply: |s, _, v| Ok(turbulence(s)?.w20 = Some(v)),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.sigma_u",
+        apply: |s, _, v| Ok(turbulence(s)?.sigma_u = Some(v)),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.sigma_w",
+        apply: |s, _, v| Ok(turbulence(s)?.sigma_w = Some(v)),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.length_u",
+        apply: |s, _, v| Ok(turbulence(s)?.length_u = Some(v)),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.length_w",
+        apply: |s, _, v| Ok(turbulence(s)?.length_w = Some(v)),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.altitude",
+        apply: |s, _, v| Ok(turbulence(s)?.altitude = v),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.speed",
+        apply: |s, _, v| Ok(turbulence(s)?.speed = Some(v)),
+    },
+    UncertainKey {
+        pattern: "air.turbulence.dt",
+        apply: |s, _, v| Ok(turbulence(s)?.dt = v),
+    },
+    UncertainKey {
+        pattern: "air.gusts[].t",
+        apply: |s, slot, v| Ok(gust(s, slot)?.t = v),
+    },
+    UncertainKey {
+        pattern: "air.gusts[].duration",
+        apply: |s, slot, v| Ok(gust(s, slot)?.duration = v),
+    },
+    UncertainKey {
+        pattern: "air.gusts[].amplitude",
+        apply: |s, slot, v| Ok(gust(s, slot)?.amplitude = v),
+    },
+    UncertainKey {
+        pattern: "air.gusts[].direction",
+        apply: |s, slot, v| Ok(gust(s, slot)?.direction = v),
+    },
+    UncertainKey {
+        pattern: "air.gusts[].hold",
+        apply: |s, slot, v| Ok(gust(s, slot)?.hold = Some(v)),
+    },
+    // [drag] (DRAG_KEYS).
+    UncertainKey {
+        pattern: "drag.drones.cd",
+        apply: |s, _, v| Ok(drag(s)?.drones.cd = v),
+    },
+    UncertainKey {
+        pattern: "drag.drones.area",
+        apply: |s, _, v| Ok(drag(s)?.drones.area = v),
+    },
+    UncertainKey {
+        pattern: "drag.beam.cd",
+        apply: |s, _, v| Ok(drag(s)?.beam.cd = v),
+    },
+    UncertainKey {
+        pattern: "drag.beam.area",
+        apply: |s, _, v| Ok(drag(s)?.beam.area = v),
+    },
+    UncertainKey {
+        pattern: "drag.ball.cd",
+        apply: |s, _, v| Ok(drag(s)?.ball.cd = v),
+    },
+    UncertainKey {
+        pattern: "drag.ball.area",
+        apply: |s, _, v| Ok(drag(s)?.ball.area = v),
+    },
+    // [actuator] (ACTUATOR_KEYS): one number for every drone, or a list's element.
+    UncertainKey {
+        pattern: "actuator.tau",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.tau = v),
+    },
+    UncertainKey {
+        pattern: "actuator.tau[]",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.tau = v),
+    },
+    UncertainKey {
+        pattern: "actuator.rate_limit",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.rate_limit = v),
+    },
+    UncertainKey {
+        pattern: "actuator.rate_limit[]",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.rate_limit = v),
+    },
+    UncertainKey {
+        pattern: "actuator.bias",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.bias = v),
+    },
+    UncertainKey {
+        pattern: "actuator.bias[]",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.bias = v),
+    },
+    UncertainKey {
+        pattern: "actuator.noise_sd",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.noise_sd = v),
+    },
+    UncertainKey {
+        pattern: "actuator.noise_sd[]",
+        apply: |s, slot, v| actuator(s, slot, v, |d, v| d.noise_sd = v),
+    },
+    // [measurement] (MEASUREMENT_KEY_PREFIX): the noise sigma of a state, by name.
+    UncertainKey {
+        pattern: "measurement.sigma.*",
+        apply: measurement_sigma,
+    },
 ];
+
+/// The `[air]` section a drawn value goes into.
+fn air(sc: &mut Scenario) -> Result<&mut super::AirSpec, String> {
+    sc.air
+        .as_mut()
+        .ok_or_else(|| "an [air] section in the scenario".into())
+}
+
+/// The `[air.turbulence]` table a drawn value goes into.
+fn turbulence(sc: &mut Scenario) -> Result<&mut super::TurbulenceSpec, String> {
+    air(sc)?
+        .turbulence
+        .as_mut()
+        .ok_or_else(|| "an [air.turbulence] table in the scenario".into())
+}
+
+/// The gust of `slot` a drawn value goes into.
+fn gust<'s>(sc: &'s mut Scenario, slot: &Slot) -> Result<&'s mut crate::air::Gust, String> {
+    let gusts = &mut air(sc)?.gusts;
+    let n = gusts.len();
+    match slot {
+        Slot::Index(i) if *i < n => Ok(&mut gusts[*i]),
+        _ => Err(format!("a gust index below {n}")),
+    }
+}
+
+/// The `[drag]` section a drawn value goes into.
+fn drag(sc: &mut Scenario) -> Result<&mut super::DragSpec, String> {
+    sc.drag
+        .as_mut()
+        .ok_or_else(|| "a [drag] section in the scenario".into())
+}
+
+/// Writes a drawn actuator value: into every drone (`actuator.tau`) or one
+/// (`actuator.tau[1]`); perfect drones (no actuator) start from the default actuator.
+fn actuator(
+    sc: &mut Scenario,
+    slot: &Slot,
+    v: Real,
+    set: fn(&mut crate::sim::DroneActuator, Real),
+) -> Result<(), String> {
+    let n = sc.layout().n_drones;
+    if sc.actuator.is_empty() {
+        sc.actuator = vec![crate::sim::DroneActuator::default(); n];
+    }
+    match slot {
+        Slot::Whole => {
+            sc.actuator.iter_mut().for_each(|d| set(d, v));
+            Ok(())
+        }
+        Slot::Index(j) if *j < n => {
+            set(&mut sc.actuator[*j], v);
+            Ok(())
+        }
+        _ => Err(format!("a drone index below {n}")),
+    }
+}
+
+/// Writes a drawn measurement noise sigma of the state named by `slot` (no noise: the
+/// others 0).
+fn measurement_sigma(sc: &mut Scenario, slot: &Slot, v: Real) -> Result<(), String> {
+    let layout = sc.layout();
+    let names = layout.state_names();
+    let i = match slot {
+        Slot::Name(name) => names.iter().position(|n| n == name),
+        _ => None,
+    }
+    .ok_or_else(|| format!("a state name: {}", names.join(", ")))?;
+    if sc.measurement.is_empty() {
+        sc.measurement = vec![0.0; layout.n_states()];
+    }
+    sc.measurement[i] = v;
+    Ok(())
+}
 
 fn drone_mass(sc: &mut Scenario, slot: &Slot, v: Real) -> Result<(), String> {
     let n = sc.params.m_drones.len();
@@ -463,12 +685,12 @@ fn drone_mass(sc: &mut Scenario, slot: &Slot, v: Real) -> Result<(), String> {
 /// Matches a dotted key (`params.m_drones[1]`) against the allow-list.
 pub fn find_key(key: &str) -> Option<(&'static UncertainKey, Slot)> {
     UNCERTAIN_KEYS.iter().find_map(|k| {
-        if let Some(prefix) = k.pattern.strip_suffix("[]") {
-            let rest = key
-                .strip_prefix(prefix)?
-                .strip_prefix('[')?
-                .strip_suffix(']')?;
-            rest.parse().ok().map(|i| (k, Slot::Index(i)))
+        if let Some((prefix, suffix)) = k.pattern.split_once("[]") {
+            let (index, rest) = key.strip_prefix(prefix)?.strip_prefix('[')?.split_once(']')?;
+            (rest == suffix && index.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| index.parse().ok())
+                .flatten()
+                .map(|i| (k, Slot::Index(i)))
         } else if let Some(prefix) = k.pattern.strip_suffix('*') {
             let name = key.strip_prefix(prefix)?;
             (!name.is_empty() && !name.contains(['.', '[']))
@@ -960,6 +1182,67 @@ mod tests {
             sd: 1.0,
         };
         assert_eq!(field(t), "mean");
+    }
+
+    #[test]
+    fn every_numeric_key_of_air_drag_actuator_and_measurement_may_be_drawn() {
+        use super::super::{ACTUATOR_KEYS, AIR_KEYS, DRAG_KEYS, MEASUREMENT_KEY_PREFIX};
+        let mut keys: Vec<String> = AIR_KEYS
+            .iter()
+            .chain(DRAG_KEYS)
+            .map(|k| k.replace("[]", "[0]"))
+            .collect();
+        for k in ACTUATOR_KEYS {
+            keys.push(k.to_string());
+            keys.push(format!("{k}[1]"));
+        }
+        keys.push(format!("{MEASUREMENT_KEY_PREFIX}.x"));
+        keys.push(format!("{MEASUREMENT_KEY_PREFIX}.z2"));
+        for k in &keys {
+            assert!(find_key(k).is_some(), "{k} is not allowed");
+        }
+        // Not a parameter: a seed, a delay (whole samples), a gust field that does not exist.
+        for k in ["air.seed", "actuator.delay", "air.gusts[0].speed", "air.gusts[x].t"] {
+            assert!(find_key(k).is_none(), "{k}");
+        }
+        // Each writes its value where the scenario keeps it.
+        let text = "name = \"a\"\nduration = 2.0\nplant = \"exact\"\n[[runs]]\nlabel = \"l\"\ncontroller = { type = \"lqr\" }\n[air]\nwind_x = 1.0\n[air.turbulence]\nsigma_u = 1.0\nsigma_w = 0.5\n[[air.gusts]]\nt = 1.0\nduration = 1.0\namplitude = 2.0\n[drag]\nbeam = { cd = 1.0, area = 0.1 }\n";
+        let mut sc = crate::scenario::parse("a.toml", text).unwrap();
+        assert!(sc.actuator.is_empty() && sc.measurement.is_empty());
+        let u = Uncertainty::from_keys(&[
+            ("air.wind_x", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            ("air.turbulence.sigma_u", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            ("air.gusts[0].amplitude", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            ("drag.beam.cd", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            ("actuator.tau", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            ("actuator.bias[1]", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            ("measurement.sigma.z1", Distribution::Uniform { low: 1.0, high: 2.0 }),
+        ])
+        .unwrap();
+        let v = [1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7];
+        u.apply(&mut sc, &v).unwrap();
+        let air = sc.air.as_ref().unwrap();
+        assert_eq!(air.wind_x, 1.1);
+        assert_eq!(air.turbulence.as_ref().unwrap().sigma_u, Some(1.2));
+        assert_eq!(air.gusts[0].amplitude, 1.3);
+        assert_eq!(sc.drag.unwrap().beam.cd, 1.4);
+        assert_eq!((sc.actuator[0].tau, sc.actuator[1].tau), (1.5, 1.5));
+        assert_eq!((sc.actuator[0].bias, sc.actuator[1].bias), (0.0, 1.6));
+        let z1 = sc.layout().state_names().iter().position(|n| n == "z1").unwrap();
+        assert_eq!(sc.measurement[z1], 1.7);
+        assert_eq!(sc.measurement.iter().filter(|&&s| s != 0.0).count(), 1);
+        sc.validate().unwrap();
+        // A key whose section is absent, or an index past the list, is named.
+        let mut bare = crate::scenario::builtin("fig5").unwrap();
+        let e = u.apply(&mut bare, &v).unwrap_err();
+        assert!(e.contains("`air.wind_x`") && e.contains("[air] section"), "{e}");
+        let g = Uncertainty::from_keys(&[(
+            "air.gusts[3].t",
+            Distribution::Uniform { low: 1.0, high: 2.0 },
+        )])
+        .unwrap();
+        let e = g.apply(&mut sc, &[1.5]).unwrap_err();
+        assert!(e.contains("below 1"), "{e}");
     }
 
     #[test]

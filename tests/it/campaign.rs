@@ -365,3 +365,344 @@ fn bad_distributions_exit_2_at_file_line_column() {
         );
     }
 }
+
+/// `scenario` with one saturated-LQR run and `extra` sections appended.
+fn one_run(plant: &str, duration: f64, extra: &str) -> String {
+    let text = scenario(plant, duration, "m_ball = 0.1", "0.2");
+    let cut = text.find("[[runs]]").unwrap();
+    format!(
+        "{}[[runs]]\nlabel = \"lqr\"\ncontroller = {{ type = \"lqr\", saturate = true }}\n\n{extra}",
+        &text[..cut]
+    )
+}
+
+/// Row values that must be equal between two runs of the same sample.
+fn key_values(row: &colift::campaign::Row) -> Vec<Option<f64>> {
+    [
+        "peak_abs_x_m",
+        "rms_tracking_error_m",
+        "control_effort_n2s",
+        "final_time_s",
+    ]
+    .iter()
+    .map(|k| row.get(k))
+    .collect()
+}
+
+#[test]
+fn each_sample_flies_its_own_turbulence_a_pure_function_of_seed_and_sample() {
+    let air = "[air]\nwind_x = 2.0\nseed = 123\n\n[air.turbulence]\nintensity = \"moderate\"\naltitude = 3.0\n\n[drag]\ndrones = { cd = 1.0, area = 0.1 }\nbeam = { cd = 1.2, area = 0.1 }\n";
+    let text = one_run("exact", 1.6, air);
+    let (sc, u) = parse_uncertain("t.toml", &text, &WorkLimits::default()).unwrap();
+    assert!(u.is_empty(), "nothing drawn: only the turbulence differs");
+    let c = Campaign {
+        scenario: sc.clone(),
+        uncertainty: u,
+        seed: 11,
+    };
+    assert_eq!(c.streams(), ["params", "air.turbulence"]);
+    let r = c.collect(0..3, &RunOptions::default()).unwrap();
+    let v: Vec<_> = r.iter().map(|s| key_values(&s.rows[0])).collect();
+    assert_ne!(v[0], v[1], "samples 0 and 1 fly different turbulence");
+    assert_ne!(v[1], v[2]);
+    // Sample 2 is the plain run of the scenario with the campaign's seed as sample 2.
+    let mut plain = sc.clone();
+    plain.seed = 11;
+    let air = plain.air.as_mut().unwrap();
+    air.seed = 11;
+    air.sample = 2;
+    let mut controllers = plain.controllers().unwrap();
+    let run = plain.run_sample(controllers[0].as_mut(), &mut [], 2).unwrap();
+    assert_eq!(r[2].rows[0].get("peak_abs_x_m"), Some(run.peak_ball.value));
+    assert_eq!(r[2].rows[0].get("final_time_s"), Some(run.final_time));
+    // Again, alone and on two jobs: the same; another campaign seed: other turbulence.
+    let again = c
+        .collect(
+            1..3,
+            &RunOptions {
+                jobs: 2,
+                ..RunOptions::default()
+            },
+        )
+        .unwrap();
+    assert_eq!(again[..], r[1..]);
+    let other = Campaign { seed: 12, ..c };
+    let o = other.collect(2..3, &RunOptions::default()).unwrap();
+    assert_ne!(key_values(&o[0].rows[0]), v[2]);
+}
+
+#[test]
+fn each_sample_draws_its_own_lift_and_measurement_noise() {
+    let noise = "[actuator]\nnoise_sd = 0.5\n\n[measurement]\nsigma = { x = 0.01, z1 = 0.02 }\n";
+    let text = one_run("paper-linear", 3.0, noise);
+    let (sc, u) = parse_uncertain("n.toml", &text, &WorkLimits::default()).unwrap();
+    let c = Campaign {
+        scenario: sc.clone(),
+        uncertainty: u,
+        seed: 3,
+    };
+    assert_eq!(
+        c.streams(),
+        [
+            "params",
+            "actuator-noise-1",
+            "actuator-noise-2",
+            "measurement-noise-x",
+            "measurement-noise-z1"
+        ]
+    );
+    let r = c.collect(0..3, &RunOptions::default()).unwrap();
+    let v: Vec<_> = r.iter().map(|s| key_values(&s.rows[0])).collect();
+    assert_ne!(v[0], v[1]);
+    assert_ne!(v[0], v[2]);
+    let mut plain = sc;
+    plain.seed = 3;
+    let mut controllers = plain.controllers().unwrap();
+    let run = plain.run_sample(controllers[0].as_mut(), &mut [], 1).unwrap();
+    assert_eq!(r[1].rows[0].get("peak_abs_x_m"), Some(run.peak_ball.value));
+    // Without noise every sample is the same run.
+    let quiet = one_run("paper-linear", 3.0, "");
+    let (sc, u) = parse_uncertain("q.toml", &quiet, &WorkLimits::default()).unwrap();
+    let q = Campaign {
+        scenario: sc,
+        uncertainty: u,
+        seed: 3,
+    }
+    .collect(0..2, &RunOptions::default())
+    .unwrap();
+    assert_eq!(key_values(&q[0].rows[0]), key_values(&q[1].rows[0]));
+}
+
+#[test]
+fn min_cable_tension_is_the_tension_watch_of_a_plain_simulate_of_the_sample() {
+    let air = "[air]\nwind_x = 3.0\nseed = 21\n\n[air.turbulence]\nintensity = \"moderate\"\naltitude = 3.0\n\n[drag]\ndrones = { cd = 1.0, area = 0.1 }\nbeam = { cd = 1.2, area = 0.1 }\n";
+    let text = format!("seed = 21\n{}", one_run("exact", 1.6, air));
+    let (sc, u) = parse_uncertain("t.toml", &text, &WorkLimits::default()).unwrap();
+    // Sample 0 of a campaign seeded 21 is `colift simulate` of the file (seeds 21).
+    let c = Campaign {
+        scenario: sc,
+        uncertainty: u,
+        seed: 21,
+    };
+    let r = c.collect(0..2, &RunOptions::default()).unwrap();
+    let dir = tmp();
+    let file = dir.path().join("t.toml");
+    std::fs::write(&file, &text).unwrap();
+    let out = dir.path().join("out");
+    let o = colift(&[
+        "simulate",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("mc-test/summary.json")).unwrap())
+            .unwrap();
+    let t = &json["runs"][0]["tension"];
+    let least = t["min"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["value"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    let row = &r[0].rows[0];
+    assert_eq!(row.get("min_cable_tension_n"), Some(least), "{t}");
+    assert!(least > 0.0 && least < 60.0, "{least}");
+    let pushed = !t["pushes"].as_array().unwrap().is_empty();
+    assert_eq!(row.get("cable_pushed"), Some(f64::from(u8::from(pushed))));
+    // Sample 1 flies other turbulence: another least tension.
+    let other = r[1].rows[0].get("min_cable_tension_n").unwrap();
+    assert!(other > 0.0 && other != least, "{other} {least}");
+    // The linear plants have no cables to watch: both columns empty.
+    let (sc, u) = parse_uncertain(
+        "l.toml",
+        &one_run("paper-linear", 1.4, ""),
+        &WorkLimits::default(),
+    )
+    .unwrap();
+    let lin = Campaign {
+        scenario: sc,
+        uncertainty: u,
+        seed: 21,
+    }
+    .collect(0..1, &RunOptions::default())
+    .unwrap();
+    assert_eq!(lin[0].rows[0].get("min_cable_tension_n"), None);
+    assert_eq!(lin[0].rows[0].get("cable_pushed"), None);
+    assert!(lin[0].rows[0].get("peak_abs_x_m").is_some());
+}
+
+#[test]
+fn a_pushing_cable_is_flagged() {
+    // Lifts 400 N below what the controller commands (an actuator bias): the drones are
+    // pulled down harder than gravity pulls the load, so the rigid cables would have to push.
+    let text = one_run("exact", 1.4, "[actuator]\nbias = -400.0\n");
+    let (sc, u) = parse_uncertain("p.toml", &text, &WorkLimits::default()).unwrap();
+    let c = Campaign {
+        scenario: sc.clone(),
+        uncertainty: u,
+        seed: 1,
+    };
+    let r = c.collect(0..1, &RunOptions::default()).unwrap();
+    let row = &r[0].rows[0];
+    assert_eq!(row.get("cable_pushed"), Some(1.0), "{:?}", row.stop);
+    assert!(row.get("min_cable_tension_n").unwrap() < 0.0);
+    // As the watch of the same run says.
+    let mut watch = sc.tension_watch().unwrap().unwrap();
+    let mut controllers = sc.controllers().unwrap();
+    sc.run_sample(controllers[0].as_mut(), &mut [&mut watch], 0)
+        .unwrap();
+    let s = watch.into_summary();
+    assert!(!s.valid());
+    assert_eq!(row.get("min_cable_tension_n"), s.least().map(|p| p.value));
+}
+
+#[test]
+fn distributions_on_actuator_air_and_measurement_keys_draw_per_sample() {
+    let sections = r#"[actuator]
+tau = { dist = "uniform", low = 0.03, high = 0.07 }
+bias = [0.0, { dist = "normal", mean = 0.0, sd = 0.5 }]
+
+[measurement]
+sigma = { x = { dist = "log-uniform", low = 0.001, high = 0.01 }, z1 = 0.02 }
+
+[air]
+wind_x = { dist = "normal", mean = 2.0, sd = 1.0 }
+
+[air.turbulence]
+sigma_u = { dist = "uniform", low = 0.5, high = 1.5 }
+sigma_w = 0.5
+
+[drag]
+drones = { cd = 1.0, area = 0.1 }
+beam = { cd = { dist = "uniform", low = 1.0, high = 1.4 }, area = 0.1 }
+"#;
+    let text = one_run("exact", 1.4, sections);
+    let (sc, u) = parse_uncertain("d.toml", &text, &WorkLimits::default()).unwrap();
+    let keys: Vec<_> = u.params.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "actuator.tau",
+            "actuator.bias[1]",
+            "measurement.sigma.x",
+            "air.wind_x",
+            "air.turbulence.sigma_u",
+            "drag.beam.cd"
+        ]
+    );
+    // The nominal: midpoints, the mean, the geometric mean.
+    assert!((sc.actuator[0].tau - 0.05).abs() < 1e-15);
+    assert_eq!(sc.air.as_ref().unwrap().wind_x, 2.0);
+    let c = Campaign {
+        scenario: sc,
+        uncertainty: u,
+        seed: 4,
+    };
+    let x = c.scenario.layout().position(colift::model::Quantity::BallPosition);
+    let mut seen = vec![];
+    for i in 0..3 {
+        let (plant, draws, applied) = c.plant_of(i);
+        applied.unwrap();
+        let air = plant.air.as_ref().unwrap();
+        let written = [
+            plant.actuator[0].tau,
+            plant.actuator[1].bias,
+            plant.measurement[x],
+            air.wind_x,
+            air.turbulence.as_ref().unwrap().sigma_u.unwrap(),
+            plant.drag.unwrap().beam.cd,
+        ];
+        assert_eq!(draws, written, "sample {i}: each draw is written where it belongs");
+        assert_eq!(plant.actuator[1].tau, plant.actuator[0].tau);
+        assert!((0.03..=0.07).contains(&written[0]) && (0.5..=1.5).contains(&written[4]));
+        seen.push(draws);
+    }
+    assert!(seen[0] != seen[1] && seen[1] != seen[2]);
+    // They run: every row filled, none refused.
+    let r = c.collect(0..2, &RunOptions::default()).unwrap();
+    for s in &r {
+        assert_eq!(s.rows[0].stop, None);
+        assert!(s.rows[0].get("min_cable_tension_n").is_some());
+    }
+    assert_ne!(key_values(&r[0].rows[0]), key_values(&r[1].rows[0]));
+}
+
+#[test]
+fn bad_distributions_on_the_new_keys_exit_2_at_file_line_column() {
+    let dir = tmp();
+    // (section text, the token the error points at, a phrase of the message)
+    let cases = [
+        (
+            "[actuator]\ntau = { dist = \"normal\", mean = 0.05, sd = -0.01 }\n",
+            "-0.01",
+            "`sd` = -0.01",
+        ),
+        (
+            "[air]\nwind_x = { dist = \"uniform\", low = 3.0, high = 1.0 }\n",
+            "3.0",
+            "below `high`",
+        ),
+        (
+            "[air]\nwind_x = 1.0\n\n[air.turbulence]\nsigma_u = { dist = \"gamma\", mean = 1.0 }\nsigma_w = 0.5\n",
+            "\"gamma\"",
+            "a distribution name",
+        ),
+        (
+            "[air]\nseed = { dist = \"uniform\", low = 1, high = 9 }\n",
+            "{",
+            "not an uncertain parameter",
+        ),
+    ];
+    for (i, (section, token, needle)) in cases.iter().enumerate() {
+        let text = one_run("exact", 1.4, section);
+        let file = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&file, &text).unwrap();
+        let r = colift(&["montecarlo", file.to_str().unwrap(), "--samples", "2"]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{section}: {err}");
+        let start = text.find(section).unwrap();
+        let offset = start + section.find(token).unwrap();
+        let line = text[..offset].lines().count() + usize::from(text[..offset].ends_with('\n'));
+        let column = offset - text[..offset].rfind('\n').map_or(0, |n| n + 1) + 1;
+        let at = format!("bad{i}.toml:{line}:{column}:");
+        assert!(
+            err.contains(&at) && err.contains(needle),
+            "{section}: want {at} {needle}: {err}"
+        );
+    }
+}
+
+#[test]
+fn the_built_in_campaigns_fly_fig5_in_turbulence_with_lagging_lifts() {
+    use colift::campaign::builtin::{builtin, names};
+    let mut sigmas = vec![];
+    for name in names() {
+        let c = builtin(&name, 1).unwrap();
+        let sc = &c.scenario;
+        assert_eq!(sc.name, name);
+        sc.validate().unwrap();
+        assert_eq!(sc.plant, colift::scenario::PlantKind::Exact);
+        let air = sc.air.as_ref().unwrap();
+        assert_eq!(air.wind_x, 5.0);
+        assert!(sc.drag.unwrap().beam.cd > 0.0, "{name}: the wind needs drag to act");
+        assert_eq!(sc.actuator.len(), 2);
+        assert!(sc.actuator.iter().all(|d| d.tau == 0.05));
+        assert_eq!(c.uncertainty.params.len(), 5);
+        assert!(c.streams().contains(&"air.turbulence".to_string()));
+        let d = air.turbulence.as_ref().unwrap().model([5.0, 0.0]).unwrap();
+        if name.starts_with("fig5-turbulence-") {
+            sigmas.push(d.sigma_u);
+        }
+        if name == "fig5-uncertain" {
+            let m = builtin("fig5-turbulence-moderate", 1).unwrap();
+            assert_eq!(m.scenario.air, sc.air);
+            assert_eq!(m.uncertainty, c.uncertainty);
+        }
+    }
+    assert_eq!(sigmas.len(), 3);
+    assert!(sigmas[0] < sigmas[1] && sigmas[1] < sigmas[2], "{sigmas:?}");
+    let e = builtin("fig5-turbulence-extreme", 1).unwrap_err();
+    assert!(e.to_string().contains("fig5-turbulence-severe"), "{e}");
+}
