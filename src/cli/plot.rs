@@ -1,7 +1,8 @@
 //! `colift plot DIR`: the figure of a run folder, re-drawn from the files the commands
 //! write (the run CSVs and `summary.json` of `simulate`, or a `runs/<plant>-<design>/<figN>`
 //! folder of `reproduce`), over a chosen time range, as PNG, SVG or PDF. `simulate` draws
-//! its figure with the same code, from the files it has just written.
+//! its figure with the same code, from the files it has just written. With `--animate`,
+//! also the folder's animation, HTML and GIF ([`colift::animate::write_folder`]).
 
 use super::{input, internal, Failure};
 use colift::report::figure::title_of;
@@ -50,6 +51,10 @@ pub struct PlotArgs {
     /// The figure file [default: DIR/figures/<scenario>[-<from>-<to>s].<format>].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also write the runs' animation from the folder's CSVs: DIR/animation.html (a
+    /// self-contained page) and DIR/animation.gif, as `simulate --animate` does.
+    #[arg(long)]
+    pub animate: bool,
 }
 
 /// A run folder, read.
@@ -317,5 +322,18 @@ pub fn plot(args: &PlotArgs) -> Result<(), Failure> {
         }
     }
     println!("wrote {}", path.display());
+    if args.animate {
+        let w = colift::animate::write_folder(
+            &args.dir,
+            &folder.scenario,
+            &colift::animate::GifOptions::default(),
+        )
+        .map_err(|e| match e {
+            // A run CSV that is not a run of the scenario: the folder's fault.
+            e @ colift::animate::AnimateError::Csv { .. } => bad(e.to_string()),
+            e => internal(e),
+        })?;
+        println!("{}", super::animate::describe(&w, &args.dir));
+    }
     Ok(())
 }

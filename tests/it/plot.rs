@@ -172,3 +172,32 @@ fn bad_folders_files_and_ranges_are_bad_input() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("lqr.csv") && err.contains("line 3"), "{err}");
 }
+
+#[test]
+fn plot_animate_writes_the_page_and_the_gif_from_the_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "fig3");
+    let run = dir.path().join("fig3");
+    assert!(!run.join("animation.html").exists(), "simulate alone animates nothing");
+    let o = colift(&["plot", run.to_str().unwrap(), "--animate"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("animation: ") && stdout.contains("frames)"), "{stdout}");
+    let html = std::fs::read_to_string(run.join("animation.html")).unwrap();
+    assert!(html.starts_with("<!doctype html>"));
+    assert!(html.contains("fig3") && html.trim_end().ends_with("</html>"));
+    // Both runs of the scenario are on the page.
+    assert!(html.contains("\"lqr\"") && html.contains("\"mpc\""), "run labels");
+    let gif = std::fs::read(run.join("animation.gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
+    // The frames the command reports are the frames the file holds.
+    let mut d = gif::DecodeOptions::new().read_info(&gif[..]).unwrap();
+    let mut frames = 0;
+    while d.read_next_frame().unwrap().is_some() {
+        frames += 1;
+    }
+    assert!(frames > 10, "{frames}");
+    assert!(stdout.contains(&format!(", {frames} frames)")), "{stdout}");
+    // The figure is still written.
+    assert!(run.join("figures/fig3.png").is_file());
+}
