@@ -55,7 +55,11 @@ pub const SPREADS: [u32; 3] = [5, 10, 20];
 pub fn names() -> Vec<String> {
     std::iter::once("fig5-uncertain".to_string())
         .chain(SPREADS.iter().map(|p| format!("fig5-spread-{p}")))
-        .chain(INTENSITIES.iter().map(|(n, _)| format!("fig5-turbulence-{n}")))
+        .chain(
+            INTENSITIES
+                .iter()
+                .map(|(n, _)| format!("fig5-turbulence-{n}")),
+        )
         .collect()
 }
 

@@ -11,8 +11,8 @@ use colift::campaign::{
 use colift::report::output::{self, OutputDir};
 use colift::report::write_atomic;
 use colift::scenario::{
-    builtin as scenario_builtin, load_uncertain, Uncertainty,
-    WorkLimits, ALLOW_LARGE_OPTION, BUILTINS, MAX_INTEGRATION_STEPS,
+    builtin as scenario_builtin, load_uncertain, Uncertainty, WorkLimits, ALLOW_LARGE_OPTION,
+    BUILTINS, MAX_INTEGRATION_STEPS,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};

@@ -686,7 +686,10 @@ fn drone_mass(sc: &mut Scenario, slot: &Slot, v: Real) -> Result<(), String> {
 pub fn find_key(key: &str) -> Option<(&'static UncertainKey, Slot)> {
     UNCERTAIN_KEYS.iter().find_map(|k| {
         if let Some((prefix, suffix)) = k.pattern.split_once("[]") {
-            let (index, rest) = key.strip_prefix(prefix)?.strip_prefix('[')?.split_once(']')?;
+            let (index, rest) = key
+                .strip_prefix(prefix)?
+                .strip_prefix('[')?
+                .split_once(']')?;
             (rest == suffix && index.bytes().all(|b| b.is_ascii_digit()))
                 .then(|| index.parse().ok())
                 .flatten()
@@ -1202,7 +1205,12 @@ mod tests {
             assert!(find_key(k).is_some(), "{k} is not allowed");
         }
         // Not a parameter: a seed, a delay (whole samples), a gust field that does not exist.
-        for k in ["air.seed", "actuator.delay", "air.gusts[0].speed", "air.gusts[x].t"] {
+        for k in [
+            "air.seed",
+            "actuator.delay",
+            "air.gusts[0].speed",
+            "air.gusts[x].t",
+        ] {
             assert!(find_key(k).is_none(), "{k}");
         }
         // Each writes its value where the scenario keeps it.
@@ -1210,13 +1218,55 @@ mod tests {
         let mut sc = crate::scenario::parse("a.toml", text).unwrap();
         assert!(sc.actuator.is_empty() && sc.measurement.is_empty());
         let u = Uncertainty::from_keys(&[
-            ("air.wind_x", Distribution::Uniform { low: 1.0, high: 2.0 }),
-            ("air.turbulence.sigma_u", Distribution::Uniform { low: 1.0, high: 2.0 }),
-            ("air.gusts[0].amplitude", Distribution::Uniform { low: 1.0, high: 2.0 }),
-            ("drag.beam.cd", Distribution::Uniform { low: 1.0, high: 2.0 }),
-            ("actuator.tau", Distribution::Uniform { low: 1.0, high: 2.0 }),
-            ("actuator.bias[1]", Distribution::Uniform { low: 1.0, high: 2.0 }),
-            ("measurement.sigma.z1", Distribution::Uniform { low: 1.0, high: 2.0 }),
+            (
+                "air.wind_x",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
+            (
+                "air.turbulence.sigma_u",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
+            (
+                "air.gusts[0].amplitude",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
+            (
+                "drag.beam.cd",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
+            (
+                "actuator.tau",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
+            (
+                "actuator.bias[1]",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
+            (
+                "measurement.sigma.z1",
+                Distribution::Uniform {
+                    low: 1.0,
+                    high: 2.0,
+                },
+            ),
         ])
         .unwrap();
         let v = [1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7];
@@ -1228,17 +1278,28 @@ mod tests {
         assert_eq!(sc.drag.unwrap().beam.cd, 1.4);
         assert_eq!((sc.actuator[0].tau, sc.actuator[1].tau), (1.5, 1.5));
         assert_eq!((sc.actuator[0].bias, sc.actuator[1].bias), (0.0, 1.6));
-        let z1 = sc.layout().state_names().iter().position(|n| n == "z1").unwrap();
+        let z1 = sc
+            .layout()
+            .state_names()
+            .iter()
+            .position(|n| n == "z1")
+            .unwrap();
         assert_eq!(sc.measurement[z1], 1.7);
         assert_eq!(sc.measurement.iter().filter(|&&s| s != 0.0).count(), 1);
         sc.validate().unwrap();
         // A key whose section is absent, or an index past the list, is named.
         let mut bare = crate::scenario::builtin("fig5").unwrap();
         let e = u.apply(&mut bare, &v).unwrap_err();
-        assert!(e.contains("`air.wind_x`") && e.contains("[air] section"), "{e}");
+        assert!(
+            e.contains("`air.wind_x`") && e.contains("[air] section"),
+            "{e}"
+        );
         let g = Uncertainty::from_keys(&[(
             "air.gusts[3].t",
-            Distribution::Uniform { low: 1.0, high: 2.0 },
+            Distribution::Uniform {
+                low: 1.0,
+                high: 2.0,
+            },
         )])
         .unwrap();
         let e = g.apply(&mut sc, &[1.5]).unwrap_err();

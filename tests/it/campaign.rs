@@ -412,7 +412,9 @@ fn each_sample_flies_its_own_turbulence_a_pure_function_of_seed_and_sample() {
     air.seed = 11;
     air.sample = 2;
     let mut controllers = plain.controllers().unwrap();
-    let run = plain.run_sample(controllers[0].as_mut(), &mut [], 2).unwrap();
+    let run = plain
+        .run_sample(controllers[0].as_mut(), &mut [], 2)
+        .unwrap();
     assert_eq!(r[2].rows[0].get("peak_abs_x_m"), Some(run.peak_ball.value));
     assert_eq!(r[2].rows[0].get("final_time_s"), Some(run.final_time));
     // Again, alone and on two jobs: the same; another campaign seed: other turbulence.
@@ -458,7 +460,9 @@ fn each_sample_draws_its_own_lift_and_measurement_noise() {
     let mut plain = sc;
     plain.seed = 3;
     let mut controllers = plain.controllers().unwrap();
-    let run = plain.run_sample(controllers[0].as_mut(), &mut [], 1).unwrap();
+    let run = plain
+        .run_sample(controllers[0].as_mut(), &mut [], 1)
+        .unwrap();
     assert_eq!(r[1].rows[0].get("peak_abs_x_m"), Some(run.peak_ball.value));
     // Without noise every sample is the same run.
     let quiet = one_run("paper-linear", 3.0, "");
@@ -600,7 +604,10 @@ beam = { cd = { dist = "uniform", low = 1.0, high = 1.4 }, area = 0.1 }
         uncertainty: u,
         seed: 4,
     };
-    let x = c.scenario.layout().position(colift::model::Quantity::BallPosition);
+    let x = c
+        .scenario
+        .layout()
+        .position(colift::model::Quantity::BallPosition);
     let mut seen = vec![];
     for i in 0..3 {
         let (plant, draws, applied) = c.plant_of(i);
@@ -614,7 +621,10 @@ beam = { cd = { dist = "uniform", low = 1.0, high = 1.4 }, area = 0.1 }
             air.turbulence.as_ref().unwrap().sigma_u.unwrap(),
             plant.drag.unwrap().beam.cd,
         ];
-        assert_eq!(draws, written, "sample {i}: each draw is written where it belongs");
+        assert_eq!(
+            draws, written,
+            "sample {i}: each draw is written where it belongs"
+        );
         assert_eq!(plant.actuator[1].tau, plant.actuator[0].tau);
         assert!((0.03..=0.07).contains(&written[0]) && (0.5..=1.5).contains(&written[4]));
         seen.push(draws);
@@ -686,7 +696,10 @@ fn the_built_in_campaigns_fly_fig5_in_turbulence_with_lagging_lifts() {
         assert_eq!(sc.plant, colift::scenario::PlantKind::Exact);
         let air = sc.air.as_ref().unwrap();
         assert_eq!(air.wind_x, 5.0);
-        assert!(sc.drag.unwrap().beam.cd > 0.0, "{name}: the wind needs drag to act");
+        assert!(
+            sc.drag.unwrap().beam.cd > 0.0,
+            "{name}: the wind needs drag to act"
+        );
         assert_eq!(sc.actuator.len(), 2);
         assert!(sc.actuator.iter().all(|d| d.tau == 0.05));
         assert_eq!(c.uncertainty.params.len(), 5);

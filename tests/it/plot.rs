@@ -178,16 +178,25 @@ fn plot_animate_writes_the_page_and_the_gif_from_the_folder() {
     let dir = tempfile::tempdir().unwrap();
     simulate(dir.path(), "fig3");
     let run = dir.path().join("fig3");
-    assert!(!run.join("animation.html").exists(), "simulate alone animates nothing");
+    assert!(
+        !run.join("animation.html").exists(),
+        "simulate alone animates nothing"
+    );
     let o = colift(&["plot", run.to_str().unwrap(), "--animate"]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("animation: ") && stdout.contains("frames)"), "{stdout}");
+    assert!(
+        stdout.contains("animation: ") && stdout.contains("frames)"),
+        "{stdout}"
+    );
     let html = std::fs::read_to_string(run.join("animation.html")).unwrap();
     assert!(html.starts_with("<!doctype html>"));
     assert!(html.contains("fig3") && html.trim_end().ends_with("</html>"));
     // Both runs of the scenario are on the page.
-    assert!(html.contains("\"lqr\"") && html.contains("\"mpc\""), "run labels");
+    assert!(
+        html.contains("\"lqr\"") && html.contains("\"mpc\""),
+        "run labels"
+    );
     let gif = std::fs::read(run.join("animation.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
     // The frames the command reports are the frames the file holds.
