@@ -473,15 +473,24 @@ pub const UNCERTAIN_KEYS: &[UncertainKey] = &[
     // [air] (AIR_KEYS): the steady wind, the density, the turbulence's numbers, the gusts.
     UncertainKey {
         pattern: "air.rho",
-        apply: |s, _, v| Ok(air(s)?.rho = v),
+        apply: |s, _, v| {
+            air(s)?.rho = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.wind_x",
-        apply: |s, _, v| Ok(air(s)?.wind_x = v),
+        apply: |s, _, v| {
+            air(s)?.wind_x = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.wind_z",
-        apply: |s, _, v| Ok(air(s)?.wind_z = v),
+        apply: |s, _, v| {
+            air(s)?.wind_z = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.w20",
@@ -489,76 +498,130 @@ pub const UNCERTAIN_KEYS: &[UncertainKey] = &[
     },
     UncertainKey {
         pattern: "air.turbulence.sigma_u",
-        apply: |s, _, v| Ok(turbulence(s)?.sigma_u = Some(v)),
+        apply: |s, _, v| {
+            turbulence(s)?.sigma_u = Some(v);
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.sigma_w",
-        apply: |s, _, v| Ok(turbulence(s)?.sigma_w = Some(v)),
+        apply: |s, _, v| {
+            turbulence(s)?.sigma_w = Some(v);
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.length_u",
-        apply: |s, _, v| Ok(turbulence(s)?.length_u = Some(v)),
+        apply: |s, _, v| {
+            turbulence(s)?.length_u = Some(v);
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.length_w",
-        apply: |s, _, v| Ok(turbulence(s)?.length_w = Some(v)),
+        apply: |s, _, v| {
+            turbulence(s)?.length_w = Some(v);
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.altitude",
-        apply: |s, _, v| Ok(turbulence(s)?.altitude = v),
+        apply: |s, _, v| {
+            turbulence(s)?.altitude = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.speed",
-        apply: |s, _, v| Ok(turbulence(s)?.speed = Some(v)),
+        apply: |s, _, v| {
+            turbulence(s)?.speed = Some(v);
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.turbulence.dt",
-        apply: |s, _, v| Ok(turbulence(s)?.dt = v),
+        apply: |s, _, v| {
+            turbulence(s)?.dt = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.gusts[].t",
-        apply: |s, slot, v| Ok(gust(s, slot)?.t = v),
+        apply: |s, slot, v| {
+            gust(s, slot)?.t = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.gusts[].duration",
-        apply: |s, slot, v| Ok(gust(s, slot)?.duration = v),
+        apply: |s, slot, v| {
+            gust(s, slot)?.duration = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.gusts[].amplitude",
-        apply: |s, slot, v| Ok(gust(s, slot)?.amplitude = v),
+        apply: |s, slot, v| {
+            gust(s, slot)?.amplitude = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.gusts[].direction",
-        apply: |s, slot, v| Ok(gust(s, slot)?.direction = v),
+        apply: |s, slot, v| {
+            gust(s, slot)?.direction = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "air.gusts[].hold",
-        apply: |s, slot, v| Ok(gust(s, slot)?.hold = Some(v)),
+        apply: |s, slot, v| {
+            gust(s, slot)?.hold = Some(v);
+            Ok(())
+        },
     },
     // [drag] (DRAG_KEYS).
     UncertainKey {
         pattern: "drag.drones.cd",
-        apply: |s, _, v| Ok(drag(s)?.drones.cd = v),
+        apply: |s, _, v| {
+            drag(s)?.drones.cd = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "drag.drones.area",
-        apply: |s, _, v| Ok(drag(s)?.drones.area = v),
+        apply: |s, _, v| {
+            drag(s)?.drones.area = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "drag.beam.cd",
-        apply: |s, _, v| Ok(drag(s)?.beam.cd = v),
+        apply: |s, _, v| {
+            drag(s)?.beam.cd = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "drag.beam.area",
-        apply: |s, _, v| Ok(drag(s)?.beam.area = v),
+        apply: |s, _, v| {
+            drag(s)?.beam.area = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "drag.ball.cd",
-        apply: |s, _, v| Ok(drag(s)?.ball.cd = v),
+        apply: |s, _, v| {
+            drag(s)?.ball.cd = v;
+            Ok(())
+        },
     },
     UncertainKey {
         pattern: "drag.ball.area",
-        apply: |s, _, v| Ok(drag(s)?.ball.area = v),
+        apply: |s, _, v| {
+            drag(s)?.ball.area = v;
+            Ok(())
+        },
     },
     // [actuator] (ACTUATOR_KEYS): one number for every drone, or a list's element.
     UncertainKey {
