@@ -198,15 +198,17 @@ impl PyMpcBuilder {
             match name.as_str() {
                 "stage" | "none" => TerminalWeight::Stage,
                 "riccati" => TerminalWeight::Riccati,
-                other => return Err(errors::value_error(
-                    py,
-                    format!(
+                other => {
+                    return Err(errors::value_error(
+                        py,
+                        format!(
                         "`terminal` = {other:?}: must be \"stage\", \"riccati\" or an n x n matrix"
                     ),
-                    Some("terminal"),
-                    Some(other.into_pyobject(py)?.into_any().unbind()),
-                    Some("\"stage\", \"riccati\" or an n x n matrix"),
-                )),
+                        Some("terminal"),
+                        Some(other.into_pyobject(py)?.into_any().unbind()),
+                        Some("\"stage\", \"riccati\" or an n x n matrix"),
+                    ))
+                }
             }
         } else {
             let nx = slf.nx;
