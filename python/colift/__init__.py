@@ -16,6 +16,13 @@ names python-control uses::
     u, info = mpc.step(x, x_ref)
     sim = colift.simulate("fig5")                         # or a path, TOML text, a dict
     sim["mpc"].x, sim["mpc"].to_dataframe()
+    table = colift.montecarlo("fig5-uncertain", samples=100, seed=1)   # samples.csv's table
+    table["fell"], table.to_dataframe()
+    kf = colift.SteadyStateKalman(sys, colift.SensorSet.full(2), 1e-4 * np.eye(10))
+    colift.observability(sys, colift.SensorSet(2, {"ball_camera": 0.01})).team.directions
+
+On a Dask cluster: ``colift.dask.montecarlo(client, "fig5-uncertain", 10_000, seed=1)``
+(:mod:`colift.dask`, the optional extra ``pip install "./python[dask]"``).
 
 Errors are :class:`ColiftValueError` (a ``ValueError`` with ``.key``, ``.value``,
 ``.allowed``) and :class:`ColiftNumericalError`.
@@ -25,6 +32,11 @@ from ._errors import ColiftError, ColiftNumericalError, ColiftValueError
 from ._colift import (
     BUILTINS,
     ContinuousSystem,
+    SensorSet,
+    SteadyStateKalman,
+    TimeVaryingKalman,
+    UpdateInfo,
+    minimal_sensor_sets,
     DareResult,
     DiscreteSystem,
     LqrResult,
@@ -43,11 +55,34 @@ from ._colift import (
     state_names,
 )
 from ._simulation import Crossing, Note, Peak, RunResult, Simulation, StopReason, simulate
+from ._montecarlo import CAMPAIGNS, SampleTable, montecarlo
+from ._estimate import (
+    Direction,
+    Gramian,
+    LocalObservability,
+    ObservabilityReport,
+    Unobservable,
+    observability,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BUILTINS",
+    "CAMPAIGNS",
+    "Direction",
+    "Gramian",
+    "LocalObservability",
+    "ObservabilityReport",
+    "SampleTable",
+    "SensorSet",
+    "SteadyStateKalman",
+    "TimeVaryingKalman",
+    "Unobservable",
+    "UpdateInfo",
+    "minimal_sensor_sets",
+    "montecarlo",
+    "observability",
     "ColiftError",
     "ColiftNumericalError",
     "ColiftValueError",

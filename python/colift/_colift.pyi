@@ -315,3 +315,160 @@ def simulate_raw(
     allow_large: bool = False,
 ) -> Dict[str, Any]:
     """The raw result behind ``colift.simulate`` (use that)."""
+
+CAMPAIGNS: List[str]
+
+def montecarlo_raw(
+    scenario: Union[str, "os.PathLike[str]", Dict[str, Any]],
+    samples: int,
+    *,
+    seed: int = 1,
+    jobs: Optional[int] = None,
+    start: int = 0,
+    stop: Optional[int] = None,
+    allow_large: bool = False,
+) -> Dict[str, Any]:
+    """The campaign's rows as columns (use :func:`colift.montecarlo`)."""
+
+class SensorSet:
+    """Named sensors on a team of ``n_drones`` (the rows of ``C``, in the order given):
+    ``altitude<i>`` (``z_i``), ``climb_rate<i>`` (``z_i'``), ``cable_angle<i>``
+    (``phi_i``) for drone ``i`` = 1..n, and ``ball_camera`` (``x``), each with its noise
+    standard deviation ``sigma`` (> 0, in the state's unit). ``camera_on`` names the drone
+    carrying the ball camera (its local sensor); else the camera is on the beam.
+    Bad names, drones, sigmas or a sensor twice raise ``ColiftValueError``."""
+
+    def __init__(
+        self,
+        n_drones: int,
+        sensors: Union[Dict[str, float], Sequence[Tuple[str, float]]],
+        *,
+        camera_on: Optional[int] = None,
+    ) -> None: ...
+    @staticmethod
+    def full(
+        n_drones: int = 2,
+        *,
+        altitude: float = 0.01,
+        climb_rate: float = 0.01,
+        cable_angle: float = 0.01,
+        camera: float = 0.01,
+        camera_on: Optional[int] = None,
+    ) -> "SensorSet":
+        """Every sensor of every drone (``altitude1, climb_rate1, cable_angle1, altitude2,
+        ..``) and the ball camera last."""
+    @property
+    def names(self) -> List[str]:
+        """Sensor names in row order."""
+    @property
+    def sigmas(self) -> F64:
+        """Noise standard deviations in row order."""
+    @property
+    def C(self) -> F64:
+        """Output matrix (p x n): row ``i`` is ``e_j'`` of the state sensor ``i`` reads."""
+    @property
+    def R(self) -> F64:
+        """Measurement noise covariance ``diag(sigma^2)`` (p x p)."""
+    @property
+    def n_drones(self) -> int: ...
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def camera_carrier(self) -> Optional[int]:
+        """The drone carrying the ball camera, if any."""
+    def local(self, drone: int) -> "SensorSet":
+        """The sensors drone ``drone`` (1..n) owns (the camera if it carries it)."""
+    def subset(self, indices: Sequence[int]) -> "SensorSet":
+        """The sensors of the given row indices, in that order."""
+    def __len__(self) -> int: ...
+
+def observability_raw(sys: DiscreteSystem, sensors: SensorSet, horizon: int = 25) -> Dict[str, Any]:
+    """The report as a dict (use :func:`colift.observability`)."""
+
+def minimal_sensor_sets(
+    sys: DiscreteSystem, candidates: SensorSet, need: Literal["observable", "detectable"] = "observable"
+) -> List[SensorSet]:
+    """The minimal subsets of ``candidates`` (at most 20) that make the team observable or
+    detectable: each meets ``need`` and no proper subset does; by size, then in candidate
+    order."""
+
+class UpdateInfo:
+    """What one measurement update did."""
+
+    @property
+    def nis(self) -> float:
+        """Normalized innovation squared ``nu' S^-1 nu`` over the rows used."""
+    @property
+    def rows_used(self) -> int:
+        """Rows used (the NIS's degrees of freedom)."""
+    @property
+    def rows_rejected(self) -> int:
+        """Rows marked valid whose value was not finite, skipped."""
+
+class SteadyStateKalman:
+    """The steady-state Kalman filter of ``x[k+1] = A x + B u + w``, ``y = C x + v``
+    (``w ~ N(0, Q_w)``, ``C``, ``R`` from ``sensors``): the prior covariance ``P`` solves
+    ``P = A P A' - A P C' (C P C' + R)^-1 C P A' + Q_w`` (colift's DARE on the dual problem
+    ``(A', C', Q_w, R)``), the gain is ``L = P C' (C P C' + R)^-1``. python-control's
+    ``dlqe(A, I, C, Q_w, R)`` gives the same ``P`` and the predictor gain ``A L``. A sensor
+    set that is not detectable raises ``ColiftValueError`` (``.key == "sensors"``) naming
+    the unobservable directions; a detectable one is accepted (see ``unobservable``)."""
+
+    def __init__(self, sys: DiscreteSystem, sensors: SensorSet, Q_w: ArrayLike, x0: Optional[ArrayLike] = None) -> None: ...
+    @property
+    def L(self) -> F64:
+        """Gain ``P C' (C P C' + R)^-1`` (n x p)."""
+    @property
+    def P(self) -> F64:
+        """Steady-state prior covariance (before an update)."""
+    @property
+    def posterior_covariance(self) -> F64:
+        """``(I - L C) P`` (after an update)."""
+    @property
+    def innovation_covariance_inverse(self) -> F64:
+        """``(C P C' + R)^-1``."""
+    @property
+    def riccati_residual(self) -> float:
+        """Relative residual of the dual DARE."""
+    @property
+    def unobservable(self) -> Any:
+        """The unobservable (stable) part of the sensor set (:class:`colift.Unobservable`)."""
+    @property
+    def x(self) -> F64:
+        """Current estimate (a new array)."""
+    def predict(self, u: ArrayLike) -> None:
+        """``x = A x + B u`` (``u``: one finite entry per input)."""
+    def update(self, y: ArrayLike) -> UpdateInfo:
+        """``x += L (y - C x)``; a ``y`` holding a NaN leaves ``x`` unchanged (every row
+        rejected)."""
+
+class TimeVaryingKalman:
+    """The time-varying Kalman filter: ``predict(u)``: ``x = A x + B u``,
+    ``P = A P A' + Q_w``; ``update(y, valid)``: for each valid row ``i``,
+    ``s = c_i P c_i' + r_i``, ``k = P c_i' / s``, ``x += k (y_i - c_i x)``, ``P -= k k' s``
+    (the batch update, as ``R`` is diagonal). ``P0`` defaults to the identity."""
+
+    def __init__(
+        self,
+        sys: DiscreteSystem,
+        sensors: SensorSet,
+        Q_w: ArrayLike,
+        x0: Optional[ArrayLike] = None,
+        P0: Optional[ArrayLike] = None,
+    ) -> None: ...
+    @property
+    def x(self) -> F64:
+        """Current estimate (a new array)."""
+    @property
+    def P(self) -> F64:
+        """Current covariance (prior after ``predict``, posterior after ``update``)."""
+    @property
+    def unobservable(self) -> Any:
+        """The unobservable (stable) part of the sensor set (:class:`colift.Unobservable`)."""
+    def last_gain(self) -> Optional[F64]:
+        """The batch gain ``P C' (C P C' + R)^-1`` of the last update's prior."""
+    def predict(self, u: ArrayLike) -> None:
+        """Time update."""
+    def update(self, y: ArrayLike, valid: Optional[Sequence[bool]] = None) -> UpdateInfo:
+        """Measurement update with the rows where ``valid`` (every row when None); a valid
+        row whose ``y`` is NaN is skipped and counted in ``rows_rejected``."""

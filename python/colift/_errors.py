@@ -41,6 +41,10 @@ class ColiftError(Exception):
         self.value = value
         self.allowed = allowed
 
+    def __reduce__(self) -> Any:
+        # Pickled whole (a Dask task's error keeps .key, .value, .allowed on the client).
+        return (type(self), (self.message, self.key, self.value, self.allowed), self.__dict__)
+
 
 class ColiftValueError(ColiftError, ValueError):
     """Bad input: ``.key`` names what is at fault, ``.value`` what was given and

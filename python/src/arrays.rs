@@ -135,6 +135,19 @@ pub fn vector(
     len: Option<usize>,
     what: &str,
 ) -> PyResult<Vec<f64>> {
+    let v = vector_any(py, obj, key, len, what)?;
+    check_finite(py, key, v.iter().copied())?;
+    Ok(v)
+}
+
+/// [`vector`] that lets NaN and infinity through (a measurement that is missing).
+pub fn vector_any(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    key: &str,
+    len: Option<usize>,
+    what: &str,
+) -> PyResult<Vec<f64>> {
     let arr = as_f64(py, obj, key)?;
     let ro = arr.readonly();
     let view = ro.as_array();
@@ -166,7 +179,6 @@ pub fn vector(
             Some(&format!("shape ({want},)")),
         ));
     }
-    check_finite(py, key, view.iter().copied())?;
     Ok(view.iter().copied().collect())
 }
 

@@ -52,7 +52,8 @@ pub fn numerical_error(py: Python<'_>, message: impl Into<String>) -> PyErr {
     raise(py, "ColiftNumericalError", message.into(), None, None, None)
 }
 
-fn obj<'py, T: IntoPyObject<'py>>(py: Python<'py>, v: T) -> Option<PyObject> {
+/// `v` as a Python object (None if it cannot be converted).
+pub fn obj<'py, T: IntoPyObject<'py>>(py: Python<'py>, v: T) -> Option<PyObject> {
     v.into_pyobject(py)
         .ok()
         .map(|b| b.into_bound().into_any().unbind())

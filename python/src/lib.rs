@@ -4,8 +4,10 @@
 
 mod arrays;
 mod errors;
+mod estimate;
 mod linear;
 mod model;
+mod montecarlo;
 mod mpc;
 mod simulate;
 
@@ -31,6 +33,14 @@ fn _colift(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mpc::PyMpcBuilder>()?;
     m.add_class::<mpc::PyMpc>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate_raw, m)?)?;
+    m.add_function(wrap_pyfunction!(montecarlo::montecarlo_raw, m)?)?;
+    m.add("CAMPAIGNS", colift::campaign::builtin::names())?;
+    m.add_class::<estimate::PySensorSet>()?;
+    m.add_class::<estimate::PyUpdateInfo>()?;
+    m.add_class::<estimate::PySteadyStateKalman>()?;
+    m.add_class::<estimate::PyTimeVaryingKalman>()?;
+    m.add_function(wrap_pyfunction!(estimate::observability_raw, m)?)?;
+    m.add_function(wrap_pyfunction!(estimate::minimal_sensor_sets, m)?)?;
     m.add("BUILTINS", colift::scenario::BUILTINS.to_vec())?;
     Ok(())
 }

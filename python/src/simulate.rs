@@ -30,52 +30,118 @@ enum Source {
     },
 }
 
-/// A Python value as TOML (dicts, lists, tuples, str, bool, int, float, numpy scalars).
-fn to_toml(py: Python<'_>, v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
-    use pyo3::types::{PyBool, PyFloat, PyInt, PyString, PyTuple};
-    if let Ok(d) = v.downcast::<PyDict>() {
-        let mut t = toml::Table::new();
-        for (k, val) in d.iter() {
-            let name: String = k.extract().map_err(|_| {
-                errors::value_error(
-                    py,
-                    format!("scenario dict: key {k} at `{key}` is not a string"),
-                    Some(key),
-                    None,
-                    Some("string keys"),
-                )
-            })?;
-            let path = if key.is_empty() {
-                name.clone()
-            } else {
-                format!("{key}.{name}")
-            };
-            if val.is_none() {
-                continue; // None means "the default": leave the key out.
-            }
-            t.insert(name, to_toml(py, &val, &path)?);
+/// The string keys of a dict with their values, `None` values left out (`None` means "the
+/// default"), in the dict's order.
+fn entries<'py>(
+    py: Python<'py>,
+    d: &Bound<'py, PyDict>,
+    key: &str,
+) -> PyResult<Vec<(String, String, Bound<'py, PyAny>)>> {
+    let mut out = vec![];
+    for (k, val) in d.iter() {
+        let name: String = k.extract().map_err(|_| {
+            errors::value_error(
+                py,
+                format!("scenario dict: key {k} at `{key}` is not a string"),
+                Some(key),
+                None,
+                Some("string keys"),
+            )
+        })?;
+        if val.is_none() {
+            continue;
         }
-        return Ok(toml::Value::Table(t));
+        let path = if key.is_empty() {
+            name.clone()
+        } else {
+            format!("{key}.{name}")
+        };
+        out.push((name, path, val));
+    }
+    Ok(out)
+}
+
+/// A dict that is a section (a distribution, `{"dist": ..}`, is written inline, as
+/// scenario files write it).
+fn is_section(v: &Bound<'_, PyAny>) -> bool {
+    v.downcast::<PyDict>()
+        .is_ok_and(|d| !d.contains("dist").unwrap_or(false))
+}
+
+/// A list of sections (`[[runs]]`, `[[events]]`).
+fn sections<'py>(v: &Bound<'py, PyAny>) -> Option<Vec<Bound<'py, PyAny>>> {
+    use pyo3::types::PyTuple;
+    if !(v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>()) {
+        return None;
+    }
+    let items: Vec<Bound<'py, PyAny>> = v.try_iter().ok()?.collect::<PyResult<_>>().ok()?;
+    (!items.is_empty() && items.iter().all(is_section)).then_some(items)
+}
+
+/// A dict as a TOML table, in the dict's order: dicts are sub-tables, lists of dicts arrays
+/// of tables, the rest values.
+fn fill_table(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    key: &str,
+    table: &mut toml_edit::Table,
+) -> PyResult<()> {
+    for (name, path, val) in entries(py, d, key)? {
+        let item = if is_section(&val) {
+            let mut sub = toml_edit::Table::new();
+            fill_table(py, val.downcast::<PyDict>()?, &path, &mut sub)?;
+            toml_edit::Item::Table(sub)
+        } else if let Some(items) = sections(&val) {
+            let mut array = toml_edit::ArrayOfTables::new();
+            for (i, x) in items.iter().enumerate() {
+                let mut sub = toml_edit::Table::new();
+                fill_table(
+                    py,
+                    x.downcast::<PyDict>()?,
+                    &format!("{path}[{i}]"),
+                    &mut sub,
+                )?;
+                array.push(sub);
+            }
+            toml_edit::Item::ArrayOfTables(array)
+        } else {
+            toml_edit::Item::Value(to_toml(py, &val, &path)?)
+        };
+        table.insert(&name, item);
+    }
+    Ok(())
+}
+
+/// A Python value as a TOML value (dicts as inline tables, lists, tuples, str, bool, int,
+/// float, numpy scalars and arrays).
+fn to_toml(py: Python<'_>, v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml_edit::Value> {
+    use pyo3::types::{PyBool, PyFloat, PyInt, PyString, PyTuple};
+    use toml_edit::Value;
+    if let Ok(d) = v.downcast::<PyDict>() {
+        let mut t = toml_edit::InlineTable::new();
+        for (name, path, val) in entries(py, d, key)? {
+            t.insert(&name, to_toml(py, &val, &path)?);
+        }
+        return Ok(Value::InlineTable(t));
     }
     if v.is_instance_of::<PyBool>() {
-        return Ok(toml::Value::Boolean(v.extract()?));
+        return Ok(Value::from(v.extract::<bool>()?));
     }
     if v.is_instance_of::<PyInt>() {
-        return Ok(toml::Value::Integer(v.extract()?));
+        return Ok(Value::from(v.extract::<i64>()?));
     }
     if v.is_instance_of::<PyFloat>() {
-        return Ok(toml::Value::Float(v.extract()?));
+        return Ok(Value::from(v.extract::<f64>()?));
     }
     if v.is_instance_of::<PyString>() {
-        return Ok(toml::Value::String(v.extract()?));
+        return Ok(Value::from(v.extract::<String>()?));
     }
     if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
-        let items = v
-            .try_iter()?
-            .enumerate()
-            .map(|(i, x)| to_toml(py, &x?, &format!("{key}[{i}]")))
-            .collect::<PyResult<Vec<_>>>()?;
-        return Ok(toml::Value::Array(items));
+        let mut array = toml_edit::Array::new();
+        for (i, x) in v.try_iter()?.enumerate() {
+            array.push(to_toml(py, &x?, &format!("{key}[{i}]"))?);
+        }
+        return Ok(Value::Array(array));
     }
     // numpy scalars and arrays.
     if v.hasattr("tolist")? {
@@ -96,18 +162,17 @@ fn to_toml(py: Python<'_>, v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Va
     ))
 }
 
+/// A scenario dict as TOML text, in the dict's order (`None` values left out; the order
+/// matters to a campaign, which draws its parameters in the order given).
+pub fn dict_to_toml(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<String> {
+    let mut doc = toml_edit::DocumentMut::new();
+    fill_table(py, obj.downcast::<PyDict>()?, "", doc.as_table_mut())?;
+    Ok(doc.to_string())
+}
+
 fn source(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<Source> {
     if obj.downcast::<PyDict>().is_ok() {
-        let value = to_toml(py, obj, "")?;
-        let text = toml::to_string(&value).map_err(|e| {
-            errors::value_error(
-                py,
-                format!("scenario dict: cannot be written as TOML: {e}"),
-                None,
-                None,
-                None,
-            )
-        })?;
+        let text = dict_to_toml(py, obj)?;
         return Ok(Source::Text {
             name: "<dict>".into(),
             text,

@@ -1,0 +1,60 @@
+"""Speed of Monte Carlo campaigns from Python: ``colift.montecarlo`` on 1 and 2 threads and
+``colift.dask.montecarlo`` on a LocalCluster of 2 worker processes, in samples per second
+(wall time; the minimum of ``--repeat`` runs), with the tables checked identical.
+
+    python python/bench/montecarlo_speed.py [--campaign fig5-uncertain] [--samples 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import colift
+
+
+def best(f, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--campaign", default="fig5-uncertain")
+    ap.add_argument("--samples", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--no-dask", action="store_true")
+    a = ap.parse_args()
+    n = a.samples
+    t1, one = best(lambda: colift.montecarlo(a.campaign, n, seed=a.seed, jobs=1), a.repeat)
+    print(f"{a.campaign}, {n} samples x {len(one.runs)} runs")
+    print(f"colift.montecarlo jobs=1: {t1:.3f} s, {n / t1:.2f} samples/s")
+    t2, two = best(lambda: colift.montecarlo(a.campaign, n, seed=a.seed, jobs=2), a.repeat)
+    assert two.equals(one)
+    print(f"colift.montecarlo jobs=2: {t2:.3f} s, {n / t2:.2f} samples/s (identical table)")
+    if not a.no_dask:
+        from dask.distributed import Client, LocalCluster
+
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+            with Client(cluster) as client:
+                start = time.perf_counter() - t0
+                td, d = best(lambda: colift.dask.montecarlo(client, a.campaign, n, a.seed), a.repeat)
+        assert d.equals(one)
+        print(
+            f"colift.dask.montecarlo, LocalCluster of 2 processes: {td:.3f} s, {n / td:.2f} samples/s "
+            f"(identical table; the cluster took {start:.1f} s to start)"
+        )
+    print(f"load average: {' '.join(open('/proc/loadavg').read().split()[:3])}" if os.path.exists("/proc/loadavg") else "")
+
+
+if __name__ == "__main__":
+    import colift.dask  # noqa: F401
+
+    main()
