@@ -15,12 +15,15 @@ import colift
 
 
 def best(f, repeat):
-    times, out = [], None
+    """The least wall time of ``repeat`` calls, that call's CPU time (this process, every
+    thread), and the result."""
+    runs, out = [], None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = f()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        runs.append((time.perf_counter() - t0, time.process_time() - c0))
+    wall, cpu = min(runs)
+    return wall, cpu, out
 
 
 def main() -> None:
@@ -32,12 +35,14 @@ def main() -> None:
     ap.add_argument("--no-dask", action="store_true")
     a = ap.parse_args()
     n = a.samples
-    t1, one = best(lambda: colift.montecarlo(a.campaign, n, seed=a.seed, jobs=1), a.repeat)
+    t1, c1, one = best(lambda: colift.montecarlo(a.campaign, n, seed=a.seed, jobs=1), a.repeat)
     print(f"{a.campaign}, {n} samples x {len(one.runs)} runs")
-    print(f"colift.montecarlo jobs=1: {t1:.3f} s, {n / t1:.2f} samples/s")
-    t2, two = best(lambda: colift.montecarlo(a.campaign, n, seed=a.seed, jobs=2), a.repeat)
+    print(f"colift.montecarlo jobs=1: {t1:.3f} s wall, {n / t1:.2f} samples/s, {c1 / n:.3f} s CPU per sample")
+    t2, c2, two = best(lambda: colift.montecarlo(a.campaign, n, seed=a.seed, jobs=2), a.repeat)
     assert two.equals(one)
-    print(f"colift.montecarlo jobs=2: {t2:.3f} s, {n / t2:.2f} samples/s (identical table)")
+    print(
+        f"colift.montecarlo jobs=2: {t2:.3f} s wall, {n / t2:.2f} samples/s, {c2 / n:.3f} s CPU per sample (identical table)"
+    )
     if not a.no_dask:
         from dask.distributed import Client, LocalCluster
 
@@ -45,7 +50,7 @@ def main() -> None:
         with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
             with Client(cluster) as client:
                 start = time.perf_counter() - t0
-                td, d = best(lambda: colift.dask.montecarlo(client, a.campaign, n, a.seed), a.repeat)
+                td, _, d = best(lambda: colift.dask.montecarlo(client, a.campaign, n, a.seed), a.repeat)
         assert d.equals(one)
         print(
             f"colift.dask.montecarlo, LocalCluster of 2 processes: {td:.3f} s, {n / td:.2f} samples/s "

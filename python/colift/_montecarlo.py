@@ -62,6 +62,8 @@ class SampleTable:
     #: Column name -> array.
     columns: Dict[str, np.ndarray] = field(repr=False)
     description: str = field(default="", repr=False)
+    #: Half the beam length ``L`` of the nominal scenario, m.
+    half_length: float = field(default=1.0, repr=False)
 
     @property
     def header(self) -> List[str]:
@@ -267,4 +269,5 @@ def montecarlo(
         streams=raw["streams"],
         columns=columns,
         description=raw["description"],
+        half_length=raw["half_length"],
     )

@@ -32,7 +32,7 @@ On Kubernetes (``pip install dask-kubernetes``, the Dask operator installed in t
 cluster, workers from an image with ``colift`` installed)::
 
     from dask_kubernetes.operator import KubeCluster
-    cluster = KubeCluster(name="colift", image="registry.example/colift:0.1.0", n_workers=32)
+    cluster = KubeCluster(name="colift", image="<an image with colift installed>", n_workers=32)
     client = Client(cluster)
     table = colift.dask.montecarlo(client, "fig5-uncertain", samples=100_000, seed=1)
 
@@ -44,9 +44,8 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, List, Optional, Tuple
 
-from ._errors import ColiftValueError
 from ._montecarlo import MAX_SAMPLES, SampleTable, ScenarioLike, _int, montecarlo as _local
 
 __all__ = ["montecarlo", "chunks"]

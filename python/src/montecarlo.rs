@@ -257,6 +257,7 @@ pub fn montecarlo_raw<'py>(
     let d = PyDict::new(py);
     d.set_item("name", &campaign.scenario.name)?;
     d.set_item("description", &campaign.scenario.description)?;
+    d.set_item("half_length", campaign.scenario.params.half_length)?;
     d.set_item("seed", seed)?;
     d.set_item("samples", samples)?;
     d.set_item("start", start)?;

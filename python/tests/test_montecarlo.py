@@ -39,6 +39,21 @@ def test_equals_cli_samples_csv(cli_samples, table):
     assert table["run"].tolist() == ["mpc", "lqr"] * N
 
 
+def test_builtin_campaign_equals_cli_samples_csv(colift_cli, tmp_path):
+    # The flagship: fig5 on the exact plant, masses and cable drawn, Dryden turbulence in a
+    # crosswind, lagging lifts (two samples: the exact plant is slow in a debug binary).
+    out = tmp_path / "f5"
+    p = run_cli(colift_cli, "montecarlo", "fig5-uncertain", "--samples", "2", "--seed", "3", "--jobs", "2", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    header, rows = read_samples_csv(out / "samples.csv")
+    t = colift.montecarlo("fig5-uncertain", 2, seed=3, jobs=2)
+    assert t.header == header and t.runs == ["mpc", "lqr-sat"]
+    assert "air.turbulence" in t.streams
+    same_rows(t.csv_rows(), rows)
+    # The cable tensions are watched on the exact plant.
+    assert not np.isnan(t["min_cable_tension_n"]).any()
+
+
 def test_dataframe_equals_cli_csv(campaign_file, cli_samples, table, colift_cli, tmp_path):
     pd = pytest.importorskip("pandas")
     out = tmp_path / "o"
