@@ -46,7 +46,8 @@ import math
 import os
 from typing import Any, List, Optional, Tuple
 
-from ._montecarlo import MAX_SAMPLES, SampleTable, ScenarioLike, _int, montecarlo as _local
+from ._colift import BUILTINS
+from ._montecarlo import CAMPAIGNS, MAX_SAMPLES, SampleTable, ScenarioLike, _int, montecarlo as _local
 
 __all__ = ["montecarlo", "chunks"]
 
@@ -63,8 +64,8 @@ def _portable(scenario: ScenarioLike) -> ScenarioLike:
         path = os.fspath(scenario)
     elif isinstance(scenario, str) and "\n" not in scenario and "=" not in scenario:
         path = scenario
-        if not os.path.isfile(path):
-            return scenario  # a built-in name (or an error the local check reports)
+        if path in CAMPAIGNS or path in BUILTINS or not os.path.isfile(path):
+            return scenario  # a built-in name (as colift.montecarlo resolves it first)
     else:
         return scenario
     with open(path, encoding="utf-8") as f:

@@ -51,6 +51,14 @@ def test_two_worker_processes_equal_the_single_process_run(client, campaign_file
     assert part.csv_rows() == [r for r in want.csv_rows() if 2 <= r[0] < 7]
 
 
+def test_builtin_names_go_as_names(client, tmp_path, monkeypatch):
+    # A file named like a built-in does not shadow it (as in colift.montecarlo).
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig5").write_text("not a scenario")
+    got = colift.dask.montecarlo(client, "fig5", 2, 5, chunk=1)
+    assert got.equals(colift.montecarlo("fig5", 2, seed=5, jobs=1))
+
+
 def test_errors_are_raised_before_any_task(client):
     bad = CAMPAIGN.replace("low = 3.6, high = 4.4", "low = 4.4, high = 3.6")
     with pytest.raises(colift.ColiftValueError) as e:
