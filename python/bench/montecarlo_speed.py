@@ -47,7 +47,7 @@ def main() -> None:
         from dask.distributed import Client, LocalCluster
 
         t0 = time.perf_counter()
-        with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
             with Client(cluster) as client:
                 start = time.perf_counter() - t0
                 td, _, d = best(lambda: colift.dask.montecarlo(client, a.campaign, n, a.seed), a.repeat)

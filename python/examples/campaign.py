@@ -53,7 +53,7 @@ def main() -> None:
 
         import colift.dask
 
-        with LocalCluster(n_workers=a.dask, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        with LocalCluster(n_workers=a.dask, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
             with Client(cluster) as client:
                 table = colift.dask.montecarlo(client, a.scenario, a.samples, a.seed)
         where = f"a Dask LocalCluster of {a.dask} processes"
