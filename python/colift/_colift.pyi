@@ -327,6 +327,7 @@ def montecarlo_raw(
     start: int = 0,
     stop: Optional[int] = None,
     allow_large: bool = False,
+    series: bool = False,
 ) -> Dict[str, Any]:
     """The campaign's rows as columns (use :func:`colift.montecarlo`)."""
 

@@ -22,7 +22,7 @@ import numpy as np
 from . import _colift
 from ._errors import ColiftValueError
 
-__all__ = ["montecarlo", "SampleTable", "CAMPAIGNS"]
+__all__ = ["montecarlo", "SampleTable", "CAMPAIGNS", "SERIES_SAMPLES"]
 
 #: Names of the built-in campaigns (``colift montecarlo --help`` lists the same).
 CAMPAIGNS: List[str] = list(_colift.CAMPAIGNS)
@@ -64,6 +64,24 @@ class SampleTable:
     description: str = field(default="", repr=False)
     #: Half the beam length ``L`` of the nominal scenario, m.
     half_length: float = field(default=1.0, repr=False)
+    #: With ``series=True``: the time series of the samples below :data:`SERIES_SAMPLES`
+    #: (the CLI's ``series.csv``): ``sample``, ``run``, ``k``, ``t`` (s), ``x``,
+    #: ``z1``, .., ``zn`` (m), one row per sample, run and control step.
+    series: Optional[Dict[str, np.ndarray]] = field(default=None, repr=False)
+
+    def series_dataframe(self) -> "Any":
+        """:attr:`series` as a pandas DataFrame with ``series.csv``'s columns (needs pandas
+        and ``series=True``)."""
+        if self.series is None:
+            raise ColiftValueError(
+                "no time series: run the campaign with series=True",
+                key="series",
+                value=None,
+                allowed="a table of montecarlo(..., series=True)",
+            )
+        import pandas as pd
+
+        return pd.DataFrame(self.series)
 
     @property
     def header(self) -> List[str]:
@@ -102,7 +120,11 @@ class SampleTable:
     def _select(self, keep: np.ndarray, **changes: Any) -> "SampleTable":
         cols = {k: v[keep] for k, v in self.columns.items()}
         fields = {f: getattr(self, f) for f in self.__dataclass_fields__}
-        fields.update(changes, columns=cols)
+        series = self.series
+        if series is not None and "runs" in changes:
+            k = np.isin(series["run"], changes["runs"])
+            series = {n: v[k] for n, v in series.items()}
+        fields.update(changes, columns=cols, series=series)
         return SampleTable(**fields)
 
     def csv_rows(self) -> List[List[Any]]:
@@ -186,8 +208,11 @@ class SampleTable:
                     allowed="adjacent ranges in increasing order",
                 )
         cols = {n: np.concatenate([t.columns[n] for t in tables]) for n in first.header}
+        series = None
+        if all(t.series is not None for t in tables):
+            series = {n: np.concatenate([t.series[n] for t in tables]) for n in first.series}
         fields = {f: getattr(first, f) for f in first.__dataclass_fields__}
-        fields.update(start=first.start, stop=tables[-1].stop, columns=cols)
+        fields.update(start=first.start, stop=tables[-1].stop, columns=cols, series=series)
         return SampleTable(**fields)
 
 
@@ -213,6 +238,9 @@ def _int(name: str, v: Any, low: int, high: int) -> int:
 #: Most samples of one campaign.
 MAX_SAMPLES = 1 << 40
 
+#: Samples whose time series ``series=True`` keeps (the first ones, as the CLI).
+SERIES_SAMPLES = 200
+
 
 def montecarlo(
     scenario: ScenarioLike,
@@ -223,6 +251,7 @@ def montecarlo(
     start: int = 0,
     stop: Optional[int] = None,
     allow_large: bool = False,
+    series: bool = False,
 ) -> SampleTable:
     """Run samples ``start..stop`` (default ``0..samples``) of a Monte Carlo campaign, as
     ``colift montecarlo SCENARIO --samples N --seed S --jobs J`` does, and return the
@@ -235,7 +264,9 @@ def montecarlo(
     same keys (a distribution is a dict, ``{"dist": "uniform", "low": 9, "high": 11}``).
     ``jobs`` worker threads (default: the cores available); the table is the same for any
     ``jobs`` and any split into ranges. ``allow_large`` lifts the work limits (the CLI's
-    ``--allow-large``). The samples run with the GIL released; Ctrl-C stops the campaign
+    ``--allow-large``). ``series=True`` also keeps the time series (ball and altitudes at
+    every step) of the samples below :data:`SERIES_SAMPLES`, as the CLI's ``series.csv``
+    (:attr:`SampleTable.series`). The samples run with the GIL released; Ctrl-C stops the campaign
     between samples (``KeyboardInterrupt``).
 
     Raises :class:`ColiftValueError` for a bad argument or a scenario that does not validate
@@ -250,8 +281,19 @@ def montecarlo(
     if jobs is not None:
         jobs = _int("jobs", jobs, 1, 1024)
     raw = _colift.montecarlo_raw(
-        scenario, samples, seed=seed, jobs=jobs, start=start, stop=stop, allow_large=bool(allow_large)
+        scenario,
+        samples,
+        seed=seed,
+        jobs=jobs,
+        start=start,
+        stop=stop,
+        allow_large=bool(allow_large),
+        series=bool(series),
     )
+    ser = raw.get("series")
+    if ser is not None:
+        ser = dict(ser)
+        ser["run"] = np.array(ser["run"], dtype=object)
     columns: Dict[str, np.ndarray] = {"sample": raw["sample"], "run": np.array(raw["run"], dtype=object)}
     columns.update(raw["param_columns"])
     columns.update(raw["metric_columns"])
@@ -270,4 +312,5 @@ def montecarlo(
         columns=columns,
         description=raw["description"],
         half_length=raw["half_length"],
+        series=ser,
     )

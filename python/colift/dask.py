@@ -83,11 +83,13 @@ def montecarlo(
     stop: Optional[int] = None,
     jobs: int = 1,
     allow_large: bool = False,
+    series: bool = False,
 ) -> SampleTable:
     """Samples ``start..stop`` (default ``0..samples``) of a campaign on the Dask cluster
     of ``client`` (a ``distributed.Client``), in tasks of ``chunk`` samples (default: about
     four tasks per worker), each :func:`colift.montecarlo` of its range with ``jobs``
-    threads; the tables are gathered and concatenated in index order.
+    threads; the tables are gathered and concatenated in index order (``series=True``: the
+    time series too, as :func:`colift.montecarlo`).
 
     The arguments are checked here first (an empty range runs nothing but resolves the
     scenario and builds its controllers), so a bad scenario raises
@@ -111,7 +113,9 @@ def montecarlo(
     portable = _portable(scenario)
     ranges = chunks(start, stop, chunk)
     if not ranges:
-        return _local(portable, samples, seed=seed, jobs=1, start=start, stop=stop, allow_large=allow_large)
+        return _local(
+            portable, samples, seed=seed, jobs=1, start=start, stop=stop, allow_large=allow_large, series=series
+        )
     futures = [
         client.submit(
             _local,
@@ -122,6 +126,7 @@ def montecarlo(
             start=a,
             stop=b,
             allow_large=allow_large,
+            series=series,
             key=f"colift-montecarlo-{seed}-{a}-{b}-{_token(portable, samples)}",
             pure=False,
         )

@@ -10,11 +10,14 @@
 //! documentation lists its random streams), so any split of a range gives the same rows.
 
 use crate::errors;
-use colift::campaign::{builtin as campaign_builtin, Campaign, CampaignError, RunOptions, METRICS};
+use colift::campaign::{
+    builtin as campaign_builtin, Campaign, CampaignError, RunOptions, METRICS, SERIES_SAMPLES,
+};
 use colift::scenario::{
     self, builtin as scenario_builtin, parse_uncertain, LoadError, ScenarioError, ScenarioFile,
     Uncertainty, WorkLimits, ALLOW_LARGE_OPTION, MAX_INTEGRATION_STEPS,
 };
+use colift::sim::SampleClock;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -132,12 +135,18 @@ struct Columns {
     params: Vec<Vec<f64>>,
     metrics: Vec<Vec<f64>>,
     stop: Vec<Option<String>>,
+    // The kept time series (as `series.csv`): sample, run, k, t, then x, z1, .., zn.
+    s_sample: Vec<i64>,
+    s_run: Vec<String>,
+    s_k: Vec<i64>,
+    s_t: Vec<f64>,
+    s_values: Vec<Vec<f64>>,
 }
 
 /// Runs samples `start..stop` of a campaign of `samples`; returns a dict (see
 /// `colift._montecarlo`).
 #[pyfunction]
-#[pyo3(signature = (scenario, samples, *, seed = 1, jobs = None, start = 0, stop = None, allow_large = false))]
+#[pyo3(signature = (scenario, samples, *, seed = 1, jobs = None, start = 0, stop = None, allow_large = false, series = false))]
 #[allow(clippy::too_many_arguments)]
 pub fn montecarlo_raw<'py>(
     py: Python<'py>,
@@ -148,6 +157,7 @@ pub fn montecarlo_raw<'py>(
     start: u64,
     stop: Option<u64>,
     allow_large: bool,
+    series: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     if samples == 0 || samples > MAX_SAMPLES {
         return Err(bad_int(
@@ -207,17 +217,26 @@ pub fn montecarlo_raw<'py>(
         ));
     }
     let np = campaign.uncertainty.params.len();
+    let n_drones = campaign.scenario.params.n_drones();
     let mut cols = Columns {
         params: vec![vec![]; np],
         metrics: vec![vec![]; METRICS.len()],
+        s_values: vec![vec![]; 1 + n_drones],
         ..Columns::default()
     };
     let options = RunOptions {
         jobs,
-        // The time series are not returned: keep none.
-        series_below: 0,
+        // The time series of the first SERIES_SAMPLES samples, as the CLI keeps them.
+        series_below: if series { SERIES_SAMPLES } else { 0 },
         ..RunOptions::default()
     };
+    let labels: Vec<String> = campaign
+        .scenario
+        .runs
+        .iter()
+        .map(|r| r.label.clone())
+        .collect();
+    let clock = SampleClock::new(campaign.scenario.ts);
     let mut interrupted: Option<PyErr> = None;
     let outcome = py.allow_threads(|| {
         campaign.run(start..stop, &options, &mut |r| {
@@ -237,6 +256,15 @@ pub fn montecarlo_raw<'py>(
                     c.push(v.unwrap_or(f64::NAN));
                 }
                 cols.stop.push(row.stop);
+            }
+            for p in r.series {
+                cols.s_sample.push(p.sample as i64);
+                cols.s_run.push(labels[p.run].clone());
+                cols.s_k.push(p.k as i64);
+                cols.s_t.push(clock.time(p.k as usize));
+                for (c, v) in cols.s_values.iter_mut().zip(&p.values) {
+                    c.push(*v);
+                }
             }
             Ok(())
         })
@@ -262,15 +290,7 @@ pub fn montecarlo_raw<'py>(
     d.set_item("samples", samples)?;
     d.set_item("start", start)?;
     d.set_item("stop", stop)?;
-    d.set_item(
-        "runs",
-        campaign
-            .scenario
-            .runs
-            .iter()
-            .map(|r| r.label.clone())
-            .collect::<Vec<_>>(),
-    )?;
+    d.set_item("runs", &labels)?;
     d.set_item("parameters", &keys)?;
     d.set_item(
         "metrics",
@@ -294,5 +314,18 @@ pub fn montecarlo_raw<'py>(
     }
     d.set_item("metric_columns", metrics)?;
     d.set_item("stop_reason", cols.stop)?;
+    if series {
+        let sd = PyDict::new(py);
+        sd.set_item("sample", PyArray1::from_vec(py, cols.s_sample))?;
+        sd.set_item("run", cols.s_run)?;
+        sd.set_item("k", PyArray1::from_vec(py, cols.s_k))?;
+        sd.set_item("t", PyArray1::from_vec(py, cols.s_t))?;
+        let names = std::iter::once("x".to_string()).chain((1..=n_drones).map(|i| format!("z{i}")));
+        for (name, c) in names.zip(cols.s_values) {
+            sd.set_item(name, PyArray1::from_vec(py, c))?;
+        }
+        d.set_item("series", sd)?;
+        d.set_item("series_below", SERIES_SAMPLES)?;
+    }
     Ok(d)
 }

@@ -117,10 +117,16 @@ def campaign_file(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def cli_samples(colift_cli, campaign_file, tmp_path_factory):
+def cli_campaign(colift_cli, campaign_file, tmp_path_factory) -> Path:
+    """The CLI's campaign folder of the small campaign (N samples, seed SEED, 2 jobs)."""
     out = tmp_path_factory.mktemp("cli-mc") / "out"
     p = run_cli(
         colift_cli, "montecarlo", str(campaign_file), "--samples", str(N), "--seed", str(SEED), "--jobs", "2", "--out", str(out)
     )
     assert p.returncode == 0, p.stderr
-    return read_samples_csv(out / "samples.csv")
+    return out
+
+
+@pytest.fixture(scope="session")
+def cli_samples(cli_campaign):
+    return read_samples_csv(cli_campaign / "samples.csv")

@@ -54,6 +54,26 @@ def test_builtin_campaign_equals_cli_samples_csv(colift_cli, tmp_path):
     assert not np.isnan(t["min_cable_tension_n"]).any()
 
 
+def test_series_equal_cli_series_csv(campaign_file, cli_campaign):
+    t = colift.montecarlo(campaign_file, N, seed=SEED, jobs=2, series=True)
+    header, rows = read_samples_csv(cli_campaign / "series.csv")
+    assert list(t.series) == header == ["sample", "run", "k", "t", "x", "z1", "z2"]
+    got = [[t.series[c][j] for c in header] for j in range(len(t.series["k"]))]
+    got = [[int(r[0]), r[1], int(r[2]), *map(float, r[3:])] for r in got]
+    assert len(got) == len(rows) >= N * 2 * 20
+    same_rows(got, rows)
+    # Split ranges concatenate their series too; a run's table keeps its own series.
+    parts = [colift.montecarlo(campaign_file, N, seed=SEED, start=a, stop=b, series=True) for a, b in [(0, 4), (4, N)]]
+    merged = colift.SampleTable.concat(parts)
+    for c in header:
+        assert list(merged.series[c]) == list(t.series[c]), c
+    assert set(t.run("lqr").series["run"]) == {"lqr"}
+    df = t.series_dataframe()
+    assert list(df.columns) == header and len(df) == len(rows)
+    with pytest.raises(colift.ColiftValueError):
+        colift.montecarlo(campaign_file, 2).series_dataframe()
+
+
 def test_dataframe_equals_cli_csv(campaign_file, cli_samples, table, colift_cli, tmp_path):
     pd = pytest.importorskip("pandas")
     out = tmp_path / "o"
