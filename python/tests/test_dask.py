@@ -49,6 +49,12 @@ def test_two_worker_processes_equal_the_single_process_run(client, campaign_file
     # Default chunking and a sub-range give the same rows.
     part = colift.dask.montecarlo(client, CAMPAIGN, N, SEED, start=2, stop=7)
     assert part.csv_rows() == [r for r in want.csv_rows() if 2 <= r[0] < 7]
+    # The time series too.
+    with_series = colift.dask.montecarlo(client, campaign_file, N, SEED, chunk=4, series=True)
+    local = colift.montecarlo(campaign_file, N, seed=SEED, series=True)
+    assert with_series.equals(local)
+    for c in local.series:
+        assert list(with_series.series[c]) == list(local.series[c]), c
 
 
 def test_builtin_names_go_as_names(client, tmp_path, monkeypatch):
