@@ -5,6 +5,7 @@
 //! cargo bench --bench steps -- callgrind          the steps for benches/callgrind.sh (per-step
 //!                                                 instruction counts under valgrind)
 //! cargo bench --bench steps -- setup              Mpc::new time against the horizon
+//! cargo bench --bench steps -- drones [REPEAT]    per-step wall times against the team size
 //! cargo bench --bench steps -- export DIR         the 250 fig5 QPs as qp::QpFile JSON with
 //!                                                 colift's U_0 (for benches/daqp/run.sh)
 //! ```
@@ -14,8 +15,9 @@
 
 use colift::control::{dlqr, Controller, InputBounds, LqrController, Mpc, MpcSettings};
 use colift::lti::c2d;
-use colift::model::{paper_linear, Params, StateLayout};
+use colift::model::{paper_linear, Ball, Multibody, Params, Quantity, StateLayout, Variant};
 use colift::scenario::{builtin, PlantKind};
+use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -66,6 +68,46 @@ fn fig5_one_lqr_step(c: &mut dyn Controller, x: &[f64], r: &[f64], u: &mut [f64]
     black_box(info.iterations)
 }
 
+/// The MPC of `n` drones on the exact model's linearization (`2 (1 + 2n)` states, `n`
+/// inputs, N = 12, soft ball bound) and the states of its closed-loop run from all drones
+/// 2.5 m above their references with the ball at 0.5 m (as `benches/mpc.rs`'s `drones`).
+fn team(n: usize) -> (Mpc, States) {
+    let mut p = Params::study();
+    p.m_drones = vec![10.0; n];
+    let layout = StateLayout::new(n);
+    let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    let full = model.linearize().unwrap().full;
+    let sys = c2d(&full, 0.2).unwrap();
+    let settings = MpcSettings::study(layout, p.half_length);
+    let mut m = Mpc::new("mpc", &sys, &InputBounds::study(n), settings).unwrap();
+    let mut plant = LinearPlant::new("exact-linear", &full, 0.2, 1).unwrap();
+    let (mut x0, mut r) = (vec![0.0; layout.n_states()], vec![0.0; layout.n_states()]);
+    x0[layout.position(Quantity::BallPosition)] = 0.5;
+    for i in 0..n {
+        x0[layout.position(Quantity::Altitude(i))] = 4.5;
+        r[layout.position(Quantity::Altitude(i))] = 2.0;
+    }
+    let ball = BallBound {
+        index: layout.position(Quantity::BallPosition),
+        half_length: p.half_length,
+    };
+    let setup = Setup {
+        ts: 0.2,
+        duration: 30.0,
+        x0: &x0,
+        x_ref: &r,
+        events: &[],
+        ball,
+    };
+    let run = Simulator::new(&mut plant, &mut m, setup).unwrap().run();
+    let states = run
+        .samples
+        .iter()
+        .map(|s| (s.x.clone(), s.x_ref.clone()))
+        .collect();
+    (m, states)
+}
+
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let i = ((sorted.len() - 1) as f64 * q).round() as usize;
     sorted[i]
@@ -73,14 +115,15 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// Per-step wall time (ns): each step's median over `repeat` passes of the whole run, then
 /// median, p99 and worst over the steps, and the cold first step.
-fn times(c: &mut dyn Controller, states: &States, repeat: usize) -> [f64; 4] {
-    let mut u = [0.0; 2];
+fn times(c: &mut dyn Controller, states: &States, nu: usize, repeat: usize) -> [f64; 4] {
+    let mut u = vec![0.0; nu];
+    let u = &mut u[..];
     let mut per_step = vec![Vec::with_capacity(repeat); states.len()];
     for _ in 0..repeat {
         c.reset();
         for (k, (x, r)) in states.iter().enumerate() {
             let t = Instant::now();
-            black_box(c.step(black_box(x), black_box(r), &mut u));
+            black_box(c.step(black_box(x), black_box(r), u));
             per_step[k].push(t.elapsed().as_nanos() as f64);
         }
     }
@@ -124,12 +167,23 @@ fn main() {
         "times" => {
             let repeat = args.get(1).map_or(200, |s| s.parse().unwrap());
             println!("per-step ns over {repeat} passes: median p99 worst cold");
-            let [a, b, c, d] = times(&mut lqr(), &states, repeat);
+            let [a, b, c, d] = times(&mut lqr(), &states, 2, repeat);
             println!("lqr        {a:8.0} {b:8.0} {c:8.0} {d:8.0}");
             for n in [12, 6, 25, 50, 100, 200] {
                 let rep = if n >= 100 { repeat / 4 } else { repeat }.max(3);
-                let [a, b, c, d] = times(&mut mpc(n), &states, rep);
+                let [a, b, c, d] = times(&mut mpc(n), &states, 2, rep);
                 println!("mpc N={n:<4} {a:8.0} {b:8.0} {c:8.0} {d:8.0}");
+            }
+        }
+        "drones" => {
+            let repeat = args.get(1).map_or(50, |s| s.parse().unwrap());
+            println!("per-step ns over {repeat} passes (N = 12): median p99 worst cold; Mpc::new");
+            for n in [2, 3, 4, 6, 8, 12, 16] {
+                let t = Instant::now();
+                let (mut m, states) = team(n);
+                let built = t.elapsed().as_secs_f64();
+                let [a, b, c, d] = times(&mut m, &states, n, repeat);
+                println!("drones {n:<3} {a:8.0} {b:8.0} {c:8.0} {d:8.0}  (set-up and run {:.1} ms)", built * 1e3);
             }
         }
         "setup" => {
@@ -161,7 +215,7 @@ fn main() {
             eprintln!("{} QPs written to {}", states.len(), dir.display());
         }
         other => {
-            eprintln!("unknown mode {other}: times | callgrind | setup | export DIR");
+            eprintln!("unknown mode {other}: times | drones | callgrind | setup | export DIR");
             std::process::exit(2);
         }
     }

@@ -3,6 +3,10 @@
  * bounds, daqp_update_ldp, daqp_solve), and prints median and worst time per step (each
  * step's median over the passes; the first step of a pass is solved cold) and the largest
  * |z_0 - z_0 colift| (z_0 = the first input's pre-stabilized part, so this is |U_0 - U_0|).
+ * The soft rows' weights are given per row with daqp_set_soft_weights, which takes them in
+ * the scale of the original problem (settings.w_soft and settings.rho_soft are in DAQP's
+ * normalized formulation, each row divided by its norm, so a uniform w_soft there is a
+ * different L1 weight on every row: the 50 N mismatch of the first version).
  * Usage: harness FILE PASSES PRIMAL_TOL RHO_SOFT */
 #include "api.h"
 #include "utils.h"
@@ -51,10 +55,13 @@ int main(int argc, char **argv) {
   double *f = malloc(sizeof(double) * n), *bu = malloc(sizeof(double) * m);
   double *bl = malloc(sizeof(double) * m);
   int *sense = calloc(m, sizeof(int));
-  double soft_w = 0;
+  /* Per-row soft weights in the original scale: w s + s^2 / (2 rho) per violated side (DAQP's
+   * rho is a reciprocal weight: a large rho is nearly the exact L1 penalty colift solves). */
+  double *wu = calloc(m, sizeof(double)), *rhou = calloc(m, sizeof(double));
+  double rho = atof(argv[4]);
   for (int i = 0; i < m; i++) {
     bl[i] = -DAQP_INF;
-    if (isfinite(w[i])) { sense[i] = DAQP_SOFT; soft_w = w[i]; }
+    if (isfinite(w[i])) { sense[i] = DAQP_SOFT; wu[i] = w[i]; rhou[i] = rho; }
   }
   double *t = malloc(sizeof(double) * steps * passes);
   double worst_dz = 0;
@@ -68,12 +75,14 @@ int main(int argc, char **argv) {
     DAQPSettings s;
     daqp_default_settings(&s);
     s.primal_tol = atof(argv[3]);
-    s.rho_soft = atof(argv[4]);
-    s.w_soft = soft_w; /* the L1 weight of every soft row (one value in fig5) */
     DAQPWorkspace work;
     memset(&work, 0, sizeof work);
     work.settings = &s;
     if (setup_daqp(&qp, &work, NULL) < 0) { fprintf(stderr, "setup failed\n"); return 1; }
+    if (!daqp_set_soft_weights(&work, rhou, rhou, wu, wu)) {
+      fprintf(stderr, "DAQP built without individual soft weights\n");
+      return 1;
+    }
     DAQPResult res;
     double *x = malloc(sizeof(double) * n), *lam = malloc(sizeof(double) * m);
     res.x = x; res.lam = lam;

@@ -34,9 +34,12 @@ echo "DAQP: $(cat "$work/src/VERSION")"
   -lm -o "$work/harness" || skip "DAQP did not build"
 (cd "$root" && cargo bench --bench steps -- export "$work/qps" >/dev/null)
 python3 "$here/convert.py" "$work/qps" "$work/qps.bin" 2
-# DAQP's defaults with the soft rows' L1 weight; rho_soft is DAQP's *reciprocal* quadratic
-# weight (s^2 / (2 rho)), large so that the soft rows are the exact L1 penalty colift solves.
-"$work/harness" "$work/qps.bin" "$passes" 1e-6 1e12
-"$work/harness" "$work/qps.bin" "$passes" 1e-10 1e12
+# The soft rows' L1 weight per row (daqp_set_soft_weights, original scale) and DAQP's
+# reciprocal quadratic weight rho (s^2 / (2 rho)): U_0 moves as 1/rho (measured: 2e-4 N at
+# rho = 1e2, 2e-6 at 1e4, 2e-8 at 1e6), and at 1e8 and above DAQP's dual loses its accuracy
+# (1.4 N at 1e8, 30 N at 1e12), so 1e5 and 1e6 pose colift's exact L1 problem to 1e-6.
+"$work/harness" "$work/qps.bin" "$passes" 1e-6 1e5
+"$work/harness" "$work/qps.bin" "$passes" 1e-10 1e5
+"$work/harness" "$work/qps.bin" "$passes" 1e-10 1e6
 echo "colift on the same steps (the whole Controller::step):"
 (cd "$root" && cargo bench --bench steps -- times "$passes" >"$work/colift-times.txt") && head -3 "$work/colift-times.txt"
