@@ -471,15 +471,15 @@ impl Cost {
                 let qk = if k == n { &design.qn } else { q };
                 let ek = &pred.sx[k] - &pred.ref_sel;
                 let sq = pred.sv[k].transpose() * qk;
-                h.view_mut((0, 0), (nv, nv))
-                    .add_assign(&(&sq * &pred.sv[k] * 2.0));
+                // X_k depends on v_0..v_{k-1} only.
+                add_twice_product(&mut h, &sq, &pred.sv[k], k * nu);
                 f.view_mut((0, 0), (nv, np)).add_assign(&(&sq * &ek * 2.0));
                 add_constant(&widen(&ek, None), qk);
             }
             if k < n {
                 let ur = pred.uv[k].transpose() * r;
-                h.view_mut((0, 0), (nv, nv))
-                    .add_assign(&(&ur * &pred.uv[k] * 2.0));
+                // U_k depends on v_0..v_k only.
+                add_twice_product(&mut h, &ur, &pred.uv[k], (k + 1) * nu);
                 f.view_mut((0, 0), (nv, np))
                     .add_assign(&(&ur * &pred.ux[k] * 2.0));
                 fq.view_mut((0, 0), (nv, nu)).add_assign(&(&ur * -2.0));
@@ -515,6 +515,33 @@ impl Cost {
     }
 }
 
+/// nalgebra's product runs matrixmultiply when the result and the inner dimension all exceed
+/// 5, its own loops otherwise: each entry is the same sum in the same order within one
+/// path, but the paths round differently.
+fn same_product_path(rows: usize, cols: usize, inner: usize, rows2: usize, cols2: usize) -> bool {
+    let fast = |r: usize, c: usize| r > 5 && c > 5 && inner > 5;
+    fast(rows, cols) == fast(rows2, cols2)
+}
+
+/// `h[..n, ..n] += (a b) 2` for `a` (`n x k`) and `b` (`k x n`) whose rows and columns from
+/// `c` on are zero: only the leading `c x c` block is formed, bit for bit the same entries
+/// (the same sums in the same order; the rest of the product is exactly zero) unless that
+/// would change nalgebra's product path, which rounds differently.
+fn add_twice_product(h: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>, c: usize) {
+    let (n, k) = a.shape();
+    let c = if same_product_path(n, n, k, c, c) {
+        c.min(n)
+    } else {
+        n
+    };
+    let p = a.rows(0, c) * b.columns(0, c);
+    for j in 0..c {
+        for i in 0..c {
+            h[(i, j)] += p[(i, j)] * 2.0;
+        }
+    }
+}
+
 /// The dual the solver sees, `min 1/2 lambda' D lambda + d' lambda, 0 <= lambda <= w`:
 ///
 /// ```text
@@ -533,17 +560,75 @@ pub(super) struct Dual {
     pub hinv_fc: DVector<Real>,
 }
 
+/// The rows of `g` up to sign: `g_i = sign_i g_{rep_i}` exactly (bit for bit), with the
+/// representatives `distinct` in first-seen order. The two sides of a bound are such a pair
+/// (`a' z <= hi`, `-a' z <= -lo`), so most MPC rows come twice.
+struct DistinctRows {
+    distinct: Vec<usize>,
+    rep: Vec<usize>,
+    sign: Vec<Real>,
+}
+
+impl DistinctRows {
+    fn new(g: &DMatrix<Real>) -> Self {
+        let (m, n) = g.shape();
+        let mut seen: HashMap<Vec<u64>, usize> = HashMap::with_capacity(m);
+        let (mut distinct, mut norm, mut rep, mut sign) =
+            (vec![], vec![], vec![0; m], vec![1.0; m]);
+        for i in 0..m {
+            // The sign that makes the first nonzero entry positive: rows equal after it are
+            // equal up to sign, `s_i g_i = s_r g_r`, so `g_i = s_i s_r g_r`.
+            let s = match (0..n).map(|c| g[(i, c)]).find(|&v| v != 0.0) {
+                Some(v) if v < 0.0 => -1.0,
+                _ => 1.0,
+            };
+            let key: Vec<u64> = (0..n).map(|c| (s * g[(i, c)]).to_bits()).collect();
+            let r = *seen.entry(key).or_insert_with(|| {
+                distinct.push(i);
+                norm.push(s);
+                distinct.len() - 1
+            });
+            (rep[i], sign[i]) = (r, s * norm[r]);
+        }
+        DistinctRows {
+            distinct,
+            rep,
+            sign,
+        }
+    }
+}
+
 impl Dual {
+    /// Forms the dual on the distinct rows of `G` only and expands by sign: a row and its
+    /// negation give negated products, bit for bit (IEEE rounding is symmetric in sign, and
+    /// each entry is the same sum in the same order), so `D`, `H^-1 G'` and `E` are exactly
+    /// those of the full product at a quarter of the work for `D` and half for the rest.
     pub fn new(cost: &Cost, rows: &ConstraintRows) -> Result<Self, MpcError> {
         let chol = cost.h.clone().cholesky().ok_or(MpcError::Hessian)?;
         let g = &rows.g;
-        let hinv_gt = chol.solve(&g.transpose());
+        let (m, nz) = g.shape();
+        let mut dr = DistinctRows::new(g);
+        if !same_product_path(m, m, nz, dr.distinct.len(), dr.distinct.len()) {
+            dr = DistinctRows {
+                distinct: (0..m).collect(),
+                rep: (0..m).collect(),
+                sign: vec![1.0; m],
+            };
+        }
+        let gd = g.select_rows(&dr.distinct);
+        let hinv_gdt = chol.solve(&gd.transpose());
         let hinv_f = chol.solve(&cost.f);
         let hinv_fc = chol.solve(&cost.fc);
         let hinv_fq = chol.solve(&cost.fq);
-        let dmat = g * &hinv_gt;
-        let dmat = (&dmat + dmat.transpose()) * 0.5;
-        let e = &rows.hx + g * &hinv_f;
+        let dd = &gd * &hinv_gdt;
+        let dd = (&dd + dd.transpose()) * 0.5;
+        let (rep, sign) = (&dr.rep, &dr.sign);
+        let dmat = DMatrix::from_fn(m, m, |i, j| sign[i] * sign[j] * dd[(rep[i], rep[j])]);
+        let hinv_gt = DMatrix::from_fn(g.ncols(), m, |r, j| sign[j] * hinv_gdt[(r, rep[j])]);
+        let gd_hinv_f = &gd * &hinv_f;
+        let e = DMatrix::from_fn(m, cost.f.ncols(), |i, c| {
+            rows.hx[(i, c)] + sign[i] * gd_hinv_f[(rep[i], c)]
+        });
         let d0 = &rows.h0 + g * &hinv_fc;
         let eq = &rows.hq + g * &hinv_fq;
         Ok(Dual {
