@@ -117,17 +117,21 @@ fn dot4_matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
     }
 }
 
-/// Rows `r0..r0 + B` of `y += A x`, each as [`super::dot`] sums it.
+/// Rows `r0..r0 + B` of `y += A x`, each as [`super::dot`] sums it. The columns are taken
+/// four at a time from `chunks_exact` slices, so the loop carries no index arithmetic or
+/// bounds checks beyond one per column (the same operations in the same order as before).
 #[inline(always)]
 fn dot4_block<const B: usize>(a: &[Real], x: &[Real], y: &mut [Real], r0: usize) {
     let n = y.len();
     let mut acc = [[0.0; B]; 4];
     let chunks = x.len() / 4;
-    for c in 0..chunks {
+    for (quad, xq) in a[..4 * chunks * n]
+        .chunks_exact(4 * n)
+        .zip(x.chunks_exact(4))
+    {
         for (l, acc) in acc.iter_mut().enumerate() {
-            let j = 4 * c + l;
-            let xj = x[j];
-            let col: &[Real; B] = a[j * n + r0..j * n + r0 + B].try_into().unwrap();
+            let xj = xq[l];
+            let col: &[Real; B] = quad[l * n + r0..][..B].try_into().unwrap();
             for r in 0..B {
                 acc[r] += col[r] * xj;
             }
