@@ -183,7 +183,10 @@ fn main() {
                 let (mut m, states) = team(n);
                 let built = t.elapsed().as_secs_f64();
                 let [a, b, c, d] = times(&mut m, &states, n, repeat);
-                println!("drones {n:<3} {a:8.0} {b:8.0} {c:8.0} {d:8.0}  (set-up and run {:.1} ms)", built * 1e3);
+                println!(
+                    "drones {n:<3} {a:8.0} {b:8.0} {c:8.0} {d:8.0}  (set-up and run {:.1} ms)",
+                    built * 1e3
+                );
             }
         }
         "setup" => {
