@@ -8,6 +8,7 @@
 mod animate;
 mod linear;
 mod montecarlo;
+mod observability;
 mod plot;
 mod progress;
 mod study;
@@ -134,6 +135,15 @@ enum Command {
     /// Monte Carlo campaign of a scenario with distributions (or a built-in campaign), or
     /// `merge` of its shards: per-sample table (CSV, Parquet), REPORT.md, report.json, figures.
     Montecarlo(montecarlo::MonteCarlo),
+    /// Observability of a scenario's sensors (`[[sensor]]`): rank, unobservable directions
+    /// named by state, Gramian condition, per drone, minimal sensor sets.
+    Observability {
+        /// Scenario file (or built-in name).
+        scenario: String,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
         /// Repetitions of each run.
@@ -424,6 +434,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Montecarlo(args) => montecarlo::run(args),
+        Command::Observability { scenario, json } => observability::run(&scenario, json),
         Command::Bench { repeat, out } => {
             output::probe(&out)?;
             study::bench(repeat.max(1), &out)
@@ -754,11 +765,16 @@ fn simulate(
         bar.run(label);
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
-        let mut csv = CsvWriter::new(file, layout, scenario.ts).map_err(internal)?;
+        let mut csv = match scenario.estimator {
+            Some(_) => CsvWriter::with_estimates(file, layout, scenario.ts),
+            None => CsvWriter::new(file, layout, scenario.ts),
+        }
+        .map_err(internal)?;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
         let mut timing = StepTimes::new();
         let mut hard = HardFeasibility::default();
         let mut tension = scenario.tension_watch()?;
+        let mut readings = observability::measurement_log(scenario, &dir, label)?;
         let mut recorder = recorded.recorder();
         let mut observers: Vec<&mut dyn colift::sim::Observer> = vec![
             &mut csv,
@@ -773,7 +789,18 @@ fn simulate(
                 .as_mut()
                 .map(|t| t as &mut dyn colift::sim::Observer),
         );
+        observers.extend(
+            readings
+                .as_mut()
+                .map(|t| t as &mut dyn colift::sim::Observer),
+        );
         let run = scenario.run_observed(controller.as_mut(), &mut observers)?;
+        if let Some(r) = readings {
+            r.into_inner()
+                .map_err(internal)?
+                .commit()
+                .map_err(internal)?;
+        }
         let tension = tension.map(|t| t.into_summary());
         messages.extend(colift_tension_lines(label, tension.as_ref()));
         csv.into_inner()

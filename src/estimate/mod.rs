@@ -16,10 +16,12 @@
 //! Randomness: this module draws none; its tests use the streams `estimate-initial`,
 //! `estimate-process` and `estimate-measurement` of [`crate::random::Stream`].
 
+mod estimator;
 mod kalman;
 mod observability;
 mod sensor;
 
+pub use estimator::{Estimator, KalmanEstimator, KalmanKind, Reading};
 pub use kalman::{SteadyStateKalman, TimeVaryingKalman, UpdateInfo};
 pub use observability::{
     minimal_sensor_sets, observability, observability_over, Direction, Gramian, LocalObservability,
@@ -56,6 +58,13 @@ pub enum EstimateError {
         /// The value given.
         sigma: Real,
     },
+    /// A sensor that reads no state (the load cell: a constraint force), so it has no row
+    /// of `C` in the linear analysis.
+    #[error(
+        "sensor `{0}` reads a cable tension, a constraint force and not a state: the linear \
+         analysis and the filters take the other sensors"
+    )]
+    NotAState(String),
     /// The same sensor twice.
     #[error("sensor `{0}` is listed twice")]
     DuplicateSensor(String),

@@ -10,9 +10,11 @@ use std::fmt;
 /// One sensor (names of DESIGN.md section 7; drones numbered 1..n from -x to +x).
 ///
 /// Each reads one state of `X = [x', z', phi', x, z, phi]` linearly:
-/// `y = e_j' X + v`, `v ~ N(0, sigma^2)`. A load cell (`tension`) is not here: the cable
-/// tension is a constraint force, whose linearization depends on the inputs (a `D` term)
-/// and on the exact mechanism, not on the study's linear model alone.
+/// `y = e_j' X + v`, `v ~ N(0, sigma^2)`, except the load cell ([`Sensor::Tension`]): the
+/// cable tension is a constraint force, whose linearization depends on the inputs (a `D`
+/// term) and on the mechanism, not on the study's linear model alone, so a [`SensorSet`]
+/// refuses it ([`EstimateError::NotAState`]); the simulator measures it on the multibody
+/// plants ([`crate::sim::sensing`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Sensor {
     /// The drone's altitude `z_i` (barometer, GNSS), m.
@@ -30,6 +32,11 @@ pub enum Sensor {
         /// Drone number, 1..n.
         drone: usize,
     },
+    /// The tension of the drone's cable from a load cell at the attachment, N.
+    Tension {
+        /// Drone number, 1..n.
+        drone: usize,
+    },
     /// The ball's position `x` along the beam (a camera), m.
     BallCamera,
 }
@@ -41,29 +48,45 @@ impl Sensor {
         match *self {
             Sensor::Altitude { drone }
             | Sensor::ClimbRate { drone }
-            | Sensor::CableAngle { drone } => Some(drone),
+            | Sensor::CableAngle { drone }
+            | Sensor::Tension { drone } => Some(drone),
             Sensor::BallCamera => None,
         }
     }
 
-    /// State index read (for `n_drones`; the drone must be in range).
-    fn state(&self, layout: &StateLayout) -> usize {
-        match *self {
+    /// The state index read (for a team of layout `layout`; the drone must be in range),
+    /// `None` for the load cell, which reads a constraint force.
+    pub fn state(&self, layout: &StateLayout) -> Option<usize> {
+        Some(match *self {
             Sensor::Altitude { drone } => layout.position(Quantity::Altitude(drone - 1)),
             Sensor::ClimbRate { drone } => layout.rate(Quantity::Altitude(drone - 1)),
             Sensor::CableAngle { drone } => layout.position(Quantity::CableAngle(drone - 1)),
+            Sensor::Tension { .. } => return None,
             Sensor::BallCamera => layout.position(Quantity::BallPosition),
+        })
+    }
+
+    /// The kind's name without the drone (`altitude`, `climb_rate`, `cable_angle`,
+    /// `tension`, `ball_camera`: DESIGN.md section 7).
+    pub fn kind(&self) -> &'static str {
+        match *self {
+            Sensor::Altitude { .. } => "altitude",
+            Sensor::ClimbRate { .. } => "climb_rate",
+            Sensor::CableAngle { .. } => "cable_angle",
+            Sensor::Tension { .. } => "tension",
+            Sensor::BallCamera => "ball_camera",
         }
     }
 }
 
 impl fmt::Display for Sensor {
-    /// `altitude1`, `climb_rate2`, `cable_angle1`, `ball_camera`.
+    /// `altitude1`, `climb_rate2`, `cable_angle1`, `tension2`, `ball_camera`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Sensor::Altitude { drone } => write!(f, "altitude{drone}"),
             Sensor::ClimbRate { drone } => write!(f, "climb_rate{drone}"),
             Sensor::CableAngle { drone } => write!(f, "cable_angle{drone}"),
+            Sensor::Tension { drone } => write!(f, "tension{drone}"),
             Sensor::BallCamera => write!(f, "ball_camera"),
         }
     }
@@ -90,12 +113,16 @@ pub struct SensorSet {
 
 impl SensorSet {
     /// Validates `sensors` for a team of `n_drones`; their order is the order of the rows
-    /// of `C` and of a measurement vector.
+    /// of `C` and of a measurement vector. A load cell is refused
+    /// ([`EstimateError::NotAState`]).
     pub fn new(n_drones: usize, sensors: Vec<Measured>) -> Result<Self, EstimateError> {
         if n_drones == 0 {
             return Err(EstimateError::Drones(n_drones));
         }
         for (i, m) in sensors.iter().enumerate() {
+            if let Sensor::Tension { .. } = m.sensor {
+                return Err(EstimateError::NotAState(m.sensor.to_string()));
+            }
             if let Some(d) = m.sensor.drone() {
                 if d == 0 || d > n_drones {
                     return Err(EstimateError::SensorDrone {
@@ -230,7 +257,9 @@ impl SensorSet {
         let layout = StateLayout::new(self.n_drones);
         let mut c = DMatrix::zeros(self.sensors.len(), layout.n_states());
         for (i, m) in self.sensors.iter().enumerate() {
-            c[(i, m.sensor.state(&layout))] = 1.0;
+            if let Some(j) = m.sensor.state(&layout) {
+                c[(i, j)] = 1.0;
+            }
         }
         c
     }

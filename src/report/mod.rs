@@ -153,13 +153,38 @@ pub struct CsvWriter<W: Write> {
     status: Option<(StepStatus, String)>,
     line: String,
     error: Option<std::io::Error>,
+    /// With estimate columns: `x_hat` then its sd (state order) of the current step.
+    estimate: Option<Vec<Real>>,
 }
 
 impl<W: Write> CsvWriter<W> {
     /// Writes the header; `ts` is the sampling period of the run.
-    pub fn new(mut out: W, layout: StateLayout, ts: Real) -> std::io::Result<Self> {
-        writeln!(out, "{}", csv_header(layout).join(","))?;
+    pub fn new(out: W, layout: StateLayout, ts: Real) -> std::io::Result<Self> {
+        Self::create(out, layout, ts, false)
+    }
+
+    /// [`CsvWriter::new`] with the estimate of a run with an estimator in the loop after the
+    /// other columns (DESIGN.md section 7): `<state>_hat` in reading order, then `<state>_sd`
+    /// (empty on the final row inside a hold).
+    pub fn with_estimates(out: W, layout: StateLayout, ts: Real) -> std::io::Result<Self> {
+        Self::create(out, layout, ts, true)
+    }
+
+    fn create(mut out: W, layout: StateLayout, ts: Real, estimates: bool) -> std::io::Result<Self> {
+        let mut header = csv_header(layout);
+        if estimates {
+            for suffix in ["hat", "sd"] {
+                header.extend(
+                    layout
+                        .reading_order()
+                        .into_iter()
+                        .map(|(n, _)| format!("{n}_{suffix}")),
+                );
+            }
+        }
+        writeln!(out, "{}", header.join(","))?;
         Ok(CsvWriter {
+            estimate: estimates.then(|| vec![Real::NAN; 2 * layout.n_states()]),
             out,
             layout,
             clock: SampleClock::new(ts),
@@ -226,6 +251,17 @@ impl<W: Write> CsvWriter<W> {
         if let Some(k) = k {
             let _ = write!(line, "{k}");
         }
+        if let Some(e) = &self.estimate {
+            let n = e.len() / 2;
+            for half in [0, n] {
+                for &i in &self.columns {
+                    line.push(',');
+                    if u.is_some() {
+                        push_num(line, e[half + i]);
+                    }
+                }
+            }
+        }
         line.push('\n');
         self.out.write_all(self.line.as_bytes())
     }
@@ -264,6 +300,14 @@ impl<W: Write> CsvWriter<W> {
 }
 
 impl<W: Write> Observer for CsvWriter<W> {
+    fn estimate(&mut self, e: &crate::sim::EstimateStep<'_>) {
+        if let Some(v) = &mut self.estimate {
+            let n = e.x_hat.len();
+            v[..n].copy_from_slice(e.x_hat);
+            v[n..].copy_from_slice(e.sd);
+        }
+    }
+
     fn sample(&mut self, step: &Step<'_>) {
         if self.error.is_none() {
             self.error = self.write_sample(step).err();

@@ -327,6 +327,9 @@ impl Scenario {
             })?;
             sim = sim.with_sensing(sensing)?;
         }
+        if let Some(estimation) = self.estimation(sample)? {
+            sim = sim.with_estimator(estimation)?;
+        }
         Ok(sim.run_with(observers))
     }
 }

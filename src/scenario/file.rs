@@ -156,6 +156,12 @@ pub struct ScenarioFile {
     /// Measurement noise (`[measurement]`, see [`MeasurementFile`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub measurement: Option<MeasurementFile>,
+    /// Sensors (`[[sensor]]`, see [`super::SensorFile`]).
+    #[serde(default, rename = "sensor", skip_serializing_if = "Vec::is_empty")]
+    pub sensors: Vec<super::SensorFile>,
+    /// The estimator (`[estimator]`, see [`super::EstimatorFile`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<super::EstimatorFile>,
 }
 
 fn default_ts() -> Real {
@@ -514,6 +520,8 @@ impl ScenarioFile {
             seed: self.seed.unwrap_or(0),
             actuator: imperfect::actuator_from_file(self.actuator.as_ref(), layout.n_drones)?,
             measurement: imperfect::measurement_from_file(self.measurement.as_ref(), layout)?,
+            sensors: self.sensors.clone(),
+            estimator: self.estimator.clone(),
         })
     }
 
@@ -620,6 +628,8 @@ impl ScenarioFile {
             seed: (sc.seed != 0).then_some(sc.seed),
             actuator: imperfect::actuator_to_file(&sc.actuator),
             measurement: imperfect::measurement_to_file(&sc.measurement, layout),
+            sensors: sc.sensors.clone(),
+            estimator: sc.estimator.clone(),
         }
     }
 

@@ -10,6 +10,7 @@ pub mod distribution;
 mod file;
 mod names;
 pub mod pretty;
+mod sensors;
 mod work;
 
 pub use actuator::{
@@ -24,6 +25,7 @@ pub use file::{
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
 };
+pub use sensors::{EstimatorFile, SensorFile, ESTIMATOR_KINDS, SENSOR_KINDS};
 pub use work::{
     WorkEstimate, WorkLimits, ALLOW_LARGE_OPTION, CSV_BYTES_PER_FIELD, MAX_CSV_BYTES,
     MAX_INTEGRATION_STEPS, MAX_RECORDED_STEPS, MAX_SAMPLES_PER_RUN,
@@ -306,6 +308,12 @@ pub struct Scenario {
     /// Measurement noise sigma per state, state order (empty: none; [`crate::sim::sensing`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub measurement: Vec<Real>,
+    /// Sensors, `[[sensor]]` (empty: none; [`SensorFile`]).
+    #[serde(default, rename = "sensor", skip_serializing_if = "Vec::is_empty")]
+    pub sensors: Vec<SensorFile>,
+    /// The estimator the controllers read (`None`: the true state; [`EstimatorFile`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<EstimatorFile>,
 }
 
 /// Which plant advances the state between samples.
@@ -397,6 +405,8 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         seed: 0,
         actuator: vec![],
         measurement: vec![],
+        sensors: vec![],
+        estimator: None,
     }
 }
 
@@ -598,6 +608,7 @@ impl Scenario {
         self.validate_events()?;
         self.validate_air()?;
         actuator::validate(self)?;
+        sensors::validate(self)?;
         if self.runs.is_empty() {
             return Err(invalid("runs", "[]".into(), "at least one run"));
         }

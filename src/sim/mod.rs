@@ -47,12 +47,16 @@ pub mod sensing;
 mod tension;
 
 pub use actuator::{Actuator, ActuatorError, DroneActuator, InputProfile};
+pub use observer::EstimateStep;
 pub use observer::{
     BallWatch, DivergenceGuard, End, Held, Observer, OnSample, Recorder, Start, Step, Substep,
 };
 pub use outcome::{Note, SampleClock, StopReason};
 pub use plant::{LinearPlant, MultibodyPlant, Plant, PlantError, MULTIBODY_TOLERANCES};
-pub use sensing::{Sensing, SensingError};
+pub use sensing::{
+    Channel, Estimation, MeasurementLog, Reading, Sensing, SensingError, SensorSuite, SuiteError,
+    TensionProbe,
+};
 pub use tension::{Push, TensionPeak, TensionSummary, TensionWatch};
 
 use crate::control::{Controller, StepInfo};
@@ -322,6 +326,8 @@ pub struct Simulator<'a> {
     actuator: Option<Actuator>,
     /// Measurement noise (`None`: the controller reads the state).
     sensing: Option<(Sensing, Vec<Real>)>,
+    /// Sensors and an estimator (`None`: the controller reads the state or `sensing`).
+    estimation: Option<sensing::Estimation>,
     u_held: Vec<Real>,
 }
 
@@ -427,6 +433,7 @@ impl<'a> Simulator<'a> {
             last: vec![0.0; n],
             actuator: None,
             sensing: None,
+            estimation: None,
             u_held: vec![0.0; m],
         })
     }
@@ -464,6 +471,21 @@ impl<'a> Simulator<'a> {
         }
         let n = self.x.len();
         self.sensing = Some((sensing, vec![0.0; n]));
+        Ok(self)
+    }
+
+    /// Makes the controller read the estimate of `estimation`'s estimator, fed by its
+    /// sensors' readings of the true state ([`crate::estimate::Estimator`] for the call
+    /// order); observers see the estimate ([`Observer::estimate`]) and the true state.
+    pub fn with_estimator(mut self, estimation: sensing::Estimation) -> Result<Self, SimError> {
+        if estimation.n_states() != self.x.len() {
+            return Err(SimError::Length {
+                field: "estimator",
+                len: estimation.n_states(),
+                want: self.x.len().to_string(),
+            });
+        }
+        self.estimation = Some(estimation);
         Ok(self)
     }
 
@@ -516,6 +538,9 @@ impl<'a> Simulator<'a> {
         }
         if let Some((s, _)) = &mut self.sensing {
             s.reset();
+        }
+        if let Some(e) = &mut self.estimation {
+            e.reset();
         }
         let (mut notes, mut stopped) = (Vec::new(), None);
         match self.plant.prepare(&mut self.x, true) {
@@ -577,6 +602,10 @@ impl<'a> Simulator<'a> {
                 }
             }
             let seen = match &mut self.sensing {
+                _ if self.estimation.is_some() => {
+                    let e = self.estimation.as_mut().expect("checked");
+                    e.observe(k, t, &self.x)
+                }
                 None => &self.x[..],
                 Some((sensing, y)) => {
                     sensing.measure(&self.x, y);
@@ -595,6 +624,11 @@ impl<'a> Simulator<'a> {
                 info,
                 step_ns,
             };
+            if let Some(e) = &mut self.estimation {
+                let estimate = e.step(k);
+                observers.each(|o| o.estimate(&estimate));
+                e.command(&self.u);
+            }
             observers.each(|o| o.sample(&step));
             recorded += 1;
             self.last.copy_from_slice(&self.x);

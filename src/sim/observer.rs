@@ -129,6 +129,10 @@ pub trait Observer {
     fn init(&mut self, _start: &Start<'_>) {}
     /// Every control step, before the plant moves.
     fn sample(&mut self, _step: &Step<'_>) {}
+    /// Every control step of a run with an estimator in the loop
+    /// ([`super::Simulator::with_estimator`]), just before [`Observer::sample`]: the
+    /// estimate the controller read.
+    fn estimate(&mut self, _estimate: &EstimateStep<'_>) {}
     /// Every state the plant accepted inside a hold (the last call of a hold is at its end).
     fn substep(&mut self, _sub: &Substep<'_>) {}
     /// At the end of every hold the plant completed; `Break` stops the run with that reason.
@@ -137,6 +141,21 @@ pub trait Observer {
     }
     /// Once, at the end.
     fn finish(&mut self, _end: &End<'_>) {}
+}
+
+/// The estimate of one control step (borrowed).
+#[derive(Debug, Clone, Copy)]
+pub struct EstimateStep<'a> {
+    /// Sample index `k`.
+    pub k: usize,
+    /// The estimate `x_hat_k|k` the controller read (state order).
+    pub x_hat: &'a [Real],
+    /// Its standard deviations `sqrt(diag P_k|k)`.
+    pub sd: &'a [Real],
+    /// The measurement update of this sample (NIS over the readings that arrived).
+    pub update: crate::estimate::UpdateInfo,
+    /// The covariance `P_k|k`.
+    pub covariance: &'a nalgebra::DMatrix<Real>,
 }
 
 /// A closure called at every control step, as an observer:

@@ -18,5 +18,6 @@ mod oracle;
 mod plot;
 mod qp;
 mod report;
+mod sensors;
 mod sim;
 mod support;
