@@ -8,6 +8,13 @@ use colift::sim::{Channel, MeasurementLog, SensorSuite};
 
 const EXAMPLE: &str = include_str!("../../examples/sensors.toml");
 
+/// The example without its `[estimator]` (the controllers read the true state).
+fn without_estimator(text: &str) -> String {
+    let a = text.find("# The controllers read").unwrap();
+    let b = text.find("# Drone 1").unwrap();
+    format!("{}{}", &text[..a], &text[b..])
+}
+
 fn example_path() -> String {
     format!("{}/examples/sensors.toml", env!("CARGO_MANIFEST_DIR"))
 }
@@ -210,7 +217,7 @@ fn readings_have_their_noise_rate_latency_and_dropouts() {
 /// cell reads the lever rule: each cable carries half the load, `(m_b + m_B) g / 2`.
 #[test]
 fn a_load_cell_at_rest_reads_half_the_load() {
-    let text = EXAMPLE
+    let text = without_estimator(EXAMPLE)
         .replace("z1 = 4.5\nz2 = 3.5", "z1 = 2.0\nz2 = 2.0")
         .replace("duration = 20.0", "duration = 30.0");
     let sc = parse("rest.toml", &text).unwrap();
@@ -272,8 +279,9 @@ fn observability_of_the_example_and_of_a_camera_alone() {
     // Only the camera: not detectable, the directions named.
     let dir = tempfile::tempdir().unwrap();
     let text = {
-        let head = &EXAMPLE[..EXAMPLE.find("# Drone 1").unwrap()];
-        let cam = &EXAMPLE[EXAMPLE.find("# The ball's position").unwrap()..];
+        let plain = without_estimator(EXAMPLE);
+        let head = &plain[..plain.find("# Drone 1").unwrap()];
+        let cam = &plain[plain.find("# The ball's position").unwrap()..];
         format!("{head}{cam}")
     };
     let path = dir.path().join("camera.toml");
@@ -480,7 +488,7 @@ fn nees_and_nis_are_inside_their_chi_square_bounds_on_the_linear_plant() {
 fn simulate_refuses_an_estimator_on_an_undetectable_set() {
     let head = &EXAMPLE[..EXAMPLE.find("# Drone 1").unwrap()];
     let cam = &EXAMPLE[EXAMPLE.find("# The ball's position").unwrap()..];
-    let text = format!("{head}[estimator]\nkind = \"kalman-tv\"\n\n{cam}");
+    let text = format!("{head}{cam}");
     let err = parse("cam.toml", &text).unwrap_err().to_string();
     assert!(
         err.contains("not detectable") && err.contains("z1") && err.contains("z2"),
@@ -503,7 +511,7 @@ fn simulate_refuses_an_estimator_on_an_undetectable_set() {
     );
     assert!(!dir.path().join("o/sensors").exists());
     // The steady-state filter with the example's 10 Hz camera, late and lossy.
-    let text = EXAMPLE.replace("[[runs]]", "[estimator]\nkind = \"kalman\"\n\n[[runs]]");
+    let text = EXAMPLE.replace("kind = \"kalman-tv\"", "kind = \"kalman\"");
     let err = parse("ss.toml", &text).unwrap_err().to_string();
     assert!(err.contains("kalman-tv"), "{err}");
 }
@@ -514,9 +522,7 @@ fn simulate_refuses_an_estimator_on_an_undetectable_set() {
 #[test]
 fn output_feedback_runs_on_the_exact_plant_with_estimate_columns() {
     let dir = tempfile::tempdir().unwrap();
-    let text = EXAMPLE
-        .replace("duration = 20.0", "duration = 10.0")
-        .replace("[[runs]]", "[estimator]\nkind = \"kalman-tv\"\n\n[[runs]]");
+    let text = EXAMPLE.replace("duration = 20.0", "duration = 10.0");
     let path = dir.path().join("fb.toml");
     std::fs::write(&path, text).unwrap();
     let out = dir.path().join("out");
