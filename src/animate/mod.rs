@@ -54,6 +54,9 @@ impl<'a> Animation<'a> {
                     stopped: None,
                 })
                 .collect(),
+            // The scenario converted to a plant, so its model builds; without one, no
+            // tensions are shown.
+            tensions: crate::report::TensionColumns::of(sc).ok().flatten(),
         }
     }
 }

@@ -163,6 +163,10 @@
     { title: "altitudes z_i, m (references dashed)", series: (r) => r.z, refs: (r) => r.z_ref, clip: [v.z[0], v.z[1]] },
     { title: "lift deviations F_i, N (bounds dashed)", series: (r) => r.f, guides: [...new Set([...scene.bounds[0], ...scene.bounds[1]])], clip: [4 * Math.min(...scene.bounds[0]), 4 * Math.max(...scene.bounds[1])] },
   ];
+  // Cable tensions, where the plant has cables under tension (the multibody plants).
+  if (scene.runs.some((r) => r.tension && r.tension.length > 0)) {
+    plots.push({ title: "cable tensions T_i, N (0 dashed: below it a cable would push)", series: (r) => r.tension || [], guides: [0] });
+  }
   const plotBox = document.getElementById("plots");
   const PLOT_W = Math.max(640, Math.min(1100, canvases.reduce((s, c) => s + c.width + 16, 0)));
   const PLOT_H = 170;
@@ -272,9 +276,12 @@
       ctx.fillText(name, x, 4);
       x -= ctx.measureText(name).width + 14;
     }
-    if (p.series(scene.runs[0]).length > 1) {
+    const drones = p.series(scene.runs[0]).length;
+    if (drones > 1) {
+      const names = ["solid", "dashed", "dotted", "dash-dot"];
+      const text = Array.from({ length: drones }, (_, d) => (d + 1) + " " + names[d % names.length]).join(", ");
       ctx.fillStyle = "#444";
-      ctx.fillText("drone 1 solid, 2 dashed, 3 dotted", x, 4);
+      ctx.fillText("drone " + text, x, 4);
     }
     ctx.textAlign = "left";
   }

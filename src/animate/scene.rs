@@ -259,6 +259,8 @@ pub struct RunScene {
     pub z_ref: Vec<Vec<Real>>,
     /// Lift deviations `F_i`, N, per drone.
     pub f: Vec<Vec<Real>>,
+    /// Cable tensions `T_i`, N, per cable (empty on the linear plants).
+    pub tension: Vec<Vec<Real>>,
     /// Times the ball left the beam, s.
     pub falls: Vec<Real>,
     /// Why the run stopped early, if it did.
@@ -306,6 +308,9 @@ pub struct Animation<'a> {
     /// The runs: label, samples (state, input, reference per step), ball crossings, and
     /// why the run stopped early, if it did.
     pub runs: Vec<RunInput<'a>>,
+    /// The cable tensions of the plant the runs flew on (`None`: not shown, as on the
+    /// linear plants): plotted, and written beside each frame's time.
+    pub tensions: Option<crate::report::TensionColumns>,
 }
 
 /// One run of an [`Animation`].
@@ -494,10 +499,25 @@ impl Animation<'_> {
                     });
                 }
             }
+            // Tensions at every sample, per cable (as the run CSV's T1..Tn).
+            let mut tension: Vec<Vec<Real>> = vec![];
+            if let Some(source) = &self.tensions {
+                use crate::report::CsvColumns;
+                let mut source = source.clone();
+                let mut values = vec![0.0; n];
+                tension = vec![Vec::with_capacity(samples.len()); n];
+                for (k, s) in samples.iter().enumerate() {
+                    let ok = source.step(&s.view(k), &mut values);
+                    for (c, &v) in tension.iter_mut().zip(&values) {
+                        c.push(if ok { round(v) } else { Real::NAN });
+                    }
+                }
+            }
             let stride = samples.len().div_ceil(MAX_FRAMES).max(1);
             let mut frames = vec![];
-            for s in samples.iter().step_by(stride) {
-                frames.push(self.frame(&geometry, s, run.label, &events, &hover, &weight));
+            for (k, s) in samples.iter().enumerate().step_by(stride) {
+                let t: Vec<Real> = tension.iter().map(|c| c[k]).collect();
+                frames.push(self.frame(&geometry, s, run.label, &events, &hover, &weight, &t));
             }
             let series = |v: &dyn Fn(&Sample) -> Real| -> Vec<Real> {
                 samples.iter().map(|s| round(v(s))).collect()
@@ -520,6 +540,7 @@ impl Animation<'_> {
                     })
                     .collect(),
                 f: (0..n).map(|i| series(&|s: &Sample| s.u[i])).collect(),
+                tension,
                 falls: run.crossings.iter().map(|c| round(c.t)).collect(),
                 stopped: run.stopped.map(Into::into),
             });
@@ -560,6 +581,7 @@ impl Animation<'_> {
         events: &[EventMark],
         hover: &[Real],
         weight: &[Real],
+        tension: &[Real],
     ) -> Frame {
         let layout = geometry.layout;
         let (l, h) = (self.params.half_length, self.params.cable);
@@ -627,18 +649,38 @@ impl Animation<'_> {
             t: round(s.t),
             shapes,
         }
-        .with_captions(label, events, b.ball_on)
+        .with_captions(label, events, b.ball_on, tension)
     }
 }
 
 impl Frame {
     /// Captions are placed by the view once it is known; here they are kept at the origin
     /// and moved by [`place_captions`].
-    fn with_captions(mut self, label: &str, events: &[EventMark], ball_on: bool) -> Frame {
+    fn with_captions(
+        mut self,
+        label: &str,
+        events: &[EventMark],
+        ball_on: bool,
+        tension: &[Real],
+    ) -> Frame {
         let t = self.t;
+        let mut first = format!("{label}   t = {t:.1} s");
+        if !tension.is_empty() {
+            let values: Vec<String> = tension
+                .iter()
+                .map(|&v| {
+                    if v.is_finite() {
+                        format!("{v:.0}")
+                    } else {
+                        "-".into()
+                    }
+                })
+                .collect();
+            first.push_str(&format!("   T = {} N", values.join(", ")));
+        }
         self.shapes.push(Shape::Text {
             at: [0.0, 0.0],
-            text: format!("{label}   t = {t:.1} s"),
+            text: first,
             s: Style::Text,
         });
         let recent = events

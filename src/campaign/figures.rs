@@ -1,7 +1,14 @@
-//! Campaign figures (feature `plot`; without it [`write()`] writes nothing): per run, the
-//! percentile envelopes (5-95 % band, median line) of the ball position and the altitudes
-//! over time (`envelope-<run>.svg/.png`), and the ECDFs of the key metrics with every run
-//! overlaid (`ecdf.svg/.png`).
+//! Campaign figures (feature `plot`; without it [`write()`] writes nothing), drawn by
+//! colift's figure layer ([`crate::report::figure`], [`crate::report::render_painting`]):
+//! the same typeface (embedded; SVG and PDF carry their text as glyph outlines, no font
+//! request), colours by controller, tick labels and panel styles as every run figure.
+//!
+//! * `envelope.png`, `.svg`: the percentile envelopes of the ball position and the
+//!   altitudes over time, every run overlaid in its controller's colour: the 5-95 % band
+//!   filled, the median (50 %) a line; the beam ends `+/-L` and the scenario's events
+//!   labelled as in a run figure.
+//! * `ecdf.png`, `.svg`: the empirical CDFs `F(v) = #{samples <= v} / N` of the key metrics,
+//!   every run overlaid, as steps.
 
 use super::report::CampaignReport;
 use super::table::CampaignMeta;
@@ -37,73 +44,249 @@ pub fn write(
 
 #[cfg(feature = "plot")]
 mod draw {
-    use super::super::report::KEY_METRICS;
+    use super::super::report::{Envelope, KEY_METRICS};
+    use super::super::table::{metric_index, METRICS};
     use super::*;
-    use crate::report::write_atomic;
+    use crate::report::figure::{
+        event_marks, run_styles, Band, Dash, FigureData, Guide, LineStyle, Panel, Series, BALL_CLIP,
+    };
+    use crate::report::{write_painting, Format, Painting, PlotError};
+    use crate::scenario::Scenario;
     use crate::Real;
     use plotters::coord::Shift;
     use plotters::prelude::*;
 
-    const SIZE: (u32, u32) = (1200, 900);
-    /// The colour of each run: the one every colour figure gives its controller
-    /// ([`crate::report::figure::run_styles`]).
-    fn colours(meta: &CampaignMeta) -> Vec<RGBColor> {
+    /// The formats every campaign figure is written in.
+    const FORMATS: [Format; 2] = [Format::Png, Format::Svg];
+
+    fn failed<E: std::fmt::Display>(e: E) -> FigureError {
+        FigureError(e.to_string())
+    }
+
+    /// The campaign's scenario and the line style of each run (its controller's colour).
+    fn scenario_and_styles(meta: &CampaignMeta) -> (Option<Scenario>, Vec<LineStyle>) {
         let limits = crate::scenario::WorkLimits::unlimited();
-        let styles = match meta.scenario.to_scenario_with(&limits) {
+        match meta.scenario.to_scenario_with(&limits) {
             Ok(sc) => {
                 let specs: Vec<_> = sc.runs.iter().map(|r| &r.controller).collect();
-                crate::report::figure::run_styles(&specs)
+                let styles = run_styles(&specs);
+                (Some(sc), styles)
             }
-            // The campaign ran this scenario, so it converts; keep a colour per run anyway.
-            Err(_) => vec![],
+            // The campaign ran this scenario, so it converts; keep a style per run anyway.
+            Err(_) => (
+                None,
+                vec![
+                    LineStyle {
+                        colour: (90, 90, 90),
+                        dash: Dash::Solid,
+                        width: 2,
+                    };
+                    meta.scenario.runs.len()
+                ],
+            ),
+        }
+    }
+
+    /// The axis name of a series quantity (`x [m]`, `z1 [m]`).
+    fn quantity_label(q: &str) -> String {
+        format!("{q} [m]")
+    }
+
+    /// The envelope figure: one panel for the ball, then one row of the altitudes (and a
+    /// row for any further quantity), every run's band and median in its colour.
+    pub fn envelope_figure(
+        meta: &CampaignMeta,
+        report: &CampaignReport,
+        styles: &[LineStyle],
+        sc: Option<&Scenario>,
+    ) -> FigureData {
+        let l = meta.scenario.params.half_length;
+        let runs = meta.runs();
+        let quantities = meta.series_names();
+        let t_end = report
+            .envelopes
+            .iter()
+            .filter_map(|e| e.t.last().copied())
+            .fold(0.0, Real::max)
+            .max(1e-9);
+        let of = |run: &str, q: &str| -> Option<&Envelope> {
+            report
+                .envelopes
+                .iter()
+                .find(|e| e.run == run && e.quantity == q)
         };
-        (0..meta.scenario.runs.len())
-            .map(|i| match styles.get(i) {
-                Some(s) => RGBColor(s.colour.0, s.colour.1, s.colour.2),
-                None => RGBColor(90, 90, 90),
-            })
-            .collect()
-    }
-
-    fn failed<E: std::fmt::Debug>(e: E) -> FigureError {
-        FigureError(format!("{e:?}"))
-    }
-
-    /// The figures' typeface, the one every colift figure uses.
-    fn register_font() {
-        crate::report::register_font();
-    }
-
-    /// Draws `paint` to `<stem>.png` and `<stem>.svg`.
-    fn both(
-        stem: &Path,
-        paint: &dyn Fn(&DrawingArea<SVGBackend, Shift>) -> Result<(), FigureError>,
-        paint_png: &dyn Fn(&DrawingArea<BitMapBackend, Shift>) -> Result<(), FigureError>,
-    ) -> Result<Vec<PathBuf>, FigureError> {
-        let (w, h) = SIZE;
-        let mut svg = String::new();
-        {
-            let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-            paint(&root)?;
-            root.present().map_err(failed)?;
+        let panel = |caption: String, q: &str| -> Panel {
+            let mut p = Panel {
+                caption,
+                y_label: quantity_label(q),
+                series: vec![],
+                guides: vec![],
+                event_labels: q == "x",
+                shades: vec![],
+                markers: vec![],
+                y_range: None,
+                bands: vec![],
+            };
+            let clip = |v: Real| {
+                if q == "x" {
+                    v.clamp(-BALL_CLIP * l, BALL_CLIP * l)
+                } else {
+                    v
+                }
+            };
+            for (run, style) in runs.iter().zip(styles) {
+                let Some(e) = of(run, q) else { continue };
+                p.bands.push(Band {
+                    colour: style.colour,
+                    points: (0..e.t.len())
+                        .filter(|&k| e.p5[k].is_finite() && e.p95[k].is_finite())
+                        .map(|k| (e.t[k], clip(e.p5[k]), clip(e.p95[k])))
+                        .collect(),
+                });
+                p.series.push(Series {
+                    style: *style,
+                    points: (0..e.t.len())
+                        .filter(|&k| e.p50[k].is_finite())
+                        .map(|k| (e.t[k], clip(e.p50[k])))
+                        .collect(),
+                });
+            }
+            if q == "x" {
+                p.guides = vec![
+                    Guide {
+                        value: l,
+                        label: format!("+L = {} m (beam end)", crate::report::figure::short(l, 4)),
+                    },
+                    Guide {
+                        value: -l,
+                        label: format!("-L = {} m", crate::report::figure::short(-l, 4)),
+                    },
+                ];
+            }
+            p
+        };
+        let mut next = 0u8;
+        let mut caption = |what: String| {
+            let c = format!("({}) {what}", (b'a' + next % 26) as char);
+            next += 1;
+            c
+        };
+        let mut rows = vec![];
+        let mut altitudes = vec![];
+        for q in &quantities {
+            if q == "x" {
+                rows.push(vec![panel(caption("ball position on the beam".into()), q)]);
+            } else if let Some(i) = q.strip_prefix('z').filter(|i| i.parse::<usize>().is_ok()) {
+                altitudes.push(panel(caption(format!("altitude of drone {i}")), q));
+            } else {
+                rows.push(vec![panel(caption(q.clone()), q)]);
+            }
         }
-        let mut pixels = vec![0u8; (w * h * 3) as usize];
-        {
-            let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
-            paint_png(&root)?;
-            root.present().map_err(failed)?;
+        if !altitudes.is_empty() {
+            rows.insert(rows.len().min(1), altitudes);
         }
-        let image = image::RgbImage::from_raw(w, h, pixels).ok_or_else(|| failed("buffer size"))?;
-        let mut png = std::io::Cursor::new(Vec::new());
-        image
-            .write_to(&mut png, image::ImageFormat::Png)
-            .map_err(failed)?;
-        let paths = [stem.with_extension("png"), stem.with_extension("svg")];
-        write_atomic(&paths[0], png.get_ref()).map_err(failed)?;
-        write_atomic(&paths[1], svg.as_bytes()).map_err(failed)?;
-        Ok(paths.to_vec())
+        let legend = runs
+            .iter()
+            .zip(styles)
+            .map(|(r, s)| (format!("{r}: median, band 5-95 %"), *s))
+            .collect();
+        FigureData {
+            title: format!(
+                "{}: percentile envelopes over {} samples",
+                report.scenario, report.envelope_samples
+            ),
+            t_range: (0.0, t_end),
+            events: sc
+                .map(event_marks)
+                .unwrap_or_default()
+                .into_iter()
+                .filter(|e| e.t <= t_end)
+                .collect(),
+            legend,
+            rows,
+        }
     }
 
+    /// One metric's ECDF per run: sorted finite values.
+    pub struct EcdfPanel {
+        /// Metric name (a column of the samples table).
+        pub metric: &'static str,
+        /// What it is, with its unit.
+        pub meaning: &'static str,
+        /// Per run, the sorted finite values.
+        pub values: Vec<Vec<Real>>,
+    }
+
+    /// The ECDF figure: a grid of panels, two per row.
+    pub struct EcdfFigure {
+        /// Title.
+        pub title: String,
+        /// The runs' labels and styles (the legend).
+        pub legend: Vec<(String, LineStyle)>,
+        /// The panels.
+        pub panels: Vec<EcdfPanel>,
+    }
+
+    /// Panel height, px.
+    const ECDF_ROW: u32 = 300;
+
+    impl EcdfFigure {
+        /// The ECDFs of the first six key metrics of `results`, per run.
+        pub fn new(
+            report: &CampaignReport,
+            results: &[SampleResult],
+            runs: &[String],
+            styles: &[LineStyle],
+        ) -> Self {
+            let panels = KEY_METRICS[..6]
+                .iter()
+                .map(|&m| {
+                    let j = metric_index(m);
+                    EcdfPanel {
+                        metric: m,
+                        meaning: METRICS[j].1,
+                        values: (0..runs.len())
+                            .map(|i| {
+                                let mut v: Vec<Real> = results
+                                    .iter()
+                                    .filter_map(|r| r.rows.get(i).and_then(|row| row.values[j]))
+                                    .filter(|v| v.is_finite())
+                                    .collect();
+                                v.sort_by(|a, b| a.total_cmp(b));
+                                v
+                            })
+                            .collect(),
+                    }
+                })
+                .collect();
+            EcdfFigure {
+                title: format!(
+                    "{}: empirical CDFs over {} samples",
+                    report.scenario,
+                    results.len()
+                ),
+                legend: runs.iter().cloned().zip(styles.iter().copied()).collect(),
+                panels,
+            }
+        }
+
+        /// The steps of an ECDF: `(v_k, k/N)` to `(v_k, (k+1)/N)`, joined horizontally,
+        /// from `P = 0` at the left end of the axis to `P = 1` at the right.
+        pub fn steps(v: &[Real], (lo, hi): (Real, Real)) -> Vec<(Real, Real)> {
+            let n = v.len().max(1) as Real;
+            let mut pts = vec![(lo, 0.0)];
+            for (k, &x) in v.iter().enumerate() {
+                pts.push((x, k as Real / n));
+                pts.push((x, (k + 1) as Real / n));
+            }
+            if !v.is_empty() {
+                pts.push((hi, 1.0));
+            }
+            pts
+        }
+    }
+
+    /// The axis range of values: padded, never empty.
     fn range(values: impl Iterator<Item = Real>) -> (Real, Real) {
         let (lo, hi) = values
             .filter(|v| v.is_finite())
@@ -111,165 +294,57 @@ mod draw {
                 (a.min(v), b.max(v))
             });
         if !lo.is_finite() {
-            return (-1.0, 1.0);
+            return (0.0, 1.0);
         }
-        let pad = ((hi - lo) * 0.05).max(1e-3);
+        let span = hi - lo;
+        let pad = if span > 0.0 {
+            0.05 * span
+        } else {
+            0.05 * lo.abs().max(1e-3)
+        };
         (lo - pad, hi + pad)
     }
 
-    fn envelope<DB: DrawingBackend>(
-        root: &DrawingArea<DB, Shift>,
-        report: &CampaignReport,
-        run: &str,
-        colour: RGBColor,
-        half_length: Real,
-    ) -> Result<(), FigureError> {
-        root.fill(&WHITE).map_err(failed)?;
-        let root = root
-            .titled(
-                &format!(
-                    "{}: {run}, 5-95 % envelope over {} samples",
-                    report.scenario, report.envelope_samples
-                ),
-                ("sans-serif", 22),
+    impl Painting for EcdfFigure {
+        fn size(&self) -> (u32, u32) {
+            let rows = self.panels.len().div_ceil(2).max(1) as u32;
+            (
+                crate::report::FIGURE_SIZE.0,
+                crate::report::plot_header_height(&self.legend) + rows * ECDF_ROW,
             )
-            .map_err(failed)?;
-        let envs: Vec<_> = report.envelopes.iter().filter(|e| e.run == run).collect();
-        let panels = root.split_evenly((envs.len().max(1), 1));
-        for (e, area) in envs.iter().zip(panels.iter()) {
-            let t_end = e.t.last().copied().unwrap_or(1.0).max(1e-9);
-            let (mut lo, mut hi) = range(e.p5.iter().chain(e.p95.iter()).copied());
-            if e.quantity == "x" {
-                (lo, hi) = (
-                    lo.max(-2.5 * half_length).min(-1.1 * half_length),
-                    hi.min(2.5 * half_length).max(1.1 * half_length),
-                );
-            }
-            let mut chart = ChartBuilder::on(area)
-                .margin(8)
-                .x_label_area_size(30)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0.0..t_end, lo..hi)
-                .map_err(failed)?;
-            chart
-                .configure_mesh()
-                .x_label_formatter(&|v| crate::report::tick(*v))
-                .y_label_formatter(&|v| crate::report::tick(*v))
-                .x_desc("t [s]")
-                .y_desc(format!("{} [m]", e.quantity))
-                .draw()
-                .map_err(failed)?;
-            let band: Vec<(Real, Real)> =
-                e.t.iter()
-                    .zip(&e.p95)
-                    .map(|(&t, &v)| (t, v.clamp(lo, hi)))
-                    .chain(
-                        e.t.iter()
-                            .zip(&e.p5)
-                            .rev()
-                            .map(|(&t, &v)| (t, v.clamp(lo, hi))),
-                    )
-                    .filter(|p| p.1.is_finite())
-                    .collect();
-            chart
-                .draw_series(std::iter::once(Polygon::new(
-                    band,
-                    colour.mix(0.25).filled(),
-                )))
-                .map_err(failed)?;
-            chart
-                .draw_series(LineSeries::new(
-                    e.t.iter()
-                        .zip(&e.p50)
-                        .filter(|p| p.1.is_finite())
-                        .map(|(&t, &v)| (t, v.clamp(lo, hi))),
-                    colour.stroke_width(2),
-                ))
-                .map_err(failed)?;
-            if e.quantity == "x" {
-                for b in [-half_length, half_length] {
+        }
+
+        fn paint<DB: DrawingBackend>(
+            &self,
+            root: &DrawingArea<DB, Shift>,
+        ) -> Result<(), PlotError> {
+            let fail = |e: &dyn std::fmt::Debug| PlotError::new(format!("{e:?}"));
+            root.fill(&WHITE).map_err(|e| fail(&e))?;
+            let body = crate::report::plot_header(root, &self.title, &self.legend)?;
+            let rows = self.panels.len().div_ceil(2).max(1);
+            let cells = body.split_evenly((rows, 2));
+            for (k, (p, area)) in self.panels.iter().zip(cells.iter()).enumerate() {
+                let (lo, hi) = range(p.values.iter().flatten().copied());
+                let caption = format!("({}) {}", (b'a' + k as u8) as char, p.meaning);
+                let mut chart = crate::report::plot_chart(
+                    area,
+                    &caption,
+                    (lo, hi),
+                    (0.0, 1.04),
+                    (p.metric, "fraction of samples"),
+                )?;
+                for (v, (_, style)) in p.values.iter().zip(&self.legend) {
+                    let (r, g, b) = style.colour;
                     chart
-                        .draw_series(LineSeries::new([(0.0, b), (t_end, b)], BLACK.mix(0.6)))
-                        .map_err(failed)?;
+                        .draw_series(LineSeries::new(
+                            EcdfFigure::steps(v, (lo, hi)),
+                            RGBColor(r, g, b).stroke_width(style.width),
+                        ))
+                        .map_err(|e| fail(&e))?;
                 }
             }
+            Ok(())
         }
-        Ok(())
-    }
-
-    fn ecdf<DB: DrawingBackend>(
-        root: &DrawingArea<DB, Shift>,
-        report: &CampaignReport,
-        results: &[SampleResult],
-        runs: &[String],
-        colours: &[RGBColor],
-    ) -> Result<(), FigureError> {
-        root.fill(&WHITE).map_err(failed)?;
-        let root = root
-            .titled(
-                &format!(
-                    "{}: empirical CDFs over {} samples",
-                    report.scenario,
-                    results.len()
-                ),
-                ("sans-serif", 22),
-            )
-            .map_err(failed)?;
-        let metrics = &KEY_METRICS[..6];
-        let panels = root.split_evenly((3, 2));
-        for (m, area) in metrics.iter().zip(panels.iter()) {
-            let j = super::super::table::metric_index(m);
-            let columns: Vec<Vec<Real>> = (0..runs.len())
-                .map(|i| {
-                    let mut v: Vec<Real> = results
-                        .iter()
-                        .filter_map(|r| r.rows[i].values[j])
-                        .filter(|v| v.is_finite())
-                        .collect();
-                    v.sort_by(|a, b| a.total_cmp(b));
-                    v
-                })
-                .collect();
-            let (lo, hi) = range(columns.iter().flatten().copied());
-            let mut chart = ChartBuilder::on(area)
-                .margin(8)
-                .x_label_area_size(30)
-                .y_label_area_size(40)
-                .build_cartesian_2d(lo..hi, 0.0..1.0)
-                .map_err(failed)?;
-            chart
-                .configure_mesh()
-                .x_label_formatter(&|v| crate::report::tick(*v))
-                .y_label_formatter(&|v| crate::report::tick(*v))
-                .x_desc(m.to_string())
-                .y_desc("P")
-                .draw()
-                .map_err(failed)?;
-            for (i, v) in columns.iter().enumerate() {
-                let n = v.len().max(1) as Real;
-                let colour = colours[i];
-                chart
-                    .draw_series(LineSeries::new(
-                        v.iter()
-                            .enumerate()
-                            .flat_map(|(k, &x)| [(x, k as Real / n), (x, (k + 1) as Real / n)]),
-                        colour.stroke_width(2),
-                    ))
-                    .map_err(failed)?
-                    .label(runs[i].clone())
-                    .legend(move |(x, y)| {
-                        PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2))
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::LowerRight)
-                .draw()
-                .map_err(failed)?;
-        }
-        Ok(())
     }
 
     pub fn write(
@@ -278,29 +353,44 @@ mod draw {
         report: &CampaignReport,
         results: &[SampleResult],
     ) -> Result<Vec<PathBuf>, FigureError> {
-        register_font();
         std::fs::create_dir_all(dir).map_err(failed)?;
         let runs = meta.runs();
-        let l = meta.scenario.params.half_length;
+        let (sc, styles) = scenario_and_styles(meta);
         let mut out = vec![];
-        let colours = colours(meta);
-        for (run, &colour) in runs.iter().zip(&colours) {
-            if report.envelope_samples == 0 {
-                break;
-            }
-            out.extend(both(
-                &dir.join(format!("envelope-{run}")),
-                &|a| envelope(a, report, run, colour, l),
-                &|a| envelope(a, report, run, colour, l),
-            )?);
+        if report.envelope_samples > 0 && !report.envelopes.is_empty() {
+            let fig = envelope_figure(meta, report, &styles, sc.as_ref());
+            out.extend(write_painting(&dir.join("envelope"), &fig, &FORMATS).map_err(failed)?);
         }
         if !results.is_empty() {
-            out.extend(both(
-                &dir.join("ecdf"),
-                &|a| ecdf(a, report, results, &runs, &colours),
-                &|a| ecdf(a, report, results, &runs, &colours),
-            )?);
+            let fig = EcdfFigure::new(report, results, &runs, &styles);
+            out.extend(write_painting(&dir.join("ecdf"), &fig, &FORMATS).map_err(failed)?);
         }
         Ok(out)
+    }
+}
+
+#[cfg(feature = "plot")]
+pub use draw::{envelope_figure, EcdfFigure, EcdfPanel};
+
+#[cfg(all(test, feature = "plot"))]
+mod tests {
+    use super::EcdfFigure;
+
+    #[test]
+    fn ecdf_steps_rise_by_one_over_n_at_each_value() {
+        let v = [0.5, 1.0, 1.0, 2.0];
+        let pts = EcdfFigure::steps(&v, (0.0, 3.0));
+        assert_eq!(pts.first(), Some(&(0.0, 0.0)));
+        assert_eq!(pts.last(), Some(&(3.0, 1.0)));
+        // F(v) = #{samples <= v} / N just right of each value.
+        for (x, f) in [(0.5, 0.25), (1.0, 0.75), (2.0, 1.0)] {
+            let top = pts
+                .iter()
+                .filter(|p| p.0 == x)
+                .map(|p| p.1)
+                .fold(0.0, f64::max);
+            assert_eq!(top, f, "at {x}");
+        }
+        assert!(pts.windows(2).all(|w| w[1].0 >= w[0].0 && w[1].1 >= w[0].1));
     }
 }

@@ -754,7 +754,9 @@ fn simulate(
         bar.run(label);
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
-        let mut csv = CsvWriter::new(file, layout, scenario.ts).map_err(internal)?;
+        let tensions = colift::report::TensionColumns::columns_of(scenario)?;
+        let mut csv =
+            CsvWriter::with_columns(file, layout, scenario.ts, tensions).map_err(internal)?;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
         let mut timing = StepTimes::new();
         let mut hard = HardFeasibility::default();

@@ -18,7 +18,7 @@
 //! .. for further MPC variants in one figure); a saturated LQR has its unsaturated
 //! twin's colour, dashed.
 
-use super::run_csv;
+use super::run_csv_with;
 use crate::control::InputBounds;
 use crate::model::StateLayout;
 use crate::scenario::{ControllerSpec, Scenario};
@@ -241,7 +241,17 @@ impl RunTable {
     /// A recorded run, through the CSV it is written as (so a figure of a run in memory
     /// and of its CSV file are the same figure).
     pub fn of_run(layout: StateLayout, run: &Run) -> RunTable {
-        Self::parse_csv(&run_csv(layout, run)).expect("colift's own CSV parses")
+        Self::of_run_with(layout, run, vec![])
+    }
+
+    /// [`RunTable::of_run`] with further columns (such as the cable tensions,
+    /// [`super::TensionColumns`]).
+    pub fn of_run_with(
+        layout: StateLayout,
+        run: &Run,
+        extra: Vec<Box<dyn super::CsvColumns + Send>>,
+    ) -> RunTable {
+        Self::parse_csv(&run_csv_with(layout, run, extra)).expect("colift's own CSV parses")
     }
 
     /// A column by name.
@@ -335,6 +345,15 @@ pub struct Series {
     pub points: Vec<(Real, Real)>,
 }
 
+/// A filled band between a lower and an upper line (a percentile envelope).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// Colour (drawn light).
+    pub colour: Rgb,
+    /// Points `(t, lower, upper)`, in time order.
+    pub points: Vec<(Real, Real, Real)>,
+}
+
 /// One panel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panel {
@@ -354,6 +373,8 @@ pub struct Panel {
     pub markers: Vec<Marker>,
     /// Fixed y range, if the data should not decide it.
     pub y_range: Option<(Real, Real)>,
+    /// Filled bands, drawn under the lines.
+    pub bands: Vec<Band>,
 }
 
 /// What one figure shows, row by row.
@@ -701,6 +722,7 @@ impl FigureData {
             shades: vec![],
             markers: vec![],
             y_range: None,
+            bands: vec![],
         };
         let mut any_off = false;
         for (run, style) in spec.runs.iter().zip(&styles) {
@@ -819,6 +841,7 @@ impl FigureData {
                     shades: vec![],
                     markers: vec![],
                     y_range: None,
+                    bands: vec![],
                 });
             }
             Ok(row)
@@ -896,6 +919,7 @@ impl FigureData {
             shades: vec![],
             markers: vec![],
             y_range: None,
+            bands: vec![],
         };
         let mut rows = vec![vec![ball], altitudes, forces, angles, vec![tilt]];
         let has_tension = spec

@@ -2,6 +2,7 @@
 //! trajectories (streamed), JSON summaries, aligned terminal and Markdown tables, all
 //! written atomically (temporary file, then rename).
 
+mod columns;
 #[cfg(feature = "plot")]
 pub mod figure;
 mod metrics;
@@ -13,13 +14,19 @@ mod table;
 #[cfg(feature = "plot")]
 mod vector;
 
+pub use columns::{CsvColumns, TensionColumns};
 #[cfg(feature = "plot")]
 pub use figure::{FigureData, FigureRun, FigureSpec, RunTable};
 pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats, INPUT_BOUND_TOLERANCE};
 #[cfg(feature = "plot")]
-pub(crate) use plot::register_font;
+pub(crate) use plot::{
+    chart as plot_chart, header as plot_header, header_height as plot_header_height, register_font,
+};
 #[cfg(feature = "plot")]
-pub use plot::{figure_size, render, tick, write_figure, Format, PlotError, FIGURE_SIZE};
+pub use plot::{
+    figure_size, render, render_painting, tick, write_figure, write_painting, Format, Painting,
+    PlotError, FIGURE_SIZE,
+};
 pub use response::{rise_time, settling_time};
 pub use table::{metric_cells, run_columns, Table};
 
@@ -114,7 +121,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// references, the step report (status, iterations, predicted violation, and
 /// `hard_feasible`: `1` or `0` when the step checked whether its problem with every soft
 /// bound made hard was feasible (`--check-feasibility`), empty when it did not), then `k`,
-/// the sample index (empty on a final row inside a hold, where a plant failed).
+/// the sample index (empty on a final row inside a hold, where a plant failed). Further
+/// columns ([`CsvWriter::with_columns`], such as the cable tensions `T1..Tn`) follow `k`.
 pub fn csv_header(layout: StateLayout) -> Vec<String> {
     let mut h = vec!["t".to_string()];
     h.extend(layout.reading_order().into_iter().map(|(n, _)| n));
@@ -153,12 +161,26 @@ pub struct CsvWriter<W: Write> {
     status: Option<(StepStatus, String)>,
     line: String,
     error: Option<std::io::Error>,
+    /// Further columns ([`CsvColumns`]) and a row's values of each.
+    extra: Vec<(Box<dyn CsvColumns + Send>, Vec<Real>)>,
 }
 
 impl<W: Write> CsvWriter<W> {
     /// Writes the header; `ts` is the sampling period of the run.
-    pub fn new(mut out: W, layout: StateLayout, ts: Real) -> std::io::Result<Self> {
-        writeln!(out, "{}", csv_header(layout).join(","))?;
+    pub fn new(out: W, layout: StateLayout, ts: Real) -> std::io::Result<Self> {
+        Self::with_columns(out, layout, ts, vec![])
+    }
+
+    /// Writes the header with `extra`'s columns after `k` (see [`CsvColumns`]).
+    pub fn with_columns(
+        mut out: W,
+        layout: StateLayout,
+        ts: Real,
+        extra: Vec<Box<dyn CsvColumns + Send>>,
+    ) -> std::io::Result<Self> {
+        let mut header = csv_header(layout);
+        header.extend(extra.iter().flat_map(|c| c.names()));
+        writeln!(out, "{}", header.join(","))?;
         Ok(CsvWriter {
             out,
             layout,
@@ -172,6 +194,13 @@ impl<W: Write> CsvWriter<W> {
             status: None,
             line: String::new(),
             error: None,
+            extra: extra
+                .into_iter()
+                .map(|c| {
+                    let n = c.names().len();
+                    (c, vec![0.0; n])
+                })
+                .collect(),
         })
     }
 
@@ -182,6 +211,7 @@ impl<W: Write> CsvWriter<W> {
         u: Option<&[Real]>,
         info: Option<&StepInfo>,
         k: Option<usize>,
+        extra: Extra<'_, '_>,
     ) -> std::io::Result<()> {
         use std::fmt::Write as _;
         let line = &mut self.line;
@@ -226,6 +256,18 @@ impl<W: Write> CsvWriter<W> {
         if let Some(k) = k {
             let _ = write!(line, "{k}");
         }
+        for (source, values) in &mut self.extra {
+            let filled = match extra {
+                Extra::Step(s) => source.step(s, values),
+                Extra::End(e) => source.end(e, values),
+            };
+            for &v in values.iter() {
+                line.push(',');
+                if filled {
+                    push_num(line, v);
+                }
+            }
+        }
         line.push('\n');
         self.out.write_all(self.line.as_bytes())
     }
@@ -241,6 +283,7 @@ impl<W: Write> CsvWriter<W> {
             Some(s.u),
             Some(&s.info),
             Some(s.k),
+            Extra::Step(s),
         )
     }
 
@@ -251,7 +294,7 @@ impl<W: Write> CsvWriter<W> {
             return Ok(());
         }
         let t = end.sample.map_or(end.t, |k| self.clock.time(k));
-        self.row(t, end.x, None, None, end.sample)
+        self.row(t, end.x, None, None, end.sample, Extra::End(end))
     }
 
     /// The writer, or the first write error met while observing.
@@ -261,6 +304,13 @@ impl<W: Write> CsvWriter<W> {
             None => Ok(self.out),
         }
     }
+}
+
+/// What the further columns of a row are computed from.
+#[derive(Clone, Copy)]
+enum Extra<'a, 'b> {
+    Step(&'a Step<'b>),
+    End(&'a End<'b>),
 }
 
 impl<W: Write> Observer for CsvWriter<W> {
@@ -289,8 +339,17 @@ fn push_num(line: &mut String, v: Real) {
 
 /// The trajectory of a recorded run as CSV text.
 pub fn run_csv(layout: StateLayout, run: &Run) -> String {
-    let write = || -> std::io::Result<Vec<u8>> {
-        let mut w = CsvWriter::new(Vec::new(), layout, run.ts)?;
+    run_csv_with(layout, run, vec![])
+}
+
+/// The trajectory of a recorded run as CSV text, with `extra`'s columns after `k`.
+pub fn run_csv_with(
+    layout: StateLayout,
+    run: &Run,
+    extra: Vec<Box<dyn CsvColumns + Send>>,
+) -> String {
+    let write = move || -> std::io::Result<Vec<u8>> {
+        let mut w = CsvWriter::with_columns(Vec::new(), layout, run.ts, extra)?;
         for (k, s) in run.samples.iter().enumerate() {
             w.write_sample(&s.view(k))?;
         }

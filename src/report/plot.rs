@@ -2,10 +2,11 @@
 //! of [`super::vector`], text as glyph outlines of the embedded typeface, DejaVu Sans).
 //! One drawing routine serves the three formats, so they show the same figure.
 
-use super::figure::{Dash, FigureData, Panel, Rgb};
+use super::figure::{Dash, FigureData, LineStyle, Panel, Rgb};
 use super::vector::{Drawing, VectorBackend};
 use super::write_atomic;
 use crate::Real;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -27,10 +28,9 @@ pub const FIGURE_SIZE: (u32, u32) = (FIGURE_WIDTH, TITLE_HEIGHT + FIRST_ROW + 4 
 /// Pixel size of `fig`.
 pub fn figure_size(fig: &FigureData) -> (u32, u32) {
     let rows = fig.rows.len().max(1) as u32;
-    let extra = (legend_lines(fig).len().max(2) as u32 - 2) * LEGEND_LINE;
     (
         FIGURE_WIDTH,
-        TITLE_HEIGHT + extra + FIRST_ROW + (rows - 1) * ROW,
+        header_height(&fig.legend) + FIRST_ROW + (rows - 1) * ROW,
     )
 }
 
@@ -44,11 +44,11 @@ fn legend_width(label: &str) -> i32 {
 }
 
 /// The legend's entries, line by line, each line at most the figure's width less margins.
-fn legend_lines(fig: &FigureData) -> Vec<Vec<usize>> {
+fn legend_lines(legend: &[(String, LineStyle)]) -> Vec<Vec<usize>> {
     let max = FIGURE_WIDTH as i32 - 60;
     let mut lines: Vec<Vec<usize>> = vec![];
     let mut width = 0;
-    for (i, (label, _)) in fig.legend.iter().enumerate() {
+    for (i, (label, _)) in legend.iter().enumerate() {
         let w = legend_width(label);
         match lines.last_mut() {
             Some(line) if width + w <= max => {
@@ -104,6 +104,13 @@ pub(crate) fn register_font() {
 #[error("figure: {0}")]
 pub struct PlotError(String);
 
+impl PlotError {
+    /// An error with `message`.
+    pub fn new(message: impl Into<String>) -> Self {
+        PlotError(message.into())
+    }
+}
+
 impl From<super::figure::FigureError> for PlotError {
     fn from(e: super::figure::FigureError) -> Self {
         PlotError(e.to_string())
@@ -114,16 +121,40 @@ fn failed<E: std::fmt::Debug>(e: E) -> PlotError {
     PlotError(format!("{e:?}"))
 }
 
+/// A drawing that any plotters backend can paint: what [`render_painting`] turns into a
+/// PNG, SVG or PDF file (the figures' typeface, text as outlines in the vector formats).
+pub trait Painting {
+    /// Size, px.
+    fn size(&self) -> (u32, u32);
+    /// Paints on `root` (the whole canvas).
+    fn paint<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>;
+}
+
+impl Painting for FigureData {
+    fn size(&self) -> (u32, u32) {
+        figure_size(self)
+    }
+    fn paint<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
+        draw(root, self)
+    }
+}
+
 /// `fig` in `format`, as the bytes of the file.
 pub fn render(fig: &FigureData, format: Format) -> Result<Vec<u8>, PlotError> {
+    render_painting(fig, format)
+}
+
+/// Any [`Painting`] in `format`, as the bytes of the file: the one path every colift
+/// figure takes to a file.
+pub fn render_painting(p: &impl Painting, format: Format) -> Result<Vec<u8>, PlotError> {
     register_font();
-    let (w, h) = figure_size(fig);
+    let (w, h) = p.size();
     match format {
         Format::Png => {
             let mut pixels = vec![0u8; (w * h * 3) as usize];
             {
                 let root = BitMapBackend::with_buffer(&mut pixels, (w, h)).into_drawing_area();
-                draw(&root, fig)?;
+                p.paint(&root)?;
                 root.present().map_err(failed)?;
             }
             let image = image::RgbImage::from_raw(w, h, pixels)
@@ -138,7 +169,7 @@ pub fn render(fig: &FigureData, format: Format) -> Result<Vec<u8>, PlotError> {
             let mut drawing = Drawing::new((w, h), font()).map_err(failed)?;
             {
                 let root = VectorBackend::new(&mut drawing).into_drawing_area();
-                draw(&root, fig)?;
+                p.paint(&root)?;
                 root.present().map_err(failed)?;
             }
             Ok(match format {
@@ -155,9 +186,18 @@ pub fn write_figure(
     fig: &FigureData,
     formats: &[Format],
 ) -> Result<Vec<PathBuf>, PlotError> {
+    write_painting(stem, fig, formats)
+}
+
+/// [`write_figure`] for any [`Painting`].
+pub fn write_painting(
+    stem: &Path,
+    p: &impl Painting,
+    formats: &[Format],
+) -> Result<Vec<PathBuf>, PlotError> {
     let mut paths = vec![];
     for &f in formats {
-        let bytes = render(fig, f)?;
+        let bytes = render_painting(p, f)?;
         let mut name = stem.as_os_str().to_owned();
         name.push(".");
         name.push(f.extension());
@@ -195,17 +235,23 @@ fn tick_on(v: Real, span: Real) -> String {
     }
 }
 
-fn draw<DB: DrawingBackend>(
+/// Height of the title band with `legend`, px.
+pub(crate) fn header_height(legend: &[(String, LineStyle)]) -> u32 {
+    TITLE_HEIGHT + (legend_lines(legend).len().max(2) as u32 - 2) * LEGEND_LINE
+}
+
+/// Draws the title and, centred under it on as many lines as it needs, the legend (a
+/// sample of each line, then its label); returns the area below.
+pub(crate) fn header<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    fig: &FigureData,
-) -> Result<(), PlotError> {
-    root.fill(&WHITE).map_err(failed)?;
-    let (w, h) = root.dim_in_pixel();
-    let extra = (legend_lines(fig).len().max(2) as u32 - 2) * LEGEND_LINE;
-    let (title, body) = root.split_vertically(TITLE_HEIGHT + extra);
+    title_text: &str,
+    legend: &[(String, LineStyle)],
+) -> Result<DrawingArea<DB, Shift>, PlotError> {
+    let (w, _) = root.dim_in_pixel();
+    let (title, body) = root.split_vertically(header_height(legend));
     title
         .draw(&Text::new(
-            fig.title.as_str(),
+            title_text,
             ((w / 2) as i32, 20),
             ("sans-serif", 22).into_font().color(&BLACK).pos(
                 plotters::style::text_anchor::Pos::new(
@@ -215,15 +261,13 @@ fn draw<DB: DrawingBackend>(
             ),
         ))
         .map_err(failed)?;
-    // The legend, centred under the title, on as many lines as it needs: a sample of each
-    // line, then its label.
     let font = ("sans-serif", 14).into_font();
-    for (row, line) in legend_lines(fig).iter().enumerate() {
-        let total: i32 = line.iter().map(|&i| legend_width(&fig.legend[i].0)).sum();
+    for (row, line) in legend_lines(legend).iter().enumerate() {
+        let total: i32 = line.iter().map(|&i| legend_width(&legend[i].0)).sum();
         let mut x = (w as i32 - total) / 2;
         let y = 52 + row as i32 * LEGEND_LINE as i32;
         for &i in line {
-            let (label, style) = &fig.legend[i];
+            let (label, style) = &legend[i];
             let c = rgb(style.colour);
             let segments: Vec<(i32, i32)> = match style.dash {
                 Dash::Solid => vec![(0, 28)],
@@ -252,8 +296,49 @@ fn draw<DB: DrawingBackend>(
             x += legend_width(label);
         }
     }
+    Ok(body)
+}
+
+/// A panel's chart and its mesh, as every figure draws them: caption, margins, tick labels
+/// without useless decimals, light grid, the figures' text sizes.
+pub(crate) fn chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    (x0, x1): (Real, Real),
+    (y0, y1): (Real, Real),
+    (x_desc, y_desc): (&str, &str),
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, PlotError> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(34)
+        .y_label_area_size(58)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(failed)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| tick_on(*v, x1 - x0))
+        .y_label_formatter(&|v| tick_on(*v, y1 - y0))
+        .x_labels(8)
+        .y_labels(6)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .draw()
+        .map_err(failed)?;
+    Ok(chart)
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &FigureData,
+) -> Result<(), PlotError> {
+    root.fill(&WHITE).map_err(failed)?;
+    let body = header(root, &fig.title, &fig.legend)?;
     let mut rest = body;
-    let _ = h;
     for (r, row) in fig.rows.iter().enumerate() {
         let height = if r == 0 { FIRST_ROW } else { ROW };
         let (this, below) = rest.split_vertically(height);
@@ -278,6 +363,11 @@ fn draw_panel<DB: DrawingBackend>(
         .flat_map(|s| s.points.iter().map(|q| q.1))
         .chain(p.guides.iter().map(|g| g.value))
         .chain(p.markers.iter().map(|m| m.y))
+        .chain(
+            p.bands
+                .iter()
+                .flat_map(|b| b.points.iter().flat_map(|q| [q.1, q.2])),
+        )
         .filter(|v| v.is_finite());
     let (lo, hi) = match p.y_range {
         Some(r) => r,
@@ -296,27 +386,13 @@ fn draw_panel<DB: DrawingBackend>(
     let top_room = if p.event_labels { 0.30 } else { 0.08 };
     let bottom_room = if p.guides.is_empty() { 0.06 } else { 0.12 };
     let (ylo, yhi) = (lo - bottom_room * (hi - lo), hi + top_room * (hi - lo));
-    let mut chart = ChartBuilder::on(area)
-        .caption(&p.caption, ("sans-serif", 16))
-        .margin(8)
-        .x_label_area_size(34)
-        .y_label_area_size(58)
-        .build_cartesian_2d(t0..t1, ylo..yhi)
-        .map_err(failed)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(p.y_label.as_str())
-        .x_label_formatter(&|v| tick_on(*v, t1 - t0))
-        .y_label_formatter(&|v| tick_on(*v, yhi - ylo))
-        .x_labels(8)
-        .y_labels(6)
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
-        .light_line_style(WHITE.mix(0.0))
-        .bold_line_style(RGBColor(225, 225, 225))
-        .draw()
-        .map_err(failed)?;
+    let mut chart = chart(
+        area,
+        &p.caption,
+        (t0, t1),
+        (ylo, yhi),
+        ("t [s]", p.y_label.as_str()),
+    )?;
     // Light enough that the shades of several runs overlapping stay readable.
     let shade_alpha = if p
         .shades
@@ -335,6 +411,22 @@ fn draw_panel<DB: DrawingBackend>(
             .draw_series(std::iter::once(Rectangle::new(
                 [(s.from, ylo), (s.to, yhi)],
                 rgb(s.colour).mix(shade_alpha).filled(),
+            )))
+            .map_err(failed)?;
+    }
+    for b in &p.bands {
+        let pts: Vec<(Real, Real)> = b
+            .points
+            .iter()
+            .map(|q| (q.0, q.2))
+            .chain(b.points.iter().rev().map(|q| (q.0, q.1)))
+            .filter(|q| q.0.is_finite() && q.1.is_finite())
+            .map(|(t, y)| (t, y.clamp(ylo, yhi)))
+            .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                pts,
+                rgb(b.colour).mix(0.22).filled(),
             )))
             .map_err(failed)?;
     }

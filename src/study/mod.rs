@@ -51,7 +51,7 @@ pub use sweep::{sweep_slack, SlackSweep, SweepFigures, SweepOptions, SweepRow, S
 pub use timing::{machine_name, Table2, STUDY_TABLE2_MS};
 
 use crate::model::{MultibodyError, ParamError, Variant};
-use crate::report::{run_csv, write_atomic, Metrics};
+use crate::report::{run_csv_with, write_atomic, Metrics, TensionColumns};
 use crate::scenario::{builtin, PlantKind, Scenario, ScenarioError};
 use crate::sim::Run;
 use serde::Serialize;
@@ -558,7 +558,11 @@ pub fn write_run_csvs(settings: &[SettingResult], dir: &Path) -> Result<(), Stud
         for r in &set.runs {
             if let Some(sc) = set.scenario(r.key.experiment()) {
                 let path = sub.join(&r.scenario).join(format!("{}.csv", r.run));
-                write(&path, run_csv(sc.layout(), &r.trajectory).as_bytes())?;
+                let tensions = TensionColumns::columns_of(sc)?;
+                write(
+                    &path,
+                    run_csv_with(sc.layout(), &r.trajectory, tensions).as_bytes(),
+                )?;
             }
         }
     }
@@ -595,8 +599,11 @@ impl Study {
                 let runs: Vec<&RunResult> = set.runs_of(*experiment).collect();
                 let tables: Vec<RunTable> = runs
                     .iter()
-                    .map(|r| RunTable::of_run(sc.layout(), &r.trajectory))
-                    .collect();
+                    .map(|r| {
+                        let tensions = TensionColumns::columns_of(sc)?;
+                        Ok(RunTable::of_run_with(sc.layout(), &r.trajectory, tensions))
+                    })
+                    .collect::<Result<_, StudyError>>()?;
                 let mut figure_runs = vec![];
                 for (r, table) in runs.iter().zip(&tables) {
                     let Some(spec) = sc.runs.iter().find(|s| s.label == r.run) else {

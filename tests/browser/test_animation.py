@@ -198,11 +198,30 @@ def test_drawn_state_at_a_chosen_time(driver, page):
     assert "20 s: z1 set to 1.2 m" in events, events
 
 
+def test_tension_plot_where_the_plant_has_cables(driver, page):
+    """A multibody plant's page plots its cable tensions (one series per cable, on the
+    sample grid) as a fourth plot; a linear plant's page has none and three plots."""
+    load(driver, page)
+    scene = driver.execute_script("return colift.scene")
+    plots = len(driver.find_elements(By.CSS_SELECTOR, "canvas.plot"))
+    with_tension = [r for r in scene["runs"] if r["tension"]]
+    if with_tension:
+        drones = len(scene["runs"][0]["z"])
+        for r in with_tension:
+            assert len(r["tension"]) == drones, (r["label"], len(r["tension"]))
+            assert all(len(c) == len(r["t"]) for c in r["tension"]), r["label"]
+            assert all(v is not None for c in r["tension"] for v in c), r["label"]
+        assert plots == 4, plots
+    else:
+        assert plots == 3, plots
+    assert not console_errors(driver), console_errors(driver)
+
+
 def main(pages):
     if not pages:
         print(__doc__)
         return 2
-    tests = [(test_loads_without_console_error, p) for p in pages] + [
+    tests = [(t, p) for p in pages for t in (test_loads_without_console_error, test_tension_plot_where_the_plant_has_cables)] + [
         (t, pages[0])
         for t in (test_play_changes_the_picture, test_slider_draws_the_chosen_time, test_drawn_state_at_a_chosen_time)
     ]

@@ -210,3 +210,149 @@ fn plot_animate_writes_the_page_and_the_gif_from_the_folder() {
     // The figure is still written.
     assert!(run.join("figures/fig3.png").is_file());
 }
+
+/// A short scenario file on the exact plant with three drones.
+const THREE_EXACT: &str = r#"name = "three"
+description = "three drones on the exact plant"
+duration = 3.0
+plant = "exact"
+design = "exact"
+
+[params]
+m_ball = 0.1
+m_beam = 4.0
+half_length = 1.0
+m_drones = [10.0, 10.0, 10.0]
+cable = 1.0
+damping = 0.5
+gravity = 9.81
+
+[initial]
+x = 0.3
+z1 = 1.5
+z2 = 1.5
+z3 = 1.5
+
+[reference]
+z1 = 2.0
+z2 = 2.0
+z3 = 2.0
+
+[[runs]]
+label = "lqr"
+controller = { type = "lqr", q = 1.0, r = 0.004, saturate = false }
+"#;
+
+#[test]
+fn exact_plant_runs_write_their_tensions_and_the_figure_shows_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("three.toml");
+    std::fs::write(&file, THREE_EXACT).unwrap();
+    simulate(dir.path(), file.to_str().unwrap());
+    let run = dir.path().join("three");
+    let text = std::fs::read_to_string(run.join("lqr.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[header.len() - 4..], ["k", "T1", "T2", "T3"]);
+    // Every row has its three tensions, positive: the cables are taut.
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells.len(), header.len());
+        for c in &cells[cells.len() - 3..] {
+            let t: f64 = c.parse().unwrap_or_else(|_| panic!("`{c}` in {line}"));
+            assert!(t > 0.0 && t.is_finite(), "{line}");
+        }
+    }
+    // The figure has the tension row (one row more than the usual five).
+    let png = run.join("figures").join("three.png");
+    let (w, h) = png_size(&png);
+    assert_eq!(w, colift::report::FIGURE_SIZE.0);
+    assert!(h > colift::report::FIGURE_SIZE.1 + 200, "{h}");
+    // `colift plot` draws the same figure from the folder.
+    let again = dir.path().join("again.png");
+    let o = colift(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&png).unwrap());
+}
+
+#[test]
+fn linear_plant_runs_have_no_tension_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "fig3");
+    let text = std::fs::read_to_string(dir.path().join("fig3").join("lqr.csv")).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.ends_with(",k"), "{header}");
+}
+
+#[test]
+fn campaign_figures_are_drawn_by_the_figure_layer_with_their_text_embedded() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("mc.toml");
+    let text = r#"name = "mc"
+duration = 3.0
+plant = "paper-linear"
+
+[initial]
+x = { dist = "uniform", low = -0.3, high = 0.3 }
+z1 = 3.0
+z2 = 2.5
+
+[reference]
+z1 = 2.0
+z2 = 2.0
+
+[[events]]
+t = 1.0
+set = "x"
+value = 0.5
+
+[[runs]]
+label = "mpc"
+controller = { type = "mpc" }
+
+[[runs]]
+label = "lqr"
+controller = { type = "lqr", saturate = true }
+"#;
+    std::fs::write(&file, text).unwrap();
+    let out = dir.path().join("out");
+    let o = colift(&[
+        "montecarlo",
+        file.to_str().unwrap(),
+        "--samples",
+        "6",
+        "--seed",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let figures = out.join("figures");
+    for stem in ["envelope", "ecdf"] {
+        let (w, h) = png_size(&figures.join(format!("{stem}.png")));
+        assert_eq!(w, colift::report::FIGURE_SIZE.0, "{stem}");
+        let svg = std::fs::read_to_string(figures.join(format!("{stem}.svg"))).unwrap();
+        assert!(
+            svg.contains(&format!("width=\"{w}\" height=\"{h}\"")),
+            "{stem}"
+        );
+        assert!(
+            !svg.contains("<text") && !svg.contains("font-family"),
+            "{stem}.svg asks for a font"
+        );
+    }
+    // One envelope figure, every run overlaid: no per-run files.
+    let names: Vec<String> = std::fs::read_dir(&figures)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        !names.iter().any(|n| n.starts_with("envelope-")),
+        "{names:?}"
+    );
+}
