@@ -297,7 +297,9 @@ mod draw {
             return (0.0, 1.0);
         }
         let span = hi - lo;
-        let pad = if span > 0.0 {
+        // A span at round-off of the values (every sample at a bound) is a single value:
+        // padded by its size, so the ticks read `35`, not `35.000000000000002`.
+        let pad = if span > 1e-9 * lo.abs().max(hi.abs()) {
             0.05 * span
         } else {
             0.05 * lo.abs().max(1e-3)

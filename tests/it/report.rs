@@ -195,21 +195,17 @@ fn reproduce_is_complete_golden_and_deterministic() {
     for (name, bytes) in &all {
         if name.ends_with(".png") {
             let img = image::load_from_memory(bytes).expect("PNG decodes");
-            assert_eq!(
-                (img.width(), img.height()),
-                colift::report::FIGURE_SIZE,
-                "{name}"
-            );
+            // The exact plant's figures have one row more: the cable tensions (250 px).
+            let (w, h) = colift::report::FIGURE_SIZE;
+            let h = if name.contains("-exact") { h + 250 } else { h };
+            assert_eq!((img.width(), img.height()), (w, h), "{name}");
             pngs += 1;
         } else if name.ends_with(".svg") {
             let s = std::str::from_utf8(bytes).unwrap();
+            let (w, h) = colift::report::FIGURE_SIZE;
+            let h = if name.contains("-exact") { h + 250 } else { h };
             assert!(
-                s.contains("<svg")
-                    && s.contains(&format!(
-                        "width=\"{}\" height=\"{}\"",
-                        colift::report::FIGURE_SIZE.0,
-                        colift::report::FIGURE_SIZE.1
-                    )),
+                s.contains("<svg") && s.contains(&format!("width=\"{w}\" height=\"{h}\"")),
                 "{name}"
             );
             assert!(s.trim_end().ends_with("</svg>"), "{name} is complete");
