@@ -765,9 +765,10 @@ fn simulate(
         bar.run(label);
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
+        let tensions = colift::report::TensionColumns::columns_of(scenario)?;
         let mut csv = match scenario.estimator {
-            Some(_) => CsvWriter::with_estimates(file, layout, scenario.ts),
-            None => CsvWriter::new(file, layout, scenario.ts),
+            Some(_) => CsvWriter::with_estimates(file, layout, scenario.ts, tensions),
+            None => CsvWriter::with_columns(file, layout, scenario.ts, tensions),
         }
         .map_err(internal)?;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);
