@@ -181,6 +181,13 @@ impl WindField {
         w
     }
 
+    /// The turbulence grid's step `dt`, s, when the field has turbulence: between the knots
+    /// `i dt` the field is one cubic of `t` (smooth), at a knot its second derivative jumps,
+    /// so an integrator should end its steps there.
+    pub fn knot_step(&self) -> Option<Real> {
+        self.turbulence.as_ref().map(|tb| tb.dt)
+    }
+
     /// The turbulence alone at `t` (zero without turbulence), m/s.
     pub fn turbulence_at(&mut self, t: Real) -> [Real; 2] {
         self.turbulence.as_mut().map_or([0.0; 2], |tb| tb.at(t))

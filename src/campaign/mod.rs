@@ -44,7 +44,7 @@ pub mod report;
 pub mod stats;
 pub mod table;
 
-pub use report::CampaignReport;
+pub use report::{CampaignReport, ReportBuilder};
 pub use table::{merge, read_dir, write_dir, CampaignMeta, Row, SeriesRow, METRICS};
 
 use crate::control::Controller;

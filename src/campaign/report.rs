@@ -1,8 +1,9 @@
 //! The campaign report: answers from the table (`REPORT.md`, `report.json`).
 //!
-//! Computed from the campaign's description and table alone ([`CampaignReport::compute`]),
-//! so `colift montecarlo merge` recomputes it from merged shards and gets the unsharded
-//! report. Methods ([`super::stats`]): Wilson 95 % intervals for the probability that the
+//! Computed from the campaign's description and table alone, streamed sample by sample
+//! ([`ReportBuilder`], which keeps a few numbers per sample instead of the rows;
+//! [`CampaignReport::compute`] over a slice), so `colift montecarlo merge` recomputes it
+//! from merged shards and gets the unsharded report. Methods ([`super::stats`]): Wilson 95 % intervals for the probability that the
 //! ball leaves the beam; type-7 quantiles (5 / 50 / 95 %); paired comparisons of every pair
 //! of runs on the same samples (Newcombe's method 10 for the difference of the fall
 //! probabilities; the mean paired difference with a normal interval and the share of
@@ -14,8 +15,8 @@
 //! every sharding).
 
 use super::stats::{
-    newcombe_paired, paired_difference, quantile, spearman, wilson, Interval, Paired,
-    PairedDifference, Z95,
+    logistic_fit, newcombe_paired, paired_difference, quantile, spearman, wilson, Interval,
+    Logistic, Paired, PairedDifference, Z95,
 };
 use super::table::{CampaignMeta, METRICS};
 use super::SampleResult;
@@ -34,6 +35,9 @@ pub const KEY_METRICS: [&str; 7] = [
     "peak_force_n",
     "control_effort_n2s",
 ];
+
+/// Most rows the ECDF figure is drawn from ([`ReportBuilder::ecdf_rows`]).
+pub const ECDF_ROWS: usize = 2000;
 
 /// Quantiles of one metric of one run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -65,6 +69,9 @@ pub struct RunSummary {
     pub stopped: u64,
     /// Quantiles of [`KEY_METRICS`].
     pub quantiles: Vec<Quantiles>,
+    /// The least cable tension per sample and the samples where a cable pushed (multibody
+    /// plants; `None` on the linear ones).
+    pub tension: Option<TensionQuantiles>,
 }
 
 /// A paired comparison of two runs.
@@ -93,6 +100,10 @@ pub struct Sensitivity {
     pub with_fall: Real,
     /// Spearman with the peak `|x|`.
     pub with_peak: Real,
+    /// Logistic fit of the fall on the standardized parameter ([`logistic_fit`]): the
+    /// change of the log-odds of a fall per standard deviation; `None` when there is no
+    /// finite fit (no fall, all falls, or the parameter separates them).
+    pub logistic: Option<Logistic>,
 }
 
 /// One percentile envelope: per sample time, 5 / 50 / 95 % of a quantity over the kept series.
@@ -150,49 +161,213 @@ pub struct CampaignReport {
     pub envelope_samples: u64,
 }
 
-fn column(results: &[SampleResult], run: usize, metric: &str) -> Vec<Option<Real>> {
-    let j = super::table::metric_index(metric);
-    results.iter().map(|r| r.rows[run].values[j]).collect()
+/// The cable tensions of one run over the campaign (multibody plants only).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TensionQuantiles {
+    /// Samples with a tension (the run ran on a multibody plant).
+    pub n: usize,
+    /// The least `min_cable_tension_n` over every sample, N.
+    pub least: Real,
+    /// 5 / 50 / 95 % of the per-sample least tension, N.
+    pub p5: Real,
+    /// 50 %.
+    pub p50: Real,
+    /// 95 %.
+    pub p95: Real,
+    /// Samples where a cable would have had to push (`cable_pushed` = 1): the rigid-cable
+    /// model is not valid in those runs.
+    pub pushed: u64,
+    /// Share of samples where a cable pushed, Wilson 95 %.
+    pub p_pushed: Interval,
 }
 
-fn sorted(v: &[Option<Real>]) -> Vec<Real> {
-    let mut s: Vec<Real> = v
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|x| x.is_finite())
-        .collect();
+/// The report's state over a stream of samples, in sample order ([`ReportBuilder::add`]),
+/// so a campaign never holds its rows: counts (falls, stops, pushes) and, per run, one
+/// `f64` per sample for each of the [`KEY_METRICS`] and the least cable tension, one byte
+/// for the fall, and one `f64` per sample for each drawn parameter, which exact quantiles,
+/// paired differences and rank correlations need: `8 (8 R + P) + R` bytes per sample for
+/// `R` runs and `P` parameters (two runs and ten parameters: 210 bytes, 2.1 MB at 10,000
+/// samples). The percentile envelopes keep the series of the first
+/// [`RunOptions::series_below`](super::RunOptions) samples only (bounded).
+#[derive(Debug, Clone)]
+pub struct ReportBuilder {
+    meta: CampaignMeta,
+    n: u64,
+    falls: Vec<u64>,
+    stopped: Vec<u64>,
+    pushed: Vec<u64>,
+    /// `[run][metric][sample]`: the [`KEY_METRICS`] then `min_cable_tension_n`, NaN when
+    /// missing.
+    columns: Vec<Vec<Vec<Real>>>,
+    /// `[run][sample]`.
+    fell: Vec<Vec<bool>>,
+    /// `[parameter][sample]`.
+    params: Vec<Vec<Real>>,
+    /// `[run][quantity][k]`: the kept series' finite values at step `k`.
+    series: Vec<Vec<Vec<Vec<Real>>>>,
+    kept: u64,
+}
+
+fn sorted_finite(v: &[Real]) -> Vec<Real> {
+    let mut s: Vec<Real> = v.iter().copied().filter(|x| x.is_finite()).collect();
     s.sort_by(|a, b| a.total_cmp(b));
     s
 }
 
-impl CampaignReport {
-    /// The report of a campaign's rows (all samples of `meta`'s range, in order).
-    pub fn compute(meta: &CampaignMeta, results: &[SampleResult]) -> Self {
-        let labels = meta.runs();
-        let n = results.len() as u64;
-        let fell = |run: usize| -> Vec<bool> {
-            column(results, run, "fell")
+fn options(v: &[Real]) -> Vec<Option<Real>> {
+    v.iter().map(|&x| (!x.is_nan()).then_some(x)).collect()
+}
+
+impl ReportBuilder {
+    /// An empty report of the campaign `meta` describes.
+    pub fn new(meta: &CampaignMeta) -> Self {
+        let runs = meta.runs().len();
+        let q = meta.series_names().len();
+        ReportBuilder {
+            meta: meta.clone(),
+            n: 0,
+            falls: vec![0; runs],
+            stopped: vec![0; runs],
+            pushed: vec![0; runs],
+            columns: vec![vec![vec![]; KEY_METRICS.len() + 1]; runs],
+            fell: vec![vec![]; runs],
+            params: vec![vec![]; meta.parameters.len()],
+            series: vec![vec![vec![]; q]; runs],
+            kept: 0,
+        }
+    }
+
+    /// Adds the next sample (samples in increasing order, one row per run).
+    pub fn add(&mut self, r: &SampleResult) {
+        self.n += 1;
+        let tension = super::table::metric_index("min_cable_tension_n");
+        let pushed = super::table::metric_index("cable_pushed");
+        let fell = super::table::metric_index("fell");
+        for (i, row) in r.rows.iter().enumerate().take(self.falls.len()) {
+            let f = row.values[fell] == Some(1.0);
+            self.falls[i] += u64::from(f);
+            self.fell[i].push(f);
+            self.stopped[i] += u64::from(row.stop.is_some());
+            self.pushed[i] += u64::from(row.values[pushed] == Some(1.0));
+            for (j, m) in KEY_METRICS.iter().enumerate() {
+                let v = row.values[super::table::metric_index(m)];
+                self.columns[i][j].push(v.unwrap_or(Real::NAN));
+            }
+            self.columns[i][KEY_METRICS.len()].push(row.values[tension].unwrap_or(Real::NAN));
+        }
+        if let Some(row) = r.rows.first() {
+            for (p, col) in self.params.iter_mut().enumerate() {
+                col.push(row.params.get(p).copied().unwrap_or(Real::NAN));
+            }
+        }
+        if !r.series.is_empty() {
+            self.kept += 1;
+        }
+        for s in &r.series {
+            let Some(run) = self.series.get_mut(s.run) else {
+                continue;
+            };
+            for (q, &v) in s.values.iter().enumerate().take(run.len()) {
+                let at = &mut run[q];
+                if at.len() <= s.k as usize {
+                    at.resize(s.k as usize + 1, vec![]);
+                }
+                if v.is_finite() {
+                    at[s.k as usize].push(v);
+                }
+            }
+        }
+    }
+
+    /// Samples added.
+    pub fn samples(&self) -> u64 {
+        self.n
+    }
+
+    /// Rows for the ECDF figure: every sample's [`KEY_METRICS`] (the other metrics empty)
+    /// when there are at most `max` samples, else `max` rows whose values are the order
+    /// statistics at ranks `floor((k + 1/2) m / max)` of each run's `m` finite values, an
+    /// ECDF within `1 / (2 max)` of the exact one everywhere (a value with `c` of `m` at or below it has `ceil(c max / m - 1/2)` of the `max` rows at or below it).
+    pub fn ecdf_rows(&self, max: usize) -> Vec<SampleResult> {
+        let labels = self.meta.runs();
+        let n = self.n as usize;
+        let exact = n <= max.max(1);
+        let k_rows = if exact { n } else { max.max(1) };
+        let sorted: Vec<Vec<Vec<Real>>> = if exact {
+            vec![]
+        } else {
+            self.columns
                 .iter()
-                .map(|v| v == &Some(1.0))
+                .map(|run| run.iter().map(|c| sorted_finite(c)).collect())
                 .collect()
         };
+        (0..k_rows)
+            .map(|k| SampleResult {
+                sample: if exact {
+                    self.meta.start + k as u64
+                } else {
+                    k as u64
+                },
+                rows: labels
+                    .iter()
+                    .enumerate()
+                    .map(|(i, label)| {
+                        let mut values = vec![None; METRICS.len()];
+                        for (j, m) in KEY_METRICS.iter().enumerate() {
+                            values[super::table::metric_index(m)] = if exact {
+                                let v = self.columns[i][j][k];
+                                (!v.is_nan()).then_some(v)
+                            } else {
+                                let s = &sorted[i][j];
+                                let at = ((2 * k + 1) * s.len()) / (2 * k_rows);
+                                s.get(at).copied()
+                            };
+                        }
+                        super::table::Row {
+                            sample: k as u64,
+                            run: label.clone(),
+                            params: vec![],
+                            values,
+                            stop: None,
+                        }
+                    })
+                    .collect(),
+                series: vec![],
+            })
+            .collect()
+    }
+
+    /// The report.
+    pub fn finish(&self) -> CampaignReport {
+        let meta = &self.meta;
+        let labels = meta.runs();
+        let n = self.n;
         let runs = labels
             .iter()
             .enumerate()
             .map(|(i, label)| {
-                let f = fell(i);
-                let falls = f.iter().filter(|&&b| b).count() as u64;
+                let falls = self.falls[i];
+                let t = sorted_finite(&self.columns[i][KEY_METRICS.len()]);
+                let tension = (!t.is_empty()).then(|| TensionQuantiles {
+                    n: t.len(),
+                    least: t[0],
+                    p5: quantile(&t, 0.05),
+                    p50: quantile(&t, 0.5),
+                    p95: quantile(&t, 0.95),
+                    pushed: self.pushed[i],
+                    p_pushed: wilson(self.pushed[i], t.len() as u64, Z95),
+                });
                 RunSummary {
                     run: label.clone(),
                     n,
                     falls,
                     p_fall: wilson(falls, n, Z95),
-                    stopped: results.iter().filter(|r| r.rows[i].stop.is_some()).count() as u64,
+                    stopped: self.stopped[i],
                     quantiles: KEY_METRICS
                         .iter()
-                        .map(|m| {
-                            let s = sorted(&column(results, i, m));
+                        .enumerate()
+                        .map(|(j, m)| {
+                            let s = sorted_finite(&self.columns[i][j]);
                             Quantiles {
                                 metric: m.to_string(),
                                 n: s.len(),
@@ -202,15 +377,16 @@ impl CampaignReport {
                             }
                         })
                         .collect(),
+                    tension,
                 }
             })
             .collect();
         let mut pairs = vec![];
         for a in 0..labels.len() {
             for b in a + 1..labels.len() {
-                let (fa, fb) = (fell(a), fell(b));
+                let (fa, fb) = (&self.fell[a], &self.fell[b]);
                 let mut c = Paired::default();
-                for (x, y) in fa.iter().zip(&fb) {
+                for (x, y) in fa.iter().zip(fb) {
                     match (x, y) {
                         (true, true) => c.both += 1,
                         (true, false) => c.first_only += 1,
@@ -225,33 +401,44 @@ impl CampaignReport {
                     p_fall_difference: newcombe_paired(c, Z95),
                     metrics: KEY_METRICS
                         .iter()
-                        .map(|m| {
-                            let d =
-                                paired_difference(&column(results, a, m), &column(results, b, m));
+                        .enumerate()
+                        .map(|(j, m)| {
+                            let d = paired_difference(
+                                &options(&self.columns[a][j]),
+                                &options(&self.columns[b][j]),
+                            );
                             (m.to_string(), d)
                         })
                         .collect(),
                 });
             }
         }
+        let peak_j = KEY_METRICS
+            .iter()
+            .position(|m| *m == "peak_abs_x_m")
+            .expect("a key metric");
         let mut sensitivity = vec![];
         for (i, label) in labels.iter().enumerate() {
-            let f: Vec<Real> = fell(i).iter().map(|&b| Real::from(u8::from(b))).collect();
-            let peak: Vec<Real> = column(results, i, "peak_abs_x_m")
+            let f: Vec<Real> = self.fell[i]
                 .iter()
-                .map(|v| v.unwrap_or(Real::INFINITY))
+                .map(|&b| Real::from(u8::from(b)))
+                .collect();
+            let peak: Vec<Real> = self.columns[i][peak_j]
+                .iter()
+                .map(|&v| if v.is_nan() { Real::INFINITY } else { v })
                 .collect();
             for (p, param) in meta.parameters.iter().enumerate() {
-                let x: Vec<Real> = results.iter().map(|r| r.rows[i].params[p]).collect();
+                let x = &self.params[p];
                 sensitivity.push(Sensitivity {
                     run: label.clone(),
                     parameter: param.key.clone(),
-                    with_fall: spearman(&x, &f),
-                    with_peak: spearman(&x, &peak),
+                    with_fall: spearman(x, &f),
+                    with_peak: spearman(x, &peak),
+                    logistic: logistic_fit(x, &self.fell[i]),
                 });
             }
         }
-        let (envelopes, envelope_samples) = envelopes(meta, results);
+        let envelopes = self.envelopes();
         let mut report = CampaignReport {
             scenario: meta.scenario.name.clone(),
             seed: meta.seed,
@@ -267,10 +454,53 @@ impl CampaignReport {
             sensitivity_threshold: Z95 / ((n as Real) - 1.0).max(1.0).sqrt(),
             claims: vec![],
             envelopes,
-            envelope_samples,
+            envelope_samples: self.kept,
         };
         report.claims = report.judge(meta);
         report
+    }
+
+    /// Envelopes of every run and quantity over the kept series.
+    fn envelopes(&self) -> Vec<Envelope> {
+        let names = self.meta.series_names();
+        let clock = crate::sim::SampleClock::new(self.meta.scenario.ts);
+        let mut out = vec![];
+        for (run, label) in self.meta.runs().iter().enumerate() {
+            let steps = self.series[run].iter().map(Vec::len).max().unwrap_or(0);
+            for (q, name) in names.iter().enumerate() {
+                let mut e = Envelope {
+                    run: label.clone(),
+                    quantity: name.clone(),
+                    t: vec![],
+                    p5: vec![],
+                    p50: vec![],
+                    p95: vec![],
+                };
+                for k in 0..steps {
+                    let v = self.series[run][q]
+                        .get(k)
+                        .map_or_else(Vec::new, |v| sorted_finite(v));
+                    e.t.push(clock.time(k));
+                    e.p5.push(quantile(&v, 0.05));
+                    e.p50.push(quantile(&v, 0.5));
+                    e.p95.push(quantile(&v, 0.95));
+                }
+                out.push(e);
+            }
+        }
+        out
+    }
+}
+
+impl CampaignReport {
+    /// The report of a campaign's rows (all samples of `meta`'s range, in order): the
+    /// [`ReportBuilder`] fed every sample.
+    pub fn compute(meta: &CampaignMeta, results: &[SampleResult]) -> Self {
+        let mut b = ReportBuilder::new(meta);
+        for r in results {
+            b.add(r);
+        }
+        b.finish()
     }
 
     /// The study's claims (the MPC keeps the ball better; it recovers faster) judged on the
@@ -390,6 +620,35 @@ impl CampaignReport {
                 r.stopped
             );
         }
+        if self.runs.iter().any(|r| r.tension.is_some()) {
+            s.push_str("\n## Cable tension\n\nThe least tension of any cable over each sample's run (N): its least value over the campaign and its 5 / 50 / 95 % quantiles, and the samples where a cable would have had to push (tension below zero). The plant's cables are rigid links, a model that is not valid where a cable pushes: those samples' results are not physical.\n\n| run | samples | least | 5 / 50 / 95 % | cable pushed | share [Wilson 95 %] |\n|---|---|---|---|---|---|\n");
+            for r in &self.runs {
+                let Some(t) = &r.tension else {
+                    let _ = writeln!(s, "| {} | 0 | - | - | - | - |", r.run);
+                    continue;
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} / {} / {} | {} of {}{} | {} [{}, {}] |",
+                    r.run,
+                    t.n,
+                    g(t.least),
+                    g(t.p5),
+                    g(t.p50),
+                    g(t.p95),
+                    t.pushed,
+                    t.n,
+                    if t.pushed > 0 {
+                        ": the rigid-cable model is not valid there"
+                    } else {
+                        ""
+                    },
+                    g(t.p_pushed.estimate),
+                    g(t.p_pushed.low),
+                    g(t.p_pushed.high)
+                );
+            }
+        }
         s.push_str("\n## Quantiles (5 / 50 / 95 %)\n\n| metric |");
         for r in &self.runs {
             let _ = write!(s, " {} |", r.run);
@@ -443,7 +702,7 @@ impl CampaignReport {
         if !self.sensitivity.is_empty() {
             let _ = writeln!(
                 s,
-                "\n## Sensitivity: which drawn parameter explains the failures\n\nSpearman rank correlation of each parameter with the fall (0/1) and with the peak |x|; `*` beyond {} (95 % level of no correlation).\n\n| run | parameter | with fall | with peak abs x |\n|---|---|---|---|",
+                "\n## Sensitivity: which drawn parameter explains the failures\n\nSpearman rank correlation of each parameter with the fall (0/1) and with the peak |x|; `*` beyond {} (95 % level of no correlation). Logistic: the fall's log-odds per standard deviation of the parameter (maximum likelihood, Wald 95 %; `*` when the interval excludes 0; `-` when there is no finite fit: no fall, every sample falls, or the parameter separates them).\n\n| run | parameter | with fall | with peak abs x | logistic, per SD [95 %] |\n|---|---|---|---|---|",
                 f3(self.sensitivity_threshold)
             );
             for x in &self.sensitivity {
@@ -456,9 +715,22 @@ impl CampaignReport {
                         f3(v)
                     }
                 };
+                let logistic = x.logistic.map_or("-".to_string(), |l| {
+                    let star = if l.slope.low > 0.0 || l.slope.high < 0.0 {
+                        " *"
+                    } else {
+                        ""
+                    };
+                    format!(
+                        "{} [{}, {}]{star}",
+                        f3(l.slope.estimate),
+                        f3(l.slope.low),
+                        f3(l.slope.high)
+                    )
+                });
                 let _ = writeln!(
                     s,
-                    "| {} | `{}` | {} | {} |",
+                    "| {} | `{}` | {} | {} | {logistic} |",
                     x.run,
                     x.parameter,
                     mark(x.with_fall),
@@ -473,49 +745,6 @@ impl CampaignReport {
         );
         s
     }
-}
-
-/// Envelopes of every run and quantity over the kept series.
-fn envelopes(meta: &CampaignMeta, results: &[SampleResult]) -> (Vec<Envelope>, u64) {
-    let names = meta.series_names();
-    let clock = crate::sim::SampleClock::new(meta.scenario.ts);
-    let kept = results.iter().filter(|r| !r.series.is_empty()).count() as u64;
-    let mut out = vec![];
-    for (run, label) in meta.runs().iter().enumerate() {
-        let steps = results
-            .iter()
-            .flat_map(|r| r.series.iter().filter(|s| s.run == run).map(|s| s.k + 1))
-            .max()
-            .unwrap_or(0) as usize;
-        for (q, name) in names.iter().enumerate() {
-            let mut per_k: Vec<Vec<Real>> = vec![vec![]; steps];
-            for r in results {
-                for s in r.series.iter().filter(|s| s.run == run) {
-                    let v = s.values[q];
-                    if v.is_finite() {
-                        per_k[s.k as usize].push(v);
-                    }
-                }
-            }
-            let mut e = Envelope {
-                run: label.clone(),
-                quantity: name.clone(),
-                t: vec![],
-                p5: vec![],
-                p50: vec![],
-                p95: vec![],
-            };
-            for (k, mut v) in per_k.into_iter().enumerate() {
-                v.sort_by(|a, b| a.total_cmp(b));
-                e.t.push(clock.time(k));
-                e.p5.push(quantile(&v, 0.05));
-                e.p50.push(quantile(&v, 0.5));
-                e.p95.push(quantile(&v, 0.95));
-            }
-            out.push(e);
-        }
-    }
-    (out, kept)
 }
 
 /// Three decimals.

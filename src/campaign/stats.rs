@@ -15,6 +15,14 @@
 //!   is strictly smaller, with its Wilson interval.
 //! * Quantiles: linear interpolation between order statistics (Hyndman and Fan type 7, as
 //!   numpy's default). Spearman: Pearson's correlation of mid-ranks (ties averaged).
+//! * Logistic fit of a 0/1 outcome on one parameter, standardized (`z = (x - mean) / s`,
+//!   `s` the sample standard deviation): `P(y = 1) = 1 / (1 + exp(-(a + b z)))` by maximum
+//!   likelihood, Newton's method from `(0, 0)` (at most [`LOGISTIC_ITERATIONS`] steps,
+//!   stopped when a step is below 1e-10); `b` is the change of the log-odds per standard
+//!   deviation, with its Wald interval `b -+ z sqrt((H^-1)_bb)`, `H` the information matrix
+//!   at the optimum. No fit (`None`) when the outcome or the parameter is constant, or the
+//!   outcome is separated by the parameter (the optimum is at infinity: `|b| > 30` or no
+//!   convergence).
 
 use crate::Real;
 use serde::Serialize;
@@ -216,6 +224,89 @@ pub fn paired_difference(first: &[Option<Real>], second: &[Option<Real>]) -> Pai
     }
 }
 
+/// Newton steps a logistic fit may take.
+pub const LOGISTIC_ITERATIONS: usize = 100;
+
+/// A univariate logistic fit (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Logistic {
+    /// `a`: the log-odds at the parameter's mean.
+    pub intercept: Real,
+    /// `b`: the log-odds per standard deviation of the parameter, with its Wald 95 % interval.
+    pub slope: Interval,
+    /// Newton steps taken.
+    pub iterations: usize,
+}
+
+/// Fits `P(y) = 1 / (1 + exp(-(a + b z)))`, `z` the standardized `x` (see the module
+/// documentation); `None` when there is no finite fit.
+pub fn logistic_fit(x: &[Real], y: &[bool]) -> Option<Logistic> {
+    let n = x.len().min(y.len());
+    if n < 3 || x[..n].iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let ones = y[..n].iter().filter(|&&b| b).count();
+    if ones == 0 || ones == n {
+        return None;
+    }
+    let nf = n as Real;
+    let mean = x[..n].iter().sum::<Real>() / nf;
+    let sd = (x[..n].iter().map(|v| (v - mean) * (v - mean)).sum::<Real>() / (nf - 1.0)).sqrt();
+    if sd.is_nan() || sd <= 0.0 {
+        return None;
+    }
+    let z = |v: Real| (v - mean) / sd;
+    let (x, y) = (&x[..n], &y[..n]);
+    let (mut a, mut b) = (0.0, 0.0);
+    for it in 1..=LOGISTIC_ITERATIONS {
+        let (mut g0, mut g1, mut h00, mut h01, mut h11) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (&xi, &yi) in x.iter().zip(y) {
+            let zi = z(xi);
+            let p = 1.0 / (1.0 + (-(a + b * zi)).exp());
+            let r = Real::from(u8::from(yi)) - p;
+            let w = p * (1.0 - p);
+            g0 += r;
+            g1 += r * zi;
+            h00 += w;
+            h01 += w * zi;
+            h11 += w * zi * zi;
+        }
+        let det = h00 * h11 - h01 * h01;
+        if !det.is_finite() || det <= 0.0 {
+            return None;
+        }
+        let (da, db) = ((h11 * g0 - h01 * g1) / det, (h00 * g1 - h01 * g0) / det);
+        a += da;
+        b += db;
+        if b.is_nan() || b.abs() > 30.0 {
+            return None;
+        }
+        if da.abs().max(db.abs()) < 1e-10 {
+            // The information at the optimum (the step was negligible).
+            let (mut h00, mut h01, mut h11) = (0.0, 0.0, 0.0);
+            for &xi in x {
+                let zi = z(xi);
+                let p = 1.0 / (1.0 + (-(a + b * zi)).exp());
+                let w = p * (1.0 - p);
+                h00 += w;
+                h01 += w * zi;
+                h11 += w * zi * zi;
+            }
+            let se = (h00 / (h00 * h11 - h01 * h01)).sqrt();
+            return Some(Logistic {
+                intercept: a,
+                slope: Interval {
+                    estimate: b,
+                    low: b - Z95 * se,
+                    high: b + Z95 * se,
+                },
+                iterations: it,
+            });
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -306,5 +397,42 @@ mod tests {
         assert_eq!(d.n, 2);
         assert_eq!(d.mean.estimate, -0.75);
         assert_eq!(d.first_smaller.estimate, 1.0);
+    }
+
+    #[test]
+    fn logistic_fit_recovers_known_coefficients_and_solves_the_score_equations() {
+        // x uniform on [0, 10]; y drawn from a = -0.5, b = 1.2 per standard deviation.
+        let mut st = crate::random::Stream::new(3, 0, "test-logistic");
+        let n = 4000;
+        let x: Vec<Real> = (0..n).map(|_| 10.0 * st.uniform()).collect();
+        let mean = x.iter().sum::<Real>() / n as Real;
+        let sd = (x.iter().map(|v| (v - mean).powi(2)).sum::<Real>() / (n as Real - 1.0)).sqrt();
+        let y: Vec<bool> = x
+            .iter()
+            .map(|v| {
+                let p = 1.0 / (1.0 + (-(-0.5 + 1.2 * (v - mean) / sd)).exp());
+                st.uniform() < p
+            })
+            .collect();
+        let f = logistic_fit(&x, &y).unwrap();
+        let se = (f.slope.high - f.slope.low) / (2.0 * Z95);
+        // Within 3 standard errors (99.7 %, seeded) of the truth.
+        assert!((f.slope.estimate - 1.2).abs() < 3.0 * se, "{f:?}");
+        assert!((f.intercept + 0.5).abs() < 0.2, "{f:?}");
+        assert!(se > 0.01 && se < 0.2, "{se}");
+        // The maximum-likelihood score equations hold at the fit.
+        let (mut g0, mut g1) = (0.0, 0.0);
+        for (v, &yi) in x.iter().zip(&y) {
+            let zi = (v - mean) / sd;
+            let p = 1.0 / (1.0 + (-(f.intercept + f.slope.estimate * zi)).exp());
+            g0 += Real::from(u8::from(yi)) - p;
+            g1 += (Real::from(u8::from(yi)) - p) * zi;
+        }
+        assert!(g0.abs() < 1e-6 && g1.abs() < 1e-6, "{g0} {g1}");
+        // No fit: a constant outcome, a constant parameter, a separated outcome.
+        assert!(logistic_fit(&x, &vec![true; n]).is_none());
+        assert!(logistic_fit(&vec![1.0; n], &y).is_none());
+        let sep: Vec<bool> = x.iter().map(|v| *v > 5.0).collect();
+        assert!(logistic_fit(&x, &sep).is_none());
     }
 }

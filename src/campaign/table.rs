@@ -517,17 +517,47 @@ pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableEr
 
 /// Merges campaign folders of one campaign (same scenario, seed and parameters; disjoint
 /// sample ranges that together are one range) into one description and one table, in
-/// sample order: what the unsharded campaign would hold.
+/// sample order: what the unsharded campaign would hold. Holds every row; a caller that
+/// streams reads the shards one at a time in the order [`merge_plan`] gives.
 pub fn merge(dirs: &[PathBuf]) -> Result<(CampaignMeta, Vec<SampleResult>), TableError> {
+    let (meta, order) = merge_plan(dirs)?;
+    let mut results = vec![];
+    for d in &order {
+        results.extend(read_dir(d)?.1);
+    }
+    Ok((meta, results))
+}
+
+/// The merged description of campaign folders and the folders in sample order, from their
+/// `campaign.json` alone (the checks of [`merge`]: the same campaign, ranges that join
+/// without gap or overlap).
+pub fn merge_plan(dirs: &[PathBuf]) -> Result<(CampaignMeta, Vec<PathBuf>), TableError> {
+    let read_meta = |d: &PathBuf| -> Result<CampaignMeta, TableError> {
+        let mpath = d.join("campaign.json");
+        let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
+        let meta: CampaignMeta = serde_json::from_str(&text).map_err(|e| TableError::Format {
+            path: mpath.clone(),
+            line: e.line(),
+            message: format!("not a campaign description: {e}"),
+        })?;
+        if meta.format != FORMAT {
+            return Err(TableError::Format {
+                path: mpath,
+                line: 0,
+                message: format!("format {:?}, expected {FORMAT:?}", meta.format),
+            });
+        }
+        Ok(meta)
+    };
     let mut parts = dirs
         .iter()
-        .map(|d| read_dir(d).map(|p| (d.clone(), p)))
+        .map(|d| read_meta(d).map(|m| (d.clone(), m)))
         .collect::<Result<Vec<_>, _>>()?;
     let Some(first) = parts.first() else {
         return Err(TableError::Mismatch("no campaign folder to merge".into()));
     };
-    let reference = first.1 .0.clone();
-    for (d, (m, _)) in &parts {
+    let reference = first.1.clone();
+    for (d, m) in &parts {
         let mut a = m.clone();
         (a.start, a.end) = (reference.start, reference.end);
         if a != reference {
@@ -538,11 +568,11 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(CampaignMeta, Vec<SampleResult>), Tabl
             )));
         }
     }
-    parts.sort_by_key(|(_, (m, _))| m.start);
-    let mut meta = parts[0].1 .0.clone();
-    let mut results = vec![];
+    parts.sort_by_key(|(_, m)| m.start);
+    let mut meta = parts[0].1.clone();
     let mut end = meta.start;
-    for (d, (m, r)) in parts {
+    let mut order = vec![];
+    for (d, m) in parts {
         if m.start != end {
             return Err(TableError::Mismatch(if m.start < end {
                 format!(
@@ -556,10 +586,10 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(CampaignMeta, Vec<SampleResult>), Tabl
             }));
         }
         end = m.end;
-        results.extend(r);
+        order.push(d);
     }
     meta.end = end;
-    Ok((meta, results))
+    Ok((meta, order))
 }
 
 #[cfg(feature = "parquet")]

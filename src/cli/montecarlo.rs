@@ -5,8 +5,8 @@
 use super::{input, internal, Failure};
 use colift::campaign::table::{ParamMeta, FORMAT};
 use colift::campaign::{
-    builtin, read_dir, table::TableWriter, Campaign, CampaignMeta, CampaignReport, RunOptions,
-    SampleResult,
+    builtin, read_dir, table::TableWriter, Campaign, CampaignMeta, CampaignReport, ReportBuilder,
+    RunOptions, SampleResult,
 };
 use colift::report::output::{self, OutputDir};
 use colift::report::write_atomic;
@@ -142,7 +142,9 @@ fn campaign(a: RunArgs) -> Result<(), Failure> {
     let mut writer = TableWriter::new(folder.path(), &meta).map_err(internal)?;
     let bar = progress(range.end - range.start);
     let started = Instant::now();
-    let mut results: Vec<SampleResult> = Vec::new();
+    // Rows go to the files as they come, in sample order; the report keeps only what it
+    // needs (ReportBuilder), so memory does not hold the rows.
+    let mut builder = ReportBuilder::new(&meta);
     let options = RunOptions {
         jobs,
         ..RunOptions::default()
@@ -153,7 +155,7 @@ fn campaign(a: RunArgs) -> Result<(), Failure> {
             if let Some(b) = &bar {
                 b.inc(1);
             }
-            results.push(r);
+            builder.add(&r);
             Ok(())
         })
         .map_err(internal)?;
@@ -162,7 +164,7 @@ fn campaign(a: RunArgs) -> Result<(), Failure> {
     }
     let elapsed = started.elapsed().as_secs_f64();
     writer.finish().map_err(internal)?;
-    let report = finish_report(folder.path(), &meta, &results)?;
+    let report = finish_report(folder.path(), &meta, &builder)?;
     folder.commit()?;
     print_summary(&report);
     let n = (range.end - range.start) as f64;
@@ -258,13 +260,14 @@ fn progress(len: u64) -> Option<indicatif::ProgressBar> {
 fn finish_report(
     dir: &Path,
     meta: &CampaignMeta,
-    results: &[SampleResult],
+    builder: &ReportBuilder,
 ) -> Result<CampaignReport, Failure> {
-    let report = CampaignReport::compute(meta, results);
+    let report = builder.finish();
     write_atomic(&dir.join("REPORT.md"), report.markdown().as_bytes()).map_err(internal)?;
     let json = serde_json::to_string_pretty(&report).map_err(internal)?;
     write_atomic(&dir.join("report.json"), json.as_bytes()).map_err(internal)?;
-    colift::campaign::figures::write(&dir.join("figures"), meta, &report, results)
+    let ecdf = builder.ecdf_rows(colift::campaign::report::ECDF_ROWS);
+    colift::campaign::figures::write(&dir.join("figures"), meta, &report, &ecdf)
         .map_err(internal)?;
     Ok(report)
 }
@@ -291,14 +294,20 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
         }
     }
     output::probe(out)?;
-    let (meta, results) = colift::campaign::merge(dirs).map_err(input)?;
+    // One shard in memory at a time, in sample order.
+    let (meta, order) = colift::campaign::table::merge_plan(dirs).map_err(input)?;
     let folder = OutputDir::begin(out)?;
     let mut writer = TableWriter::new(folder.path(), &meta).map_err(internal)?;
-    for r in &results {
-        writer.write(r).map_err(internal)?;
+    let mut builder = ReportBuilder::new(&meta);
+    for d in &order {
+        let (_, results) = read_dir(d).map_err(input)?;
+        for r in &results {
+            writer.write(r).map_err(internal)?;
+            builder.add(r);
+        }
     }
     writer.finish().map_err(internal)?;
-    let report = finish_report(folder.path(), &meta, &results)?;
+    let report = finish_report(folder.path(), &meta, &builder)?;
     folder.commit()?;
     print_summary(&report);
     println!(
@@ -308,7 +317,6 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
         meta.end,
         out.display()
     );
-    let _ = read_dir;
     Ok(())
 }
 

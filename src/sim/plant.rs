@@ -318,6 +318,7 @@ impl MultibodyPlant {
         let mut singular = None;
         self.ode.restart();
         let (t0, wind) = (self.holds as Real * self.ts, &mut self.wind);
+        let knot = wind.as_ref().and_then(|(w, _)| w.knot_step());
         self.holds += 1;
         let mut f = |t: Real, y: &[Real], dy: &mut [Real]| {
             let u = match input {
@@ -377,12 +378,32 @@ impl MultibodyPlant {
         let mut run = Ok(0);
         let mut from = 0.0;
         let ts = self.ts;
-        for &to in kinks.iter().chain(std::iter::once(&ts)) {
+        // Steps end at the profile's kinks and at the turbulence's knots (hold time
+        // `i dt - t0`), where the right-hand side is not smooth; merged without allocating.
+        let mut next_knot = knot.map(|dt| (((t0 / dt).floor() + 1.0), dt));
+        let mut kinks = kinks.iter().copied().peekable();
+        loop {
             if run.is_err() {
                 break;
             }
-            run = self.ode.integrate(&mut f, from, to, x, &mut accepted);
-            from = to;
+            let knot_at = next_knot.map_or(Real::INFINITY, |(i, dt)| i * dt - t0);
+            let kink_at = kinks.peek().copied().unwrap_or(Real::INFINITY);
+            let to = knot_at.min(kink_at);
+            let to = if to < ts - 1e-12 { to } else { ts };
+            if to == knot_at {
+                next_knot = next_knot.map(|(i, dt)| (i + 1.0, dt));
+            }
+            if to == kink_at {
+                kinks.next();
+            }
+            // A knot within 1e-9 s of the last end (rounding of `i dt - t0`) is that end.
+            if to > from && (to >= ts || to > from + 1e-9) {
+                run = self.ode.integrate(&mut f, from, to, x, &mut accepted);
+                from = to;
+            }
+            if to >= ts {
+                break;
+            }
         }
         if let Some(e) = failure {
             // The cause: every later state of the hold came from an unprojected one.

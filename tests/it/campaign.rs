@@ -560,6 +560,17 @@ fn a_pushing_cable_is_flagged() {
     let s = watch.into_summary();
     assert!(!s.valid());
     assert_eq!(row.get("min_cable_tension_n"), s.least().map(|p| p.value));
+    // The report counts the pushing sample and says the model is not valid there.
+    let report = colift::campaign::CampaignReport::compute(&campaign_meta(&c, 1), &r);
+    let t = report.runs[0].tension.as_ref().unwrap();
+    assert_eq!((t.n, t.pushed), (1, 1));
+    assert_eq!(t.least, row.get("min_cable_tension_n").unwrap());
+    let md = report.markdown();
+    assert!(md.contains("## Cable tension"), "{md}");
+    assert!(
+        md.contains("1 of 1: the rigid-cable model is not valid there"),
+        "{md}"
+    );
 }
 
 #[test]
@@ -718,4 +729,111 @@ fn the_built_in_campaigns_fly_fig5_in_turbulence_with_lagging_lifts() {
     assert!(sigmas[0] < sigmas[1] && sigmas[1] < sigmas[2], "{sigmas:?}");
     let e = builtin("fig5-turbulence-extreme", 1).unwrap_err();
     assert!(e.to_string().contains("fig5-turbulence-severe"), "{e}");
+}
+
+/// Type-7 quantile of `v` (unsorted, the non-finite left out), written out again here so the
+/// report's streamed quantiles are checked against a second computation from the rows.
+fn type7(v: &[f64], q: f64) -> f64 {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    s.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let h = (s.len() - 1) as f64 * q;
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(s.len() - 1);
+    s[lo] + (h - lo as f64) * (s[hi] - s[lo])
+}
+
+#[test]
+fn streamed_report_equals_the_rows_and_thinned_ecdf_is_within_half_a_step() {
+    use colift::campaign::report::KEY_METRICS;
+    use colift::campaign::ReportBuilder;
+    let text = scenario(
+        "paper-linear",
+        2.0,
+        UNCERTAIN,
+        "{ dist = \"uniform\", low = -1.2, high = 1.2 }",
+    );
+    let (sc, u) = parse_uncertain("u.toml", &text, &WorkLimits::default()).unwrap();
+    let c = Campaign {
+        scenario: sc,
+        uncertainty: u,
+        seed: 9,
+    };
+    let n = 40;
+    let results = c.collect(0..n, &RunOptions::default()).unwrap();
+    let dir = tmp();
+    colift::campaign::write_dir(dir.path(), &campaign_meta(&c, n), &results).unwrap();
+    let (meta, back) = colift::campaign::read_dir(dir.path()).unwrap();
+    let mut b = ReportBuilder::new(&meta);
+    for r in &results {
+        b.add(r);
+    }
+    let report = b.finish();
+    assert_eq!(
+        report,
+        colift::campaign::CampaignReport::compute(&meta, &back)
+    );
+    for (i, run) in report.runs.iter().enumerate() {
+        let falls = results
+            .iter()
+            .filter(|r| r.rows[i].get("fell") == Some(1.0));
+        assert_eq!(run.falls, falls.count() as u64);
+        assert!(run.tension.is_none(), "no cables on the linear plant");
+        for q in &run.quantiles {
+            let v: Vec<f64> = results
+                .iter()
+                .filter_map(|r| r.rows[i].get(&q.metric))
+                .collect();
+            assert_eq!(q.n, v.len());
+            for (got, p) in [(q.p5, 0.05), (q.p50, 0.5), (q.p95, 0.95)] {
+                assert_eq!(got, type7(&v, p), "{} {}", run.run, q.metric);
+            }
+        }
+    }
+    // The peaks spread over the samples: the ECDFs are not trivial.
+    for r in &report.runs {
+        assert!(r.quantiles[0].p5 < r.quantiles[0].p95, "{r:?}");
+    }
+    // At most `max` rows: the exact rows when they fit, else order statistics whose ECDF is
+    // within 1 / (2 max) of the exact one at every value.
+    assert_eq!(b.ecdf_rows(100).len(), n as usize);
+    let max = 7;
+    let thin = b.ecdf_rows(max);
+    assert_eq!(thin.len(), max);
+    for (i, _) in report.runs.iter().enumerate() {
+        for m in KEY_METRICS {
+            let exact: Vec<f64> = results.iter().filter_map(|r| r.rows[i].get(m)).collect();
+            let t: Vec<f64> = thin.iter().filter_map(|r| r.rows[i].get(m)).collect();
+            assert_eq!(t.len(), max);
+            for &x in &exact {
+                let f = exact.iter().filter(|&&v| v <= x).count() as f64 / exact.len() as f64;
+                let ft = t.iter().filter(|&&v| v <= x).count() as f64 / max as f64;
+                assert!(
+                    (f - ft).abs() <= 0.5 / max as f64 + 1e-12,
+                    "{m}: {f} vs {ft}"
+                );
+            }
+        }
+    }
+}
+
+/// The description `colift montecarlo` writes for samples `0..n` of `c`.
+fn campaign_meta(c: &Campaign, n: u64) -> colift::campaign::CampaignMeta {
+    colift::campaign::CampaignMeta {
+        format: colift::campaign::table::FORMAT.into(),
+        scenario: colift::scenario::ScenarioFile::from_scenario(&c.scenario),
+        seed: c.seed,
+        start: 0,
+        end: n,
+        series_below: RunOptions::default().series_below,
+        parameters: c
+            .uncertainty
+            .params
+            .iter()
+            .map(|p| colift::campaign::table::ParamMeta {
+                key: p.key.clone(),
+                dist: p.dist,
+            })
+            .collect(),
+        streams: c.streams(),
+    }
 }
