@@ -30,6 +30,7 @@
 
 mod lqr;
 mod mpc;
+mod offset_free;
 
 pub use lqr::{
     dare, dare_cross, dlqr, dlqr_cross, riccati_residual, Dare, DareProblem, Lqr, LqrController,
@@ -40,6 +41,8 @@ pub use mpc::{
     StateBound, SteadyState, StepParams, Terminal, TerminalWeight, DEFAULT_BALL_L1, HARD_PENALTY,
     MAX_HORIZON, TARGET_TOLERANCE,
 };
+
+pub use offset_free::OffsetFreeMpc;
 
 use crate::Real;
 use serde::Serialize;

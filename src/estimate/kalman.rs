@@ -49,6 +49,28 @@ fn validate(
             sensors.n_states()
         )));
     }
+    let names = StateLayout::new(sensors.n_drones()).state_names();
+    validate_general(sys, &sensors.c(), &sensors.names(), &names, q_w)
+}
+
+/// The checks of [`validate`] for any `C` (rows named `rows`, states named `names`).
+pub(crate) fn validate_general(
+    sys: &DiscreteSs,
+    c: &DMatrix<Real>,
+    rows: &[String],
+    names: &[String],
+    q_w: &DMatrix<Real>,
+) -> Result<Unobservable, EstimateError> {
+    let n = sys.n_states();
+    if c.ncols() != n || names.len() != n || rows.len() != c.nrows() {
+        return Err(EstimateError::Dimension(format!(
+            "C is {}x{} with {} row names and {} state names, the model has {n} states",
+            c.nrows(),
+            c.ncols(),
+            rows.len(),
+            names.len()
+        )));
+    }
     if q_w.shape() != (n, n) {
         return Err(EstimateError::Dimension(format!(
             "Q_w is {}x{}, must be {n}x{n}",
@@ -68,11 +90,10 @@ fn validate(
             "is not positive semidefinite (eigenvalue {lmin:e})"
         )));
     }
-    let names = StateLayout::new(sensors.n_drones()).state_names();
-    let u = unobservable(&sys.a, &sensors.c(), &names)?;
+    let u = unobservable(&sys.a, c, names)?;
     if !u.detectable {
         return Err(EstimateError::Undetectable {
-            sensors: sensors.names().join(", "),
+            sensors: rows.join(", "),
             directions: list(&u.directions),
             modes: u
                 .modes
@@ -116,6 +137,9 @@ pub struct SteadyStateKalman {
     tmp: DVector<Real>,
     innovation: DVector<Real>,
     tmp_p: DVector<Real>,
+    /// Whether the last operation was an update (the covariance is then the posterior).
+    updated: bool,
+    s_full: DMatrix<Real>,
 }
 
 impl SteadyStateKalman {
@@ -128,9 +152,41 @@ impl SteadyStateKalman {
         x0: &[Real],
     ) -> Result<Self, EstimateError> {
         let unobservable = validate(sys, sensors, q_w)?;
+        Self::build(sys, sensors.c(), sensors.r(), q_w, x0, unobservable)
+    }
+
+    /// The filter for any output matrix `c` (rows named `rows`) with noise covariance `r`
+    /// (symmetric positive definite) on states named `names` (an augmented model, for
+    /// instance); the same checks as [`SteadyStateKalman::new`].
+    pub fn with_outputs(
+        sys: &DiscreteSs,
+        c: &DMatrix<Real>,
+        r: &DMatrix<Real>,
+        rows: &[String],
+        names: &[String],
+        q_w: &DMatrix<Real>,
+        x0: &[Real],
+    ) -> Result<Self, EstimateError> {
+        let unobservable = validate_general(sys, c, rows, names, q_w)?;
+        if r.shape() != (c.nrows(), c.nrows()) || r.clone().cholesky().is_none() {
+            return Err(EstimateError::Dimension(format!(
+                "R must be {0}x{0} symmetric positive definite",
+                c.nrows()
+            )));
+        }
+        Self::build(sys, c.clone(), r.clone(), q_w, x0, unobservable)
+    }
+
+    fn build(
+        sys: &DiscreteSs,
+        c: DMatrix<Real>,
+        r: DMatrix<Real>,
+        q_w: &DMatrix<Real>,
+        x0: &[Real],
+        unobservable: Unobservable,
+    ) -> Result<Self, EstimateError> {
         let n = sys.n_states();
         check_state("x0", x0, n)?;
-        let (c, r) = (sensors.c(), sensors.r());
         let dual = DiscreteSs::new(sys.a.transpose(), c.transpose(), sys.ts)
             .map_err(|e| EstimateError::Dimension(e.to_string()))?;
         let sol = dare(&dual, q_w, &r)?;
@@ -144,7 +200,7 @@ impl SteadyStateKalman {
         let gain = &p * c.transpose() * &s_inv;
         let posterior = &p - &gain * &c * &p;
         let posterior = (&posterior + posterior.transpose()) * 0.5;
-        let m = sensors.len();
+        let m = c.nrows();
         Ok(SteadyStateKalman {
             a: sys.a.clone(),
             b: sys.b.clone(),
@@ -159,6 +215,8 @@ impl SteadyStateKalman {
             tmp: DVector::zeros(n),
             innovation: DVector::zeros(m),
             tmp_p: DVector::zeros(m),
+            updated: false,
+            s_full: s,
         })
     }
 
@@ -197,6 +255,14 @@ impl SteadyStateKalman {
         self.x.as_slice()
     }
 
+    /// Overwrites the estimate (its length checked by the caller's programming contract).
+    ///
+    /// # Panics
+    /// If `x` does not have one entry per state.
+    pub fn set_state(&mut self, x: &[Real]) {
+        self.x.copy_from_slice(x);
+    }
+
     /// Time update `x = A x + B u`.
     ///
     /// # Panics
@@ -207,6 +273,45 @@ impl SteadyStateKalman {
         self.tmp
             .gemv(1.0, &self.b, &DVectorView::from_slice(u, u.len()), 1.0);
         std::mem::swap(&mut self.x, &mut self.tmp);
+        self.updated = false;
+    }
+
+    /// Measurement update with the rows where `valid[i]`: `x += sum_i L_i nu_i` over the
+    /// valid rows (the steady gain's columns; an invalid row counts as a zero innovation).
+    /// The NIS is exact when every row is valid, and the sum of `nu_i^2 / S_ii` otherwise.
+    ///
+    /// # Panics
+    /// If `y` or `valid` does not have one entry per sensor.
+    pub fn update_rows(&mut self, y: &[Real], valid: &[bool]) -> UpdateInfo {
+        let m = self.c.nrows();
+        assert_eq!(valid.len(), m, "valid has the wrong length");
+        if valid.iter().all(|&v| v) {
+            return self.update(y);
+        }
+        assert_eq!(y.len(), m, "y has the wrong length");
+        let mut info = UpdateInfo {
+            nis: 0.0,
+            rows_used: 0,
+            rows_rejected: 0,
+        };
+        for i in 0..m {
+            let ok = valid[i] && y[i].is_finite();
+            if valid[i] && !ok {
+                info.rows_rejected += 1;
+            }
+            self.innovation[i] = if ok {
+                y[i] - self.c.row(i).transpose().dot(&self.x)
+            } else {
+                0.0
+            };
+            if ok {
+                info.rows_used += 1;
+                info.nis += self.innovation[i] * self.innovation[i] / self.s_full[(i, i)];
+            }
+        }
+        self.x.gemv(1.0, &self.gain, &self.innovation, 1.0);
+        self.updated = true;
+        info
     }
 
     /// Measurement update with every row `x += L (y - C x)`; returns the NIS (`rows_used =
@@ -228,6 +333,7 @@ impl SteadyStateKalman {
         self.innovation.copy_from_slice(y);
         self.innovation.gemv(-1.0, &self.c, &self.x, 1.0);
         self.x.gemv(1.0, &self.gain, &self.innovation, 1.0);
+        self.updated = true;
         self.tmp_p.gemv(1.0, &self.s_inv, &self.innovation, 0.0);
         UpdateInfo {
             nis: self.innovation.dot(&self.tmp_p),
@@ -406,5 +512,53 @@ fn symmetrize(p: &mut DMatrix<Real>) {
             p[(i, j)] = v;
             p[(j, i)] = v;
         }
+    }
+}
+
+impl super::Estimator for SteadyStateKalman {
+    fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+    fn n_measurements(&self) -> usize {
+        self.c.nrows()
+    }
+    fn time_update(&mut self, u: &[Real]) -> Result<(), EstimateError> {
+        self.predict(u);
+        Ok(())
+    }
+    fn measurement_update(&mut self, y: &[Real], valid: &[bool]) -> UpdateInfo {
+        self.update_rows(y, valid)
+    }
+    fn estimate(&self) -> &[Real] {
+        self.state()
+    }
+    fn covariance(&self) -> &DMatrix<Real> {
+        if self.updated {
+            &self.posterior
+        } else {
+            &self.prior
+        }
+    }
+}
+
+impl super::Estimator for TimeVaryingKalman {
+    fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+    fn n_measurements(&self) -> usize {
+        self.r.len()
+    }
+    fn time_update(&mut self, u: &[Real]) -> Result<(), EstimateError> {
+        self.predict(u);
+        Ok(())
+    }
+    fn measurement_update(&mut self, y: &[Real], valid: &[bool]) -> UpdateInfo {
+        self.update(y, valid)
+    }
+    fn estimate(&self) -> &[Real] {
+        self.state()
+    }
+    fn covariance(&self) -> &DMatrix<Real> {
+        &self.p
     }
 }

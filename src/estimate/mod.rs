@@ -16,9 +16,16 @@
 //! Randomness: this module draws none; its tests use the streams `estimate-initial`,
 //! `estimate-process` and `estimate-measurement` of [`crate::random::Stream`].
 
+mod distributed;
+mod disturbance;
+mod ekf;
 mod kalman;
 mod observability;
 mod sensor;
+
+pub use distributed::{ConsensusKalman, Traffic};
+pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, LOAD_FORCE};
+pub use ekf::{ExtendedKalman, LoadCell};
 
 pub use kalman::{SteadyStateKalman, TimeVaryingKalman, UpdateInfo};
 pub use observability::{
@@ -29,6 +36,32 @@ pub use observability::{
 pub use sensor::{Measured, Sensor, SensorSet};
 
 use crate::control::LqrError;
+use nalgebra::DMatrix;
+
+/// What an estimator in the loop does each sample, whatever it is (steady-state,
+/// time-varying, extended, disturbance-augmented): a time update with the input applied
+/// over the hold, a measurement update with the rows present this sample, and its estimate
+/// with its covariance. After construction neither update allocates (the extended filter
+/// excepted: see [`ExtendedKalman`]).
+pub trait Estimator {
+    /// Length of the estimate.
+    fn n_states(&self) -> usize;
+    /// Length of a measurement vector.
+    fn n_measurements(&self) -> usize;
+    /// Time update over one hold with input `u`.
+    ///
+    /// # Errors
+    /// Where the model cannot be advanced (the extended filter's integration).
+    fn time_update(&mut self, u: &[Real]) -> Result<(), EstimateError>;
+    /// Measurement update with the rows `i` where `valid[i]` (a sensor that did not report
+    /// this sample is not valid); a valid but non-finite value is skipped and counted.
+    fn measurement_update(&mut self, y: &[Real], valid: &[bool]) -> UpdateInfo;
+    /// The current estimate.
+    fn estimate(&self) -> &[Real];
+    /// Its covariance (the prior after a time update, the posterior after a measurement
+    /// update).
+    fn covariance(&self) -> &DMatrix<Real>;
+}
 use crate::linalg::LinalgError;
 use crate::Real;
 
@@ -102,6 +135,9 @@ pub enum EstimateError {
     /// A bounded decomposition failed.
     #[error(transparent)]
     Linalg(#[from] LinalgError),
+    /// The nonlinear model could not be advanced or linearized.
+    #[error("model: {0}")]
+    Model(String),
 }
 
 /// Two-sided 95 % interval `[q_0.025, q_0.975]` of the chi-square law with `dof` degrees of

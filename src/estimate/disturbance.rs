@@ -1,0 +1,274 @@
+//! Disturbance-augmented model for offset-free control.
+//!
+//! The plant `x+ = A x + B u + B_d d`, `y = C x + v`, with constant disturbances
+//! `d+ = d` (integrating disturbances): a horizontal force on the load ([`LOAD_FORCE`], N,
+//! at the beam's centre) and a lift bias per drone (`bias1..`, N, entering as the inputs
+//! do: `B_d`'s bias columns are `B`'s). The augmented state `[x; d]` has
+//!
+//! ```text
+//! A_a = [[A, B_d], [0, I]],   B_a = [B; 0],   C_a = [C, 0]
+//! ```
+//!
+//! and a Kalman filter on it estimates `d` from the measurements alone. The augmented pair
+//! is detectable only if `(A, C)` is and `rank [[A - I, B_d], [C, 0]] = n_x + n_d`
+//! (Pannocchia and Rawlings 2003), so `n_d` is at most the number of measurements
+//! (checked first, then the detectability of the augmented pair by the same test as every
+//! filter, naming the undetectable directions: [`EstimateError::Undetectable`]).
+//! With `n_d` equal to the number of measurements and a stable closed loop, the filter's
+//! steady state reproduces the measurements exactly (the innovation is zero), so the
+//! target computed from `d_hat` puts the controlled outputs at their reference whatever
+//! the true disturbance: offset-free ([`crate::control::OffsetFreeMpc`]).
+//!
+//! The load force's column comes from the mechanism's automatic differentiation: the
+//! exact model with one more input, a horizontal force at the beam's centre (a point force
+//! `J_centre' F`), linearized at rest by dual numbers, with the constraints enforced; the
+//! continuous `[B, B_load]` is held over the sample with `A` (zero-order hold).
+
+use super::kalman::validate_general;
+use super::{EstimateError, SteadyStateKalman};
+use crate::lti::{c2d, ContinuousSs, DiscreteSs};
+use crate::model::{Engine, Mechanism, Multibody, PointMass, Scalar};
+use crate::Real;
+use nalgebra::DMatrix;
+
+/// Name of the load-force disturbance.
+pub const LOAD_FORCE: &str = "load_force_x";
+
+/// The plant model with its disturbance channels (module documentation).
+#[derive(Debug, Clone)]
+pub struct DisturbanceModel {
+    plant: DiscreteSs,
+    b_d: DMatrix<Real>,
+    names: Vec<String>,
+    state_names: Vec<String>,
+}
+
+/// The exact model with a horizontal force at the beam's centre as an extra input.
+struct LoadForced<'a>(&'a Multibody);
+
+impl Mechanism for LoadForced<'_> {
+    fn n_coordinates(&self) -> usize {
+        self.0.n_coordinates()
+    }
+    fn n_inputs(&self) -> usize {
+        Mechanism::n_inputs(self.0) + 1
+    }
+    fn n_constraints(&self) -> usize {
+        Mechanism::n_constraints(self.0)
+    }
+    fn points(&self) -> &[PointMass] {
+        self.0.points()
+    }
+    fn gravity(&self) -> Real {
+        self.0.gravity()
+    }
+    fn evaluate<D: Scalar>(&self, q: &[D], points: &mut [D], constraints: &mut [D]) {
+        self.0.evaluate(q, points, constraints)
+    }
+    fn force<D: Scalar>(&self, q: &[D], u: &[D], force: &mut [D]) {
+        self.0.force(q, &u[..u.len() - 1], force)
+    }
+    fn dissipation<D: Scalar>(&self, q: &[D], v: &[D], mass: &[D], force: &mut [D]) {
+        self.0.dissipation(q, v, mass, force)
+    }
+    fn has_point_forces(&self) -> bool {
+        true
+    }
+    fn point_forces<D: Scalar>(&self, u: &[D], p: &[D], pv: &[D], forces: &mut [D]) {
+        let m = u.len() - 1;
+        if self.0.has_point_forces() {
+            self.0.point_forces(&u[..m], p, pv, forces);
+        }
+        // The beam's centre is the point after the drones.
+        let centre = 2 * self.0.layout().n_drones;
+        forces[centre] += u[m];
+    }
+    fn dependent(&self) -> Vec<usize> {
+        self.0.dependent()
+    }
+    fn movable(&self) -> Vec<usize> {
+        self.0.movable()
+    }
+}
+
+impl DisturbanceModel {
+    /// The model of `model` (no drag: the design model) linearized at rest and sampled at
+    /// `ts`, with the load force and a lift bias per drone: `d = [load_force_x, bias1, ..]`.
+    /// The plant part is [`Multibody::linearize`]'s `full` model (constraint-breaking
+    /// motions decaying), sampled with a zero-order hold.
+    pub fn load_and_bias(model: &Multibody, ts: Real) -> Result<Self, EstimateError> {
+        let err = |e: String| EstimateError::Model(e);
+        let lin = model.linearize().map_err(|e| err(e.to_string()))?;
+        let layout = model.layout();
+        let (n, m) = (layout.n_states(), layout.n_inputs());
+        let engine = Engine::new(LoadForced(model));
+        let forced = engine
+            .linearize_at(&vec![0.0; n], &vec![0.0; m + 1])
+            .map_err(|e| err(e.to_string()))?;
+        let mut b = DMatrix::zeros(n, m + 1);
+        b.view_mut((0, 0), (n, m)).copy_from(&lin.full.b);
+        b.set_column(m, &forced.b.column(m));
+        let cont = ContinuousSs::new(lin.full.a.clone(), b).map_err(|e| err(e.to_string()))?;
+        let disc = c2d(&cont, ts).map_err(|e| err(e.to_string()))?;
+        let plant = DiscreteSs::new(disc.a.clone(), disc.b.columns(0, m).into_owned(), ts)
+            .map_err(|e| err(e.to_string()))?;
+        let mut b_d = DMatrix::zeros(n, 1 + m);
+        b_d.set_column(0, &disc.b.column(m));
+        b_d.view_mut((0, 1), (n, m)).copy_from(&plant.b);
+        let mut names = vec![LOAD_FORCE.to_string()];
+        names.extend((1..=m).map(|i| format!("bias{i}")));
+        Ok(DisturbanceModel {
+            plant,
+            b_d,
+            names,
+            state_names: layout.state_names(),
+        })
+    }
+
+    /// Any plant with disturbance columns `b_d` (`n_x x n_d`) named `names`; the plant's
+    /// states named `state_names`.
+    pub fn new(
+        plant: DiscreteSs,
+        b_d: DMatrix<Real>,
+        names: Vec<String>,
+        state_names: Vec<String>,
+    ) -> Result<Self, EstimateError> {
+        let n = plant.n_states();
+        if b_d.nrows() != n || b_d.ncols() != names.len() || state_names.len() != n {
+            return Err(EstimateError::Dimension(format!(
+                "B_d is {}x{} with {} names and {} state names, the plant has {n} states",
+                b_d.nrows(),
+                b_d.ncols(),
+                names.len(),
+                state_names.len()
+            )));
+        }
+        Ok(DisturbanceModel {
+            plant,
+            b_d,
+            names,
+            state_names,
+        })
+    }
+
+    /// The plant part `(A, B)`.
+    pub fn plant(&self) -> &DiscreteSs {
+        &self.plant
+    }
+
+    /// `B_d` (`n_x x n_d`).
+    pub fn b_d(&self) -> &DMatrix<Real> {
+        &self.b_d
+    }
+
+    /// Names of the disturbances.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Number of disturbances.
+    pub fn n_disturbances(&self) -> usize {
+        self.names.len()
+    }
+
+    /// The augmented model `(A_a, B_a)` of the module documentation.
+    pub fn augmented(&self) -> DiscreteSs {
+        let (n, nd, m) = (
+            self.plant.n_states(),
+            self.n_disturbances(),
+            self.plant.n_inputs(),
+        );
+        let mut a = DMatrix::identity(n + nd, n + nd);
+        a.view_mut((0, 0), (n, n)).copy_from(&self.plant.a);
+        a.view_mut((0, n), (n, nd)).copy_from(&self.b_d);
+        let mut b = DMatrix::zeros(n + nd, m);
+        b.view_mut((0, 0), (n, m)).copy_from(&self.plant.b);
+        DiscreteSs::new(a, b, self.plant.ts).expect("sizes built to fit")
+    }
+
+    /// Names of the augmented states: the plant's, then `d_<name>`.
+    pub fn augmented_names(&self) -> Vec<String> {
+        let mut v = self.state_names.clone();
+        v.extend(self.names.iter().map(|d| format!("d_{d}")));
+        v
+    }
+}
+
+/// The Kalman filter of the augmented model on measurements `y = C x` (module
+/// documentation): steady-state gain from colift's DARE on the dual problem.
+#[derive(Debug, Clone)]
+pub struct OffsetFreeEstimator {
+    kf: SteadyStateKalman,
+    n_plant: usize,
+    /// The unobservable (stable) directions of the augmented pair, if any, named.
+    pub unobservable: Vec<String>,
+}
+
+impl OffsetFreeEstimator {
+    /// The filter of `model` with measurement matrix `c` (`p x n_x`, rows named `rows`),
+    /// noise covariance `r`, process noise `q_x` on the plant states and `q_d` on the
+    /// disturbances (their random walk: the filter's speed), from zero.
+    ///
+    /// # Errors
+    /// [`EstimateError::Dimension`] if there are more disturbances than measurements;
+    /// [`EstimateError::Undetectable`] if the augmented pair is not detectable (naming the
+    /// directions, with the disturbances as `d_<name>`).
+    pub fn new(
+        model: &DisturbanceModel,
+        c: &DMatrix<Real>,
+        r: &DMatrix<Real>,
+        rows: &[String],
+        q_x: &DMatrix<Real>,
+        q_d: &DMatrix<Real>,
+    ) -> Result<Self, EstimateError> {
+        let (n, nd) = (model.plant.n_states(), model.n_disturbances());
+        if nd > c.nrows() {
+            return Err(EstimateError::Dimension(format!(
+                "{nd} disturbances [{}] but {} measurements: an augmented model is detectable \
+                 only with at most as many disturbances as measurements",
+                model.names.join(", "),
+                c.nrows()
+            )));
+        }
+        if c.ncols() != n || q_x.shape() != (n, n) || q_d.shape() != (nd, nd) {
+            return Err(EstimateError::Dimension(format!(
+                "C must have {n} columns, Q_x be {n}x{n} and Q_d {nd}x{nd}"
+            )));
+        }
+        let aug = model.augmented();
+        let mut ca = DMatrix::zeros(c.nrows(), n + nd);
+        ca.view_mut((0, 0), (c.nrows(), n)).copy_from(c);
+        let mut q = DMatrix::zeros(n + nd, n + nd);
+        q.view_mut((0, 0), (n, n)).copy_from(q_x);
+        q.view_mut((n, n), (nd, nd)).copy_from(q_d);
+        let names = model.augmented_names();
+        let u = validate_general(&aug, &ca, rows, &names, &q)?;
+        let kf =
+            SteadyStateKalman::with_outputs(&aug, &ca, r, rows, &names, &q, &vec![0.0; n + nd])?;
+        Ok(OffsetFreeEstimator {
+            kf,
+            n_plant: n,
+            unobservable: u.directions.iter().map(|d| d.to_string()).collect(),
+        })
+    }
+
+    /// The filter on the augmented model.
+    pub fn filter(&self) -> &SteadyStateKalman {
+        &self.kf
+    }
+
+    /// Mutable access (predict, update).
+    pub fn filter_mut(&mut self) -> &mut SteadyStateKalman {
+        &mut self.kf
+    }
+
+    /// The plant-state estimate `x_hat`.
+    pub fn state(&self) -> &[Real] {
+        &self.kf.state()[..self.n_plant]
+    }
+
+    /// The disturbance estimate `d_hat`.
+    pub fn disturbance(&self) -> &[Real] {
+        &self.kf.state()[self.n_plant..]
+    }
+}
