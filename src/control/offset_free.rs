@@ -13,8 +13,12 @@
 //!    [ 0      0  I   ] [ d_s ]   [ d_hat ]
 //!    ```
 //!    (so `d_s = d_hat` and `x_s = A x_s + B u_s + B_d d_hat`, `H x_s = r`);
-//! 3. the MPC's step from `x_hat` toward the state reference `x_s` with input reference
-//!    `u_s` ([`Reference::State`]);
+//! 3. the MPC's step on the deviations `dx = x_hat - x_s`, `du = u - u_s` toward zero
+//!    ([`Reference::State`]), `u = u_s + du`: since `x_s = A x_s + B u_s + B_d d_hat`, the
+//!    deviations obey the MPC's own model `dx+ = A dx + B du` exactly, so its predictions
+//!    carry the estimated disturbance (the MPC's input bounds then bound `du`: conservative
+//!    by `|u_s|`; its ball bound bounds `x - x_s`, which is `x` when the ball's reference is
+//!    0);
 //! 4. the filter's prediction with the input returned.
 //!
 //! `H` has as many rows as there are inputs (two drones: the ball's position and the mean
@@ -41,6 +45,9 @@ pub struct OffsetFreeMpc {
     us: Vec<Real>,
     u_prev: Vec<Real>,
     x_hat: Vec<Real>,
+    zero_x: Vec<Real>,
+    zero_u: Vec<Real>,
+    du_prev: Vec<Real>,
 }
 
 impl OffsetFreeMpc {
@@ -95,6 +102,9 @@ impl OffsetFreeMpc {
             us: vec![0.0; m + nd],
             u_prev: vec![0.0; m],
             x_hat: vec![0.0; n],
+            zero_x: vec![0.0; n],
+            zero_u: vec![0.0; m],
+            du_prev: vec![0.0; m],
         })
     }
 
@@ -152,18 +162,27 @@ impl Controller for OffsetFreeMpc {
         {
             return bad(u);
         }
+        for i in 0..n {
+            self.x_hat[i] -= self.xs[i];
+        }
+        for i in 0..m {
+            self.du_prev[i] = self.u_prev[i] - self.us[i];
+        }
         let params = StepParams {
             x: &self.x_hat,
             reference: Reference::State {
-                x: &self.xs,
-                u: Some(&self.us[..m]),
+                x: &self.zero_x,
+                u: Some(&self.zero_u),
             },
-            u_prev: &self.u_prev,
+            u_prev: &self.du_prev,
         };
         let info = match self.mpc.step_with(&params, u) {
             Ok(info) => info,
             Err(_) => return bad(u),
         };
+        for i in 0..m {
+            u[i] += self.us[i];
+        }
         self.estimator.filter_mut().predict(u);
         self.u_prev.copy_from_slice(u);
         info

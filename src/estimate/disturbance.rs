@@ -19,10 +19,12 @@
 //! target computed from `d_hat` puts the controlled outputs at their reference whatever
 //! the true disturbance: offset-free ([`crate::control::OffsetFreeMpc`]).
 //!
-//! The load force's column comes from the mechanism's automatic differentiation: the
-//! exact model with one more input, a horizontal force at the beam's centre (a point force
-//! `J_centre' F`), linearized at rest by dual numbers, with the constraints enforced; the
-//! continuous `[B, B_load]` is held over the sample with `A` (zero-order hold).
+//! The force columns come from the mechanism's automatic differentiation: the exact model
+//! with two more inputs, horizontal forces at the beam's centre and on the ball (point
+//! forces `J_k' F`), linearized at rest by dual numbers, with the constraints enforced; the
+//! continuous `[B, B_load, B_ball]` is held over the sample with `A` (zero-order hold).
+//! The load force alone is invisible at steady state to the camera and the altitudes (it
+//! only deflects the cables): a cable angle must be measured for it to be detectable.
 
 use super::kalman::validate_general;
 use super::{EstimateError, SteadyStateKalman};
@@ -31,8 +33,10 @@ use crate::model::{Engine, Mechanism, Multibody, PointMass, Scalar};
 use crate::Real;
 use nalgebra::DMatrix;
 
-/// Name of the load-force disturbance.
+/// Name of the load-force disturbance (horizontal, at the beam's centre).
 pub const LOAD_FORCE: &str = "load_force_x";
+/// Name of the ball-force disturbance (horizontal, on the ball: its drag).
+pub const BALL_FORCE: &str = "ball_force_x";
 
 /// The plant model with its disturbance channels (module documentation).
 #[derive(Debug, Clone)]
@@ -43,7 +47,8 @@ pub struct DisturbanceModel {
     state_names: Vec<String>,
 }
 
-/// The exact model with a horizontal force at the beam's centre as an extra input.
+/// The exact model with horizontal forces at the beam's centre and on the ball as two extra
+/// inputs.
 struct LoadForced<'a>(&'a Multibody);
 
 impl Mechanism for LoadForced<'_> {
@@ -51,7 +56,7 @@ impl Mechanism for LoadForced<'_> {
         self.0.n_coordinates()
     }
     fn n_inputs(&self) -> usize {
-        Mechanism::n_inputs(self.0) + 1
+        Mechanism::n_inputs(self.0) + 2
     }
     fn n_constraints(&self) -> usize {
         Mechanism::n_constraints(self.0)
@@ -66,7 +71,7 @@ impl Mechanism for LoadForced<'_> {
         self.0.evaluate(q, points, constraints)
     }
     fn force<D: Scalar>(&self, q: &[D], u: &[D], force: &mut [D]) {
-        self.0.force(q, &u[..u.len() - 1], force)
+        self.0.force(q, &u[..u.len() - 2], force)
     }
     fn dissipation<D: Scalar>(&self, q: &[D], v: &[D], mass: &[D], force: &mut [D]) {
         self.0.dissipation(q, v, mass, force)
@@ -75,13 +80,14 @@ impl Mechanism for LoadForced<'_> {
         true
     }
     fn point_forces<D: Scalar>(&self, u: &[D], p: &[D], pv: &[D], forces: &mut [D]) {
-        let m = u.len() - 1;
+        let m = u.len() - 2;
         if self.0.has_point_forces() {
             self.0.point_forces(&u[..m], p, pv, forces);
         }
-        // The beam's centre is the point after the drones.
+        // The points: the drones, the beam's centre, its direction, the ball.
         let centre = 2 * self.0.layout().n_drones;
         forces[centre] += u[m];
+        forces[centre + 4] += u[m + 1];
     }
     fn dependent(&self) -> Vec<usize> {
         self.0.dependent()
@@ -93,7 +99,8 @@ impl Mechanism for LoadForced<'_> {
 
 impl DisturbanceModel {
     /// The model of `model` (no drag: the design model) linearized at rest and sampled at
-    /// `ts`, with the load force and a lift bias per drone: `d = [load_force_x, bias1, ..]`.
+    /// `ts`, with the load force, the force on the ball and a lift bias per drone:
+    /// `d = [load_force_x, ball_force_x, bias1, ..]`.
     /// The plant part is [`Multibody::linearize`]'s `full` model (constraint-breaking
     /// motions decaying), sampled with a zero-order hold.
     pub fn load_and_bias(model: &Multibody, ts: Real) -> Result<Self, EstimateError> {
@@ -103,19 +110,21 @@ impl DisturbanceModel {
         let (n, m) = (layout.n_states(), layout.n_inputs());
         let engine = Engine::new(LoadForced(model));
         let forced = engine
-            .linearize_at(&vec![0.0; n], &vec![0.0; m + 1])
+            .linearize_at(&vec![0.0; n], &vec![0.0; m + 2])
             .map_err(|e| err(e.to_string()))?;
-        let mut b = DMatrix::zeros(n, m + 1);
+        let mut b = DMatrix::zeros(n, m + 2);
         b.view_mut((0, 0), (n, m)).copy_from(&lin.full.b);
         b.set_column(m, &forced.b.column(m));
+        b.set_column(m + 1, &forced.b.column(m + 1));
         let cont = ContinuousSs::new(lin.full.a.clone(), b).map_err(|e| err(e.to_string()))?;
         let disc = c2d(&cont, ts).map_err(|e| err(e.to_string()))?;
         let plant = DiscreteSs::new(disc.a.clone(), disc.b.columns(0, m).into_owned(), ts)
             .map_err(|e| err(e.to_string()))?;
-        let mut b_d = DMatrix::zeros(n, 1 + m);
+        let mut b_d = DMatrix::zeros(n, 2 + m);
         b_d.set_column(0, &disc.b.column(m));
-        b_d.view_mut((0, 1), (n, m)).copy_from(&plant.b);
-        let mut names = vec![LOAD_FORCE.to_string()];
+        b_d.set_column(1, &disc.b.column(m + 1));
+        b_d.view_mut((0, 2), (n, m)).copy_from(&plant.b);
+        let mut names = vec![LOAD_FORCE.to_string(), BALL_FORCE.to_string()];
         names.extend((1..=m).map(|i| format!("bias{i}")));
         Ok(DisturbanceModel {
             plant,

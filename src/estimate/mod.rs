@@ -24,7 +24,7 @@ mod observability;
 mod sensor;
 
 pub use distributed::{ConsensusKalman, Traffic};
-pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, LOAD_FORCE};
+pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, BALL_FORCE, LOAD_FORCE};
 pub use ekf::{ExtendedKalman, LoadCell};
 
 pub use kalman::{SteadyStateKalman, TimeVaryingKalman, UpdateInfo};
