@@ -11,6 +11,7 @@ mod montecarlo;
 mod plot;
 mod progress;
 mod study;
+mod team_bench;
 mod values;
 
 use values::{BallArg, DesignArg, PlantArg};
@@ -134,6 +135,8 @@ enum Command {
     /// Monte Carlo campaign of a scenario with distributions (or a built-in campaign), or
     /// `merge` of its shards: per-sample table (CSV, Parquet), REPORT.md, report.json, figures.
     Montecarlo(montecarlo::MonteCarlo),
+    /// Distributed MPC against the centralized MPC: time per drone, messages, cost, by team size.
+    TeamBench(team_bench::TeamBenchArgs),
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
         /// Repetitions of each run.
@@ -424,6 +427,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Montecarlo(args) => montecarlo::run(args),
+        Command::TeamBench(args) => team_bench::run(args),
         Command::Bench { repeat, out } => {
             output::probe(&out)?;
             study::bench(repeat.max(1), &out)

@@ -28,6 +28,7 @@
 //! assert!(lqr.closed_loop_poles[0].norm() < 1.0);
 //! ```
 
+pub mod distributed;
 mod lqr;
 mod mpc;
 

@@ -6,6 +6,7 @@ pub mod alloc;
 mod campaign;
 mod cli;
 mod darex;
+mod distributed;
 mod estimate;
 mod examples;
 mod files;

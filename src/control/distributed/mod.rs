@@ -1,0 +1,786 @@
+//! Distributed MPC: a controller on every drone, neighbours exchanging messages on the beam.
+//!
+//! The team problem is the centralized MPC's (DESIGN.md section 3) with the ball bound soft
+//! by a smooth penalty:
+//!
+//! ```text
+//! min_U  J(U) = E' Qbar E + sum_i U_i' R_i U_i + sum_k (w s_k + rho_b s_k^2)
+//!        E = Phi X_0 - 1 (x) X_ref + sum_i Gamma_i U_i         (prediction.rs)
+//!        s_k = max(0, |x_k| - L),   U_min <= U_i <= U_max    (hard, per drone)
+//! ```
+//!
+//! Drone `i` decides `U_i` (its `N` lift deviations). It reads its own states
+//! (`z_i'`, `phi_i'`, `z_i`, `phi_i`) and the load's (`x'`, `x`) and nothing else; what the
+//! team shares is `E`, the predicted error trajectory, as a sum of the drones' contributions
+//! `e_i = Phi_S_i X_S_i + Phi_L X_L / M - (X_ref,S_i + X_ref,L / M) + Gamma_i U_i`, summed by
+//! two sweeps along the line of neighbours (`network`). Schemes:
+//!
+//! * [`Scheme::Jacobi`] (cooperative): each drone minimizes `J` over `U_i` with the others'
+//!   plans fixed (its local QP: `U_i` with hard bounds and the team's soft ball rows), then
+//!   `U_i <- U_i + a (U_i* - U_i)` with `a = 1/M`: the new plan is the convex combination
+//!   `sum_i a (U_i*, U_-i)` of points no worse than `U`, so every iterate satisfies the input
+//!   bounds and `J` does not increase; with `J` strictly convex and continuously
+//!   differentiable (`w -> 0`) and bounds per drone, the iterates converge to the centralized
+//!   optimum (Stewart, Venkat, Rawlings, Wright, Pannocchia 2010).
+//! * [`Scheme::Admm`]: the sharing form `min sum_i f_i(U_i) + g(sum_i e_i)`,
+//!   `f_i = U_i' R_i U_i` on the box, `g(E) = E' Qbar E + ball penalty`; each drone keeps a
+//!   copy of the consensus trajectory `W` (`= M zbar`) and of the scaled dual `D`:
+//!   `U_i <- argmin f_i + rho/2 |Gamma_i (U_i - U_i^k) + (E - W + D)/M|^2` (a box QP),
+//!   exchange, then per stage component the prox `W <- argmin g(W) + rho/(2M) |W - D - E|^2`
+//!   (closed form, piecewise quadratic on the ball rows), `D <- D + E - W` (Boyd et al.,
+//!   Distributed optimization and statistical learning via ADMM, 2011, section 7.3).
+//! * [`Scheme::NonCooperative`]: each drone minimizes its own cost (`Qbar` restricted to
+//!   its own and the load's states, its input, the ball penalty) against the others' plans,
+//!   full step: a Nash iteration, the baseline that shows what cooperation buys.
+//!
+//! Every sample: begin (read the states, shift the plans as a warm start), one exchange,
+//! then up to `iterations` rounds of (local update, exchange); the team stops when every
+//! drone's plan moved less than `tolerance` (and, for ADMM, `max |E - W|` is below it);
+//! that bit per drone rides on the sample clock, outside the counted messages. A drone that
+//! received no message at all in a sample falls back to its local law (its row of the team
+//! LQR gain on the states it reads, clipped), and the counts say so ([`DmpcStats`]).
+//!
+//! Random streams: `dmpc-link-a-b` (message drops on the link from drone `a` to `b`).
+
+mod agent;
+pub mod network;
+mod prediction;
+
+pub use agent::Agent;
+pub use network::{Delivery, Link, NetworkSettings, Traffic, MAX_LATENCY};
+pub use prediction::TeamPrediction;
+
+use super::{dlqr, Controller, InputBounds, StepInfo, StepStatus};
+use crate::lti::DiscreteSs;
+use crate::model::{Quantity, StateLayout};
+use crate::Real;
+use nalgebra::DMatrix;
+use network::HEADER_BYTES;
+use serde::{Deserialize, Serialize};
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Which distributed scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    /// Cooperative Jacobi iterations on the team objective.
+    Jacobi,
+    /// ADMM consensus on the shared predicted trajectory.
+    Admm,
+    /// Each drone its own cost (Nash iteration).
+    #[serde(rename = "noncooperative")]
+    NonCooperative,
+}
+
+impl Scheme {
+    /// The name in files and tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Scheme::Jacobi => "jacobi",
+            Scheme::Admm => "admm",
+            Scheme::NonCooperative => "noncooperative",
+        }
+    }
+}
+
+/// How the agents run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// One thread, the drones in a fixed order (no allocation per step).
+    #[default]
+    Synchronous,
+    /// One thread per drone, messages through channels (allocates its messages).
+    Threads,
+}
+
+/// Settings of the distributed MPC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DmpcSettings {
+    /// The scheme.
+    pub scheme: Scheme,
+    /// Horizon `N` (1 to 500).
+    pub horizon: usize,
+    /// Diagonal of `Q`, one per state.
+    pub q: Vec<Real>,
+    /// Diagonal of `R`, one per drone.
+    pub r: Vec<Real>,
+    /// Iteration limit per sample (>= 1).
+    pub iterations: u32,
+    /// Stop when every plan moved less than this, N (> 0).
+    pub tolerance: Real,
+    /// Start each sample from the previous plans shifted by a stage.
+    pub warm_start: bool,
+    /// L1 weight `w` of the soft ball bound (>= 0; 0 makes the penalty smooth).
+    pub ball_l1: Real,
+    /// Quadratic weight `rho_b` of the soft ball bound (> 0).
+    pub ball_quadratic: Real,
+    /// ADMM penalty `rho` (> 0).
+    pub rho: Real,
+    /// Jacobi step weight `a` (`None`: `1/M`; in (0, 1], above `1/M` the cost may rise).
+    pub jacobi_weight: Option<Real>,
+    /// The network.
+    pub network: NetworkSettings,
+    /// How the agents run.
+    pub mode: Mode,
+}
+
+impl DmpcSettings {
+    /// The study's weights (`Q = I`, `R = 0.004 I`) for `n_drones`, horizon 12.
+    pub fn study(scheme: Scheme, n_drones: usize) -> Self {
+        let layout = StateLayout::new(n_drones);
+        DmpcSettings {
+            scheme,
+            horizon: 12,
+            q: vec![1.0; layout.n_states()],
+            r: vec![0.004; n_drones],
+            iterations: 10,
+            tolerance: 1e-6,
+            warm_start: true,
+            ball_l1: 0.0,
+            ball_quadratic: 1000.0,
+            rho: 1.0,
+            jacobi_weight: None,
+            network: NetworkSettings::default(),
+            mode: Mode::Synchronous,
+        }
+    }
+
+    /// Checks every field for a team of `n` states and `m` drones.
+    pub fn validate(&self, n: usize, m: usize) -> Result<(), DmpcError> {
+        let bad = |key: &str, value: String, allowed: &str| {
+            Err(DmpcError::Invalid {
+                key: key.into(),
+                value,
+                allowed: allowed.into(),
+            })
+        };
+        if !(1..=super::MAX_HORIZON).contains(&self.horizon) {
+            return bad("horizon", self.horizon.to_string(), "1 to 500");
+        }
+        if self.q.len() != n || self.q.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return bad(
+                "q",
+                format!("{:?}", self.q),
+                &format!("{n} finite entries >= 0"),
+            );
+        }
+        if self.r.len() != m || self.r.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return bad(
+                "r",
+                format!("{:?}", self.r),
+                &format!("{m} finite entries > 0"),
+            );
+        }
+        if self.iterations == 0 || self.iterations > 100_000 {
+            return bad("iterations", self.iterations.to_string(), "1 to 100000");
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return bad("tolerance", self.tolerance.to_string(), "finite and > 0");
+        }
+        if !(self.ball_l1.is_finite() && self.ball_l1 >= 0.0) {
+            return bad("ball_l1", self.ball_l1.to_string(), "finite and >= 0");
+        }
+        if !(self.ball_quadratic.is_finite() && self.ball_quadratic > 0.0) {
+            return bad(
+                "ball_quadratic",
+                self.ball_quadratic.to_string(),
+                "finite and > 0",
+            );
+        }
+        if !(self.rho.is_finite() && self.rho > 0.0) {
+            return bad("rho", self.rho.to_string(), "finite and > 0");
+        }
+        if let Some(a) = self.jacobi_weight {
+            if !(a.is_finite() && a > 0.0 && a <= 1.0) {
+                return bad("jacobi_weight", a.to_string(), "in (0, 1]");
+            }
+        }
+        if self.network.latency > MAX_LATENCY {
+            return bad(
+                "network.latency",
+                self.network.latency.to_string(),
+                "0 to 50 samples",
+            );
+        }
+        if !(self.network.drop.is_finite() && (0.0..=1.0).contains(&self.network.drop)) {
+            return bad(
+                "network.drop",
+                self.network.drop.to_string(),
+                "a probability from 0 to 1",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A distributed MPC that cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DmpcError {
+    /// A setting out of its domain.
+    #[error("`{key}` = {value}: {allowed}")]
+    Invalid {
+        /// The setting.
+        key: String,
+        /// What was given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// A drone's local QP could not be set up.
+    #[error("drone {drone}: local QP: {message}")]
+    Local {
+        /// The drone (from 1).
+        drone: usize,
+        /// The QP's error.
+        message: String,
+    },
+    /// The local laws' LQR gain could not be computed.
+    #[error("the local laws' LQR gain: {0}")]
+    Lqr(String),
+}
+
+/// What the team did, summed over the samples since the last reset.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct DmpcStats {
+    /// Samples run.
+    pub samples: u64,
+    /// Rounds (local updates) summed over samples.
+    pub iterations: u64,
+    /// Samples that stopped at the iteration limit.
+    pub at_limit: u64,
+    /// Messages, bytes, drops, stale deliveries.
+    pub traffic: Traffic,
+    /// Per drone: samples in which it received no message and applied its local law.
+    pub fallback: Vec<u64>,
+    /// Per drone: samples in which it used at least one stale or missing message.
+    pub stale: Vec<u64>,
+}
+
+impl DmpcStats {
+    /// One sentence for a run's outcome: the fallbacks and stale messages, or `None`.
+    pub fn outcome(&self) -> Option<String> {
+        let mut parts = vec![];
+        let fell: Vec<String> = self
+            .fallback
+            .iter()
+            .enumerate()
+            .filter(|(_, &n)| n > 0)
+            .map(|(i, n)| format!("drone {} in {n}", i + 1))
+            .collect();
+        if !fell.is_empty() {
+            parts.push(format!(
+                "no message arrived, local law applied: {} of {} samples",
+                fell.join(", "),
+                self.samples
+            ));
+        }
+        let stale: u64 = self.stale.iter().sum();
+        if stale > 0 {
+            parts.push(format!(
+                "{} of {} messages lost, {} deliveries used the last plan received",
+                self.traffic.dropped, self.traffic.messages, self.traffic.stale
+            ));
+        }
+        (!parts.is_empty()).then(|| parts.join("; "))
+    }
+}
+
+/// The receiving ends of one drone and its exchange buffers.
+#[derive(Debug, Clone)]
+struct Endpoint {
+    from_left: Option<Link>,
+    from_right: Option<Link>,
+    recv_l: Vec<Real>,
+    recv_r: Vec<Real>,
+    lsum: Vec<Real>,
+    rsum: Vec<Real>,
+    fresh: bool,
+    stale: bool,
+    traffic: Traffic,
+    ns: u64,
+}
+
+impl Endpoint {
+    fn receive(link: &mut Link, t: u64, msg: &[Real], out: &mut [Real], tr: &mut Traffic) -> bool {
+        tr.messages += 1;
+        tr.bytes += 8 * msg.len() as u64 + HEADER_BYTES;
+        let lost = link.draw_drop();
+        tr.dropped += lost as u64;
+        let d = link.deliver(t, (!lost).then_some(msg), out);
+        if d != Delivery::Fresh {
+            tr.stale += 1;
+        }
+        d == Delivery::Fresh
+    }
+
+    fn receive_left(&mut self, t: u64, msg: &[Real]) {
+        if let Some(link) = self.from_left.as_mut() {
+            let fresh = Self::receive(link, t, msg, &mut self.recv_l, &mut self.traffic);
+            self.fresh |= fresh;
+            self.stale |= !fresh;
+        }
+    }
+
+    fn receive_right(&mut self, t: u64, msg: &[Real]) {
+        if let Some(link) = self.from_right.as_mut() {
+            let fresh = Self::receive(link, t, msg, &mut self.recv_r, &mut self.traffic);
+            self.fresh |= fresh;
+            self.stale |= !fresh;
+        }
+    }
+
+    fn left_sum(&mut self, e: &[Real]) {
+        for ((s, &a), &b) in self.lsum.iter_mut().zip(&self.recv_l).zip(e) {
+            *s = a + b;
+        }
+    }
+
+    fn right_sum(&mut self, e: &[Real]) {
+        for ((s, &a), &b) in self.rsum.iter_mut().zip(&self.recv_r).zip(e) {
+            *s = a + b;
+        }
+    }
+
+    fn total(&self, out: &mut [Real]) {
+        for ((o, &a), &b) in out.iter_mut().zip(&self.lsum).zip(&self.recv_r) {
+            *o = a + b;
+        }
+    }
+}
+
+/// The distributed MPC of a team: one [`Agent`] per drone and the network between them.
+#[derive(Debug, Clone)]
+pub struct Dmpc {
+    label: String,
+    settings: DmpcSettings,
+    agents: Vec<Agent>,
+    ends: Vec<Endpoint>,
+    sample: u64,
+    warm: bool,
+    stats: DmpcStats,
+    last_ns: Vec<u64>,
+    last_rounds: u32,
+    half_length: Real,
+    ball: usize,
+}
+
+impl Dmpc {
+    /// Builds the team's controllers on the design model `sys` (the study's state layout,
+    /// one input per drone) with input bounds and the beam's half length `L`.
+    pub fn new(
+        label: impl Into<String>,
+        sys: &DiscreteSs,
+        bounds: &InputBounds,
+        half_length: Real,
+        settings: DmpcSettings,
+    ) -> Result<Self, DmpcError> {
+        let (n, m) = (sys.a.nrows(), sys.b.ncols());
+        if StateLayout::new(m).n_states() != n {
+            return Err(DmpcError::Invalid {
+                key: "model".into(),
+                value: format!("{n} states, {m} inputs"),
+                allowed: "the study's layout: 2 (1 + 2M) states for M drones".into(),
+            });
+        }
+        settings.validate(n, m)?;
+        if bounds.lower.len() != m || bounds.upper.len() != m {
+            return Err(DmpcError::Invalid {
+                key: "input_bounds".into(),
+                value: format!("{} / {} entries", bounds.lower.len(), bounds.upper.len()),
+                allowed: format!("{m} entries each"),
+            });
+        }
+        let pred = Arc::new(TeamPrediction::new(sys, settings.horizon));
+        let lqr = dlqr(
+            sys,
+            &DMatrix::from_diagonal(&settings.q.clone().into()),
+            &DMatrix::from_diagonal(&settings.r.clone().into()),
+        )
+        .map_err(|e| DmpcError::Lqr(e.to_string()))?;
+        let agents = (0..m)
+            .map(|i| {
+                Agent::new(
+                    i,
+                    pred.clone(),
+                    &settings,
+                    bounds.lower[i],
+                    bounds.upper[i],
+                    half_length,
+                    &lqr.k,
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let len = n * settings.horizon;
+        let net = settings.network;
+        let ends = (0..m)
+            .map(|i| Endpoint {
+                from_left: (i > 0).then(|| Link::new(&net, i - 1, i, len, n)),
+                from_right: (i + 1 < m).then(|| Link::new(&net, i + 1, i, len, n)),
+                recv_l: vec![0.0; len],
+                recv_r: vec![0.0; len],
+                lsum: vec![0.0; len],
+                rsum: vec![0.0; len],
+                fresh: false,
+                stale: false,
+                traffic: Traffic::default(),
+                ns: 0,
+            })
+            .collect();
+        Ok(Dmpc {
+            label: label.into(),
+            settings,
+            agents,
+            ends,
+            sample: 0,
+            warm: false,
+            stats: DmpcStats {
+                fallback: vec![0; m],
+                stale: vec![0; m],
+                ..Default::default()
+            },
+            last_ns: vec![0; m],
+            last_rounds: 0,
+            half_length,
+            ball: StateLayout::new(m).position(Quantity::BallPosition),
+        })
+    }
+
+    /// The agents (drone `i` at index `i - 1`).
+    pub fn agents(&self) -> &[Agent] {
+        &self.agents
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &DmpcSettings {
+        &self.settings
+    }
+
+    /// What the team did since the last reset.
+    pub fn stats(&self) -> &DmpcStats {
+        &self.stats
+    }
+
+    /// Per drone: its compute time in the last sample, ns (waiting for messages excluded).
+    pub fn last_compute_ns(&self) -> &[u64] {
+        &self.last_ns
+    }
+
+    /// Rounds (local updates) of the last sample.
+    pub fn last_rounds(&self) -> u32 {
+        self.last_rounds
+    }
+
+    /// Messages sent per sample (`2 (M - 1)` per exchange, one exchange per round plus one).
+    pub fn messages_last_sample(&self) -> u64 {
+        2 * (self.agents.len() as u64 - 1) * (self.last_rounds as u64 + 1)
+    }
+
+    /// The team cost `J(U)` of the current plans (with the ball penalty), from drone 1's copy
+    /// of `E`.
+    pub fn team_cost(&self) -> Real {
+        let (n, nh) = (
+            self.agents[0].total().len() / self.settings.horizon,
+            self.settings.horizon,
+        );
+        let e = self.agents[0].total();
+        let mut j = 0.0;
+        for k in 0..nh {
+            for c in 0..n {
+                j += self.settings.q[c] * e[k * n + c] * e[k * n + c];
+            }
+        }
+        for (a, &r) in self.agents.iter().zip(&self.settings.r) {
+            j += r * a.plan().iter().map(|u| u * u).sum::<Real>();
+        }
+        let x_ref = self.agents[0].ball_reference();
+        for k in 0..nh {
+            let s = ((e[k * n + self.ball] + x_ref).abs() - self.half_length).max(0.0);
+            j += self.settings.ball_l1 * s + self.settings.ball_quadratic * s * s;
+        }
+        j
+    }
+
+    /// Runs one sample: every drone's plans from `x`, `x_ref`; the first inputs into `u`.
+    /// Returns the rounds taken and whether the team converged.
+    fn run_sample(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> (u32, bool) {
+        match self.settings.mode {
+            Mode::Synchronous => self.run_synchronous(x, x_ref, u),
+            Mode::Threads => self.run_threads(x, x_ref, u),
+        }
+    }
+
+    fn run_synchronous(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> (u32, bool) {
+        let t = self.sample;
+        let warm = self.warm && self.settings.warm_start;
+        let m = self.agents.len();
+        for (a, ep) in self.agents.iter_mut().zip(&mut self.ends) {
+            let t0 = Instant::now();
+            a.begin(x, x_ref, warm);
+            ep.fresh = false;
+            ep.stale = false;
+            ep.ns = t0.elapsed().as_nanos() as u64;
+        }
+        self.exchange(t);
+        for (a, ep) in self.agents.iter_mut().zip(&mut self.ends) {
+            let t0 = Instant::now();
+            a.after_first_exchange();
+            ep.ns += t0.elapsed().as_nanos() as u64;
+        }
+        let (mut rounds, mut converged) = (0, false);
+        while rounds < self.settings.iterations {
+            let mut worst: Real = 0.0;
+            for (a, ep) in self.agents.iter_mut().zip(&mut self.ends) {
+                let t0 = Instant::now();
+                worst = worst.max(a.iterate());
+                ep.ns += t0.elapsed().as_nanos() as u64;
+            }
+            self.exchange(t);
+            for (a, ep) in self.agents.iter_mut().zip(&mut self.ends) {
+                let t0 = Instant::now();
+                worst = worst.max(a.after_exchange());
+                ep.ns += t0.elapsed().as_nanos() as u64;
+            }
+            rounds += 1;
+            if worst < self.settings.tolerance {
+                converged = true;
+                break;
+            }
+        }
+        for i in 0..m {
+            u[i] = if self.ends[i].fresh {
+                self.agents[i].first_input()
+            } else {
+                self.agents[i].local_law(x, x_ref)
+            };
+        }
+        (rounds, converged)
+    }
+
+    /// One exchange: the left sweep, then the right sweep, then every drone's sum.
+    fn exchange(&mut self, t: u64) {
+        let m = self.agents.len();
+        for i in 0..m {
+            let t0 = Instant::now();
+            let (before, rest) = self.ends.split_at_mut(i);
+            if i > 0 {
+                rest[0].receive_left(t, &before[i - 1].lsum);
+            }
+            rest[0].left_sum(self.agents[i].contribution());
+            rest[0].ns += t0.elapsed().as_nanos() as u64;
+        }
+        for i in (0..m).rev() {
+            let t0 = Instant::now();
+            let (head, after) = self.ends.split_at_mut(i + 1);
+            if i + 1 < m {
+                head[i].receive_right(t, &after[0].rsum);
+            }
+            head[i].right_sum(self.agents[i].contribution());
+            head[i].total(self.agents[i].total_mut());
+            head[i].ns += t0.elapsed().as_nanos() as u64;
+        }
+    }
+
+    fn run_threads(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> (u32, bool) {
+        let t = self.sample;
+        let warm = self.warm && self.settings.warm_start;
+        let m = self.agents.len();
+        let (iterations, tolerance) = (self.settings.iterations, self.settings.tolerance);
+        // Channels: to the right neighbour (left sweep), to the left neighbour (right sweep),
+        // and the sample clock (each drone's converged bit up, continue/stop down).
+        let mut to_right: Vec<Option<mpsc::Sender<Vec<Real>>>> = (0..m).map(|_| None).collect();
+        let mut from_left: Vec<Option<mpsc::Receiver<Vec<Real>>>> = (0..m).map(|_| None).collect();
+        let mut to_left: Vec<Option<mpsc::Sender<Vec<Real>>>> = (0..m).map(|_| None).collect();
+        let mut from_right: Vec<Option<mpsc::Receiver<Vec<Real>>>> = (0..m).map(|_| None).collect();
+        for i in 0..m.saturating_sub(1) {
+            let (s, r) = mpsc::channel();
+            to_right[i] = Some(s);
+            from_left[i + 1] = Some(r);
+            let (s, r) = mpsc::channel();
+            to_left[i + 1] = Some(s);
+            from_right[i] = Some(r);
+        }
+        let (up_tx, up_rx) = mpsc::channel::<(usize, Real)>();
+        let mut downs = vec![];
+        let mut result = (0, false);
+        std::thread::scope(|scope| {
+            for (i, ((a, ep), ((tr, fl), (tl, fr)))) in self
+                .agents
+                .iter_mut()
+                .zip(&mut self.ends)
+                .zip(
+                    to_right
+                        .drain(..)
+                        .zip(from_left.drain(..))
+                        .zip(to_left.drain(..).zip(from_right.drain(..))),
+                )
+                .enumerate()
+            {
+                let (down_tx, down_rx) = mpsc::channel::<bool>();
+                downs.push(down_tx);
+                let up = up_tx.clone();
+                scope.spawn(move || {
+                    let exchange = |a: &mut Agent, ep: &mut Endpoint| {
+                        if let Some(rx) = &fl {
+                            let msg = rx.recv().expect("left neighbour hung up");
+                            let t0 = Instant::now();
+                            ep.receive_left(t, &msg);
+                            ep.ns += t0.elapsed().as_nanos() as u64;
+                        }
+                        let t0 = Instant::now();
+                        ep.left_sum(a.contribution());
+                        ep.ns += t0.elapsed().as_nanos() as u64;
+                        if let Some(tx) = &tr {
+                            let _ = tx.send(ep.lsum.clone());
+                        }
+                        if let Some(rx) = &fr {
+                            let msg = rx.recv().expect("right neighbour hung up");
+                            let t0 = Instant::now();
+                            ep.receive_right(t, &msg);
+                            ep.ns += t0.elapsed().as_nanos() as u64;
+                        }
+                        let t0 = Instant::now();
+                        ep.right_sum(a.contribution());
+                        ep.total(a.total_mut());
+                        ep.ns += t0.elapsed().as_nanos() as u64;
+                        if let Some(tx) = &tl {
+                            let _ = tx.send(ep.rsum.clone());
+                        }
+                    };
+                    let t0 = Instant::now();
+                    a.begin(x, x_ref, warm);
+                    ep.fresh = false;
+                    ep.stale = false;
+                    ep.ns = t0.elapsed().as_nanos() as u64;
+                    exchange(a, ep);
+                    let t0 = Instant::now();
+                    a.after_first_exchange();
+                    ep.ns += t0.elapsed().as_nanos() as u64;
+                    loop {
+                        if !down_rx.recv().unwrap_or(false) {
+                            break;
+                        }
+                        let t0 = Instant::now();
+                        let mut worst = a.iterate();
+                        ep.ns += t0.elapsed().as_nanos() as u64;
+                        exchange(a, ep);
+                        let t0 = Instant::now();
+                        worst = worst.max(a.after_exchange());
+                        ep.ns += t0.elapsed().as_nanos() as u64;
+                        let _ = up.send((i, worst));
+                    }
+                });
+            }
+            drop(up_tx);
+            let (mut rounds, mut converged) = (0, false);
+            while rounds < iterations {
+                for d in &downs {
+                    let _ = d.send(true);
+                }
+                let mut worst: Real = 0.0;
+                for _ in 0..m {
+                    if let Ok((_, w)) = up_rx.recv() {
+                        worst = worst.max(w);
+                    }
+                }
+                rounds += 1;
+                if worst < tolerance {
+                    converged = true;
+                    break;
+                }
+            }
+            for d in &downs {
+                let _ = d.send(false);
+            }
+            result = (rounds, converged);
+        });
+        for i in 0..m {
+            u[i] = if self.ends[i].fresh {
+                self.agents[i].first_input()
+            } else {
+                self.agents[i].local_law(x, x_ref)
+            };
+        }
+        result
+    }
+}
+
+impl Controller for Dmpc {
+    fn label(&self) -> &str {
+        &self.label
+    }
+
+    fn reset(&mut self) {
+        for a in &mut self.agents {
+            a.reset();
+        }
+        for ep in &mut self.ends {
+            for l in [ep.from_left.as_mut(), ep.from_right.as_mut()]
+                .into_iter()
+                .flatten()
+            {
+                l.reset();
+            }
+        }
+        let m = self.agents.len();
+        self.stats = DmpcStats {
+            fallback: vec![0; m],
+            stale: vec![0; m],
+            ..Default::default()
+        };
+        self.sample = 0;
+        self.warm = false;
+    }
+
+    fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
+        let m = self.agents.len();
+        assert_eq!(u.len(), m, "u has {} entries, the team {m} drones", u.len());
+        if x.iter().chain(x_ref).any(|v| !v.is_finite()) {
+            // Hover (zero lift deviation) until the state is finite again.
+            u.fill(0.0);
+            let mut info = StepInfo::static_law(false);
+            info.status = StepStatus::BadInput;
+            return info;
+        }
+        for ep in &mut self.ends {
+            ep.traffic = Traffic::default();
+        }
+        let (rounds, converged) = self.run_sample(x, x_ref, u);
+        self.last_rounds = rounds;
+        self.stats.samples += 1;
+        self.stats.iterations += rounds as u64;
+        self.stats.at_limit += (!converged) as u64;
+        for (i, ep) in self.ends.iter().enumerate() {
+            self.last_ns[i] = ep.ns;
+            self.stats.fallback[i] += (!ep.fresh) as u64;
+            self.stats.stale[i] += ep.stale as u64;
+            let t = &mut self.stats.traffic;
+            t.messages += ep.traffic.messages;
+            t.bytes += ep.traffic.bytes;
+            t.dropped += ep.traffic.dropped;
+            t.stale += ep.traffic.stale;
+        }
+        self.sample += 1;
+        self.warm = true;
+        let e = self.agents[0].total();
+        let n = e.len() / self.settings.horizon;
+        let violation = (0..self.settings.horizon)
+            .map(|k| (e[k * n + self.ball] + x_ref[self.ball]).abs() - self.half_length)
+            .fold(0.0, Real::max);
+        StepInfo {
+            status: if converged {
+                StepStatus::Solved
+            } else {
+                StepStatus::MaxIterations
+            },
+            iterations: rounds,
+            saturated: false,
+            predicted_violation: violation,
+            current_violation: (x[self.ball].abs() - self.half_length).max(0.0),
+            hard_feasible: None,
+        }
+    }
+}
