@@ -11,11 +11,11 @@
 
 use super::{input, internal, Failure};
 use colift::control::distributed::{Dmpc, DmpcSettings, Scheme};
-use colift::control::{Controller, InputBounds, Mpc, Softness, StateBound, StepInfo};
+use colift::control::{Controller, Mpc, Softness, StateBound, StepInfo};
 use colift::model::{Quantity, StateLayout, MAX_DRONES};
 use colift::report::output::{self, OutputDir};
 use colift::report::{write_atomic, Table};
-use colift::scenario::file::parse;
+use colift::scenario::parse;
 use colift::Real;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -103,7 +103,7 @@ fn team_scenario(m: usize, duration: Real) -> Result<colift::scenario::Scenario,
     let masses = vec!["10.0"; m].join(", ");
     let mut text = format!(
         "name = \"team-bench\"\nduration = {duration:?}\nplant = \"discrete\"\ndesign = \"exact\"\n\
-         [params]\nm_drones = [{masses}]\n[initial]\nx = 0.3\n"
+         [params]\nm_ball = 0.1\nm_beam = 4.0\nhalf_length = 1.0\ncable = 1.0\ndamping = 0.5\ngravity = 9.81\nm_drones = [{masses}]\n[initial]\nx = 0.3\n"
     );
     for i in 1..=m {
         text += &format!("z{i} = 2.5\n");
