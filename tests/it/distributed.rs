@@ -248,8 +248,8 @@ fn with_a_fifth_of_the_messages_lost_the_run_completes_and_reports_the_losses() 
             let run = sc.run_one(&mut d, &mut |_| {}).unwrap();
             let stats = d.stats();
             assert!(run.stopped.is_none(), "{:?}", run.stopped);
-            // Measured, not yet explained: Jacobi on two drones drops the ball at 20.7 s, just
-            // after drone 1 is set to 1.2 m; the falls are printed, not asserted.
+            // Measured, not yet explained: every scheme drops the ball once at 20.7 s (2 drones)
+            // or 21.0 s (4), just after drone 1 is set to 1.2 m; printed, not asserted.
             eprintln!(
                 "{} M = {m}, 20 % lost: falls {:?}; {:?}",
                 scheme.as_str(),
