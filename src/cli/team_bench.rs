@@ -24,7 +24,7 @@ use std::time::Instant;
 /// Arguments of `colift team-bench`.
 #[derive(clap::Args, Debug)]
 pub struct TeamBenchArgs {
-    /// A quick run for tests: 2 and 4 drones, horizon 12, 1 and 3 iterations, 3 s.
+    /// A quick run for tests: 2 and 4 drones, horizon 12, 1 and 3 iterations, 8 s.
     #[arg(long)]
     quick: bool,
     /// Output folder (team-bench.csv, team-bench.json, team-bench.svg).
@@ -102,7 +102,7 @@ impl Controller for Timed {
 fn team_scenario(m: usize, duration: Real) -> Result<colift::scenario::Scenario, Failure> {
     let masses = vec!["10.0"; m].join(", ");
     let mut text = format!(
-        "name = \"team-bench\"\nduration = {duration:?}\nplant = \"discrete\"\ndesign = \"exact\"\n\
+        "name = \"team-bench\"\nduration = {duration:?}\nplant = \"exact\"\ndesign = \"exact\"\n\
          [params]\nm_ball = 0.1\nm_beam = 4.0\nhalf_length = 1.0\ncable = 1.0\ndamping = 0.5\ngravity = 9.81\nm_drones = [{masses}]\n[initial]\nx = 0.3\n"
     );
     for i in 1..=m {
@@ -127,8 +127,8 @@ fn quantile(v: &mut [u64], q: Real) -> Real {
     v[i] as Real / 1e3
 }
 
-fn closed_loop_cost(run: &colift::sim::Run, q: &[Real], r: &[Real]) -> Real {
-    run.samples
+fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[Real], r: &[Real]) -> Real {
+    samples
         .iter()
         .map(|s| {
             let e: Real =
@@ -147,7 +147,7 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
     output::probe(&args.out)?;
     let (teams, horizons, counts, duration): (Vec<usize>, Vec<usize>, Vec<Option<u32>>, Real) =
         if args.quick {
-            (vec![2, 4], vec![12], vec![Some(1), Some(3)], 3.0)
+            (vec![2, 4], vec![12], vec![Some(1), Some(3)], 8.0)
         } else {
             (
                 [2, 4, 8, 16, 32, 64]
@@ -191,8 +191,11 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                 inner: mpc,
                 ns: vec![],
             };
-            let run = sc.run_one(&mut central, &mut |_| {}).map_err(internal)?;
-            let central_cost = closed_loop_cost(&run, &base.q, &base.r);
+            let mut samples = vec![];
+            let run = sc
+                .run_one(&mut central, &mut |s| samples.push(s.to_sample()))
+                .map_err(internal)?;
+            let central_cost = closed_loop_cost(&samples, &base.q, &base.r);
             let med = quantile(&mut central.ns.clone(), 0.5);
             cases.push(Case {
                 drones: m,
@@ -233,8 +236,11 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                         per_drone_ns: vec![],
                         team_ns: vec![],
                     };
-                    let run = sc.run_one(&mut rec, &mut |_| {}).map_err(internal)?;
-                    let cost = closed_loop_cost(&run, &base.q, &base.r);
+                    let mut samples = vec![];
+                    let run = sc
+                        .run_one(&mut rec, &mut |s| samples.push(s.to_sample()))
+                        .map_err(internal)?;
+                    let cost = closed_loop_cost(&samples, &base.q, &base.r);
                     let stats = rec.inner.stats();
                     let samples = stats.samples.max(1) as Real;
                     cases.push(Case {
