@@ -12,6 +12,7 @@ mod observability;
 mod plot;
 mod progress;
 mod study;
+mod team_bench;
 mod values;
 
 use values::{BallArg, DesignArg, PlantArg};
@@ -144,6 +145,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Distributed MPC against the centralized MPC: time per drone, messages, cost, by team size.
+    TeamBench(team_bench::TeamBenchArgs),
     /// Time the controllers over the fig3 and fig5 loops (the study's Table II).
     Bench {
         /// Repetitions of each run.
@@ -435,6 +438,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Montecarlo(args) => montecarlo::run(args),
         Command::Observability { scenario, json } => observability::run(&scenario, json),
+        Command::TeamBench(args) => team_bench::run(args),
         Command::Bench { repeat, out } => {
             output::probe(&out)?;
             study::bench(repeat.max(1), &out)

@@ -6,6 +6,7 @@ pub mod alloc;
 mod campaign;
 mod cli;
 mod darex;
+mod distributed;
 mod ekf;
 mod estimate;
 mod examples;
