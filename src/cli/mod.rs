@@ -160,7 +160,9 @@ enum QpAction {
 
 #[derive(Subcommand, Debug)]
 enum ScenarioAction {
-    /// Print a built-in scenario (fig3, fig4, fig5) as a TOML file that runs identically.
+    /// List the built-in scenarios (fig3, fig4, fig5 and the team-N family).
+    List,
+    /// Print a built-in scenario (fig3, fig4, fig5, team-N) as a TOML file that runs identically.
     Show {
         /// Built-in name, or a scenario file.
         name: String,
@@ -372,6 +374,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Plot(args) => plot::plot(&args),
         Command::Scenario { action } => match action {
+            ScenarioAction::List => {
+                for name in colift::scenario::BUILTINS {
+                    println!("{name}: {}", builtin(name)?.description);
+                }
+                println!("{}", colift::scenario::team::list_line());
+                Ok(())
+            }
             ScenarioAction::Show { name } => {
                 // A built-in by name, or a file (written back whole, `[air]`/`[drag]` too).
                 let sc = scenario_by_name_or_file(&name, &WorkLimits::default())?;
@@ -531,7 +540,7 @@ impl Softening {
             .iter()
             .filter_map(|r| match &r.controller {
                 ControllerSpec::Mpc(s) => Some(s),
-                ControllerSpec::Lqr { .. } => None,
+                ControllerSpec::Lqr { .. } | ControllerSpec::SparseMpc(_) => None,
             })
             .collect();
         let refuse = |flag: &str, why: String| {

@@ -3,8 +3,9 @@
 use crate::Real;
 use serde::{Deserialize, Serialize};
 
-/// Most drones a model may have (the dense linear algebra grows as the cube).
-pub const MAX_DRONES: usize = 16;
+/// Most drones a model may have (issue 14's teams; the dense linear algebra grows as the
+/// cube of the team, the sparse MPC as the cube per stage).
+pub const MAX_DRONES: usize = 64;
 /// Fewest drones a model may have.
 pub const MIN_DRONES: usize = 2;
 /// Allowed masses (ball, beam, drones), kg: wide enough for the limit cases the models are

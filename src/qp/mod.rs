@@ -59,6 +59,7 @@ use serde::Serialize;
 mod kernel;
 mod problem;
 mod replay;
+pub mod riccati;
 
 pub use kernel::Kernel;
 pub use problem::{Dualization, QpError, QpKkt, QpProblem, QpSolution, RowSoftness};

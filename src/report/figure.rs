@@ -69,7 +69,7 @@ impl Family {
                 saturate: false, ..
             } => Family::Lqr,
             ControllerSpec::Lqr { saturate: true, .. } => Family::SaturatedLqr,
-            ControllerSpec::Mpc(_) => Family::Mpc,
+            ControllerSpec::Mpc(_) | ControllerSpec::SparseMpc(_) => Family::Mpc,
         }
     }
 }
@@ -136,8 +136,9 @@ pub fn run_styles(specs: &[&ControllerSpec]) -> Vec<LineStyle> {
                     }
                 }
             }
-            ControllerSpec::Mpc(m) => {
-                let key = format!("{m:?}");
+            ControllerSpec::Mpc(m) | ControllerSpec::SparseMpc(m) => {
+                let sparse = matches!(spec, ControllerSpec::SparseMpc(_));
+                let key = format!("{sparse} {m:?}");
                 match mpc_keys.iter().position(|k| *k == key) {
                     Some(i) => i,
                     None => {

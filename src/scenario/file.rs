@@ -206,6 +206,8 @@ pub enum ControllerKind {
     Lqr,
     /// Constrained MPC.
     Mpc,
+    /// The same MPC on its sparse form (Riccati interior point).
+    SparseMpc,
 }
 
 /// A controller as written in a file: `type` and the keys of that type (one flat table, so
@@ -258,6 +260,11 @@ impl ControllerFile {
                 ("check_hard_feasibility", c.check_hard_feasibility.is_some()),
             ],
             ControllerKind::Mpc => vec![("saturate", c.saturate.is_some())],
+            ControllerKind::SparseMpc => vec![
+                ("saturate", c.saturate.is_some()),
+                ("qp", c.qp.is_some()),
+                ("check_hard_feasibility", c.check_hard_feasibility.is_some()),
+            ],
         };
         keys.into_iter().filter(|k| k.1).map(|k| k.0).collect()
     }
@@ -430,6 +437,7 @@ impl ScenarioFile {
                 let (kind, other) = match c.kind {
                     ControllerKind::Lqr => ("lqr", "mpc"),
                     ControllerKind::Mpc => ("mpc", "lqr"),
+                    ControllerKind::SparseMpc => ("sparse_mpc", "mpc"),
                 };
                 return Err(invalid(
                     format!("runs[{i}].controller.{key}"),
@@ -440,6 +448,7 @@ impl ScenarioFile {
                             ControllerKind::Lqr => "q, r, saturate",
                             ControllerKind::Mpc =>
                                 "horizon, q, r, terminal, state_bounds, qp, check_hard_feasibility",
+                            ControllerKind::SparseMpc => "horizon, q, r, terminal, state_bounds",
                         }
                     ),
                 ));
@@ -454,7 +463,7 @@ impl ScenarioFile {
                     r: r_diag,
                     saturate: c.saturate.unwrap_or(false),
                 },
-                ControllerKind::Mpc => {
+                ControllerKind::Mpc | ControllerKind::SparseMpc => {
                     let mut s = MpcSettings::study(layout, self.params.half_length);
                     s.horizon = c.horizon.unwrap_or(s.horizon);
                     (s.q, s.r) = (q, r_diag);
@@ -486,7 +495,11 @@ impl ScenarioFile {
                             });
                         }
                     }
-                    ControllerSpec::Mpc(s)
+                    if c.kind == ControllerKind::SparseMpc {
+                        ControllerSpec::SparseMpc(s)
+                    } else {
+                        ControllerSpec::Mpc(s)
+                    }
                 }
             };
             runs.push(RunSpec {
@@ -565,35 +578,13 @@ impl ScenarioFile {
                         qp: None,
                         check_hard_feasibility: None,
                     },
-                    ControllerSpec::Mpc(s) => ControllerFile {
-                        kind: ControllerKind::Mpc,
-                        horizon: Some(s.horizon),
-                        q: Some(Weights::compact(&s.q)),
-                        r: Some(Weights::compact(&s.r)),
-                        saturate: None,
-                        terminal: Some(s.terminal),
-                        state_bounds: Some(
-                            s.state_bounds
-                                .iter()
-                                .map(|b| {
-                                    let (hard, l1, quadratic) = match b.softness {
-                                        Softness::Hard => (true, default_l1(), 0.0),
-                                        Softness::Soft { l1, quadratic } => (false, l1, quadratic),
-                                    };
-                                    StateBoundFile {
-                                        state: state_names[b.index].clone(),
-                                        lower: b.lower,
-                                        upper: b.upper,
-                                        hard,
-                                        l1,
-                                        quadratic,
-                                    }
-                                })
-                                .collect(),
-                        ),
-                        qp: Some(s.qp),
-                        check_hard_feasibility: Some(s.check_hard_feasibility),
+                    ControllerSpec::SparseMpc(s) => ControllerFile {
+                        qp: None,
+                        check_hard_feasibility: None,
+                        kind: ControllerKind::SparseMpc,
+                        ..mpc_file(s, &state_names)
                     },
+                    ControllerSpec::Mpc(s) => mpc_file(s, &state_names),
                 },
             })
             .collect();
@@ -931,4 +922,37 @@ pub fn load_uncertain(
         source,
     })?;
     parse_uncertain(&file, &text, limits)
+}
+
+/// The file form of an MPC's settings (`type = "mpc"`).
+fn mpc_file(s: &MpcSettings, state_names: &[String]) -> ControllerFile {
+    ControllerFile {
+        kind: ControllerKind::Mpc,
+        horizon: Some(s.horizon),
+        q: Some(Weights::compact(&s.q)),
+        r: Some(Weights::compact(&s.r)),
+        saturate: None,
+        terminal: Some(s.terminal),
+        state_bounds: Some(
+            s.state_bounds
+                .iter()
+                .map(|b| {
+                    let (hard, l1, quadratic) = match b.softness {
+                        Softness::Hard => (true, default_l1(), 0.0),
+                        Softness::Soft { l1, quadratic } => (false, l1, quadratic),
+                    };
+                    StateBoundFile {
+                        state: state_names[b.index].clone(),
+                        lower: b.lower,
+                        upper: b.upper,
+                        hard,
+                        l1,
+                        quadratic,
+                    }
+                })
+                .collect(),
+        ),
+        qp: Some(s.qp),
+        check_hard_feasibility: Some(s.check_hard_feasibility),
+    }
 }

@@ -10,6 +10,7 @@ pub mod distribution;
 mod file;
 mod names;
 pub mod pretty;
+pub mod team;
 mod work;
 
 pub use actuator::{
@@ -134,7 +135,7 @@ pub enum ScenarioError {
     #[error(transparent)]
     Multibody(#[from] MultibodyError),
     /// No built-in scenario has that name.
-    #[error("unknown scenario `{0}`; built-ins: {builtins}", builtins = BUILTINS.join(", "))]
+    #[error("unknown scenario `{0}`; built-ins: {builtins}, team-2 to team-{max}", builtins = BUILTINS.join(", "), max = crate::model::MAX_DRONES)]
     Unknown(String),
     /// The simulator refused the set-up.
     #[error(transparent)]
@@ -243,6 +244,9 @@ pub enum ControllerSpec {
     },
     /// Constrained MPC.
     Mpc(MpcSettings),
+    /// The same MPC solved on its sparse stage-wise form by the Riccati interior-point
+    /// method ([`crate::control::SparseMpc`]; `qp` and `check_hard_feasibility` unused).
+    SparseMpc(MpcSettings),
 }
 
 /// One closed-loop run of a scenario.
@@ -448,7 +452,10 @@ pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
             ];
             Ok(s)
         }
-        other => Err(ScenarioError::Unknown(other.into())),
+        other => match team::team_size(other) {
+            Some(n) => team::TeamSpec::new(n).scenario(),
+            None => Err(ScenarioError::Unknown(other.into())),
+        },
     }
 }
 
@@ -806,6 +813,20 @@ impl Scenario {
                 let sat = saturate.then(|| self.input_bounds.clone());
                 Ok(Box::new(LqrController::new(run.label.clone(), &lqr.k, sat)))
             }
+            ControllerSpec::SparseMpc(settings) => Ok(Box::new(
+                crate::control::SparseMpc::new(
+                    run.label.clone(),
+                    &design.discrete,
+                    &self.input_bounds,
+                    settings,
+                    Default::default(),
+                )
+                .map_err(|source| ScenarioError::Mpc {
+                    run: run.label.clone(),
+                    index,
+                    source,
+                })?,
+            )),
             ControllerSpec::Mpc(settings) => Ok(Box::new(
                 Mpc::new(
                     run.label.clone(),

@@ -19,4 +19,6 @@ mod plot;
 mod qp;
 mod report;
 mod sim;
+mod sparse;
 mod support;
+mod team;

@@ -897,7 +897,7 @@ fn study_runs(
                 .iter()
                 .find_map(|r| match &r.controller {
                     ControllerSpec::Mpc(s) => Some(s.clone()),
-                    ControllerSpec::Lqr { .. } => None,
+                    ControllerSpec::Lqr { .. } | ControllerSpec::SparseMpc(_) => None,
                 })
                 .expect("the study's figures have an MPC run");
             edit(&mut settings);

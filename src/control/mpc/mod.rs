@@ -25,10 +25,12 @@
 
 mod builder;
 mod condense;
+mod sparse;
 mod target;
 mod view;
 
 pub use builder::{MpcBuilder, TerminalWeight};
+pub use sparse::SparseMpc;
 pub use target::{SteadyState, TARGET_TOLERANCE};
 pub use view::{CondensedQp, Kkt};
 

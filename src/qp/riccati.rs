@@ -1,0 +1,1151 @@
+//! A primal-dual interior-point method for the stage-wise (sparse) MPC problem, each Newton
+//! step solved by a Riccati recursion on the banded KKT system, so that its cost grows
+//! linearly with the horizon `N` (the idea of HPIPM's Riccati IPM; colift's own code).
+//!
+//! The problem, for a measured `x_0`, a state reference `x_r` and an input reference `u_r`:
+//!
+//! ```text
+//! min  sum_{k=1..N} (x_k - x_r)' Q_k (x_k - x_r) + sum_{k=0..N-1} (u_k - u_r)' R (u_k - u_r)
+//!        + sum_{k=1..N} sum_b (w_b s_kb + rho_b s_kb^2)
+//! s.t. x_{k+1} = A x_k + B u_k                 (k = 0..N-1; Q_k = Q, Q_N terminal)
+//!      u_lo <= u_k <= u_hi                     (hard; infinite sides dropped)
+//!      lo_b - s_kb <= x_k[i_b] <= hi_b + s_kb,  s_kb >= 0   (one slack per bound and step)
+//! ```
+//!
+//! A hard state bound is the same row with the exact-penalty weight `w_b` of the dense MPC
+//! ([`crate::control::HARD_PENALTY`]); a hard bound violated at the optimum by more than
+//! `1e-9` makes the status [`QpStatus::Infeasible`] (the plan is then the least-violating
+//! one, as the dense MPC's).
+//!
+//! Every inequality row `c'y <= d` gets a slack `t > 0` and a multiplier `z > 0`. One
+//! Newton step of the perturbed KKT conditions `t z = sigma mu` (Mehrotra's predictor and
+//! corrector share one factorization) eliminates `t`, `z` (weights `W = Z / T` on the
+//! rows), then each stage's slacks `s_kb` (a scalar Schur complement on `x_k[i_b]`), and
+//! leaves an equality-constrained LQ problem in `(dx, du)` with stage weights
+//! `Q~_k = 2 Q_k + D_k` (`D_k` diagonal), `R~_k = 2 R + E_k`, solved backwards by
+//!
+//! ```text
+//! P_N = Q~_N;  Rh_k = R~_k + B' P_{k+1} B,  K_k = -Rh_k^-1 B' P_{k+1} A,
+//! P_k = Q~_k + A' P_{k+1} A + (B' P_{k+1} A)' K_k
+//! ```
+//!
+//! and forwards `du_k = K_k dx_k + k_k`, `dx_{k+1} = A dx_k + B du_k + c_k` (`c_k` the
+//! dynamics residual of an infeasible start); the dynamics multipliers follow from
+//! `nu_{k-1} = A' nu_k - (Q~_k dx_k + g~_k)`. Per iteration `O(N (nx^3 + nx^2 nu + nu^3))`
+//! flops. Workspace is allocated once ([`RiccatiIpm::new`]); a solve allocates nothing.
+//! Convergence: the stationarity, dynamics and row residuals (infinity norm, relative to
+//! `1 + |data|`) and the mean complementarity `mu = t'z / m` all below the tolerance.
+
+use super::QpStatus;
+use crate::Real;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// A bound on one state component over `x_1..x_N`, with one slack per step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StageBound {
+    /// State index.
+    pub index: usize,
+    /// Lower bound (may be `-inf`).
+    pub lower: Real,
+    /// Upper bound (may be `+inf`).
+    pub upper: Real,
+    /// L1 weight `w` of the slack (> 0).
+    pub l1: Real,
+    /// Quadratic weight `rho` of the slack (>= 0).
+    pub quadratic: Real,
+    /// Whether a violation at the optimum makes the status `Infeasible`.
+    pub hard: bool,
+}
+
+/// The fixed data of a stage-wise problem (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageProblem {
+    /// `A` (`nx x nx`).
+    pub a: DMatrix<Real>,
+    /// `B` (`nx x nu`).
+    pub b: DMatrix<Real>,
+    /// Stage weight `Q` (symmetric PSD).
+    pub q: DMatrix<Real>,
+    /// Terminal weight `Q_N` (symmetric PSD).
+    pub qn: DMatrix<Real>,
+    /// Input weight `R` (symmetric PD).
+    pub r: DMatrix<Real>,
+    /// Horizon `N >= 1`.
+    pub horizon: usize,
+    /// Input lower bounds (`-inf` for none).
+    pub u_lower: Vec<Real>,
+    /// Input upper bounds (`+inf` for none).
+    pub u_upper: Vec<Real>,
+    /// State bounds.
+    pub bounds: Vec<StageBound>,
+}
+
+/// Settings of the interior-point method.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RiccatiSettings {
+    /// Iteration limit (>= 1).
+    pub max_iterations: u32,
+    /// Tolerance on the relative residuals and on `mu` (finite, > 0).
+    pub tolerance: Real,
+    /// Start from the previous solution shifted by one stage (when the caller asks for a
+    /// warm start) instead of the cold interior point.
+    pub warm_start: bool,
+}
+
+impl Default for RiccatiSettings {
+    fn default() -> Self {
+        RiccatiSettings {
+            max_iterations: 100,
+            tolerance: 1e-11,
+            warm_start: false,
+        }
+    }
+}
+
+/// Invalid data for [`RiccatiIpm::new`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{key}` = {value}: {allowed}")]
+pub struct RiccatiError {
+    /// Which datum.
+    pub key: String,
+    /// What was given.
+    pub value: String,
+    /// What is allowed.
+    pub allowed: String,
+}
+
+/// What a solve reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RiccatiInfo {
+    /// Status.
+    pub status: QpStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Mean complementarity `t'z / m` at the end.
+    pub mu: Real,
+    /// Largest relative residual (stationarity, dynamics, rows) at the end.
+    pub residual: Real,
+}
+
+/// An inequality row on an input: `sign u_k[j] <= rhs`.
+#[derive(Debug, Clone, Copy)]
+struct URow {
+    j: usize,
+    sign: Real,
+    rhs: Real,
+}
+
+/// An inequality row on a state bound: `sign x_k[i] - s_kb <= rhs` (`sign = 0`: `-s <= 0`).
+#[derive(Debug, Clone, Copy)]
+struct XRow {
+    b: usize,
+    i: usize,
+    sign: Real,
+    rhs: Real,
+}
+
+/// The interior-point solver with its workspace (allocated once).
+#[derive(Debug, Clone)]
+pub struct RiccatiIpm {
+    nx: usize,
+    nu: usize,
+    n: usize,
+    nb: usize,
+    settings: RiccatiSettings,
+    /// Column-major model and weights (`2 Q`, `2 Q_N`, `2 R`).
+    a: Vec<Real>,
+    b: Vec<Real>,
+    q2: Vec<Real>,
+    qn2: Vec<Real>,
+    r2: Vec<Real>,
+    bounds: Vec<StageBound>,
+    urows: Vec<URow>,
+    xrows: Vec<XRow>,
+    // Parameters.
+    x0: Vec<Real>,
+    xr: Vec<Real>,
+    ur: Vec<Real>,
+    // Iterate: u (N nu), x (x_1..x_N), s (N nb), nu (N nx), t and z (N (mu + mx)).
+    u: Vec<Real>,
+    x: Vec<Real>,
+    s: Vec<Real>,
+    nu_d: Vec<Real>,
+    t: Vec<Real>,
+    z: Vec<Real>,
+    // Residuals.
+    rd_u: Vec<Real>,
+    rd_x: Vec<Real>,
+    rd_s: Vec<Real>,
+    re: Vec<Real>,
+    ri: Vec<Real>,
+    // Newton directions (and the affine ones for the corrector).
+    du: Vec<Real>,
+    dx: Vec<Real>,
+    ds: Vec<Real>,
+    dnu: Vec<Real>,
+    dt: Vec<Real>,
+    dz: Vec<Real>,
+    dt_aff: Vec<Real>,
+    dz_aff: Vec<Real>,
+    rc: Vec<Real>,
+    // Factorization per stage.
+    d_x: Vec<Real>,
+    e_u: Vec<Real>,
+    hss: Vec<Real>,
+    hsx: Vec<Real>,
+    chol: Vec<Real>,
+    gain: Vec<Real>,
+    pc: Vec<Real>,
+    kff: Vec<Real>,
+    // Reduced gradients.
+    gx: Vec<Real>,
+    gu: Vec<Real>,
+    gs: Vec<Real>,
+    // Scratch.
+    p: Vec<Real>,
+    p_next: Vec<Real>,
+    pa: Vec<Real>,
+    pb: Vec<Real>,
+    sm: Vec<Real>,
+    vx: Vec<Real>,
+    vx2: Vec<Real>,
+    vu: Vec<Real>,
+    has_solution: bool,
+}
+
+/// `sum a_i b_i`.
+#[inline]
+fn dot(a: &[Real], b: &[Real]) -> Real {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// `y += alpha x`.
+#[inline]
+fn axpy(alpha: Real, x: &[Real], y: &mut [Real]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// `y (+)= M v` for column-major `M` (`rows x v.len()`).
+fn matvec(m: &[Real], rows: usize, v: &[Real], y: &mut [Real], add: bool) {
+    if !add {
+        y.fill(0.0);
+    }
+    for (j, &vj) in v.iter().enumerate() {
+        if vj != 0.0 {
+            axpy(vj, &m[j * rows..(j + 1) * rows], y);
+        }
+    }
+}
+
+/// `y (+)= M' v` for column-major `M` (`v.len() x cols`).
+fn matvec_t(m: &[Real], rows: usize, v: &[Real], y: &mut [Real], add: bool) {
+    for (j, yj) in y.iter_mut().enumerate() {
+        let d = dot(&m[j * rows..(j + 1) * rows], v);
+        *yj = if add { *yj + d } else { d };
+    }
+}
+
+/// `C = M N` (column-major; `M`: `r x k`, `N`: `k x c`).
+fn matmul(m: &[Real], r: usize, nm: &[Real], k: usize, c: &mut [Real]) {
+    let cols = nm.len() / k;
+    for j in 0..cols {
+        matvec(
+            m,
+            r,
+            &nm[j * k..(j + 1) * k],
+            &mut c[j * r..(j + 1) * r],
+            false,
+        );
+    }
+}
+
+/// `C (+)= M' N` (column-major; `M`: `k x r`, `N`: `k x c`).
+fn matmul_tn(m: &[Real], k: usize, nm: &[Real], c: &mut [Real], add: bool) {
+    let r = m.len() / k;
+    let cols = nm.len() / k;
+    for j in 0..cols {
+        let nj = &nm[j * k..(j + 1) * k];
+        for i in 0..r {
+            let d = dot(&m[i * k..(i + 1) * k], nj);
+            let e = &mut c[j * r + i];
+            *e = if add { *e + d } else { d };
+        }
+    }
+}
+
+/// In-place Cholesky `M = L L'` of a column-major `n x n` matrix (lower triangle); `false`
+/// if a pivot is not positive and finite.
+fn cholesky(m: &mut [Real], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = m[j * n + j];
+        for k in 0..j {
+            d -= m[k * n + j] * m[k * n + j];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        m[j * n + j] = d;
+        for i in j + 1..n {
+            let mut v = m[j * n + i];
+            for k in 0..j {
+                v -= m[k * n + i] * m[k * n + j];
+            }
+            m[j * n + i] = v / d;
+        }
+    }
+    true
+}
+
+/// Solves `L L' y = v` in place with the factor of [`cholesky`].
+fn chol_solve(l: &[Real], n: usize, v: &mut [Real]) {
+    for i in 0..n {
+        let mut s = v[i];
+        for k in 0..i {
+            s -= l[k * n + i] * v[k];
+        }
+        v[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = v[i];
+        for k in i + 1..n {
+            s -= l[i * n + k] * v[k];
+        }
+        v[i] = s / l[i * n + i];
+    }
+}
+
+fn err(key: &str, value: impl std::fmt::Debug, allowed: impl Into<String>) -> RiccatiError {
+    RiccatiError {
+        key: key.into(),
+        value: format!("{value:?}"),
+        allowed: allowed.into(),
+    }
+}
+
+impl RiccatiIpm {
+    /// Checks the data and allocates the workspace.
+    ///
+    /// # Errors
+    /// [`RiccatiError`] naming `a`, `b`, `q`, `qn`, `r`, `horizon`, `u_lower`/`u_upper`,
+    /// `bounds[i]` or a setting for wrong sizes, non-finite entries, an empty interval, a
+    /// bound weight out of range, an `R` that is not positive definite.
+    pub fn new(problem: &StageProblem, settings: RiccatiSettings) -> Result<Self, RiccatiError> {
+        let (nx, nu, n) = (problem.a.nrows(), problem.b.ncols(), problem.horizon);
+        let finite = |m: &DMatrix<Real>| m.iter().all(|v| v.is_finite());
+        if problem.a.ncols() != nx || nx == 0 || !finite(&problem.a) {
+            return Err(err("a", problem.a.shape(), "a finite square matrix"));
+        }
+        if problem.b.nrows() != nx || nu == 0 || !finite(&problem.b) {
+            return Err(err(
+                "b",
+                problem.b.shape(),
+                format!("a finite {nx} x nu matrix"),
+            ));
+        }
+        for (key, m, k) in [
+            ("q", &problem.q, nx),
+            ("qn", &problem.qn, nx),
+            ("r", &problem.r, nu),
+        ] {
+            if m.shape() != (k, k)
+                || !finite(m)
+                || (m - m.transpose()).amax() > 1e-12 * (1.0 + m.amax())
+            {
+                return Err(err(
+                    key,
+                    m.shape(),
+                    format!("a finite symmetric {k} x {k} matrix"),
+                ));
+            }
+        }
+        let mut rtest = problem.r.as_slice().to_vec();
+        if !cholesky(&mut rtest, nu) {
+            return Err(err(
+                "r",
+                "not positive definite",
+                "a positive definite matrix",
+            ));
+        }
+        if !(1..=100_000).contains(&n) {
+            return Err(err("horizon", n, "1 to 100000"));
+        }
+        if problem.u_lower.len() != nu || problem.u_upper.len() != nu {
+            return Err(err(
+                "u_lower",
+                problem.u_lower.len(),
+                format!("{nu} lower and upper bounds"),
+            ));
+        }
+        let mut urows = vec![];
+        for j in 0..nu {
+            let (lo, hi) = (problem.u_lower[j], problem.u_upper[j]);
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
+                return Err(err(&format!("u_lower[{j}]"), (lo, hi), "lower < upper"));
+            }
+            if hi.is_finite() {
+                urows.push(URow {
+                    j,
+                    sign: 1.0,
+                    rhs: hi,
+                });
+            }
+            if lo.is_finite() {
+                urows.push(URow {
+                    j,
+                    sign: -1.0,
+                    rhs: -lo,
+                });
+            }
+        }
+        let mut xrows = vec![];
+        for (b, sb) in problem.bounds.iter().enumerate() {
+            let key = format!("bounds[{b}]");
+            if sb.index >= nx {
+                return Err(err(&key, sb.index, format!("a state index below {nx}")));
+            }
+            let ok = !sb.lower.is_nan()
+                && !sb.upper.is_nan()
+                && sb.lower < sb.upper
+                && (sb.lower.is_finite() || sb.upper.is_finite());
+            if !ok {
+                return Err(err(
+                    &key,
+                    (sb.lower, sb.upper),
+                    "lower < upper, one side finite",
+                ));
+            }
+            if !(sb.l1.is_finite()
+                && sb.l1 > 0.0
+                && sb.quadratic.is_finite()
+                && sb.quadratic >= 0.0)
+            {
+                return Err(err(
+                    &key,
+                    (sb.l1, sb.quadratic),
+                    "l1 finite > 0, quadratic finite >= 0",
+                ));
+            }
+            if sb.upper.is_finite() {
+                xrows.push(XRow {
+                    b,
+                    i: sb.index,
+                    sign: 1.0,
+                    rhs: sb.upper,
+                });
+            }
+            if sb.lower.is_finite() {
+                xrows.push(XRow {
+                    b,
+                    i: sb.index,
+                    sign: -1.0,
+                    rhs: -sb.lower,
+                });
+            }
+            xrows.push(XRow {
+                b,
+                i: sb.index,
+                sign: 0.0,
+                rhs: 0.0,
+            });
+        }
+        if !(settings.max_iterations >= 1
+            && settings.tolerance.is_finite()
+            && settings.tolerance > 0.0)
+        {
+            return Err(err(
+                "settings",
+                settings,
+                "max_iterations >= 1, tolerance finite > 0",
+            ));
+        }
+        let nb = problem.bounds.len();
+        let m = n * (urows.len() + xrows.len());
+        let z = |len: usize| vec![0.0; len];
+        Ok(RiccatiIpm {
+            nx,
+            nu,
+            n,
+            nb,
+            settings,
+            a: problem.a.as_slice().to_vec(),
+            b: problem.b.as_slice().to_vec(),
+            q2: (&problem.q * 2.0).as_slice().to_vec(),
+            qn2: (&problem.qn * 2.0).as_slice().to_vec(),
+            r2: (&problem.r * 2.0).as_slice().to_vec(),
+            bounds: problem.bounds.clone(),
+            urows,
+            xrows,
+            x0: z(nx),
+            xr: z(nx),
+            ur: z(nu),
+            u: z(n * nu),
+            x: z(n * nx),
+            s: z(n * nb),
+            nu_d: z(n * nx),
+            t: z(m),
+            z: z(m),
+            rd_u: z(n * nu),
+            rd_x: z(n * nx),
+            rd_s: z(n * nb),
+            re: z(n * nx),
+            ri: z(m),
+            du: z(n * nu),
+            dx: z(n * nx),
+            ds: z(n * nb),
+            dnu: z(n * nx),
+            dt: z(m),
+            dz: z(m),
+            dt_aff: z(m),
+            dz_aff: z(m),
+            rc: z(m),
+            d_x: z(n * nx),
+            e_u: z(n * nu),
+            hss: z(n * nb),
+            hsx: z(n * nb),
+            chol: z(n * nu * nu),
+            gain: z(n * nu * nx),
+            pc: z(n * nx),
+            kff: z(n * nu),
+            gx: z(n * nx),
+            gu: z(n * nu),
+            gs: z(n * nb),
+            p: z(nx * nx),
+            p_next: z(nx * nx),
+            pa: z(nx * nx),
+            pb: z(nx * nu),
+            sm: z(nu * nx),
+            vx: z(nx),
+            vx2: z(nx),
+            vu: z(nu),
+            has_solution: false,
+        })
+    }
+
+    /// Number of states.
+    pub fn n_states(&self) -> usize {
+        self.nx
+    }
+
+    /// Number of inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.nu
+    }
+
+    /// Horizon `N`.
+    pub fn horizon(&self) -> usize {
+        self.n
+    }
+
+    /// Number of inequality rows `N (m_u + m_x)`.
+    pub fn n_rows(&self) -> usize {
+        self.t.len()
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> RiccatiSettings {
+        self.settings
+    }
+
+    /// The inputs `u_0..u_{N-1}` of the last solve (`nu` each).
+    pub fn inputs(&self) -> &[Real] {
+        &self.u
+    }
+
+    /// The states `x_1..x_N` of the last solve (`nx` each).
+    pub fn states(&self) -> &[Real] {
+        &self.x
+    }
+
+    /// The bound slacks `s_kb` of the last solve (stage `k = 1..N`, then bound).
+    pub fn slacks(&self) -> &[Real] {
+        &self.s
+    }
+
+    /// The multipliers of the dynamics (`nu_k` of `x_{k+1} = A x_k + B u_k`).
+    pub fn dynamics_multipliers(&self) -> &[Real] {
+        &self.nu_d
+    }
+
+    /// The multipliers `z >= 0` of the inequality rows: stage by stage the input rows
+    /// (input `j`: its upper row, then its lower row, each where finite), then stage by
+    /// stage the state-bound rows (bound `b`: upper, lower where finite, then `-s <= 0`).
+    pub fn row_multipliers(&self) -> &[Real] {
+        &self.z
+    }
+
+    /// The objective (the module docs' cost, constant terms included) of the current
+    /// iterate (allocates; for tests and reports).
+    pub fn objective(&self) -> Real {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let mut cost = 0.0;
+        let (mut ru, mut qx) = (vec![0.0; nu], vec![0.0; nx]);
+        for k in 0..n {
+            let eu: Vec<Real> = (0..nu).map(|j| self.u[k * nu + j] - self.ur[j]).collect();
+            matvec(&self.r2, nu, &eu, &mut ru, false);
+            cost += 0.5 * dot(&eu, &ru);
+            let ex: Vec<Real> = (0..nx).map(|i| self.x[k * nx + i] - self.xr[i]).collect();
+            let w = if k + 1 == n { &self.qn2 } else { &self.q2 };
+            matvec(w, nx, &ex, &mut qx, false);
+            cost += 0.5 * dot(&ex, &qx);
+            for (bi, sb) in self.bounds.iter().enumerate() {
+                let s = self.s[k * self.nb + bi];
+                cost += sb.l1 * s + sb.quadratic * s * s;
+            }
+        }
+        cost
+    }
+
+    /// Largest violation of a state bound by the planned states (0 if none), over the
+    /// bounds with `hard` equal to `hard`.
+    pub fn bound_violation(&self, hard: bool) -> Real {
+        let mut worst: Real = 0.0;
+        for k in 0..self.n {
+            for sb in self.bounds.iter().filter(|b| b.hard == hard) {
+                let v = self.x[k * self.nx + sb.index];
+                worst = worst.max(v - sb.upper).max(sb.lower - v);
+            }
+        }
+        worst
+    }
+
+    /// Solves for state `x0`, references `x_ref` (`nx`) and `u_ref` (`nu`); with `warm`
+    /// (and [`RiccatiSettings::warm_start`]) from the previous solution shifted by one stage.
+    /// Allocates nothing.
+    ///
+    /// # Panics
+    /// If a slice has the wrong length.
+    pub fn solve(
+        &mut self,
+        x0: &[Real],
+        x_ref: &[Real],
+        u_ref: &[Real],
+        warm: bool,
+    ) -> RiccatiInfo {
+        assert!(x0.len() == self.nx && x_ref.len() == self.nx && u_ref.len() == self.nu);
+        self.x0.copy_from_slice(x0);
+        self.xr.copy_from_slice(x_ref);
+        self.ur.copy_from_slice(u_ref);
+        if warm && self.settings.warm_start && self.has_solution {
+            self.warm_point();
+        } else {
+            self.cold_point();
+        }
+        let m = self.t.len();
+        let mut info = RiccatiInfo {
+            status: QpStatus::MaxIterations,
+            iterations: 0,
+            mu: 0.0,
+            residual: Real::INFINITY,
+        };
+        let tol = self.settings.tolerance;
+        for it in 0..=self.settings.max_iterations {
+            let res = self.residuals();
+            let mu = if m == 0 {
+                0.0
+            } else {
+                dot(&self.t, &self.z) / m as Real
+            };
+            info.mu = mu;
+            info.residual = res;
+            info.iterations = it;
+            if !(res.is_finite() && mu.is_finite()) {
+                info.status = QpStatus::NumericalError;
+                break;
+            }
+            if res <= tol && mu <= tol {
+                info.status = QpStatus::Solved;
+                break;
+            }
+            if it == self.settings.max_iterations {
+                break;
+            }
+            if !self.factor() {
+                info.status = QpStatus::NumericalError;
+                break;
+            }
+            // Predictor: r_c = t z.
+            for i in 0..m {
+                self.rc[i] = self.t[i] * self.z[i];
+            }
+            self.direction();
+            let alpha = self.step_length(1.0);
+            let mut mu_aff = 0.0;
+            for i in 0..m {
+                mu_aff += (self.t[i] + alpha * self.dt[i]) * (self.z[i] + alpha * self.dz[i]);
+            }
+            let sigma = if m == 0 {
+                0.0
+            } else {
+                (mu_aff / m as Real / mu).clamp(0.0, 1.0).powi(3)
+            };
+            // Corrector: r_c = t z + dt_aff dz_aff - sigma mu.
+            self.dt_aff.copy_from_slice(&self.dt);
+            self.dz_aff.copy_from_slice(&self.dz);
+            for i in 0..m {
+                self.rc[i] = self.t[i] * self.z[i] + self.dt_aff[i] * self.dz_aff[i] - sigma * mu;
+            }
+            self.direction();
+            let alpha = self.step_length(0.995);
+            axpy(alpha, &self.du, &mut self.u);
+            axpy(alpha, &self.dx, &mut self.x);
+            axpy(alpha, &self.ds, &mut self.s);
+            axpy(alpha, &self.dnu, &mut self.nu_d);
+            axpy(alpha, &self.dt, &mut self.t);
+            axpy(alpha, &self.dz, &mut self.z);
+        }
+        self.has_solution = info.status == QpStatus::Solved;
+        if info.status == QpStatus::Solved && self.bound_violation(true) > 1e-9 {
+            info.status = QpStatus::Infeasible;
+        }
+        info
+    }
+
+    /// The cold start: inputs at `u_ref` pulled into the box, states on the line from
+    /// `x_0` to `x_ref`, zero slacks; row slacks `t = max(d - c'y, 1)`, multipliers 1.
+    fn cold_point(&mut self) {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        for k in 0..n {
+            for j in 0..nu {
+                let (mut lo, mut hi) = (Real::NEG_INFINITY, Real::INFINITY);
+                for r in &self.urows {
+                    if r.j == j {
+                        if r.sign > 0.0 {
+                            hi = r.rhs;
+                        } else {
+                            lo = -r.rhs;
+                        }
+                    }
+                }
+                let margin = if lo.is_finite() && hi.is_finite() {
+                    0.1 * (hi - lo)
+                } else {
+                    1.0
+                };
+                let mut v = self.ur[j];
+                if v > hi - margin {
+                    v = hi - margin;
+                }
+                if v < lo + margin {
+                    v = lo + margin;
+                }
+                self.u[k * nu + j] = v;
+            }
+            let f = (k + 1) as Real / n as Real;
+            for i in 0..nx {
+                self.x[k * nx + i] = self.x0[i] + f * (self.xr[i] - self.x0[i]);
+            }
+        }
+        self.s.fill(0.0);
+        self.nu_d.fill(0.0);
+        self.z.fill(1.0);
+        self.interior_slacks(1.0);
+    }
+
+    /// The previous solution shifted one stage (last stage repeated); row slacks and
+    /// multipliers shifted and kept at least `1e-3` from zero.
+    fn warm_point(&mut self) {
+        let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
+        let shift = |v: &mut Vec<Real>, w: usize| {
+            v.copy_within(w.., 0);
+            let len = v.len();
+            if n > 1 {
+                v.copy_within(len - 2 * w..len - w, len - w);
+            }
+        };
+        shift(&mut self.u, nu);
+        shift(&mut self.x, nx);
+        shift(&mut self.s, nb);
+        shift(&mut self.nu_d, nx);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        // t and z: stage blocks of m_u rows (inputs), then of m_x rows (states).
+        let um = n * mu_rows;
+        let (tu, tx) = self.t.split_at_mut(um);
+        let (zu, zx) = self.z.split_at_mut(um);
+        for (v, w) in [(tu, mu_rows), (zu, mu_rows), (tx, mx_rows), (zx, mx_rows)] {
+            if w > 0 {
+                v.copy_within(w.., 0);
+                let len = v.len();
+                if n > 1 {
+                    v.copy_within(len - 2 * w..len - w, len - w);
+                }
+            }
+        }
+        for z in &mut self.z {
+            *z = z.max(1e-3);
+        }
+        self.interior_slacks(1e-3);
+    }
+
+    /// `t = max(d - c'y, floor)` on every row.
+    fn interior_slacks(&mut self, floor: Real) {
+        let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        for k in 0..n {
+            for (r, row) in self.urows.iter().enumerate() {
+                let v = row.sign * self.u[k * nu + row.j];
+                self.t[k * mu_rows + r] = (row.rhs - v).max(floor);
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let v = row.sign * self.x[k * nx + row.i] - self.s[k * nb + row.b];
+                self.t[n * mu_rows + k * mx_rows + r] = (row.rhs - v).max(floor);
+            }
+        }
+    }
+
+    /// The residuals of the current iterate; returns the largest relative one.
+    fn residuals(&mut self) -> Real {
+        let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = n * mu_rows;
+        let mut worst: Real = 0.0;
+        // Dynamics.
+        let mut scale_e: Real = 1.0 + self.x0.iter().fold(0.0, |m: Real, v| m.max(v.abs()));
+        for k in 0..n {
+            let xk: &[Real] = if k == 0 {
+                &self.x0
+            } else {
+                &self.x[(k - 1) * nx..k * nx]
+            };
+            matvec(&self.a, nx, xk, &mut self.vx, false);
+            matvec(
+                &self.b,
+                nx,
+                &self.u[k * nu..(k + 1) * nu],
+                &mut self.vx,
+                true,
+            );
+            for i in 0..nx {
+                let e = self.x[k * nx + i] - self.vx[i];
+                self.re[k * nx + i] = e;
+                scale_e = scale_e.max(self.vx[i].abs());
+            }
+        }
+        worst = worst.max(self.re.iter().fold(0.0, |m: Real, v| m.max(v.abs())) / scale_e);
+        // Stationarity in u: 2R (u - ur) - B' nu_k + sum sign z.
+        let mut scale_d: Real = 1.0;
+        for k in 0..n {
+            for j in 0..nu {
+                self.vu[j] = self.u[k * nu + j] - self.ur[j];
+            }
+            let rd = &mut self.rd_u[k * nu..(k + 1) * nu];
+            matvec(&self.r2, nu, &self.vu, rd, false);
+            scale_d = scale_d.max(rd.iter().fold(0.0, |m: Real, v| m.max(v.abs())));
+            for (j, v) in rd.iter_mut().enumerate() {
+                *v -= dot(
+                    &self.b[j * nx..(j + 1) * nx],
+                    &self.nu_d[k * nx..(k + 1) * nx],
+                );
+            }
+            for (r, row) in self.urows.iter().enumerate() {
+                rd[row.j] += row.sign * self.z[k * mu_rows + r];
+            }
+        }
+        // Stationarity in x_k (k = 1..N): 2Q_k (x_k - xr) + nu_{k-1} - A' nu_k + sum sign z.
+        for k in 1..=n {
+            for i in 0..nx {
+                self.vx[i] = self.x[(k - 1) * nx + i] - self.xr[i];
+            }
+            let w = if k == n { &self.qn2 } else { &self.q2 };
+            let rd = &mut self.rd_x[(k - 1) * nx..k * nx];
+            matvec(w, nx, &self.vx, rd, false);
+            scale_d = scale_d.max(rd.iter().fold(0.0, |m: Real, v| m.max(v.abs())));
+            axpy(1.0, &self.nu_d[(k - 1) * nx..k * nx], rd);
+            if k < n {
+                for (i, v) in rd.iter_mut().enumerate() {
+                    *v -= dot(
+                        &self.a[i * nx..(i + 1) * nx],
+                        &self.nu_d[k * nx..(k + 1) * nx],
+                    );
+                }
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                rd[row.i] += row.sign * self.z[um + (k - 1) * mx_rows + r];
+            }
+        }
+        let rd_max = self
+            .rd_u
+            .iter()
+            .chain(&self.rd_x)
+            .fold(0.0, |m: Real, v| m.max(v.abs()));
+        worst = worst.max(rd_max / scale_d);
+        // Stationarity in s: 2 rho s + w - sum z (relative to the largest weight).
+        let mut scale_s: Real = 1.0;
+        for k in 0..n {
+            for (bi, sb) in self.bounds.iter().enumerate() {
+                self.rd_s[k * nb + bi] = 2.0 * sb.quadratic * self.s[k * nb + bi] + sb.l1;
+                scale_s = scale_s.max(sb.l1);
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                self.rd_s[k * nb + row.b] -= self.z[um + k * mx_rows + r];
+            }
+        }
+        let rs_max = self.rd_s.iter().fold(0.0, |m: Real, v| m.max(v.abs()));
+        worst = worst.max(rs_max / scale_s);
+        // Rows: c'y + t - d.
+        let mut scale_i: Real = 1.0;
+        for k in 0..n {
+            for (r, row) in self.urows.iter().enumerate() {
+                let i = k * mu_rows + r;
+                self.ri[i] = row.sign * self.u[k * nu + row.j] + self.t[i] - row.rhs;
+                scale_i = scale_i.max(row.rhs.abs());
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let i = um + k * mx_rows + r;
+                let cy = row.sign * self.x[k * nx + row.i] - self.s[k * nb + row.b];
+                self.ri[i] = cy + self.t[i] - row.rhs;
+                scale_i = scale_i.max(row.rhs.abs());
+            }
+        }
+        worst.max(self.ri.iter().fold(0.0, |m: Real, v| m.max(v.abs())) / scale_i)
+    }
+
+    /// The barrier weights, the slack elimination and the Riccati factorization of this
+    /// iteration; `false` on a pivot that is not positive.
+    fn factor(&mut self) -> bool {
+        let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = n * mu_rows;
+        self.e_u.fill(0.0);
+        self.d_x.fill(0.0);
+        for k in 0..n {
+            for (r, row) in self.urows.iter().enumerate() {
+                let i = k * mu_rows + r;
+                self.e_u[k * nu + row.j] += self.z[i] / self.t[i];
+            }
+            for bi in 0..nb {
+                self.hss[k * nb + bi] = 2.0 * self.bounds[bi].quadratic;
+                self.hsx[k * nb + bi] = 0.0;
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let i = um + k * mx_rows + r;
+                let w = self.z[i] / self.t[i];
+                self.d_x[k * nx + row.i] += row.sign * row.sign * w;
+                self.hss[k * nb + row.b] += w;
+                self.hsx[k * nb + row.b] -= row.sign * w;
+            }
+            for bi in 0..nb {
+                let (h, c) = (self.hss[k * nb + bi], self.hsx[k * nb + bi]);
+                if !(h > 0.0 && h.is_finite()) {
+                    return false;
+                }
+                self.d_x[k * nx + self.bounds[bi].index] -= c * c / h;
+            }
+        }
+        // c_k = -re_k: pc_k = P_{k+1} c_k.
+        self.p.copy_from_slice(&self.qn2);
+        for i in 0..nx {
+            self.p[i * nx + i] += self.d_x[(n - 1) * nx + i];
+        }
+        for k in (0..n).rev() {
+            // P = P_{k+1}.
+            matmul(&self.p, nx, &self.a, nx, &mut self.pa);
+            matmul(&self.p, nx, &self.b, nx, &mut self.pb);
+            let l = &mut self.chol[k * nu * nu..(k + 1) * nu * nu];
+            matmul_tn(&self.b, nx, &self.pb, l, false);
+            for (li, ri) in l.iter_mut().zip(&self.r2) {
+                *li += ri;
+            }
+            for j in 0..nu {
+                l[j * nu + j] += self.e_u[k * nu + j];
+            }
+            if !cholesky(l, nu) {
+                return false;
+            }
+            // S = (PB)' A, K = -Rh^-1 S.
+            matmul_tn(&self.pb, nx, &self.a, &mut self.sm, false);
+            let g = &mut self.gain[k * nu * nx..(k + 1) * nu * nx];
+            for j in 0..nx {
+                let col = &mut g[j * nu..(j + 1) * nu];
+                for (c, s) in col.iter_mut().zip(&self.sm[j * nu..(j + 1) * nu]) {
+                    *c = -s;
+                }
+                chol_solve(l, nu, col);
+            }
+            for i in 0..nx {
+                self.vx[i] = -self.re[k * nx + i];
+            }
+            matvec(
+                &self.p,
+                nx,
+                &self.vx,
+                &mut self.pc[k * nx..(k + 1) * nx],
+                false,
+            );
+            if k >= 1 {
+                // P_k = Q~_k + A' P A + S' K.
+                matmul_tn(&self.a, nx, &self.pa, &mut self.p_next, false);
+                matmul_tn(&self.sm, nu, g, &mut self.p_next, true);
+                for (pn, q) in self.p_next.iter_mut().zip(&self.q2) {
+                    *pn += q;
+                }
+                for i in 0..nx {
+                    self.p_next[i * nx + i] += self.d_x[(k - 1) * nx + i];
+                }
+                for i in 0..nx {
+                    for j in i + 1..nx {
+                        let v = 0.5 * (self.p_next[j * nx + i] + self.p_next[i * nx + j]);
+                        self.p_next[j * nx + i] = v;
+                        self.p_next[i * nx + j] = v;
+                    }
+                }
+                std::mem::swap(&mut self.p, &mut self.p_next);
+            }
+        }
+        self.p.iter().all(|v| v.is_finite())
+    }
+
+    /// The Newton direction for the complementarity right-hand side in `rc`.
+    fn direction(&mut self) {
+        let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = n * mu_rows;
+        // Reduced gradients g = r_d - C' rho, rho = (r_c - z r_i) / t.
+        self.gu.copy_from_slice(&self.rd_u);
+        self.gx.copy_from_slice(&self.rd_x);
+        self.gs.copy_from_slice(&self.rd_s);
+        for k in 0..n {
+            for (r, row) in self.urows.iter().enumerate() {
+                let i = k * mu_rows + r;
+                let rho = (self.rc[i] - self.z[i] * self.ri[i]) / self.t[i];
+                self.gu[k * nu + row.j] -= row.sign * rho;
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let i = um + k * mx_rows + r;
+                let rho = (self.rc[i] - self.z[i] * self.ri[i]) / self.t[i];
+                self.gx[k * nx + row.i] -= row.sign * rho;
+                self.gs[k * nb + row.b] += rho;
+            }
+            for bi in 0..nb {
+                let idx = k * nb + bi;
+                self.gx[k * nx + self.bounds[bi].index] -=
+                    self.hsx[idx] * self.gs[idx] / self.hss[idx];
+            }
+        }
+        // Backward: p_N = g~_N; v = pc_k + p_{k+1}; g_k = g~u_k + B'v; k_k = -Rh^-1 g_k;
+        // p_k = g~x_k + A'v + K_k' g_k.
+        self.vx2.copy_from_slice(&self.gx[(n - 1) * nx..n * nx]);
+        for k in (0..n).rev() {
+            for i in 0..nx {
+                self.vx[i] = self.pc[k * nx + i] + self.vx2[i];
+            }
+            let kf = &mut self.kff[k * nu..(k + 1) * nu];
+            matvec_t(&self.b, nx, &self.vx, kf, false);
+            for (f, g) in kf.iter_mut().zip(&self.gu[k * nu..(k + 1) * nu]) {
+                *f += g;
+            }
+            self.vu.copy_from_slice(kf);
+            for f in kf.iter_mut() {
+                *f = -*f;
+            }
+            chol_solve(&self.chol[k * nu * nu..(k + 1) * nu * nu], nu, kf);
+            if k >= 1 {
+                let gain = &self.gain[k * nu * nx..(k + 1) * nu * nx];
+                matvec_t(&self.a, nx, &self.vx, &mut self.vx2, false);
+                for i in 0..nx {
+                    self.vx2[i] +=
+                        self.gx[(k - 1) * nx + i] + dot(&gain[i * nu..(i + 1) * nu], &self.vu);
+                }
+            }
+        }
+        // Forward.
+        for k in 0..n {
+            let (uk, xn) = (k * nu, k * nx);
+            let gain = &self.gain[k * nu * nx..(k + 1) * nu * nx];
+            self.du[uk..uk + nu].copy_from_slice(&self.kff[uk..uk + nu]);
+            if k >= 1 {
+                let (done, rest) = self.dx.split_at_mut(xn);
+                let xk = &done[xn - nx..];
+                matvec(gain, nu, xk, &mut self.du[uk..uk + nu], true);
+                matvec(&self.a, nx, xk, &mut rest[..nx], false);
+            } else {
+                self.dx[..nx].fill(0.0);
+            }
+            matvec(
+                &self.b,
+                nx,
+                &self.du[uk..uk + nu],
+                &mut self.dx[xn..xn + nx],
+                true,
+            );
+            for i in 0..nx {
+                self.dx[xn + i] -= self.re[xn + i];
+            }
+        }
+        // Slacks: ds = -(g_s + hsx dx_i) / hss.
+        for k in 0..n {
+            for bi in 0..nb {
+                let idx = k * nb + bi;
+                let dxi = self.dx[k * nx + self.bounds[bi].index];
+                self.ds[idx] = -(self.gs[idx] + self.hsx[idx] * dxi) / self.hss[idx];
+            }
+        }
+        // Dynamics multipliers: dnu_{k-1} = A' dnu_k - (Q~_k dx_k + g~_k), dnu_N = 0.
+        for k in (1..=n).rev() {
+            let w = if k == n { &self.qn2 } else { &self.q2 };
+            let xk = &self.dx[(k - 1) * nx..k * nx];
+            matvec(w, nx, xk, &mut self.vx, false);
+            for i in 0..nx {
+                self.vx[i] += self.d_x[(k - 1) * nx + i] * xk[i] + self.gx[(k - 1) * nx + i];
+            }
+            if k < n {
+                let (head, tail) = self.dnu.split_at_mut(k * nx);
+                matvec_t(&self.a, nx, &tail[..nx], &mut head[(k - 1) * nx..], false);
+                for i in 0..nx {
+                    head[(k - 1) * nx + i] -= self.vx[i];
+                }
+            } else {
+                for i in 0..nx {
+                    self.dnu[(k - 1) * nx + i] = -self.vx[i];
+                }
+            }
+        }
+        // Rows: dt = -r_i - C dy, dz = (z (r_i + C dy) - r_c) / t.
+        for k in 0..n {
+            for (r, row) in self.urows.iter().enumerate() {
+                let i = k * mu_rows + r;
+                let cdy = row.sign * self.du[k * nu + row.j];
+                self.dt[i] = -self.ri[i] - cdy;
+                self.dz[i] = (self.z[i] * (self.ri[i] + cdy) - self.rc[i]) / self.t[i];
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let i = um + k * mx_rows + r;
+                let cdy = row.sign * self.dx[k * nx + row.i] - self.ds[k * nb + row.b];
+                self.dt[i] = -self.ri[i] - cdy;
+                self.dz[i] = (self.z[i] * (self.ri[i] + cdy) - self.rc[i]) / self.t[i];
+            }
+        }
+    }
+
+    /// The largest step `alpha <= 1` keeping `t, z` positive, times `tau`.
+    fn step_length(&self, tau: Real) -> Real {
+        let mut alpha: Real = 1.0;
+        for (v, d) in self
+            .t
+            .iter()
+            .zip(&self.dt)
+            .chain(self.z.iter().zip(&self.dz))
+        {
+            if *d < 0.0 {
+                alpha = alpha.min(-tau * v / d);
+            }
+        }
+        alpha
+    }
+}
