@@ -195,6 +195,7 @@ pub struct RiccatiIpm {
     e_u: Vec<Real>,
     hss: Vec<Real>,
     hsx: Vec<Real>,
+    w_nn: Vec<Real>,
     chol: Vec<Real>,
     gain: Vec<Real>,
     pc: Vec<Real>,
@@ -519,6 +520,7 @@ impl RiccatiIpm {
             e_u: z(n * nu),
             hss: z(n * nb),
             hsx: z(n * nb),
+            w_nn: z(n * nb),
             chol: z(n * nu * nu),
             gain: z(n * nu * nx),
             pc: z(n * nx),
@@ -929,23 +931,39 @@ impl RiccatiIpm {
                 let i = k * mu_rows + r;
                 self.e_u[k * nu + row.j] += self.z[i] / self.t[i];
             }
+            // Per bound the row weights w_hi, w_lo, w_nn (kept in hss, hsx, w_nn), then the
+            // Schur complement of the slack on x_i in the cancellation-free form
+            // (w_hi + w_lo) - (w_lo - w_hi)^2 / h = (4 w_hi w_lo + (w_hi + w_lo)(w_nn + 2 rho)) / h,
+            // h = w_hi + w_lo + w_nn + 2 rho.
             for bi in 0..nb {
-                self.hss[k * nb + bi] = 2.0 * self.bounds[bi].quadratic;
+                self.hss[k * nb + bi] = 0.0;
                 self.hsx[k * nb + bi] = 0.0;
+                self.w_nn[k * nb + bi] = 0.0;
             }
             for (r, row) in self.xrows.iter().enumerate() {
                 let i = um + k * mx_rows + r;
                 let w = self.z[i] / self.t[i];
-                self.d_x[k * nx + row.i] += row.sign * row.sign * w;
-                self.hss[k * nb + row.b] += w;
-                self.hsx[k * nb + row.b] -= row.sign * w;
+                let idx = k * nb + row.b;
+                if row.sign > 0.0 {
+                    self.hss[idx] += w;
+                } else if row.sign < 0.0 {
+                    self.hsx[idx] += w;
+                } else {
+                    self.w_nn[idx] += w;
+                }
             }
             for bi in 0..nb {
-                let (h, c) = (self.hss[k * nb + bi], self.hsx[k * nb + bi]);
+                let idx = k * nb + bi;
+                let (w_hi, w_lo, w_nn) = (self.hss[idx], self.hsx[idx], self.w_nn[idx]);
+                let rho2 = 2.0 * self.bounds[bi].quadratic;
+                let h = w_hi + w_lo + w_nn + rho2;
                 if !(h > 0.0 && h.is_finite()) {
                     return false;
                 }
-                self.d_x[k * nx + self.bounds[bi].index] -= c * c / h;
+                self.d_x[k * nx + self.bounds[bi].index] +=
+                    (4.0 * w_hi * w_lo + (w_hi + w_lo) * (w_nn + rho2)) / h;
+                self.hss[idx] = h;
+                self.hsx[idx] = w_lo - w_hi;
             }
         }
         // c_k = -re_k: pc_k = P_{k+1} c_k.
