@@ -22,4 +22,6 @@ mod qp;
 mod report;
 mod sensors;
 mod sim;
+mod sparse;
 mod support;
+mod team;
