@@ -242,6 +242,8 @@ fn drag() -> TeamDrag {
 
 struct Loop {
     final_state: Vec<f64>,
+    /// Largest `|ball position|` over the run, m.
+    peak: f64,
     last: Vec<Vec<f64>>,
 }
 
@@ -291,6 +293,7 @@ fn closed_loop(controller: &mut dyn colift::control::Controller, duration: f64) 
     let n = run.samples.len();
     Loop {
         final_state: run.final_state.clone(),
+        peak: run.peak_ball.value.abs(),
         last: run.samples[n - 10..].iter().map(|s| s.x.clone()).collect(),
     }
 }
@@ -312,6 +315,14 @@ fn design() -> (Multibody, DisturbanceModel, Mpc) {
     (model, dm, mpc)
 }
 
+/// The disturbances' random walk per sample, `[load_force_x, ball_force_x, bias1, bias2]`:
+/// standard deviations 10 N, 0.03 N, 1 N, 1 N, the size of each disturbance (a 5 m/s wind
+/// is 9 N on the beam and 0.036 N on the ball), so a step is learned in a few samples. A
+/// slower filter (1e-2 on all four) lets the ball leave the beam in the transient.
+fn q_d() -> DMatrix<f64> {
+    diag(&[100.0, 1e-3, 1.0, 1.0])
+}
+
 fn offset_free(dm: &DisturbanceModel, mpc: Mpc) -> OffsetFreeMpc {
     // Measured: the camera, both altitudes and cable angle 1 (4 rows for 4 disturbances).
     let mut c = DMatrix::zeros(4, 10);
@@ -329,7 +340,7 @@ fn offset_free(dm: &DisturbanceModel, mpc: Mpc) -> OffsetFreeMpc {
         &diag(&[1e-4, 1e-4, 1e-4, 2.5e-5]),
         &rows,
         &q_w(),
-        &diag(&[1e-2; 4]),
+        &q_d(),
     )
     .unwrap();
     let mut h = DMatrix::zeros(2, 10);
@@ -344,8 +355,6 @@ fn offset_free(dm: &DisturbanceModel, mpc: Mpc) -> OffsetFreeMpc {
 /// MPC (the camera, two altitudes and one cable angle only) drives the ball's position and the mean
 /// altitude's error below 1e-6 m.
 #[test]
-#[ignore = "not yet passing: with the deviation form the ball leaves the beam in the transient \
-            (the form before it settled with the plain MPC's offset); see README"]
 fn offset_free_mpc_removes_the_offset_of_wind_and_lift_bias() {
     let (_, dm, mpc) = design();
     let mut plain = mpc.clone();
@@ -356,8 +365,10 @@ fn offset_free_mpc_removes_the_offset_of_wind_and_lift_bias() {
     let (ob, oz) = offsets(&o.final_state);
     let d = of.estimator().disturbance().to_vec();
     println!(
-        "plain MPC: ball {pb:.3e} m, mean altitude {pz:.3e} m; offset-free: ball {ob:.3e} m, \
-         mean altitude {oz:.3e} m; d_hat = {d:?} ({})",
+        "plain MPC: ball {pb:.3e} m, mean altitude {pz:.3e} m, peak ball {:.3} m; offset-free: \
+         ball {ob:.3e} m, mean altitude {oz:.3e} m, peak ball {:.3} m; d_hat = {d:?} ({})",
+        p.peak,
+        o.peak,
         dm.names().join(", ")
     );
     // The plain MPC has settled (not still moving) with an offset.
@@ -369,9 +380,17 @@ fn offset_free_mpc_removes_the_offset_of_wind_and_lift_bias() {
     assert!(drift < 1e-6, "plain MPC still moving: {drift:e}");
     assert!(pz > 1e-3 || pb > 1e-3, "plain MPC offsets {pb:e}, {pz:e}");
     assert!(ob < 1e-6 && oz < 1e-6, "offset-free offsets {ob:e}, {oz:e}");
-    // The biases are estimated as what the drones add (their sign and size).
+    // Its transient keeps the ball nearer the centre than the plain MPC's.
     assert!(
-        (d[1] - 2.0).abs() < 0.5 && (d[2] + 1.5).abs() < 0.5,
+        o.peak < p.peak,
+        "peaks {} (offset-free), {} (plain)",
+        o.peak,
+        p.peak
+    );
+    // The biases (d = [load_force_x, ball_force_x, bias1, bias2]) are estimated as what the
+    // drones add (their sign and size).
+    assert!(
+        (d[2] - 2.0).abs() < 0.5 && (d[3] + 1.5).abs() < 0.5,
         "{d:?}"
     );
     assert_eq!(dm.names()[0], LOAD_FORCE);
