@@ -16,15 +16,27 @@
 //! 3. the MPC's step on the deviations `dx = x_hat - x_s`, `du = u - u_s` toward zero
 //!    ([`Reference::State`]), `u = u_s + du`: since `x_s = A x_s + B u_s + B_d d_hat`, the
 //!    deviations obey the MPC's own model `dx+ = A dx + B du` exactly, so its predictions
-//!    carry the estimated disturbance (the MPC's input bounds then bound `du`: conservative
-//!    by `|u_s|`; its ball bound bounds `x - x_s`, which is `x` when the ball's reference is
-//!    0);
-//! 4. the filter's prediction with the input returned.
+//!    carry the estimated disturbance. The MPC's input bounds then bound `du`, not `u`: its
+//!    input-bound rows are constants of the condensed QP (the input reference `U_ref` enters
+//!    only the cost) and [`Mpc`] has no step-time bound update, so they cannot be shifted
+//!    by `-u_s` without allocation; `u = u_s + du` is therefore clipped to the lift bounds
+//!    given to [`OffsetFreeMpc::new`] (a safeguard: the plan is then not the constrained
+//!    optimum). Its ball bound bounds `x - x_s`, which is `x` when the ball's reference is
+//!    0;
+//! 4. the filter's prediction with the input returned (after the clip: what is applied).
+//!
+//! The MPC with `(x_s, u_s)` as its reference on the nominal model `x+ = A x + B u` is not
+//! used: the load and ball forces are not in the range of `B`, so `x_s` is not a steady
+//! state of that model and the MPC's fixed point would not be `x_s` (no offset-freeness);
+//! the deviation form is the augmented model's prediction (Maeder, Borrelli and Morari
+//! 2009) without a second copy of the MPC.
 //!
 //! `H` has as many rows as there are inputs (two drones: the ball's position and the mean
 //! altitude), so the target is unique. Allocates nothing per step.
 
-use super::{Controller, Mpc, Reference, SteadyState, StepInfo, StepParams, StepStatus};
+use super::{
+    Controller, InputBounds, Mpc, Reference, SteadyState, StepInfo, StepParams, StepStatus,
+};
 use crate::estimate::{DisturbanceModel, OffsetFreeEstimator};
 use crate::lti::DiscreteSs;
 use crate::Real;
@@ -37,6 +49,7 @@ pub struct OffsetFreeMpc {
     mpc: Mpc,
     estimator: OffsetFreeEstimator,
     target: SteadyState,
+    bounds: InputBounds,
     c: DMatrix<Real>,
     h: DMatrix<Real>,
     y: Vec<Real>,
@@ -51,8 +64,9 @@ pub struct OffsetFreeMpc {
 }
 
 impl OffsetFreeMpc {
-    /// The controller of `mpc` (built on `model`'s plant), `estimator` (on `model` with
-    /// measurement matrix `c`) and controlled outputs `h` (`n_u x n_x`).
+    /// The controller of `mpc` (built on `model`'s plant; its input bounds bound `du`),
+    /// `estimator` (on `model` with measurement matrix `c`), controlled outputs `h`
+    /// (`n_u x n_x`) and the lift `bounds` the input `u = u_s + du` is clipped to.
     ///
     /// # Errors
     /// [`super::MpcError::Invalid`] for sizes that do not fit or a target map that cannot be
@@ -60,6 +74,7 @@ impl OffsetFreeMpc {
     pub fn new(
         label: impl Into<String>,
         mpc: Mpc,
+        bounds: InputBounds,
         model: &DisturbanceModel,
         estimator: OffsetFreeEstimator,
         c: DMatrix<Real>,
@@ -67,6 +82,13 @@ impl OffsetFreeMpc {
     ) -> Result<Self, super::MpcError> {
         let plant = model.plant();
         let (n, m, nd) = (plant.n_states(), plant.n_inputs(), model.n_disturbances());
+        if bounds.lower.len() != m || bounds.upper.len() != m {
+            return Err(super::MpcError::Invalid {
+                key: "bounds".into(),
+                value: format!("{} lower, {} upper", bounds.lower.len(), bounds.upper.len()),
+                allowed: format!("{m} each (one per input)"),
+            });
+        }
         if h.shape() != (m, n) || c.ncols() != n {
             return Err(super::MpcError::Invalid {
                 key: "outputs".into(),
@@ -94,6 +116,7 @@ impl OffsetFreeMpc {
             mpc,
             estimator,
             target,
+            bounds,
             y: vec![0.0; c.nrows()],
             c,
             h,
@@ -183,6 +206,7 @@ impl Controller for OffsetFreeMpc {
         for i in 0..m {
             u[i] += self.us[i];
         }
+        self.bounds.clip(u);
         self.estimator.filter_mut().predict(u);
         self.u_prev.copy_from_slice(u);
         info

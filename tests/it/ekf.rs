@@ -324,6 +324,10 @@ fn q_d() -> DMatrix<f64> {
 }
 
 fn offset_free(dm: &DisturbanceModel, mpc: Mpc) -> OffsetFreeMpc {
+    offset_free_in(dm, mpc, InputBounds::study(2))
+}
+
+fn offset_free_in(dm: &DisturbanceModel, mpc: Mpc, bounds: InputBounds) -> OffsetFreeMpc {
     // Measured: the camera, both altitudes and cable angle 1 (4 rows for 4 disturbances).
     let mut c = DMatrix::zeros(4, 10);
     c[(0, 5)] = 1.0;
@@ -347,7 +351,7 @@ fn offset_free(dm: &DisturbanceModel, mpc: Mpc) -> OffsetFreeMpc {
     h[(0, 5)] = 1.0;
     h[(1, 6)] = 0.5;
     h[(1, 7)] = 0.5;
-    OffsetFreeMpc::new("offset-free mpc", mpc, dm, est, c, h).unwrap()
+    OffsetFreeMpc::new("offset-free mpc", mpc, bounds, dm, est, c, h).unwrap()
 }
 
 /// Under a steady 5 m/s crosswind on the exact plant with drag and lift biases of 2 N and
@@ -394,6 +398,31 @@ fn offset_free_mpc_removes_the_offset_of_wind_and_lift_bias() {
         "{d:?}"
     );
     assert_eq!(dm.names()[0], LOAD_FORCE);
+}
+
+/// The input `u = u_s + du` is clipped to the lift bounds given to the controller (the
+/// MPC's own bounds bound `du`), and the filter predicts with the clipped input.
+#[test]
+fn offset_free_mpc_input_stays_in_its_bounds() {
+    use colift::control::Controller;
+    let (_, dm, mpc) = design();
+    let narrow = InputBounds {
+        lower: vec![-3.0, -3.0],
+        upper: vec![2.0, 2.0],
+    };
+    let mut wide = offset_free(&dm, mpc.clone());
+    let mut of = offset_free_in(&dm, mpc, narrow);
+    let (x, mut x_ref) = ([0.0; 10], [0.0; 10]);
+    x_ref[6] = 0.5;
+    x_ref[7] = 0.5;
+    let (mut uw, mut u) = ([0.0; 2], [0.0; 2]);
+    wide.step(&x, &x_ref, &mut uw);
+    of.step(&x, &x_ref, &mut u);
+    // Unclipped, the first step climbs with more than 2 N on each drone (6.04 N).
+    assert!(uw.iter().all(|&v| v > 2.0), "{uw:?}");
+    assert_eq!(u, [2.0, 2.0]);
+    // The prediction used the clipped input: the climb rates differ by B (6.04 - 2).
+    assert!(of.estimator().state()[1] < wide.estimator().state()[1]);
 }
 
 /// More disturbances than measurements are refused; the augmented pair's detectability is
