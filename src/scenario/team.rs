@@ -155,6 +155,8 @@ impl TeamSpec {
             seed: 0,
             actuator: vec![],
             measurement: vec![],
+            sensors: vec![],
+            estimator: None,
             params,
         })
     }
