@@ -72,9 +72,16 @@ pub fn estimate_error(py: Python<'_>, e: &EstimateError) -> PyErr {
         ),
         EstimateError::ProcessNoise(_) => value_error(py, msg, Some("Q_w"), None, Some(fields)),
         EstimateError::InitialCovariance(_) => value_error(py, msg, Some("P0"), None, Some(fields)),
-        EstimateError::InnovationCovariance | EstimateError::Linalg(_) => {
-            errors::numerical_error(py, msg)
-        }
+        EstimateError::NotAState(name) => value_error(
+            py,
+            msg,
+            Some("sensors"),
+            obj(py, name.as_str()),
+            Some("sensors that read a state (the load cell reads a force)"),
+        ),
+        EstimateError::InnovationCovariance
+        | EstimateError::Linalg(_)
+        | EstimateError::Model(_) => errors::numerical_error(py, msg),
         EstimateError::Riccati(inner) => {
             let e = errors::lqr(py, inner);
             let _ = e.value(py).setattr("context", msg);
