@@ -22,7 +22,7 @@
 //! The prediction is each node's own, `x_i = A x_i + B u`, `P_i = A P_i A' + Q_w` (the input
 //! known to every drone). After construction nothing allocates.
 
-use super::{EstimateError, SensorSet, UpdateInfo};
+use super::{mul_into, symmetrize, EstimateError, SensorSet, UpdateInfo};
 use crate::lti::DiscreteSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -351,29 +351,4 @@ fn invert_spd(m: &mut DMatrix<Real>, l: &mut DMatrix<Real>) -> bool {
         }
     }
     true
-}
-
-/// `out = a b` without allocating (square).
-fn mul_into(out: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>) {
-    let n = a.nrows();
-    for j in 0..n {
-        for i in 0..n {
-            let mut acc = 0.0;
-            for k in 0..n {
-                acc += a[(i, k)] * b[(k, j)];
-            }
-            out[(i, j)] = acc;
-        }
-    }
-}
-
-fn symmetrize(p: &mut DMatrix<Real>) {
-    let n = p.nrows();
-    for j in 0..n {
-        for i in 0..j {
-            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = v;
-            p[(j, i)] = v;
-        }
-    }
 }

@@ -31,7 +31,7 @@
 //! projection and Jacobians return owned matrices); every filter buffer is allocated once.
 
 use super::kalman::validate_general;
-use super::{EstimateError, Filter, SensorSet, UpdateInfo};
+use super::{symmetrize, EstimateError, Filter, SensorSet, UpdateInfo};
 use crate::model::{Multibody, StateLayout, Workspace};
 use crate::sim::actuator::Expm;
 use crate::sim::{MultibodyPlant, Plant, MULTIBODY_TOLERANCES};
@@ -453,15 +453,4 @@ impl Filter for ExtendedKalman {
 
 fn model_err(e: crate::model::MultibodyError) -> EstimateError {
     EstimateError::Model(e.to_string())
-}
-
-fn symmetrize(p: &mut DMatrix<Real>) {
-    let n = p.nrows();
-    for j in 0..n {
-        for i in 0..j {
-            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = v;
-            p[(j, i)] = v;
-        }
-    }
 }

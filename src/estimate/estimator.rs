@@ -20,7 +20,7 @@
 //! again from `j` to `k` (exact for the linear filter: the estimate uses every reading
 //! arrived by `k`, each where it belongs). Nothing is allocated after construction.
 
-use super::{EstimateError, SensorSet, SteadyStateKalman, UpdateInfo};
+use super::{mul_into, symmetrize, EstimateError, SensorSet, SteadyStateKalman, UpdateInfo};
 use crate::lti::DiscreteSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -348,31 +348,6 @@ impl Estimator for KalmanEstimator {
             &self.posterior
         } else {
             &self.p
-        }
-    }
-}
-
-/// `out = a b` without allocating (square n x n).
-fn mul_into(out: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>) {
-    let n = a.nrows();
-    for j in 0..n {
-        for i in 0..n {
-            let mut acc = 0.0;
-            for k in 0..n {
-                acc += a[(i, k)] * b[(k, j)];
-            }
-            out[(i, j)] = acc;
-        }
-    }
-}
-
-fn symmetrize(p: &mut DMatrix<Real>) {
-    let n = p.nrows();
-    for j in 0..n {
-        for i in 0..j {
-            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = v;
-            p[(j, i)] = v;
         }
     }
 }

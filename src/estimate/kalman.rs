@@ -17,7 +17,7 @@
 //! After construction `predict` and `update` allocate nothing.
 
 use super::observability::{list, unobservable, Unobservable};
-use super::{EstimateError, SensorSet};
+use super::{mul_into, symmetrize, EstimateError, SensorSet};
 use crate::control::dare;
 use crate::linalg;
 use crate::lti::DiscreteSs;
@@ -487,31 +487,6 @@ impl TimeVaryingKalman {
         }
         symmetrize(&mut self.p);
         info
-    }
-}
-
-/// `out = a b` without allocating (square n x n).
-fn mul_into(out: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>) {
-    let n = a.nrows();
-    for j in 0..n {
-        for i in 0..n {
-            let mut acc = 0.0;
-            for k in 0..n {
-                acc += a[(i, k)] * b[(k, j)];
-            }
-            out[(i, j)] = acc;
-        }
-    }
-}
-
-fn symmetrize(p: &mut DMatrix<Real>) {
-    let n = p.nrows();
-    for j in 0..n {
-        for i in 0..j {
-            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = v;
-            p[(j, i)] = v;
-        }
     }
 }
 

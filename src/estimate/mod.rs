@@ -167,3 +167,29 @@ pub fn chi_square_95(dof: usize) -> (Real, Real) {
     let q = |z: Real| k * (1.0 - h + z * h.sqrt()).powi(3).max(0.0);
     (q(-Z), q(Z))
 }
+
+/// `out = a b` without allocating (square `n x n`, the filters' covariance products).
+fn mul_into(out: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>) {
+    let n = a.nrows();
+    for j in 0..n {
+        for i in 0..n {
+            let mut acc = 0.0;
+            for k in 0..n {
+                acc += a[(i, k)] * b[(k, j)];
+            }
+            out[(i, j)] = acc;
+        }
+    }
+}
+
+/// `P = (P + P') / 2`, in place.
+fn symmetrize(p: &mut DMatrix<Real>) {
+    let n = p.nrows();
+    for j in 0..n {
+        for i in 0..j {
+            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = v;
+            p[(j, i)] = v;
+        }
+    }
+}
