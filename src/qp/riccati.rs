@@ -33,7 +33,14 @@
 //! dynamics residual of an infeasible start); the dynamics multipliers follow from
 //! `nu_{k-1} = A' nu_k - (Q~_k dx_k + g~_k)`. Per iteration `O(N (nx^3 + nx^2 nu + nu^3))`
 //! flops. Workspace is allocated once ([`RiccatiIpm::new`]); a solve allocates nothing.
-//! Convergence: the stationarity, dynamics and row residuals (infinity norm, relative to
+//! Each Newton solve takes one step of iterative refinement on the unreduced system (its
+//! rounding errors grow like `1 / mu` near the end). The cold start puts the multiplier of
+//! each slack's row `-s <= 0` at the bound's weight, so that the slack's stationarity holds
+//! at the start (a start at 1 with a hard bound's weight `1e6` made Mehrotra's corrector
+//! drive `mu` up); a corrector that shortens the step below a tenth of the predictor's is
+//! replaced by the centred direction without the second-order term.
+//! Convergence: the stationarity residual (infinity norm, relative to the largest of its
+//! terms, multiplier terms included), the dynamics and row residuals (relative to
 //! `1 + |data|`) and the mean complementarity `mu = t'z / m` all below the tolerance.
 
 use super::QpStatus;
@@ -98,7 +105,7 @@ impl Default for RiccatiSettings {
     fn default() -> Self {
         RiccatiSettings {
             max_iterations: 100,
-            tolerance: 1e-11,
+            tolerance: 1e-12,
             warm_start: false,
         }
     }
@@ -190,6 +197,11 @@ pub struct RiccatiIpm {
     dt_aff: Vec<Real>,
     dz_aff: Vec<Real>,
     rc: Vec<Real>,
+    // Iterative refinement: the first direction and the right-hand side, saved.
+    d_save: Vec<Real>,
+    r_save: Vec<Real>,
+    /// `P_{k+1}` per stage (column-major, `nx x nx` each).
+    pk: Vec<Real>,
     // Factorization per stage.
     d_x: Vec<Real>,
     e_u: Vec<Real>,
@@ -516,6 +528,9 @@ impl RiccatiIpm {
             dt_aff: z(m),
             dz_aff: z(m),
             rc: z(m),
+            d_save: z(2 * n * (nu + nx) + n * nb + 2 * m),
+            r_save: z(2 * n * (nu + nx) + n * nb + 2 * m),
+            pk: z(n * nx * nx),
             d_x: z(n * nx),
             e_u: z(n * nu),
             hss: z(n * nb),
@@ -688,6 +703,7 @@ impl RiccatiIpm {
             }
             self.direction();
             let alpha = self.step_length(1.0);
+            let alpha_aff = alpha;
             let mut mu_aff = 0.0;
             for i in 0..m {
                 mu_aff += (self.t[i] + alpha * self.dt[i]) * (self.z[i] + alpha * self.dz[i]);
@@ -704,7 +720,17 @@ impl RiccatiIpm {
                 self.rc[i] = self.t[i] * self.z[i] + self.dt_aff[i] * self.dz_aff[i] - sigma * mu;
             }
             self.direction();
-            let alpha = self.step_length(0.995);
+            let mut alpha = self.step_length(0.995);
+            // Safeguard: a corrector that shortens the step far below the predictor's (its
+            // second-order term is not small) is replaced by the centred direction
+            // `r_c = t z - sigma mu` without it (same factorization).
+            if alpha < 0.1 * alpha_aff {
+                for i in 0..m {
+                    self.rc[i] = self.t[i] * self.z[i] - sigma * mu;
+                }
+                self.direction();
+                alpha = self.step_length(0.995);
+            }
             axpy(alpha, &self.du, &mut self.u);
             axpy(alpha, &self.dx, &mut self.x);
             axpy(alpha, &self.ds, &mut self.s);
@@ -757,6 +783,25 @@ impl RiccatiIpm {
         self.s.fill(0.0);
         self.nu_d.fill(0.0);
         self.z.fill(1.0);
+        // The slack's own row `-s <= 0` starts with the multiplier that makes the slack's
+        // stationarity `2 rho s + w - sum z = 0` hold at `s = 0` (the other rows at 1): with
+        // a large weight (a hard bound's exact penalty) a start at 1 leaves a dual residual
+        // of `w` whose affine step is far outside the cone, and Mehrotra's second-order term
+        // `dt_aff dz_aff` then drives `mu` up instead of down.
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = n * mu_rows;
+        for k in 0..n {
+            for (r, row) in self.xrows.iter().enumerate() {
+                if row.sign == 0.0 {
+                    let others = self
+                        .xrows
+                        .iter()
+                        .filter(|o| o.b == row.b && o.sign != 0.0)
+                        .count() as Real;
+                    self.z[um + k * mx_rows + r] = (self.bounds[row.b].l1 - others).max(1.0);
+                }
+            }
+        }
         self.interior_slacks(1.0);
     }
 
@@ -840,7 +885,8 @@ impl RiccatiIpm {
             }
         }
         worst = worst.max(self.re.iter().fold(0.0, |m: Real, v| m.max(v.abs())) / scale_e);
-        // Stationarity in u: 2R (u - ur) - B' nu_k + sum sign z.
+        // Stationarity in u: 2R (u - ur) - B' nu_k + sum sign z (relative to the largest
+        // of its terms, multiplier terms included, as the x rows').
         let mut scale_d: Real = 1.0;
         for k in 0..n {
             for j in 0..nu {
@@ -850,13 +896,17 @@ impl RiccatiIpm {
             matvec(&self.r2, nu, &self.vu, rd, false);
             scale_d = scale_d.max(rd.iter().fold(0.0, |m: Real, v| m.max(v.abs())));
             for (j, v) in rd.iter_mut().enumerate() {
-                *v -= dot(
+                let d = dot(
                     &self.b[j * nx..(j + 1) * nx],
                     &self.nu_d[k * nx..(k + 1) * nx],
                 );
+                scale_d = scale_d.max(d.abs());
+                *v -= d;
             }
             for (r, row) in self.urows.iter().enumerate() {
-                rd[row.j] += row.sign * self.z[k * mu_rows + r];
+                let z = self.z[k * mu_rows + r];
+                scale_d = scale_d.max(z);
+                rd[row.j] += row.sign * z;
             }
         }
         // Stationarity in x_k (k = 1..N): 2Q_k (x_k - xr) + nu_{k-1} - A' nu_k + sum sign z.
@@ -869,16 +919,25 @@ impl RiccatiIpm {
             matvec(w, nx, &self.vx, rd, false);
             scale_d = scale_d.max(rd.iter().fold(0.0, |m: Real, v| m.max(v.abs())));
             axpy(1.0, &self.nu_d[(k - 1) * nx..k * nx], rd);
+            for v in &self.nu_d[(k - 1) * nx..k * nx] {
+                scale_d = scale_d.max(v.abs());
+            }
             if k < n {
                 for (i, v) in rd.iter_mut().enumerate() {
-                    *v -= dot(
+                    let d = dot(
                         &self.a[i * nx..(i + 1) * nx],
                         &self.nu_d[k * nx..(k + 1) * nx],
                     );
+                    scale_d = scale_d.max(d.abs());
+                    *v -= d;
                 }
             }
             for (r, row) in self.xrows.iter().enumerate() {
-                rd[row.i] += row.sign * self.z[um + (k - 1) * mx_rows + r];
+                let z = self.z[um + (k - 1) * mx_rows + r];
+                if row.sign != 0.0 {
+                    scale_d = scale_d.max(z);
+                }
+                rd[row.i] += row.sign * z;
             }
         }
         let rd_max = self
@@ -996,16 +1055,7 @@ impl RiccatiIpm {
                 }
                 chol_solve(l, nu, col);
             }
-            for i in 0..nx {
-                self.vx[i] = -self.re[k * nx + i];
-            }
-            matvec(
-                &self.p,
-                nx,
-                &self.vx,
-                &mut self.pc[k * nx..(k + 1) * nx],
-                false,
-            );
+            self.pk[k * nx * nx..(k + 1) * nx * nx].copy_from_slice(&self.p);
             if k >= 1 {
                 // P_k = Q~_k + A' P A + S' K.
                 matmul_tn(&self.a, nx, &self.pa, &mut self.p_next, false);
@@ -1029,11 +1079,158 @@ impl RiccatiIpm {
         self.p.iter().all(|v| v.is_finite())
     }
 
-    /// The Newton direction for the complementarity right-hand side in `rc`.
+    /// The Newton direction for the complementarity right-hand side in `rc`, with one step
+    /// of iterative refinement: the residual `e = K d + r` of the full (unreduced) Newton
+    /// system is computed stage-wise and the correction `K d' = -e` solved with the same
+    /// factorization (the reduced system's rounding errors grow like `1 / mu`).
     fn direction(&mut self) {
+        self.direction_once();
         let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
         let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
         let um = n * mu_rows;
+        let m = self.t.len();
+        // Save d and r.
+        {
+            let mut o = 0;
+            for v in [&self.du, &self.dx, &self.ds, &self.dnu, &self.dt, &self.dz] {
+                self.d_save[o..o + v.len()].copy_from_slice(v);
+                o += v.len();
+            }
+            let mut o = 0;
+            for v in [
+                &self.rd_u, &self.rd_x, &self.rd_s, &self.re, &self.ri, &self.rc,
+            ] {
+                self.r_save[o..o + v.len()].copy_from_slice(v);
+                o += v.len();
+            }
+        }
+        // e = K d + r, into the r fields.
+        for k in 0..n {
+            // u_k: 2R du - B' dnu_k + C_u' dz.
+            let e = &mut self.rd_u[k * nu..(k + 1) * nu];
+            matvec(
+                &self.r2,
+                nu,
+                &self.du[k * nu..(k + 1) * nu],
+                &mut self.vu,
+                false,
+            );
+            for j in 0..nu {
+                e[j] += self.vu[j]
+                    - dot(
+                        &self.b[j * nx..(j + 1) * nx],
+                        &self.dnu[k * nx..(k + 1) * nx],
+                    );
+            }
+            for (r, row) in self.urows.iter().enumerate() {
+                e[row.j] += row.sign * self.dz[k * mu_rows + r];
+            }
+            // x_{k+1}: 2Q dx + dnu_k - A' dnu_{k+1} + C_x' dz.
+            let w = if k + 1 == n { &self.qn2 } else { &self.q2 };
+            matvec(w, nx, &self.dx[k * nx..(k + 1) * nx], &mut self.vx, false);
+            let e = &mut self.rd_x[k * nx..(k + 1) * nx];
+            for i in 0..nx {
+                let mut v = self.vx[i] + self.dnu[k * nx + i];
+                if k + 1 < n {
+                    v -= dot(
+                        &self.a[i * nx..(i + 1) * nx],
+                        &self.dnu[(k + 1) * nx..(k + 2) * nx],
+                    );
+                }
+                e[i] += v;
+            }
+            for (bi, sb) in self.bounds.iter().enumerate() {
+                self.rd_s[k * nb + bi] += 2.0 * sb.quadratic * self.ds[k * nb + bi];
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let dz = self.dz[um + k * mx_rows + r];
+                self.rd_x[k * nx + row.i] += row.sign * dz;
+                self.rd_s[k * nb + row.b] -= dz;
+            }
+            // Dynamics: dx_{k+1} - A dx_k - B du_k.
+            if k >= 1 {
+                matvec(
+                    &self.a,
+                    nx,
+                    &self.dx[(k - 1) * nx..k * nx],
+                    &mut self.vx,
+                    false,
+                );
+            } else {
+                self.vx.fill(0.0);
+            }
+            matvec(
+                &self.b,
+                nx,
+                &self.du[k * nu..(k + 1) * nu],
+                &mut self.vx,
+                true,
+            );
+            for i in 0..nx {
+                self.re[k * nx + i] += self.dx[k * nx + i] - self.vx[i];
+            }
+            // Rows and complementarity.
+            for (r, row) in self.urows.iter().enumerate() {
+                let i = k * mu_rows + r;
+                self.ri[i] += row.sign * self.du[k * nu + row.j] + self.dt[i];
+            }
+            for (r, row) in self.xrows.iter().enumerate() {
+                let i = um + k * mx_rows + r;
+                self.ri[i] +=
+                    row.sign * self.dx[k * nx + row.i] - self.ds[k * nb + row.b] + self.dt[i];
+            }
+        }
+        for i in 0..m {
+            self.rc[i] += self.z[i] * self.dt[i] + self.t[i] * self.dz[i];
+        }
+        self.direction_once();
+        // d += d_save; restore r.
+        let mut o = 0;
+        for v in [
+            &mut self.du,
+            &mut self.dx,
+            &mut self.ds,
+            &mut self.dnu,
+            &mut self.dt,
+            &mut self.dz,
+        ] {
+            let len = v.len();
+            axpy(1.0, &self.d_save[o..o + len], v);
+            o += len;
+        }
+        let mut o = 0;
+        for v in [
+            &mut self.rd_u,
+            &mut self.rd_x,
+            &mut self.rd_s,
+            &mut self.re,
+            &mut self.ri,
+            &mut self.rc,
+        ] {
+            let len = v.len();
+            v.copy_from_slice(&self.r_save[o..o + len]);
+            o += len;
+        }
+    }
+
+    /// One solve of the Newton system for the right-hand side in the residual fields.
+    fn direction_once(&mut self) {
+        let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = n * mu_rows;
+        // pc_k = P_{k+1} c_k, c_k = -re_k.
+        for k in 0..n {
+            for i in 0..nx {
+                self.vx[i] = -self.re[k * nx + i];
+            }
+            matvec(
+                &self.pk[k * nx * nx..(k + 1) * nx * nx],
+                nx,
+                &self.vx,
+                &mut self.pc[k * nx..(k + 1) * nx],
+                false,
+            );
+        }
         // Reduced gradients g = r_d - C' rho, rho = (r_c - z r_i) / t.
         self.gu.copy_from_slice(&self.rd_u);
         self.gx.copy_from_slice(&self.rd_x);
@@ -1165,5 +1362,197 @@ impl RiccatiIpm {
             }
         }
         alpha
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DVector;
+
+    /// The Newton step of the current iterate solved on the full KKT matrix (dense LU):
+    /// `[du, dx, ds, dnu, dt, dz]`.
+    fn dense_direction(ipm: &RiccatiIpm) -> DVector<Real> {
+        let (nx, nu, nb, n) = (ipm.nx, ipm.nu, ipm.nb, ipm.n);
+        let (mu_rows, mx_rows) = (ipm.urows.len(), ipm.xrows.len());
+        let um = n * mu_rows;
+        let m = ipm.t.len();
+        let (xo, so) = (n * nu, n * (nu + nx));
+        let ny = so + n * nb;
+        let (eo, to) = (ny, ny + n * nx);
+        let zo = to + m;
+        let dim = zo + m;
+        let mut k = DMatrix::<Real>::zeros(dim, dim);
+        let mut rhs = DVector::<Real>::zeros(dim);
+        let at = |v: &[Real], r: usize, i: usize, j: usize| v[j * r + i];
+        for s in 0..n {
+            for i in 0..nu {
+                for j in 0..nu {
+                    k[(s * nu + i, s * nu + j)] = at(&ipm.r2, nu, i, j);
+                }
+            }
+            let w = if s + 1 == n { &ipm.qn2 } else { &ipm.q2 };
+            for i in 0..nx {
+                for j in 0..nx {
+                    k[(xo + s * nx + i, xo + s * nx + j)] = at(w, nx, i, j);
+                }
+            }
+            for (bi, sb) in ipm.bounds.iter().enumerate() {
+                k[(so + s * nb + bi, so + s * nb + bi)] = 2.0 * sb.quadratic;
+            }
+            // Dynamics s: x_{s+1} - A x_s - B u_s.
+            for i in 0..nx {
+                let row = eo + s * nx + i;
+                k[(row, xo + s * nx + i)] = 1.0;
+                for j in 0..nu {
+                    k[(row, s * nu + j)] = -at(&ipm.b, nx, i, j);
+                }
+                if s >= 1 {
+                    for j in 0..nx {
+                        k[(row, xo + (s - 1) * nx + j)] = -at(&ipm.a, nx, i, j);
+                    }
+                }
+            }
+        }
+        // Rows.
+        let mut crow = vec![];
+        for s in 0..n {
+            for (r, row) in ipm.urows.iter().enumerate() {
+                crow.push((s * mu_rows + r, vec![(s * nu + row.j, row.sign)]));
+            }
+            for (r, row) in ipm.xrows.iter().enumerate() {
+                crow.push((
+                    um + s * mx_rows + r,
+                    vec![(xo + s * nx + row.i, row.sign), (so + s * nb + row.b, -1.0)],
+                ));
+            }
+        }
+        for (i, entries) in crow {
+            for (col, v) in entries {
+                k[(to + i, col)] += v;
+                k[(col, zo + i)] += v;
+            }
+            k[(to + i, to + i)] = 1.0;
+            k[(zo + i, to + i)] = ipm.z[i];
+            k[(zo + i, zo + i)] = ipm.t[i];
+        }
+        // E' on the y rows.
+        for r in 0..n * nx {
+            for c in 0..ny {
+                let v = k[(eo + r, c)];
+                k[(c, eo + r)] = v;
+            }
+        }
+        rhs.rows_mut(0, xo).copy_from_slice(&ipm.rd_u);
+        rhs.rows_mut(xo, n * nx).copy_from_slice(&ipm.rd_x);
+        rhs.rows_mut(so, n * nb).copy_from_slice(&ipm.rd_s);
+        rhs.rows_mut(eo, n * nx).copy_from_slice(&ipm.re);
+        rhs.rows_mut(to, m).copy_from_slice(&ipm.ri);
+        rhs.rows_mut(zo, m).copy_from_slice(&ipm.rc);
+        -k.lu().solve(&rhs).unwrap()
+    }
+
+    /// The Riccati direction equals the dense KKT solve, iteration after iteration, on the
+    /// random case that diverged (trial 4 of `random_systems_agree_with_dense`).
+    #[test]
+    fn riccati_direction_equals_the_dense_kkt_solve() {
+        let (problem, x0, xr) = case();
+        let mut ipm = RiccatiIpm::new(&problem, RiccatiSettings::default()).unwrap();
+        ipm.x0.copy_from_slice(&x0);
+        ipm.xr.copy_from_slice(&xr);
+        ipm.ur.fill(0.0);
+        ipm.cold_point();
+        let m = ipm.t.len();
+        for it in 0..40 {
+            let res = ipm.residuals();
+            let mu = dot(&ipm.t, &ipm.z) / m as Real;
+            if res <= 1e-11 && mu <= 1e-11 {
+                return;
+            }
+            assert!(ipm.factor());
+            for i in 0..m {
+                ipm.rc[i] = ipm.t[i] * ipm.z[i] - 0.1 * mu;
+            }
+            ipm.direction();
+            check(&ipm, it);
+            let alpha = ipm.step_length(0.995);
+            step(&mut ipm, alpha);
+        }
+        panic!("no convergence in 40 iterations");
+    }
+
+    fn step(ipm: &mut RiccatiIpm, alpha: Real) {
+        axpy(alpha, &ipm.du.clone(), &mut ipm.u);
+        axpy(alpha, &ipm.dx.clone(), &mut ipm.x);
+        axpy(alpha, &ipm.ds.clone(), &mut ipm.s);
+        axpy(alpha, &ipm.dnu.clone(), &mut ipm.nu_d);
+        axpy(alpha, &ipm.dt.clone(), &mut ipm.t);
+        axpy(alpha, &ipm.dz.clone(), &mut ipm.z);
+    }
+
+    fn check(ipm: &RiccatiIpm, it: usize) {
+        let d = dense_direction(ipm);
+        let mut o = 0;
+        for (name, v) in [
+            ("du", &ipm.du),
+            ("dx", &ipm.dx),
+            ("ds", &ipm.ds),
+            ("dnu", &ipm.dnu),
+            ("dt", &ipm.dt),
+            ("dz", &ipm.dz),
+        ] {
+            let dv = d.rows(o, v.len());
+            let err = v
+                .iter()
+                .zip(dv.iter())
+                .fold(0.0 as Real, |e, (x, y)| e.max((x - y).abs()));
+            let scale = 1.0 + dv.amax();
+            assert!(
+                err <= 1e-8 * scale,
+                "iteration {it}: {name} differs by {err:e}\nriccati {v:?}\ndense {:?}",
+                dv.as_slice()
+            );
+            o += v.len();
+        }
+    }
+
+    fn case() -> (StageProblem, [Real; 2], [Real; 2]) {
+        let a = DMatrix::from_column_slice(
+            2,
+            2,
+            &[
+                -0.5268057694022508,
+                -0.10890986996309578,
+                0.20717379603009933,
+                -0.5350793323137226,
+            ],
+        );
+        let b = DMatrix::from_column_slice(2, 1, &[-0.5387476543053145, -0.9929632786495435]);
+        let q = DMatrix::from_diagonal(&DVector::from_column_slice(&[
+            1.6815862902558456,
+            0.8216212564186471,
+        ]));
+        let umax = 1.0405464175130579;
+        let problem = StageProblem {
+            a,
+            b,
+            q: q.clone(),
+            qn: q,
+            r: DMatrix::from_element(1, 1, 0.28539085069128395),
+            horizon: 5,
+            u_lower: vec![-umax],
+            u_upper: vec![umax],
+            bounds: vec![StageBound {
+                index: 0,
+                lower: -1.5108761394609955,
+                upper: 1.3854303391508578,
+                l1: crate::control::HARD_PENALTY,
+                quadratic: 0.0,
+                hard: true,
+            }],
+        };
+        let x0 = [1.8427964182222487, 0.5419606327774025];
+        let xr = [0.2237657988638082, 0.2312273912807422];
+        (problem, x0, xr)
     }
 }
