@@ -37,8 +37,9 @@
 //! rounding errors grow like `1 / mu` near the end). The cold start puts the multiplier of
 //! each slack's row `-s <= 0` at the bound's weight, so that the slack's stationarity holds
 //! at the start (a start at 1 with a hard bound's weight `1e6` made Mehrotra's corrector
-//! drive `mu` up); a corrector that shortens the step below a tenth of the predictor's is
-//! replaced by the centred direction without the second-order term.
+//! drive `mu` up); a corrector that shortens the step below a tenth of the predictor's, or
+//! follows a predictor step below 0.1, is replaced by the centred direction without the
+//! second-order term.
 //! Convergence: the stationarity residual (infinity norm, relative to the largest of its
 //! terms, multiplier terms included), the dynamics and row residuals (relative to
 //! `1 + |data|`) and the mean complementarity `mu = t'z / m` all below the tolerance.
@@ -722,9 +723,10 @@ impl RiccatiIpm {
             self.direction();
             let mut alpha = self.step_length(0.995);
             // Safeguard: a corrector that shortens the step far below the predictor's (its
-            // second-order term is not small) is replaced by the centred direction
-            // `r_c = t z - sigma mu` without it (same factorization).
-            if alpha < 0.1 * alpha_aff {
+            // second-order term is not small), or follows a predictor blocked below 0.1
+            // (its `dt_aff dz_aff` is then no estimate of the step's), is replaced by the
+            // centred direction `r_c = t z - sigma mu` without it (same factorization).
+            if alpha < 0.1 * alpha_aff || alpha_aff < 0.1 {
                 for i in 0..m {
                     self.rc[i] = self.t[i] * self.z[i] - sigma * mu;
                 }

@@ -459,7 +459,6 @@ proptest! {
     /// Random stable and unstable systems with input and state bounds: the sparse first
     /// input equals the dense one to 1e-8 (relative), statuses agree.
     #[test]
-    #[ignore = "open bug: the Riccati IPM cycles on some infeasible hard-bound problems (MaxIterations)"]
     fn sparse_equals_dense(seed in 0u64..1_000_000) {
         let mut rng = Rng(seed);
         let (sys, bounds, s, x, r) = random_case(&mut rng);
