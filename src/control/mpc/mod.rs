@@ -238,6 +238,56 @@ impl MpcSettings {
     }
 }
 
+/// `Ok` if a slice named `key` has length `want`, else [`MpcError::Invalid`] naming it.
+fn check_len(key: &str, got: usize, want: usize) -> Result<(), MpcError> {
+    if got == want {
+        Ok(())
+    } else {
+        Err(MpcError::Invalid {
+            key: key.into(),
+            value: format!("length {got}"),
+            allowed: format!("length {want}"),
+        })
+    }
+}
+
+/// The state and input references `(x_ref, u_ref)` of a step: a state reference as given
+/// (its input reference, or `u_default`), an output reference through its steady-state
+/// target; lengths checked, written into `x_ref` and `u_ref` without allocating.
+fn resolve_reference(
+    reference: &Reference<'_>,
+    target: Option<&SteadyState>,
+    u_default: &[Real],
+    x_ref: &mut [Real],
+    u_ref: &mut [Real],
+) -> Result<(), MpcError> {
+    match *reference {
+        Reference::State { x, u } => {
+            check_len("reference", x.len(), x_ref.len())?;
+            x_ref.copy_from_slice(x);
+            match u {
+                Some(r) => {
+                    check_len("reference.u", r.len(), u_ref.len())?;
+                    u_ref.copy_from_slice(r);
+                }
+                None => u_ref.copy_from_slice(u_default),
+            }
+        }
+        Reference::Output(r) => {
+            let Some(t) = target else {
+                return Err(MpcError::Invalid {
+                    key: "reference".into(),
+                    value: "an output reference".into(),
+                    allowed: "a state reference (the MPC was built without outputs)".into(),
+                });
+            };
+            check_len("reference", r.len(), t.n_outputs())?;
+            t.target(r, x_ref, u_ref)?;
+        }
+    }
+    Ok(())
+}
+
 fn check_diagonal(key: &str, v: &[Real], len: usize, strict: bool) -> Result<(), MpcError> {
     let ok = v.len() == len
         && v.iter()
@@ -559,45 +609,11 @@ impl Mpc {
     ) -> Result<StepInfo, MpcError> {
         let (nx, nu) = (self.nx, self.nu);
         self.planned = false;
-        let len = |key: &str, got: usize, want: usize| {
-            if got == want {
-                Ok(())
-            } else {
-                Err(MpcError::Invalid {
-                    key: key.into(),
-                    value: format!("length {got}"),
-                    allowed: format!("length {want}"),
-                })
-            }
-        };
-        len("x", params.x.len(), nx)?;
-        len("u_prev", params.u_prev.len(), nu)?;
-        len("u", u.len(), nu)?;
-        match params.reference {
-            Reference::State { x, u: u_ref } => {
-                len("reference", x.len(), nx)?;
-                self.p[nx..].copy_from_slice(x);
-                match u_ref {
-                    Some(r) => {
-                        len("reference.u", r.len(), nu)?;
-                        self.q[..nu].copy_from_slice(r);
-                    }
-                    None => self.q[..nu].copy_from_slice(&self.u_ref),
-                }
-            }
-            Reference::Output(r) => {
-                let Some(t) = &self.target else {
-                    return Err(MpcError::Invalid {
-                        key: "reference".into(),
-                        value: "an output reference".into(),
-                        allowed: "a state reference (the MPC was built without outputs)".into(),
-                    });
-                };
-                len("reference", r.len(), t.n_outputs())?;
-                let (p, q) = (&mut self.p[nx..], &mut self.q[..nu]);
-                t.target(r, p, q)?;
-            }
-        }
+        check_len("x", params.x.len(), nx)?;
+        check_len("u_prev", params.u_prev.len(), nu)?;
+        check_len("u", u.len(), nu)?;
+        let (p, q) = (&mut self.p[nx..], &mut self.q[..nu]);
+        resolve_reference(&params.reference, self.target.as_ref(), &self.u_ref, p, q)?;
         self.p[..nx].copy_from_slice(params.x);
         self.q[nu..].copy_from_slice(params.u_prev);
         Ok(self.solve_step(u))

@@ -11,7 +11,8 @@
 //! output bounds; [`SparseMpc::new`] takes [`MpcSettings`], which have none.
 
 use super::{
-    MpcError, MpcSettings, Reference, Softness, SteadyState, StepParams, Terminal, HARD_PENALTY,
+    check_len, resolve_reference, MpcError, MpcSettings, Softness, SteadyState, StepParams,
+    Terminal, HARD_PENALTY,
 };
 use crate::control::{dare, Controller, InputBounds, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
@@ -172,44 +173,15 @@ impl SparseMpc {
         params: &StepParams<'_>,
         u: &mut [Real],
     ) -> Result<StepInfo, MpcError> {
-        let (nx, nu) = (self.nx, self.nu);
-        let len = |key: &str, got: usize, want: usize| {
-            if got == want {
-                Ok(())
-            } else {
-                Err(MpcError::Invalid {
-                    key: key.into(),
-                    value: format!("length {got}"),
-                    allowed: format!("length {want}"),
-                })
-            }
-        };
-        len("x", params.x.len(), nx)?;
-        len("u", u.len(), nu)?;
-        match params.reference {
-            Reference::State { x, u: u_ref } => {
-                len("reference", x.len(), nx)?;
-                self.xr.copy_from_slice(x);
-                match u_ref {
-                    Some(r) => {
-                        len("reference.u", r.len(), nu)?;
-                        self.ur.copy_from_slice(r);
-                    }
-                    None => self.ur.copy_from_slice(&self.u_ref),
-                }
-            }
-            Reference::Output(r) => {
-                let Some(t) = &self.target else {
-                    return Err(MpcError::Invalid {
-                        key: "reference".into(),
-                        value: "an output reference".into(),
-                        allowed: "a state reference (built without outputs)".into(),
-                    });
-                };
-                len("reference", r.len(), t.n_outputs())?;
-                t.target(r, &mut self.xr, &mut self.ur)?;
-            }
-        }
+        check_len("x", params.x.len(), self.nx)?;
+        check_len("u", u.len(), self.nu)?;
+        resolve_reference(
+            &params.reference,
+            self.target.as_ref(),
+            &self.u_ref,
+            &mut self.xr,
+            &mut self.ur,
+        )?;
         Ok(self.solve_step(params.x, u))
     }
 
