@@ -3,10 +3,13 @@
 # first step, for colift's MPC (N = 12, soft ball bound, the whole Controller::step) and LQR.
 # Instruction counts do not depend on the machine's load, so they compare across runs.
 #   bash benches/callgrind.sh            (needs valgrind)
+#   STEPS_BIN=path/to/steps bash benches/callgrind.sh   (a given build of the steps bench,
+#                                        e.g. a copy of the one before a change)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { echo "callgrind.sh: valgrind not found, skipped"; exit 0; }
-bin=$(cargo bench --bench steps --no-run --message-format=json 2>/dev/null \
+bin=${STEPS_BIN:-}
+[ -n "$bin" ] || bin=$(cargo bench --bench steps --no-run --message-format=json 2>/dev/null \
   | python3 -c 'import json,sys
 for l in sys.stdin:
     m = json.loads(l)
