@@ -548,6 +548,8 @@ pub struct LqrController {
     k: Vec<Real>,
     n: usize,
     saturation: Option<InputBounds>,
+    /// `X - X_ref` of the step (workspace).
+    e: Vec<Real>,
 }
 
 impl LqrController {
@@ -567,6 +569,7 @@ impl LqrController {
             k,
             n,
             saturation,
+            e: vec![0.0; n],
         }
     }
 }
@@ -578,7 +581,14 @@ impl Controller for LqrController {
 
     fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
         assert!(x.len() == self.n && x_ref.len() == self.n && u.len() * self.n == self.k.len());
-        if x.iter().chain(x_ref).any(|v| !v.is_finite()) {
+        // `e = X - X_ref` once for every row of `K`, and in the same pass a finiteness
+        // check without branches (`v - v` is 0 for a finite `v`, NaN otherwise).
+        let mut finite = 0.0;
+        for (e, (&x, &r)) in self.e.iter_mut().zip(x.iter().zip(x_ref)) {
+            *e = x - r;
+            finite += (x - x) + (r - r);
+        }
+        if finite != 0.0 {
             u.fill(0.0);
             return StepInfo {
                 status: StepStatus::BadInput,
@@ -586,11 +596,7 @@ impl Controller for LqrController {
             };
         }
         for (ui, row) in u.iter_mut().zip(self.k.chunks_exact(self.n)) {
-            *ui = -row
-                .iter()
-                .zip(x.iter().zip(x_ref))
-                .map(|(k, (x, r))| k * (x - r))
-                .sum::<Real>();
+            *ui = -row.iter().zip(&self.e).map(|(k, e)| k * e).sum::<Real>();
         }
         let saturated = self.saturation.as_ref().is_some_and(|s| s.clip(u));
         StepInfo::static_law(saturated)
