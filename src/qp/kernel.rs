@@ -103,7 +103,8 @@ fn gather_avx2(a: &[Real], cols: &[usize], x: &[Real], y: &mut [Real]) {
     chain(a, x, y, |k| cols[k] * n);
 }
 
-/// `dot4_block` over blocks of 8 rows, then row by row.
+/// `dot4_block` over blocks of 8 rows, one of 4, then row by row (each row's sum is the
+/// same whatever block it is in).
 #[inline(always)]
 fn dot4_matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
     let n = y.len();
@@ -111,6 +112,10 @@ fn dot4_matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
     while r0 + 8 <= n {
         dot4_block::<8>(a, x, y, r0);
         r0 += 8;
+    }
+    if r0 + 4 <= n {
+        dot4_block::<4>(a, x, y, r0);
+        r0 += 4;
     }
     for r in r0..n {
         dot4_block::<1>(a, x, y, r);

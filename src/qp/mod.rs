@@ -87,11 +87,11 @@ pub enum QpStatus {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Bound {
     /// `lambda_i = 0`: the row is inactive.
-    Lower,
+    Lower = 0,
     /// `lambda_i = w_i`: a soft row, violated (or active) at its full weight.
-    Upper,
+    Upper = 1,
     /// `0 < lambda_i < w_i`: the row is active.
-    Free,
+    Free = 2,
 }
 
 /// Solver settings.
@@ -220,6 +220,39 @@ pub(crate) fn dot(a: &[Real], b: &[Real]) -> Real {
         }
     }
     (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
+/// `s - sum_c l_c y_c`, subtracting in the order of `c` (a row of a triangular solve).
+#[inline]
+fn forward(l: &[Real], y: &[Real], mut s: Real) -> Real {
+    for (l, y) in l.iter().zip(y) {
+        s -= l * y;
+    }
+    s
+}
+
+/// `(sum_i (v_i - v_i), min_i v_i)` in four lanes (vectorizable): the sum is 0 if every
+/// `v_i` is finite and NaN otherwise; the minimum is `+inf` for an empty slice.
+#[inline]
+fn finite_and_least(v: &[Real]) -> (Real, Real) {
+    let chunks = v.chunks_exact(4);
+    let (mut finite, mut least) = (0.0, Real::INFINITY);
+    for &x in chunks.remainder() {
+        finite += x - x;
+        least = if x < least { x } else { least };
+    }
+    let (mut f, mut l) = ([0.0; 4], [Real::INFINITY; 4]);
+    for c in chunks {
+        for k in 0..4 {
+            f[k] += c[k] - c[k];
+            l[k] = if c[k] < l[k] { c[k] } else { l[k] };
+        }
+    }
+    for k in 0..4 {
+        finite += f[k];
+        least = if l[k] < least { l[k] } else { least };
+    }
+    (finite, least)
 }
 
 /// Relative pivot below which a row counts as linearly dependent on the free set.
@@ -395,10 +428,11 @@ impl DualBoxQp {
     fn append(&mut self, i: usize) -> bool {
         let (m, k) = (self.m, self.free.len());
         for a in 0..k {
-            let mut s = self.d(self.free[a], i);
-            for c in 0..a {
-                s -= self.chol[a * m + c] * self.col[c];
-            }
+            let s = forward(
+                &self.chol[a * m..a * m + a],
+                &self.col[..a],
+                self.d(self.free[a], i),
+            );
             self.col[a] = s / self.chol[a * m + a];
         }
         let delta = self.d(i, i) - self.col[..k].iter().map(|v| v * v).sum::<Real>();
@@ -437,10 +471,7 @@ impl DualBoxQp {
     fn chol_solve(&mut self) {
         let (m, k) = (self.m, self.free.len());
         for a in 0..k {
-            let mut s = self.rhs[a];
-            for c in 0..a {
-                s -= self.chol[a * m + c] * self.y[c];
-            }
+            let s = forward(&self.chol[a * m..a * m + a], &self.y[..a], self.rhs[a]);
             self.y[a] = s / self.chol[a * m + a];
         }
         self.back_substitute();
@@ -450,9 +481,13 @@ impl DualBoxQp {
     fn back_substitute(&mut self) {
         let (m, k) = (self.m, self.free.len());
         for a in (0..k).rev() {
+            // Column `a` of `L` below the diagonal, rows `a + 1..k`, against `y[a + 1..k]`.
             let mut s = self.y[a];
-            for c in a + 1..k {
-                s -= self.chol[c * m + a] * self.y[c];
+            // (Past the end of `chol` only when `a + 1 == k == m`: then nothing is below.)
+            let below = self.chol.get((a + 1) * m + a..).unwrap_or(&[]);
+            let column = below.iter().step_by(m);
+            for (l, y) in column.zip(&self.y[a + 1..k]) {
+                s -= l * y;
             }
             self.y[a] = s / self.chol[a * m + a];
         }
@@ -539,13 +574,12 @@ impl DualBoxQp {
     /// The fixed multiplier that most wants to move (a row with `lambda = 0` violated, or a
     /// soft row at its weight satisfied), by more than the tolerance.
     fn most_violated(&self) -> Option<usize> {
+        // The score `-s` (`Lower`), `s` (`Upper`) or a zero (`Free`, never above the
+        // tolerance) as one product, without a branch on the bound.
+        const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
         let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
-        for (i, (b, s)) in self.status.iter().zip(&self.slack).enumerate() {
-            let score = match b {
-                Bound::Lower => -s,
-                Bound::Upper => *s,
-                Bound::Free => 0.0,
-            };
+        for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
+            let score = DIRECTION[b as usize] * s;
             if score > best_score {
                 (best, best_score) = (i, score);
             }
@@ -571,23 +605,21 @@ impl DualBoxQp {
             // Every multiplier is zero: the slack is `d`, the Newton step on the empty free
             // set is no step, and one pass copies the slack, checks it is finite and finds
             // the most violated row (the same iterate and count as the general path).
-            let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
-            let mut finite = 0.0;
-            for (i, (s, &v)) in self.slack.iter_mut().zip(d).enumerate() {
-                *s = v;
-                // `v - v` is 0 for a finite `v`, NaN otherwise.
-                finite += v - v;
-                if -v > best_score {
-                    (best, best_score) = (i, -v);
-                }
-            }
+            self.slack.copy_from_slice(d);
+            let (finite, least) = finite_and_least(d);
             if finite != 0.0 {
                 return done(QpStatus::NumericalError, 0);
             }
             self.free.clear();
             iterations = 1;
-            if best == usize::MAX {
+            if !(-least > self.settings.tolerance) {
                 return done(QpStatus::Solved, iterations);
+            }
+            let (mut best, mut best_score) = (0, self.settings.tolerance);
+            for (i, &v) in d.iter().enumerate() {
+                if -v > best_score {
+                    (best, best_score) = (i, -v);
+                }
             }
             entering = Some(best);
         } else {

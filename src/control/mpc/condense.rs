@@ -644,6 +644,73 @@ impl Dual {
     }
 }
 
+/// The rows of `[E Eq]` up to sign, bit for bit: row `i` is `sign_i` (`+-1`) times row
+/// `distinct[rep_i]`. A product's row sum for a negated row is the negated sum (each
+/// product and partial sum is negated exactly: IEEE rounding is symmetric in sign), so
+/// `d_i = d0_i + sign_i (E p)_{rep_i}` is bit for bit `d0_i + (E p)_i` at half the products:
+/// the two sides of a bound give negated rows. Rows are matched on their bits, so a pair
+/// that is not exactly negated is two distinct rows.
+#[derive(Debug, Clone)]
+struct SignedRows {
+    distinct: Vec<usize>,
+    rep: Vec<usize>,
+    sign: Vec<Real>,
+}
+
+impl SignedRows {
+    /// The rows of `[a b[:, cols]]`.
+    fn of_rows(a: &DMatrix<Real>, b: &DMatrix<Real>, cols: &[usize]) -> Self {
+        let m = a.nrows();
+        let row = |i: usize| -> Vec<Real> {
+            a.row(i)
+                .iter()
+                .copied()
+                .chain(cols.iter().map(|&c| b[(i, c)]))
+                .collect()
+        };
+        let bits =
+            |v: &[Real], s: Real| -> Vec<u64> { v.iter().map(|x| (s * x).to_bits()).collect() };
+        let mut seen: HashMap<Vec<u64>, usize> = HashMap::with_capacity(m);
+        let (mut distinct, mut rep, mut sign) = (vec![], vec![0; m], vec![1.0; m]);
+        for i in 0..m {
+            let v = row(i);
+            if let Some(&r) = seen.get(&bits(&v, -1.0)) {
+                (rep[i], sign[i]) = (r, -1.0);
+                continue;
+            }
+            let r = *seen.entry(bits(&v, 1.0)).or_insert_with(|| {
+                distinct.push(i);
+                distinct.len() - 1
+            });
+            (rep[i], sign[i]) = (r, 1.0);
+        }
+        SignedRows {
+            distinct,
+            rep,
+            sign,
+        }
+    }
+
+    /// `d_i = (d0_i + sign_i t_{rep_i}) + sign_i tq_{rep_i}` (the `tq` term when given):
+    /// `d0 + A p + B q` from `t = A p`, `tq = B q` on the distinct rows.
+    #[inline]
+    fn expand(&self, d0: &[Real], t: &[Real], tq: Option<&[Real]>, d: &mut [Real]) {
+        let rows = d.iter_mut().zip(d0).zip(self.rep.iter().zip(&self.sign));
+        match tq {
+            None => {
+                for ((d, &d0), (&r, &s)) in rows {
+                    *d = d0 + s * t[r];
+                }
+            }
+            Some(tq) => {
+                for ((d, &d0), (&r, &s)) in rows {
+                    *d = (d0 + s * t[r]) + s * tq[r];
+                }
+            }
+        }
+    }
+}
+
 /// Data of the condensed QP kept for [`super::CondensedQp`] (tests and oracles).
 #[derive(Debug, Clone)]
 pub(super) struct QpParts {
@@ -691,10 +758,16 @@ fn colmajor_columns(m: &DMatrix<Real>, cols: &[usize]) -> Vec<Real> {
 /// The step-time part of a condensed problem and its solver.
 #[derive(Debug, Clone)]
 pub(super) struct Condensed {
-    /// `d = d0 + E p + Eq q`: column-major, `Eq` over the used columns of `q` only.
+    /// `d = d0 + E p + Eq q` on the distinct rows of `[E Eq]` up to sign
+    /// ([`SignedRows`]): column-major, `Eq` over the used columns of `q` only.
     e: Vec<Real>,
     eq: Vec<Real>,
     d0: Vec<Real>,
+    /// Row `i` of `[E Eq]` is `sign_i` times distinct row `rep_i`.
+    e_rows: SignedRows,
+    /// `E p` and `Eq q` on the distinct rows (workspace).
+    t: Vec<Real>,
+    tq: Vec<Real>,
     /// `U_0 = u0c + U0 p + Mu lambda + U0q q`, row-major.
     u0: Vec<Real>,
     u0c: Vec<Real>,
@@ -713,6 +786,9 @@ pub(super) struct Condensed {
     d: Vec<Real>,
     shift: Vec<Option<usize>>,
     soft_rows: Vec<SoftRow>,
+    /// The rows of `soft_rows` when none has an explicit slack (the common case: the
+    /// predicted violation is then `max(0, max -slack)` over them).
+    implicit_rows: Option<Vec<usize>>,
     hard_rows: Vec<usize>,
     pub parts: QpParts,
 }
@@ -735,9 +811,18 @@ impl Condensed {
         let u0 = &pred.ux[0] - dual.hinv_f.rows(0, nu);
         let neg = |m: DMatrix<Real>| -m;
         let shift = shift_map(&rows);
+        let e_rows = SignedRows::of_rows(&dual.e, &dual.eq, &q_cols);
+        let (e, eq) = (
+            dual.e.select_rows(&e_rows.distinct),
+            dual.eq.select_rows(&e_rows.distinct),
+        );
+        let r = e_rows.distinct.len();
         Ok(Condensed {
-            e: dual.e.as_slice().to_vec(),
-            eq: colmajor_columns(&dual.eq, &q_cols),
+            e: e.as_slice().to_vec(),
+            eq: colmajor_columns(&eq, &q_cols),
+            t: vec![0.0; r],
+            tq: vec![0.0; r],
+            e_rows,
             d0: dual.d0.as_slice().to_vec(),
             u0: rowmajor(&u0),
             u0c: (-dual.hinv_fc.rows(0, nu)).as_slice().to_vec(),
@@ -753,6 +838,11 @@ impl Condensed {
             solver: DualBoxQp::new(rowmajor(&dual.dmat), rows.weight.clone(), nz, design.qp),
             d: vec![0.0; rows.len()],
             shift,
+            implicit_rows: rows
+                .soft
+                .iter()
+                .map(|r| r.explicit.is_none().then_some(r.row))
+                .collect(),
             soft_rows: rows.soft.clone(),
             hard_rows: rows.hard.clone(),
             parts: QpParts {
@@ -788,12 +878,19 @@ impl Condensed {
     }
 
     fn solve_relaxed(&mut self, p: &[Real], warm: bool) -> QpInfo {
-        self.d.copy_from_slice(&self.d0);
+        // `-0.0` is the additive identity (`-0 + x = x` for every `x`, `+0` and `-0`
+        // included), so `t` is each row's sum exactly as `d0 + sum` would add it.
         let kernel = self.solver.kernel();
-        kernel.matvec_add(&self.e, p, &mut self.d);
-        if !self.q_zero {
-            kernel.matvec_add(&self.eq, &self.q_used, &mut self.d);
-        }
+        self.t.fill(-0.0);
+        kernel.matvec_add(&self.e, p, &mut self.t);
+        let tq = if self.q_zero {
+            None
+        } else {
+            self.tq.fill(-0.0);
+            kernel.matvec_add(&self.eq, &self.q_used, &mut self.tq);
+            Some(&self.tq[..])
+        };
+        self.e_rows.expand(&self.d0, &self.t, tq, &mut self.d);
         if warm {
             self.solver.shift(&self.shift);
             let first = self.solver.solve(&self.d);
@@ -835,6 +932,10 @@ impl Condensed {
     /// Largest predicted violation of a state, output or rate bound.
     pub fn predicted_violation(&self) -> Real {
         let (slack, lambda) = (self.solver.slack(), self.solver.lambda());
+        if let Some(rows) = &self.implicit_rows {
+            // The same values folded in the same order as below.
+            return rows.iter().map(|&r| -slack[r]).fold(0.0, Real::max);
+        }
         self.soft_rows
             .iter()
             .map(|r| match r.explicit {
@@ -849,5 +950,61 @@ impl Condensed {
                 }
             })
             .fold(0.0, Real::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::Kernel;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// `d0 + A p + B q` formed on the distinct rows up to sign and expanded equals the
+        /// full products (one `y += A x` each, as the step formed it before) bit for bit,
+        /// on matrices whose rows are copies and negations of a few rows.
+        #[test]
+        fn folded_rows_give_the_full_product_bit_for_bit(
+            base in prop::collection::vec(-1e3..1e3f64, 5 * 9),
+            pick in prop::collection::vec((0..5usize, any::<bool>()), 1..40),
+            p in prop::collection::vec(-10.0..10.0f64, 6),
+            q in prop::collection::vec(-10.0..10.0f64, 3),
+            d0 in prop::collection::vec(-1e3..1e3f64, 40),
+        ) {
+            let m = pick.len();
+            let row = |i: usize, c: usize| {
+                let (r, neg) = pick[i];
+                if neg { -base[r * 9 + c] } else { base[r * 9 + c] }
+            };
+            let a = DMatrix::from_fn(m, 6, row);
+            let b = DMatrix::from_fn(m, 3, |i, c| row(i, 6 + c));
+            let d0 = &d0[..m];
+            for cols in [vec![], vec![0, 2]] {
+                let qs: Vec<Real> = cols.iter().map(|&c| q[c]).collect();
+                let rows = SignedRows::of_rows(&a, &b, &cols);
+                prop_assert!(rows.distinct.len() <= 5);
+                for kernel in [Kernel::Portable, Kernel::detect()] {
+                    let mut want = d0.to_vec();
+                    kernel.matvec_add(a.as_slice(), &p, &mut want);
+                    let bq = colmajor_columns(&b, &cols);
+                    if !cols.is_empty() {
+                        kernel.matvec_add(&bq, &qs, &mut want);
+                    }
+                    let ad = a.select_rows(&rows.distinct);
+                    let bd = colmajor_columns(&b.select_rows(&rows.distinct), &cols);
+                    let r = rows.distinct.len();
+                    let (mut t, mut tq) = (vec![-0.0; r], vec![-0.0; r]);
+                    kernel.matvec_add(ad.as_slice(), &p, &mut t);
+                    let tq = (!cols.is_empty()).then(|| {
+                        kernel.matvec_add(&bd, &qs, &mut tq);
+                        &tq[..]
+                    });
+                    let mut got = vec![0.0; m];
+                    rows.expand(d0, &t, tq, &mut got);
+                    let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    prop_assert_eq!(bits(&got), bits(&want), "{:?}", kernel);
+                }
+            }
+        }
     }
 }
