@@ -43,11 +43,38 @@
 //! Convergence: the stationarity residual (infinity norm, relative to the largest of its
 //! terms, multiplier terms included), the dynamics and row residuals (relative to
 //! `1 + |data|`) and the mean complementarity `mu = t'z / m` all below the tolerance.
+//!
+//! Polish. An interior point stops at `t_i z_i ~ mu`, so a weakly active row (both `t_i`
+//! and `z_i` near zero at the optimum) leaves the plan `O(sqrt(mu))` away, about `1e-7`
+//! at `mu = 1e-12`, where an active-set method (the dense MPC) is exact. And with a hard
+//! bound's weight `1e6` beside `O(1)` multipliers, Mehrotra's common `sigma mu` can cycle
+//! (mu 0.1 to 0.3 for ever, residuals at round-off). So once the residuals and `mu` are
+//! below `1e-8` (or after 15 iterations with the residuals there), the iterate is
+//! polished on its active set `z_i > t_i`: those rows as equalities, the others dropped,
+//! solved by proximal iterations `[K, C_A'; C_A, -eps I] d = -r` on the exact system's
+//! residual with one Riccati factorization (weights `1/eps` on the active rows, 0 on the
+//! others; `eps = 1e-9 / max|H|`). The polished point is kept only if its relative KKT
+//! residual is below `1e-12`, the dropped rows hold and the active multipliers are
+//! non-negative (to `1e-12` of their scale); otherwise the interior point goes on (an
+//! active set that failed is not tried again in the same solve). A kept polish ends the
+//! solve with `mu = 0`: the plan is the exact optimum of that active set, as the dense
+//! MPC's is.
 
 use super::QpStatus;
 use crate::Real;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
+
+/// The polish is tried once the relative residual and `mu` are below this.
+const POLISH_FROM: Real = 1e-8;
+/// ... or after this many iterations with the residual below [`POLISH_FROM`] (a stalled
+/// centring: the exact penalty's multipliers `1e6` beside `O(1)` ones).
+const POLISH_STALL: u32 = 15;
+/// Proximal iterations of one polish.
+const POLISH_ITERATIONS: usize = 8;
+/// A polished point is kept if its relative KKT residual, the violation of its dropped
+/// rows and the negative part of its multipliers are below this (relative).
+const POLISH_ACCEPT: Real = 1e-12;
 
 /// A bound on one state component over `x_1..x_N`, with one slack per step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -131,7 +158,7 @@ pub struct RiccatiInfo {
     pub status: QpStatus,
     /// Interior-point iterations.
     pub iterations: u32,
-    /// Mean complementarity `t'z / m` at the end.
+    /// Mean complementarity `t'z / m` at the end (0 after a kept polish).
     pub mu: Real,
     /// Largest relative residual (stationarity, dynamics, rows) at the end.
     pub residual: Real,
@@ -226,6 +253,13 @@ pub struct RiccatiIpm {
     vx: Vec<Real>,
     vx2: Vec<Real>,
     vu: Vec<Real>,
+    // Polish: the saved iterate, the multipliers of the active rows, the active set and the
+    // set of the last failed attempt.
+    save: Vec<Real>,
+    z_pol: Vec<Real>,
+    active: Vec<bool>,
+    tried: Vec<bool>,
+    has_tried: bool,
     has_solution: bool,
 }
 
@@ -552,6 +586,11 @@ impl RiccatiIpm {
             vx: z(nx),
             vx2: z(nx),
             vu: z(nu),
+            save: z(2 * n * nx + n * nu + n * nb + 2 * m),
+            z_pol: z(m),
+            active: vec![false; m],
+            tried: vec![false; m],
+            has_tried: false,
             has_solution: false,
         })
     }
@@ -687,7 +726,16 @@ impl RiccatiIpm {
                 info.status = QpStatus::NumericalError;
                 break;
             }
-            if res <= tol && mu <= tol {
+            let done = res <= tol && mu <= tol;
+            if done || (res <= POLISH_FROM && (mu <= POLISH_FROM || it >= POLISH_STALL)) {
+                if let Some(r) = self.polish() {
+                    info.status = QpStatus::Solved;
+                    info.mu = 0.0;
+                    info.residual = r;
+                    break;
+                }
+            }
+            if done {
                 info.status = QpStatus::Solved;
                 break;
             }
@@ -733,6 +781,32 @@ impl RiccatiIpm {
                 self.direction();
                 alpha = self.step_length(0.995);
             }
+            // Safeguard: once the residuals are at the polish level, a step must decrease
+            // `mu`. Mehrotra's step can raise it by its `alpha^2 dt'dz / m` (`dt'dz =
+            // dy' H dy >= 0` on a feasible iterate), which makes a cycle of period two to
+            // four beside a hard bound's large multipliers; then the centred direction
+            // (`sigma >= 0.1`) with the step minimizing the quadratic `mu(alpha) = mu -
+            // alpha (1 - sigma) mu + alpha^2 dt'dz / m` on the feasible interval.
+            if res <= POLISH_FROM && m > 0 {
+                let mu_new = (0..m)
+                    .map(|i| (self.t[i] + alpha * self.dt[i]) * (self.z[i] + alpha * self.dz[i]))
+                    .sum::<Real>()
+                    / m as Real;
+                if mu_new > (1.0 - 0.01 * alpha) * mu {
+                    let sig = sigma.max(0.1);
+                    for i in 0..m {
+                        self.rc[i] = self.t[i] * self.z[i] - sig * mu;
+                    }
+                    self.direction();
+                    let amax = self.step_length(0.995);
+                    let b = dot(&self.dt, &self.dz) / m as Real;
+                    alpha = if b > 0.0 {
+                        amax.min((1.0 - sig) * mu / (2.0 * b))
+                    } else {
+                        amax
+                    };
+                }
+            }
             axpy(alpha, &self.du, &mut self.u);
             axpy(alpha, &self.dx, &mut self.x);
             axpy(alpha, &self.ds, &mut self.s);
@@ -740,11 +814,185 @@ impl RiccatiIpm {
             axpy(alpha, &self.dt, &mut self.t);
             axpy(alpha, &self.dz, &mut self.z);
         }
+        self.has_tried = false;
         self.has_solution = info.status == QpStatus::Solved;
         if info.status == QpStatus::Solved && self.bound_violation(true) > 1e-9 {
             info.status = QpStatus::Infeasible;
         }
         info
+    }
+
+    /// The value `c'y` of inequality row `i`.
+    fn row_lhs(&self, i: usize) -> Real {
+        let (nx, nu, nb) = (self.nx, self.nu, self.nb);
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = self.n * mu_rows;
+        if i < um {
+            let (k, r) = (i / mu_rows, i % mu_rows);
+            let row = self.urows[r];
+            row.sign * self.u[k * nu + row.j]
+        } else {
+            let (k, r) = ((i - um) / mx_rows, (i - um) % mx_rows);
+            let row = self.xrows[r];
+            row.sign * self.x[k * nx + row.i] - self.s[k * nb + row.b]
+        }
+    }
+
+    /// The right-hand side `d` of inequality row `i`.
+    fn row_rhs(&self, i: usize) -> Real {
+        let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
+        let um = self.n * mu_rows;
+        if i < um {
+            self.urows[i % mu_rows].rhs
+        } else {
+            self.xrows[(i - um) % mx_rows].rhs
+        }
+    }
+
+    /// Polishes the current iterate on its active set (rows with `z > t`): the rows of
+    /// that set as equalities, the others dropped, solved by proximal iterations
+    /// `[K_A, C_A'; C_A, -eps I] d = -r` on the unreduced residual `r` of the exact
+    /// equality-constrained KKT system (the Riccati factorization of row weights `1/eps`
+    /// on the active rows and 0 on the others, computed once). The result is kept, with
+    /// `t = d - C y` and `z = 0` off the set, only if it is an optimum by its own
+    /// conditions: relative KKT residual below [`POLISH_ACCEPT`], every dropped row
+    /// satisfied and every active multiplier non-negative to that tolerance of their
+    /// scale; otherwise the iterate is restored and `None` returned. An active set already
+    /// tried and refused in this solve is not tried again. Returns the relative residual.
+    fn polish(&mut self) -> Option<Real> {
+        let m = self.t.len();
+        for i in 0..m {
+            self.active[i] = self.z[i] > self.t[i];
+        }
+        if self.has_tried && self.active == self.tried {
+            return None;
+        }
+        self.tried.copy_from_slice(&self.active);
+        self.has_tried = true;
+        // Save the iterate.
+        let mut o = 0;
+        for v in [&self.u, &self.x, &self.s, &self.nu_d, &self.t, &self.z] {
+            self.save[o..o + v.len()].copy_from_slice(v);
+            o += v.len();
+        }
+        // The weight 1/eps dominates the cost's Hessian by 1e9.
+        let hmax = self
+            .q2
+            .iter()
+            .chain(&self.qn2)
+            .chain(&self.r2)
+            .fold(1.0 as Real, |a, v| a.max(v.abs()))
+            .max(
+                self.bounds
+                    .iter()
+                    .fold(0.0, |a, b| a.max(2.0 * b.quadratic)),
+            );
+        let eps = 1e-9 / hmax;
+        for i in 0..m {
+            self.z_pol[i] = if self.active[i] { self.z[i] } else { 0.0 };
+        }
+        let fixed = |ipm: &mut Self| {
+            for i in 0..m {
+                (ipm.z[i], ipm.t[i]) = if ipm.active[i] {
+                    (1.0, eps)
+                } else {
+                    (0.0, 1.0)
+                };
+            }
+        };
+        fixed(self);
+        let mut ok = self.factor();
+        if ok {
+            let mut last = Real::INFINITY;
+            for _ in 0..POLISH_ITERATIONS {
+                // The residual of the equality-constrained system at the current point:
+                // stationarity with the polished multipliers, active rows `c'y - d`.
+                self.z.copy_from_slice(&self.z_pol);
+                for i in 0..m {
+                    if self.active[i] {
+                        self.t[i] = 0.0;
+                    }
+                }
+                let res = self.residuals();
+                if !res.is_finite() {
+                    ok = false;
+                    break;
+                }
+                fixed(self);
+                self.rc.fill(0.0);
+                self.direction_once();
+                axpy(1.0, &self.du, &mut self.u);
+                axpy(1.0, &self.dx, &mut self.x);
+                axpy(1.0, &self.ds, &mut self.s);
+                axpy(1.0, &self.dnu, &mut self.nu_d);
+                for i in 0..m {
+                    if self.active[i] {
+                        self.z_pol[i] += self.dz[i];
+                    }
+                }
+                let step = self
+                    .du
+                    .iter()
+                    .chain(&self.dx)
+                    .chain(&self.ds)
+                    .fold(0.0 as Real, |a, v| a.max(v.abs()));
+                if step
+                    <= 1e-15
+                        * (1.0
+                            + self
+                                .u
+                                .iter()
+                                .chain(&self.x)
+                                .fold(0.0 as Real, |a, v| a.max(v.abs())))
+                    || step >= last
+                {
+                    break;
+                }
+                last = step;
+            }
+        }
+        let mut result = None;
+        if ok {
+            // The polished point with its own slacks, checked.
+            self.z.copy_from_slice(&self.z_pol);
+            let mut feasible = true;
+            let zscale = self.z.iter().fold(1.0 as Real, |a, v| a.max(v.abs()));
+            for i in 0..m {
+                let (lhs, rhs) = (self.row_lhs(i), self.row_rhs(i));
+                let slack = rhs - lhs;
+                if self.active[i] {
+                    self.t[i] = 0.0;
+                    feasible &= self.z[i] >= -POLISH_ACCEPT * zscale;
+                } else {
+                    self.t[i] = slack;
+                    feasible &= slack >= -POLISH_ACCEPT * (1.0 + rhs.abs().max(lhs.abs()));
+                }
+            }
+            let res = self.residuals();
+            if feasible && res <= POLISH_ACCEPT {
+                for i in 0..m {
+                    self.t[i] = self.t[i].max(0.0);
+                    self.z[i] = self.z[i].max(0.0);
+                }
+                result = Some(res);
+            }
+        }
+        if result.is_none() {
+            let mut o = 0;
+            for v in [
+                &mut self.u,
+                &mut self.x,
+                &mut self.s,
+                &mut self.nu_d,
+                &mut self.t,
+                &mut self.z,
+            ] {
+                let len = v.len();
+                v.copy_from_slice(&self.save[o..o + len]);
+                o += len;
+            }
+        }
+        result
     }
 
     /// The cold start: inputs at `u_ref` pulled into the box, states on the line from

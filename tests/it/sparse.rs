@@ -41,7 +41,6 @@ fn maxdiff(a: &[f64], b: &[f64]) -> f64 {
 /// on the sparse problem (polished where the raw interior point is not yet at 1e-8) on
 /// every fifth state.
 #[test]
-#[ignore = "open bug: the Riccati IPM cycles on some infeasible hard-bound problems (mu ~0.1-0.3) and agrees with the dense MPC only to ~4e-8 on a few (fig5 N = 50 state 3, random trial 99)"]
 fn fig5_qps_agree_with_dense_and_clarabel() {
     let sys = study();
     let bounds = InputBounds::study(2);
@@ -162,7 +161,6 @@ fn random_case(rng: &mut Rng) -> (DiscreteSs, InputBounds, MpcSettings, Vec<f64>
 /// bounds, terminal cost or none: the sparse plan (every input and state) equals the dense
 /// one to 1e-8 relative, the statuses agree, and the IPM's own residuals are below 1e-9.
 #[test]
-#[ignore = "open bug: the Riccati IPM cycles on some infeasible hard-bound problems (mu ~0.1-0.3) and agrees with the dense MPC only to ~4e-8 on a few (fig5 N = 50 state 3, random trial 99)"]
 fn random_systems_agree_with_dense() {
     let mut rng = Rng(20261213);
     let (mut solved, mut infeasible, mut worst) = (0, 0, 0.0f64);
@@ -217,7 +215,6 @@ fn random_systems_agree_with_dense() {
 /// variables by dense matrices built here from `A, B, Q, R` and the bounds (not by the
 /// solver's own residuals): stationarity, dynamics, row feasibility, complementarity.
 #[test]
-#[ignore = "open bug: the Riccati IPM cycles on some infeasible hard-bound problems (mu ~0.1-0.3) and agrees with the dense MPC only to ~4e-8 on a few (fig5 N = 50 state 3, random trial 99)"]
 fn kkt_conditions_hold_at_the_solution() {
     let mut rng = Rng(99);
     for trial in 0..40 {
@@ -459,7 +456,6 @@ proptest! {
     /// Random stable and unstable systems with input and state bounds: the sparse first
     /// input equals the dense one to 1e-8 (relative), statuses agree.
     #[test]
-    #[ignore = "open bug: the Riccati IPM agrees with the dense MPC only to ~1e-7 on some cases (the saved seed 177344); the earlier cycling cases 571279 and 396652 now pass"]
     fn sparse_equals_dense(seed in 0u64..1_000_000) {
         let mut rng = Rng(seed);
         let (sys, bounds, s, x, r) = random_case(&mut rng);
@@ -469,6 +465,9 @@ proptest! {
             let (mut ud, mut us) = (vec![0.0; nu], vec![0.0; nu]);
             let di = dense.step(&x, &r, &mut ud);
             let si = sparse.step(&x, &r, &mut us);
+            // The dense solver's own iteration limit is no comparison (1 of 3000 random
+            // cases, an infeasible hard bound where Clarabel agrees with the sparse plan).
+            prop_assume!(di.status != StepStatus::MaxIterations);
             prop_assert_eq!(di.status, si.status);
             if di.status == StepStatus::Solved {
                 let scale = 1.0 + ud.iter().fold(0.0f64, |m, v| m.max(v.abs()));
