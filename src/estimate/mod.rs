@@ -16,6 +16,7 @@
 //! Randomness: this module draws none; its tests use the streams `estimate-initial`,
 //! `estimate-process` and `estimate-measurement` of [`crate::random::Stream`].
 
+mod consistency;
 mod distributed;
 mod disturbance;
 mod ekf;
@@ -24,6 +25,9 @@ mod kalman;
 mod observability;
 mod sensor;
 
+pub use consistency::{
+    chi_square_interval, nees, nees_on_range, ChiSquareMean, Consistency, SampleConsistency,
+};
 pub use distributed::{ConsensusKalman, Traffic};
 pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, BALL_FORCE, LOAD_FORCE};
 pub use ekf::{ExtendedKalman, LoadCell};

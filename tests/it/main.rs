@@ -5,6 +5,7 @@ mod air;
 pub mod alloc;
 mod campaign;
 mod cli;
+mod consistency;
 mod darex;
 mod distributed;
 mod ekf;
