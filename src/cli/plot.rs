@@ -233,12 +233,19 @@ pub fn simulate_figure(dir: &Path) -> Result<Vec<PathBuf>, Failure> {
     let fig = figure(&folder, None).map_err(|e| match e {
         Failure::Input(e) | Failure::Internal(e) => internal(e),
     })?;
-    write_figure(
+    let mut written = write_figure(
         &dir.join("figures").join(&folder.scenario.name),
         &fig,
         &[Format::Png, Format::Svg],
     )
-    .map_err(internal)
+    .map_err(internal)?;
+    // With an estimator: each run's true and estimated states with the 95 % band.
+    let runs = folder.runs.iter().map(|(l, t, _)| (l.as_str(), t));
+    for (stem, fig) in colift::report::estimate_figures(&folder.scenario, runs).map_err(internal)? {
+        let stem = dir.join("figures").join(stem);
+        written.extend(write_figure(&stem, &fig, &[Format::Png, Format::Svg]).map_err(internal)?);
+    }
+    Ok(written)
 }
 
 /// `colift plot`.

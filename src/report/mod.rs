@@ -4,6 +4,8 @@
 
 mod columns;
 #[cfg(feature = "plot")]
+mod estimates;
+#[cfg(feature = "plot")]
 pub mod figure;
 mod metrics;
 pub mod output;
@@ -15,6 +17,8 @@ mod table;
 mod vector;
 
 pub use columns::{CsvColumns, TensionColumns};
+#[cfg(feature = "plot")]
+pub use estimates::{estimate_figure, estimate_figures, has_estimates};
 #[cfg(feature = "plot")]
 pub use figure::{FigureData, FigureRun, FigureSpec, RunTable};
 pub use metrics::{Metrics, MetricsAccumulator, StepTimes, TimingStats, INPUT_BOUND_TOLERANCE};
