@@ -1,10 +1,17 @@
-//! `colift team-bench [--quick] [--out DIR]`: the distributed MPC against the centralized
-//! dense MPC, over team sizes, horizons, schemes and iteration counts.
+//! `colift team-bench [--quick] [--teams ..] [--horizons ..] [--max-central-inputs K]
+//! [--case-seconds S] [--out DIR]`: the distributed MPC against the centralized dense MPC,
+//! over team sizes, horizons, schemes and iteration counts.
 //!
-//! Each case runs a fig5-like team scenario (start 0.5 m above the 2 m reference, ball at
-//! 0.3 m, the ball set to 0.5 m at 4 s, drone 1 set to 1.5 m at 6 s) on the design model
-//! (the exact model's linearization held over 0.2 s), the centralized MPC first, then every
-//! scheme at 1, 3, 10 iterations and to convergence (tolerance 1e-6 N, at most 200 rounds).
+//! Each case runs the built-in `team-N` (`colift::scenario::team`: the load scaled with the
+//! team, the exact plant, the ball set to `L/2` at 2 s, drone 1 dropped 0.5 m at 8 s) over
+//! its first `duration` seconds, the centralized MPC first, then every scheme at 1, 3, 10
+//! iterations and to convergence (tolerance 1e-6 N, at most 200 rounds).
+//!
+//! Limits, so that the full run ends: the dense centralized MPC is skipped when its
+//! condensed QP has more than `--max-central-inputs` variables (`M N`; its prediction matrix
+//! is `(4M + 2) N x M N`), and a scheme's larger iteration counts are skipped for a team and
+//! horizon once one of its runs took longer than `--case-seconds`; the table says which and
+//! why. Without the centralized run the cost ratio is empty.
 //! Per-drone compute time per sample is each agent's own work (its local QP, its products,
 //! its sums; waiting excluded) in the synchronous scheduler; the team's total is their sum.
 //! The closed-loop cost is `sum_k e_k' Q e_k + u_k' R u_k` over the run.
@@ -15,7 +22,7 @@ use colift::control::{Controller, Mpc, Softness, StateBound, StepInfo};
 use colift::model::{Quantity, StateLayout, MAX_DRONES};
 use colift::report::output::{self, OutputDir};
 use colift::report::{write_atomic, Table};
-use colift::scenario::parse;
+use colift::scenario::team::TeamSpec;
 use colift::Real;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -24,9 +31,24 @@ use std::time::Instant;
 /// Arguments of `colift team-bench`.
 #[derive(clap::Args, Debug)]
 pub struct TeamBenchArgs {
-    /// A quick run for tests: 2 and 4 drones, horizon 12, 1 and 3 iterations, 8 s.
+    /// A quick run for tests: 2 and 4 drones, horizon 12, 1 and 3 iterations, 10 s.
     #[arg(long)]
     quick: bool,
+    /// Team sizes (default 2, 4, 8, 16, 32, 64).
+    #[arg(long, value_delimiter = ',')]
+    teams: Option<Vec<usize>>,
+    /// Horizons (default 12, 50).
+    #[arg(long, value_delimiter = ',')]
+    horizons: Option<Vec<usize>>,
+    /// Simulated seconds of each run (default 10: both disturbances).
+    #[arg(long)]
+    duration: Option<Real>,
+    /// Largest dense centralized QP, in condensed inputs `M N`.
+    #[arg(long, default_value_t = 1600)]
+    max_central_inputs: usize,
+    /// Wall-clock seconds after which a scheme's larger iteration counts are skipped.
+    #[arg(long, default_value_t = 120.0)]
+    case_seconds: Real,
     /// Output folder (team-bench.csv, team-bench.json, team-bench.svg).
     #[arg(long, default_value = "out/team-bench")]
     out: PathBuf,
@@ -50,6 +72,37 @@ struct Case {
     cost_vs_central: Real,
     falls: usize,
     ball_on_beam: bool,
+    /// Why a case was skipped (empty when it ran).
+    note: String,
+}
+
+impl Case {
+    fn skipped(
+        drones: usize,
+        horizon: usize,
+        controller: &str,
+        iterations: &str,
+        note: String,
+    ) -> Self {
+        Case {
+            drones,
+            horizon,
+            controller: controller.into(),
+            iterations: iterations.into(),
+            per_drone_median_us: Real::NAN,
+            per_drone_p99_us: Real::NAN,
+            per_drone_max_us: Real::NAN,
+            team_total_median_us: Real::NAN,
+            messages_per_sample: Real::NAN,
+            bytes_per_sample: Real::NAN,
+            mean_rounds: Real::NAN,
+            cost: Real::NAN,
+            cost_vs_central: Real::NAN,
+            falls: 0,
+            ball_on_beam: false,
+            note,
+        }
+    }
 }
 
 /// Records every step's per-drone compute time.
@@ -100,22 +153,9 @@ impl Controller for Timed {
 }
 
 fn team_scenario(m: usize, duration: Real) -> Result<colift::scenario::Scenario, Failure> {
-    let masses = vec!["10.0"; m].join(", ");
-    let mut text = format!(
-        "name = \"team-bench\"\nduration = {duration:?}\nplant = \"exact\"\ndesign = \"exact\"\n\
-         [params]\nm_ball = 0.1\nm_beam = 4.0\nhalf_length = 1.0\ncable = 1.0\ndamping = 0.5\ngravity = 9.81\nm_drones = [{masses}]\n[initial]\nx = 0.3\n"
-    );
-    for i in 1..=m {
-        text += &format!("z{i} = 2.5\n");
-    }
-    text += "[reference]\n";
-    for i in 1..=m {
-        text += &format!("z{i} = 2.0\n");
-    }
-    text += "[[events]]\nt = 4.0\nset = \"x\"\nvalue = 0.5\n\
-             [[events]]\nt = 6.0\nset = \"z1\"\nvalue = 1.5\n\
-             [[runs]]\nlabel = \"lqr\"\ncontroller = { type = \"lqr\", q = 1.0, r = 0.004 }\n";
-    parse("team-bench", &text).map_err(internal)
+    let mut spec = TeamSpec::new(m);
+    spec.duration = duration;
+    spec.scenario().map_err(input)
 }
 
 fn quantile(v: &mut [u64], q: Real) -> Real {
@@ -145,20 +185,37 @@ fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[Real], r: &[Real]) -> 
 /// Runs the bench.
 pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
     output::probe(&args.out)?;
-    let (teams, horizons, counts, duration): (Vec<usize>, Vec<usize>, Vec<Option<u32>>, Real) =
-        if args.quick {
-            (vec![2, 4], vec![12], vec![Some(1), Some(3)], 8.0)
-        } else {
-            (
-                [2, 4, 8, 16, 32, 64]
-                    .into_iter()
-                    .filter(|&n| n <= MAX_DRONES)
-                    .collect(),
-                vec![12, 50],
-                vec![Some(1), Some(3), Some(10), None],
-                10.0,
-            )
-        };
+    let (teams, horizons, counts): (Vec<usize>, Vec<usize>, Vec<Option<u32>>) = if args.quick {
+        (vec![2, 4], vec![12], vec![Some(1), Some(3)])
+    } else {
+        (
+            [2, 4, 8, 16, 32, 64]
+                .into_iter()
+                .filter(|&n| n <= MAX_DRONES)
+                .collect(),
+            vec![12, 50],
+            vec![Some(1), Some(3), Some(10), None],
+        )
+    };
+    let teams = args.teams.clone().unwrap_or(teams);
+    let horizons = args.horizons.clone().unwrap_or(horizons);
+    let duration = args.duration.unwrap_or(10.0);
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(input(anyhow::anyhow!(
+            "--duration {duration}: a number of seconds > 0"
+        )));
+    }
+    if !(args.case_seconds.is_finite() && args.case_seconds > 0.0) {
+        return Err(input(anyhow::anyhow!(
+            "--case-seconds {}: a number of seconds > 0",
+            args.case_seconds
+        )));
+    }
+    if let Some(&h) = horizons.iter().find(|&&h| !(1..=500).contains(&h)) {
+        return Err(input(anyhow::anyhow!(
+            "--horizons {h}: horizons from 1 to 500"
+        )));
+    }
     let mut cases = vec![];
     for &m in &teams {
         let sc = team_scenario(m, duration)?;
@@ -169,54 +226,83 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                 horizon,
                 ..DmpcSettings::study(Scheme::Jacobi, m)
             };
-            let ball = layout.position(Quantity::BallPosition);
-            let mpc = Mpc::builder(&design.discrete, horizon)
-                .weights(
-                    nalgebra::DMatrix::from_diagonal(&base.q.clone().into()),
-                    nalgebra::DMatrix::from_diagonal(&base.r.clone().into()),
-                )
-                .input_bounds(sc.input_bounds.clone())
-                .state_bound(StateBound {
-                    index: ball,
-                    lower: -sc.params.half_length,
-                    upper: sc.params.half_length,
-                    softness: Softness::Soft {
-                        l1: 1e-12,
-                        quadratic: base.ball_quadratic,
-                    },
-                })
-                .build("central")
-                .map_err(internal)?;
-            let mut central = Timed {
-                inner: mpc,
-                ns: vec![],
+            let central_cost = if m * horizon > args.max_central_inputs {
+                cases.push(Case::skipped(
+                    m,
+                    horizon,
+                    "central-dense",
+                    "-",
+                    format!(
+                        "skipped: M N = {} condensed inputs > {} (--max-central-inputs)",
+                        m * horizon,
+                        args.max_central_inputs
+                    ),
+                ));
+                None
+            } else {
+                let ball = layout.position(Quantity::BallPosition);
+                let mpc = Mpc::builder(&design.discrete, horizon)
+                    .weights(
+                        nalgebra::DMatrix::from_diagonal(&base.q.clone().into()),
+                        nalgebra::DMatrix::from_diagonal(&base.r.clone().into()),
+                    )
+                    .input_bounds(sc.input_bounds.clone())
+                    .state_bound(StateBound {
+                        index: ball,
+                        lower: -sc.params.half_length,
+                        upper: sc.params.half_length,
+                        softness: Softness::Soft {
+                            l1: 1e-12,
+                            quadratic: base.ball_quadratic,
+                        },
+                    })
+                    .build("central")
+                    .map_err(internal)?;
+                let mut central = Timed {
+                    inner: mpc,
+                    ns: vec![],
+                };
+                let mut samples = vec![];
+                let run = sc
+                    .run_one(&mut central, &mut |s| samples.push(s.to_sample()))
+                    .map_err(internal)?;
+                let central_cost = closed_loop_cost(&samples, &base.q, &base.r);
+                let med = quantile(&mut central.ns.clone(), 0.5);
+                cases.push(Case {
+                    drones: m,
+                    horizon,
+                    controller: "central-dense".into(),
+                    iterations: "-".into(),
+                    per_drone_median_us: med,
+                    per_drone_p99_us: quantile(&mut central.ns.clone(), 0.99),
+                    per_drone_max_us: quantile(&mut central.ns, 1.0),
+                    team_total_median_us: med,
+                    messages_per_sample: 0.0,
+                    bytes_per_sample: 0.0,
+                    mean_rounds: 0.0,
+                    cost: central_cost,
+                    cost_vs_central: 1.0,
+                    falls: run.crossings.len(),
+                    ball_on_beam: run.crossings.is_empty(),
+                    note: String::new(),
+                });
+                eprintln!("team-bench: {m} drones, N = {horizon}: centralized done");
+                Some(central_cost)
             };
-            let mut samples = vec![];
-            let run = sc
-                .run_one(&mut central, &mut |s| samples.push(s.to_sample()))
-                .map_err(internal)?;
-            let central_cost = closed_loop_cost(&samples, &base.q, &base.r);
-            let med = quantile(&mut central.ns.clone(), 0.5);
-            cases.push(Case {
-                drones: m,
-                horizon,
-                controller: "central-dense".into(),
-                iterations: "-".into(),
-                per_drone_median_us: med,
-                per_drone_p99_us: quantile(&mut central.ns.clone(), 0.99),
-                per_drone_max_us: quantile(&mut central.ns, 1.0),
-                team_total_median_us: med,
-                messages_per_sample: 0.0,
-                bytes_per_sample: 0.0,
-                mean_rounds: 0.0,
-                cost: central_cost,
-                cost_vs_central: 1.0,
-                falls: run.crossings.len(),
-                ball_on_beam: run.crossings.is_empty(),
-            });
-            eprintln!("team-bench: {m} drones, N = {horizon}: centralized done");
             for scheme in [Scheme::Jacobi, Scheme::Admm, Scheme::NonCooperative] {
+                let mut too_slow: Option<String> = None;
                 for &count in &counts {
+                    let label = count.map_or("conv".into(), |c| c.to_string());
+                    if let Some(why) = &too_slow {
+                        cases.push(Case::skipped(
+                            m,
+                            horizon,
+                            scheme.as_str(),
+                            &label,
+                            why.clone(),
+                        ));
+                        continue;
+                    }
                     let settings = DmpcSettings {
                         scheme,
                         iterations: count.unwrap_or(200),
@@ -237,9 +323,17 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                         team_ns: vec![],
                     };
                     let mut samples = vec![];
+                    let wall = Instant::now();
                     let run = sc
                         .run_one(&mut rec, &mut |s| samples.push(s.to_sample()))
                         .map_err(internal)?;
+                    let wall = wall.elapsed().as_secs_f64();
+                    if wall > args.case_seconds {
+                        too_slow = Some(format!(
+                            "skipped: {label} iterations took {wall:.0} s > {} s (--case-seconds)",
+                            args.case_seconds
+                        ));
+                    }
                     let cost = closed_loop_cost(&samples, &base.q, &base.r);
                     let stats = rec.inner.stats();
                     let samples = stats.samples.max(1) as Real;
@@ -247,7 +341,7 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                         drones: m,
                         horizon,
                         controller: scheme.as_str().into(),
-                        iterations: count.map_or("conv".into(), |c| c.to_string()),
+                        iterations: label,
                         per_drone_median_us: quantile(&mut rec.per_drone_ns, 0.5),
                         per_drone_p99_us: quantile(&mut rec.per_drone_ns, 0.99),
                         per_drone_max_us: quantile(&mut rec.per_drone_ns, 1.0),
@@ -256,11 +350,16 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                         bytes_per_sample: stats.traffic.bytes as Real / samples,
                         mean_rounds: stats.iterations as Real / samples,
                         cost,
-                        cost_vs_central: cost / central_cost,
+                        cost_vs_central: central_cost.map_or(Real::NAN, |c| cost / c),
                         falls: run.crossings.len(),
                         ball_on_beam: run.crossings.is_empty(),
+                        note: String::new(),
                     });
                 }
+                eprintln!(
+                    "team-bench: {m} drones, N = {horizon}: {} done",
+                    scheme.as_str()
+                );
             }
         }
     }
@@ -278,34 +377,46 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
         "rounds",
         "cost/central",
         "on beam",
+        "note",
     ]);
     let mut csv = String::from(
         "drones,horizon,controller,iterations,per_drone_median_us,per_drone_p99_us,\
          per_drone_max_us,team_total_median_us,messages_per_sample,bytes_per_sample,\
-         mean_rounds,cost,cost_vs_central,falls,ball_on_beam\n",
+         mean_rounds,cost,cost_vs_central,falls,ball_on_beam,note\n",
     );
+    let num = |v: Real, digits: usize| {
+        if v.is_nan() {
+            "-".to_string()
+        } else {
+            format!("{v:.digits$}")
+        }
+    };
     for c in &cases {
+        let ran = c.note.is_empty();
         table.row([
             c.drones.to_string(),
             c.horizon.to_string(),
             c.controller.clone(),
             c.iterations.clone(),
-            format!("{:.1}", c.per_drone_median_us),
-            format!("{:.1}", c.per_drone_p99_us),
-            format!("{:.1}", c.per_drone_max_us),
-            format!("{:.1}", c.team_total_median_us),
-            format!("{:.0}", c.messages_per_sample),
-            format!("{:.1}", c.bytes_per_sample / 1e3),
-            format!("{:.1}", c.mean_rounds),
-            format!("{:.4}", c.cost_vs_central),
-            if c.ball_on_beam {
+            num(c.per_drone_median_us, 1),
+            num(c.per_drone_p99_us, 1),
+            num(c.per_drone_max_us, 1),
+            num(c.team_total_median_us, 1),
+            num(c.messages_per_sample, 0),
+            num(c.bytes_per_sample / 1e3, 1),
+            num(c.mean_rounds, 1),
+            num(c.cost_vs_central, 4),
+            if !ran {
+                "-".into()
+            } else if c.ball_on_beam {
                 "yes".into()
             } else {
                 format!("no ({})", c.falls)
             },
+            c.note.clone(),
         ]);
         csv += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
             c.drones,
             c.horizon,
             c.controller,
@@ -320,7 +431,8 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
             c.cost,
             c.cost_vs_central,
             c.falls,
-            c.ball_on_beam
+            ran && c.ball_on_beam,
+            c.note
         );
     }
     print!("{table}");
@@ -353,7 +465,12 @@ fn svg(cases: &[Case]) -> String {
     .map(|(name, it, colour)| {
         let pts = cases
             .iter()
-            .filter(|c| c.controller == name && c.iterations == it && c.horizon == horizon)
+            .filter(|c| {
+                c.controller == name
+                    && c.iterations == it
+                    && c.horizon == horizon
+                    && c.note.is_empty()
+            })
             .map(|c| (c.drones as Real, c.per_drone_median_us.max(1e-3)))
             .collect();
         (name, colour, pts)

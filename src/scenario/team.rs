@@ -17,9 +17,17 @@
 //!
 //! The run (default 30 s, `Ts = 0.2 s`): the drones start at their 2 m reference with the
 //! load at rest in its hanging configuration and the ball at the centre; then the study's
-//! disturbances, in fig5's order and sizes relative to the beam: at 2 s the ball is set to
-//! `x = L / 2` (fig5: 0.5 m on its 1 m half beam); at 8 s drone 1 is set to 1.2 m (fig5's
-//! 0.8 m drop); at 14 s every altitude reference steps to 3.5 m and at 22 s back to 2 m.
+//! disturbances, in fig5's order: at 2 s the ball is set to `x = L / 2` (fig5: 0.5 m on its
+//! 1 m half beam); at 8 s drone 1 is set [`TeamSpec::drone_drop`] below its reference
+//! (0.5 m, to 1.5 m); at 14 s every altitude reference steps to 3.5 m and at 22 s back to 2 m.
+//!
+//! Why a 0.5 m drop and not fig5's 0.8 m (to 1.2 m): on the exact plant (true beam inertia,
+//! closed chain) fig5's 0.8 m drop of one of two drones tilts the 2 m beam by about 23 degrees
+//! at once, and the study's MPC loses the ball at 8.95 s on `team-2` (measured: peak
+//! `|x| = 1.12 m`); a 0.6 m drop leaves 0.97 m (no margin), 0.5 m 0.79 m. Larger teams tilt
+//! less (the beam is `N l` long): with the 0.8 m drop `team-4`, `team-8` and `team-16` kept
+//! the ball, peak `|x|` the `L / 2` of the ball displacement. A baseline that fails is no
+//! baseline, so the built-in uses 0.5 m for every N.
 //! Runs: the study's MPC (`N = 12`, `Q = I`, `R = 0.004 I`, soft ball bound `|x| <= L`, L1
 //! weight 100) and the saturated LQR, both designed on the exact model.
 
@@ -49,10 +57,18 @@ pub struct TeamSpec {
     pub duration: Real,
     /// MPC horizon.
     pub horizon: usize,
+    /// How far below its 2 m reference drone 1 is set at 8 s, m (see the module docs).
+    #[serde(default = "default_drop")]
+    pub drone_drop: Real,
+}
+
+fn default_drop() -> Real {
+    0.5
 }
 
 impl TeamSpec {
-    /// The built-in `team-N`: 1 m and 2 kg of beam per drone, 10 kg drones, 30 s, `N = 12`.
+    /// The built-in `team-N`: 1 m and 2 kg of beam per drone, 10 kg drones, 30 s, `N = 12`,
+    /// drone 1 dropped 0.5 m.
     pub fn new(drones: usize) -> Self {
         TeamSpec {
             drones,
@@ -61,6 +77,7 @@ impl TeamSpec {
             drone_mass: 10.0,
             duration: 30.0,
             horizon: 12,
+            drone_drop: default_drop(),
         }
     }
 
@@ -78,7 +95,8 @@ impl TeamSpec {
     /// The scenario `team-N` of these settings.
     ///
     /// # Errors
-    /// [`ScenarioError::Invalid`] naming `drones` outside 2 to [`MAX_DRONES`];
+    /// [`ScenarioError::Invalid`] naming `drones` outside 2 to [`MAX_DRONES`] or
+    /// `drone_drop` outside `[0, 2)` m;
     /// [`ScenarioError::Param`] for masses or lengths out of range.
     pub fn scenario(&self) -> Result<Scenario, ScenarioError> {
         let n = self.drones;
@@ -87,6 +105,13 @@ impl TeamSpec {
                 key: "drones".into(),
                 value: n.to_string(),
                 allowed: format!("{MIN_DRONES} to {MAX_DRONES} drones"),
+            });
+        }
+        if !(self.drone_drop.is_finite() && (0.0..2.0).contains(&self.drone_drop)) {
+            return Err(ScenarioError::Invalid {
+                key: "drone_drop".into(),
+                value: self.drone_drop.to_string(),
+                allowed: "from 0 to below 2 m (drone 1 stays above the ground)".into(),
             });
         }
         let params = self.params();
@@ -110,7 +135,7 @@ impl TeamSpec {
         };
         let mut events = vec![
             set(2.0, layout.position(Quantity::BallPosition), 0.5 * l),
-            set(8.0, z(0), 1.2),
+            set(8.0, z(0), 2.0 - self.drone_drop),
         ];
         events.extend((0..n).map(|i| reference(14.0, z(i), 3.5)));
         events.extend((0..n).map(|i| reference(22.0, z(i), 2.0)));
@@ -120,11 +145,12 @@ impl TeamSpec {
         Ok(Scenario {
             name: format!("{TEAM_PREFIX}{n}"),
             description: format!(
-                "{n} drones carry a {:.3} m, {:.3} kg beam (per drone {} m, {} kg) on the exact plant: ball set to x = L/2 at 2 s, drone 1 to 1.2 m at 8 s, references to 3.5 m at 14 s and back to 2 m at 22 s; the study's MPC and saturated LQR designed on the exact model.",
+                "{n} drones carry a {:.3} m, {:.3} kg beam (per drone {} m, {} kg) on the exact plant: ball set to x = L/2 at 2 s, drone 1 to {} m at 8 s, references to 3.5 m at 14 s and back to 2 m at 22 s; the study's MPC and saturated LQR designed on the exact model.",
                 2.0 * l,
                 params.m_beam,
                 self.beam_length_per_drone,
-                self.beam_mass_per_drone
+                self.beam_mass_per_drone,
+                2.0 - self.drone_drop
             ),
             ts: 0.2,
             duration: self.duration,

@@ -73,72 +73,105 @@ fn settings(scheme: Scheme, m: usize, iterations: u32) -> DmpcSettings {
     }
 }
 
+/// The worst first-input distance to the centralized MPC over `states` seeded random
+/// states, and the most rounds taken.
+fn first_input_error(m: usize, s: &DmpcSettings, states: u64) -> (f64, u32) {
+    let sys = team_sys(m);
+    let mut central = centralized(&sys, s);
+    let mut dmpc = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s.clone()).unwrap();
+    let (mut worst, mut rounds): (f64, u32) = (0.0, 0);
+    for sample in 0..states {
+        let (x, r) = random_state(m, sample);
+        let (mut uc, mut ud) = (vec![0.0; m], vec![0.0; m]);
+        central.reset();
+        central.step(&x, &r, &mut uc);
+        dmpc.reset();
+        let info = dmpc.step(&x, &r, &mut ud);
+        for a in dmpc.agents() {
+            assert!(a.plan().iter().all(|v| (-35.0..=30.0).contains(v)));
+        }
+        let err = uc
+            .iter()
+            .zip(&ud)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        worst = worst.max(err);
+        rounds = rounds.max(info.iterations);
+    }
+    (worst, rounds)
+}
+
 #[test]
 fn jacobi_and_admm_first_inputs_converge_to_the_centralized_mpc() {
-    // Jacobi with the step 1/M converges slowly on three or more drones (measured: 1.5e-2 N
-    // off after 20000 rounds at M = 3), so it is held to 1e-6 on two drones; ADMM on two and
-    // three (at M = 4 one of six states was still 4.7e-2 N off after 20000 rounds).
-    for (m, schemes) in [
-        (2, &[Scheme::Jacobi, Scheme::Admm][..]),
-        (3, &[Scheme::Admm][..]),
-    ] {
-        let sys = team_sys(m);
-        for &scheme in schemes {
-            let s = settings(scheme, m, 20_000);
-            let mut central = centralized(&sys, &s);
-            let mut dmpc = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
-            let mut worst: f64 = 0.0;
-            for sample in 0..6 {
-                let (x, r) = random_state(m, sample);
-                let (mut uc, mut ud) = (vec![0.0; m], vec![0.0; m]);
-                central.reset();
-                central.step(&x, &r, &mut uc);
-                dmpc.reset();
-                let info = dmpc.step(&x, &r, &mut ud);
-                let err = uc
-                    .iter()
-                    .zip(&ud)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max);
-                assert!(
-                    err < 1e-6,
-                    "{} M = {m} state {sample}: |U_0 - U_0*| = {err:e} after {} rounds ({uc:?} vs {ud:?})",
-                    scheme.as_str(),
-                    info.iterations
-                );
-                worst = worst.max(err);
-            }
+    // Rounds allowed (the team stops earlier when converged, tolerance 1e-12), and the error
+    // after a tenth of them: it must have shrunk (convergence as iterations grow).
+    for (m, states, jacobi, admm) in ROUNDS {
+        for (scheme, limit) in [(Scheme::Jacobi, jacobi), (Scheme::Admm, admm)] {
+            let (coarse, _) = first_input_error(m, &settings(scheme, m, limit / 10), states);
+            let (err, rounds) = first_input_error(m, &settings(scheme, m, limit), states);
             eprintln!(
-                "{} M = {m}: worst |U_0 - U_0*| = {worst:e}",
+                "{} M = {m}: worst |U_0 - U_0*| = {coarse:.1e} after {} rounds, {err:.1e} after at most {rounds}",
+                scheme.as_str(),
+                limit / 10
+            );
+            assert!(
+                err < 1e-6,
+                "{} M = {m}: |U_0 - U_0*| = {err:e} after {rounds} rounds",
+                scheme.as_str()
+            );
+            assert!(
+                err <= coarse,
+                "{} M = {m}: {coarse:e} -> {err:e}",
                 scheme.as_str()
             );
         }
     }
 }
 
+/// Team size, random states, Jacobi's and ADMM's round limits.
+const ROUNDS: [(usize, u64, u32, u32); 4] = [
+    (2, 6, 2000, 2000),
+    (3, 6, 4000, 4000),
+    (4, 4, 6000, 6000),
+    (8, 3, 10000, 10000),
+];
+
 #[test]
-fn every_jacobi_iterate_is_within_the_input_bounds_and_the_cost_never_rises() {
-    for m in [2, 4] {
+fn every_iterate_is_within_the_input_bounds_and_the_jacobi_cost_never_rises() {
+    for m in [2, 4, 8] {
         let sys = team_sys(m);
-        for sample in 0..4 {
+        for sample in 0..3 {
             let (x, r) = random_state(m, 100 + sample);
             let mut last = f64::INFINITY;
-            for p in 1..=40 {
-                let s = settings(Scheme::Jacobi, m, p);
-                let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
-                let mut u = vec![0.0; m];
-                d.step(&x, &r, &mut u);
-                for a in d.agents() {
-                    for &v in a.plan() {
-                        assert!((-35.0..=30.0).contains(&v), "iterate {p}: {v}");
+            for p in 1..=30 {
+                for scheme in [Scheme::Jacobi, Scheme::Admm] {
+                    let s = settings(scheme, m, p);
+                    let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+                    let mut u = vec![0.0; m];
+                    d.step(&x, &r, &mut u);
+                    for a in d.agents() {
+                        for &v in a.plan() {
+                            assert!(
+                                (-35.0..=30.0).contains(&v),
+                                "{} iterate {p}: {v}",
+                                scheme.as_str()
+                            );
+                        }
+                    }
+                    if scheme == Scheme::Jacobi {
+                        let j = d.team_cost();
+                        assert!(
+                            j <= last * (1.0 + 1e-12) + 1e-12,
+                            "M = {m}, state {sample}: cost rose at iterate {p}: {last} -> {j}"
+                        );
+                        // The line search's step is in [0, 1].
+                        assert!(d
+                            .agents()
+                            .iter()
+                            .all(|a| (0.0..=1.0).contains(&a.last_step())));
+                        last = j;
                     }
                 }
-                let j = d.team_cost();
-                assert!(
-                    j <= last * (1.0 + 1e-12) + 1e-12,
-                    "M = {m}, state {sample}: cost rose at iterate {p}: {last} -> {j}"
-                );
-                last = j;
             }
         }
     }
@@ -199,7 +232,8 @@ fn messages_are_counted_per_exchange() {
     assert_eq!(d.stats().traffic.messages, 4 * 2 * 4);
     assert_eq!(d.messages_last_sample(), 32);
     let n = StateLayout::new(m).n_states() as u64;
-    assert_eq!(d.stats().traffic.bytes, 32 * (8 * n * 12 + 16));
+    // The line search's two scalars ride with the trajectory.
+    assert_eq!(d.stats().traffic.bytes, 32 * (8 * (n * 12 + 2) + 16));
     assert_eq!(d.stats().traffic.dropped, 0);
     assert_eq!(d.stats().outcome(), None);
 }
@@ -228,37 +262,51 @@ fn team_scenario(m: usize) -> colift::scenario::Scenario {
     parse("team.toml", &text).unwrap()
 }
 
+/// The built-in `team-N` on the exact plant with the DMPC (10 rounds per sample): the same
+/// run without losses and with a fifth of the messages lost.
 #[test]
-fn with_a_fifth_of_the_messages_lost_the_run_completes_and_reports_the_losses() {
+fn with_a_fifth_of_the_messages_lost_the_team_keeps_the_ball_on_the_beam() {
     for m in [2, 4] {
-        let sc = team_scenario(m);
+        let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
         let design = sc.design(sc.ts).unwrap();
         for scheme in [Scheme::Jacobi, Scheme::Admm] {
-            let mut s = DmpcSettings::study(scheme, m);
-            s.network.drop = 0.2;
-            s.network.seed = 11;
-            let mut d = Dmpc::new(
-                "dmpc",
-                &design.discrete,
-                &sc.input_bounds,
-                sc.params.half_length,
-                s,
-            )
-            .unwrap();
-            let run = sc.run_one(&mut d, &mut |_| {}).unwrap();
-            let stats = d.stats();
-            assert!(run.stopped.is_none(), "{:?}", run.stopped);
-            // Measured, not yet explained: every scheme drops the ball once at 20.7 s (2 drones)
-            // or 21.0 s (4), just after drone 1 is set to 1.2 m; printed, not asserted.
-            eprintln!(
-                "{} M = {m}, 20 % lost: falls {:?}; {:?}",
-                scheme.as_str(),
-                run.crossings,
-                stats.outcome()
+            let mut falls = vec![];
+            for drop in [0.0, 0.2] {
+                let mut s = DmpcSettings::study(scheme, m);
+                s.network.drop = drop;
+                s.network.seed = 11;
+                let mut d = Dmpc::new(
+                    "dmpc",
+                    &design.discrete,
+                    &sc.input_bounds,
+                    sc.params.half_length,
+                    s,
+                )
+                .unwrap();
+                let run = sc.run_one(&mut d, &mut |_| {}).unwrap();
+                let stats = d.stats();
+                assert!(run.stopped.is_none(), "{:?}", run.stopped);
+                eprintln!(
+                    "team-{m} {} drop {drop}: falls {:?}, peak |x| {:.3} m of {}; {:?}",
+                    scheme.as_str(),
+                    run.crossings,
+                    run.peak_ball.value,
+                    sc.params.half_length,
+                    stats.outcome()
+                );
+                if drop > 0.0 {
+                    let lost = stats.traffic.dropped as f64 / stats.traffic.messages as f64;
+                    assert!((0.17..0.23).contains(&lost), "lost {lost}");
+                    assert!(stats.outcome().unwrap().contains("last plan received"));
+                }
+                falls.push(run.crossings.len());
+            }
+            assert_eq!(
+                falls,
+                vec![0, 0],
+                "team-{m} {}: falls without / with 20 % lost",
+                scheme.as_str()
             );
-            let lost = stats.traffic.dropped as f64 / stats.traffic.messages as f64;
-            assert!((0.17..0.23).contains(&lost), "lost {lost}");
-            assert!(stats.outcome().unwrap().contains("last plan received"));
         }
     }
 }
@@ -332,5 +380,69 @@ fn bad_settings_name_the_key() {
         f(&mut s);
         let e = Dmpc::new("d", &sys, &InputBounds::study(2), 1.0, s).unwrap_err();
         assert!(e.to_string().starts_with(&format!("`{key}`")), "{e}");
+    }
+}
+
+/// Exploration (printed, not asserted): the worst first-input error against the centralized
+/// MPC after a number of rounds, per scheme and setting. `DMPC_PROBE_M=3,8` picks the teams.
+#[test]
+#[ignore = "exploration: prints convergence figures"]
+fn probe_convergence() {
+    let teams: Vec<usize> = std::env::var("DMPC_PROBE_M")
+        .unwrap_or("2,3,4,8".into())
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let rounds: Vec<u32> = std::env::var("DMPC_PROBE_ROUNDS")
+        .unwrap_or("200,2000".into())
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for m in teams {
+        let sys = team_sys(m);
+        let mut configs: Vec<(String, DmpcSettings)> = vec![];
+        for rb in [1000.0, 100.0] {
+            let mut s = settings(Scheme::Jacobi, m, 1);
+            s.ball_quadratic = rb;
+            configs.push((format!("jacobi-ls rb={rb}"), s.clone()));
+            s.jacobi_weight = Some(1.0 / m as f64);
+            configs.push((format!("jacobi-1/M rb={rb}"), s));
+        }
+        for rho in [0.1, 1.0, 10.0, 100.0] {
+            for relax in [1.0, 1.6] {
+                let mut s = settings(Scheme::Admm, m, 1);
+                s.rho = rho;
+                s.relaxation = relax;
+                configs.push((format!("admm rho={rho} relax={relax}"), s));
+            }
+        }
+        for (name, base) in configs {
+            let mut line = format!("M = {m} {name}:");
+            for &p in &rounds {
+                let s = DmpcSettings {
+                    iterations: p,
+                    ..base.clone()
+                };
+                let mut central = centralized(&sys, &s);
+                let mut dmpc = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+                let mut worst: f64 = 0.0;
+                for sample in 0..3 {
+                    let (x, r) = random_state(m, sample);
+                    let (mut uc, mut ud) = (vec![0.0; m], vec![0.0; m]);
+                    central.reset();
+                    central.step(&x, &r, &mut uc);
+                    dmpc.reset();
+                    dmpc.step(&x, &r, &mut ud);
+                    let err = uc
+                        .iter()
+                        .zip(&ud)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    worst = worst.max(err);
+                }
+                line += &format!(" {p}: {worst:.2e}");
+            }
+            eprintln!("{line}");
+        }
     }
 }

@@ -38,7 +38,18 @@ pub struct Agent {
     l1: Real,
     quadratic: Real,
     rho: Real,
+    relax: Real,
+    /// Its input weight `r_i`.
+    r: Real,
     step_weight: Real,
+    /// Jacobi with the exact line search: the message carries two scalars more.
+    line_search: bool,
+    /// Line search: the plan, the contribution and `E` before the candidate step, and the
+    /// candidate's largest change.
+    u_old: Vec<Real>,
+    prev: Vec<Real>,
+    dmax: Real,
+    last_step: Real,
     /// `Gamma_i' W Gamma_i` (`W`: `w`, or the identity for ADMM).
     gram: DMatrix<Real>,
     gb: DMatrix<Real>,
@@ -139,7 +150,8 @@ impl Agent {
         for (s, &c) in own.iter().chain(load.iter()).enumerate() {
             k_own[s] = k[(index, c)];
         }
-        let len = n * nh;
+        let line_search = Self::extra_entries(settings) > 0;
+        let len = n * nh + Self::extra_entries(settings);
         Ok(Agent {
             index,
             scheme: settings.scheme,
@@ -155,26 +167,53 @@ impl Agent {
             l1,
             quadratic,
             rho: settings.rho,
+            relax: settings.relaxation,
+            r,
+            line_search,
+            u_old: vec![0.0; nh],
+            prev: vec![0.0; len],
+            dmax: 0.0,
+            last_step: 0.0,
             step_weight: settings.jacobi_weight.unwrap_or(1.0 / m as Real),
             gram,
             gb,
             qp,
             k_own,
             u: vec![0.0; nh],
-            base: vec![0.0; len],
+            base: vec![0.0; n * nh],
             e: vec![0.0; len],
             total: vec![0.0; len],
-            tmp: vec![0.0; len],
+            tmp: vec![0.0; n * nh],
             g: vec![0.0; nh],
             f: vec![0.0; nh],
             lo: vec![0.0; 2 * nh],
             hi: vec![0.0; 2 * nh],
-            zbar: vec![0.0; len],
-            dual: vec![0.0; len],
+            zbar: vec![0.0; n * nh],
+            dual: vec![0.0; n * nh],
             ref_ball: 0.0,
             cold: true,
             last_status: QpStatus::Solved,
         })
+    }
+
+    /// Numbers a message carries beyond the `n N` of the predicted trajectory: 2 for Jacobi
+    /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), else 0.
+    pub fn extra_entries(settings: &DmpcSettings) -> usize {
+        if settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none() {
+            2
+        } else {
+            0
+        }
+    }
+
+    /// Number of states `n` of the team.
+    pub fn n_states(&self) -> usize {
+        self.pred.n
+    }
+
+    /// The step of its last Jacobi line search (`a` in `[0, 1]`).
+    pub fn last_step(&self) -> Real {
+        self.last_step
     }
 
     /// State indices of drone `i`'s own components: `z_i'`, `phi_i'`, `z_i`, `phi_i`.
@@ -246,7 +285,9 @@ impl Agent {
 
     /// `e_i = base + Gamma_i U_i`.
     fn refresh(&mut self) {
-        self.pred.apply(self.index, &self.u, &mut self.e);
+        let len = self.base.len();
+        self.pred.apply(self.index, &self.u, &mut self.e[..len]);
+        self.e[len..].fill(0.0);
         for (e, b) in self.e.iter_mut().zip(&self.base) {
             *e += b;
         }
@@ -371,6 +412,27 @@ impl Agent {
             return 0.0;
         }
         let z = sol.z();
+        if self.line_search {
+            // The candidate U_i*: its contribution goes out with r_i U_i' d_i and
+            // r_i d_i' d_i; the step is taken after the exchange (after_exchange).
+            self.u_old.copy_from_slice(&self.u);
+            self.prev.copy_from_slice(&self.total);
+            let (mut s1, mut s2, mut dmax): (Real, Real, Real) = (0.0, 0.0, 0.0);
+            for (u, &zj) in self.u.iter_mut().zip(z) {
+                let new = zj.clamp(self.lower, self.upper);
+                let d = new - *u;
+                s1 += self.r * *u * d;
+                s2 += self.r * d * d;
+                dmax = dmax.max(d.abs());
+                *u = new;
+            }
+            self.refresh();
+            let len = self.base.len();
+            self.e[len] = s1;
+            self.e[len + 1] = s2;
+            self.dmax = dmax;
+            return 0.0;
+        }
         let a = match self.scheme {
             Scheme::Jacobi => self.step_weight,
             _ => 1.0,
@@ -387,16 +449,38 @@ impl Agent {
 
     /// After an exchange, ADMM's consensus and dual updates from the new `E`; returns the
     /// primal residual `max |E - W|` (0 for the other schemes).
+    ///
+    /// Jacobi with the line search: the exchange brought the candidates' sum `E*` and the
+    /// two scalars; the step `a` minimizes the team cost on `E + a (E* - E)` over `[0, 1]`,
+    /// then `U_i <- U_i + a (U_i* - U_i)`, `E <- E + a (E* - E)`; returns `max |U_i* - U_i|`
+    /// (the distance to its block optimum, zero exactly at the team optimum).
     pub fn after_exchange(&mut self) -> Real {
+        if self.line_search {
+            let a = self.line_search_step();
+            self.last_step = a;
+            let len = self.base.len();
+            for (t, &p) in self.total[..len].iter_mut().zip(&self.prev) {
+                *t = p + a * (*t - p);
+            }
+            self.total[len..].fill(0.0);
+            for (u, &uo) in self.u.iter_mut().zip(&self.u_old) {
+                *u = (uo + a * (*u - uo)).clamp(self.lower, self.upper);
+            }
+            self.refresh();
+            return self.dmax;
+        }
         if self.scheme != Scheme::Admm {
             return 0.0;
         }
         let (n, m) = (self.pred.n, self.pred.m as Real);
         let sigma = self.rho / m;
+        let relax = self.relax;
         let mut residual: Real = 0.0;
         for c in 0..self.total.len() {
             let comp = c % n;
-            let a = self.dual[c] + self.total[c];
+            // Over-relaxed: E^ = alpha E + (1 - alpha) W (Boyd et al. 2011, 3.4.3).
+            let e_hat = relax * self.total[c] + (1.0 - relax) * self.zbar[c];
+            let a = self.dual[c] + e_hat;
             let q = self.q[comp];
             let w = if comp == self.ball {
                 self.ball_prox(a, q, sigma)
@@ -404,10 +488,72 @@ impl Agent {
                 sigma * a / (2.0 * q + sigma)
             };
             self.zbar[c] = w;
-            self.dual[c] += self.total[c] - w;
+            self.dual[c] += e_hat - w;
             residual = residual.max((self.total[c] - w).abs());
         }
         residual
+    }
+
+    /// The exact line search: `argmin_{a in [0, 1]} phi(a)`, `phi(a) = J(U + a d)`, a convex
+    /// piecewise quadratic (`sum q (E + a dE)^2 + sum r |U + a d|^2 + ball penalty`), by
+    /// Newton steps on `phi'` safeguarded by bisection (at most 100 steps).
+    fn line_search_step(&self) -> Real {
+        let (n, nh) = (self.pred.n, self.pred.horizon);
+        let len = n * nh;
+        let (s1, s2) = (self.total[len], self.total[len + 1]);
+        let (mut a2, mut a1) = (s2, s1);
+        for c in 0..len {
+            let de = self.total[c] - self.prev[c];
+            let q = self.w[c % n];
+            a2 += q * de * de;
+            a1 += q * self.prev[c] * de;
+        }
+        let (l, rb, l1) = (self.half_length, self.quadratic, self.l1);
+        // phi'(t) / 2 and phi''(t) / 2.
+        let dphi = |t: Real| {
+            let (mut g, mut h) = (a1 + a2 * t, a2);
+            for k in 0..nh {
+                let i = k * n + self.ball;
+                let dx = self.total[i] - self.prev[i];
+                let y = self.prev[i] + self.ref_ball + t * dx;
+                let s = y.abs() - l;
+                if s > 0.0 {
+                    g += (0.5 * l1 + rb * s) * y.signum() * dx;
+                    h += rb * dx * dx;
+                }
+            }
+            (g, h)
+        };
+        if !(a2 > 0.0 && a2.is_finite()) || dphi(0.0).0 >= 0.0 {
+            return 0.0;
+        }
+        if dphi(1.0).0 <= 0.0 {
+            return 1.0;
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        let mut t = (-a1 / a2).clamp(0.0, 1.0);
+        for _ in 0..100 {
+            let (g, h) = dphi(t);
+            if g == 0.0 {
+                return t;
+            }
+            if g < 0.0 {
+                lo = t;
+            } else {
+                hi = t;
+            }
+            let next = t - g / h;
+            let next = if next > lo && next < hi {
+                next
+            } else {
+                0.5 * (lo + hi)
+            };
+            if (next - t).abs() <= 1e-15 || hi - lo <= 1e-15 {
+                return next;
+            }
+            t = next;
+        }
+        t
     }
 
     /// `argmin_w q w^2 + l1 s + rho_b s^2 + sigma/2 (w - a)^2`, `s = max(0, |w + ref| - L)`.

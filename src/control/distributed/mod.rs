@@ -17,18 +17,28 @@
 //!
 //! * [`Scheme::Jacobi`] (cooperative): each drone minimizes `J` over `U_i` with the others'
 //!   plans fixed (its local QP: `U_i` with hard bounds and the team's soft ball rows), then
-//!   `U_i <- U_i + a (U_i* - U_i)` with `a = 1/M`: the new plan is the convex combination
-//!   `sum_i a (U_i*, U_-i)` of points no worse than `U`, so every iterate satisfies the input
-//!   bounds and `J` does not increase; with `J` strictly convex and continuously
-//!   differentiable (`w -> 0`) and bounds per drone, the iterates converge to the centralized
-//!   optimum (Stewart, Venkat, Rawlings, Wright, Pannocchia 2010).
+//!   `U_i <- U_i + a (U_i* - U_i)` with one `a` in `[0, 1]` for the team. By default `a` is
+//!   the exact line search on `J` along the combined direction `d = U* - U`: the exchange
+//!   carries every drone's candidate contribution `e_i(U_i*)` and two scalars
+//!   (`r_i U_i' d_i`, `r_i d_i' d_i`), so each drone knows `E`, `E* - E` and the input
+//!   terms and minimizes the convex piecewise quadratic `phi(a) = J(U + a d)` itself (Newton
+//!   on `phi'`, bisection-safeguarded); with `jacobi_weight` a fixed `a` (`1/M`: the convex
+//!   combination `sum_i a (U_i*, U_-i)` of points no worse than `U`). Either way every
+//!   iterate is a convex combination of feasible plans, so it satisfies the input bounds,
+//!   and `J` does not increase (the line search decreases it at least as much as `1/M`);
+//!   with `J` strictly convex and continuously differentiable (`w -> 0`) and bounds per
+//!   drone, the iterates converge to the centralized optimum (Stewart, Venkat, Rawlings,
+//!   Wright, Pannocchia 2010). The stopping test is `max_i |U_i* - U_i|` (zero exactly at
+//!   the optimum), not the step taken.
 //! * [`Scheme::Admm`]: the sharing form `min sum_i f_i(U_i) + g(sum_i e_i)`,
 //!   `f_i = U_i' R_i U_i` on the box, `g(E) = E' Qbar E + ball penalty`; each drone keeps a
 //!   copy of the consensus trajectory `W` (`= M zbar`) and of the scaled dual `D`:
 //!   `U_i <- argmin f_i + rho/2 |Gamma_i (U_i - U_i^k) + (E - W + D)/M|^2` (a box QP),
 //!   exchange, then per stage component the prox `W <- argmin g(W) + rho/(2M) |W - D - E|^2`
 //!   (closed form, piecewise quadratic on the ball rows), `D <- D + E - W` (Boyd et al.,
-//!   Distributed optimization and statistical learning via ADMM, 2011, section 7.3).
+//!   Distributed optimization and statistical learning via ADMM, 2011, section 7.3); with
+//!   over-relaxation `alpha` (`relaxation`) `E` in the last two is `alpha E + (1 - alpha) W`
+//!   (their section 3.4.3).
 //! * [`Scheme::NonCooperative`]: each drone minimizes its own cost (`Qbar` restricted to
 //!   its own and the load's states, its input, the ball penalty) against the others' plans,
 //!   full step: a Nash iteration, the baseline that shows what cooperation buys.
@@ -120,8 +130,13 @@ pub struct DmpcSettings {
     pub ball_quadratic: Real,
     /// ADMM penalty `rho` (> 0).
     pub rho: Real,
-    /// Jacobi step weight `a` (`None`: `1/M`; in (0, 1], above `1/M` the cost may rise).
+    /// Jacobi step weight `a` (in (0, 1], above `1/M` the cost may rise; `None`, the
+    /// default: the exact line search on the team cost along the combined direction,
+    /// `a` in `[0, 1]`).
     pub jacobi_weight: Option<Real>,
+    /// ADMM over-relaxation `alpha` in `[1, 2)` (1: plain ADMM).
+    #[serde(default = "default_relaxation")]
+    pub relaxation: Real,
     /// The network.
     pub network: NetworkSettings,
     /// How the agents run.
@@ -144,6 +159,7 @@ impl DmpcSettings {
             ball_quadratic: 1000.0,
             rho: 1.0,
             jacobi_weight: None,
+            relaxation: default_relaxation(),
             network: NetworkSettings::default(),
             mode: Mode::Synchronous,
         }
@@ -199,6 +215,9 @@ impl DmpcSettings {
                 return bad("jacobi_weight", a.to_string(), "in (0, 1]");
             }
         }
+        if !(self.relaxation.is_finite() && (1.0..2.0).contains(&self.relaxation)) {
+            return bad("relaxation", self.relaxation.to_string(), "in [1, 2)");
+        }
         if self.network.latency > MAX_LATENCY {
             return bad(
                 "network.latency",
@@ -215,6 +234,10 @@ impl DmpcSettings {
         }
         Ok(())
     }
+}
+
+fn default_relaxation() -> Real {
+    1.0
 }
 
 /// A distributed MPC that cannot be built.
@@ -414,7 +437,7 @@ impl Dmpc {
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let len = n * settings.horizon;
+        let len = n * settings.horizon + Agent::extra_entries(&settings);
         let net = settings.network;
         let ends = (0..m)
             .map(|i| Endpoint {
@@ -482,10 +505,7 @@ impl Dmpc {
     /// The team cost `J(U)` of the current plans (with the ball penalty), from drone 1's copy
     /// of `E`.
     pub fn team_cost(&self) -> Real {
-        let (n, nh) = (
-            self.agents[0].total().len() / self.settings.horizon,
-            self.settings.horizon,
-        );
+        let (n, nh) = (self.agents[0].n_states(), self.settings.horizon);
         let e = self.agents[0].total();
         let mut j = 0.0;
         for k in 0..nh {
@@ -766,7 +786,7 @@ impl Controller for Dmpc {
         self.sample += 1;
         self.warm = true;
         let e = self.agents[0].total();
-        let n = e.len() / self.settings.horizon;
+        let n = self.agents[0].n_states();
         let violation = (0..self.settings.horizon)
             .map(|k| (e[k * n + self.ball] + x_ref[self.ball]).abs() - self.half_length)
             .fold(0.0, Real::max);

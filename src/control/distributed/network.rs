@@ -172,7 +172,8 @@ pub fn stream_name(from: usize, to: usize) -> String {
     format!("dmpc-link-{}-{}", from + 1, to + 1)
 }
 
-/// `out` = `v` moved `age` stages earlier, the last stage repeated.
+/// `out` = `v` moved `age` stages earlier, the last stage repeated; numbers after the last
+/// whole stage (a message's scalars) are copied as they are.
 pub fn shift_stages(v: &[Real], age: usize, stage: usize, out: &mut [Real]) {
     let stages = v.len() / stage.max(1);
     if age == 0 || stages == 0 {
@@ -183,6 +184,7 @@ pub fn shift_stages(v: &[Real], age: usize, stage: usize, out: &mut [Real]) {
         let src = (k + age).min(stages - 1);
         out[k * stage..(k + 1) * stage].copy_from_slice(&v[src * stage..(src + 1) * stage]);
     }
+    out[stages * stage..].copy_from_slice(&v[stages * stage..]);
 }
 
 /// Message counts of one sample (or summed over a run).
