@@ -341,6 +341,13 @@ impl Agent {
     pub fn iterate(&mut self) -> Real {
         let nh = self.pred.horizon;
         let n = self.pred.n;
+        if self.line_search {
+            // The state before the candidate; if the local QP fails below, the candidate is
+            // the current plan (`d_i = 0`, its contribution unchanged).
+            self.u_old.copy_from_slice(&self.u);
+            self.prev.copy_from_slice(&self.total);
+            self.dmax = 0.0;
+        }
         match self.scheme {
             Scheme::Jacobi | Scheme::NonCooperative => {
                 for ((t, &e), &w) in self
@@ -415,8 +422,6 @@ impl Agent {
         if self.line_search {
             // The candidate U_i*: its contribution goes out with r_i U_i' d_i and
             // r_i d_i' d_i; the step is taken after the exchange (after_exchange).
-            self.u_old.copy_from_slice(&self.u);
-            self.prev.copy_from_slice(&self.total);
             let (mut s1, mut s2, mut dmax): (Real, Real, Real) = (0.0, 0.0, 0.0);
             for (u, &zj) in self.u.iter_mut().zip(z) {
                 let new = zj.clamp(self.lower, self.upper);
