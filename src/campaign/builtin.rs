@@ -22,6 +22,15 @@
 //! * `fig5-turbulence-I` for `I` in `light`, `moderate`, `severe` (`W20` = 15, 30, 45 kt):
 //!   the same with that intensity (`fig5-turbulence-moderate` is `fig5-uncertain` under
 //!   another name).
+//! * `fig5-uncertain-sensors` (the cost of partial measurement): `fig5-uncertain` with each
+//!   drone's altitude, climb rate and cable angle, a load cell on drone 1 and a ball camera
+//!   on drone 2 ([`partial_measurement`]), the MPC and the saturated LQR each reading the
+//!   true state, the time-varying Kalman filter and the EKF (six runs, paired on the same
+//!   drawn plants and the same readings). `fig5-hover-sensors`: the same from a hover at the
+//!   reference (altitudes 2 m, ball at the centre), a start from which the full-state
+//!   controllers keep the ball (fig5's start is infeasible under the uncertainty: every
+//!   sample loses it), so the cost is visible. Sensor streams `sensor-noise-<name>`,
+//!   `sensor-dropout-<name>` at `(seed, sample)`.
 
 use super::Campaign;
 use crate::air::{BodyDrag, Intensity};
@@ -60,7 +69,85 @@ pub fn names() -> Vec<String> {
                 .iter()
                 .map(|(n, _)| format!("fig5-turbulence-{n}")),
         )
+        .chain(PARTIAL_MEASUREMENT.iter().map(|n| n.to_string()))
         .collect()
+}
+
+/// Names of the campaigns of the cost of partial measurement.
+pub const PARTIAL_MEASUREMENT: [&str; 2] = ["fig5-uncertain-sensors", "fig5-hover-sensors"];
+
+/// The estimators every controller is run with in the partial-measurement campaigns:
+/// `(run label suffix, estimator kind)`.
+pub const PARTIAL_ESTIMATORS: [(&str, &str); 3] = [
+    ("true-state", "none"),
+    ("kalman-tv", "kalman-tv"),
+    ("ekf", "ekf"),
+];
+
+/// `fig5-uncertain` (`hover`: from a hover at the reference) with partial measurement: at
+/// the control rate (5 Hz) each drone's altitude (0.02 m), climb rate (0.05 m/s) and cable
+/// angle (0.005 rad), drone 1 a load cell (0.5 N), drone 2 a ball camera (0.01 m, one
+/// sample late, 5 % of its pictures lost); `[estimator]` with lift noise 1 N, state noise
+/// 1e-4 and initial sd 0.1; every run of fig5 once per [`PARTIAL_ESTIMATORS`] entry
+/// (`mpc-true-state`, `mpc-kalman-tv`, `mpc-ekf`, `lqr-sat-..`).
+pub fn partial_measurement(hover: bool, seed: u64) -> Result<Campaign, ScenarioError> {
+    use crate::scenario::{EstimatorFile, SensorFile};
+    let mut c = fig5_with_spread(0.1, seed)?;
+    let sc = &mut c.scenario;
+    let sensor = |kind: &str, drone: Option<u64>, sigma: Real| SensorFile {
+        kind: kind.into(),
+        drone,
+        sigma,
+        rate: None,
+        latency: 0,
+        dropout: 0.0,
+    };
+    for d in 1..=sc.params.n_drones() as u64 {
+        sc.sensors.push(sensor("altitude", Some(d), 0.02));
+        sc.sensors.push(sensor("climb_rate", Some(d), 0.05));
+        sc.sensors.push(sensor("cable_angle", Some(d), 0.005));
+    }
+    sc.sensors.push(sensor("tension", Some(1), 0.5));
+    sc.sensors.push(SensorFile {
+        latency: 1,
+        dropout: 0.05,
+        ..sensor("ball_camera", Some(2), 0.01)
+    });
+    let mut runs = vec![];
+    let mut per_run = vec![];
+    for run in &sc.runs {
+        for (suffix, kind) in PARTIAL_ESTIMATORS {
+            let mut r = run.clone();
+            r.label = format!("{}-{suffix}", run.label);
+            per_run.push((r.label.clone(), kind.to_string()));
+            runs.push(r);
+        }
+    }
+    sc.runs = runs;
+    sc.estimator = Some(EstimatorFile {
+        kind: "none".into(),
+        lift_sd: Some(1.0),
+        state_sd: Some(1e-4),
+        initial_sd: Some(0.1),
+        disturbance_sd: None,
+        per_run,
+        // The filters are built on the nominal parameters (the draws change the plant's).
+        model: Some(sc.params.clone()),
+    });
+    let base = sc.description.clone();
+    if hover {
+        let layout = sc.layout();
+        for i in 0..layout.n_drones {
+            let z = layout.position(crate::model::Quantity::Altitude(i));
+            sc.x0[z] = sc.x_ref[z];
+        }
+    }
+    sc.name = PARTIAL_MEASUREMENT[usize::from(hover)].into();
+    sc.description = format!(
+        "The cost of partial measurement: {base} Each controller reads the true state, a time-varying Kalman filter (design model) and an EKF (exact model, load cell used), fed by each drone's altitude, climb rate and cable angle, a load cell on drone 1 and a ball camera on drone 2 (1 sample late, 5 % lost){}.",
+        if hover { "; from a hover at the reference (altitudes 2 m, ball at the centre)" } else { "" }
+    );
+    Ok(c)
 }
 
 /// Fig. 5 on the exact plant with masses and cable length uniform within `+-spread`
@@ -168,6 +255,9 @@ pub fn fig5_campaign(
 pub fn builtin(name: &str, seed: u64) -> Result<Campaign, ScenarioError> {
     if name == "fig5-uncertain" {
         return fig5_with_spread(0.1, seed);
+    }
+    if let Some(i) = PARTIAL_MEASUREMENT.iter().position(|n| *n == name) {
+        return partial_measurement(i == 1, seed);
     }
     if let Some(p) = name
         .strip_prefix("fig5-spread-")

@@ -779,9 +779,12 @@ fn simulate(
         let csv_name = format!("{label}.csv");
         let file = AtomicFile::create(&dir.join(&csv_name)).map_err(internal)?;
         let tensions = colift::report::TensionColumns::columns_of(scenario)?;
-        let mut csv = match scenario.estimator {
-            Some(_) => CsvWriter::with_estimates(file, layout, scenario.ts, tensions),
-            None => CsvWriter::with_columns(file, layout, scenario.ts, tensions),
+        let estimated = scenario.run_index(label).map_or(Ok(false), |i| {
+            scenario.run_estimator(i).map(|k| k.in_the_loop())
+        })?;
+        let mut csv = match estimated {
+            true => CsvWriter::with_estimates(file, layout, scenario.ts, tensions),
+            false => CsvWriter::with_columns(file, layout, scenario.ts, tensions),
         }
         .map_err(internal)?;
         let mut metrics = MetricsAccumulator::new(layout, &scenario.input_bounds);

@@ -20,7 +20,10 @@
 //! again from `j` to `k` (exact for the linear filter: the estimate uses every reading
 //! arrived by `k`, each where it belongs). Nothing is allocated after construction.
 
-use super::{mul_into, symmetrize, EstimateError, SensorSet, SteadyStateKalman, UpdateInfo};
+use super::{
+    mul_into, symmetrize, EstimateError, ExtendedKalman, Filter, SensorSet, SteadyStateKalman,
+    UpdateInfo,
+};
 use crate::lti::DiscreteSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -349,5 +352,192 @@ impl Estimator for KalmanEstimator {
         } else {
             &self.p
         }
+    }
+}
+
+/// The extended Kalman filter in the loop ([`Estimator`]): [`ExtendedKalman`] on the exact
+/// multibody model, its rows the linear sensors of a [`SensorSet`] and then the load cells,
+/// with the same handling of missing, multi-rate and late readings as [`KalmanEstimator`]'s
+/// time-varying kind: a reading taken at `j < k` is applied at `j` by filtering again from
+/// the prior kept at `j` (the whole filter is kept for each of the last `max latency + 1`
+/// samples).
+///
+/// Allocation: unlike the linear filters this allocates every sample (the mechanism's
+/// linearization and projection return owned matrices, and a kept prior is a clone of the
+/// filter). A time update that fails (the model cannot be integrated from the estimate)
+/// leaves the estimate where it was and is counted ([`EkfEstimator::failures`]). With late
+/// readings, the NIS of a sample filtered again counts its rows again (a diagnostic).
+#[derive(Debug, Clone)]
+pub struct EkfEstimator {
+    filter: ExtendedKalman,
+    initial: ExtendedKalman,
+    /// Channel of the suite -> row of the filter's measurement vector (sensors, then cells).
+    rows: Vec<Option<usize>>,
+    hist_f: Vec<ExtendedKalman>,
+    hist_u: Vec<Vec<Real>>,
+    hist_y: Vec<Vec<Real>>,
+    y: Vec<Real>,
+    valid: Vec<bool>,
+    k: usize,
+    failures: usize,
+}
+
+impl EkfEstimator {
+    /// The loop's estimator around `filter` (already at its initial estimate); `rows[i]` is
+    /// the row of the filter's measurement vector that channel `i` of the run's suite feeds
+    /// (`None`: not used), `latency` the largest latency of a used channel, samples.
+    pub fn new(
+        filter: ExtendedKalman,
+        rows: Vec<Option<usize>>,
+        latency: usize,
+    ) -> Result<Self, EstimateError> {
+        let p = Filter::n_measurements(&filter);
+        if rows.iter().flatten().any(|&r| r >= p) {
+            return Err(EstimateError::Dimension(format!(
+                "a channel feeds a row beyond the filter's {p} rows"
+            )));
+        }
+        let depth = latency + 1;
+        let m = filter.model().layout().n_inputs();
+        Ok(EkfEstimator {
+            hist_f: if depth > 1 {
+                vec![filter.clone(); depth]
+            } else {
+                vec![]
+            },
+            initial: filter.clone(),
+            filter,
+            rows,
+            hist_u: vec![vec![0.0; m]; depth],
+            hist_y: vec![vec![Real::NAN; p]; depth],
+            y: vec![Real::NAN; p],
+            valid: vec![false; p],
+            k: 0,
+            failures: 0,
+        })
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &ExtendedKalman {
+        &self.filter
+    }
+
+    /// Time updates that failed since the last reset (the estimate was kept).
+    pub fn failures(&self) -> usize {
+        self.failures
+    }
+
+    fn depth(&self) -> usize {
+        self.hist_y.len()
+    }
+
+    fn apply(&mut self, slot: usize) -> UpdateInfo {
+        for (i, &v) in self.hist_y[slot].iter().enumerate() {
+            self.y[i] = v;
+            self.valid[i] = v.is_finite();
+        }
+        if !self.valid.iter().any(|&v| v) {
+            return UpdateInfo {
+                nis: 0.0,
+                rows_used: 0,
+                rows_rejected: 0,
+            };
+        }
+        Filter::measurement_update(&mut self.filter, &self.y, &self.valid)
+    }
+
+    fn time_update(&mut self, slot: usize) {
+        if Filter::time_update(&mut self.filter, &self.hist_u[slot]).is_err() {
+            self.failures += 1;
+        }
+    }
+}
+
+impl Estimator for EkfEstimator {
+    fn n_states(&self) -> usize {
+        Filter::n_states(&self.filter)
+    }
+
+    fn reset(&mut self) {
+        self.filter.clone_from(&self.initial);
+        for y in &mut self.hist_y {
+            y.fill(Real::NAN);
+        }
+        for u in &mut self.hist_u {
+            u.fill(0.0);
+        }
+        self.filter.set_input(&self.hist_u[0]);
+        self.k = 0;
+        self.failures = 0;
+    }
+
+    fn update(&mut self, k: usize, arrived: &[Option<Reading>]) -> UpdateInfo {
+        let depth = self.depth();
+        self.k = k;
+        let slot = k % depth;
+        if depth > 1 {
+            self.hist_f[slot].clone_from(&self.filter);
+        }
+        self.hist_y[slot].fill(Real::NAN);
+        let mut earliest = k;
+        let mut rejected = 0;
+        for (c, r) in arrived.iter().enumerate() {
+            let (Some(r), Some(Some(row))) = (r, self.rows.get(c)) else {
+                continue;
+            };
+            if !r.valid {
+                continue;
+            }
+            if r.taken > k || k - r.taken >= depth || !r.value.is_finite() {
+                rejected += 1;
+                continue;
+            }
+            self.hist_y[r.taken % depth][*row] = r.value;
+            earliest = earliest.min(r.taken);
+        }
+        let mut info = UpdateInfo {
+            nis: 0.0,
+            rows_used: 0,
+            rows_rejected: rejected,
+        };
+        if earliest < k {
+            self.filter.clone_from(&self.hist_f[earliest % depth]);
+            for j in earliest..k {
+                let i = self.apply(j % depth);
+                info.nis += i.nis;
+                info.rows_used += i.rows_used;
+                info.rows_rejected += i.rows_rejected;
+                self.time_update(j % depth);
+                let next = (j + 1) % depth;
+                self.hist_f[next].clone_from(&self.filter);
+            }
+        }
+        let i = self.apply(slot);
+        info.nis += i.nis;
+        info.rows_used += i.rows_used;
+        info.rows_rejected += i.rows_rejected;
+        info
+    }
+
+    fn predict(&mut self, u: &[Real]) {
+        let slot = self.k % self.depth();
+        let m = self.hist_u[slot].len();
+        self.hist_u[slot].copy_from_slice(&u[..m]);
+        self.time_update(slot);
+    }
+
+    fn state(&self) -> &[Real] {
+        Filter::estimate(&self.filter)
+    }
+
+    fn sd(&self, out: &mut [Real]) {
+        let p = Filter::covariance(&self.filter);
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = p[(i, i)].max(0.0).sqrt();
+        }
+    }
+
+    fn covariance(&self) -> &DMatrix<Real> {
+        Filter::covariance(&self.filter)
     }
 }

@@ -27,7 +27,7 @@ mod sensor;
 pub use distributed::{ConsensusKalman, Traffic};
 pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, BALL_FORCE, LOAD_FORCE};
 pub use ekf::{ExtendedKalman, LoadCell};
-pub use estimator::{Estimator, KalmanEstimator, KalmanKind, Reading};
+pub use estimator::{EkfEstimator, Estimator, KalmanEstimator, KalmanKind, Reading};
 pub use kalman::{SteadyStateKalman, TimeVaryingKalman, UpdateInfo};
 pub use observability::{
     minimal_sensor_sets, observability, observability_over, Direction, Gramian, LocalObservability,

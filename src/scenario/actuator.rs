@@ -304,6 +304,12 @@ impl Scenario {
         sample: u64,
     ) -> Result<Run, ScenarioError> {
         validate(self)?;
+        // The run is the one whose label the controller carries (the scenario's estimator
+        // for a controller of no run).
+        let estimation = match self.run_index(controller.label()) {
+            Some(run) => self.run_estimation(run, sample)?,
+            None => self.estimation(sample)?,
+        };
         let mut plant = self.build_plant(self.ts)?;
         let mut sim = Simulator::new(plant.as_mut(), controller, self.sim_setup())?;
         if !self.actuator.is_empty() && !self.actuator.iter().all(DroneActuator::is_ideal) {
@@ -327,7 +333,7 @@ impl Scenario {
             })?;
             sim = sim.with_sensing(sensing)?;
         }
-        if let Some(estimation) = self.estimation(sample)? {
+        if let Some(estimation) = estimation {
             sim = sim.with_estimator(estimation)?;
         }
         Ok(sim.run_with(observers))

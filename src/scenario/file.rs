@@ -202,6 +202,10 @@ pub struct RunFile {
     pub label: String,
     /// The controller.
     pub controller: ControllerFile,
+    /// What the controller reads: `none` (the true state), `kalman`, `kalman-tv`, `ekf` or
+    /// `offset-free`, overriding `[estimator].kind` for this run (absent: the scenario's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<String>,
 }
 
 /// Which controller a run uses.
@@ -534,7 +538,13 @@ impl ScenarioFile {
             actuator: imperfect::actuator_from_file(self.actuator.as_ref(), layout.n_drones)?,
             measurement: imperfect::measurement_from_file(self.measurement.as_ref(), layout)?,
             sensors: self.sensors.clone(),
-            estimator: self.estimator.clone(),
+            estimator: super::sensors::estimator_with_runs(
+                self.estimator.as_ref(),
+                self.runs
+                    .iter()
+                    .filter_map(|r| Some((r.label.clone(), r.estimator.clone()?)))
+                    .collect(),
+            ),
         })
     }
 
@@ -573,6 +583,12 @@ impl ScenarioFile {
             .runs
             .iter()
             .map(|r| RunFile {
+                estimator: sc.estimator.as_ref().and_then(|e| {
+                    e.per_run
+                        .iter()
+                        .find(|(l, _)| *l == r.label)
+                        .map(|(_, k)| k.clone())
+                }),
                 label: r.label.clone(),
                 controller: match &r.controller {
                     ControllerSpec::Lqr { q, r, saturate } => ControllerFile {
@@ -620,7 +636,7 @@ impl ScenarioFile {
             actuator: imperfect::actuator_to_file(&sc.actuator),
             measurement: imperfect::measurement_to_file(&sc.measurement, layout),
             sensors: sc.sensors.clone(),
-            estimator: sc.estimator.clone(),
+            estimator: super::sensors::estimator_without_runs(sc.estimator.as_ref()),
         }
     }
 

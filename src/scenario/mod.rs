@@ -26,7 +26,9 @@ pub use file::{
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
 };
-pub use sensors::{EstimatorFile, SensorFile, ESTIMATOR_KINDS, SENSOR_KINDS};
+pub use sensors::{
+    EstimatorFile, EstimatorKind, SensorFile, DEFAULT_DISTURBANCE_SD, ESTIMATOR_KINDS, SENSOR_KINDS,
+};
 pub use work::{
     WorkEstimate, WorkLimits, ALLOW_LARGE_OPTION, CSV_BYTES_PER_FIELD, MAX_CSV_BYTES,
     MAX_INTEGRATION_STEPS, MAX_RECORDED_STEPS, MAX_SAMPLES_PER_RUN,
@@ -838,6 +840,11 @@ impl Scenario {
                     source,
                 })?,
             )),
+            ControllerSpec::Mpc(settings)
+                if self.run_estimator(index)? == sensors::EstimatorKind::OffsetFree =>
+            {
+                Ok(Box::new(self.offset_free_controller(index, settings)?))
+            }
             ControllerSpec::Mpc(settings) => Ok(Box::new(
                 Mpc::new(
                     run.label.clone(),

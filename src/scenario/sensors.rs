@@ -20,7 +20,10 @@
 //! cells.
 
 use super::{PlantKind, Scenario, ScenarioError};
-use crate::estimate::{EstimateError, KalmanEstimator, KalmanKind, Measured, Sensor, SensorSet};
+use crate::estimate::{
+    DisturbanceModel, EkfEstimator, EstimateError, ExtendedKalman, KalmanEstimator, KalmanKind,
+    LoadCell, Measured, OffsetFreeEstimator, Sensor, SensorSet,
+};
 use crate::sim::{Channel, Estimation, SensorSuite, TensionProbe};
 use crate::Real;
 use nalgebra::DMatrix;
@@ -203,7 +206,7 @@ fn fmt_hz(v: Real) -> String {
 /// multibody plants.
 pub(super) fn validate(sc: &Scenario) -> Result<(), ScenarioError> {
     sc.sensor_channels()?;
-    sc.estimation(0).map(|_| ())
+    sc.validate_estimators()
 }
 
 impl Scenario {
@@ -330,28 +333,55 @@ impl Scenario {
     }
 }
 
-/// Kinds of `[estimator]`.
-pub const ESTIMATOR_KINDS: &[&str] = &["kalman", "kalman-tv"];
+/// Kinds of `[estimator]` and of a run's `estimator`.
+pub const ESTIMATOR_KINDS: &[&str] = &["none", "kalman", "kalman-tv", "ekf", "offset-free"];
 
-/// The `[estimator]` section: the controllers read the estimate of a Kalman filter fed by
-/// the `[[sensor]]` readings instead of the true state.
+/// The `[estimator]` section: the controllers read the estimate of a filter fed by the
+/// `[[sensor]]` readings instead of the true state.
 ///
 /// ```toml
 /// [estimator]
-/// kind = "kalman-tv"     # kalman (steady-state gain) | kalman-tv (time-varying: multi-rate,
-///                        # dropouts, late readings)
+/// kind = "kalman-tv"     # none (the true state) | kalman (steady-state gain) | kalman-tv
+///                        # (time-varying: multi-rate, dropouts, late readings) | ekf (extended,
+///                        # on the exact nonlinear model, load cells used) | offset-free (MPC
+///                        # runs: the disturbance-augmented filter and target)
 /// lift_sd = 1.0          # N: process noise Q_w = B diag(lift_sd^2) B' + state_sd^2 I
 /// state_sd = 1e-4        # per-sample process noise on every state, the state's unit
 /// initial_sd = 0.1       # P0 = initial_sd^2 I around the scenario's initial state
+/// disturbance_sd = [10.0, 0.03, 1.0, 1.0]   # offset-free: random walk per sample of
+///                        # [load_force_x, ball_force_x, bias1, bias2], N
+///
+/// [[runs]]
+/// label = "lqr-true-state"
+/// estimator = "none"     # this run's choice, overriding [estimator].kind
+/// controller = { type = "lqr" }
 /// ```
 ///
-/// The filter runs on the design model at `Ts`; `R = diag(sigma^2)` from the sensors; load
-/// cells are not used (they read no state). A sensor set that leaves an unstable or marginal
-/// mode unobservable is refused, the directions named.
+/// * `kalman`, `kalman-tv`: [`KalmanEstimator`] on the design model at `Ts`,
+///   `R = diag(sigma^2)` from the sensors; load cells are not used (they read no state of
+///   the linear model).
+/// * `ekf`: [`EkfEstimator`] ([`ExtendedKalman`]) on the exact multibody model of the
+///   scenario's parameters and ball, without the air (the filter, like the design, knows
+///   nothing of the wind), whatever `design` is: the controllers keep their gains from the
+///   design model and only what they read changes, so a run with `ekf` and one with the true
+///   state differ in the sensing alone. Load cells are rows (their Jacobian from the
+///   mechanism's automatic differentiation); `Q_w`'s `B` is the exact model's, linearized at
+///   rest. It allocates per sample.
+/// * `offset-free`: only for `mpc` runs on two drones with `design = "exact"`: the run's MPC
+///   becomes [`crate::control::OffsetFreeMpc`] on the exact model's linearization with the
+///   disturbances `[load_force_x, ball_force_x, bias1, bias2]`
+///   ([`DisturbanceModel::load_and_bias`]); its steady-state filter reads the `[[sensor]]`
+///   rows (at least four, load cells left out) of the true state without their noise,
+///   rate, latency or dropouts (the controller carries the filter; the noisy, multi-rate
+///   offset-free loop is left for later) and starts at rest (`x = 0`, `d = 0`); the
+///   controlled outputs are the ball's position and the mean altitude.
+///
+/// A sensor set that leaves an unstable or marginal mode unobservable is refused, the
+/// directions named; a run's unknown kind is an error at `runs[i].estimator`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorFile {
-    /// `kalman` or `kalman-tv`.
+    /// One of [`ESTIMATOR_KINDS`].
     pub kind: String,
     /// Lift noise of the process model, N (default 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -362,6 +392,20 @@ pub struct EstimatorFile {
     /// Initial standard deviation of every state (default 0.1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_sd: Option<Real>,
+    /// Offset-free: the disturbances' random walk per sample, one standard deviation per
+    /// disturbance `[load_force_x, ball_force_x, bias1, ..]`, N (default
+    /// [`DEFAULT_DISTURBANCE_SD`], then 1 N per further bias).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbance_sd: Option<Vec<Real>>,
+    /// Per run: `(label, kind)` from the file's `[[runs]] estimator = ..` (not a key of
+    /// `[estimator]`).
+    #[serde(skip)]
+    pub per_run: Vec<(String, String)>,
+    /// The parameters the filters' models are built on (`None`: the scenario's). A
+    /// campaign that draws the plant's parameters sets the nominal here, so that the filter
+    /// knows the plant no better than the controllers' design does (not a file key).
+    #[serde(skip)]
+    pub model: Option<crate::model::Params>,
 }
 
 /// Default `lift_sd`, N.
@@ -370,6 +414,10 @@ pub const DEFAULT_LIFT_SD: Real = 1.0;
 pub const DEFAULT_STATE_SD: Real = 1e-4;
 /// Default `initial_sd`.
 pub const DEFAULT_INITIAL_SD: Real = 0.1;
+/// Default `disturbance_sd` of two drones, N: each disturbance's size per sample (a 5 m/s
+/// wind is 9 N on the beam and 0.036 N on the ball; lift biases of a newton or two), so a
+/// step is learned in a few samples (README, offset-free MPC).
+pub const DEFAULT_DISTURBANCE_SD: [Real; 4] = [10.0, 0.03, 1.0, 1.0];
 
 fn est_invalid(field: &str, value: String, allowed: String) -> ScenarioError {
     ScenarioError::Invalid {
@@ -379,24 +427,133 @@ fn est_invalid(field: &str, value: String, allowed: String) -> ScenarioError {
     }
 }
 
+/// Which estimator a run reads (resolved from `[estimator]` and the run's override).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EstimatorKind {
+    /// The true state.
+    None,
+    /// [`KalmanEstimator`], steady-state gain.
+    Kalman,
+    /// [`KalmanEstimator`], time-varying.
+    KalmanTv,
+    /// [`EkfEstimator`].
+    Ekf,
+    /// [`crate::control::OffsetFreeMpc`]'s own filter.
+    OffsetFree,
+}
+
+impl EstimatorKind {
+    /// The kind named `name` ([`ESTIMATOR_KINDS`]).
+    pub fn parse(name: &str) -> Option<Self> {
+        Some(match name {
+            "none" => EstimatorKind::None,
+            "kalman" => EstimatorKind::Kalman,
+            "kalman-tv" => EstimatorKind::KalmanTv,
+            "ekf" => EstimatorKind::Ekf,
+            "offset-free" => EstimatorKind::OffsetFree,
+            _ => return None,
+        })
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimatorKind::None => "none",
+            EstimatorKind::Kalman => "kalman",
+            EstimatorKind::KalmanTv => "kalman-tv",
+            EstimatorKind::Ekf => "ekf",
+            EstimatorKind::OffsetFree => "offset-free",
+        }
+    }
+
+    /// An [`crate::estimate::Estimator`] in the simulator's hook (not the true state, not the
+    /// offset-free MPC's own filter).
+    pub fn in_the_loop(self) -> bool {
+        matches!(
+            self,
+            EstimatorKind::Kalman | EstimatorKind::KalmanTv | EstimatorKind::Ekf
+        )
+    }
+}
+
+/// The validated noise levels of `[estimator]`.
+struct Noise {
+    lift: Real,
+    state: Real,
+    initial: Real,
+}
+
 impl Scenario {
-    /// The estimator of run sample `sample` with the sensors that feed it (`None` without
-    /// `[estimator]`); refused when the sensors are not detectable, naming the directions.
-    pub fn estimation(&self, sample: u64) -> Result<Option<Estimation>, ScenarioError> {
+    /// The estimator run `run` reads: its `estimator` override, else `[estimator].kind`, else
+    /// the true state. An unknown name is an error at `runs[i].estimator` or
+    /// `estimator.kind`.
+    pub fn run_estimator(&self, run: usize) -> Result<EstimatorKind, ScenarioError> {
         let Some(e) = &self.estimator else {
-            return Ok(None);
+            return Ok(EstimatorKind::None);
         };
-        let kind = match e.kind.as_str() {
-            "kalman" => KalmanKind::SteadyState,
-            "kalman-tv" => KalmanKind::TimeVarying,
-            other => {
+        let label = self.runs.get(run).map(|r| r.label.as_str());
+        if let Some((_, kind)) = e.per_run.iter().find(|(l, _)| Some(l.as_str()) == label) {
+            return EstimatorKind::parse(kind).ok_or_else(|| ScenarioError::Invalid {
+                key: format!("runs[{run}].estimator"),
+                value: format!("\"{kind}\""),
+                allowed: format!("one of {}", ESTIMATOR_KINDS.join(", ")),
+            });
+        }
+        self.scenario_estimator()
+    }
+
+    /// `[estimator].kind` (the true state without the section).
+    pub fn scenario_estimator(&self) -> Result<EstimatorKind, ScenarioError> {
+        let Some(e) = &self.estimator else {
+            return Ok(EstimatorKind::None);
+        };
+        EstimatorKind::parse(&e.kind).ok_or_else(|| {
+            est_invalid(
+                "kind",
+                format!("\"{}\"", e.kind),
+                format!("one of {}", ESTIMATOR_KINDS.join(", ")),
+            )
+        })
+    }
+
+    /// The run whose label is `label` (the controllers of [`Scenario::prepare`] carry their
+    /// run's label).
+    pub fn run_index(&self, label: &str) -> Option<usize> {
+        self.runs.iter().position(|r| r.label == label)
+    }
+
+    /// Checks `[estimator]`, every run's choice and builds each estimator once (sample 0).
+    pub(super) fn validate_estimators(&self) -> Result<(), ScenarioError> {
+        let Some(e) = &self.estimator else {
+            return Ok(());
+        };
+        self.scenario_estimator()?;
+        for (label, _) in &e.per_run {
+            if self.run_index(label).is_none() {
                 return Err(est_invalid(
                     "kind",
-                    format!("\"{other}\""),
-                    format!("one of {}", ESTIMATOR_KINDS.join(", ")),
-                ))
+                    format!("an estimator for run {label:?}"),
+                    "a run of the scenario".into(),
+                ));
             }
-        };
+        }
+        let mut built = vec![];
+        for i in 0..self.runs.len() {
+            let kind = self.run_estimator(i)?;
+            if kind == EstimatorKind::OffsetFree {
+                self.check_offset_free(i)?;
+            }
+            if !built.contains(&kind) {
+                self.estimation_of(kind, 0)
+                    .map_err(|err| at_run(err, i, kind, e))?;
+                built.push(kind);
+            }
+        }
+        Ok(())
+    }
+
+    fn noise(&self) -> Result<Noise, ScenarioError> {
+        let e = self.estimator.as_ref();
         let check = |field: &str, v: Option<Real>, default: Real, zero_ok: bool| {
             let v = v.unwrap_or(default);
             if v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0)) {
@@ -412,13 +569,55 @@ impl Scenario {
                 ))
             }
         };
-        let lift = check("lift_sd", e.lift_sd, DEFAULT_LIFT_SD, true)?;
-        let state = check("state_sd", e.state_sd, DEFAULT_STATE_SD, true)?;
-        let initial = check("initial_sd", e.initial_sd, DEFAULT_INITIAL_SD, false)?;
+        Ok(Noise {
+            lift: check("lift_sd", e.and_then(|e| e.lift_sd), DEFAULT_LIFT_SD, true)?,
+            state: check(
+                "state_sd",
+                e.and_then(|e| e.state_sd),
+                DEFAULT_STATE_SD,
+                true,
+            )?,
+            initial: check(
+                "initial_sd",
+                e.and_then(|e| e.initial_sd),
+                DEFAULT_INITIAL_SD,
+                false,
+            )?,
+        })
+    }
+
+    /// The estimator of run sample `sample` with the sensors that feed it (`None` without
+    /// `[estimator]`, or when its kind is `none` or `offset-free`); refused when the sensors
+    /// are not detectable, naming the directions. The scenario's own kind: a run's override
+    /// is [`Scenario::run_estimation`].
+    pub fn estimation(&self, sample: u64) -> Result<Option<Estimation>, ScenarioError> {
+        self.estimation_of(self.scenario_estimator()?, sample)
+    }
+
+    /// The estimator run `run` reads on sample `sample` ([`Scenario::estimation`]).
+    pub fn run_estimation(
+        &self,
+        run: usize,
+        sample: u64,
+    ) -> Result<Option<Estimation>, ScenarioError> {
+        self.estimation_of(self.run_estimator(run)?, sample)
+    }
+
+    /// The estimator of kind `kind` for sample `sample` (`None`: the true state).
+    pub fn estimation_of(
+        &self,
+        kind: EstimatorKind,
+        sample: u64,
+    ) -> Result<Option<Estimation>, ScenarioError> {
+        if !kind.in_the_loop() {
+            return Ok(None);
+        }
+        let noise = self.noise()?;
+        let name = kind.name();
         if !self.measurement.is_empty() {
             return Err(ScenarioError::Conflict {
                 key: "estimator".into(),
-                value: format!("\"{}\"", e.kind),
+                value: format!("\"{name}\""),
                 other: "measurement".into(),
                 other_value: "a noise table".into(),
                 allowed: "an estimator reads the `[[sensor]]` readings; drop `[measurement]` \
@@ -429,18 +628,27 @@ impl Scenario {
         let Some(suite) = self.sensor_suite(sample)? else {
             return Err(est_invalid(
                 "kind",
-                format!("\"{}\"", e.kind),
+                format!("\"{name}\""),
                 "an estimator needs sensors: add `[[sensor]]` tables".into(),
             ));
         };
         let (set, _) = self.sensor_set()?;
-        let design = self.design(self.ts)?.discrete;
-        let n = design.n_states();
+        let n_lin = set.len();
         let mut rows = Vec::with_capacity(suite.channels().len());
+        let mut cells = vec![];
         let (mut row, mut latency, mut every_sample) = (0, 0, true);
         for c in suite.channels() {
-            if matches!(c.sensor, Sensor::Tension { .. }) {
-                rows.push(None);
+            if let Sensor::Tension { drone } = c.sensor {
+                if kind == EstimatorKind::Ekf {
+                    rows.push(Some(n_lin + cells.len()));
+                    cells.push(LoadCell {
+                        drone,
+                        sigma: c.sigma,
+                    });
+                    latency = latency.max(c.latency);
+                } else {
+                    rows.push(None);
+                }
             } else {
                 rows.push(Some(row));
                 row += 1;
@@ -448,30 +656,248 @@ impl Scenario {
                 every_sample &= c.every == 1 && c.dropout == 0.0;
             }
         }
-        let b = &design.b;
-        let q_w =
-            b * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), lift * lift) * b.transpose()
-                + DMatrix::from_diagonal_element(n, n, state * state);
-        let p0 = DMatrix::from_diagonal_element(n, n, initial * initial);
-        let filter = KalmanEstimator::new(
-            kind,
-            &design,
-            &set,
-            &q_w,
-            &self.x0,
-            &p0,
-            rows,
-            latency,
-            every_sample,
-        )
-        .map_err(|err| ScenarioError::Invalid {
+        let to_err = |err: EstimateError| ScenarioError::Invalid {
             key: match err {
                 EstimateError::Undetectable { .. } => "sensor".into(),
                 _ => "estimator.kind".into(),
             },
-            value: format!("\"{}\"", e.kind),
+            value: format!("\"{name}\""),
             allowed: err.to_string(),
-        })?;
-        Ok(Some(Estimation::new(suite, Box::new(filter), b.ncols())))
+        };
+        let n = self.layout().n_states();
+        let q_w = |b: &DMatrix<Real>| {
+            b * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
+                * b.transpose()
+                + DMatrix::from_diagonal_element(n, n, noise.state * noise.state)
+        };
+        let p0 = DMatrix::from_diagonal_element(n, n, noise.initial * noise.initial);
+        let m = self.layout().n_inputs();
+        let params = self
+            .estimator
+            .as_ref()
+            .and_then(|e| e.model.as_ref())
+            .unwrap_or(&self.params);
+        let estimator: Box<dyn crate::estimate::Estimator> = if kind == EstimatorKind::Ekf {
+            let model =
+                crate::model::Multibody::new(params, crate::model::Variant::Exact, self.ball)?;
+            let b = crate::lti::c2d(&model.linearize()?.full, self.ts)
+                .map_err(|e| est_invalid("kind", format!("\"{name}\""), e.to_string()))?
+                .b;
+            let filter = ExtendedKalman::new(model, self.ts, &set, &cells, &q_w(&b), &self.x0, &p0)
+                .map_err(to_err)?;
+            Box::new(EkfEstimator::new(filter, rows, latency).map_err(to_err)?)
+        } else {
+            let design = if params == &self.params {
+                self.design(self.ts)?.discrete
+            } else {
+                let mut nominal = self.clone();
+                nominal.params = params.clone();
+                nominal.design(self.ts)?.discrete
+            };
+            let filter = KalmanEstimator::new(
+                if kind == EstimatorKind::Kalman {
+                    KalmanKind::SteadyState
+                } else {
+                    KalmanKind::TimeVarying
+                },
+                &design,
+                &set,
+                &q_w(&design.b),
+                &self.x0,
+                &p0,
+                rows,
+                latency,
+                every_sample,
+            )
+            .map_err(to_err)?;
+            Box::new(filter)
+        };
+        Ok(Some(Estimation::new(suite, estimator, m)))
     }
+
+    /// What an offset-free run needs (module documentation of [`EstimatorFile`]).
+    fn check_offset_free(&self, run: usize) -> Result<(), ScenarioError> {
+        let bad = |value: String, allowed: &str| ScenarioError::Invalid {
+            key: format!("runs[{run}].estimator"),
+            value,
+            allowed: allowed.into(),
+        };
+        if !matches!(self.runs[run].controller, super::ControllerSpec::Mpc(_)) {
+            return Err(bad(
+                "\"offset-free\" for a run that is not `type = \"mpc\"`".into(),
+                "offset-free is the MPC's: give this run another estimator (none, kalman, \
+                 kalman-tv, ekf)",
+            ));
+        }
+        if self.layout().n_drones != 2 {
+            return Err(bad(
+                format!("\"offset-free\" with {} drones", self.layout().n_drones),
+                "two drones (the controlled outputs are the ball and the mean altitude)",
+            ));
+        }
+        if self.design != crate::model::Variant::Exact {
+            return Err(ScenarioError::Conflict {
+                key: format!("runs[{run}].estimator"),
+                value: "\"offset-free\"".into(),
+                other: "design".into(),
+                other_value: format!("{:?}", self.design).to_lowercase(),
+                allowed: "the offset-free MPC runs on the exact model's linearization (its \
+                          disturbance columns come from the mechanism): set design = \"exact\""
+                    .into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The offset-free MPC of run `run` (its settings) on the exact model (the module
+    /// documentation of [`EstimatorFile`]).
+    pub fn offset_free_controller(
+        &self,
+        run: usize,
+        settings: &crate::control::MpcSettings,
+    ) -> Result<crate::control::OffsetFreeMpc, ScenarioError> {
+        self.check_offset_free(run)?;
+        let noise = self.noise()?;
+        let label = self.runs[run].label.clone();
+        let model =
+            crate::model::Multibody::new(&self.params, crate::model::Variant::Exact, self.ball)?;
+        let key = format!("runs[{run}].estimator");
+        let as_invalid = |allowed: String| ScenarioError::Invalid {
+            key: key.clone(),
+            value: "\"offset-free\"".into(),
+            allowed,
+        };
+        let dm = DisturbanceModel::load_and_bias(&model, self.ts)
+            .map_err(|e| as_invalid(e.to_string()))?;
+        let nd = dm.n_disturbances();
+        let d_sd = match self
+            .estimator
+            .as_ref()
+            .and_then(|e| e.disturbance_sd.clone())
+        {
+            Some(v) => v,
+            None => {
+                let mut v = DEFAULT_DISTURBANCE_SD.to_vec();
+                v.resize(nd, 1.0);
+                v
+            }
+        };
+        if d_sd.len() != nd || d_sd.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(est_invalid(
+                "disturbance_sd",
+                format!("{d_sd:?}"),
+                format!(
+                    "{nd} standard deviations, finite and > 0, N per sample: [{}]",
+                    dm.names().join(", ")
+                ),
+            ));
+        }
+        let (set, _) = self.sensor_set()?;
+        let c = set.c();
+        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            set.len(),
+            set.sensors().iter().map(|s| s.sigma * s.sigma),
+        ));
+        let n = self.layout().n_states();
+        let b = &dm.plant().b;
+        let q_x = b
+            * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
+            * b.transpose()
+            + DMatrix::from_diagonal_element(n, n, noise.state * noise.state);
+        let q_d = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            nd,
+            d_sd.iter().map(|v| v * v),
+        ));
+        let estimator =
+            OffsetFreeEstimator::new(&dm, &c, &r, &set.names(), &q_x, &q_d).map_err(|err| {
+                ScenarioError::Invalid {
+                    key: "sensor".into(),
+                    value: format!("run {label:?}: \"offset-free\""),
+                    allowed: err.to_string(),
+                }
+            })?;
+        let mpc = crate::control::Mpc::new(
+            label.clone(),
+            dm.plant(),
+            &self.input_bounds,
+            settings.clone(),
+        )
+        .map_err(|source| ScenarioError::Mpc {
+            run: label.clone(),
+            index: run,
+            source,
+        })?;
+        let layout = self.layout();
+        let mut h = DMatrix::zeros(2, n);
+        h[(0, layout.position(crate::model::Quantity::BallPosition))] = 1.0;
+        h[(1, layout.position(crate::model::Quantity::Altitude(0)))] = 0.5;
+        h[(1, layout.position(crate::model::Quantity::Altitude(1)))] = 0.5;
+        crate::control::OffsetFreeMpc::new(
+            label.clone(),
+            mpc,
+            self.input_bounds.clone(),
+            &dm,
+            estimator,
+            c,
+            h,
+        )
+        .map_err(|source| ScenarioError::Mpc {
+            run: label,
+            index: run,
+            source,
+        })
+    }
+}
+
+/// An estimator error of run `run`'s kind located at the run when the run chose it.
+fn at_run(err: ScenarioError, run: usize, kind: EstimatorKind, e: &EstimatorFile) -> ScenarioError {
+    let overridden = e.per_run.iter().any(|(_, k)| k == kind.name()) && e.kind != kind.name();
+    match err {
+        ScenarioError::Invalid {
+            key,
+            value,
+            allowed,
+        } if overridden && key == "estimator.kind" => ScenarioError::Invalid {
+            key: format!("runs[{run}].estimator"),
+            value,
+            allowed,
+        },
+        other => other,
+    }
+}
+
+/// `[estimator]` with the runs' choices of the file's `[[runs]] estimator` (a section of kind
+/// `none` when only runs choose).
+pub(super) fn estimator_with_runs(
+    section: Option<&EstimatorFile>,
+    per_run: Vec<(String, String)>,
+) -> Option<EstimatorFile> {
+    if section.is_none() && per_run.is_empty() {
+        return None;
+    }
+    let mut e = section.cloned().unwrap_or(EstimatorFile {
+        kind: "none".into(),
+        lift_sd: None,
+        state_sd: None,
+        initial_sd: None,
+        disturbance_sd: None,
+        per_run: vec![],
+        model: None,
+    });
+    e.per_run = per_run;
+    Some(e)
+}
+
+/// The `[estimator]` section as written (the runs' choices go to `[[runs]]`; a section of
+/// kind `none` with nothing else is left out).
+pub(super) fn estimator_without_runs(e: Option<&EstimatorFile>) -> Option<EstimatorFile> {
+    let mut e = e?.clone();
+    e.per_run.clear();
+    e.model = None;
+    let empty = e.kind == "none"
+        && e.lift_sd.is_none()
+        && e.state_sd.is_none()
+        && e.initial_sd.is_none()
+        && e.disturbance_sd.is_none();
+    (!empty).then_some(e)
 }

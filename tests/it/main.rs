@@ -9,6 +9,7 @@ mod darex;
 mod distributed;
 mod ekf;
 mod estimate;
+mod estloop;
 mod examples;
 mod files;
 mod lqr;
