@@ -27,9 +27,10 @@
 //!   on drone 2 ([`partial_measurement`]), the MPC and the saturated LQR each reading the
 //!   true state, the time-varying Kalman filter and the EKF (six runs, paired on the same
 //!   drawn plants and the same readings). `fig5-hover-sensors`: the same from a hover at the
-//!   reference (altitudes 2 m, ball at the centre), a start from which the full-state
-//!   controllers keep the ball (fig5's start is infeasible under the uncertainty: every
-//!   sample loses it), so the cost is visible. Sensor streams `sensor-noise-<name>`,
+//!   reference (altitudes 2 m, ball at the centre), from which the full-state controllers
+//!   keep the ball until fig5's events (fig5's start is infeasible under the uncertainty:
+//!   every sample loses it at once), so the cost shows in the time of the first fall and the
+//!   time off the beam. Sensor streams `sensor-noise-<name>`,
 //!   `sensor-dropout-<name>` at `(seed, sample)`.
 
 use super::Campaign;
