@@ -20,6 +20,12 @@ names python-control uses::
     table["fell"], table.to_dataframe()
     kf = colift.SteadyStateKalman(sys, colift.SensorSet.full(2), 1e-4 * np.eye(10))
     colift.observability(sys, colift.SensorSet(2, {"ball_camera": 0.01})).team.directions
+    sparse = colift.MpcBuilder(sys, 50).weights(np.eye(10), 0.004 * np.eye(2)).build_sparse()
+    dmpc = colift.Dmpc(sys, "admm", iterations=50)          # a controller on every drone
+    u, stats = dmpc.step(x, x_ref)                          # stats.messages, .fallbacks
+    ofm = colift.OffsetFreeMpc(colift.DisturbanceModel.load_and_bias(), sensors, Q_x, Q_d)
+    u, info = ofm.step(y, x_ref)                            # info.d_hat, info.x_s, info.u_s
+    ekf = colift.ExtendedKalman(colift.Model(), 0.2, sensors, Q_w, load_cells={1: 0.5})
 
 On a Dask cluster: ``colift.dask.montecarlo(client, "fig5-uncertain", 10_000, seed=1)``
 (:mod:`colift.dask`, the optional extra ``pip install "./python[dask]"``).
@@ -31,7 +37,17 @@ Errors are :class:`ColiftValueError` (a ``ValueError`` with ``.key``, ``.value``
 from ._errors import ColiftError, ColiftNumericalError, ColiftValueError
 from ._colift import (
     BUILTINS,
+    ConsensusKalman,
     ContinuousSystem,
+    DisturbanceModel,
+    Dmpc,
+    DmpcInfo,
+    DmpcStats,
+    ExtendedKalman,
+    OffsetFreeInfo,
+    OffsetFreeMpc,
+    Plant,
+    SparseMpc,
     SensorSet,
     SteadyStateKalman,
     TimeVaryingKalman,
@@ -86,7 +102,17 @@ __all__ = [
     "ColiftError",
     "ColiftNumericalError",
     "ColiftValueError",
+    "ConsensusKalman",
     "ContinuousSystem",
+    "DisturbanceModel",
+    "Dmpc",
+    "DmpcInfo",
+    "DmpcStats",
+    "ExtendedKalman",
+    "OffsetFreeInfo",
+    "OffsetFreeMpc",
+    "Plant",
+    "SparseMpc",
     "Crossing",
     "DareResult",
     "DiscreteSystem",

@@ -221,6 +221,11 @@ class Model:
         """The linear model the controllers are designed on (at rest, study's coordinates)."""
     def derivative(self, x: ArrayLike, u: ArrayLike) -> F64:
         """The state derivative ``f(x, u)``."""
+    def cable_tensions(self, x: ArrayLike, u: ArrayLike) -> F64:
+        """The cable tensions (N, one per drone) at ``x`` with the lifts ``u``: what load
+        cells read."""
+    def constraint_residual(self, x: ArrayLike) -> Tuple[float, float]:
+        """``(|C(q)|, |G(q) q'|)``: 0 on the mechanism."""
 
 class StepInfo:
     """What an MPC step reports beside the input."""
@@ -274,6 +279,11 @@ class MpcBuilder:
         """Check every setting (``ColiftValueError`` naming it)."""
     def build(self, label: str = "mpc") -> "Mpc":
         """Validate and condense."""
+    def build_sparse(self, label: str = "sparse-mpc", *, max_iterations: Optional[int] = None, tolerance: Optional[float] = None, warm_start: Optional[bool] = None) -> "SparseMpc":
+        """The same problem solved by the Riccati interior point (:class:`SparseMpc`):
+        diagonal ``Q``, ``R``, terminal ``"stage"`` or ``"riccati"``, input and state
+        bounds, outputs; a rate weight, rate or output bounds or a terminal matrix raise
+        ``ColiftValueError`` naming the setting."""
 
 class Mpc:
     """A built MPC."""
@@ -473,3 +483,331 @@ class TimeVaryingKalman:
     def update(self, y: ArrayLike, valid: Optional[Sequence[bool]] = None) -> UpdateInfo:
         """Measurement update with the rows where ``valid`` (every row when None); a valid
         row whose ``y`` is NaN is skipped and counted in ``rows_rejected``."""
+
+class Plant:
+    """The model as a plant: ``advance(x, u)`` integrates one hold of ``ts`` with the lifts
+    ``u`` held (colift's Dormand-Prince 5(4), projected onto the mechanism after every
+    step: the simulator's plant), for a loop written in Python."""
+
+    def __init__(self, model: Model, ts: float) -> None: ...
+    def prepare(self, x: ArrayLike) -> F64:
+        """A start made consistent with the mechanism (the simulator's start)."""
+    def advance(self, x: ArrayLike, u: ArrayLike) -> F64:
+        """The state after one hold from ``x`` with the lifts ``u`` (N, one per drone);
+        ``ColiftNumericalError`` if the integration fails."""
+
+class SparseMpc:
+    """The MPC solved on its sparse, stage-wise form by the Riccati interior-point method
+    (cost per step linear in the horizon). Built by :meth:`MpcBuilder.build_sparse` (the
+    dense builder's vocabulary) or :meth:`SparseMpc.study`; stepped as :class:`Mpc`."""
+
+    @staticmethod
+    def study(params: Optional[Params] = None, ts: float = 0.2) -> "SparseMpc":
+        """The study's MPC (as :meth:`Mpc.study`) solved by the Riccati interior point."""
+    @staticmethod
+    def builder(sys: DiscreteSystem, horizon: int) -> MpcBuilder:
+        """``MpcBuilder(sys, horizon)``; finish it with ``build_sparse()``."""
+    def step(self, x: ArrayLike, x_ref: ArrayLike, out: Optional[F64] = None) -> Tuple[F64, StepInfo]:
+        """``(u, info)`` for state ``x`` and reference ``x_ref``; ``u`` written into ``out``
+        when given. A solve that does not end ``solved`` returns the last iterate's first
+        input clipped (``info.status`` says which). NaN raises ``ColiftValueError``."""
+    def step_with(self, x: ArrayLike, *, x_ref: Optional[ArrayLike] = None, u_ref: Optional[ArrayLike] = None, y_ref: Optional[ArrayLike] = None, out: Optional[F64] = None) -> Tuple[F64, StepInfo]:
+        """A step with a state reference (and input reference) or an output reference."""
+    def ipm_info(self) -> Optional[Tuple[str, int, float, float]]:
+        """The last solve's ``(status, iterations, mu, residual)``."""
+    def time_steps(self, xs: ArrayLike, refs: ArrayLike) -> int:
+        """Benchmark reference: reset, run the Rust step over the rows (K x n) in one Rust
+        loop, return the elapsed nanoseconds."""
+    def reset(self) -> None:
+        """Forget the warm start."""
+    def plan(self) -> Optional[Tuple[F64, F64]]:
+        """``(inputs (N, m), states (N, n))`` of the last solve."""
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def n_inputs(self) -> int: ...
+    @property
+    def label(self) -> str: ...
+
+class DmpcInfo:
+    """What one sample of the distributed MPC did."""
+
+    @property
+    def step(self) -> StepInfo:
+        """Status and violations as the MPC's ``StepInfo``."""
+    @property
+    def status(self) -> str: ...
+    @property
+    def rounds(self) -> int:
+        """Rounds of (local update, exchange) this sample."""
+    @property
+    def converged(self) -> bool:
+        """Stopped below the tolerance (else at the iteration limit)."""
+    @property
+    def messages(self) -> int:
+        """Messages sent this sample."""
+    @property
+    def bytes(self) -> int:
+        """Bytes sent this sample (8 a number plus a 16-byte header a message)."""
+    @property
+    def dropped(self) -> int:
+        """Messages lost this sample."""
+    @property
+    def stale(self) -> int:
+        """Deliveries that used an older message than the one due."""
+    @property
+    def fallbacks(self) -> List[int]:
+        """Drones (1..M) that received no message and applied their local law."""
+
+class DmpcStats:
+    """What the team did since the last reset."""
+
+    samples: int
+    iterations: int
+    at_limit: int
+    messages: int
+    bytes: int
+    dropped: int
+    stale: int
+    #: Per drone: samples in which it applied its local law.
+    fallback: List[int]
+    #: Per drone: samples in which it used a stale or missing message.
+    stale_per_drone: List[int]
+    #: One sentence on the fallbacks and lost messages, or None.
+    outcome: Optional[str]
+
+class Dmpc:
+    """The distributed MPC: a controller on every drone, neighbours exchanging their
+    predicted error trajectories along the beam (``jacobi``: cooperative, converges to the
+    centralized MPC; ``admm``: consensus on the shared trajectory; ``noncooperative``: each
+    its own cost). ``sys`` is a ``DiscreteSystem`` in the study's state layout (one input
+    per drone). ``q`` (n), ``r`` (M): the diagonals (default ``Q = I``, ``R = 0.004 I``).
+    A drone that receives no message in a sample applies its local law (its row of the team
+    LQR on the states it reads, clipped); ``DmpcInfo.fallbacks`` names it."""
+
+    def __init__(
+        self,
+        sys: DiscreteSystem,
+        scheme: Literal["jacobi", "admm", "noncooperative"] = "jacobi",
+        *,
+        horizon: int = 12,
+        q: Optional[ArrayLike] = None,
+        r: Optional[ArrayLike] = None,
+        iterations: int = 10,
+        tolerance: float = 1e-6,
+        warm_start: bool = True,
+        ball_l1: float = 0.0,
+        ball_quadratic: float = 1000.0,
+        rho: float = 1.0,
+        jacobi_weight: Optional[float] = None,
+        latency: int = 0,
+        drop: float = 0.0,
+        seed: int = 0,
+        mode: Literal["synchronous", "threads"] = "synchronous",
+        lower: Optional[ArrayLike] = None,
+        upper: Optional[ArrayLike] = None,
+        half_length: float = 1.0,
+        label: str = "dmpc",
+    ) -> None: ...
+    def step(self, x: ArrayLike, x_ref: ArrayLike, out: Optional[F64] = None) -> Tuple[F64, DmpcInfo]:
+        """``(u, info)``: the drones' first inputs and the sample's rounds, messages,
+        bytes, drops and fallbacks. NaN raises ``ColiftValueError``."""
+    @property
+    def stats(self) -> DmpcStats:
+        """Counts since the last reset."""
+    def team_cost(self) -> float:
+        """The team cost ``J(U)`` of the current plans."""
+    def last_compute_ns(self) -> List[int]:
+        """Per drone: compute time of the last sample, ns."""
+    def local_laws(self, x: ArrayLike, x_ref: ArrayLike) -> List[float]:
+        """Each drone's local law at ``(x, x_ref)`` (its fallback)."""
+    def reads(self) -> List[List[int]]:
+        """The state indices each drone reads (its own four, the load's two)."""
+    def reset(self) -> None:
+        """Forget the plans, the network's queues and the counts."""
+    def time_steps(self, xs: ArrayLike, refs: ArrayLike) -> int:
+        """Benchmark reference: the Rust step over the rows in one Rust loop, ns."""
+    @property
+    def scheme(self) -> str: ...
+    @property
+    def n_drones(self) -> int: ...
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def label(self) -> str: ...
+
+class ExtendedKalman:
+    """The extended Kalman filter on the exact multibody model. Time update: the estimate
+    integrated over the hold by colift's integrator, ``P = F P F' + Q_w`` with
+    ``F = exp(A_c ts)``, ``A_c`` the ``A`` of ``model.linearize(x_hat, u)``; then the
+    estimate projected onto the mechanism and ``P`` onto its tangent space. Measurements:
+    the sensors of ``sensors`` (rows first), then the load cells (cable tensions, N)."""
+
+    def __init__(
+        self,
+        model: Model,
+        ts: float,
+        sensors: SensorSet,
+        Q_w: ArrayLike,
+        x0: Optional[ArrayLike] = None,
+        P0: Optional[ArrayLike] = None,
+        *,
+        load_cells: Optional[Union[Dict[int, float], Sequence[Tuple[int, float]]]] = None,
+    ) -> None: ...
+    def time_update(self, u: ArrayLike) -> None:
+        """One hold with the lifts ``u``."""
+    def measurement_update(self, y: ArrayLike, valid: Optional[Sequence[bool]] = None) -> UpdateInfo:
+        """The rows where ``valid`` (every row when None), one scalar at a time from the
+        prior's linearization; a valid NaN row is skipped and counted."""
+    def set_input(self, u: ArrayLike) -> None:
+        """The input held over the last hold (what the load cells' model reads)."""
+    @property
+    def estimate(self) -> F64:
+        """The current estimate."""
+    @property
+    def covariance(self) -> F64:
+        """The current covariance."""
+    def predicted_measurements(self) -> F64:
+        """What noise-free sensors would read at the estimate."""
+    def measurement_jacobian(self) -> F64:
+        """``H`` at the estimate (rows as ``row_names``)."""
+    @property
+    def row_names(self) -> List[str]:
+        """The sensors' names, then ``tension<i>``."""
+    @property
+    def ts(self) -> float: ...
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def n_measurements(self) -> int: ...
+
+class ConsensusKalman:
+    """Distributed estimation: each drone's filter of the team's state on its own sensors
+    (``sensors.local(d)``), ``rounds`` exchanges of information with its neighbours
+    (``edges``) per sample, Metropolis weights (hybrid consensus on measurements and
+    information). Many rounds approach the centralized time-varying filter; none is each
+    drone's own Kalman filter."""
+
+    def __init__(
+        self,
+        sys: DiscreteSystem,
+        sensors: SensorSet,
+        edges: Sequence[Tuple[int, int]],
+        rounds: int,
+        Q_w: ArrayLike,
+        x0: Optional[ArrayLike] = None,
+        P0: Optional[ArrayLike] = None,
+    ) -> None: ...
+    def time_update(self, u: ArrayLike) -> None:
+        """Every node's ``x = A x + B u``, ``P = A P A' + Q_w``."""
+    def measurement_update(self, y: ArrayLike, valid: Optional[Sequence[bool]] = None) -> UpdateInfo:
+        """Every node's update from its own rows of ``y``, with the rounds of exchange."""
+    def estimate(self, drone: int) -> F64:
+        """Node ``drone``'s (1..M) estimate."""
+    def covariance(self, drone: int) -> F64:
+        """Node ``drone``'s (1..M) covariance."""
+    @property
+    def estimates(self) -> F64:
+        """Every node's estimate, one row per drone (M x n)."""
+    @property
+    def rounds(self) -> int: ...
+    @property
+    def messages(self) -> int:
+        """Messages sent so far."""
+    @property
+    def bytes(self) -> int:
+        """Bytes sent so far (8 a number)."""
+    @property
+    def message_len(self) -> int:
+        """Numbers a message: ``2 n + n (n + 1)``."""
+    @property
+    def n_drones(self) -> int: ...
+
+class DisturbanceModel:
+    """The plant with disturbance channels: ``x+ = A x + B u + B_d d``."""
+
+    @staticmethod
+    def load_and_bias(model: Optional[Model] = None, ts: float = 0.2) -> "DisturbanceModel":
+        """The exact model (no drag) linearized at rest, sampled at ``ts``, with
+        ``d = [load_force_x, ball_force_x, bias1, .., biasM]`` (N)."""
+    @property
+    def plant(self) -> DiscreteSystem:
+        """``(A, B)``."""
+    @property
+    def A(self) -> F64: ...
+    @property
+    def B(self) -> F64: ...
+    @property
+    def B_d(self) -> F64:
+        """Disturbance columns (n x n_d)."""
+    @property
+    def names(self) -> List[str]: ...
+    @property
+    def n_disturbances(self) -> int: ...
+    def augmented(self) -> DiscreteSystem:
+        """``[[A, B_d], [0, I]]``, ``[B; 0]``."""
+    @property
+    def augmented_names(self) -> List[str]: ...
+
+class OffsetFreeInfo:
+    """What one offset-free step computed beside the input."""
+
+    @property
+    def step(self) -> StepInfo:
+        """The MPC's step on the deviations."""
+    @property
+    def status(self) -> str: ...
+    @property
+    def x_hat(self) -> F64:
+        """The state estimate after the update."""
+    @property
+    def d_hat(self) -> F64:
+        """The disturbance estimate (``DisturbanceModel.names``' order)."""
+    @property
+    def x_s(self) -> F64:
+        """The target: ``x_s = A x_s + B u_s + B_d d_hat``, ``H x_s = H x_ref``."""
+    @property
+    def u_s(self) -> F64:
+        """The target input."""
+
+class OffsetFreeMpc:
+    """Offset-free MPC: the disturbance-augmented steady-state Kalman filter on the
+    measurements of ``sensors``, the target ``(x_s, u_s)`` from the estimated disturbance
+    every step, the MPC on ``x_hat - x_s``, ``u = u_s + du`` clipped to ``lower``,
+    ``upper``. ``H``: the controlled outputs (default for two drones: the ball's position
+    and the mean altitude)."""
+
+    def __init__(
+        self,
+        model: DisturbanceModel,
+        sensors: SensorSet,
+        Q_x: ArrayLike,
+        Q_d: ArrayLike,
+        *,
+        mpc: Optional[Mpc] = None,
+        H: Optional[ArrayLike] = None,
+        lower: Optional[ArrayLike] = None,
+        upper: Optional[ArrayLike] = None,
+        label: str = "offset-free mpc",
+    ) -> None: ...
+    def step(self, y: ArrayLike, x_ref: ArrayLike, out: Optional[F64] = None) -> Tuple[F64, OffsetFreeInfo]:
+        """``(u, info)`` from the measurements ``y`` (the sensor set's rows) and the state
+        reference ``x_ref`` (only ``H x_ref`` is tracked)."""
+    @property
+    def x_hat(self) -> F64: ...
+    @property
+    def d_hat(self) -> F64: ...
+    @property
+    def L(self) -> F64:
+        """The augmented filter's gain."""
+    def reset(self) -> None:
+        """Forget the warm start; the estimate back to zero."""
+    def time_steps(self, ys: ArrayLike, refs: ArrayLike) -> int:
+        """Benchmark reference: the Rust step over the rows of ``ys`` (K x p) and ``refs``
+        (K x n) in one Rust loop, ns."""
+    @property
+    def label(self) -> str: ...

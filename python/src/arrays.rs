@@ -281,3 +281,26 @@ pub fn write_out(py: Python<'_>, out: &Bound<'_, PyAny>, src: &[f64]) -> PyResul
     dst.copy_from_slice(src);
     Ok(())
 }
+
+/// The rows a measurement update uses: `valid` (p booleans), every row when None.
+pub fn mask(py: Python<'_>, valid: Option<&Bound<'_, PyAny>>, p: usize) -> PyResult<Vec<bool>> {
+    let Some(v) = valid else {
+        return Ok(vec![true; p]);
+    };
+    let np = py.import("numpy")?;
+    let arr = np.call_method1("asarray", (v,))?;
+    let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
+    let shape: Vec<usize> = arr.getattr("shape")?.extract()?;
+    if kind != "b" || shape != [p] {
+        return Err(value_error(
+            py,
+            format!("`valid`: dtype kind {kind:?}, shape {shape:?}: must be {p} booleans"),
+            Some("valid"),
+            None,
+            Some(&format!(
+                "a sequence of {p} booleans (one per measurement row)"
+            )),
+        ));
+    }
+    arr.call_method0("tolist")?.extract()
+}

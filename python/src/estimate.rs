@@ -330,7 +330,7 @@ fn make<'py>(py: Python<'py>, maker: &str, d: Bound<'py, PyDict>) -> PyResult<Bo
     py.import("colift._estimate")?.getattr(maker)?.call1((d,))
 }
 
-fn check_sys(py: Python<'_>, sys: &PyDiscrete, sensors: &PySensorSet) -> PyResult<()> {
+pub fn check_sys(py: Python<'_>, sys: &PyDiscrete, sensors: &PySensorSet) -> PyResult<()> {
     let (n, want) = (sys.inner.n_states(), sensors.inner.n_states());
     if n != want {
         return Err(value_error(
@@ -454,7 +454,7 @@ impl PyUpdateInfo {
 }
 
 /// Common arguments: `Q_w` (n x n) and `x0` (n, zeros by default).
-fn noise_and_start(
+pub fn noise_and_start(
     py: Python<'_>,
     n: usize,
     q_w: &Bound<'_, PyAny>,
@@ -639,27 +639,7 @@ impl PyTimeVaryingKalman {
     ) -> PyResult<PyUpdateInfo> {
         let p = self.n_outputs;
         let y = vector_any(py, y, "y", Some(p), "one entry per sensor")?;
-        let mask: Vec<bool> = match valid {
-            None => vec![true; p],
-            Some(v) => {
-                let np = py.import("numpy")?;
-                let arr = np.call_method1("asarray", (v,))?;
-                let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
-                let shape: Vec<usize> = arr.getattr("shape")?.extract()?;
-                if kind != "b" || shape != [p] {
-                    return Err(value_error(
-                        py,
-                        format!(
-                            "`valid`: dtype kind {kind:?}, shape {shape:?}: must be {p} booleans"
-                        ),
-                        Some("valid"),
-                        None,
-                        Some(&format!("a sequence of {p} booleans (one per sensor)")),
-                    ));
-                }
-                arr.call_method0("tolist")?.extract()?
-            }
-        };
+        let mask = crate::arrays::mask(py, valid, p)?;
         Ok(self.inner.update(&y, &mask).into())
     }
 }

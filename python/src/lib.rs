@@ -1,15 +1,20 @@
 //! colift's Python extension `colift._colift` (PyO3, abi3): the Rust library's models,
-//! linear systems, LQR, MPC and simulator with numpy arrays in and out. The pure-Python
+//! linear systems, LQR, MPC (dense, sparse, offset-free, distributed), estimators and simulator with numpy arrays in and out. The pure-Python
 //! package `colift` (beside this crate) re-exports it with exceptions and result types.
 
 mod arrays;
+mod dmpc;
 mod errors;
 mod estimate;
+mod filters;
 mod linear;
 mod model;
 mod montecarlo;
 mod mpc;
+mod offset_free;
 mod simulate;
+mod sparse;
+mod stepping;
 
 use pyo3::prelude::*;
 
@@ -41,6 +46,16 @@ fn _colift(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<estimate::PyTimeVaryingKalman>()?;
     m.add_function(wrap_pyfunction!(estimate::observability_raw, m)?)?;
     m.add_function(wrap_pyfunction!(estimate::minimal_sensor_sets, m)?)?;
+    m.add_class::<model::PyPlant>()?;
+    m.add_class::<sparse::PySparseMpc>()?;
+    m.add_class::<dmpc::PyDmpc>()?;
+    m.add_class::<dmpc::PyDmpcInfo>()?;
+    m.add_class::<dmpc::PyDmpcStats>()?;
+    m.add_class::<filters::PyExtendedKalman>()?;
+    m.add_class::<filters::PyConsensusKalman>()?;
+    m.add_class::<offset_free::PyDisturbanceModel>()?;
+    m.add_class::<offset_free::PyOffsetFreeInfo>()?;
+    m.add_class::<offset_free::PyOffsetFreeMpc>()?;
     m.add("BUILTINS", colift::scenario::BUILTINS.to_vec())?;
     Ok(())
 }

@@ -6,6 +6,7 @@ use crate::arrays::vector;
 use crate::errors;
 use crate::linear::{abcd, PyContinuous};
 use colift::model::{self, Ball, Multibody, Params, StateLayout, Variant};
+use colift::sim::{MultibodyPlant, Plant, MULTIBODY_TOLERANCES};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -215,7 +216,7 @@ fn check_drones(py: Python<'_>, n: usize) -> PyResult<()> {
 /// order (`state_names`), inputs the lifts' deviations from hover, N.
 #[pyclass(module = "colift", name = "Model", frozen)]
 pub struct PyModel {
-    inner: Multibody,
+    pub(crate) inner: Multibody,
     variant: Variant,
     ball: Ball,
 }
@@ -357,6 +358,33 @@ impl PyModel {
         Ok(PyArray1::from_vec(py, dx))
     }
 
+    /// The cable tensions `T_i` (N, one per drone) at state `x` with the lifts `u` held:
+    /// what a load cell on each cable reads.
+    fn cable_tensions<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (n, m) = (self.n_states(), self.n_inputs());
+        let x = vector(py, x, "x", Some(n), &format!("{n} states in state order"))?;
+        let u = vector(py, u, "u", Some(m), &format!("{m} lifts, N"))?;
+        let mut ws = self.inner.workspace();
+        let mut t = vec![0.0; m];
+        self.inner
+            .cable_tensions_in(&x, &u, &mut ws, &mut t)
+            .map_err(|e| errors::multibody(py, &e))?;
+        Ok(PyArray1::from_vec(py, t))
+    }
+
+    /// The mechanism's constraint residuals at `x`: `(|C(q)|, |G(q) q'|)` (0 on the
+    /// mechanism).
+    fn constraint_residual(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+        let n = self.n_states();
+        let x = vector(py, x, "x", Some(n), &format!("{n} states in state order"))?;
+        Ok(self.inner.constraint_residual(&x))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Model(variant={:?}, ball={:?}, n_drones={})",
@@ -364,5 +392,70 @@ impl PyModel {
             self.ball(),
             self.inner.layout().n_drones
         )
+    }
+}
+
+/// The model as a plant: `advance(x, u)` integrates one hold of `ts` with the lifts `u`
+/// held (colift's Dormand-Prince 5(4), projected onto the mechanism after every step: the
+/// simulator's plant), for a loop written in Python.
+#[pyclass(module = "colift", name = "Plant")]
+pub struct PyPlant {
+    inner: MultibodyPlant,
+    n: usize,
+    m: usize,
+}
+
+#[pymethods]
+impl PyPlant {
+    /// `Plant(model, ts)`: `model` a `Model`, `ts` the hold, s (finite, > 0).
+    #[new]
+    fn new(py: Python<'_>, model: &PyModel, ts: f64) -> PyResult<Self> {
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(errors::value_error(
+                py,
+                format!("`ts` = {ts}: must be finite and > 0"),
+                Some("ts"),
+                errors::obj(py, ts),
+                Some("finite and > 0, s"),
+            ));
+        }
+        let layout = model.inner.layout();
+        Ok(PyPlant {
+            inner: MultibodyPlant::new("plant", model.inner.clone(), ts, MULTIBODY_TOLERANCES),
+            n: layout.n_states(),
+            m: layout.n_inputs(),
+        })
+    }
+
+    /// A start made consistent with the mechanism (the simulator's start): `x` with the
+    /// dependent coordinates solved for and the rates projected (a new array).
+    fn prepare<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let n = self.n;
+        let mut x = vector(py, x, "x", Some(n), &format!("{n} states in state order"))?;
+        self.inner
+            .prepare(&mut x, true)
+            .map_err(|e| errors::numerical_error(py, e.to_string()))?;
+        Ok(PyArray1::from_vec(py, x))
+    }
+
+    /// The state after one hold from `x` with the lifts `u` (a new array).
+    /// `ColiftNumericalError` if the integration fails.
+    fn advance<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (n, m) = (self.n, self.m);
+        let mut x = vector(py, x, "x", Some(n), &format!("{n} states in state order"))?;
+        let u = vector(py, u, "u", Some(m), &format!("{m} lifts, N"))?;
+        let plant = &mut self.inner;
+        py.allow_threads(|| plant.advance(&mut x, &u, &mut |_, _| {}))
+            .map_err(|e| errors::numerical_error(py, e.to_string()))?;
+        Ok(PyArray1::from_vec(py, x))
     }
 }

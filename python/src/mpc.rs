@@ -6,17 +6,19 @@
 //! object owns, runs the Rust step (allocation-free) and writes `u` into `out` when given
 //! (otherwise a new array): no other allocation but the `StepInfo` and the result tuple.
 
-use crate::arrays::{matrix, read_into, table, vector, write_out};
+use crate::arrays::{matrix, read_into, table, vector};
 use crate::errors;
 use crate::linear::PyDiscrete;
 use crate::model::PyParams;
+use crate::stepping::{time_steps, Buffers};
 use colift::control::{
     Controller, InputBounds, Mpc, MpcBuilder, MpcSettings, Reference, Softness, StateBound,
     StepInfo, StepParams, StepStatus, TerminalWeight,
 };
-use colift::lti::c2d;
+use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Params, StateLayout};
-use numpy::PyArray1;
+use colift::qp::QpSettings;
+use nalgebra::DMatrix;
 use pyo3::prelude::*;
 
 /// What one MPC step reports beside the input.
@@ -120,29 +122,144 @@ fn softness(py: Python<'_>, l1: Option<f64>, quadratic: Option<f64>) -> PyResult
     })
 }
 
+/// Everything a builder was given, recorded (so the same settings build the dense `Mpc`
+/// or, where they fit its problem, the `SparseMpc`).
+#[derive(Clone)]
+pub struct Spec {
+    pub sys: DiscreteSs,
+    pub horizon: usize,
+    pub q: Option<DMatrix<f64>>,
+    pub r: Option<DMatrix<f64>>,
+    pub terminal: Option<TerminalWeight>,
+    pub outputs: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    pub input_bounds: Option<InputBounds>,
+    pub state_bounds: Vec<StateBound>,
+    pub output_bounds: Vec<StateBound>,
+    pub rate_bounds: Vec<StateBound>,
+    pub rate_weight: Option<DMatrix<f64>>,
+    pub u_ref: Option<Vec<f64>>,
+    pub qp: Option<QpSettings>,
+    pub check_hard: Option<bool>,
+    pub prestabilize: Option<bool>,
+}
+
+impl Spec {
+    /// The dense MPC's Rust builder of these settings.
+    pub fn dense(&self) -> MpcBuilder {
+        let mut b = Mpc::builder(&self.sys, self.horizon);
+        if self.q.is_some() || self.r.is_some() {
+            let (nx, nu) = (self.sys.n_states(), self.sys.n_inputs());
+            let q = self.q.clone().unwrap_or_else(|| DMatrix::identity(nx, nx));
+            let r = self.r.clone().unwrap_or_else(|| DMatrix::identity(nu, nu));
+            b = b.weights(q, r);
+        }
+        if let Some(t) = &self.terminal {
+            b = b.terminal(t.clone());
+        }
+        if let Some((c, d)) = &self.outputs {
+            b = b.outputs(c.clone(), d.clone());
+        }
+        if let Some(ib) = &self.input_bounds {
+            b = b.input_bounds(ib.clone());
+        }
+        for &sb in &self.state_bounds {
+            b = b.state_bound(sb);
+        }
+        for &ob in &self.output_bounds {
+            b = b.output_bound(ob);
+        }
+        for &rb in &self.rate_bounds {
+            b = b.rate_bound(rb);
+        }
+        if let Some(s) = &self.rate_weight {
+            b = b.rate_weight(s.clone());
+        }
+        if let Some(u) = &self.u_ref {
+            b = b.input_reference(u.clone());
+        }
+        if let Some(qp) = self.qp {
+            b = b.qp(qp);
+        }
+        if let Some(on) = self.check_hard {
+            b = b.check_hard_feasibility(on);
+        }
+        if let Some(on) = self.prestabilize {
+            b = b.prestabilize(on);
+        }
+        b
+    }
+}
+
 /// Builder of an MPC on a `DiscreteSystem` (the Rust `Mpc::builder`): chain the settings,
-/// then `build()`. Defaults: `Q = I`, `R = I`, no terminal cost, no bounds, `u_ref = 0`.
+/// then `build()` (the dense `Mpc`) or `build_sparse()` (the `SparseMpc`, for the settings
+/// its problem has). Defaults: `Q = I`, `R = I`, no terminal cost, no bounds, `u_ref = 0`.
 /// Sizes are checked as each setting is given; the whole design when it is built
 /// (`ColiftValueError` naming the setting).
 #[pyclass(module = "colift", name = "MpcBuilder")]
 pub struct PyMpcBuilder {
-    inner: Option<MpcBuilder>,
+    pub spec: Spec,
     nx: usize,
     nu: usize,
     ny: usize,
 }
 
+/// Which bound list a bound goes to (the three share their checks).
+#[derive(Clone, Copy)]
+enum BoundKind {
+    State,
+    Output,
+    Rate,
+}
+
 impl PyMpcBuilder {
-    fn map(&mut self, f: impl FnOnce(MpcBuilder) -> MpcBuilder) {
-        let b = self.inner.take().expect("builder present");
-        self.inner = Some(f(b));
+    /// A square weight argument of size `n`.
+    fn square(
+        py: Python<'_>,
+        m: &Bound<'_, PyAny>,
+        key: &str,
+        n: usize,
+        name: &str,
+    ) -> PyResult<DMatrix<f64>> {
+        matrix(
+            py,
+            m,
+            key,
+            Some(n),
+            Some(n),
+            &format!("{name} x {name} with {name} = {n}"),
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn bound<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+        kind: BoundKind,
+        index: usize,
+        lower: f64,
+        upper: f64,
+        l1: Option<f64>,
+        quadratic: Option<f64>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
+        let n = match kind {
+            BoundKind::State => slf.nx,
+            BoundKind::Output => slf.ny,
+            BoundKind::Rate => slf.nu,
+        };
+        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
+        match kind {
+            BoundKind::State => slf.spec.state_bounds.push(b),
+            BoundKind::Output => slf.spec.output_bounds.push(b),
+            BoundKind::Rate => slf.spec.rate_bounds.push(b),
+        }
+        Ok(slf)
     }
 }
 
 #[pymethods]
 impl PyMpcBuilder {
     #[new]
-    fn new(py: Python<'_>, sys: &PyDiscrete, horizon: i64) -> PyResult<Self> {
+    pub fn new(py: Python<'_>, sys: &PyDiscrete, horizon: i64) -> PyResult<Self> {
         if !(1..=colift::control::MAX_HORIZON as i64).contains(&horizon) {
             return Err(errors::mpc(
                 py,
@@ -151,7 +268,23 @@ impl PyMpcBuilder {
         }
         let s = &sys.inner;
         Ok(PyMpcBuilder {
-            inner: Some(Mpc::builder(s, horizon as usize)),
+            spec: Spec {
+                sys: s.clone(),
+                horizon: horizon as usize,
+                q: None,
+                r: None,
+                terminal: None,
+                outputs: None,
+                input_bounds: None,
+                state_bounds: vec![],
+                output_bounds: vec![],
+                rate_bounds: vec![],
+                rate_weight: None,
+                u_ref: None,
+                qp: None,
+                check_hard: None,
+                prestabilize: None,
+            },
             nx: s.n_states(),
             nu: s.n_inputs(),
             ny: s.n_outputs(),
@@ -167,23 +300,8 @@ impl PyMpcBuilder {
         R: &Bound<'py, PyAny>,
     ) -> PyResult<PyRefMut<'py, Self>> {
         let (nx, nu) = (slf.nx, slf.nu);
-        let q = matrix(
-            py,
-            Q,
-            "Q",
-            Some(nx),
-            Some(nx),
-            &format!("n x n with n = {nx}"),
-        )?;
-        let r = matrix(
-            py,
-            R,
-            "R",
-            Some(nu),
-            Some(nu),
-            &format!("m x m with m = {nu}"),
-        )?;
-        slf.map(|b| b.weights(q, r));
+        slf.spec.q = Some(Self::square(py, Q, "Q", nx, "n")?);
+        slf.spec.r = Some(Self::square(py, R, "R", nu, "m")?);
         Ok(slf)
     }
 
@@ -212,16 +330,9 @@ impl PyMpcBuilder {
             }
         } else {
             let nx = slf.nx;
-            TerminalWeight::Given(matrix(
-                py,
-                weight,
-                "terminal",
-                Some(nx),
-                Some(nx),
-                &format!("n x n with n = {nx}"),
-            )?)
+            TerminalWeight::Given(Self::square(py, weight, "terminal", nx, "n")?)
         };
-        slf.map(|b| b.terminal(t));
+        slf.spec.terminal = Some(t);
         Ok(slf)
     }
 
@@ -245,7 +356,7 @@ impl PyMpcBuilder {
             &format!("p x m with p = {p}, m = {nu}"),
         )?;
         slf.ny = p;
-        slf.map(|b| b.outputs(c, d));
+        slf.spec.outputs = Some((c, d));
         Ok(slf)
     }
 
@@ -259,7 +370,7 @@ impl PyMpcBuilder {
         let nu = slf.nu;
         let lower = bound_vector(py, lower, "lower", nu)?;
         let upper = bound_vector(py, upper, "upper", nu)?;
-        slf.map(|b| b.input_bounds(InputBounds { lower, upper }));
+        slf.spec.input_bounds = Some(InputBounds { lower, upper });
         Ok(slf)
     }
 
@@ -267,7 +378,7 @@ impl PyMpcBuilder {
     /// optionally `quadratic`) make it soft with slack cost `l1 s + quadratic s^2`.
     #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
     fn state_bound<'py>(
-        mut slf: PyRefMut<'py, Self>,
+        slf: PyRefMut<'py, Self>,
         py: Python<'py>,
         index: usize,
         lower: f64,
@@ -275,16 +386,22 @@ impl PyMpcBuilder {
         l1: Option<f64>,
         quadratic: Option<f64>,
     ) -> PyResult<PyRefMut<'py, Self>> {
-        let n = slf.nx;
-        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
-        slf.map(|x| x.state_bound(b));
-        Ok(slf)
+        Self::bound(
+            slf,
+            py,
+            BoundKind::State,
+            index,
+            lower,
+            upper,
+            l1,
+            quadratic,
+        )
     }
 
     /// Bound on output `index` of `y = C x + D u` (needs `outputs`), hard or soft.
     #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
     fn output_bound<'py>(
-        mut slf: PyRefMut<'py, Self>,
+        slf: PyRefMut<'py, Self>,
         py: Python<'py>,
         index: usize,
         lower: f64,
@@ -292,16 +409,22 @@ impl PyMpcBuilder {
         l1: Option<f64>,
         quadratic: Option<f64>,
     ) -> PyResult<PyRefMut<'py, Self>> {
-        let n = slf.ny;
-        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
-        slf.map(|x| x.output_bound(b));
-        Ok(slf)
+        Self::bound(
+            slf,
+            py,
+            BoundKind::Output,
+            index,
+            lower,
+            upper,
+            l1,
+            quadratic,
+        )
     }
 
     /// Bound on the rate `u_k[index] - u_{k-1}[index]`, hard or soft.
     #[pyo3(signature = (index, lower = f64::NEG_INFINITY, upper = f64::INFINITY, *, l1 = None, quadratic = None))]
     fn rate_bound<'py>(
-        mut slf: PyRefMut<'py, Self>,
+        slf: PyRefMut<'py, Self>,
         py: Python<'py>,
         index: usize,
         lower: f64,
@@ -309,10 +432,7 @@ impl PyMpcBuilder {
         l1: Option<f64>,
         quadratic: Option<f64>,
     ) -> PyResult<PyRefMut<'py, Self>> {
-        let n = slf.nu;
-        let b = state_bound(py, "index", index, n, lower, upper, l1, quadratic)?;
-        slf.map(|x| x.rate_bound(b));
-        Ok(slf)
+        Self::bound(slf, py, BoundKind::Rate, index, lower, upper, l1, quadratic)
     }
 
     /// Weight `S` (m x m, symmetric >= 0) on the input rate `u_k - u_{k-1}`.
@@ -323,15 +443,7 @@ impl PyMpcBuilder {
         S: &Bound<'py, PyAny>,
     ) -> PyResult<PyRefMut<'py, Self>> {
         let nu = slf.nu;
-        let s = matrix(
-            py,
-            S,
-            "S",
-            Some(nu),
-            Some(nu),
-            &format!("m x m with m = {nu}"),
-        )?;
-        slf.map(|b| b.rate_weight(s));
+        slf.spec.rate_weight = Some(Self::square(py, S, "S", nu, "m")?);
         Ok(slf)
     }
 
@@ -342,8 +454,13 @@ impl PyMpcBuilder {
         u_ref: &Bound<'py, PyAny>,
     ) -> PyResult<PyRefMut<'py, Self>> {
         let nu = slf.nu;
-        let u = vector(py, u_ref, "u_ref", Some(nu), &format!("m = {nu} inputs"))?;
-        slf.map(|b| b.input_reference(u));
+        slf.spec.u_ref = Some(vector(
+            py,
+            u_ref,
+            "u_ref",
+            Some(nu),
+            &format!("m = {nu} inputs"),
+        )?);
         Ok(slf)
     }
 
@@ -354,14 +471,14 @@ impl PyMpcBuilder {
         max_iterations: Option<u32>,
         tolerance: Option<f64>,
     ) -> PyRefMut<'py, Self> {
-        let mut s = colift::qp::QpSettings::default();
+        let mut s = QpSettings::default();
         if let Some(m) = max_iterations {
             s.max_iterations = m;
         }
         if let Some(t) = tolerance {
             s.tolerance = t;
         }
-        slf.map(|b| b.qp(s));
+        slf.spec.qp = Some(s);
         slf
     }
 
@@ -369,22 +486,21 @@ impl PyMpcBuilder {
     /// `StepInfo.hard_feasible`.
     #[pyo3(signature = (on = true))]
     fn check_hard_feasibility(mut slf: PyRefMut<'_, Self>, on: bool) -> PyRefMut<'_, Self> {
-        slf.map(|b| b.check_hard_feasibility(on));
+        slf.spec.check_hard = Some(on);
         slf
     }
 
     /// Whether the prediction is pre-stabilized by the LQR gain of `(Q, R)` (default on).
     #[pyo3(signature = (on = true))]
     fn prestabilize(mut slf: PyRefMut<'_, Self>, on: bool) -> PyRefMut<'_, Self> {
-        slf.map(|b| b.prestabilize(on));
+        slf.spec.prestabilize = Some(on);
         slf
     }
 
     /// Checks every setting without building.
     fn validate(&self, py: Python<'_>) -> PyResult<()> {
-        self.inner
-            .as_ref()
-            .expect("builder")
+        self.spec
+            .dense()
             .validate()
             .map_err(|e| errors::mpc(py, &e))
     }
@@ -392,12 +508,40 @@ impl PyMpcBuilder {
     /// Validates and condenses: the `Mpc`.
     #[pyo3(signature = (label = "mpc"))]
     fn build(&self, py: Python<'_>, label: &str) -> PyResult<PyMpc> {
-        let b = self.inner.clone().expect("builder");
+        let b = self.spec.dense();
         let label = label.to_string();
         let mpc = py
             .allow_threads(move || b.build(label))
             .map_err(|e| errors::mpc(py, &e))?;
         Ok(PyMpc::wrap(mpc, self.nx, self.nu, self.ny))
+    }
+
+    /// The same problem solved on its sparse, stage-wise form by the Riccati interior-point
+    /// method: the `SparseMpc`. Its problem has diagonal `Q` and `R`, the terminal weight
+    /// `"stage"` or `"riccati"`, input bounds, state bounds and outputs for output
+    /// references; a rate weight, rate or output bounds or a terminal matrix raise
+    /// `ColiftValueError` naming the setting (`qp`, `check_hard_feasibility` and
+    /// `prestabilize` are the dense solver's and are not used).
+    #[pyo3(signature = (label = "sparse-mpc", *, max_iterations = None, tolerance = None, warm_start = None))]
+    fn build_sparse(
+        &self,
+        py: Python<'_>,
+        label: &str,
+        max_iterations: Option<u32>,
+        tolerance: Option<f64>,
+        warm_start: Option<bool>,
+    ) -> PyResult<crate::sparse::PySparseMpc> {
+        let mut ipm = colift::qp::riccati::RiccatiSettings::default();
+        if let Some(m) = max_iterations {
+            ipm.max_iterations = m;
+        }
+        if let Some(t) = tolerance {
+            ipm.tolerance = t;
+        }
+        if let Some(w) = warm_start {
+            ipm.warm_start = w;
+        }
+        crate::sparse::PySparseMpc::from_spec(py, &self.spec, label, ipm, self.ny)
     }
 }
 
@@ -475,16 +619,71 @@ fn state_bound(
     })
 }
 
+/// The reference of a `step_with`: either `x_ref` (with an optional `u_ref`) or `y_ref`,
+/// read into the buffers given (shared by the dense and the sparse MPC).
+pub fn read_reference<'a>(
+    py: Python<'_>,
+    (x_ref, u_ref, y_ref): (
+        Option<&Bound<'_, PyAny>>,
+        Option<&Bound<'_, PyAny>>,
+        Option<&Bound<'_, PyAny>>,
+    ),
+    r: &'a mut [f64],
+    ur: &'a mut [f64],
+    yr: &'a mut [f64],
+) -> PyResult<Reference<'a>> {
+    match (x_ref, y_ref) {
+        (Some(x), None) => {
+            read_into(py, x, "x_ref", r, "n states")?;
+            let u = match u_ref {
+                Some(u) => {
+                    read_into(py, u, "u_ref", ur, "m inputs")?;
+                    Some(&*ur)
+                }
+                None => None,
+            };
+            Ok(Reference::State { x: &*r, u })
+        }
+        (None, Some(y)) if u_ref.is_none() => {
+            read_into(py, y, "y_ref", yr, "p outputs")?;
+            Ok(Reference::Output(&*yr))
+        }
+        _ => Err(errors::value_error(
+            py,
+            "give either `x_ref` (and optionally `u_ref`) or `y_ref`",
+            Some("x_ref"),
+            None,
+            Some("x_ref (with u_ref) or y_ref"),
+        )),
+    }
+}
+
+/// `(inputs (N, m), states (N, n))` of a plan's row-major inputs and states.
+pub fn plan_tables<'py>(
+    py: Python<'py>,
+    inputs: &[f64],
+    states: &[f64],
+    nx: usize,
+    nu: usize,
+) -> (
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray2<f64>>,
+) {
+    let n = inputs.len() / nu.max(1);
+    (
+        table(py, inputs.to_vec(), n, nu),
+        table(py, states[..n * nx].to_vec(), n, nx),
+    )
+}
+
 /// A built MPC. `step(x, x_ref)` returns `(u, StepInfo)`; pass `out=` (a float64 array of
 /// length m) to have `u` written there instead of a new array.
 #[pyclass(module = "colift", name = "Mpc")]
 pub struct PyMpc {
-    inner: Mpc,
-    nx: usize,
-    nu: usize,
-    x: Vec<f64>,
-    r: Vec<f64>,
-    u: Vec<f64>,
+    pub(crate) inner: Mpc,
+    pub(crate) nx: usize,
+    pub(crate) nu: usize,
+    buf: Buffers,
     u_prev: Vec<f64>,
     u_ref: Vec<f64>,
     y_ref: Vec<f64>,
@@ -496,31 +695,16 @@ impl PyMpc {
             inner,
             nx,
             nu,
-            x: vec![0.0; nx],
-            r: vec![0.0; nx],
-            u: vec![0.0; nu],
+            buf: Buffers::new(nx, nx, nu),
             u_prev: vec![0.0; nu],
             u_ref: vec![0.0; nu],
             y_ref: vec![0.0; ny],
         }
     }
-
-    fn finish<'py>(
-        &self,
-        py: Python<'py>,
-        info: StepInfo,
-        out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        let u = match out {
-            Some(o) => {
-                write_out(py, o, &self.u)?;
-                o.clone()
-            }
-            None => PyArray1::from_slice(py, &self.u).into_any(),
-        };
-        Ok((u, PyStepInfo { inner: info }))
-    }
 }
+
+/// The first argument and reference of a controller's `step(x, x_ref)`.
+pub const STATE_WHAT: &str = "n states in the system's order";
 
 #[pymethods]
 impl PyMpc {
@@ -557,11 +741,11 @@ impl PyMpc {
         x_ref: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        let what = "n states in the system's order";
-        read_into(py, x, "x", &mut self.x, what)?;
-        read_into(py, x_ref, "x_ref", &mut self.r, what)?;
-        let info = self.inner.step(&self.x, &self.r, &mut self.u);
-        self.finish(py, info, out)
+        self.buf
+            .read(py, ("x", x, STATE_WHAT), ("x_ref", x_ref, STATE_WHAT))?;
+        let b = &mut self.buf;
+        let info = self.inner.step(&b.a, &b.r, &mut b.u);
+        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
     }
 
     /// A step with everything given: state `x`, previous input `u_prev`, and either a
@@ -579,46 +763,26 @@ impl PyMpc {
         y_ref: Option<&Bound<'py, PyAny>>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        read_into(py, x, "x", &mut self.x, "n states")?;
+        let b = &mut self.buf;
+        read_into(py, x, "x", &mut b.a, "n states")?;
         read_into(py, u_prev, "u_prev", &mut self.u_prev, "m inputs")?;
-        let info = match (x_ref, y_ref) {
-            (Some(r), None) => {
-                read_into(py, r, "x_ref", &mut self.r, "n states")?;
-                let ur = match u_ref {
-                    Some(u) => {
-                        read_into(py, u, "u_ref", &mut self.u_ref, "m inputs")?;
-                        Some(&self.u_ref[..])
-                    }
-                    None => None,
-                };
-                let p = StepParams {
-                    x: &self.x,
-                    reference: Reference::State { x: &self.r, u: ur },
-                    u_prev: &self.u_prev,
-                };
-                self.inner.step_with(&p, &mut self.u)
-            }
-            (None, Some(y)) if u_ref.is_none() => {
-                read_into(py, y, "y_ref", &mut self.y_ref, "p outputs")?;
-                let p = StepParams {
-                    x: &self.x,
-                    reference: Reference::Output(&self.y_ref),
-                    u_prev: &self.u_prev,
-                };
-                self.inner.step_with(&p, &mut self.u)
-            }
-            _ => {
-                return Err(errors::value_error(
-                    py,
-                    "give either `x_ref` (and optionally `u_ref`) or `y_ref`",
-                    Some("x_ref"),
-                    None,
-                    Some("x_ref (with u_ref) or y_ref"),
-                ))
-            }
-        }
-        .map_err(|e| errors::mpc(py, &e))?;
-        self.finish(py, info, out)
+        let reference = read_reference(
+            py,
+            (x_ref, u_ref, y_ref),
+            &mut b.r,
+            &mut self.u_ref,
+            &mut self.y_ref,
+        )?;
+        let p = StepParams {
+            x: &b.a,
+            reference,
+            u_prev: &self.u_prev,
+        };
+        let info = self
+            .inner
+            .step_with(&p, &mut b.u)
+            .map_err(|e| errors::mpc(py, &e))?;
+        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
     }
 
     /// Benchmark reference: resets, then runs the Rust step over the rows of `xs` and
@@ -631,30 +795,11 @@ impl PyMpc {
         xs: &Bound<'_, PyAny>,
         refs: &Bound<'_, PyAny>,
     ) -> PyResult<u64> {
-        let nx = self.nx;
-        let x = matrix(
-            py,
-            xs,
-            "xs",
-            None,
-            Some(nx),
-            &format!("K x n with n = {nx}"),
-        )?;
-        let r = matrix(
-            py,
-            refs,
-            "refs",
-            Some(x.nrows()),
-            Some(nx),
-            &format!("K x n with n = {nx}"),
-        )?;
-        // Row-major copies, so each step reads a contiguous row as from Python.
-        let xt: Vec<f64> = x.transpose().iter().copied().collect();
-        let rt: Vec<f64> = r.transpose().iter().copied().collect();
         self.inner.reset();
-        let start = std::time::Instant::now();
-        rust_steps(&mut self.inner, nx, &xt, &rt, &mut self.u);
-        Ok(start.elapsed().as_nanos() as u64)
+        let (mpc, u) = (&mut self.inner, &mut self.buf.u);
+        time_steps(py, (xs, self.nx), (refs, self.nx), &mut |x, r| {
+            std::hint::black_box(mpc.step(x, r, u));
+        })
     }
 
     /// Forgets the warm start (before a new run).
@@ -673,11 +818,7 @@ impl PyMpc {
     )> {
         let (nx, nu) = (self.nx, self.nu);
         let plan = self.inner.plan()?;
-        let n = plan.inputs.len() / nu.max(1);
-        Some((
-            table(py, plan.inputs.to_vec(), n, nu),
-            table(py, plan.states.to_vec(), n, nx),
-        ))
+        Some(plan_tables(py, plan.inputs, plan.states, nx, nu))
     }
 
     /// Horizon N.
@@ -708,14 +849,5 @@ impl PyMpc {
             self.nx,
             self.nu
         )
-    }
-}
-
-/// The Rust loop of `Mpc.time_steps`, apart so an instruction counter can select it
-/// (`valgrind --tool=callgrind --toggle-collect='*rust_steps*'`).
-#[inline(never)]
-fn rust_steps(mpc: &mut Mpc, nx: usize, xs: &[f64], refs: &[f64], u: &mut [f64]) {
-    for (xk, rk) in xs.chunks_exact(nx).zip(refs.chunks_exact(nx)) {
-        std::hint::black_box(mpc.step(std::hint::black_box(xk), rk, u));
     }
 }

@@ -140,30 +140,26 @@ impl OffsetFreeMpc {
     pub fn target_state(&self) -> &[Real] {
         &self.xs
     }
-}
 
-impl Controller for OffsetFreeMpc {
-    fn label(&self) -> &str {
-        &self.label
+    /// The last target input `u_s`.
+    pub fn target_input(&self) -> &[Real] {
+        &self.us[..self.h.nrows()]
     }
 
-    fn reset(&mut self) {
-        self.mpc.reset();
-        // The estimate back to zero (a reset is not a control step: it may allocate).
-        let zeros = vec![0.0; self.estimator.filter().state().len()];
-        self.estimator.filter_mut().set_state(&zeros);
-        self.x_hat.fill(0.0);
-        self.u_prev.fill(0.0);
+    /// The step from the measurements `y` themselves (the rows of `C`, as a loop with real
+    /// sensors has them) instead of the state; [`Controller::step`] is this step with
+    /// `y = C x`.
+    ///
+    /// # Panics
+    /// If `y` does not have one entry per row of `C`.
+    pub fn step_measured(&mut self, y: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
+        self.y.copy_from_slice(y);
+        self.step_from_y(x_ref, u)
     }
 
-    /// The step of the module documentation; `x` is read only through `C`. A target that
-    /// does not exist or an MPC error returns hover (`U = 0`) with
-    /// [`StepStatus::BadInput`].
-    fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
-        let (p, n) = (self.c.nrows(), self.c.ncols());
-        for i in 0..p {
-            self.y[i] = (0..n).map(|j| self.c[(i, j)] * x[j]).sum();
-        }
+    /// Steps 1 to 4 of the module documentation from the measurements in `self.y`.
+    fn step_from_y(&mut self, x_ref: &[Real], u: &mut [Real]) -> StepInfo {
+        let n = self.c.ncols();
         self.estimator.filter_mut().update(&self.y);
         let m = self.h.nrows();
         for i in 0..m {
@@ -210,5 +206,31 @@ impl Controller for OffsetFreeMpc {
         self.estimator.filter_mut().predict(u);
         self.u_prev.copy_from_slice(u);
         info
+    }
+}
+
+impl Controller for OffsetFreeMpc {
+    fn label(&self) -> &str {
+        &self.label
+    }
+
+    fn reset(&mut self) {
+        self.mpc.reset();
+        // The estimate back to zero (a reset is not a control step: it may allocate).
+        let zeros = vec![0.0; self.estimator.filter().state().len()];
+        self.estimator.filter_mut().set_state(&zeros);
+        self.x_hat.fill(0.0);
+        self.u_prev.fill(0.0);
+    }
+
+    /// The step of the module documentation; `x` is read only through `C`. A target that
+    /// does not exist or an MPC error returns hover (`U = 0`) with
+    /// [`StepStatus::BadInput`].
+    fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
+        let (p, n) = (self.c.nrows(), self.c.ncols());
+        for i in 0..p {
+            self.y[i] = (0..n).map(|j| self.c[(i, j)] * x[j]).sum();
+        }
+        self.step_from_y(x_ref, u)
     }
 }
