@@ -137,7 +137,9 @@ def callgrind_total(name: str, mode: str, passes: int) -> int:
             "valgrind", "--tool=callgrind", f"--callgrind-out-file={outfile}", *select,
             sys.executable, os.path.abspath(__file__), "--controllers", name, "--mode", mode, "--passes", str(passes),
         ]
-        p = subprocess.run(cmd, capture_output=True, text=True)
+        # One BLAS thread: idle worker threads would add instructions that vary run to run.
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if p.returncode != 0:
             raise RuntimeError(p.stderr[-2000:])
         m = re.search(r"Collected : (\d+)", p.stderr)

@@ -304,3 +304,15 @@ pub fn mask(py: Python<'_>, valid: Option<&Bound<'_, PyAny>>, p: usize) -> PyRes
     }
     arr.call_method0("tolist")?.extract()
 }
+
+/// A measurement update's arguments: `y` (p entries; NaN allowed: a missing value) and the
+/// rows it uses, `valid` (every row when None).
+pub fn measurement(
+    py: Python<'_>,
+    y: &Bound<'_, PyAny>,
+    valid: Option<&Bound<'_, PyAny>>,
+    p: usize,
+) -> PyResult<(Vec<f64>, Vec<bool>)> {
+    let y = vector_any(py, y, "y", Some(p), "one entry per measurement row")?;
+    Ok((y, mask(py, valid, p)?))
+}

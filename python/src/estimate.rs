@@ -637,9 +637,7 @@ impl PyTimeVaryingKalman {
         y: &Bound<'_, PyAny>,
         valid: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyUpdateInfo> {
-        let p = self.n_outputs;
-        let y = vector_any(py, y, "y", Some(p), "one entry per sensor")?;
-        let mask = crate::arrays::mask(py, valid, p)?;
-        Ok(self.inner.update(&y, &mask).into())
+        let (y, valid) = crate::arrays::measurement(py, y, valid, self.n_outputs)?;
+        Ok(self.inner.update(&y, &valid).into())
     }
 }

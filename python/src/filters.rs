@@ -4,7 +4,7 @@
 //! information with its neighbours). Both: `time_update(u)`, `measurement_update(y, valid)
 //! -> UpdateInfo`, the estimate and its covariance as new arrays.
 
-use crate::arrays::{mask, matrix, read_into, to_py1, to_py2, vector_any};
+use crate::arrays::{matrix, measurement, read_into, to_py1, to_py2};
 use crate::errors::{obj, value_error};
 use crate::estimate::{check_sys, estimate_error, noise_and_start, PySensorSet, PyUpdateInfo};
 use crate::linear::PyDiscrete;
@@ -135,9 +135,7 @@ impl PyExtendedKalman {
         y: &Bound<'_, PyAny>,
         valid: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyUpdateInfo> {
-        let p = self.names.len();
-        let y = vector_any(py, y, "y", Some(p), "one entry per measurement row")?;
-        let valid = mask(py, valid, p)?;
+        let (y, valid) = measurement(py, y, valid, self.names.len())?;
         let f = &mut self.inner;
         py.allow_threads(|| f.update(&y, &valid))
             .map(Into::into)
@@ -283,9 +281,7 @@ impl PyConsensusKalman {
         y: &Bound<'_, PyAny>,
         valid: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyUpdateInfo> {
-        let p = self.n_outputs;
-        let y = vector_any(py, y, "y", Some(p), "one entry per sensor")?;
-        let valid = mask(py, valid, p)?;
+        let (y, valid) = measurement(py, y, valid, self.n_outputs)?;
         self.inner
             .update(&y, &valid)
             .map(Into::into)

@@ -12,8 +12,8 @@ use crate::linear::PyDiscrete;
 use crate::model::PyParams;
 use crate::stepping::{time_steps, Buffers};
 use colift::control::{
-    Controller, InputBounds, Mpc, MpcBuilder, MpcSettings, Reference, Softness, StateBound,
-    StepInfo, StepParams, StepStatus, TerminalWeight,
+    Controller, InputBounds, Mpc, MpcBuilder, MpcError, MpcSettings, Reference, Softness,
+    SparseMpc, StateBound, StepInfo, StepParams, StepStatus, TerminalWeight,
 };
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Params, StateLayout};
@@ -658,40 +658,65 @@ pub fn read_reference<'a>(
     }
 }
 
-/// `(inputs (N, m), states (N, n))` of a plan's row-major inputs and states.
-pub fn plan_tables<'py>(
-    py: Python<'py>,
-    inputs: &[f64],
-    states: &[f64],
-    nx: usize,
-    nu: usize,
-) -> (
-    Bound<'py, numpy::PyArray2<f64>>,
-    Bound<'py, numpy::PyArray2<f64>>,
-) {
-    let n = inputs.len() / nu.max(1);
-    (
-        table(py, inputs.to_vec(), n, nu),
-        table(py, states[..n * nx].to_vec(), n, nx),
-    )
+/// What the dense and the sparse MPC share for their bindings: the general step, the plan.
+pub trait Solver: Controller {
+    /// `step_with` of the Rust type.
+    fn solve(&mut self, p: &StepParams<'_>, u: &mut [f64]) -> Result<StepInfo, MpcError>;
+    /// The last plan's row-major inputs and states, if any.
+    fn last_plan(&mut self) -> Option<(Vec<f64>, Vec<f64>)>;
+    /// Horizon N.
+    fn n_horizon(&self) -> usize;
 }
 
-/// A built MPC. `step(x, x_ref)` returns `(u, StepInfo)`; pass `out=` (a float64 array of
-/// length m) to have `u` written there instead of a new array.
-#[pyclass(module = "colift", name = "Mpc")]
-pub struct PyMpc {
-    pub(crate) inner: Mpc,
-    pub(crate) nx: usize,
-    pub(crate) nu: usize,
+impl Solver for Mpc {
+    fn solve(&mut self, p: &StepParams<'_>, u: &mut [f64]) -> Result<StepInfo, MpcError> {
+        self.step_with(p, u)
+    }
+    fn last_plan(&mut self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.plan().map(|p| (p.inputs.to_vec(), p.states.to_vec()))
+    }
+    fn n_horizon(&self) -> usize {
+        self.horizon()
+    }
+}
+
+impl Solver for SparseMpc {
+    fn solve(&mut self, p: &StepParams<'_>, u: &mut [f64]) -> Result<StepInfo, MpcError> {
+        self.step_with(p, u)
+    }
+    fn last_plan(&mut self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.last_info()?;
+        let s = self.solver();
+        Some((s.inputs().to_vec(), s.states().to_vec()))
+    }
+    fn n_horizon(&self) -> usize {
+        self.horizon()
+    }
+}
+
+/// The first argument and reference of a controller's `step(x, x_ref)`.
+pub const STATE_WHAT: &str = "n states in the system's order";
+
+/// The body of the `Mpc` and `SparseMpc` bindings: the controller and its step buffers.
+pub struct MpcCore<T> {
+    pub inner: T,
+    pub nx: usize,
+    pub nu: usize,
     buf: Buffers,
     u_prev: Vec<f64>,
     u_ref: Vec<f64>,
     y_ref: Vec<f64>,
 }
 
-impl PyMpc {
-    fn wrap(inner: Mpc, nx: usize, nu: usize, ny: usize) -> Self {
-        PyMpc {
+type Tables<'py> = (
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray2<f64>>,
+);
+
+impl<T: Solver> MpcCore<T> {
+    /// The binding's state for `inner` with `nx` states, `nu` inputs, `ny` outputs.
+    pub fn new(inner: T, nx: usize, nu: usize, ny: usize) -> Self {
+        MpcCore {
             inner,
             nx,
             nu,
@@ -701,10 +726,109 @@ impl PyMpc {
             y_ref: vec![0.0; ny],
         }
     }
+
+    /// `step(x, x_ref, out)`.
+    pub fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        x_ref: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+        self.buf
+            .read(py, ("x", x, STATE_WHAT), ("x_ref", x_ref, STATE_WHAT))?;
+        let b = &mut self.buf;
+        let info = self.inner.step(&b.a, &b.r, &mut b.u);
+        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
+    }
+
+    /// `step_with(x, u_prev=, x_ref=, u_ref=, y_ref=, out=)` (`u_prev` zeros when None).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u_prev: Option<&Bound<'py, PyAny>>,
+        x_ref: Option<&Bound<'py, PyAny>>,
+        u_ref: Option<&Bound<'py, PyAny>>,
+        y_ref: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
+        let b = &mut self.buf;
+        read_into(py, x, "x", &mut b.a, "n states")?;
+        match u_prev {
+            Some(u) => read_into(py, u, "u_prev", &mut self.u_prev, "m inputs")?,
+            None => self.u_prev.fill(0.0),
+        }
+        let reference = read_reference(
+            py,
+            (x_ref, u_ref, y_ref),
+            &mut b.r,
+            &mut self.u_ref,
+            &mut self.y_ref,
+        )?;
+        let p = StepParams {
+            x: &b.a,
+            reference,
+            u_prev: &self.u_prev,
+        };
+        let info = self
+            .inner
+            .solve(&p, &mut b.u)
+            .map_err(|e| errors::mpc(py, &e))?;
+        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
+    }
+
+    /// `time_steps(xs, refs)`: reset, the Rust steps in one Rust loop, ns.
+    pub fn time_steps(
+        &mut self,
+        py: Python<'_>,
+        xs: &Bound<'_, PyAny>,
+        refs: &Bound<'_, PyAny>,
+    ) -> PyResult<u64> {
+        self.inner.reset();
+        let (c, u) = (&mut self.inner, &mut self.buf.u);
+        time_steps(py, (xs, self.nx), (refs, self.nx), &mut |x, r| {
+            std::hint::black_box(c.step(x, r, u));
+        })
+    }
+
+    /// `plan()`: `(inputs (N, m), states (N, n))` of the last step.
+    pub fn plan<'py>(&mut self, py: Python<'py>) -> Option<Tables<'py>> {
+        let (inputs, states) = self.inner.last_plan()?;
+        let n = inputs.len() / self.nu.max(1);
+        Some((
+            table(py, inputs, n, self.nu),
+            table(py, states[..n * self.nx].to_vec(), n, self.nx),
+        ))
+    }
+
+    /// `Class(label=.., horizon=.., n_states=.., n_inputs=..)`.
+    pub fn repr(&self, class: &str) -> String {
+        format!(
+            "{class}(label={:?}, horizon={}, n_states={}, n_inputs={})",
+            self.inner.label(),
+            self.inner.n_horizon(),
+            self.nx,
+            self.nu
+        )
+    }
 }
 
-/// The first argument and reference of a controller's `step(x, x_ref)`.
-pub const STATE_WHAT: &str = "n states in the system's order";
+/// A built MPC. `step(x, x_ref)` returns `(u, StepInfo)`; pass `out=` (a float64 array of
+/// length m) to have `u` written there instead of a new array.
+#[pyclass(module = "colift", name = "Mpc")]
+pub struct PyMpc {
+    pub(crate) core: MpcCore<Mpc>,
+}
+
+impl PyMpc {
+    fn wrap(inner: Mpc, nx: usize, nu: usize, ny: usize) -> Self {
+        PyMpc {
+            core: MpcCore::new(inner, nx, nu, ny),
+        }
+    }
+}
 
 #[pymethods]
 impl PyMpc {
@@ -713,13 +837,8 @@ impl PyMpc {
     #[staticmethod]
     #[pyo3(signature = (params = None, ts = 0.2))]
     fn study(py: Python<'_>, params: Option<&PyParams>, ts: f64) -> PyResult<Self> {
-        let p = params.map_or_else(Params::study, |p| p.inner.clone());
-        let sys = paper_linear(&p).map_err(|e| errors::param(py, &e))?;
-        let d = c2d(&sys, ts).map_err(|e| errors::lti(py, &e))?;
-        let layout = StateLayout::new(p.n_drones());
-        let settings = MpcSettings::study(layout, p.half_length);
-        let mpc = Mpc::new("mpc", &d, &InputBounds::study(p.n_drones()), settings)
-            .map_err(|e| errors::mpc(py, &e))?;
+        let (d, settings, bounds) = study_design(py, params, ts)?;
+        let mpc = Mpc::new("mpc", &d, &bounds, settings).map_err(|e| errors::mpc(py, &e))?;
         Ok(PyMpc::wrap(mpc, d.n_states(), d.n_inputs(), d.n_outputs()))
     }
 
@@ -741,11 +860,7 @@ impl PyMpc {
         x_ref: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        self.buf
-            .read(py, ("x", x, STATE_WHAT), ("x_ref", x_ref, STATE_WHAT))?;
-        let b = &mut self.buf;
-        let info = self.inner.step(&b.a, &b.r, &mut b.u);
-        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
+        self.core.step(py, x, x_ref, out)
     }
 
     /// A step with everything given: state `x`, previous input `u_prev`, and either a
@@ -763,26 +878,8 @@ impl PyMpc {
         y_ref: Option<&Bound<'py, PyAny>>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        let b = &mut self.buf;
-        read_into(py, x, "x", &mut b.a, "n states")?;
-        read_into(py, u_prev, "u_prev", &mut self.u_prev, "m inputs")?;
-        let reference = read_reference(
-            py,
-            (x_ref, u_ref, y_ref),
-            &mut b.r,
-            &mut self.u_ref,
-            &mut self.y_ref,
-        )?;
-        let p = StepParams {
-            x: &b.a,
-            reference,
-            u_prev: &self.u_prev,
-        };
-        let info = self
-            .inner
-            .step_with(&p, &mut b.u)
-            .map_err(|e| errors::mpc(py, &e))?;
-        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
+        self.core
+            .step_with(py, x, Some(u_prev), x_ref, u_ref, y_ref, out)
     }
 
     /// Benchmark reference: resets, then runs the Rust step over the rows of `xs` and
@@ -795,59 +892,54 @@ impl PyMpc {
         xs: &Bound<'_, PyAny>,
         refs: &Bound<'_, PyAny>,
     ) -> PyResult<u64> {
-        self.inner.reset();
-        let (mpc, u) = (&mut self.inner, &mut self.buf.u);
-        time_steps(py, (xs, self.nx), (refs, self.nx), &mut |x, r| {
-            std::hint::black_box(mpc.step(x, r, u));
-        })
+        self.core.time_steps(py, xs, refs)
     }
 
     /// Forgets the warm start (before a new run).
     fn reset(&mut self) {
-        self.inner.reset();
+        self.core.inner.reset();
     }
 
     /// The plan of the last step: `(inputs (N, m), states (N, n))` (states `x_1..x_N`), or
     /// None before a step.
-    fn plan<'py>(
-        &mut self,
-        py: Python<'py>,
-    ) -> Option<(
-        Bound<'py, numpy::PyArray2<f64>>,
-        Bound<'py, numpy::PyArray2<f64>>,
-    )> {
-        let (nx, nu) = (self.nx, self.nu);
-        let plan = self.inner.plan()?;
-        Some(plan_tables(py, plan.inputs, plan.states, nx, nu))
+    fn plan<'py>(&mut self, py: Python<'py>) -> Option<Tables<'py>> {
+        self.core.plan(py)
     }
 
     /// Horizon N.
     #[getter]
     fn horizon(&self) -> usize {
-        self.inner.horizon()
+        self.core.inner.horizon()
     }
     /// Number of states n.
     #[getter]
     fn n_states(&self) -> usize {
-        self.nx
+        self.core.nx
     }
     /// Number of inputs m.
     #[getter]
     fn n_inputs(&self) -> usize {
-        self.nu
+        self.core.nu
     }
     /// Label.
     #[getter]
     fn label(&self) -> String {
-        self.inner.label().to_string()
+        self.core.inner.label().to_string()
     }
     fn __repr__(&self) -> String {
-        format!(
-            "Mpc(label={:?}, horizon={}, n_states={}, n_inputs={})",
-            self.inner.label(),
-            self.inner.horizon(),
-            self.nx,
-            self.nu
-        )
+        self.core.repr("Mpc")
     }
+}
+
+/// The study's design at `ts`: the linear model sampled, the MPC settings, the lift bounds.
+pub fn study_design(
+    py: Python<'_>,
+    params: Option<&PyParams>,
+    ts: f64,
+) -> PyResult<(DiscreteSs, MpcSettings, InputBounds)> {
+    let p = params.map_or_else(Params::study, |p| p.inner.clone());
+    let sys = paper_linear(&p).map_err(|e| errors::param(py, &e))?;
+    let d = c2d(&sys, ts).map_err(|e| errors::lti(py, &e))?;
+    let settings = MpcSettings::study(StateLayout::new(p.n_drones()), p.half_length);
+    Ok((d, settings, InputBounds::study(p.n_drones())))
 }

@@ -261,19 +261,19 @@ impl PyOffsetFreeMpc {
         };
         let mpc = match mpc {
             Some(p) => {
-                if (p.nx, p.nu) != (n, m) {
+                if (p.core.nx, p.core.nu) != (n, m) {
                     return Err(value_error(
                         py,
                         format!(
                             "`mpc`: {} states, {} inputs: must be an MPC on the model's plant ({n}, {m})",
-                            p.nx, p.nu
+                            p.core.nx, p.core.nu
                         ),
                         Some("mpc"),
                         None,
                         Some("an Mpc built on model.plant"),
                     ));
                 }
-                p.inner.clone()
+                p.core.inner.clone()
             }
             None => MpcSettings::study(layout, model.half_length)
                 .builder(plant, &study)

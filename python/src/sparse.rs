@@ -3,19 +3,13 @@
 //! same `MpcBuilder` as the dense `Mpc` (`build_sparse()`, or `SparseMpc.builder`), stepped
 //! as the dense one: `step(x, x_ref, out=None) -> (u, StepInfo)`, allocation-free.
 
-use crate::arrays::read_into;
 use crate::errors;
 use crate::linear::PyDiscrete;
 use crate::model::PyParams;
-use crate::mpc::{
-    plan_tables, read_reference, status_name, PyMpcBuilder, PyStepInfo, Spec, STATE_WHAT,
-};
-use crate::stepping::{time_steps, Buffers};
+use crate::mpc::{status_name, study_design, MpcCore, PyMpcBuilder, PyStepInfo, Spec};
 use colift::control::{
-    Controller, InputBounds, MpcError, MpcSettings, SparseMpc, StepParams, Terminal, TerminalWeight,
+    Controller, InputBounds, MpcError, MpcSettings, SparseMpc, StepStatus, Terminal, TerminalWeight,
 };
-use colift::lti::c2d;
-use colift::model::{paper_linear, Params, StateLayout};
 use colift::qp::riccati::RiccatiSettings;
 use colift::qp::QpStatus;
 use nalgebra::DMatrix;
@@ -54,25 +48,13 @@ fn dense_only(py: Python<'_>, key: &str) -> PyErr {
 /// residual.
 #[pyclass(module = "colift", name = "SparseMpc")]
 pub struct PySparseMpc {
-    inner: SparseMpc,
-    nx: usize,
-    nu: usize,
-    buf: Buffers,
-    u_prev: Vec<f64>,
-    u_ref: Vec<f64>,
-    y_ref: Vec<f64>,
+    core: MpcCore<SparseMpc>,
 }
 
 impl PySparseMpc {
     fn wrap(inner: SparseMpc, nx: usize, nu: usize, ny: usize) -> Self {
         PySparseMpc {
-            inner,
-            nx,
-            nu,
-            buf: Buffers::new(nx, nx, nu),
-            u_prev: vec![0.0; nu],
-            u_ref: vec![0.0; nu],
-            y_ref: vec![0.0; ny],
+            core: MpcCore::new(inner, nx, nu, ny),
         }
     }
 
@@ -145,11 +127,7 @@ impl PySparseMpc {
     #[staticmethod]
     #[pyo3(signature = (params = None, ts = 0.2))]
     fn study(py: Python<'_>, params: Option<&PyParams>, ts: f64) -> PyResult<Self> {
-        let p = params.map_or_else(Params::study, |p| p.inner.clone());
-        let sys = paper_linear(&p).map_err(|e| errors::param(py, &e))?;
-        let d = c2d(&sys, ts).map_err(|e| errors::lti(py, &e))?;
-        let settings = MpcSettings::study(StateLayout::new(p.n_drones()), p.half_length);
-        let bounds = InputBounds::study(p.n_drones());
+        let (d, settings, bounds) = study_design(py, params, ts)?;
         let m = SparseMpc::new("sparse-mpc", &d, &bounds, &settings, Default::default())
             .map_err(|e| errors::mpc(py, &e))?;
         Ok(Self::wrap(m, d.n_states(), d.n_inputs(), d.n_outputs()))
@@ -174,16 +152,12 @@ impl PySparseMpc {
         x_ref: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        self.buf
-            .read(py, ("x", x, STATE_WHAT), ("x_ref", x_ref, STATE_WHAT))?;
-        let b = &mut self.buf;
-        let info = self.inner.step(&b.a, &b.r, &mut b.u);
-        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
+        self.core.step(py, x, x_ref, out)
     }
 
     /// A step with either a state reference `x_ref` (and optionally an input reference
     /// `u_ref`) or an output reference `y_ref` (through its steady-state target; needs
-    /// `outputs`).
+    /// `outputs`). (No `u_prev`: the sparse problem has no rate terms.)
     #[pyo3(signature = (x, *, x_ref = None, u_ref = None, y_ref = None, out = None))]
     fn step_with<'py>(
         &mut self,
@@ -194,37 +168,19 @@ impl PySparseMpc {
         y_ref: Option<&Bound<'py, PyAny>>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, PyStepInfo)> {
-        let b = &mut self.buf;
-        read_into(py, x, "x", &mut b.a, "n states")?;
-        let reference = read_reference(
-            py,
-            (x_ref, u_ref, y_ref),
-            &mut b.r,
-            &mut self.u_ref,
-            &mut self.y_ref,
-        )?;
-        let p = StepParams {
-            x: &b.a,
-            reference,
-            u_prev: &self.u_prev,
-        };
-        let info = self
-            .inner
-            .step_with(&p, &mut b.u)
-            .map_err(|e| errors::mpc(py, &e))?;
-        Ok((self.buf.output(py, out)?, PyStepInfo { inner: info }))
+        self.core.step_with(py, x, None, x_ref, u_ref, y_ref, out)
     }
 
     /// The last solve of the interior point: `(status, iterations, mu, residual)` (status as
     /// `StepInfo.status`'s names: `solved`, `max_iterations`, `infeasible`,
     /// `numerical_error`), or None before a step.
     fn ipm_info(&self) -> Option<(&'static str, u32, f64, f64)> {
-        self.inner.last_info().map(|r| {
+        self.core.inner.last_info().map(|r| {
             let status = match r.status {
-                QpStatus::Solved => colift::control::StepStatus::Solved,
-                QpStatus::MaxIterations => colift::control::StepStatus::MaxIterations,
-                QpStatus::Infeasible => colift::control::StepStatus::Infeasible,
-                QpStatus::NumericalError => colift::control::StepStatus::NumericalError,
+                QpStatus::Solved => StepStatus::Solved,
+                QpStatus::MaxIterations => StepStatus::MaxIterations,
+                QpStatus::Infeasible => StepStatus::Infeasible,
+                QpStatus::NumericalError => StepStatus::NumericalError,
             };
             (status_name(status), r.iterations, r.mu, r.residual)
         })
@@ -238,58 +194,46 @@ impl PySparseMpc {
         xs: &Bound<'_, PyAny>,
         refs: &Bound<'_, PyAny>,
     ) -> PyResult<u64> {
-        self.inner.reset();
-        let (mpc, u) = (&mut self.inner, &mut self.buf.u);
-        time_steps(py, (xs, self.nx), (refs, self.nx), &mut |x, r| {
-            std::hint::black_box(mpc.step(x, r, u));
-        })
+        self.core.time_steps(py, xs, refs)
     }
 
     /// Forgets the warm start.
     fn reset(&mut self) {
-        self.inner.reset();
+        self.core.inner.reset();
     }
 
     /// The plan of the last solve: `(inputs (N, m), states (N, n))`, or None before a step.
     fn plan<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
     ) -> Option<(
         Bound<'py, numpy::PyArray2<f64>>,
         Bound<'py, numpy::PyArray2<f64>>,
     )> {
-        self.inner.last_info()?;
-        let s = self.inner.solver();
-        Some(plan_tables(py, s.inputs(), s.states(), self.nx, self.nu))
+        self.core.plan(py)
     }
 
     /// Horizon N.
     #[getter]
     fn horizon(&self) -> usize {
-        self.inner.horizon()
+        self.core.inner.horizon()
     }
     /// Number of states n.
     #[getter]
     fn n_states(&self) -> usize {
-        self.nx
+        self.core.nx
     }
     /// Number of inputs m.
     #[getter]
     fn n_inputs(&self) -> usize {
-        self.nu
+        self.core.nu
     }
     /// Label.
     #[getter]
     fn label(&self) -> String {
-        self.inner.label().to_string()
+        self.core.inner.label().to_string()
     }
     fn __repr__(&self) -> String {
-        format!(
-            "SparseMpc(label={:?}, horizon={}, n_states={}, n_inputs={})",
-            self.inner.label(),
-            self.inner.horizon(),
-            self.nx,
-            self.nu
-        )
+        self.core.repr("SparseMpc")
     }
 }
