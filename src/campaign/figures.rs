@@ -8,11 +8,12 @@
 //!   filled, the median (50 %) a line; the beam ends `+/-L` and the scenario's events
 //!   labelled as in a run figure.
 //! * `ecdf.png`, `.svg`: the empirical CDFs `F(v) = #{samples <= v} / N` of the key metrics,
-//!   every run overlaid, as steps.
+//!   every run overlaid, as steps, from the report's quantile sketches
+//!   ([`super::ReportBuilder::ecdf`]): every value up to [`super::report::ECDF_POINTS`]
+//!   samples, above that many values at evenly spaced ranks (the title says so).
 
-use super::report::CampaignReport;
+use super::report::{CampaignReport, Ecdf};
 use super::table::CampaignMeta;
-use super::SampleResult;
 use std::path::{Path, PathBuf};
 
 /// A figure that could not be drawn or written.
@@ -26,7 +27,7 @@ pub fn write(
     _dir: &Path,
     _meta: &CampaignMeta,
     _report: &CampaignReport,
-    _results: &[SampleResult],
+    _ecdf: &Ecdf,
 ) -> Result<Vec<PathBuf>, FigureError> {
     Ok(vec![])
 }
@@ -37,15 +38,16 @@ pub fn write(
     dir: &Path,
     meta: &CampaignMeta,
     report: &CampaignReport,
-    results: &[SampleResult],
+    ecdf: &Ecdf,
 ) -> Result<Vec<PathBuf>, FigureError> {
-    draw::write(dir, meta, report, results)
+    draw::write(dir, meta, report, ecdf)
 }
 
 #[cfg(feature = "plot")]
 mod draw {
     use super::super::report::{Envelope, KEY_METRICS};
     use super::super::table::{metric_index, METRICS};
+    use super::Ecdf;
     use super::*;
     use crate::report::figure::{
         event_marks, run_styles, Band, Dash, FigureData, Guide, LineStyle, Panel, Series, BALL_CLIP,
@@ -231,40 +233,43 @@ mod draw {
     const ECDF_ROW: u32 = 300;
 
     impl EcdfFigure {
-        /// The ECDFs of the first six key metrics of `results`, per run.
+        /// The ECDFs of the first six key metrics, per run.
         pub fn new(
             report: &CampaignReport,
-            results: &[SampleResult],
+            ecdf: &Ecdf,
             runs: &[String],
             styles: &[LineStyle],
         ) -> Self {
             let panels = KEY_METRICS[..6]
                 .iter()
-                .map(|&m| {
-                    let j = metric_index(m);
-                    EcdfPanel {
-                        metric: m,
-                        meaning: METRICS[j].1,
-                        values: (0..runs.len())
-                            .map(|i| {
-                                let mut v: Vec<Real> = results
-                                    .iter()
-                                    .filter_map(|r| r.rows.get(i).and_then(|row| row.values[j]))
-                                    .filter(|v| v.is_finite())
-                                    .collect();
-                                v.sort_by(|a, b| a.total_cmp(b));
-                                v
-                            })
-                            .collect(),
-                    }
+                .enumerate()
+                .map(|(k, &m)| EcdfPanel {
+                    metric: m,
+                    meaning: METRICS[metric_index(m)].1,
+                    values: (0..runs.len())
+                        .map(|i| {
+                            ecdf.values
+                                .get(k)
+                                .and_then(|v| v.get(i))
+                                .cloned()
+                                .unwrap_or_default()
+                        })
+                        .collect(),
                 })
                 .collect();
-            EcdfFigure {
-                title: format!(
+            let title = if ecdf.exact {
+                format!(
                     "{}: empirical CDFs over {} samples",
-                    report.scenario,
-                    results.len()
-                ),
+                    report.scenario, ecdf.samples
+                )
+            } else {
+                format!(
+                    "{}: empirical CDFs over {} samples ({} points a curve)",
+                    report.scenario, ecdf.samples, ecdf.points
+                )
+            };
+            EcdfFigure {
+                title,
                 legend: runs.iter().cloned().zip(styles.iter().copied()).collect(),
                 panels,
             }
@@ -353,7 +358,7 @@ mod draw {
         dir: &Path,
         meta: &CampaignMeta,
         report: &CampaignReport,
-        results: &[SampleResult],
+        ecdf: &Ecdf,
     ) -> Result<Vec<PathBuf>, FigureError> {
         std::fs::create_dir_all(dir).map_err(failed)?;
         let runs = meta.runs();
@@ -363,8 +368,8 @@ mod draw {
             let fig = envelope_figure(meta, report, &styles, sc.as_ref());
             out.extend(write_painting(&dir.join("envelope"), &fig, &FORMATS).map_err(failed)?);
         }
-        if !results.is_empty() {
-            let fig = EcdfFigure::new(report, results, &runs, &styles);
+        if ecdf.samples > 0 {
+            let fig = EcdfFigure::new(report, ecdf, &runs, &styles);
             out.extend(write_painting(&dir.join("ecdf"), &fig, &FORMATS).map_err(failed)?);
         }
         Ok(out)

@@ -41,10 +41,12 @@
 pub mod builtin;
 pub mod figures;
 pub mod report;
+pub mod sketch;
 pub mod stats;
 pub mod table;
 
-pub use report::{CampaignReport, ReportBuilder};
+pub use report::{CampaignReport, Ecdf, Replay, ReportBuilder};
+pub use sketch::{QuantileSketch, SortedSketch};
 pub use table::{merge, read_dir, write_dir, CampaignMeta, Row, SeriesRow, METRICS};
 
 use crate::control::Controller;

@@ -368,8 +368,20 @@ pub fn write_dir(
     w.finish()
 }
 
-/// Reads a campaign folder back: its description and every sample's rows and series.
+/// Reads a campaign folder back: its description and every sample's rows and series (all
+/// in memory; [`for_each_sample`] streams).
 pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableError> {
+    let meta = read_meta(dir)?;
+    let mut results = vec![];
+    for_each_sample(dir, &meta, true, &mut |r| {
+        results.push(r);
+        Ok(())
+    })?;
+    Ok((meta, results))
+}
+
+/// A campaign folder's description (`campaign.json`), checked for its format.
+pub fn read_meta(dir: &Path) -> Result<CampaignMeta, TableError> {
     let mpath = dir.join("campaign.json");
     let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
     let meta: CampaignMeta = serde_json::from_str(&text).map_err(|e| TableError::Format {
@@ -384,31 +396,29 @@ pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableEr
             message: format!("format {:?}, expected {FORMAT:?}", meta.format),
         });
     }
+    Ok(meta)
+}
+
+/// Streams a campaign folder's samples in order to `f`: `samples.csv` read line by line
+/// (one sample's rows in memory at a time) and, with `series`, each sample's kept series
+/// from `series.csv` (bounded: the first [`CampaignMeta::series_below`] samples). The rows
+/// must be in sample order, every sample of `meta`'s range with every run in run order (as
+/// [`TableWriter`] writes them). An error of `f` stops the stream
+/// ([`TableError::Mismatch`] carries it).
+pub fn for_each_sample(
+    dir: &Path,
+    meta: &CampaignMeta,
+    series: bool,
+    f: &mut dyn FnMut(SampleResult) -> Result<(), String>,
+) -> Result<(), TableError> {
+    use std::io::BufRead;
     let runs = meta.runs();
     let np = meta.parameters.len();
-    let mut results: Vec<SampleResult> = (meta.start..meta.end)
-        .map(|sample| SampleResult {
-            sample,
-            rows: vec![],
-            series: vec![],
-        })
-        .collect();
     let bad = |path: &Path, line: usize, message: String| TableError::Format {
         path: path.to_path_buf(),
         line,
         message,
     };
-    let path = dir.join("samples.csv");
-    let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-    let mut lines = text.lines().enumerate();
-    let header: Vec<String> = lines.next().map(|(_, l)| split_csv(l)).unwrap_or_default();
-    if header != meta.header() {
-        return Err(bad(
-            &path,
-            1,
-            "the header does not match campaign.json".into(),
-        ));
-    }
     let parse = |s: &str, path: &Path, line: usize| -> Result<Option<Real>, TableError> {
         if s.is_empty() {
             return Ok(None);
@@ -417,8 +427,93 @@ pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableEr
             .map(Some)
             .map_err(|_| bad(path, line, format!("`{s}` is not a number")))
     };
+    let mut kept: std::collections::BTreeMap<u64, Vec<SeriesRow>> = Default::default();
+    if series {
+        let spath = dir.join("series.csv");
+        let file = std::fs::File::open(&spath).map_err(io(&spath))?;
+        let width = 4 + meta.series_names().len();
+        for (n, line) in std::io::BufReader::new(file).lines().enumerate().skip(1) {
+            let line = line.map_err(io(&spath))?;
+            let f = split_csv(&line);
+            if f.len() != width {
+                return Err(bad(
+                    &spath,
+                    n + 1,
+                    format!("{} fields, expected {width}", f.len()),
+                ));
+            }
+            let sample: u64 = f[0]
+                .parse()
+                .map_err(|_| bad(&spath, n + 1, "bad sample index".into()))?;
+            if !(meta.start..meta.end).contains(&sample) {
+                return Err(bad(
+                    &spath,
+                    n + 1,
+                    format!("sample {sample} outside {}..{}", meta.start, meta.end),
+                ));
+            }
+            let run = runs
+                .iter()
+                .position(|r| *r == f[1])
+                .ok_or_else(|| bad(&spath, n + 1, format!("unknown run {:?}", f[1])))?;
+            let k: u64 = f[2]
+                .parse()
+                .map_err(|_| bad(&spath, n + 1, "bad step".into()))?;
+            let mut values = vec![];
+            for s in &f[4..] {
+                values.push(parse(s, &spath, n + 1)?.unwrap_or(Real::NAN));
+            }
+            kept.entry(sample).or_default().push(SeriesRow {
+                sample,
+                run,
+                k,
+                values,
+            });
+        }
+    }
+    let path = dir.join("samples.csv");
+    let file = std::fs::File::open(&path).map_err(io(&path))?;
+    let mut lines = std::io::BufReader::new(file).lines().enumerate();
+    let header: Vec<String> = match lines.next() {
+        Some((_, l)) => split_csv(&l.map_err(io(&path))?),
+        None => vec![],
+    };
+    if header != meta.header() {
+        return Err(bad(
+            &path,
+            1,
+            "the header does not match campaign.json".into(),
+        ));
+    }
+    let mut current = SampleResult {
+        sample: meta.start,
+        rows: vec![],
+        series: vec![],
+    };
+    let mut hand = |current: &mut SampleResult, line: usize| -> Result<(), TableError> {
+        let labels: Vec<&str> = current.rows.iter().map(|r| r.run.as_str()).collect();
+        if labels != runs.iter().map(String::as_str).collect::<Vec<_>>() {
+            return Err(bad(
+                &path,
+                line,
+                format!(
+                    "sample {} has runs {labels:?}, expected {runs:?}",
+                    current.sample
+                ),
+            ));
+        }
+        let next = SampleResult {
+            sample: current.sample + 1,
+            rows: vec![],
+            series: vec![],
+        };
+        let mut done = std::mem::replace(current, next);
+        done.series = kept.remove(&done.sample).unwrap_or_default();
+        f(done).map_err(TableError::Mismatch)
+    };
     for (n, line) in lines {
-        let f = split_csv(line);
+        let line = line.map_err(io(&path))?;
+        let f = split_csv(&line);
         if f.len() != header.len() {
             return Err(bad(
                 &path,
@@ -429,16 +524,19 @@ pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableEr
         let sample: u64 = f[0]
             .parse()
             .map_err(|_| bad(&path, n + 1, "bad sample index".into()))?;
-        let Some(slot) = sample
-            .checked_sub(meta.start)
-            .and_then(|i| results.get_mut(i as usize))
-        else {
+        if sample == current.sample + 1 && current.rows.len() == runs.len() {
+            hand(&mut current, n + 1)?;
+        }
+        if sample != current.sample || sample >= meta.end {
             return Err(bad(
                 &path,
                 n + 1,
-                format!("sample {sample} outside {}..{}", meta.start, meta.end),
+                format!(
+                    "sample {sample} out of order (expected {} in {}..{})",
+                    current.sample, meta.start, meta.end
+                ),
             ));
-        };
+        }
         let mut params = vec![];
         for s in &f[2..2 + np] {
             params.push(
@@ -451,7 +549,7 @@ pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableEr
             values.push(parse(s, &path, n + 1)?);
         }
         let stop = f.last().filter(|s| !s.is_empty()).cloned();
-        slot.rows.push(Row {
+        current.rows.push(Row {
             sample,
             run: f[1].clone(),
             params,
@@ -459,60 +557,17 @@ pub fn read_dir(dir: &Path) -> Result<(CampaignMeta, Vec<SampleResult>), TableEr
             stop,
         });
     }
-    for r in &results {
-        let labels: Vec<&str> = r.rows.iter().map(|r| r.run.as_str()).collect();
-        if labels != runs.iter().map(String::as_str).collect::<Vec<_>>() {
-            return Err(bad(
-                &path,
-                0,
-                format!("sample {} has runs {labels:?}, expected {runs:?}", r.sample),
-            ));
-        }
+    if current.sample < meta.end {
+        hand(&mut current, 0)?;
     }
-    let spath = dir.join("series.csv");
-    let text = std::fs::read_to_string(&spath).map_err(io(&spath))?;
-    let width = 4 + meta.series_names().len();
-    for (n, line) in text.lines().enumerate().skip(1) {
-        let f = split_csv(line);
-        if f.len() != width {
-            return Err(bad(
-                &spath,
-                n + 1,
-                format!("{} fields, expected {width}", f.len()),
-            ));
-        }
-        let sample: u64 = f[0]
-            .parse()
-            .map_err(|_| bad(&spath, n + 1, "bad sample index".into()))?;
-        let run = runs
-            .iter()
-            .position(|r| *r == f[1])
-            .ok_or_else(|| bad(&spath, n + 1, format!("unknown run {:?}", f[1])))?;
-        let k: u64 = f[2]
-            .parse()
-            .map_err(|_| bad(&spath, n + 1, "bad step".into()))?;
-        let mut values = vec![];
-        for s in &f[4..] {
-            values.push(parse(s, &spath, n + 1)?.unwrap_or(Real::NAN));
-        }
-        let Some(slot) = sample
-            .checked_sub(meta.start)
-            .and_then(|i| results.get_mut(i as usize))
-        else {
-            return Err(bad(
-                &spath,
-                n + 1,
-                format!("sample {sample} outside {}..{}", meta.start, meta.end),
-            ));
-        };
-        slot.series.push(SeriesRow {
-            sample,
-            run,
-            k,
-            values,
-        });
+    if current.sample != meta.end {
+        return Err(bad(
+            &path,
+            0,
+            format!("samples {}..{} are missing", current.sample, meta.end),
+        ));
     }
-    Ok((meta, results))
+    Ok(())
 }
 
 /// Merges campaign folders of one campaign (same scenario, seed and parameters; disjoint
@@ -532,23 +587,6 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(CampaignMeta, Vec<SampleResult>), Tabl
 /// `campaign.json` alone (the checks of [`merge`]: the same campaign, ranges that join
 /// without gap or overlap).
 pub fn merge_plan(dirs: &[PathBuf]) -> Result<(CampaignMeta, Vec<PathBuf>), TableError> {
-    let read_meta = |d: &PathBuf| -> Result<CampaignMeta, TableError> {
-        let mpath = d.join("campaign.json");
-        let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
-        let meta: CampaignMeta = serde_json::from_str(&text).map_err(|e| TableError::Format {
-            path: mpath.clone(),
-            line: e.line(),
-            message: format!("not a campaign description: {e}"),
-        })?;
-        if meta.format != FORMAT {
-            return Err(TableError::Format {
-                path: mpath,
-                line: 0,
-                message: format!("format {:?}, expected {FORMAT:?}", meta.format),
-            });
-        }
-        Ok(meta)
-    };
     let mut parts = dirs
         .iter()
         .map(|d| read_meta(d).map(|m| (d.clone(), m)))
@@ -611,11 +649,22 @@ mod parquet_table {
     /// Rows per row group.
     pub const ROW_GROUP: usize = 4096;
 
+    /// The rows of the row group being filled, by column (allocated once for
+    /// [`ROW_GROUP`] rows: about 230 bytes a row with five parameters, 0.9 MB, whatever the
+    /// number of samples).
     pub struct ParquetTable {
         path: PathBuf,
         writer: SerializedFileWriter<AtomicFile>,
-        rows: Vec<Row>,
-        params: usize,
+        rows: usize,
+        sample: Vec<i64>,
+        /// Run labels, and each row's index into them.
+        labels: Vec<String>,
+        run: Vec<u32>,
+        /// `[parameter][row]`.
+        params: Vec<Vec<f64>>,
+        /// `[metric]`: the present values, and per row whether present.
+        values: Vec<(Vec<f64>, Vec<i16>)>,
+        stop: (Vec<ByteArray>, Vec<i16>),
     }
 
     fn pq(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> TableError + '_ {
@@ -665,75 +714,106 @@ mod parquet_table {
             Ok(ParquetTable {
                 path: path.to_path_buf(),
                 writer,
-                rows: Vec::with_capacity(ROW_GROUP),
-                params: meta.parameters.len(),
+                rows: 0,
+                sample: Vec::with_capacity(ROW_GROUP),
+                labels: meta.runs(),
+                run: Vec::with_capacity(ROW_GROUP),
+                params: meta
+                    .parameters
+                    .iter()
+                    .map(|_| Vec::with_capacity(ROW_GROUP))
+                    .collect(),
+                values: super::METRICS
+                    .iter()
+                    .map(|_| (Vec::with_capacity(ROW_GROUP), Vec::with_capacity(ROW_GROUP)))
+                    .collect(),
+                stop: (vec![], Vec::with_capacity(ROW_GROUP)),
             })
         }
 
         pub fn push(&mut self, row: &Row) -> Result<(), TableError> {
-            self.rows.push(row.clone());
-            if self.rows.len() == ROW_GROUP {
+            self.sample.push(row.sample as i64);
+            let run = match self.labels.iter().position(|l| *l == row.run) {
+                Some(i) => i,
+                None => {
+                    self.labels.push(row.run.clone());
+                    self.labels.len() - 1
+                }
+            };
+            self.run.push(run as u32);
+            for (col, &v) in self.params.iter_mut().zip(&row.params) {
+                col.push(v);
+            }
+            for ((v, d), &x) in self.values.iter_mut().zip(&row.values) {
+                if let Some(x) = x {
+                    v.push(x);
+                }
+                d.push(i16::from(x.is_some()));
+            }
+            if let Some(s) = &row.stop {
+                self.stop.0.push(ByteArray::from(s.as_str()));
+            }
+            self.stop.1.push(i16::from(row.stop.is_some()));
+            self.rows += 1;
+            if self.rows == ROW_GROUP {
                 self.flush()?;
             }
             Ok(())
         }
 
         fn flush(&mut self) -> Result<(), TableError> {
-            if self.rows.is_empty() {
+            if self.rows == 0 {
                 return Ok(());
             }
             let path = self.path.clone();
             let e = pq(&path);
-            let rows = std::mem::take(&mut self.rows);
             let mut group = self.writer.next_row_group().map_err(&e)?;
             let mut column = 0usize;
+            let np = self.params.len();
             while let Some(mut c) = group.next_column().map_err(&e)? {
-                let np = self.params;
-                let nm = super::METRICS.len();
                 if column == 0 {
-                    let v: Vec<i64> = rows.iter().map(|r| r.sample as i64).collect();
                     c.typed::<Int64Type>()
-                        .write_batch(&v, None, None)
+                        .write_batch(&self.sample, None, None)
                         .map_err(&e)?;
                 } else if column == 1 {
-                    let v: Vec<ByteArray> = rows
+                    let v: Vec<ByteArray> = self
+                        .run
                         .iter()
-                        .map(|r| ByteArray::from(r.run.as_str()))
+                        .map(|&r| ByteArray::from(self.labels[r as usize].as_str()))
                         .collect();
                     c.typed::<ByteArrayType>()
                         .write_batch(&v, None, None)
                         .map_err(&e)?;
                 } else if column < 2 + np {
-                    let v: Vec<f64> = rows.iter().map(|r| r.params[column - 2]).collect();
                     c.typed::<DoubleType>()
-                        .write_batch(&v, None, None)
+                        .write_batch(&self.params[column - 2], None, None)
                         .map_err(&e)?;
-                } else if column < 2 + np + nm {
-                    let j = column - 2 - np;
-                    let v: Vec<f64> = rows.iter().filter_map(|r| r.values[j]).collect();
-                    let d: Vec<i16> = rows
-                        .iter()
-                        .map(|r| i16::from(r.values[j].is_some()))
-                        .collect();
+                } else if column < 2 + np + self.values.len() {
+                    let (v, d) = &self.values[column - 2 - np];
                     c.typed::<DoubleType>()
-                        .write_batch(&v, Some(&d), None)
+                        .write_batch(v, Some(d), None)
                         .map_err(&e)?;
                 } else {
-                    let v: Vec<ByteArray> = rows
-                        .iter()
-                        .filter_map(|r| r.stop.as_deref().map(ByteArray::from))
-                        .collect();
-                    let d: Vec<i16> = rows.iter().map(|r| i16::from(r.stop.is_some())).collect();
                     c.typed::<ByteArrayType>()
-                        .write_batch(&v, Some(&d), None)
+                        .write_batch(&self.stop.0, Some(&self.stop.1), None)
                         .map_err(&e)?;
                 }
                 c.close().map_err(&e)?;
                 column += 1;
             }
             group.close().map_err(&e)?;
-            self.rows = rows;
-            self.rows.clear();
+            self.rows = 0;
+            self.sample.clear();
+            self.run.clear();
+            for c in &mut self.params {
+                c.clear();
+            }
+            for (v, d) in &mut self.values {
+                v.clear();
+                d.clear();
+            }
+            self.stop.0.clear();
+            self.stop.1.clear();
             Ok(())
         }
 

@@ -5,8 +5,8 @@
 use super::{input, internal, Failure};
 use colift::campaign::table::{ParamMeta, FORMAT};
 use colift::campaign::{
-    builtin, read_dir, table::TableWriter, Campaign, CampaignMeta, CampaignReport, ReportBuilder,
-    RunOptions, SampleResult,
+    builtin, table::TableWriter, Campaign, CampaignMeta, CampaignReport, ReportBuilder, RunOptions,
+    SampleResult,
 };
 use colift::report::output::{self, OutputDir};
 use colift::report::write_atomic;
@@ -142,8 +142,9 @@ fn campaign(a: RunArgs) -> Result<(), Failure> {
     let mut writer = TableWriter::new(folder.path(), &meta).map_err(internal)?;
     let bar = progress(range.end - range.start);
     let started = Instant::now();
-    // Rows go to the files as they come, in sample order; the report keeps only what it
-    // needs (ReportBuilder), so memory does not hold the rows.
+    // Rows go to the files as they come, in sample order; the report keeps counts, sums and
+    // sketches (ReportBuilder) and reads the rows back from samples.csv for what needs a
+    // second pass, so memory does not grow with the samples.
     let mut builder = ReportBuilder::new(&meta);
     let options = RunOptions {
         jobs,
@@ -256,17 +257,26 @@ fn progress(len: u64) -> Option<indicatif::ProgressBar> {
     Some(bar)
 }
 
-/// Writes REPORT.md, report.json and the figures of a campaign into `dir`.
+/// Writes REPORT.md, report.json and the figures of a campaign into `dir`, whose
+/// `samples.csv` (complete) the report's second passes read back line by line.
 fn finish_report(
     dir: &Path,
     meta: &CampaignMeta,
     builder: &ReportBuilder,
 ) -> Result<CampaignReport, Failure> {
-    let report = builder.finish();
+    let report = builder
+        .finish(&mut |visit| {
+            colift::campaign::table::for_each_sample(dir, meta, false, &mut |r| {
+                visit(&r.rows);
+                Ok(())
+            })
+            .map_err(|e| e.to_string())
+        })
+        .map_err(|e| internal(anyhow::anyhow!("the report's pass over the table: {e}")))?;
     write_atomic(&dir.join("REPORT.md"), report.markdown().as_bytes()).map_err(internal)?;
     let json = serde_json::to_string_pretty(&report).map_err(internal)?;
     write_atomic(&dir.join("report.json"), json.as_bytes()).map_err(internal)?;
-    let ecdf = builder.ecdf_rows(colift::campaign::report::ECDF_ROWS);
+    let ecdf = builder.ecdf(colift::campaign::report::ECDF_POINTS);
     colift::campaign::figures::write(&dir.join("figures"), meta, &report, &ecdf)
         .map_err(internal)?;
     Ok(report)
@@ -294,17 +304,27 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
         }
     }
     output::probe(out)?;
-    // One shard in memory at a time, in sample order.
+    // The shards streamed in sample order, one sample in memory at a time.
     let (meta, order) = colift::campaign::table::merge_plan(dirs).map_err(input)?;
     let folder = OutputDir::begin(out)?;
     let mut writer = TableWriter::new(folder.path(), &meta).map_err(internal)?;
     let mut builder = ReportBuilder::new(&meta);
     for d in &order {
-        let (_, results) = read_dir(d).map_err(input)?;
-        for r in &results {
-            writer.write(r).map_err(internal)?;
-            builder.add(r);
+        let shard = colift::campaign::table::read_meta(d).map_err(input)?;
+        let mut failed = None;
+        let read = colift::campaign::table::for_each_sample(d, &shard, true, &mut |r| {
+            if let Err(e) = writer.write(&r) {
+                let text = e.to_string();
+                failed = Some(e);
+                return Err(text);
+            }
+            builder.add(&r);
+            Ok(())
+        });
+        if let Some(e) = failed {
+            return Err(internal(e));
         }
+        read.map_err(input)?;
     }
     writer.finish().map_err(internal)?;
     let report = finish_report(folder.path(), &meta, &builder)?;

@@ -742,6 +742,88 @@ fn type7(v: &[f64], q: f64) -> f64 {
     s[lo] + (h - lo as f64) * (s[hi] - s[lo])
 }
 
+/// A column of run `i`'s metric `m` over `results` (`None` where missing).
+fn column(results: &[colift::campaign::SampleResult], i: usize, m: &str) -> Vec<Option<f64>> {
+    results.iter().map(|r| r.rows[i].get(m)).collect()
+}
+
+/// The report of `results` from `b` (fed them), its replay the slice.
+fn finish(
+    b: &colift::campaign::ReportBuilder,
+    results: &[colift::campaign::SampleResult],
+) -> colift::campaign::CampaignReport {
+    b.finish(&mut |visit| {
+        for r in results {
+            visit(&r.rows);
+        }
+        Ok(())
+    })
+    .unwrap()
+}
+
+/// The streamed report against the in-memory statistics of `colift::campaign::stats` over
+/// the columns of the rows: the same numbers to the bit (quantiles type 7, paired
+/// differences, Spearman, logistic fits), while the sketches are exact.
+fn assert_report_equals_the_columns(
+    report: &colift::campaign::CampaignReport,
+    results: &[colift::campaign::SampleResult],
+    meta: &colift::campaign::CampaignMeta,
+) {
+    use colift::campaign::report::KEY_METRICS;
+    use colift::campaign::stats;
+    let runs = meta.runs();
+    for (i, run) in report.runs.iter().enumerate() {
+        let falls = results
+            .iter()
+            .filter(|r| r.rows[i].get("fell") == Some(1.0));
+        assert_eq!(run.falls, falls.count() as u64);
+        for q in &run.quantiles {
+            assert_eq!(q.rank_error, 0);
+            let v: Vec<f64> = column(results, i, &q.metric)
+                .into_iter()
+                .flatten()
+                .collect();
+            assert_eq!(q.n, v.len());
+            for (got, p) in [(q.p5, 0.05), (q.p50, 0.5), (q.p95, 0.95)] {
+                assert_eq!(got, type7(&v, p), "{} {}", run.run, q.metric);
+            }
+        }
+    }
+    let mut k = 0;
+    for a in 0..runs.len() {
+        for b in a + 1..runs.len() {
+            let pair = &report.pairs[k];
+            for (j, m) in KEY_METRICS.iter().enumerate() {
+                let d = stats::paired_difference(&column(results, a, m), &column(results, b, m));
+                assert_eq!(pair.metrics[j].1, d, "{m}");
+            }
+            k += 1;
+        }
+    }
+    for s in &report.sensitivity {
+        let i = runs.iter().position(|r| *r == s.run).unwrap();
+        let p = meta
+            .parameters
+            .iter()
+            .position(|q| q.key == s.parameter)
+            .unwrap();
+        let x: Vec<f64> = results.iter().map(|r| r.rows[0].params[p]).collect();
+        let fell: Vec<bool> = results
+            .iter()
+            .map(|r| r.rows[i].get("fell") == Some(1.0))
+            .collect();
+        let f: Vec<f64> = fell.iter().map(|&b| f64::from(u8::from(b))).collect();
+        let peak: Vec<f64> = column(results, i, "peak_abs_x_m")
+            .into_iter()
+            .map(|v| v.unwrap_or(f64::INFINITY))
+            .collect();
+        let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
+        assert!(same(s.with_fall, stats::spearman(&x, &f)), "{s:?}");
+        assert!(same(s.with_peak, stats::spearman(&x, &peak)), "{s:?}");
+        assert_eq!(s.logistic, stats::logistic_fit(&x, &fell), "{s:?}");
+    }
+}
+
 #[test]
 fn streamed_report_equals_the_rows_and_thinned_ecdf_is_within_half_a_step() {
     use colift::campaign::report::KEY_METRICS;
@@ -763,46 +845,60 @@ fn streamed_report_equals_the_rows_and_thinned_ecdf_is_within_half_a_step() {
     let dir = tmp();
     colift::campaign::write_dir(dir.path(), &campaign_meta(&c, n), &results).unwrap();
     let (meta, back) = colift::campaign::read_dir(dir.path()).unwrap();
+    assert_eq!(back, results, "the table reads back whole");
     let mut b = ReportBuilder::new(&meta);
     for r in &results {
         b.add(r);
     }
-    let report = b.finish();
+    // The replay streamed from the written table, as `colift montecarlo` does.
+    let report = b
+        .finish(&mut |visit| {
+            colift::campaign::table::for_each_sample(dir.path(), &meta, false, &mut |r| {
+                visit(&r.rows);
+                Ok(())
+            })
+            .map_err(|e| e.to_string())
+        })
+        .unwrap();
     assert_eq!(
         report,
         colift::campaign::CampaignReport::compute(&meta, &back)
     );
-    for (i, run) in report.runs.iter().enumerate() {
-        let falls = results
-            .iter()
-            .filter(|r| r.rows[i].get("fell") == Some(1.0));
-        assert_eq!(run.falls, falls.count() as u64);
-        assert!(run.tension.is_none(), "no cables on the linear plant");
-        for q in &run.quantiles {
-            let v: Vec<f64> = results
-                .iter()
-                .filter_map(|r| r.rows[i].get(&q.metric))
-                .collect();
-            assert_eq!(q.n, v.len());
-            for (got, p) in [(q.p5, 0.05), (q.p50, 0.5), (q.p95, 0.95)] {
-                assert_eq!(got, type7(&v, p), "{} {}", run.run, q.metric);
-            }
-        }
+    assert_eq!(report.rank_error, 0);
+    assert!(report.markdown().contains("Exact quantiles (type 7)"));
+    for r in &report.runs {
+        assert!(r.tension.is_none(), "no cables on the linear plant");
     }
+    assert_report_equals_the_columns(&report, &results, &meta);
+    // Something to fit: some samples fall, not all, and a logistic fit exists.
+    assert!(
+        report.runs.iter().any(|r| r.falls > 0 && r.falls < n),
+        "{:?}",
+        report.runs
+    );
+    assert!(report.sensitivity.iter().any(|s| s.logistic.is_some()));
     // The peaks spread over the samples: the ECDFs are not trivial.
     for r in &report.runs {
         assert!(r.quantiles[0].p5 < r.quantiles[0].p95, "{r:?}");
     }
-    // At most `max` rows: the exact rows when they fit, else order statistics whose ECDF is
-    // within 1 / (2 max) of the exact one at every value.
-    assert_eq!(b.ecdf_rows(100).len(), n as usize);
+    // At most `max` points a curve: every value when they fit, else order statistics whose
+    // ECDF is within 1 / (2 max) of the exact one at every value.
+    let all = b.ecdf(100);
+    assert!(all.exact);
+    for (j, m) in KEY_METRICS.iter().enumerate() {
+        for i in 0..2 {
+            let mut v: Vec<f64> = column(&results, i, m).into_iter().flatten().collect();
+            v.sort_by(f64::total_cmp);
+            assert_eq!(all.values[j][i], v, "{m}");
+        }
+    }
     let max = 7;
-    let thin = b.ecdf_rows(max);
-    assert_eq!(thin.len(), max);
-    for (i, _) in report.runs.iter().enumerate() {
-        for m in KEY_METRICS {
-            let exact: Vec<f64> = results.iter().filter_map(|r| r.rows[i].get(m)).collect();
-            let t: Vec<f64> = thin.iter().filter_map(|r| r.rows[i].get(m)).collect();
+    let thin = b.ecdf(max);
+    assert!(!thin.exact);
+    for i in 0..2 {
+        for (j, m) in KEY_METRICS.iter().enumerate() {
+            let exact: Vec<f64> = column(&results, i, m).into_iter().flatten().collect();
+            let t = &thin.values[j][i];
             assert_eq!(t.len(), max);
             for &x in &exact {
                 let f = exact.iter().filter(|&&v| v <= x).count() as f64 / exact.len() as f64;
@@ -814,6 +910,165 @@ fn streamed_report_equals_the_rows_and_thinned_ecdf_is_within_half_a_step() {
             }
         }
     }
+    // A sketch of 8 values a level on the same samples: quantiles within its stated bound.
+    let mut small = ReportBuilder::with_sketch(&meta, 8);
+    for r in &results {
+        small.add(r);
+    }
+    let sketched = finish(&small, &results);
+    assert!(sketched.rank_error > 0);
+    assert!(sketched
+        .markdown()
+        .contains("from a deterministic quantile sketch"));
+    for (i, run) in sketched.runs.iter().enumerate() {
+        for q in &run.quantiles {
+            let mut v: Vec<f64> = column(&results, i, &q.metric)
+                .into_iter()
+                .flatten()
+                .collect();
+            v.sort_by(f64::total_cmp);
+            let e = q.rank_error as usize;
+            for (got, p) in [(q.p5, 0.05), (q.p50, 0.5), (q.p95, 0.95)] {
+                let j = ((v.len() - 1) as f64 * p).floor() as usize;
+                let (lo, hi) = (v[j.saturating_sub(e)], v[(j + 1 + e).min(v.len() - 1)]);
+                assert!(
+                    got >= lo && got <= hi,
+                    "{}: {got} not in [{lo}, {hi}]",
+                    q.metric
+                );
+            }
+        }
+    }
+    // Counts, paired differences and logistic fits do not depend on the sketch.
+    assert_eq!(sketched.pairs, report.pairs);
+    for (a, b) in sketched.sensitivity.iter().zip(&report.sensitivity) {
+        assert_eq!(a.logistic, b.logistic);
+    }
+}
+
+/// Synthetic rows of `meta`'s campaign (two runs): sample `i` draws its parameters and
+/// outcomes from `Stream::new(seed, i, "test-rows")`; run 1 falls more often and peaks higher.
+fn synthetic(meta: &colift::campaign::CampaignMeta, i: u64) -> colift::campaign::SampleResult {
+    use colift::campaign::table::{metric_index, METRICS};
+    let mut st = colift::random::Stream::new(3, i, "test-rows");
+    let params: Vec<f64> = meta.parameters.iter().map(|_| st.normal()).collect();
+    let rows = meta
+        .runs()
+        .iter()
+        .enumerate()
+        .map(|(r, label)| {
+            let mut values = vec![None; METRICS.len()];
+            let peak = (0.8 + 0.3 * r as f64 + 0.3 * params[0] + 0.2 * st.normal()).abs();
+            values[metric_index("fell")] = Some(if peak > 1.0 { 1.0 } else { 0.0 });
+            values[metric_index("peak_abs_x_m")] = Some(peak);
+            for m in colift::campaign::report::KEY_METRICS.iter().skip(1) {
+                values[metric_index(m)] = Some(st.uniform() + r as f64);
+            }
+            colift::campaign::Row {
+                sample: i,
+                run: label.clone(),
+                params: params.clone(),
+                values,
+                stop: None,
+            }
+        })
+        .collect();
+    colift::campaign::SampleResult {
+        sample: i,
+        rows,
+        series: vec![],
+    }
+}
+
+#[test]
+fn the_report_holds_a_bounded_number_of_values_and_its_sketched_answers_keep_their_bounds() {
+    use colift::campaign::sketch::SKETCH_K;
+    use colift::campaign::ReportBuilder;
+    let text = scenario("paper-linear", 2.0, UNCERTAIN, "0.0");
+    let (sc, u) = parse_uncertain("u.toml", &text, &WorkLimits::default()).unwrap();
+    let c = Campaign {
+        scenario: sc,
+        uncertainty: u,
+        seed: 9,
+    };
+    let n = 40_000u64;
+    let meta = campaign_meta(&c, n);
+    let mut b = ReportBuilder::new(&meta);
+    let mut held = vec![];
+    let results: Vec<_> = (0..n).map(|i| synthetic(&meta, i)).collect();
+    for r in &results {
+        b.add(r);
+        if [1_000, 10_000, 40_000].contains(&(r.sample + 1)) {
+            held.push(b.retained());
+        }
+    }
+    // 16 metric sketches (8 per run) and 4 parameter sketches: at most k + 1 values on each
+    // of floor(log2(N / k)) + 2 levels, whatever the number of samples (the columns it
+    // replaced held 8 (8 R + P) bytes a sample: 6.7 MB here).
+    let sketches = 2 * 8 + meta.parameters.len();
+    let levels = ((n as f64 / SKETCH_K as f64).log2().floor() + 2.0) as usize;
+    assert!(held[2] <= sketches * (SKETCH_K + 1) * levels, "{held:?}");
+    assert!(held[2] < 2 * held[1], "{held:?}: grows with log N at most");
+    let report = finish(&b, &results);
+    let e = report.rank_error;
+    assert!(e > 0 && (e as f64) < n as f64 * levels as f64 / SKETCH_K as f64);
+    // Quantiles within the bound of the exact ones, the rank correlations within
+    // 4 sqrt(12) E / N (each rank moved by at most E; centred ranks have norm N sqrt(N/12)).
+    for (i, run) in report.runs.iter().enumerate() {
+        for q in &run.quantiles {
+            let mut v: Vec<f64> = column(&results, i, &q.metric)
+                .into_iter()
+                .flatten()
+                .collect();
+            v.sort_by(f64::total_cmp);
+            let e = q.rank_error as usize;
+            assert!(e <= report.rank_error as usize);
+            for (got, p) in [(q.p5, 0.05), (q.p50, 0.5), (q.p95, 0.95)] {
+                let j = ((v.len() - 1) as f64 * p).floor() as usize;
+                let (lo, hi) = (v[j.saturating_sub(e)], v[(j + 1 + e).min(v.len() - 1)]);
+                assert!(
+                    got >= lo && got <= hi,
+                    "{}: {got} not in [{lo}, {hi}]",
+                    q.metric
+                );
+            }
+        }
+    }
+    let tol = 4.0 * 12f64.sqrt() * e as f64 / n as f64;
+    for s in &report.sensitivity {
+        let i = meta.runs().iter().position(|r| *r == s.run).unwrap();
+        let p = meta
+            .parameters
+            .iter()
+            .position(|q| q.key == s.parameter)
+            .unwrap();
+        let x: Vec<f64> = results.iter().map(|r| r.rows[0].params[p]).collect();
+        let fell: Vec<bool> = results
+            .iter()
+            .map(|r| r.rows[i].get("fell") == Some(1.0))
+            .collect();
+        let f: Vec<f64> = fell.iter().map(|&b| f64::from(u8::from(b))).collect();
+        let peak: Vec<f64> = column(&results, i, "peak_abs_x_m")
+            .into_iter()
+            .map(|v| v.unwrap())
+            .collect();
+        let (sf, sp) = (
+            colift::campaign::stats::spearman(&x, &f),
+            colift::campaign::stats::spearman(&x, &peak),
+        );
+        assert!((s.with_fall - sf).abs() <= tol, "{s:?} vs {sf}, tol {tol}");
+        assert!((s.with_peak - sp).abs() <= tol, "{s:?} vs {sp}, tol {tol}");
+        // The logistic fit needs no sketch: the same as the in-memory fit.
+        assert_eq!(s.logistic, colift::campaign::stats::logistic_fit(&x, &fell));
+    }
+    // The first parameter drives the peak and the fall: found.
+    let first = &report.sensitivity[0];
+    assert!(
+        first.with_peak > 0.5 && first.logistic.unwrap().slope.low > 0.0,
+        "{first:?}"
+    );
+    let ecdf = b.ecdf(colift::campaign::report::ECDF_POINTS);
+    assert!(!ecdf.exact && ecdf.values[0][0].len() == colift::campaign::report::ECDF_POINTS);
 }
 
 /// The description `colift montecarlo` writes for samples `0..n` of `c`.
