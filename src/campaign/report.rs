@@ -19,8 +19,6 @@
 //! every sharding).
 
 use super::sketch::{QuantileSketch, SortedSketch, SKETCH_K};
-#[cfg(doc)]
-use super::stats::{logistic_fit, paired_difference, spearman};
 use super::stats::{
     newcombe_paired, quantile, wilson, Interval, Logistic, Paired, PairedDifference,
     LOGISTIC_ITERATIONS, Z95,
@@ -110,9 +108,10 @@ pub struct Sensitivity {
     pub with_fall: Real,
     /// Spearman with the peak `|x|`.
     pub with_peak: Real,
-    /// Logistic fit of the fall on the standardized parameter ([`logistic_fit`]): the
-    /// change of the log-odds of a fall per standard deviation; `None` when there is no
-    /// finite fit (no fall, all falls, or the parameter separates them).
+    /// Logistic fit of the fall on the standardized parameter
+    /// ([`logistic_fit`](super::stats::logistic_fit)): the change of the log-odds of a fall
+    /// per standard deviation; `None` when there is no finite fit (no fall, all falls, or
+    /// the parameter separates them).
     pub logistic: Option<Logistic>,
 }
 
@@ -212,8 +211,10 @@ pub struct TensionQuantiles {
 /// [`RunOptions::series_below`](super::RunOptions) samples only (bounded).
 ///
 /// With the sketches exact (at most `k` samples), every number equals the in-memory
-/// functions of [`super::stats`] over the columns ([`quantile`], [`paired_difference`],
-/// [`spearman`], [`logistic_fit`]) to the bit: the same sums in the same order.
+/// functions of [`super::stats`] over the columns ([`quantile`],
+/// [`paired_difference`](super::stats::paired_difference),
+/// [`spearman`](super::stats::spearman), [`logistic_fit`](super::stats::logistic_fit)) to
+/// the bit: the same sums in the same order.
 #[derive(Debug, Clone)]
 pub struct ReportBuilder {
     meta: CampaignMeta,
@@ -286,8 +287,8 @@ impl PearsonSums {
     }
 }
 
-/// One logistic fit run over the replays: Newton's method of [`logistic_fit`], one pass a
-/// step.
+/// One logistic fit run over the replays: Newton's method of
+/// [`super::stats::logistic_fit`], one pass a step.
 #[derive(Debug, Clone, Copy)]
 struct LogisticState {
     mean: Real,
