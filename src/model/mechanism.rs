@@ -124,6 +124,8 @@ pub struct Workspace<D> {
     /// `M` for its Cholesky factorization when there are no constraints (real path).
     chol: Option<DMatrix<Real>>,
     chol_rhs: DVector<Real>,
+    /// A state `2 n` long, for a mechanism's own use (a reordered copy of its input).
+    pub(crate) state: Vec<Real>,
 }
 
 impl<D: Scalar> Workspace<D> {
@@ -158,6 +160,7 @@ impl<D: Scalar> Workspace<D> {
             b: vec![z; nk],
             chol: Some(DMatrix::zeros(nq, nq)),
             chol_rhs: DVector::zeros(nq),
+            state: vec![0.0; 2 * nq],
         }
     }
 

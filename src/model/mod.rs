@@ -15,7 +15,8 @@ mod params;
 pub use layout::{Quantity, StateLayout};
 pub use mechanism::{Engine, Mechanism, PointMass, Scalar, Workspace};
 pub use multibody::{
-    Ball, Linearization, Multibody, MultibodyError, PaperSwitches, Variant, CONSTRAINT_DECAY,
+    Ball, Linearization, Multibody, MultibodyError, PaperSwitches, PositionLoop, Variant,
+    CONSTRAINT_DECAY,
 };
 pub use paper::paper_linear;
 pub use params::{

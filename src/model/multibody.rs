@@ -36,6 +36,21 @@
 //! `(|e_n - e_1|^2 - 4L^2) / 4L = 0`; the study's model leaves that closure out. Drones
 //! between the two ends (more than two drones) hang their cables on the beam at their own
 //! abscissa, two constraints each, in both variants.
+//!
+//! # Drones on a position loop
+//!
+//! By default every drone moves only vertically (a rigid rail). With
+//! [`Multibody::with_position_loop`] each drone also has a horizontal offset `y_i` from its
+//! abscissa, appended to the coordinates, `q = [x, z_1..z_n, phi_1..phi_n, y_1..y_n]`; the
+//! drone is the point `(a_i + y_i, z_i)` and its cable hangs from there, and the drone's own
+//! position loop holds it as a spring and damper, the generalized force
+//! `Q_yi = -k_i y_i - c_i y_i'` ([`PositionLoop`]); drag acts on `y_i` through the
+//! Jacobians as on every other coordinate, and the energy counts `1/2 k_i y_i^2`. The
+//! state the model's methods take is `[q', q]` in that order; the plant and the simulator
+//! carry it as the *extended* state `[x', z', phi', x, z, phi, y', y]` (the study's state,
+//! then the offsets' rates and the offsets), converted by [`Multibody::to_extended`] and
+//! [`Multibody::from_extended`], so that the controllers read the study's state as its
+//! prefix. Without a loop both orders are the study's state and nothing changes.
 
 use super::mechanism::{
     self, gravity_force, kinematics, least_squares, mass, null_space, potential_hessian, Mechanism,
@@ -47,6 +62,59 @@ use crate::lti::ContinuousSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+
+/// The drones' horizontal position loops (see the module documentation): drone `i` is held
+/// at its abscissa by the force `-k_i y_i - c_i y_i'`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PositionLoop {
+    /// Stiffness `k_i` of each drone's loop, N/m (finite and > 0).
+    pub stiffness: Vec<Real>,
+    /// Damping `c_i` of each drone's loop, N s/m (finite and >= 0).
+    pub damping: Vec<Real>,
+}
+
+impl PositionLoop {
+    /// The same stiffness and damping for each of `n` drones.
+    pub fn uniform(n: usize, stiffness: Real, damping: Real) -> Self {
+        PositionLoop {
+            stiffness: vec![stiffness; n],
+            damping: vec![damping; n],
+        }
+    }
+
+    /// Checks the loop for `n` drones: one stiffness and one damping each, stiffness finite
+    /// and `> 0`, damping finite and `>= 0`.
+    pub fn validate(&self, n: usize) -> Result<(), ParamError> {
+        for (field, v) in [("stiffness", &self.stiffness), ("damping", &self.damping)] {
+            if v.len() != n {
+                return Err(ParamError {
+                    field: format!("position_loop.{field}"),
+                    value: v.len() as Real,
+                    allowed: format!("one value per drone ({n})"),
+                });
+            }
+        }
+        for (i, &k) in self.stiffness.iter().enumerate() {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(ParamError {
+                    field: format!("position_loop.stiffness[{i}]"),
+                    value: k,
+                    allowed: "finite and > 0, N/m".into(),
+                });
+            }
+        }
+        for (i, &c) in self.damping.iter().enumerate() {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(ParamError {
+                    field: format!("position_loop.damping[{i}]"),
+                    value: c,
+                    allowed: "finite and >= 0, N s/m".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
 
 /// Which model of the system.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -119,6 +187,8 @@ pub struct Multibody {
     hover: Vec<Real>,
     /// Aerodynamic drag of the bodies, if any ([`Multibody::with_drag`]).
     drag: Option<TeamDrag>,
+    /// The drones' horizontal position loops, if any ([`Multibody::with_position_loop`]).
+    position_loop: Option<PositionLoop>,
 }
 
 /// A linear model of the multibody system at rest (`q' = 0`, `x = 0`, cables vertical).
@@ -199,7 +269,63 @@ impl Multibody {
             inward,
             points,
             drag: None,
+            position_loop: None,
         })
+    }
+
+    /// The model with each drone free to move horizontally, held by its position loop
+    /// (see the module documentation): `n` coordinates `y_i` more, after the angles.
+    pub fn with_position_loop(mut self, pl: PositionLoop) -> Result<Self, ParamError> {
+        pl.validate(self.layout.n_drones)?;
+        self.position_loop = Some(pl);
+        Ok(self)
+    }
+
+    /// The position loops, if any.
+    pub fn position_loop(&self) -> Option<&PositionLoop> {
+        self.position_loop.as_ref()
+    }
+
+    /// Indices of the horizontal offsets `y_i` among the coordinates (empty on a rigid rail).
+    pub fn offsets(&self) -> std::ops::Range<usize> {
+        let n = self.layout.n_drones;
+        match self.position_loop {
+            Some(_) => 1 + 2 * n..1 + 3 * n,
+            None => 0..0,
+        }
+    }
+
+    /// Number of states beyond the study's, `2 n` with a position loop (else 0).
+    pub fn n_extra_states(&self) -> usize {
+        2 * self.offsets().len()
+    }
+
+    /// The model's state `[q', q]` from the extended state `e = [x', z', phi', x, z, phi,
+    /// y', y]` (see the module documentation); a copy without a position loop.
+    ///
+    /// # Panics
+    /// If `e` or `out` is not `2 n_coordinates()` long (a programming error).
+    pub fn from_extended(&self, e: &[Real], out: &mut [Real]) {
+        let s = self.layout.n_positions();
+        let m = self.offsets().len();
+        out[..s].copy_from_slice(&e[..s]);
+        out[s..s + m].copy_from_slice(&e[2 * s..2 * s + m]);
+        out[s + m..2 * s + m].copy_from_slice(&e[s..2 * s]);
+        out[2 * s + m..].copy_from_slice(&e[2 * s + m..]);
+    }
+
+    /// The extended state from the model's state `[q', q]` (inverse of
+    /// [`Multibody::from_extended`]).
+    ///
+    /// # Panics
+    /// If `x` or `out` is not `2 n_coordinates()` long (a programming error).
+    pub fn to_extended(&self, x: &[Real], out: &mut [Real]) {
+        let s = self.layout.n_positions();
+        let m = self.offsets().len();
+        out[..s].copy_from_slice(&x[..s]);
+        out[2 * s..2 * s + m].copy_from_slice(&x[s..s + m]);
+        out[s..2 * s].copy_from_slice(&x[s + m..2 * s + m]);
+        out[2 * s + m..].copy_from_slice(&x[2 * s + m..]);
     }
 
     /// The model with aerodynamic drag on its bodies ([`crate::air::drag`]): the wind comes
@@ -227,7 +353,9 @@ impl Multibody {
     }
 
     /// Tension of every cable, N, at state `x` with input `u` (the lifts, optionally followed
-    /// by the wind `w_x, w_z`), in a workspace from [`Multibody::workspace`]: from drone `i`'s
+    /// by the wind `w_x, w_z`), in a workspace from [`Multibody::workspace`]; with a
+    /// position loop `x` is the *extended* state the plant carries
+    /// ([`Multibody::to_extended`]). From drone `i`'s
     /// equation of motion along its rail, `m_di z_i'' = f_i - m_di g + D_zi - T_i cos phi_i`
     /// (`f_i` its lift, `D_zi` the vertical drag on it, the cable pulling it toward the
     /// cable's end), so `T_i = (f_i + D_zi - m_di (g + z_i'')) / cos phi_i`. A negative
@@ -243,15 +371,30 @@ impl Multibody {
         ws: &mut Workspace<Real>,
         out: &mut [Real],
     ) -> Result<(), MultibodyError> {
-        mechanism::accelerations_into(self, x, u, ws)?;
+        let mut state = std::mem::take(&mut ws.state);
+        let x = if self.position_loop.is_some() {
+            self.from_extended(x, &mut state);
+            &state[..]
+        } else {
+            x
+        };
+        let result = mechanism::accelerations_into(self, x, u, ws);
         let n = self.layout.n_drones;
         let nq = self.n_coordinates();
         let g = self.params.gravity;
         let w = self.wind(u);
         let acc = ws.accelerations();
+        let horizontal = self.offsets().start;
         for i in 0..n {
+            if result.is_err() {
+                break;
+            }
             let m = self.params.m_drones[i];
             let dz = match &self.drag {
+                Some(d) if self.position_loop.is_some() => {
+                    let k = 0.5 * d.rho * d.drone.drag_area();
+                    drag::quadratic(k, [x[horizontal + i] - w[0], x[1 + i] - w[1]])[1]
+                }
                 Some(d) => {
                     let k = 0.5 * d.rho * d.drone.drag_area();
                     drag::quadratic(k, [-w[0], x[1 + i] - w[1]])[1]
@@ -261,7 +404,8 @@ impl Multibody {
             let phi = x[nq + 1 + n + i];
             out[i] = (self.hover[i] + u[i] + dz - m * (g + acc[1 + i])) / phi.cos();
         }
-        Ok(())
+        ws.state = state;
+        result
     }
 
     /// The switches this model was built with.
@@ -279,9 +423,9 @@ impl Multibody {
         &self.params
     }
 
-    /// Number of generalized coordinates.
+    /// Number of generalized coordinates (`1 + 2n`, and `n` more with a position loop).
     pub fn n_coordinates(&self) -> usize {
-        self.layout.n_positions()
+        self.layout.n_positions() + self.offsets().len()
     }
 
     /// Number of holonomic constraints.
@@ -414,7 +558,7 @@ impl Multibody {
     }
 
     /// Total mechanical energy with constant lifts `hover + u`, their work counted as a
-    /// potential: `T + V - sum_i f_i z_i`.
+    /// potential: `T + V - sum_i f_i z_i` (and `+ sum_i 1/2 k_i y_i^2` with a position loop).
     ///
     /// # Panics
     /// If `x` is not `2 n_coordinates()` long or `u` not one per drone (a programming error).
@@ -430,6 +574,11 @@ impl Multibody {
         }
         for i in 0..self.layout.n_drones {
             e -= (self.hover[i] + u[i]) * q[1 + i];
+        }
+        if let Some(pl) = &self.position_loop {
+            for (k, a) in pl.stiffness.iter().zip(self.offsets()) {
+                e += 0.5 * k * q[a] * q[a];
+            }
         }
         e
     }
@@ -473,7 +622,8 @@ impl Multibody {
     /// Linear model at rest (`x = 0`, cables vertical, drones level), inputs the lift
     /// deviations. Every derivative is exact: at rest the convective terms vanish to second
     /// order and the static force is zero, so `M(q0) dq'' = -K dq - mu M P dq' + B du +
-    /// G' dlambda` with `K` the Hessian of `V - lambda0' C` from hyper-dual numbers.
+    /// G' dlambda` with `K` the Hessian of `V - lambda0' C` from hyper-dual numbers (plus
+    /// the loops' `k_i` and `c_i` on the offsets, with a position loop).
     /// Any other operating point: [`Multibody::linearize_at`].
     ///
     /// ```
@@ -513,7 +663,14 @@ impl Multibody {
             )));
         }
         let all: Vec<usize> = (0..nq).collect();
-        let k = potential_hessian(self, &q0, &all, &(-&lambda0));
+        let mut k = potential_hessian(self, &q0, &all, &(-&lambda0));
+        let mut loop_damping = DMatrix::zeros(nq, nq);
+        if let Some(pl) = &self.position_loop {
+            for (i, a) in self.offsets().enumerate() {
+                k[(a, a)] += pl.stiffness[i];
+                loop_damping[(a, a)] = pl.damping[i];
+            }
+        }
         let mut bq = DMatrix::zeros(nq, n);
         for i in 0..n {
             bq[(1 + i, i)] = 1.0;
@@ -532,7 +689,10 @@ impl Multibody {
             .cholesky()
             .ok_or_else(|| MultibodyError::Singular(q0.clone()))?;
         let aq = -mr_chol.solve(&(basis.transpose() * &k * &basis));
-        let av = -mr_chol.solve(&(basis.transpose() * &m * &p * &basis)) * self.params.damping;
+        let mut av = -mr_chol.solve(&(basis.transpose() * &m * &p * &basis)) * self.params.damping;
+        if self.position_loop.is_some() {
+            av -= mr_chol.solve(&(basis.transpose() * &loop_damping * &basis));
+        }
         let bu = mr_chol.solve(&(basis.transpose() * &bq));
         let minimal = second_order(&av, &aq, &bu);
         // The study's coordinates: q = N xi on the allowed motions, decay elsewhere.
@@ -570,7 +730,7 @@ fn second_order(
 
 impl Mechanism for Multibody {
     fn n_coordinates(&self) -> usize {
-        self.layout.n_positions()
+        Multibody::n_coordinates(self)
     }
 
     fn n_inputs(&self) -> usize {
@@ -592,15 +752,23 @@ impl Mechanism for Multibody {
     fn evaluate<D: Scalar>(&self, q: &[D], p: &mut [D], c: &mut [D]) {
         let n = self.layout.n_drones;
         let (l, h) = (self.params.half_length, self.params.cable);
+        let horizontal = self.offsets().start;
+        let on_loop = self.position_loop.is_some();
         let end = |i: usize| {
             let phi = q[1 + n + i];
-            [
-                phi.sin() * (self.inward[i] * h) + self.anchors[i],
-                q[1 + i] - phi.cos() * h,
-            ]
+            let x = if on_loop {
+                phi.sin() * (self.inward[i] * h) + q[horizontal + i] + self.anchors[i]
+            } else {
+                phi.sin() * (self.inward[i] * h) + self.anchors[i]
+            };
+            [x, q[1 + i] - phi.cos() * h]
         };
         for i in 0..n {
-            p[2 * i] = D::from(self.anchors[i]);
+            p[2 * i] = if on_loop {
+                q[horizontal + i] + self.anchors[i]
+            } else {
+                D::from(self.anchors[i])
+            };
             p[2 * i + 1] = q[1 + i];
         }
         let (first, last) = (end(0), end(n - 1));
@@ -632,15 +800,25 @@ impl Mechanism for Multibody {
         }
     }
 
-    /// Lifts `hover_i + u_i` on `z_i`.
-    fn force<D: Scalar>(&self, _q: &[D], u: &[D], force: &mut [D]) {
+    /// Lifts `hover_i + u_i` on `z_i`, and the position loops' springs `-k_i y_i` on `y_i`.
+    fn force<D: Scalar>(&self, q: &[D], u: &[D], force: &mut [D]) {
         for i in 0..self.layout.n_drones {
             force[1 + i] += u[i] + self.hover[i];
         }
+        if let Some(pl) = &self.position_loop {
+            for (k, a) in pl.stiffness.iter().zip(self.offsets()) {
+                force[a] -= q[a] * *k;
+            }
+        }
     }
 
-    /// The cable damping `-mu M(q) P q'`.
+    /// The cable damping `-mu M(q) P q'`, and the position loops' dampers `-c_i y_i'`.
     fn dissipation<D: Scalar>(&self, _q: &[D], v: &[D], mass: &[D], force: &mut [D]) {
+        if let Some(pl) = &self.position_loop {
+            for (c, a) in pl.damping.iter().zip(self.offsets()) {
+                force[a] -= v[a] * *c;
+            }
+        }
         let nq = v.len();
         let mu = self.params.damping;
         if mu != 0.0 {

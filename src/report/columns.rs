@@ -61,16 +61,23 @@ impl TensionColumns {
             PlantKind::Exact => Variant::Exact,
         };
         let model = sc.with_drag(Multibody::new(&sc.params, variant, sc.ball)?)?;
+        let model = sc.with_position_loop(model)?;
         Ok(Some(TensionColumns::new(model, sc.wind_field()?)))
     }
 
     /// [`TensionColumns::of`] as the further columns of a [`super::CsvWriter`] (none on
     /// the linear plants).
     pub fn columns_of(sc: &Scenario) -> Result<Vec<Box<dyn CsvColumns + Send>>, ScenarioError> {
-        Ok(Self::of(sc)?
+        let mut columns: Vec<Box<dyn CsvColumns + Send>> = Self::of(sc)?
             .into_iter()
             .map(|c| Box::new(c) as Box<dyn CsvColumns + Send>)
-            .collect())
+            .collect();
+        // The drones' offsets y1..yn on a position loop ([`crate::scenario::OffsetColumns`]).
+        columns.extend(
+            sc.offset_columns()
+                .map(|c| Box::new(c) as Box<dyn CsvColumns + Send>),
+        );
+        Ok(columns)
     }
 
     /// The tensions at `t`, state `x`, under the command already in `input[..n]`.

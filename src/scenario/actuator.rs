@@ -305,7 +305,16 @@ impl Scenario {
     ) -> Result<Run, ScenarioError> {
         validate(self)?;
         let mut plant = self.build_plant(self.ts)?;
-        let mut sim = Simulator::new(plant.as_mut(), controller, self.sim_setup())?;
+        // A plant with extra states (the drones' offsets on a position loop) starts them at 0.
+        let extra = plant.n_extra_states();
+        let extend = |v: &[Real]| [v, &vec![0.0; extra][..]].concat();
+        let (x0, x_ref) = (extend(&self.x0), extend(&self.x_ref));
+        let setup = crate::sim::Setup {
+            x0: &x0,
+            x_ref: &x_ref,
+            ..self.sim_setup()
+        };
+        let mut sim = Simulator::new(plant.as_mut(), controller, setup)?;
         if !self.actuator.is_empty() && !self.actuator.iter().all(DroneActuator::is_ideal) {
             let actuator =
                 Actuator::new(&self.actuator, self.ts, self.seed, sample).map_err(|(j, e)| {

@@ -407,6 +407,7 @@ impl Scenario {
             PlantKind::Exact => crate::model::Variant::Exact,
         };
         let model = self.with_drag(Multibody::new(&self.params, variant, self.ball)?)?;
+        let model = self.with_position_loop(model)?;
         Ok(Some(TensionWatch::new(model, self.wind_field()?)))
     }
 }

@@ -661,7 +661,59 @@ pub const UNCERTAIN_KEYS: &[UncertainKey] = &[
         pattern: "measurement.sigma.*",
         apply: measurement_sigma,
     },
+    // [position_loop] (POSITION_LOOP_KEYS): one number for every drone, or a list's element.
+    UncertainKey {
+        pattern: "position_loop.stiffness",
+        apply: |s, slot, v| position_loop(s, slot, v, |l| &mut l.stiffness),
+    },
+    UncertainKey {
+        pattern: "position_loop.stiffness[]",
+        apply: |s, slot, v| position_loop(s, slot, v, |l| &mut l.stiffness),
+    },
+    UncertainKey {
+        pattern: "position_loop.damping",
+        apply: |s, slot, v| position_loop(s, slot, v, |l| &mut l.damping),
+    },
+    UncertainKey {
+        pattern: "position_loop.damping[]",
+        apply: |s, slot, v| position_loop(s, slot, v, |l| &mut l.damping),
+    },
 ];
+
+/// Writes a drawn position-loop value into every drone (`position_loop.stiffness`) or one
+/// (`position_loop.stiffness[1]`) of the `[position_loop]` section.
+fn position_loop(
+    sc: &mut Scenario,
+    slot: &Slot,
+    v: Real,
+    field: fn(&mut super::PositionLoopSpec) -> &mut super::PerDrone,
+) -> Result<(), String> {
+    let n = sc.layout().n_drones;
+    let spec = sc
+        .position_loop
+        .as_mut()
+        .ok_or_else(|| "a [position_loop] section in the scenario".to_string())?;
+    let value = field(spec);
+    match slot {
+        Slot::Whole => {
+            *value = super::PerDrone::All(v);
+            Ok(())
+        }
+        Slot::Index(j) if *j < n => {
+            let mut each = match value {
+                super::PerDrone::All(x) => vec![*x; n],
+                super::PerDrone::Each(l) => l.clone(),
+            };
+            if each.len() != n {
+                return Err(format!("a list of {n} values, one per drone"));
+            }
+            each[*j] = v;
+            *value = super::PerDrone::Each(each);
+            Ok(())
+        }
+        _ => Err(format!("a drone index below {n}")),
+    }
+}
 
 /// The `[air]` section a drawn value goes into.
 fn air(sc: &mut Scenario) -> Result<&mut super::AirSpec, String> {

@@ -162,6 +162,9 @@ pub struct ScenarioFile {
     /// The estimator (`[estimator]`, see [`super::EstimatorFile`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimator: Option<super::EstimatorFile>,
+    /// The drones' position loops (`[position_loop]`, see [`super::PositionLoopSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_loop: Option<super::PositionLoopSpec>,
 }
 
 fn default_ts() -> Real {
@@ -535,6 +538,7 @@ impl ScenarioFile {
             measurement: imperfect::measurement_from_file(self.measurement.as_ref(), layout)?,
             sensors: self.sensors.clone(),
             estimator: self.estimator.clone(),
+            position_loop: self.position_loop.clone(),
         })
     }
 
@@ -621,6 +625,7 @@ impl ScenarioFile {
             measurement: imperfect::measurement_to_file(&sc.measurement, layout),
             sensors: sc.sensors.clone(),
             estimator: sc.estimator.clone(),
+            position_loop: sc.position_loop.clone(),
         }
     }
 

@@ -9,6 +9,7 @@ mod air;
 pub mod distribution;
 mod file;
 mod names;
+mod position_loop;
 pub mod pretty;
 mod sensors;
 pub mod team;
@@ -26,6 +27,7 @@ pub use file::{
 pub use names::{
     is_output_folder, is_path_name, output_rule, path_name_rule, OUTPUT_MAX, PATH_NAME_MAX,
 };
+pub use position_loop::{OffsetColumns, PositionLoopSpec, POSITION_LOOP_KEYS};
 pub use sensors::{EstimatorFile, SensorFile, ESTIMATOR_KINDS, SENSOR_KINDS};
 pub use work::{
     WorkEstimate, WorkLimits, ALLOW_LARGE_OPTION, CSV_BYTES_PER_FIELD, MAX_CSV_BYTES,
@@ -318,6 +320,9 @@ pub struct Scenario {
     /// The estimator the controllers read (`None`: the true state; [`EstimatorFile`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimator: Option<EstimatorFile>,
+    /// The drones' horizontal position loops (`None`: rigid rails; [`PositionLoopSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_loop: Option<PositionLoopSpec>,
 }
 
 /// Which plant advances the state between samples.
@@ -411,6 +416,7 @@ fn study_scenario(name: &str, description: &str, duration: Real, runs: Vec<RunSp
         measurement: vec![],
         sensors: vec![],
         estimator: None,
+        position_loop: None,
     }
 }
 
@@ -614,6 +620,7 @@ impl Scenario {
         }
         self.validate_events()?;
         self.validate_air()?;
+        self.validate_position_loop()?;
         actuator::validate(self)?;
         sensors::validate(self)?;
         if self.runs.is_empty() {
@@ -872,6 +879,7 @@ impl Scenario {
         };
         let nonlinear = |variant| -> Result<Box<dyn Plant>, ScenarioError> {
             let model = Multibody::new(&self.params, variant, self.ball)?;
+            let model = self.with_position_loop(model)?;
             Ok(Box::new(self.air_plant(self.plant.name(), model, ts)?))
         };
         match self.plant {

@@ -157,6 +157,7 @@ impl TeamSpec {
             measurement: vec![],
             sensors: vec![],
             estimator: None,
+            position_loop: None,
             params,
         })
     }

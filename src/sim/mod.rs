@@ -329,6 +329,9 @@ pub struct Simulator<'a> {
     /// Sensors and an estimator (`None`: the controller reads the state or `sensing`).
     estimation: Option<sensing::Estimation>,
     u_held: Vec<Real>,
+    /// Length of the state the controller reads: the plant's, less its extra states
+    /// ([`Plant::n_extra_states`]).
+    seen: usize,
 }
 
 impl<'a> Simulator<'a> {
@@ -406,11 +409,12 @@ impl<'a> Simulator<'a> {
             }
         }
         let ball = setup.ball;
-        if !(n / 2..n).contains(&ball.index) {
+        let seen = n - plant.n_extra_states().min(n);
+        if !(seen / 2..seen).contains(&ball.index) {
             return Err(SimError::BallIndex {
                 index: ball.index,
-                lo: n / 2,
-                hi: n - 1,
+                lo: seen / 2,
+                hi: seen.max(1) - 1,
             });
         }
         let half = ball.half_length;
@@ -435,6 +439,7 @@ impl<'a> Simulator<'a> {
             sensing: None,
             estimation: None,
             u_held: vec![0.0; m],
+            seen,
         })
     }
 
@@ -462,14 +467,14 @@ impl<'a> Simulator<'a> {
     /// Makes the controller read the state through `sensing` ([`sensing`]); observers keep
     /// seeing the true state.
     pub fn with_sensing(mut self, sensing: Sensing) -> Result<Self, SimError> {
-        if sensing.n_states() != self.x.len() {
+        if sensing.n_states() != self.seen {
             return Err(SimError::Length {
                 field: "measurement",
                 len: sensing.n_states(),
-                want: self.x.len().to_string(),
+                want: self.seen.to_string(),
             });
         }
-        let n = self.x.len();
+        let n = self.seen;
         self.sensing = Some((sensing, vec![0.0; n]));
         Ok(self)
     }
@@ -478,11 +483,11 @@ impl<'a> Simulator<'a> {
     /// sensors' readings of the true state ([`crate::estimate::Estimator`] for the call
     /// order); observers see the estimate ([`Observer::estimate`]) and the true state.
     pub fn with_estimator(mut self, estimation: sensing::Estimation) -> Result<Self, SimError> {
-        if estimation.n_states() != self.x.len() {
+        if estimation.n_states() != self.seen {
             return Err(SimError::Length {
                 field: "estimator",
                 len: estimation.n_states(),
-                want: self.x.len().to_string(),
+                want: self.seen.to_string(),
             });
         }
         self.estimation = Some(estimation);
@@ -520,7 +525,7 @@ impl<'a> Simulator<'a> {
         let ts = self.clock.ts();
         let clock = self.clock;
         let ball = self.ball;
-        let mut watch = BallWatch::new(ball, ball.index - n / 2, self.x0[ball.index]);
+        let mut watch = BallWatch::new(ball, ball.index - self.seen / 2, self.x0[ball.index]);
         let mut guard = DivergenceGuard {
             bound: DIVERGENCE_BOUND,
         };
@@ -601,19 +606,20 @@ impl<'a> Simulator<'a> {
                     }
                 }
             }
+            let ns = self.seen;
             let seen = match &mut self.sensing {
                 _ if self.estimation.is_some() => {
                     let e = self.estimation.as_mut().expect("checked");
-                    e.observe(k, t, &self.x)
+                    e.observe(k, t, &self.x[..ns])
                 }
-                None => &self.x[..],
+                None => &self.x[..ns],
                 Some((sensing, y)) => {
-                    sensing.measure(&self.x, y);
+                    sensing.measure(&self.x[..ns], y);
                     &y[..]
                 }
             };
             let start = Instant::now();
-            let info = self.controller.step(seen, &self.x_ref, &mut self.u);
+            let info = self.controller.step(seen, &self.x_ref[..ns], &mut self.u);
             let step_ns = start.elapsed().as_nanos() as u64;
             let step = Step {
                 k,

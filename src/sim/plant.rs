@@ -32,6 +32,13 @@ pub trait Plant {
     fn n_states(&self) -> Option<usize> {
         None
     }
+    /// Number of states the plant carries after the controller's (the study's) state, which
+    /// the controller, the sensors and the estimator do not see (the drones' horizontal
+    /// offsets on a position loop, [`crate::model::Multibody::with_position_loop`]); the
+    /// start, the reference and the events address the whole state. Default: none.
+    fn n_extra_states(&self) -> usize {
+        0
+    }
     /// Makes a state given from outside (the start, or an event's overwrite) consistent with
     /// the plant's mechanism; returns what it changed, in words, if anything.
     fn prepare(&mut self, _x: &mut [Real], _at_start: bool) -> Result<Option<String>, PlantError> {
@@ -177,7 +184,10 @@ pub const MULTIBODY_TOLERANCES: Tolerances = Tolerances {
 /// its constraints after every step, with the ball leaving the beam located on the dense
 /// output of the step (the state at that instant is observed, so the record and the
 /// crossing times see it). The right-hand side runs in a workspace allocated once; a
-/// singular mass or constraint matrix stops the hold with [`PlantError::Model`].
+/// singular mass or constraint matrix stops the hold with [`PlantError::Model`]. With a
+/// position loop on the model the plant's state is the extended one
+/// ([`Multibody::to_extended`]: the study's state, then `y'`, `y`), reordered into the
+/// model's `[q', q]` at every evaluation.
 #[derive(Debug, Clone)]
 pub struct MultibodyPlant {
     label: String,
@@ -194,14 +204,21 @@ pub struct MultibodyPlant {
     /// since the start (the plant's clock) ([`MultibodyPlant::with_wind`]).
     wind: Option<(crate::air::WindField, Vec<Real>)>,
     holds: usize,
+    /// With a position loop: the model's state and its derivative (right-hand side), and a
+    /// state for the projection.
+    reorder: Option<(Vec<Real>, Vec<Real>, Vec<Real>)>,
 }
 
 impl MultibodyPlant {
     /// The plant of `model` held over `ts`.
     pub fn new(label: impl Into<String>, model: Multibody, ts: Real, tol: Tolerances) -> Self {
         let layout = model.layout();
-        let n = layout.n_states();
+        let n = 2 * model.n_coordinates();
+        let reorder = model
+            .position_loop()
+            .map(|_| (vec![0.0; n], vec![0.0; n], vec![0.0; n]));
         MultibodyPlant {
+            reorder,
             label: label.into(),
             ball: layout.position(Quantity::BallPosition),
             half_length: model.params().half_length,
@@ -235,11 +252,24 @@ impl Plant for MultibodyPlant {
         self.model.layout().n_inputs()
     }
 
+    fn n_states(&self) -> Option<usize> {
+        self.reorder.as_ref().map(|r| r.0.len())
+    }
+
+    fn n_extra_states(&self) -> usize {
+        self.model.n_extra_states()
+    }
+
     fn prepare(&mut self, x: &mut [Real], at_start: bool) -> Result<Option<String>, PlantError> {
         if at_start {
             self.holds = 0;
         }
-        let (c, v) = self.model.constraint_residual(x);
+        let extended = self.reorder.is_some();
+        let mut xm = x.to_vec();
+        if extended {
+            self.model.from_extended(x, &mut xm);
+        }
+        let (c, v) = self.model.constraint_residual(&xm);
         if c <= 1e-12 && v <= 1e-12 {
             return Ok(None);
         }
@@ -248,17 +278,27 @@ impl Plant for MultibodyPlant {
         let what = if at_start {
             let s = self
                 .model
-                .hanging_start(x)
+                .hanging_start(&xm)
                 .map_err(|e| PlantError::Inconsistent(e.to_string()))?;
-            x.copy_from_slice(&s);
+            xm.copy_from_slice(&s);
             "the load placed at rest in its hanging configuration"
         } else {
             self.model
-                .project(x)
+                .project(&mut xm)
                 .map_err(|e| PlantError::Inconsistent(e.to_string()))?;
             "the cable angles moved least to close the chain, the rates made consistent"
         };
-        let names = layout.state_names();
+        if extended {
+            self.model.to_extended(&xm, x);
+        } else {
+            x.copy_from_slice(&xm);
+        }
+        let mut names = layout.state_names();
+        let n = layout.n_drones;
+        if extended {
+            names.extend((1..=n).map(|i| format!("y{i}_dot")));
+            names.extend((1..=n).map(|i| format!("y{i}")));
+        }
         let changes: Vec<String> = (0..x.len())
             .filter(|&i| (x[i] - before[i]).abs() >= 5e-5)
             .map(|i| format!("{} {:.4} -> {:.4}", names[i], before[i], x[i]))
@@ -314,6 +354,10 @@ impl MultibodyPlant {
         let (ball, half) = (self.ball, self.half_length);
         let dense = &mut self.dense;
         let work = &mut self.work;
+        let (mut rhs_bufs, mut proj_buf) = match &mut self.reorder {
+            Some((a, b, c)) => (Some((a, b)), Some(c)),
+            None => (None, None),
+        };
         let mut failure = None;
         let mut singular = None;
         self.ode.restart();
@@ -335,7 +379,16 @@ impl MultibodyPlant {
                 }
                 None => u,
             };
-            match model.derivative_in(y, u, dy, work) {
+            let done = match &mut rhs_bufs {
+                Some((ym, dym)) => {
+                    model.from_extended(y, ym);
+                    let r = model.derivative_in(ym, u, dym, work);
+                    model.to_extended(dym, dy);
+                    r
+                }
+                None => model.derivative_in(y, u, dy, work),
+            };
+            match done {
                 Ok(()) => true,
                 Err(e) => {
                     singular = Some(e);
@@ -366,7 +419,16 @@ impl MultibodyPlant {
                 ode.dense(hi, dense);
                 observe(hi, dense);
             }
-            match model.project(y) {
+            let projected = match proj_buf.as_deref_mut() {
+                Some(ym) => {
+                    model.from_extended(y, ym);
+                    let r = model.project(ym);
+                    model.to_extended(ym, y);
+                    r
+                }
+                None => model.project(y),
+            };
+            match projected {
                 Ok(_) => observe(t, y),
                 Err(e) => failure = Some(e.to_string()),
             }

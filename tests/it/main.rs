@@ -18,6 +18,7 @@ mod mpc_builder;
 mod multibody;
 mod oracle;
 mod plot;
+mod position_loop;
 mod qp;
 mod report;
 mod sensors;
