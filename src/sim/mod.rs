@@ -521,7 +521,6 @@ impl<'a> Simulator<'a> {
     /// [`DivergenceGuard`] at [`DIVERGENCE_BOUND`]); the run keeps no samples, and the loop
     /// allocates nothing per step (observers aside).
     pub fn run_with(&mut self, observers: &mut [&mut dyn Observer]) -> Run {
-        let n = self.x0.len();
         let ts = self.clock.ts();
         let clock = self.clock;
         let ball = self.ball;

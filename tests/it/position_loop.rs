@@ -99,6 +99,10 @@ fn small_oscillations_are_the_spring_pendulum_modes() {
         let t = (params.m_beam + params.m_ball) * g / 2.0;
         let (re1, im1) = underdamped(md, c, k + t / h);
         let e1 = nearest(&eigs, re1, im1);
+        eprintln!(
+            "{label}: mode 1 {re1} +- {im1} i, off by {e1:e} (minimal), {:e} (dual numbers)",
+            nearest(&eigs_full, re1, im1)
+        );
         assert!(e1 < 1e-9, "{label}: mode 1 {re1} +- {im1} i off by {e1:e}");
         assert!(
             nearest(&eigs_full, re1, im1) < 1e-7,
@@ -107,8 +111,12 @@ fn small_oscillations_are_the_spring_pendulum_modes() {
         if label == "light ball" {
             for &(re, im) in swing.iter().filter(|z| z.1 > 0.0) {
                 let e = nearest(&eigs, re, im);
-                assert!(e < 1e-5, "swing mode {re} +- {im} i off by {e:e}");
-                assert!(nearest(&eigs_full, re, im) < 1e-5, "swing, dual numbers");
+                eprintln!(
+                    "swing mode {re} +- {im} i, off by {e:e} (minimal), {:e} (dual numbers)",
+                    nearest(&eigs_full, re, im)
+                );
+                assert!(e < 1e-6, "swing mode {re} +- {im} i off by {e:e}");
+                assert!(nearest(&eigs_full, re, im) < 1e-6, "swing, dual numbers");
             }
         }
     }
@@ -158,7 +166,7 @@ fn energy_is_conserved_without_damping_drag_or_varying_lifts() {
     // The drones really oscillate on their springs (over 10 s).
     assert!(moved > 0.05, "drone 1 moved {moved} m");
     assert!(
-        drift <= 1e-7 * spring0,
+        drift <= 1e-8 * spring0,
         "energy drift {drift:e} J against the {spring0} J in the springs at the start"
     );
     assert!(residual < 1e-9, "constraint residual {residual:e} m");
@@ -199,6 +207,10 @@ fn a_steady_crosswind_displaces_each_drone_by_its_drag_over_the_stiffness() {
         x[7..].copy_from_slice(&[0.0, 0.0, 0.0, theta, -theta, y, y]);
         let u = [0.0, 0.0, w, 0.0];
         let (acc, _) = model.accelerations(&x, &u).unwrap();
+        eprintln!(
+            "{label}: y = {y} m, theta = {theta} rad, |q''| = {:e}",
+            acc.amax()
+        );
         assert!(
             acc.amax() < 1e-10,
             "{label}: at y = {y} m the accelerations are {acc:?}"
@@ -256,6 +268,7 @@ fn stiff_loops_converge_to_the_rigid_rail_as_one_over_the_stiffness() {
         let d = (0..10).map(|i| (x[i] - xr[i]).abs()).fold(0.0, f64::max);
         diffs.push(d);
     }
+    eprintln!("state difference after 2 s for k = 1e3, 1e4, 1e5 N/m: {diffs:?}");
     // Each tenfold stiffness cuts the difference about tenfold (first order in 1/k).
     for w in diffs.windows(2) {
         let ratio = w[1] / w[0];
@@ -339,4 +352,52 @@ fn bad_position_loop_values_are_located_errors() {
         .unwrap_err()
         .to_string();
     assert!(msg.contains("position_loop"), "{msg}");
+}
+
+#[test]
+fn a_campaign_may_draw_the_loops_stiffness_and_damping() {
+    use colift::scenario::{Distribution, PerDrone, Uncertainty};
+    let text = scenario("stiffness = 200.0\ndamping = 40.0");
+    // In the file: a distribution in place of the number, checked and located like any.
+    let drawn = text.replace(
+        "stiffness = 200.0",
+        "stiffness = { dist = \"uniform\", low = 150.0, high = 250.0 }",
+    );
+    let parsed = colift::scenario::parse_uncertain(
+        "loop.toml",
+        &drawn,
+        &colift::scenario::WorkLimits::default(),
+    );
+    let mut sc = colift::scenario::parse("loop.toml", &text).unwrap();
+    let u = Uncertainty::from_keys(&[
+        (
+            "position_loop.stiffness[1]",
+            Distribution::Uniform {
+                low: 100.0,
+                high: 300.0,
+            },
+        ),
+        (
+            "position_loop.damping",
+            Distribution::Uniform {
+                low: 10.0,
+                high: 50.0,
+            },
+        ),
+    ])
+    .unwrap();
+    u.apply(&mut sc, &[120.0, 25.0]).unwrap();
+    let spec = sc.position_loop.as_ref().unwrap();
+    assert_eq!(spec.stiffness, PerDrone::Each(vec![200.0, 120.0]));
+    assert_eq!(spec.damping, PerDrone::All(25.0));
+    sc.validate().unwrap();
+    // Drawn into a scenario without the section: named.
+    let mut bare = colift::scenario::builtin("fig5").unwrap();
+    let e = u.apply(&mut bare, &[120.0, 25.0]).unwrap_err();
+    assert!(e.contains("position_loop"), "{e}");
+    // The file form parses to the nominal value (the uniform's mean), the draw recorded.
+    let (nominal, unc) = parsed.unwrap();
+    let s = nominal.position_loop.unwrap();
+    assert_eq!(s.stiffness, PerDrone::All(200.0));
+    assert_eq!(unc.nominal(), vec![200.0]);
 }
