@@ -162,6 +162,9 @@ pub struct ScenarioFile {
     /// The estimator (`[estimator]`, see [`super::EstimatorFile`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimator: Option<super::EstimatorFile>,
+    /// The drones' position loops (`[position_loop]`, see [`super::PositionLoopSpec`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_loop: Option<super::PositionLoopSpec>,
 }
 
 fn default_ts() -> Real {
@@ -545,6 +548,7 @@ impl ScenarioFile {
                     .filter_map(|r| Some((r.label.clone(), r.estimator.clone()?)))
                     .collect(),
             ),
+            position_loop: self.position_loop.clone(),
         })
     }
 
@@ -637,6 +641,7 @@ impl ScenarioFile {
             measurement: imperfect::measurement_to_file(&sc.measurement, layout),
             sensors: sc.sensors.clone(),
             estimator: super::sensors::estimator_without_runs(sc.estimator.as_ref()),
+            position_loop: sc.position_loop.clone(),
         }
     }
 

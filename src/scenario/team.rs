@@ -183,6 +183,7 @@ impl TeamSpec {
             measurement: vec![],
             sensors: vec![],
             estimator: None,
+            position_loop: None,
             params,
         })
     }
