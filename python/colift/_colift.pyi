@@ -602,6 +602,7 @@ class Dmpc:
         ball_quadratic: float = 1000.0,
         rho: float = 1.0,
         jacobi_weight: Optional[float] = None,
+        relaxation: float = 1.0,
         latency: int = 0,
         drop: float = 0.0,
         seed: int = 0,
