@@ -242,6 +242,16 @@ impl Scenario {
                     ),
                 ));
             }
+            if matches!(c.sensor, Sensor::Tension { .. }) && self.position_loop.is_some() {
+                // The load cell's model reads the study's state on the rigid rail; with
+                // position loops the cables hang from moving drones: refused, not guessed.
+                return Err(invalid(
+                    i,
+                    "kind",
+                    "\"tension\"".into(),
+                    "a load cell without [position_loop]: its model is the rigid rail's".into(),
+                ));
+            }
             out.push(c);
         }
         if out

@@ -352,6 +352,17 @@ fn bad_position_loop_values_are_located_errors() {
         .unwrap_err()
         .to_string();
     assert!(msg.contains("position_loop"), "{msg}");
+    // A load cell reads the rigid rail's tension model: refused with a position loop.
+    let text = format!(
+        "{}[[sensor]]\nkind = \"tension\"\ndrone = 1\nsigma = 0.5\n",
+        scenario("stiffness = 200.0")
+    );
+    let msg = colift::scenario::parse("bad.toml", &text)
+        .unwrap_err()
+        .to_string();
+    assert!(msg.starts_with("bad.toml:"), "{msg}");
+    assert!(msg.contains("sensor[0].kind"), "{msg}");
+    assert!(msg.contains("position_loop"), "{msg}");
 }
 
 #[test]
