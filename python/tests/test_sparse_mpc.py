@@ -59,16 +59,16 @@ def test_the_builder_gives_the_study_sparse_mpc_and_a_longer_horizon(fig5_mpc_ru
         assert a is out and np.array_equal(a, b), j
     inputs, states = built.plan()
     assert inputs.shape == (12, 2) and states.shape == (12, 10)
-    # N = 50: the dense MPC's answer to 1e-7 (not 1e-8: at fig5 state 3 the interior point
-    # stops 2e-8 N away, the open bug the Rust test `sparse::fig5_qps_agree_with_dense_and_clarabel`
-    # is ignored for).
+    # N = 50: the dense MPC's answer to 1e-8, as the Rust test
+    # `sparse::fig5_qps_agree_with_dense_and_clarabel` holds it (the interior point's polish
+    # on its active set; before it, fig5 state 3 stopped 2e-8 N away).
     dense = study_builder(50).build()
     sparse = study_builder(50).build_sparse()
     for j in range(0, 60, 3):
         ud, _ = dense.step(run.x[j], run.x_ref[j])
         us, info = sparse.step(run.x[j], run.x_ref[j])
         assert info.status == "solved"
-        assert np.max(np.abs(ud - us)) <= 1e-7, (j, ud, us)
+        assert np.max(np.abs(ud - us)) <= 1e-8, (j, ud, us)
 
 
 def test_status_is_typed_and_an_infeasible_hard_bound_says_so():
