@@ -555,7 +555,9 @@ impl Softening {
             .iter()
             .filter_map(|r| match &r.controller {
                 ControllerSpec::Mpc(s) => Some(s),
-                ControllerSpec::Lqr { .. } | ControllerSpec::SparseMpc(_) => None,
+                ControllerSpec::Lqr { .. }
+                | ControllerSpec::SparseMpc(_)
+                | ControllerSpec::Dmpc(_) => None,
             })
             .collect();
         let refuse = |flag: &str, why: String| {
@@ -678,6 +680,10 @@ struct RunSummary<'a> {
     /// Cable tensions (multibody plants): each cable's minimum, and where one would push.
     #[serde(skip_serializing_if = "Option::is_none")]
     tension: Option<colift::sim::TensionSummary>,
+    /// What the controller did over the run (a distributed MPC's rounds, messages, losses
+    /// and fallbacks); absent for the others.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    controller_outcome: Option<String>,
     /// Machine-dependent: excluded from golden comparisons.
     timing: TimingStats,
 }
@@ -838,6 +844,12 @@ fn simulate(
         }
         table.row(cells);
         messages.extend(run.notes.iter().map(|n| format!("note ({label}): {n}")));
+        let controller_outcome = controller.outcome();
+        messages.extend(
+            controller_outcome
+                .iter()
+                .map(|o| format!("outcome ({label}): {o}")),
+        );
         if let Some(why) = &run.stopped {
             messages.push(format!(
                 "stopped ({label}): {why}; {csv_name} holds the steps before"
@@ -852,6 +864,7 @@ fn simulate(
             stopped: run.stopped.clone(),
             hard_infeasible_steps: (hard.checked > 0).then_some(hard.infeasible),
             tension,
+            controller_outcome,
             timing: timing.stats(),
         });
     }

@@ -106,6 +106,11 @@ pub trait Controller {
     fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo;
     /// Forgets any warm-start memory (before a new run).
     fn reset(&mut self) {}
+    /// What the controller did over the run, in one sentence for the run's outcome (a
+    /// distributed MPC's rounds, messages and fallbacks); `None` by default.
+    fn outcome(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Input bounds `lower[i] <= U[i] <= upper[i]`.

@@ -69,7 +69,9 @@ impl Family {
                 saturate: false, ..
             } => Family::Lqr,
             ControllerSpec::Lqr { saturate: true, .. } => Family::SaturatedLqr,
-            ControllerSpec::Mpc(_) | ControllerSpec::SparseMpc(_) => Family::Mpc,
+            ControllerSpec::Mpc(_) | ControllerSpec::SparseMpc(_) | ControllerSpec::Dmpc(_) => {
+                Family::Mpc
+            }
         }
     }
 }
@@ -136,9 +138,8 @@ pub fn run_styles(specs: &[&ControllerSpec]) -> Vec<LineStyle> {
                     }
                 }
             }
-            ControllerSpec::Mpc(m) | ControllerSpec::SparseMpc(m) => {
-                let sparse = matches!(spec, ControllerSpec::SparseMpc(_));
-                let key = format!("{sparse} {m:?}");
+            ControllerSpec::Mpc(_) | ControllerSpec::SparseMpc(_) | ControllerSpec::Dmpc(_) => {
+                let key = format!("{spec:?}");
                 match mpc_keys.iter().position(|k| *k == key) {
                     Some(i) => i,
                     None => {

@@ -212,15 +212,18 @@ pub struct RunFile {
 }
 
 /// Which controller a run uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
     /// LQR, `U = -K (X - X_ref)`.
+    #[default]
     Lqr,
     /// Constrained MPC.
     Mpc,
     /// The same MPC on its sparse form (Riccati interior point).
     SparseMpc,
+    /// The distributed MPC, a controller on every drone ([`super::dmpc`]).
+    Dmpc,
 }
 
 /// A controller as written in a file: `type` and the keys of that type (one flat table, so
@@ -228,7 +231,8 @@ pub enum ControllerKind {
 ///
 /// * `lqr`: `q`, `r`, `saturate`.
 /// * `mpc`: `horizon`, `q`, `r`, `terminal`, `state_bounds`, `qp`, `check_hard_feasibility`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// * `dmpc`: `horizon`, `q`, `r` and the keys of [`super::dmpc`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerFile {
     /// `lqr` or `mpc`.
@@ -258,13 +262,58 @@ pub struct ControllerFile {
     /// Also solve the hard problem on violating steps to report its feasibility (MPC).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub check_hard_feasibility: Option<bool>,
+    /// DMPC scheme: `jacobi`, `admm` or `noncooperative`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheme: Option<crate::control::distributed::Scheme>,
+    /// DMPC iteration limit per sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations: Option<u32>,
+    /// DMPC stopping tolerance, N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<Real>,
+    /// DMPC warm start from the previous sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<bool>,
+    /// DMPC ball bound's L1 weight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ball_l1: Option<Real>,
+    /// DMPC ball bound's quadratic weight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ball_quadratic: Option<Real>,
+    /// DMPC ADMM penalty.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho: Option<Real>,
+    /// DMPC ADMM over-relaxation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relaxation: Option<Real>,
+    /// DMPC Jacobi step weight (absent: the exact line search).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jacobi_weight: Option<Real>,
+    /// DMPC agents: `synchronous` or `threads`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<crate::control::distributed::Mode>,
+    /// DMPC network: `latency`, `drop`, `seed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<super::dmpc::NetworkFile>,
+}
+
+impl ControllerKind {
+    /// The name in files (`type = "sparse_mpc"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Lqr => "lqr",
+            ControllerKind::Mpc => "mpc",
+            ControllerKind::SparseMpc => "sparse_mpc",
+            ControllerKind::Dmpc => "dmpc",
+        }
+    }
 }
 
 impl ControllerFile {
     /// The keys given that do not apply to the controller's type.
     fn inapplicable(&self) -> Vec<&'static str> {
         let c = self;
-        let keys = match c.kind {
+        let mut keys = match c.kind {
             ControllerKind::Lqr => vec![
                 ("horizon", c.horizon.is_some()),
                 ("terminal", c.terminal.is_some()),
@@ -278,7 +327,17 @@ impl ControllerFile {
                 ("qp", c.qp.is_some()),
                 ("check_hard_feasibility", c.check_hard_feasibility.is_some()),
             ],
+            ControllerKind::Dmpc => vec![
+                ("saturate", c.saturate.is_some()),
+                ("terminal", c.terminal.is_some()),
+                ("state_bounds", c.state_bounds.is_some()),
+                ("qp", c.qp.is_some()),
+                ("check_hard_feasibility", c.check_hard_feasibility.is_some()),
+            ],
         };
+        if c.kind != ControllerKind::Dmpc {
+            keys.extend(super::dmpc::keys_given(c).into_iter().map(|k| (k, true)));
+        }
         keys.into_iter().filter(|k| k.1).map(|k| k.0).collect()
     }
 }
@@ -448,9 +507,11 @@ impl ScenarioFile {
             let c = &r.controller;
             if let Some(key) = c.inapplicable().first() {
                 let (kind, other) = match c.kind {
+                    _ if super::dmpc::keys_given(c).contains(key) => (c.kind.name(), "dmpc"),
                     ControllerKind::Lqr => ("lqr", "mpc"),
                     ControllerKind::Mpc => ("mpc", "lqr"),
                     ControllerKind::SparseMpc => ("sparse_mpc", "mpc"),
+                    ControllerKind::Dmpc => ("dmpc", "mpc"),
                 };
                 return Err(invalid(
                     format!("runs[{i}].controller.{key}"),
@@ -462,6 +523,7 @@ impl ScenarioFile {
                             ControllerKind::Mpc =>
                                 "horizon, q, r, terminal, state_bounds, qp, check_hard_feasibility",
                             ControllerKind::SparseMpc => "horizon, q, r, terminal, state_bounds",
+                            ControllerKind::Dmpc => super::dmpc::DMPC_KEYS,
                         }
                     ),
                 ));
@@ -476,6 +538,13 @@ impl ScenarioFile {
                     r: r_diag,
                     saturate: c.saturate.unwrap_or(false),
                 },
+                ControllerKind::Dmpc => ControllerSpec::Dmpc(super::dmpc::settings_from_file(
+                    c,
+                    layout,
+                    q,
+                    r_diag,
+                    self.seed.unwrap_or(0),
+                )),
                 ControllerKind::Mpc | ControllerKind::SparseMpc => {
                     let mut s = MpcSettings::study(layout, self.params.half_length);
                     s.horizon = c.horizon.unwrap_or(s.horizon);
@@ -605,7 +674,18 @@ impl ScenarioFile {
                         state_bounds: None,
                         qp: None,
                         check_hard_feasibility: None,
+                        ..Default::default()
                     },
+                    ControllerSpec::Dmpc(s) => {
+                        let mut c = ControllerFile {
+                            kind: ControllerKind::Dmpc,
+                            q: Some(Weights::compact(&s.q)),
+                            r: Some(Weights::compact(&s.r)),
+                            ..Default::default()
+                        };
+                        super::dmpc::to_file(&mut c, s, sc.seed);
+                        c
+                    }
                     ControllerSpec::SparseMpc(s) => ControllerFile {
                         qp: None,
                         check_hard_feasibility: None,
@@ -985,5 +1065,6 @@ fn mpc_file(s: &MpcSettings, state_names: &[String]) -> ControllerFile {
         ),
         qp: Some(s.qp),
         check_hard_feasibility: Some(s.check_hard_feasibility),
+        ..Default::default()
     }
 }

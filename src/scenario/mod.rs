@@ -7,6 +7,7 @@
 mod actuator;
 mod air;
 pub mod distribution;
+pub mod dmpc;
 mod file;
 mod names;
 mod position_loop;
@@ -253,6 +254,8 @@ pub enum ControllerSpec {
     /// The same MPC solved on its sparse stage-wise form by the Riccati interior-point
     /// method ([`crate::control::SparseMpc`]; `qp` and `check_hard_feasibility` unused).
     SparseMpc(MpcSettings),
+    /// The distributed MPC, a controller on every drone ([`dmpc`]).
+    Dmpc(crate::control::distributed::DmpcSettings),
 }
 
 /// One closed-loop run of a scenario.
@@ -646,6 +649,9 @@ impl Scenario {
                     ),
                 ));
             }
+            if let ControllerSpec::Dmpc(s) = &r.controller {
+                dmpc::check(s, i, self.layout())?;
+            }
             if let ControllerSpec::Mpc(s) = &r.controller {
                 for (j, bound) in s.state_bounds.iter().enumerate() {
                     if let Some(first) = s.state_bounds[..j]
@@ -833,6 +839,14 @@ impl Scenario {
                 let sat = saturate.then(|| self.input_bounds.clone());
                 Ok(Box::new(LqrController::new(run.label.clone(), &lqr.k, sat)))
             }
+            ControllerSpec::Dmpc(settings) => Ok(Box::new(dmpc::RunDmpc::new(
+                &run.label,
+                index,
+                &design.discrete,
+                &self.input_bounds,
+                self.params.half_length,
+                settings,
+            )?)),
             ControllerSpec::SparseMpc(settings) => Ok(Box::new(
                 crate::control::SparseMpc::new(
                     run.label.clone(),

@@ -897,7 +897,9 @@ fn study_runs(
                 .iter()
                 .find_map(|r| match &r.controller {
                     ControllerSpec::Mpc(s) => Some(s.clone()),
-                    ControllerSpec::Lqr { .. } | ControllerSpec::SparseMpc(_) => None,
+                    ControllerSpec::Lqr { .. }
+                    | ControllerSpec::SparseMpc(_)
+                    | ControllerSpec::Dmpc(_) => None,
                 })
                 .expect("the study's figures have an MPC run");
             edit(&mut settings);

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Instructions per drone per sample of the distributed MPC (callgrind): `colift team-bench`
+# runs one scheme on team-M for a few samples with only the DMPC's step counted (the
+# bench's recording wrapper around `Dmpc::step`: every drone's local work and the exchange,
+# synchronous mode), then the count is divided by M and by the samples. Instruction counts
+# do not depend on the machine's load. Prints, per team size, the per-drone count per
+# sample and per round, and the functions where the instructions go (inclusive, per drone
+# per sample).
+#   bash benches/team_callgrind.sh [TEAMS] [HORIZON] [SCHEME] [ITERATIONS] [SECONDS]
+#   (defaults: 8,64  12  jacobi  10  1; COLIFT_BIN: the binary, default target/release/colift)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v valgrind >/dev/null || { echo "team_callgrind.sh: valgrind not found, skipped"; exit 0; }
+bin=${COLIFT_BIN:-target/release/colift}
+teams=${1:-8,64}; horizon=${2:-12}; scheme=${3:-jacobi}; iters=${4:-10}; secs=${5:-1}
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+sym='*team_bench::Recorded as colift::control::Controller>::step'
+for m in ${teams//,/ }; do
+  valgrind --tool=callgrind --collect-atstart=no --toggle-collect="$sym" \
+    --callgrind-out-file="$out/cg.$m" "$bin" team-bench --teams "$m" --horizons "$horizon" \
+    --schemes "$scheme" --iterations "$iters" --duration "$secs" --out "$out/tb.$m" \
+    >/dev/null 2>"$out/log.$m" || { cat "$out/log.$m"; exit 1; }
+  callgrind_annotate --inclusive=yes --threshold=99.5 "$out/cg.$m" 2>/dev/null >"$out/ann.$m" || true
+  python3 - "$out" "$m" "$horizon" "$scheme" "$iters" "$secs" <<'PY'
+import csv, math, os, re, sys
+out, m, horizon, scheme, iters, secs = sys.argv[1:]
+m = int(m)
+text = open(os.path.join(out, f"cg.{m}")).read()
+total = int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
+rows = list(csv.DictReader(open(os.path.join(out, f"tb.{m}", "team-bench.csv"))))
+row = [r for r in rows if r["controller"] == scheme][0]
+samples = math.ceil(float(secs) / 0.2 - 1e-9)
+rounds = float(row["mean_rounds"])
+per = total / m / samples
+print(f"{scheme} {iters}, M = {m}, N = {horizon}, {samples} samples: {per:,.0f} instructions per drone per sample, {per / (rounds + 1):,.0f} per drone per exchange ({rounds:.1f} rounds + 1 per sample)")
+shown = 0
+for line in open(os.path.join(out, f"ann.{m}")):
+    mm = re.match(r"\s*([\d,]+)\s+\(\s*([\d.]+)%\)\s+(?:\S+:)?(.*)$", line)
+    if not mm or "Recorded" in line:
+        continue
+    ir = int(mm.group(1).replace(",", ""))
+    name = mm.group(3).strip()
+    name = re.sub(r"\s*\[.*\]$", "", name)
+    print(f"   {ir / m / samples:>14,.0f}  {float(mm.group(2)):5.1f} %  {name[:110]}")
+    shown += 1
+    if shown >= 14:
+        break
+PY
+done
