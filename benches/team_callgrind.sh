@@ -7,12 +7,13 @@
 # sample and per round, and the functions where the instructions go (inclusive, per drone
 # per sample).
 #   bash benches/team_callgrind.sh [TEAMS] [HORIZON] [SCHEME] [ITERATIONS] [SECONDS]
-#   (defaults: 8,64  12  jacobi  10  1; COLIFT_BIN: the binary, default target/release/colift)
+#   (defaults: 8,64  12  jacobi  10  3: the ball displaced at 2 s, so the last samples run
+#   to the iteration limit; COLIFT_BIN: the binary, default target/release/colift)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { echo "team_callgrind.sh: valgrind not found, skipped"; exit 0; }
 bin=${COLIFT_BIN:-target/release/colift}
-teams=${1:-8,64}; horizon=${2:-12}; scheme=${3:-jacobi}; iters=${4:-10}; secs=${5:-1}
+teams=${1:-8,64}; horizon=${2:-12}; scheme=${3:-jacobi}; iters=${4:-10}; secs=${5:-3}
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 sym='*team_bench::Recorded as colift::control::Controller>::step'
@@ -36,15 +37,16 @@ per = total / m / samples
 print(f"{scheme} {iters}, M = {m}, N = {horizon}, {samples} samples: {per:,.0f} instructions per drone per sample, {per / (rounds + 1):,.0f} per drone per exchange ({rounds:.1f} rounds + 1 per sample)")
 shown = 0
 for line in open(os.path.join(out, f"ann.{m}")):
-    mm = re.match(r"\s*([\d,]+)\s+\(\s*([\d.]+)%\)\s+(?:\S+:)?(.*)$", line)
-    if not mm or "Recorded" in line:
+    mm = re.match(r"\s*([\d,]+)\s+\(\s*([\d.]+)%\)\s+(?:[^\s:]+\.(?:rs|c|h|S)|\?\?\?):(.*)$", line)
+    if not mm or "Recorded" in line or float(mm.group(2)) >= 99.95:
         continue
     ir = int(mm.group(1).replace(",", ""))
     name = mm.group(3).strip()
     name = re.sub(r"\s*\[.*\]$", "", name)
-    print(f"   {ir / m / samples:>14,.0f}  {float(mm.group(2)):5.1f} %  {name[:110]}")
+    name = name.replace("colift::control::distributed::", "")
+    print(f"   {ir / m / samples:>14,.0f}  {float(mm.group(2)):5.1f} %  {name[:120]}")
     shown += 1
-    if shown >= 14:
+    if shown >= 16:
         break
 PY
 done

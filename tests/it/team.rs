@@ -494,7 +494,7 @@ fn team_bench_runs_a_small_grid_and_replots_it() {
         "--iterations",
         "3",
         "--duration",
-        "1",
+        "3",
         "--out",
         out.to_str().unwrap(),
     ]);
