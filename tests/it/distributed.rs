@@ -111,10 +111,14 @@ fn jacobi_and_admm_first_inputs_converge_to_the_centralized_mpc() {
         assert!(err < 1e-6, "admm M = {m}: {err:e} after {rounds} rounds");
     }
     // Jacobi with the line search on two drones: measured 4.1e-5 N after 300 rounds and
-    // 1.7e-6 after 3000 (session 6; the block-preconditioned condition number with the ball
-    // penalty active is 1.5e4, see the README); held to a tenth and to 1e-5.
-    let (coarse, _) = first_input_error(2, &settings(Scheme::Jacobi, 2, 300), 6);
-    let (err, rounds) = first_input_error(2, &settings(Scheme::Jacobi, 2, 3000), 6);
+    // 1.5e-6 after 3000 (session 7; slow as the block-preconditioned condition number
+    // predicts, see the README); held to a tenth and to 1e-5.
+    let line = |p| DmpcSettings {
+        jacobi_momentum: false,
+        ..settings(Scheme::Jacobi, 2, p)
+    };
+    let (coarse, _) = first_input_error(2, &line(300), 6);
+    let (err, rounds) = first_input_error(2, &line(3000), 6);
     eprintln!("jacobi M = 2: {coarse:.1e} after 300 rounds, {err:.1e} after at most {rounds}");
     assert!(
         err < 1e-5 && err < 0.1 * coarse,
@@ -122,18 +126,62 @@ fn jacobi_and_admm_first_inputs_converge_to_the_centralized_mpc() {
     );
 }
 
-/// Jacobi and ADMM on larger teams to the given round limits (printed).
+/// Beyond two drones, to 1e-6 of the centralized MPC's first inputs on seeded random states:
+/// ADMM (`rho = 1`) on 4 drones within 800 rounds (measured by
+/// `probe_rounds_to_a_micronewton`). Not yet shown: Jacobi at 3, 4 or 8 drones (the line
+/// search needs more than 3200 rounds; the plane search reached 1e-6 within 400 rounds at 3
+/// drones but was 9.3e-5 off after 1000: not asserted) and ADMM at 8.
 #[test]
-#[ignore = "exploration: Jacobi on 3, 4, 8 drones and ADMM on 4, 8 to 1e-6 not yet shown in colift (session 6 measured them in a NumPy prototype only)"]
-fn larger_teams_first_inputs_approach_the_centralized_mpc() {
-    for (m, states, limit) in [(3, 4, 8000), (4, 3, 8000), (8, 2, 12000)] {
-        for scheme in [Scheme::Jacobi, Scheme::Admm] {
-            let (err, rounds) = first_input_error(m, &settings(scheme, m, limit), states);
-            eprintln!(
-                "{} M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds",
-                scheme.as_str()
-            );
+fn larger_teams_first_inputs_converge_to_the_centralized_mpc() {
+    let (err, rounds) = first_input_error(4, &settings(Scheme::Admm, 4, 800), 3);
+    eprintln!("admm M = 4: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds");
+    assert!(err < 1e-6, "admm M = 4: {err:e} after {rounds} rounds");
+}
+
+/// The diagnosis of the slow line search, as a test that can fail: colift's Jacobi with the
+/// line search is, round for round, the dense block iteration written independently here
+/// (block optima by projected Newton on the dense team cost, the step by bisection), and
+/// the centralized MPC's plan is the optimum of that dense cost (natural residual). So the
+/// slowness is the iteration's, not a defect of the agents.
+#[test]
+fn jacobi_line_search_is_the_dense_block_iteration() {
+    for (m, sample) in [(3, 0), (4, 1)] {
+        let sys = team_sys(m);
+        let (x, r) = random_state(m, sample);
+        let rounds = 40;
+        let s = DmpcSettings {
+            jacobi_momentum: false,
+            ..settings(Scheme::Jacobi, m, rounds)
+        };
+        let dense = DenseTeam::new(&sys, &s, &x, &r);
+        let mut central = centralized(&sys, &s);
+        let mut u = vec![0.0; m];
+        central.step(&x, &r, &mut u);
+        let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+        d.step(&x, &r, &mut u);
+        let (ud, ustar) = plans(&d, &mut central, m, 12);
+        let residual = dense.residual(&ustar);
+        assert!(
+            residual < 1e-8,
+            "M = {m}: centralized residual {residual:e}"
+        );
+        let mut uref = vec![0.0; m * 12];
+        for _ in 0..rounds {
+            dense.jacobi_round(&mut uref);
         }
+        let diff = ud
+            .iter()
+            .zip(&uref)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let far = ud
+            .iter()
+            .zip(&ustar)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        eprintln!("M = {m}: |colift - dense| {diff:.1e} after {rounds} rounds, |U - U*| {far:.1e}");
+        // Measured 1.6e-9 and 2.5e-8 (round-off grows along the trajectory).
+        assert!(diff < 1e-7 && far > 1e-3, "M = {m}: {diff:e}, {far:e}");
     }
 }
 
@@ -233,7 +281,8 @@ fn messages_are_counted_per_exchange() {
     assert_eq!(d.stats().traffic.messages, 4 * 2 * 4);
     assert_eq!(d.messages_last_sample(), 32);
     let n = StateLayout::new(m).n_states() as u64;
-    // The line search's two scalars ride with the trajectory.
+    // The line search's two scalars ride with the trajectory; the plane search's five sums
+    // and two minima instead with `jacobi_momentum`.
     assert_eq!(d.stats().traffic.bytes, 32 * (8 * (n * 12 + 2) + 16));
     assert_eq!(d.stats().traffic.dropped, 0);
     assert_eq!(d.stats().outcome(), None);
@@ -444,6 +493,471 @@ fn probe_convergence() {
                 line += &format!(" {p}: {worst:.2e}");
             }
             eprintln!("{line}");
+        }
+    }
+}
+
+/// The team problem as dense matrices, independent of the agents' code: `Gamma` built
+/// column by column from the prediction, `J(U)`, its gradient and Hessian piece, the
+/// box-projected natural residual `|U - clip(U - grad J)|` (zero exactly at the optimum).
+struct DenseTeam {
+    m: usize,
+    nh: usize,
+    n: usize,
+    ball: usize,
+    gamma: DMatrix<f64>,
+    e0: nalgebra::DVector<f64>,
+    q: Vec<f64>,
+    r: Vec<f64>,
+    rb: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl DenseTeam {
+    fn new(sys: &DiscreteSs, s: &DmpcSettings, x: &[f64], x_ref: &[f64]) -> Self {
+        use colift::control::distributed::TeamPrediction;
+        let pred = TeamPrediction::new(sys, s.horizon);
+        let (n, m, nh) = (pred.n, pred.m, pred.horizon);
+        let mut gamma = DMatrix::zeros(n * nh, m * nh);
+        let mut unit = vec![0.0; nh];
+        let mut col = vec![0.0; n * nh];
+        for i in 0..m {
+            for j in 0..nh {
+                unit.fill(0.0);
+                unit[j] = 1.0;
+                pred.apply(i, &unit, &mut col);
+                gamma.column_mut(i * nh + j).copy_from_slice(&col);
+            }
+        }
+        let xv = nalgebra::DVector::from_column_slice(x);
+        let mut e0 = &pred.phi * xv;
+        for k in 0..nh {
+            for c in 0..n {
+                e0[k * n + c] -= x_ref[c];
+            }
+        }
+        DenseTeam {
+            m,
+            nh,
+            n,
+            ball: StateLayout::new(m).position(Quantity::BallPosition),
+            gamma,
+            e0,
+            q: s.q.clone(),
+            r: s.r.clone(),
+            rb: s.ball_quadratic,
+            lo: -35.0,
+            hi: 30.0,
+        }
+    }
+
+    fn e(&self, u: &[f64]) -> nalgebra::DVector<f64> {
+        &self.e0 + &self.gamma * nalgebra::DVector::from_column_slice(u)
+    }
+
+    /// Ball violation `s_k` and its sign at every stage (the ball's reference is 0 here).
+    fn ball(&self, e: &nalgebra::DVector<f64>, k: usize) -> (f64, f64) {
+        let y = e[k * self.n + self.ball];
+        ((y.abs() - 1.0).max(0.0), y.signum())
+    }
+
+    fn cost(&self, u: &[f64]) -> f64 {
+        let e = self.e(u);
+        let mut j = 0.0;
+        for (c, v) in e.iter().enumerate() {
+            j += self.q[c % self.n] * v * v;
+        }
+        for (c, v) in u.iter().enumerate() {
+            j += self.r[c / self.nh] * v * v;
+        }
+        for k in 0..self.nh {
+            let (s, _) = self.ball(&e, k);
+            j += self.rb * s * s;
+        }
+        j
+    }
+
+    fn grad(&self, u: &[f64]) -> Vec<f64> {
+        let e = self.e(u);
+        let mut w = nalgebra::DVector::zeros(e.len());
+        for (c, v) in e.iter().enumerate() {
+            w[c] = 2.0 * self.q[c % self.n] * v;
+        }
+        for k in 0..self.nh {
+            let (s, sg) = self.ball(&e, k);
+            w[k * self.n + self.ball] += 2.0 * self.rb * s * sg;
+        }
+        let g = self.gamma.transpose() * w;
+        (0..u.len())
+            .map(|c| g[c] + 2.0 * self.r[c / self.nh] * u[c])
+            .collect()
+    }
+
+    /// The Hessian of the quadratic piece at `u` (ball stages violated there active).
+    fn hessian(&self, u: &[f64]) -> DMatrix<f64> {
+        let e = self.e(u);
+        let mut wg = self.gamma.clone();
+        for c in 0..e.len() {
+            let mut w = 2.0 * self.q[c % self.n];
+            if c % self.n == self.ball && self.ball(&e, c / self.n).0 > 0.0 {
+                w += 2.0 * self.rb;
+            }
+            wg.row_mut(c).scale_mut(w);
+        }
+        let mut h = self.gamma.transpose() * wg;
+        for c in 0..u.len() {
+            h[(c, c)] += 2.0 * self.r[c / self.nh];
+        }
+        h
+    }
+
+    fn residual(&self, u: &[f64]) -> f64 {
+        let g = self.grad(u);
+        u.iter()
+            .zip(&g)
+            .map(|(v, gv)| (v - (v - gv).clamp(self.lo, self.hi)).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Drone `i`'s block optimum with the others fixed, by projected Newton steps with
+    /// backtracking on the exact cost (independent of the agents' local QP).
+    fn block_optimum(&self, u: &[f64], i: usize) -> Vec<f64> {
+        let nh = self.nh;
+        let mut z = u.to_vec();
+        for _ in 0..200 {
+            let g = self.grad(&z);
+            let b = &g[i * nh..(i + 1) * nh];
+            let blk = &z[i * nh..(i + 1) * nh];
+            let res = blk
+                .iter()
+                .zip(b)
+                .map(|(v, gv)| (v - (v - gv).clamp(self.lo, self.hi)).abs())
+                .fold(0.0, f64::max);
+            if res < 1e-13 {
+                break;
+            }
+            let free: Vec<usize> = (0..nh)
+                .filter(|&j| {
+                    !((blk[j] <= self.lo && b[j] > 0.0) || (blk[j] >= self.hi && b[j] < 0.0))
+                })
+                .collect();
+            let h = self.hessian(&z);
+            let hf = DMatrix::from_fn(free.len(), free.len(), |a, c| {
+                h[(i * nh + free[a], i * nh + free[c])]
+            });
+            let gf = nalgebra::DVector::from_iterator(free.len(), free.iter().map(|&j| b[j]));
+            let p = hf.cholesky().unwrap().solve(&gf);
+            let j0 = self.cost(&z);
+            let mut t = 1.0;
+            let mut best = z.clone();
+            for _ in 0..60 {
+                let mut y = z.clone();
+                for (a, &j) in free.iter().enumerate() {
+                    y[i * nh + j] = (z[i * nh + j] - t * p[a]).clamp(self.lo, self.hi);
+                }
+                if self.cost(&y) < j0 {
+                    best = y;
+                    break;
+                }
+                t *= 0.5;
+            }
+            if best == z {
+                break;
+            }
+            z = best;
+        }
+        z[i * nh..(i + 1) * nh].to_vec()
+    }
+
+    /// One Jacobi round with the exact line search on `[0, 1]` (bisection on `phi'`).
+    fn jacobi_round(&self, u: &mut [f64]) -> f64 {
+        let nh = self.nh;
+        let mut d = vec![0.0; u.len()];
+        for i in 0..self.m {
+            let v = self.block_optimum(u, i);
+            for j in 0..nh {
+                d[i * nh + j] = v[j] - u[i * nh + j];
+            }
+        }
+        let dphi = |a: f64| {
+            let y: Vec<f64> = u.iter().zip(&d).map(|(v, dv)| v + a * dv).collect();
+            self.grad(&y)
+                .iter()
+                .zip(&d)
+                .map(|(g, dv)| g * dv)
+                .sum::<f64>()
+        };
+        let a = if dphi(0.0) >= 0.0 {
+            0.0
+        } else if dphi(1.0) <= 0.0 {
+            1.0
+        } else {
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if dphi(mid) < 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        for (v, dv) in u.iter_mut().zip(&d) {
+            *v += a * dv;
+        }
+        a
+    }
+
+    /// The condition number of the Hessian piece at `u` on the inputs off their bounds,
+    /// preconditioned by its drone blocks (`D^-1/2 H D^-1/2`): what governs Jacobi.
+    fn block_condition(&self, u: &[f64]) -> f64 {
+        let h = self.hessian(u);
+        let free: Vec<usize> = (0..u.len())
+            .filter(|&c| u[c] > self.lo + 1e-7 && u[c] < self.hi - 1e-7)
+            .collect();
+        let nf = free.len();
+        let mut d = DMatrix::zeros(nf, nf);
+        for a in 0..nf {
+            for b in 0..nf {
+                if free[a] / self.nh == free[b] / self.nh {
+                    d[(a, b)] = h[(free[a], free[b])];
+                }
+            }
+        }
+        let hf = DMatrix::from_fn(nf, nf, |a, b| h[(free[a], free[b])]);
+        let l = d.cholesky().unwrap().l();
+        let li = l.try_inverse().unwrap();
+        let p = &li * hf * li.transpose();
+        let ev = nalgebra::SymmetricEigen::new(p).eigenvalues;
+        ev.max() / ev.min()
+    }
+}
+
+/// The whole plan of the team (drone after drone) and of the centralized MPC.
+fn plans(dmpc: &Dmpc, central: &mut Mpc, m: usize, nh: usize) -> (Vec<f64>, Vec<f64>) {
+    let ud: Vec<f64> = dmpc
+        .agents()
+        .iter()
+        .flat_map(|a| a.plan().to_vec())
+        .collect();
+    let plan = central.plan().unwrap();
+    let mut uc = vec![0.0; m * nh];
+    for k in 0..nh {
+        for i in 0..m {
+            uc[i * nh + k] = plan.input(k)[i];
+        }
+    }
+    (ud, uc)
+}
+
+/// Exploration (printed): colift's Jacobi against the dense reference iteration, the
+/// centralized optimum's natural residual, the cost gap and the block condition number.
+#[test]
+#[ignore = "exploration: prints the Jacobi diagnosis"]
+fn probe_jacobi_against_a_dense_reference() {
+    let teams: Vec<usize> = std::env::var("DMPC_PROBE_M")
+        .unwrap_or("2,3".into())
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let checkpoints = [10u32, 50, 200, 1000];
+    for m in teams {
+        let sys = team_sys(m);
+        for sample in 0..2 {
+            let (x, r) = random_state(m, sample);
+            let s0 = settings(Scheme::Jacobi, m, 1);
+            let dense = DenseTeam::new(&sys, &s0, &x, &r);
+            let mut central = centralized(&sys, &s0);
+            let mut uc0 = vec![0.0; m];
+            central.step(&x, &r, &mut uc0);
+            let (_, ustar) = plans(
+                &Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s0.clone()).unwrap(),
+                &mut central,
+                m,
+                12,
+            );
+            let jstar = dense.cost(&ustar);
+            eprintln!(
+                "M = {m} state {sample}: central residual {:.1e}, J* = {jstar:.6}, block kappa {:.3e}, active ball stages {}",
+                dense.residual(&ustar),
+                dense.block_condition(&ustar),
+                (0..12).filter(|&k| dense.ball(&dense.e(&ustar), k).0 > 0.0).count()
+            );
+            let mut uref = vec![0.0; m * 12];
+            let mut done = 0;
+            for &p in &checkpoints {
+                while done < p {
+                    dense.jacobi_round(&mut uref);
+                    done += 1;
+                }
+                let mut s = settings(Scheme::Jacobi, m, p);
+                s.jacobi_momentum = false;
+                let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s.clone()).unwrap();
+                let mut u = vec![0.0; m];
+                d.step(&x, &r, &mut u);
+                let (ud, _) = plans(&d, &mut central, m, 12);
+                s.jacobi_momentum = true;
+                let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+                d.step(&x, &r, &mut u);
+                let (up, _) = plans(&d, &mut central, m, 12);
+                let err_plane = up
+                    .iter()
+                    .zip(&ustar)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                let diff = ud
+                    .iter()
+                    .zip(&uref)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                let err = ud
+                    .iter()
+                    .zip(&ustar)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                let err_ref = uref
+                    .iter()
+                    .zip(&ustar)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                eprintln!(
+                    "  {p:5} rounds: colift-dense {diff:.1e}; |U-U*| colift {err:.1e} dense {err_ref:.1e}; J-J* colift {:.2e} dense {:.2e}; residual colift {:.1e}; plane |U-U*| {err_plane:.1e} J-J* {:.2e}",
+                    dense.cost(&ud) - jstar,
+                    dense.cost(&uref) - jstar,
+                    dense.residual(&ud),
+                    dense.cost(&up) - jstar
+                );
+            }
+        }
+    }
+}
+
+/// Exploration (printed): the first round at which colift's Jacobi (line search) leaves the
+/// dense reference's round from the same plan, with the step, the local QPs' statuses.
+#[test]
+#[ignore = "exploration: prints where colift's round differs from the reference's"]
+fn probe_jacobi_round_by_round() {
+    let m: usize = std::env::var("DMPC_PROBE_M")
+        .unwrap_or("4".into())
+        .parse()
+        .unwrap();
+    let sample: u64 = std::env::var("DMPC_PROBE_STATE")
+        .unwrap_or("0".into())
+        .parse()
+        .unwrap();
+    let sys = team_sys(m);
+    let (x, r) = random_state(m, sample);
+    let mut s0 = settings(Scheme::Jacobi, m, 1);
+    s0.jacobi_momentum = false;
+    let dense = DenseTeam::new(&sys, &s0, &x, &r);
+    let run = |p: u32| {
+        let s = DmpcSettings {
+            iterations: p,
+            ..s0.clone()
+        };
+        let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+        let mut u = vec![0.0; m];
+        d.step(&x, &r, &mut u);
+        d
+    };
+    let flat =
+        |d: &Dmpc| -> Vec<f64> { d.agents().iter().flat_map(|a| a.plan().to_vec()).collect() };
+    let mut shown = 0;
+    for p in 1..400u32 {
+        let up = flat(&run(p));
+        let next = run(p + 1);
+        let un = flat(&next);
+        let mut uref = up.clone();
+        let a = dense.jacobi_round(&mut uref);
+        let diff = un
+            .iter()
+            .zip(&uref)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if diff > 1e-8 || p % 50 == 0 {
+            eprintln!(
+                "round {}: |colift - reference| {diff:.1e}; step colift {:?} reference {a:.6}; statuses {:?}; J {:.10} vs {:.10}",
+                p + 1,
+                next.agents().iter().map(|a| a.last_step()).collect::<Vec<_>>(),
+                next.agents().iter().map(|a| a.last_status()).collect::<Vec<_>>(),
+                dense.cost(&un),
+                dense.cost(&uref)
+            );
+            if diff > 1e-8 {
+                shown += 1;
+                if shown > 5 {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Exploration (printed): rounds to first inputs within 1e-6 of the centralized MPC's, per
+/// team size and scheme, worst over seeded states (limits doubled from 25 up to
+/// `DMPC_PROBE_CAP`, default 3200; `>cap` when not reached). Rerun:
+/// `cargo test --test it distributed::probe_rounds_to -- --ignored --nocapture`.
+#[test]
+#[ignore = "exploration: prints rounds to 1e-6 per team size and scheme"]
+fn probe_rounds_to_a_micronewton() {
+    let cap: u32 = std::env::var("DMPC_PROBE_CAP")
+        .unwrap_or("3200".into())
+        .parse()
+        .unwrap();
+    let teams: Vec<usize> = std::env::var("DMPC_PROBE_M")
+        .unwrap_or("2,3,4,8".into())
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for m in teams {
+        let states = if m >= 8 { 2 } else { 3 };
+        let configs = [
+            ("jacobi plane", Scheme::Jacobi, true),
+            ("jacobi line", Scheme::Jacobi, false),
+            ("admm rho=1", Scheme::Admm, false),
+        ];
+        for (name, scheme, momentum) in configs {
+            let mut worst = 0;
+            for sample in 0..states {
+                let mut p = 25;
+                let found = loop {
+                    let s = DmpcSettings {
+                        jacobi_momentum: momentum,
+                        ..settings(scheme, m, p)
+                    };
+                    let sys = team_sys(m);
+                    let mut central = centralized(&sys, &s);
+                    let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+                    let (x, r) = random_state(m, sample);
+                    let (mut uc, mut ud) = (vec![0.0; m], vec![0.0; m]);
+                    central.step(&x, &r, &mut uc);
+                    let info = d.step(&x, &r, &mut ud);
+                    let err = uc
+                        .iter()
+                        .zip(&ud)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    if err < 1e-6 {
+                        break Some(info.iterations);
+                    }
+                    if p >= cap {
+                        break None;
+                    }
+                    p *= 2;
+                };
+                worst = match (found, worst) {
+                    (None, _) | (_, u32::MAX) => u32::MAX,
+                    (Some(k), w) => w.max(k),
+                };
+            }
+            let text = if worst == u32::MAX {
+                format!(">{cap}")
+            } else {
+                format!("<= {worst}")
+            };
+            eprintln!("M = {m} {name}: rounds to 1e-6 (worst of {states} states): {text}");
         }
     }
 }

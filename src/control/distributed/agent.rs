@@ -12,6 +12,92 @@ use std::sync::Arc;
 /// moves the optimum by at most `1e-12 / rho`.
 const MIN_L1: Real = 1e-12;
 
+/// Plane search: the summed scalars of a message (`r U'd`, `r d'd`, `r U's`, `r s's`,
+/// `r d's`) and the minimized ones (`beta_U`, `beta_V`).
+const PLANE_SUMS: usize = 5;
+const PLANE_MINS: usize = 2;
+/// The largest extrapolation along the previous step the plane search considers.
+const BETA_MAX: Real = 10.0;
+/// Newton steps of the plane search (each with an exact line search).
+const PLANE_STEPS: usize = 30;
+
+/// The largest `beta` in `[0, BETA_MAX]` with `lower <= v + beta s <= upper`.
+fn extrapolation_limit(v: &[Real], s: &[Real], lower: Real, upper: Real) -> Real {
+    let mut beta = BETA_MAX;
+    for (&vj, &sj) in v.iter().zip(s) {
+        if sj > 0.0 {
+            beta = beta.min((upper - vj) / sj);
+        } else if sj < 0.0 {
+            beta = beta.min((lower - vj) / sj);
+        }
+    }
+    beta.max(0.0)
+}
+
+/// `argmin_{t in [0, 1]}` of a convex piecewise quadratic `phi(t) / 2 = a1 t + a2 t^2 / 2 +
+/// sum_k (l1 s_k + rb s_k^2) / 2`, `s_k = max(0, |y_k + t dy_k| - L)`, `ball(k) = (y_k,
+/// dy_k)`, exactly: `phi'` is piecewise linear with breakpoints where `|y_k + t dy_k| = L`;
+/// from `t = 0` piece by piece to the right, the root of the piece's `phi'` if it lies
+/// within the piece, else on to the next breakpoint (at most `2 N + 1` pieces; a jump of
+/// `phi'` across zero at a breakpoint returns the breakpoint).
+fn min_on_segment(
+    a1: Real,
+    a2: Real,
+    nh: usize,
+    l: Real,
+    l1: Real,
+    rb: Real,
+    ball: impl Fn(usize) -> (Real, Real),
+) -> Real {
+    if !(a2 > 0.0 && a2.is_finite() && a1.is_finite()) {
+        return 0.0;
+    }
+    let mut t: Real = 0.0;
+    for _ in 0..2 * nh + 2 {
+        // The next breakpoint after t.
+        let mut next: Real = 1.0;
+        for k in 0..nh {
+            let (y, dy) = ball(k);
+            if dy != 0.0 {
+                for edge in [l, -l] {
+                    let tb = (edge - y) / dy;
+                    if tb > t && tb < next {
+                        next = tb;
+                    }
+                }
+            }
+        }
+        // phi' / 2 on the piece (t, next), extended linearly, at t; its slope.
+        let mid = 0.5 * (t + next);
+        let (mut g, mut h) = (a1 + a2 * t, a2);
+        for k in 0..nh {
+            let (y, dy) = ball(k);
+            let ym = y + mid * dy;
+            if ym.abs() > l {
+                let sg = ym.signum();
+                let s = sg * (y + t * dy) - l;
+                g += (0.5 * l1 + rb * s) * sg * dy;
+                h += rb * dy * dy;
+            }
+        }
+        if !(g.is_finite() && h.is_finite()) {
+            return t;
+        }
+        if g >= 0.0 {
+            return t;
+        }
+        let root = t - g / h;
+        if root <= next {
+            return root.clamp(0.0, 1.0);
+        }
+        if next >= 1.0 {
+            return 1.0;
+        }
+        t = next;
+    }
+    t
+}
+
 /// The controller object of drone `i` (0-based).
 ///
 /// It reads from the team's state only its own components (`z_i'`, `phi_i'`, `z_i`,
@@ -44,6 +130,12 @@ pub struct Agent {
     step_weight: Real,
     /// Jacobi with the exact line search: the message carries two scalars more.
     line_search: bool,
+    /// Jacobi with the plane search (momentum): five sums and two minima more.
+    momentum: bool,
+    /// Plane search: its previous step `U_i^k - U_i^(k-1)` and its copy's `E^k - E^(k-1)`.
+    s_u: Vec<Real>,
+    s_e: Vec<Real>,
+    last_b: Real,
     /// Line search: the plan, the contribution and `E` before the candidate step, and the
     /// candidate's largest change.
     u_old: Vec<Real>,
@@ -151,6 +243,7 @@ impl Agent {
             k_own[s] = k[(index, c)];
         }
         let line_search = Self::extra_entries(settings) > 0;
+        let momentum = Self::extra_entries(settings) == PLANE_SUMS + PLANE_MINS;
         let len = n * nh + Self::extra_entries(settings);
         Ok(Agent {
             index,
@@ -170,6 +263,10 @@ impl Agent {
             relax: settings.relaxation,
             r,
             line_search,
+            momentum,
+            s_u: vec![0.0; nh],
+            s_e: vec![0.0; n * nh],
+            last_b: 0.0,
             u_old: vec![0.0; nh],
             prev: vec![0.0; len],
             dmax: 0.0,
@@ -197,10 +294,26 @@ impl Agent {
     }
 
     /// Numbers a message carries beyond the `n N` of the predicted trajectory: 2 for Jacobi
-    /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), else 0.
+    /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), 7 with
+    /// the plane search (those, `r_i U_i' s_i`, `r_i s_i' s_i`, `r_i d_i' s_i` summed, then
+    /// the two extrapolation limits `beta_U`, `beta_V`, reduced by the minimum), else 0.
     pub fn extra_entries(settings: &DmpcSettings) -> usize {
         if settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none() {
-            2
+            if settings.jacobi_momentum {
+                PLANE_SUMS + PLANE_MINS
+            } else {
+                2
+            }
+        } else {
+            0
+        }
+    }
+
+    /// Of the [`Agent::extra_entries`], how many at the end are reduced by the minimum (the
+    /// others are summed).
+    pub fn min_entries(settings: &DmpcSettings) -> usize {
+        if Self::extra_entries(settings) == PLANE_SUMS + PLANE_MINS {
+            PLANE_MINS
         } else {
             0
         }
@@ -214,6 +327,11 @@ impl Agent {
     /// The step of its last Jacobi line search (`a` in `[0, 1]`).
     pub fn last_step(&self) -> Real {
         self.last_step
+    }
+
+    /// The momentum weight `b` of its last plane search (0 without it).
+    pub fn last_momentum(&self) -> Real {
+        self.last_b
     }
 
     /// State indices of drone `i`'s own components: `z_i'`, `phi_i'`, `z_i`, `phi_i`.
@@ -280,6 +398,8 @@ impl Agent {
         for v in &mut self.u {
             *v = v.clamp(self.lower, self.upper);
         }
+        self.s_u.fill(0.0);
+        self.s_e.fill(0.0);
         self.refresh();
     }
 
@@ -408,6 +528,7 @@ impl Agent {
                 .is_err()
         {
             self.last_status = QpStatus::NumericalError;
+            self.plane_extras();
             return 0.0;
         }
         let sol = self.qp.solve();
@@ -416,6 +537,7 @@ impl Agent {
             sol.status(),
             QpStatus::NumericalError | QpStatus::Infeasible
         ) {
+            self.plane_extras();
             return 0.0;
         }
         let z = sol.z();
@@ -436,6 +558,7 @@ impl Agent {
             self.e[len] = s1;
             self.e[len + 1] = s2;
             self.dmax = dmax;
+            self.plane_extras();
             return 0.0;
         }
         let a = match self.scheme {
@@ -460,6 +583,29 @@ impl Agent {
     /// then `U_i <- U_i + a (U_i* - U_i)`, `E <- E + a (E* - E)`; returns `max |U_i* - U_i|`
     /// (the distance to its block optimum, zero exactly at the team optimum).
     pub fn after_exchange(&mut self) -> Real {
+        if self.momentum {
+            let (a, b) = self.plane_search_step();
+            self.last_step = a;
+            self.last_b = b;
+            let len = self.base.len();
+            for ((t, &p), se) in self.total[..len]
+                .iter_mut()
+                .zip(&self.prev)
+                .zip(self.s_e.iter_mut())
+            {
+                let step = a * (*t - p) + b * *se;
+                *se = step;
+                *t = p + step;
+            }
+            self.total[len..].fill(0.0);
+            for ((u, &uo), su) in self.u.iter_mut().zip(&self.u_old).zip(self.s_u.iter_mut()) {
+                let new = (uo + a * (*u - uo) + b * *su).clamp(self.lower, self.upper);
+                *su = new - uo;
+                *u = new;
+            }
+            self.refresh();
+            return self.dmax;
+        }
         if self.line_search {
             let a = self.line_search_step();
             self.last_step = a;
@@ -500,8 +646,8 @@ impl Agent {
     }
 
     /// The exact line search: `argmin_{a in [0, 1]} phi(a)`, `phi(a) = J(U + a d)`, a convex
-    /// piecewise quadratic (`sum q (E + a dE)^2 + sum r |U + a d|^2 + ball penalty`), by
-    /// Newton steps on `phi'` safeguarded by bisection (at most 100 steps).
+    /// piecewise quadratic (`sum q (E + a dE)^2 + sum r |U + a d|^2 + ball penalty`),
+    /// minimized exactly piece by piece (`min_on_segment`).
     fn line_search_step(&self) -> Real {
         let (n, nh) = (self.pred.n, self.pred.horizon);
         let len = n * nh;
@@ -513,52 +659,143 @@ impl Agent {
             a2 += q * de * de;
             a1 += q * self.prev[c] * de;
         }
+        min_on_segment(a1, a2, nh, self.half_length, self.l1, self.quadratic, |k| {
+            let i = k * n + self.ball;
+            (self.prev[i] + self.ref_ball, self.total[i] - self.prev[i])
+        })
+    }
+
+    /// The plane search's message entries after the line search's two: `r_i U_i' s_i`,
+    /// `r_i s_i' s_i`, `r_i d_i' s_i` (`d_i = U_i* - U_i`, `s_i` its previous step) and the
+    /// extrapolation limits along `s_i` from `U_i` and from `U_i*`. Reads `u_old` (`U_i`) and
+    /// `u` (the candidate `U_i*`, or `U_i` when the local QP failed).
+    fn plane_extras(&mut self) {
+        if !self.momentum {
+            return;
+        }
+        let (mut s3, mut s4, mut s5): (Real, Real, Real) = (0.0, 0.0, 0.0);
+        for ((&uo, &uc), &su) in self.u_old.iter().zip(&self.u).zip(&self.s_u) {
+            s3 += self.r * uo * su;
+            s4 += self.r * su * su;
+            s5 += self.r * (uc - uo) * su;
+        }
+        let len = self.base.len();
+        self.e[len + 2] = s3;
+        self.e[len + 3] = s4;
+        self.e[len + 4] = s5;
+        self.e[len + 5] = extrapolation_limit(&self.u_old, &self.s_u, self.lower, self.upper);
+        self.e[len + 6] = extrapolation_limit(&self.u, &self.s_u, self.lower, self.upper);
+    }
+
+    /// The plane search: `argmin phi(a, b) = J(U + a d + b s)` over the quadrilateral with
+    /// corners `(0, -1)` (`U^(k-1)`), `(1, 0)` (`U*`), `(1, beta_V)`, `(0, beta_U)`, whose
+    /// points are convex combinations of plans within the bounds. From the line search's
+    /// `(a, 0)`: Newton steps on the quadratic piece of `phi` at the point, minimized over
+    /// the quadrilateral, each followed by an exact line search of `phi` towards that
+    /// minimizer, so `phi` never rises. On the unconstrained quadratic this is the
+    /// conjugate-gradient step preconditioned by the drones' blocks.
+    fn plane_search_step(&self) -> (Real, Real) {
+        let (n, nh) = (self.pred.n, self.pred.horizon);
+        let len = n * nh;
+        let t = &self.total[len..len + PLANE_SUMS + PLANE_MINS];
+        let (beta_u, beta_v) = (t[5].clamp(0.0, BETA_MAX), t[6].clamp(0.0, BETA_MAX));
+        // The quadratic part of phi / 2: g' x + x' H x / 2.
+        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (t[0], t[2], t[1], t[4], t[3]);
+        for c in 0..len {
+            let q = self.w[c % n];
+            let (e, de, se) = (self.prev[c], self.total[c] - self.prev[c], self.s_e[c]);
+            ga += q * e * de;
+            gb += q * e * se;
+            haa += q * de * de;
+            hab += q * de * se;
+            hbb += q * se * se;
+        }
         let (l, rb, l1) = (self.half_length, self.quadratic, self.l1);
-        // phi'(t) / 2 and phi''(t) / 2.
-        let dphi = |t: Real| {
-            let (mut g, mut h) = (a1 + a2 * t, a2);
+        let stage = |k: usize| {
+            let i = k * n + self.ball;
+            (
+                self.prev[i] + self.ref_ball,
+                self.total[i] - self.prev[i],
+                self.s_e[i],
+            )
+        };
+        let corners = [(0.0, -1.0), (1.0, 0.0), (1.0, beta_v), (0.0, beta_u)];
+        let inside = |a: Real, b: Real| {
+            (0.0..=1.0).contains(&a) && b >= a - 1.0 && b <= beta_u + a * (beta_v - beta_u)
+        };
+        let (mut a, mut b) = (self.line_search_step(), 0.0);
+        for _ in 0..PLANE_STEPS {
+            // Gradient and Hessian of phi / 2 at (a, b).
+            let (mut g0, mut g1) = (ga + haa * a + hab * b, gb + hab * a + hbb * b);
+            let (mut h00, mut h01, mut h11) = (haa, hab, hbb);
             for k in 0..nh {
-                let i = k * n + self.ball;
-                let dx = self.total[i] - self.prev[i];
-                let y = self.prev[i] + self.ref_ball + t * dx;
+                let (y0, dy, sy) = stage(k);
+                let y = y0 + a * dy + b * sy;
                 let s = y.abs() - l;
                 if s > 0.0 {
-                    g += (0.5 * l1 + rb * s) * y.signum() * dx;
-                    h += rb * dx * dx;
+                    let w = (0.5 * l1 + rb * s) * y.signum();
+                    g0 += w * dy;
+                    g1 += w * sy;
+                    h00 += rb * dy * dy;
+                    h01 += rb * dy * sy;
+                    h11 += rb * sy * sy;
                 }
             }
-            (g, h)
-        };
-        if !(a2 > 0.0 && a2.is_finite()) || dphi(0.0).0 >= 0.0 {
-            return 0.0;
-        }
-        if dphi(1.0).0 <= 0.0 {
-            return 1.0;
-        }
-        let (mut lo, mut hi) = (0.0, 1.0);
-        let mut t = (-a1 / a2).clamp(0.0, 1.0);
-        for _ in 0..100 {
-            let (g, h) = dphi(t);
-            if g == 0.0 {
-                return t;
-            }
-            if g < 0.0 {
-                lo = t;
-            } else {
-                hi = t;
-            }
-            let next = t - g / h;
-            let next = if next > lo && next < hi {
-                next
-            } else {
-                0.5 * (lo + hi)
+            let model = |pa: Real, pb: Real| {
+                g0 * pa + g1 * pb + 0.5 * (h00 * pa * pa + 2.0 * h01 * pa * pb + h11 * pb * pb)
             };
-            if (next - t).abs() <= 1e-15 || hi - lo <= 1e-15 {
-                return next;
+            // The piece's minimizer over the quadrilateral.
+            let det = h00 * h11 - h01 * h01;
+            let mut target = None;
+            if h00 > 0.0 && det > 1e-12 * h00 * h11 {
+                let ta = a - (h11 * g0 - h01 * g1) / det;
+                let tb = b - (h00 * g1 - h01 * g0) / det;
+                if inside(ta, tb) {
+                    target = Some((ta, tb));
+                }
             }
-            t = next;
+            let (ta, tb) = target.unwrap_or_else(|| {
+                let mut best = (a, b, 0.0);
+                for j in 0..4 {
+                    let (v0, v1) = (corners[j], corners[(j + 1) % 4]);
+                    let (ea, eb) = (v1.0 - v0.0, v1.1 - v0.1);
+                    let (pa, pb) = (v0.0 - a, v0.1 - b);
+                    let slope =
+                        g0 * ea + g1 * eb + (h00 * pa + h01 * pb) * ea + (h01 * pa + h11 * pb) * eb;
+                    let curv = h00 * ea * ea + 2.0 * h01 * ea * eb + h11 * eb * eb;
+                    let s = if curv > 0.0 {
+                        (-slope / curv).clamp(0.0, 1.0)
+                    } else if slope < 0.0 {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    let (za, zb) = (v0.0 + s * ea, v0.1 + s * eb);
+                    let val = model(za - a, zb - b);
+                    if val < best.2 {
+                        best = (za, zb, val);
+                    }
+                }
+                (best.0, best.1)
+            });
+            let (pa, pb) = (ta - a, tb - b);
+            if pa.abs().max(pb.abs()) <= 1e-15 {
+                break;
+            }
+            // Exact line search of phi from (a, b) towards the target.
+            let a1 = (ga + haa * a + hab * b) * pa + (gb + hab * a + hbb * b) * pb;
+            let a2 = haa * pa * pa + 2.0 * hab * pa * pb + hbb * pb * pb;
+            let step = min_on_segment(a1, a2, nh, l, l1, rb, |k| {
+                let (y0, dy, sy) = stage(k);
+                (y0 + a * dy + b * sy, pa * dy + pb * sy)
+            });
+            if step * pa.abs().max(pb.abs()) <= 1e-15 {
+                break;
+            }
+            a += step * pa;
+            b += step * pb;
         }
-        t
+        (a.clamp(0.0, 1.0), b)
     }
 
     /// `argmin_w q w^2 + l1 s + rho_b s^2 + sigma/2 (w - a)^2`, `s = max(0, |w + ref| - L)`.

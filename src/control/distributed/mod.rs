@@ -13,7 +13,9 @@
 //! (`z_i'`, `phi_i'`, `z_i`, `phi_i`) and the load's (`x'`, `x`) and nothing else; what the
 //! team shares is `E`, the predicted error trajectory, as a sum of the drones' contributions
 //! `e_i = Phi_S_i X_S_i + Phi_L X_L / M - (X_ref,S_i + X_ref,L / M) + Gamma_i U_i`, summed by
-//! two sweeps along the line of neighbours (`network`). Schemes:
+//! two sweeps along the line of neighbours (`network`: a reduce to the last drone and a
+//! broadcast back, so every drone holds the same `E` bit for bit and takes the same step).
+//! Schemes:
 //!
 //! * [`Scheme::Jacobi`] (cooperative): each drone minimizes `J` over `U_i` with the others'
 //!   plans fixed (its local QP: `U_i` with hard bounds and the team's soft ball rows), then
@@ -29,7 +31,18 @@
 //!   with `J` strictly convex and continuously differentiable (`w -> 0`) and bounds per
 //!   drone, the iterates converge to the centralized optimum (Stewart, Venkat, Rawlings,
 //!   Wright, Pannocchia 2010). The stopping test is `max_i |U_i* - U_i|` (zero exactly at
-//!   the optimum), not the step taken.
+//!   the optimum), not the step taken. With `jacobi_momentum` (off by default) the step is
+//!   searched in the plane of `d` and the team's previous step `s = U^k - U^(k-1)`:
+//!   `U <- U + a d + b s`, `(a, b)` minimizing `J` over the quadrilateral with corners
+//!   `U^(k-1)`, `U*`, `U* + beta_V s`, `U + beta_U s` (`beta` the largest extrapolations
+//!   within the bounds, reduced by the minimum in the exchange), so the iterate is a convex
+//!   combination of plans within the bounds and `J` is no higher than after the line search;
+//!   on a quadratic piece with no bound active this is the conjugate-gradient step
+//!   preconditioned by the drones' blocks. Why: Jacobi is exactly steepest descent in the
+//!   metric of the drones' block Hessians `D` (colift's iterates equal an independent dense
+//!   iteration to 1e-9), whose cost gap shrinks by about `4 / kappa` per round, `kappa` the
+//!   condition number of `D^-1/2 H D^-1/2` (136 to 3600 on the test states); the plane search
+//!   converges in far fewer rounds (README, Distributed MPC).
 //! * [`Scheme::Admm`]: the sharing form `min sum_i f_i(U_i) + g(sum_i e_i)`,
 //!   `f_i = U_i' R_i U_i` on the box, `g(E) = E' Qbar E + ball penalty`; each drone keeps a
 //!   copy of the consensus trajectory `W` (`= M zbar`) and of the scaled dual `D`:
@@ -137,6 +150,14 @@ pub struct DmpcSettings {
     /// ADMM over-relaxation `alpha` in `[1, 2)` (1: plain ADMM).
     #[serde(default = "default_relaxation")]
     pub relaxation: Real,
+    /// Jacobi with the line search (`jacobi_weight = None`): search the plane of the
+    /// combined direction and the team's previous step (momentum; the block-preconditioned
+    /// conjugate-gradient step on a quadratic piece) instead of the line. Every iterate
+    /// stays a convex combination of plans within the bounds and the cost still never
+    /// rises; the message carries seven numbers beyond `E` instead of two. Default off:
+    /// measured faster at 3 drones, but stalling on some states at 2 and 4 (README).
+    #[serde(default = "default_momentum")]
+    pub jacobi_momentum: bool,
     /// The network.
     pub network: NetworkSettings,
     /// How the agents run.
@@ -160,6 +181,7 @@ impl DmpcSettings {
             rho: 1.0,
             jacobi_weight: None,
             relaxation: default_relaxation(),
+            jacobi_momentum: default_momentum(),
             network: NetworkSettings::default(),
             mode: Mode::Synchronous,
         }
@@ -238,6 +260,10 @@ impl DmpcSettings {
 
 fn default_relaxation() -> Real {
     1.0
+}
+
+fn default_momentum() -> bool {
+    false
 }
 
 /// A distributed MPC that cannot be built.
@@ -325,10 +351,20 @@ struct Endpoint {
     stale: bool,
     traffic: Traffic,
     ns: u64,
+    /// Entries from here on are reduced by the minimum, the others summed.
+    min_from: usize,
+    /// Nothing ever arrived from the right neighbour.
+    right_missing: bool,
 }
 
 impl Endpoint {
-    fn receive(link: &mut Link, t: u64, msg: &[Real], out: &mut [Real], tr: &mut Traffic) -> bool {
+    fn receive(
+        link: &mut Link,
+        t: u64,
+        msg: &[Real],
+        out: &mut [Real],
+        tr: &mut Traffic,
+    ) -> Delivery {
         tr.messages += 1;
         tr.bytes += 8 * msg.len() as u64 + HEADER_BYTES;
         let lost = link.draw_drop();
@@ -337,41 +373,57 @@ impl Endpoint {
         if d != Delivery::Fresh {
             tr.stale += 1;
         }
-        d == Delivery::Fresh
+        d
     }
 
     fn receive_left(&mut self, t: u64, msg: &[Real]) {
         if let Some(link) = self.from_left.as_mut() {
-            let fresh = Self::receive(link, t, msg, &mut self.recv_l, &mut self.traffic);
-            self.fresh |= fresh;
-            self.stale |= !fresh;
+            let d = Self::receive(link, t, msg, &mut self.recv_l, &mut self.traffic);
+            self.fresh |= d == Delivery::Fresh;
+            self.stale |= d != Delivery::Fresh;
         }
     }
 
     fn receive_right(&mut self, t: u64, msg: &[Real]) {
         if let Some(link) = self.from_right.as_mut() {
-            let fresh = Self::receive(link, t, msg, &mut self.recv_r, &mut self.traffic);
-            self.fresh |= fresh;
-            self.stale |= !fresh;
+            let d = Self::receive(link, t, msg, &mut self.recv_r, &mut self.traffic);
+            self.fresh |= d == Delivery::Fresh;
+            self.stale |= d != Delivery::Fresh;
+            self.right_missing = d == Delivery::Missing;
+        }
+    }
+
+    /// `out = a (+) b` entry by entry: the sum, or the minimum from `min_from` on; `a`
+    /// absent (no neighbour on that side): `b`.
+    fn combine(out: &mut [Real], a: Option<&[Real]>, b: &[Real], min_from: usize) {
+        match a {
+            None => out.copy_from_slice(b),
+            Some(a) => {
+                for (c, ((o, &x), &y)) in out.iter_mut().zip(a).zip(b).enumerate() {
+                    *o = if c < min_from { x + y } else { x.min(y) };
+                }
+            }
         }
     }
 
     fn left_sum(&mut self, e: &[Real]) {
-        for ((s, &a), &b) in self.lsum.iter_mut().zip(&self.recv_l).zip(e) {
-            *s = a + b;
-        }
+        let left = self.from_left.is_some().then_some(&self.recv_l[..]);
+        Self::combine(&mut self.lsum, left, e, self.min_from);
     }
 
-    fn right_sum(&mut self, e: &[Real]) {
-        for ((s, &a), &b) in self.rsum.iter_mut().zip(&self.recv_r).zip(e) {
-            *s = a + b;
+    /// The right sweep broadcasts the team sum: the last drone's left sum, passed on
+    /// unchanged, so every drone holds the same numbers bit for bit (its own left sum when
+    /// nothing ever arrived from the right).
+    fn broadcast(&mut self) {
+        if self.from_right.is_some() && !self.right_missing {
+            self.rsum.copy_from_slice(&self.recv_r);
+        } else {
+            self.rsum.copy_from_slice(&self.lsum);
         }
     }
 
     fn total(&self, out: &mut [Real]) {
-        for ((o, &a), &b) in out.iter_mut().zip(&self.lsum).zip(&self.recv_r) {
-            *o = a + b;
-        }
+        out.copy_from_slice(&self.rsum);
     }
 }
 
@@ -451,6 +503,8 @@ impl Dmpc {
                 stale: false,
                 traffic: Traffic::default(),
                 ns: 0,
+                min_from: len - Agent::min_entries(&settings),
+                right_missing: false,
             })
             .collect();
         Ok(Dmpc {
@@ -598,7 +652,7 @@ impl Dmpc {
             if i + 1 < m {
                 head[i].receive_right(t, &after[0].rsum);
             }
-            head[i].right_sum(self.agents[i].contribution());
+            head[i].broadcast();
             head[i].total(self.agents[i].total_mut());
             head[i].ns += t0.elapsed().as_nanos() as u64;
         }
@@ -663,7 +717,7 @@ impl Dmpc {
                             ep.ns += t0.elapsed().as_nanos() as u64;
                         }
                         let t0 = Instant::now();
-                        ep.right_sum(a.contribution());
+                        ep.broadcast();
                         ep.total(a.total_mut());
                         ep.ns += t0.elapsed().as_nanos() as u64;
                         if let Some(tx) = &tl {

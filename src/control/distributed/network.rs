@@ -2,9 +2,11 @@
 //!
 //! Drones `1..M` sit on a line (DESIGN.md section 7); drone `i` talks to `i - 1` and
 //! `i + 1` only. One exchange is two sweeps along the line: the left sweep sends
-//! `L_i = L_(i-1) + e_i` from `i` to `i + 1`, the right sweep `R_i = R_(i+1) + e_i` from `i`
-//! to `i - 1`, so every drone ends with the team sum `L_(i-1) + e_i + R_(i+1)` after
-//! `2 (M - 1)` messages. Each link is a [`Link`] held by the receiver:
+//! `L_i = L_(i-1) + e_i` from `i` to `i + 1` (entry by entry; a message's trailing
+//! extrapolation limits by the minimum), and the right sweep passes the team sum `L_M` from
+//! `i + 1` to `i` unchanged, so every drone ends with the same numbers, bit for bit, after
+//! `2 (M - 1)` messages (a reduce, then a broadcast; until anything arrived from the right,
+//! a drone uses its own `L_i`). Each link is a [`Link`] held by the receiver:
 //!
 //! * **drop**: message `j` on the link from `a` to `b` is lost when `u_j < drop`, `u_j` the
 //!   `j`-th uniform of the stream `Stream::new(seed, 0, "dmpc-link-a-b")` (drones numbered
