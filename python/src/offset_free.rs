@@ -313,7 +313,7 @@ impl PyOffsetFreeMpc {
         )?;
         let b = &mut self.buf;
         let info = self.inner.step_measured(&b.a, &b.r, &mut b.u);
-        let est = self.inner.estimator();
+        let est = own(&self.inner);
         let result = PyOffsetFreeInfo {
             step: PyStepInfo { inner: info },
             x_hat: est.state().to_vec(),
@@ -327,17 +327,17 @@ impl PyOffsetFreeMpc {
     /// The plant-state estimate.
     #[getter]
     fn x_hat<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        to_py1(py, self.inner.estimator().state())
+        to_py1(py, own(&self.inner).state())
     }
     /// The disturbance estimate.
     #[getter]
     fn d_hat<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        to_py1(py, self.inner.estimator().disturbance())
+        to_py1(py, own(&self.inner).disturbance())
     }
     /// The augmented filter's steady-state gain (n + n_d x p).
     #[getter(L)]
     fn gain<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_py2(py, self.inner.estimator().filter().gain())
+        to_py2(py, own(&self.inner).filter().gain())
     }
 
     /// Forgets the warm start and sets the estimate back to zero.
@@ -368,4 +368,11 @@ impl PyOffsetFreeMpc {
     fn label(&self) -> String {
         self.inner.label().to_string()
     }
+}
+
+/// The controller's own filter (`OffsetFreeMpc(..)` always builds one).
+fn own(inner: &OffsetFreeMpc) -> &OffsetFreeEstimator {
+    inner
+        .estimator()
+        .expect("the Python OffsetFreeMpc is built with its own filter")
 }

@@ -131,6 +131,7 @@ pub fn partial_measurement(hover: bool, seed: u64) -> Result<Campaign, ScenarioE
         state_sd: Some(1e-4),
         initial_sd: Some(0.1),
         disturbance_sd: None,
+        disturbance_initial_sd: None,
         per_run,
         // The filters are built on the nominal parameters (the draws change the plant's).
         model: Some(sc.params.clone()),

@@ -106,6 +106,10 @@ pub trait Controller {
     fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo;
     /// Forgets any warm-start memory (before a new run).
     fn reset(&mut self) {}
+    /// The disturbances estimated by the loop's estimator at this sample, given just before
+    /// [`Controller::step`] when it estimates any ([`crate::estimate::Estimator::disturbance`]):
+    /// an offset-free controller's target reads them; ignored by default.
+    fn read_disturbance(&mut self, _d_hat: &[Real]) {}
 }
 
 /// Input bounds `lower[i] <= U[i] <= upper[i]`.

@@ -58,6 +58,12 @@ pub trait Estimator {
     fn sd(&self, out: &mut [Real]);
     /// The covariance `P` of the estimate.
     fn covariance(&self) -> &DMatrix<Real>;
+    /// Estimated disturbances beside the state (an offset-free filter's `d_hat`, handed to
+    /// the controller by [`crate::control::Controller::read_disturbance`]); empty for a
+    /// filter of the state alone.
+    fn disturbance(&self) -> &[Real] {
+        &[]
+    }
 }
 
 /// Which Kalman filter.
@@ -126,6 +132,79 @@ impl KalmanEstimator {
         let n = sys.n_states();
         // The steady-state filter validates the model, Q_w and detectability, and gives L.
         let ss = SteadyStateKalman::new(sys, sensors, q_w, &vec![0.0; n])?;
+        let r: Vec<Real> = sensors
+            .sensors()
+            .iter()
+            .map(|s| s.sigma * s.sigma)
+            .collect();
+        Self::assemble(kind, sys, &ss, r, q_w, x0, p0, rows, latency, every_sample)
+    }
+
+    /// [`KalmanEstimator::new`] for any output matrix `c` with independent noises of
+    /// variances `r` (one per row; rows named `row_names`) on states named `state_names`
+    /// (an augmented model, for instance: [`super::OffsetFreeKalman`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_outputs(
+        kind: KalmanKind,
+        sys: &DiscreteSs,
+        c: &DMatrix<Real>,
+        r: &[Real],
+        row_names: &[String],
+        state_names: &[String],
+        q_w: &DMatrix<Real>,
+        x0: &[Real],
+        p0: &DMatrix<Real>,
+        rows: Vec<Option<usize>>,
+        latency: usize,
+        every_sample: bool,
+    ) -> Result<Self, EstimateError> {
+        let n = sys.n_states();
+        if r.len() != c.nrows() || r.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(EstimateError::Dimension(format!(
+                "R needs {} finite variances > 0, one per row",
+                c.nrows()
+            )));
+        }
+        let r_m = DMatrix::from_diagonal(&DVector::from_column_slice(r));
+        let ss = SteadyStateKalman::with_outputs(
+            sys,
+            c,
+            &r_m,
+            row_names,
+            state_names,
+            q_w,
+            &vec![0.0; n],
+        )?;
+        Self::assemble(
+            kind,
+            sys,
+            &ss,
+            r.to_vec(),
+            q_w,
+            x0,
+            p0,
+            rows,
+            latency,
+            every_sample,
+        )
+    }
+
+    /// The filter around the steady-state filter `ss` of `sys` (its `C`, the noise variances
+    /// `r`), with the checks of [`KalmanEstimator::new`].
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        kind: KalmanKind,
+        sys: &DiscreteSs,
+        ss: &SteadyStateKalman,
+        r: Vec<Real>,
+        q_w: &DMatrix<Real>,
+        x0: &[Real],
+        p0: &DMatrix<Real>,
+        rows: Vec<Option<usize>>,
+        latency: usize,
+        every_sample: bool,
+    ) -> Result<Self, EstimateError> {
+        let n = sys.n_states();
         if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
             return Err(EstimateError::Dimension(format!(
                 "x0 has {} entries or a non-finite one, must be {n} finite",
@@ -137,10 +216,10 @@ impl KalmanEstimator {
                 "must be a finite {n}x{n} matrix"
             )));
         }
-        if rows.iter().flatten().any(|&r| r >= sensors.len()) {
+        if rows.iter().flatten().any(|&i| i >= r.len()) {
             return Err(EstimateError::Dimension(format!(
                 "a channel feeds a row beyond the {} sensors",
-                sensors.len()
+                r.len()
             )));
         }
         if kind == KalmanKind::SteadyState && (latency > 0 || !every_sample) {
@@ -151,19 +230,15 @@ impl KalmanEstimator {
             ));
         }
         let depth = latency + 1;
-        let p = sensors.len();
+        let p = r.len();
         let m = sys.b.ncols();
         Ok(KalmanEstimator {
             kind,
             a: sys.a.clone(),
             a_t: sys.a.transpose(),
             b: sys.b.clone(),
-            ct: sensors.c().transpose(),
-            r: sensors
-                .sensors()
-                .iter()
-                .map(|s| s.sigma * s.sigma)
-                .collect(),
+            ct: ss.output_matrix().transpose(),
+            r,
             q_w: q_w.clone(),
             gain: ss.gain().clone(),
             posterior: ss.posterior_covariance().clone(),

@@ -220,6 +220,11 @@ impl SteadyStateKalman {
         })
     }
 
+    /// The output matrix `C` (p x n).
+    pub fn output_matrix(&self) -> &DMatrix<Real> {
+        &self.c
+    }
+
     /// Filter gain `L = P C' (C P C' + R)^-1` (n x p).
     pub fn gain(&self) -> &DMatrix<Real> {
         &self.gain

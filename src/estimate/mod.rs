@@ -29,7 +29,9 @@ pub use consistency::{
     chi_square_interval, nees, nees_on_range, ChiSquareMean, Consistency, SampleConsistency,
 };
 pub use distributed::{ConsensusKalman, Traffic};
-pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, BALL_FORCE, LOAD_FORCE};
+pub use disturbance::{
+    AugmentedNoise, DisturbanceModel, OffsetFreeEstimator, OffsetFreeKalman, BALL_FORCE, LOAD_FORCE,
+};
 pub use ekf::{ExtendedKalman, LoadCell};
 pub use estimator::{EkfEstimator, Estimator, KalmanEstimator, KalmanKind, Reading};
 pub use kalman::{SteadyStateKalman, TimeVaryingKalman, UpdateInfo};

@@ -29,7 +29,8 @@ pub use names::{
 };
 pub use position_loop::{OffsetColumns, PositionLoopSpec, POSITION_LOOP_KEYS};
 pub use sensors::{
-    EstimatorFile, EstimatorKind, SensorFile, DEFAULT_DISTURBANCE_SD, ESTIMATOR_KINDS, SENSOR_KINDS,
+    offset_free_outputs, EstimatorFile, EstimatorKind, SensorFile, DEFAULT_DISTURBANCE_INITIAL_SD,
+    DEFAULT_DISTURBANCE_SD, ESTIMATOR_KINDS, SENSOR_KINDS,
 };
 pub use work::{
     WorkEstimate, WorkLimits, ALLOW_LARGE_OPTION, CSV_BYTES_PER_FIELD, MAX_CSV_BYTES,

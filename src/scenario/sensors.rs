@@ -21,8 +21,8 @@
 
 use super::{PlantKind, Scenario, ScenarioError};
 use crate::estimate::{
-    DisturbanceModel, EkfEstimator, EstimateError, ExtendedKalman, KalmanEstimator, KalmanKind,
-    LoadCell, Measured, OffsetFreeEstimator, Sensor, SensorSet,
+    AugmentedNoise, DisturbanceModel, EkfEstimator, EstimateError, ExtendedKalman, KalmanEstimator,
+    KalmanKind, LoadCell, Measured, OffsetFreeKalman, Sensor, SensorSet,
 };
 use crate::sim::{Channel, Estimation, SensorSuite, TensionProbe};
 use crate::Real;
@@ -359,7 +359,9 @@ pub const ESTIMATOR_KINDS: &[&str] = &["none", "kalman", "kalman-tv", "ekf", "of
 /// state_sd = 1e-4        # per-sample process noise on every state, the state's unit
 /// initial_sd = 0.1       # P0 = initial_sd^2 I around the scenario's initial state
 /// disturbance_sd = [10.0, 0.03, 1.0, 1.0]   # offset-free: random walk per sample of
-///                        # [load_force_x, ball_force_x, bias1, bias2], N
+///                        # [load_force_x, ball_force_x, bias1, bias<n>], N
+/// disturbance_initial_sd = [20.0, 0.1, 5.0, 5.0]   # offset-free: P0 of the disturbances
+///                        # around 0, N (how large they may be at the start)
 ///
 /// [[runs]]
 /// label = "lqr-true-state"
@@ -377,14 +379,15 @@ pub const ESTIMATOR_KINDS: &[&str] = &["none", "kalman", "kalman-tv", "ekf", "of
 ///   state differ in the sensing alone. Load cells are rows (their Jacobian from the
 ///   mechanism's automatic differentiation); `Q_w`'s `B` is the exact model's, linearized at
 ///   rest. It allocates per sample.
-/// * `offset-free`: only for `mpc` runs on two drones with `design = "exact"`: the run's MPC
-///   becomes [`crate::control::OffsetFreeMpc`] on the exact model's linearization with the
-///   disturbances `[load_force_x, ball_force_x, bias1, bias2]`
-///   ([`DisturbanceModel::load_and_bias`]); its steady-state filter reads the `[[sensor]]`
-///   rows (at least four, load cells left out) of the true state without their noise,
-///   rate, latency or dropouts (the controller carries the filter; the noisy, multi-rate
-///   offset-free loop is left for later) and starts at rest (`x = 0`, `d = 0`); the
-///   controlled outputs are the ball's position and the mean altitude.
+/// * `offset-free`: only for `mpc` runs with `design = "exact"`: the run's MPC becomes
+///   [`crate::control::OffsetFreeMpc`] on the exact model's linearization with the
+///   disturbances `[load_force_x, ball_force_x, bias1, bias<n>]` (the outer drones' lift
+///   biases: [`DisturbanceModel::load_and_bias_on`]), reading [`OffsetFreeKalman`]: the
+///   disturbance-augmented time-varying Kalman filter on the `[[sensor]]` readings as
+///   `kalman-tv` has them (noise, rates, dropouts, a late reading applied at its sample;
+///   load cells left out; at least as many rows as disturbances), from `[initial]` and
+///   `d = 0` with `P0_d = diag(disturbance_initial_sd^2)`; the controlled
+///   outputs are [`offset_free_outputs`] (the ball's position and the mean altitude).
 ///
 /// A sensor set that leaves an unstable or marginal mode unobservable is refused, the
 /// directions named; a run's unknown kind is an error at `runs[i].estimator`.
@@ -407,6 +410,10 @@ pub struct EstimatorFile {
     /// [`DEFAULT_DISTURBANCE_SD`], then 1 N per further bias).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disturbance_sd: Option<Vec<Real>>,
+    /// Offset-free: the disturbances' initial standard deviations around 0 (`P0_d`), N
+    /// (default [`DEFAULT_DISTURBANCE_INITIAL_SD`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbance_initial_sd: Option<Vec<Real>>,
     /// Per run: `(label, kind)` from the file's `[[runs]] estimator = ..` (not a key of
     /// `[estimator]`).
     #[serde(skip)]
@@ -428,6 +435,10 @@ pub const DEFAULT_INITIAL_SD: Real = 0.1;
 /// wind is 9 N on the beam and 0.036 N on the ball; lift biases of a newton or two), so a
 /// step is learned in a few samples (README, offset-free MPC).
 pub const DEFAULT_DISTURBANCE_SD: [Real; 4] = [10.0, 0.03, 1.0, 1.0];
+/// Default `disturbance_initial_sd`, N: `[load_force_x, ball_force_x, bias1, bias<n>]` at
+/// the start (the time-varying filter learns a disturbance present from the start at this
+/// size in its first samples, whatever its random walk).
+pub const DEFAULT_DISTURBANCE_INITIAL_SD: [Real; 4] = [20.0, 0.1, 5.0, 5.0];
 
 fn est_invalid(field: &str, value: String, allowed: String) -> ScenarioError {
     ScenarioError::Invalid {
@@ -476,13 +487,9 @@ impl EstimatorKind {
         }
     }
 
-    /// An [`crate::estimate::Estimator`] in the simulator's hook (not the true state, not the
-    /// offset-free MPC's own filter).
+    /// An [`crate::estimate::Estimator`] in the simulator's hook (not the true state).
     pub fn in_the_loop(self) -> bool {
-        matches!(
-            self,
-            EstimatorKind::Kalman | EstimatorKind::KalmanTv | EstimatorKind::Ekf
-        )
+        self != EstimatorKind::None
     }
 }
 
@@ -687,7 +694,9 @@ impl Scenario {
             .as_ref()
             .and_then(|e| e.model.as_ref())
             .unwrap_or(&self.params);
-        let estimator: Box<dyn crate::estimate::Estimator> = if kind == EstimatorKind::Ekf {
+        let estimator: Box<dyn crate::estimate::Estimator> = if kind == EstimatorKind::OffsetFree {
+            Box::new(self.offset_free_estimator(&set, rows, latency)?)
+        } else if kind == EstimatorKind::Ekf {
             let model =
                 crate::model::Multibody::new(params, crate::model::Variant::Exact, self.ball)?;
             let b = crate::lti::c2d(&model.linearize()?.full, self.ts)
@@ -739,12 +748,6 @@ impl Scenario {
                  kalman-tv, ekf)",
             ));
         }
-        if self.layout().n_drones != 2 {
-            return Err(bad(
-                format!("\"offset-free\" with {} drones", self.layout().n_drones),
-                "two drones (the controlled outputs are the ball and the mean altitude)",
-            ));
-        }
         if self.design != crate::model::Variant::Exact {
             return Err(ScenarioError::Conflict {
                 key: format!("runs[{run}].estimator"),
@@ -759,73 +762,102 @@ impl Scenario {
         Ok(())
     }
 
-    /// The offset-free MPC of run `run` (its settings) on the exact model (the module
-    /// documentation of [`EstimatorFile`]).
-    pub fn offset_free_controller(
-        &self,
-        run: usize,
-        settings: &crate::control::MpcSettings,
-    ) -> Result<crate::control::OffsetFreeMpc, ScenarioError> {
-        self.check_offset_free(run)?;
-        let noise = self.noise()?;
-        let label = self.runs[run].label.clone();
-        let model =
-            crate::model::Multibody::new(&self.params, crate::model::Variant::Exact, self.ball)?;
-        let key = format!("runs[{run}].estimator");
-        let as_invalid = |allowed: String| ScenarioError::Invalid {
-            key: key.clone(),
-            value: "\"offset-free\"".into(),
-            allowed,
-        };
-        let dm = DisturbanceModel::load_and_bias(&model, self.ts)
-            .map_err(|e| as_invalid(e.to_string()))?;
-        let nd = dm.n_disturbances();
-        let d_sd = match self
+    /// The disturbance model of the offset-free runs ([`DisturbanceModel::load_and_bias_on`]
+    /// the outer drones `[1, n]`, on the exact model of the scenario's parameters: with more
+    /// drones the other bias combinations move nothing) and the validated `disturbance_sd`
+    /// and `disturbance_initial_sd`.
+    fn offset_free_model(&self) -> Result<(DisturbanceModel, Vec<Real>, Vec<Real>), ScenarioError> {
+        // The filter's and the controller's model: a campaign's nominal parameters when it
+        // draws the plant's (`EstimatorFile::model`), else the scenario's.
+        let params = self
             .estimator
             .as_ref()
-            .and_then(|e| e.disturbance_sd.clone())
-        {
-            Some(v) => v,
-            None => {
-                let mut v = DEFAULT_DISTURBANCE_SD.to_vec();
-                v.resize(nd, 1.0);
-                v
+            .and_then(|e| e.model.as_ref())
+            .unwrap_or(&self.params);
+        let model = crate::model::Multibody::new(params, crate::model::Variant::Exact, self.ball)?;
+        let outer = [1, self.layout().n_drones];
+        let dm = DisturbanceModel::load_and_bias_on(&model, self.ts, &outer)
+            .map_err(|e| est_invalid("kind", "\"offset-free\"".into(), e.to_string()))?;
+        let nd = dm.n_disturbances();
+        let names = dm.names().join(", ");
+        let e = self.estimator.as_ref();
+        let sds = |field: &str, given: Option<&Vec<Real>>, default: &[Real]| {
+            let v = given.cloned().unwrap_or_else(|| default.to_vec());
+            if v.len() != nd || v.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(est_invalid(
+                    field,
+                    format!("{v:?}"),
+                    format!("{nd} standard deviations, finite and > 0, N: [{names}]"),
+                ));
             }
+            Ok(v)
         };
-        if d_sd.len() != nd || d_sd.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(est_invalid(
-                "disturbance_sd",
-                format!("{d_sd:?}"),
-                format!(
-                    "{nd} standard deviations, finite and > 0, N per sample: [{}]",
-                    dm.names().join(", ")
-                ),
-            ));
-        }
-        let (set, _) = self.sensor_set()?;
-        let c = set.c();
-        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
-            set.len(),
-            set.sensors().iter().map(|s| s.sigma * s.sigma),
-        ));
+        let d_sd = sds(
+            "disturbance_sd",
+            e.and_then(|e| e.disturbance_sd.as_ref()),
+            &DEFAULT_DISTURBANCE_SD,
+        )?;
+        let d0_sd = sds(
+            "disturbance_initial_sd",
+            e.and_then(|e| e.disturbance_initial_sd.as_ref()),
+            &DEFAULT_DISTURBANCE_INITIAL_SD,
+        )?;
+        Ok((dm, d_sd, d0_sd))
+    }
+
+    /// The offset-free runs' filter ([`OffsetFreeKalman`]) on the sensor rows `set`, fed by
+    /// the suite's channels (`rows`), late by at most `latency` samples: `Q_x = B
+    /// diag(lift_sd^2) B' + state_sd^2 I` with the exact model's `B`, `Q_d =
+    /// diag(disturbance_sd^2)`, from `[initial]` with `P0_x = initial_sd^2 I` and `d = 0`
+    /// with `P0_d = diag(disturbance_initial_sd^2)`.
+    fn offset_free_estimator(
+        &self,
+        set: &SensorSet,
+        rows: Vec<Option<usize>>,
+        latency: usize,
+    ) -> Result<OffsetFreeKalman, ScenarioError> {
+        let noise = self.noise()?;
+        let (dm, d_sd, d0_sd) = self.offset_free_model()?;
         let n = self.layout().n_states();
         let b = &dm.plant().b;
         let q_x = b
             * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
             * b.transpose()
             + DMatrix::from_diagonal_element(n, n, noise.state * noise.state);
-        let q_d = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
-            nd,
-            d_sd.iter().map(|v| v * v),
-        ));
-        let estimator =
-            OffsetFreeEstimator::new(&dm, &c, &r, &set.names(), &q_x, &q_d).map_err(|err| {
-                ScenarioError::Invalid {
-                    key: "sensor".into(),
-                    value: format!("run {label:?}: \"offset-free\""),
-                    allowed: err.to_string(),
-                }
-            })?;
+        let diag = |sd: &[Real]| {
+            DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+                sd.len(),
+                sd.iter().map(|v| v * v),
+            ))
+        };
+        let augmented = AugmentedNoise {
+            r: set.sensors().iter().map(|s| s.sigma * s.sigma).collect(),
+            q_x,
+            q_d: diag(&d_sd),
+            x0: self.x0.clone(),
+            p0_x: DMatrix::from_diagonal_element(n, n, noise.initial * noise.initial),
+            p0_d: diag(&d0_sd),
+        };
+        OffsetFreeKalman::new(&dm, &set.c(), &set.names(), &augmented, rows, latency).map_err(
+            |err| ScenarioError::Invalid {
+                key: "sensor".into(),
+                value: "\"offset-free\"".into(),
+                allowed: err.to_string(),
+            },
+        )
+    }
+
+    /// The offset-free MPC of run `run` (its settings) on the exact model, reading the
+    /// loop's [`OffsetFreeKalman`] ([`crate::control::OffsetFreeMpc::reading_the_loop`]; the
+    /// module documentation of [`EstimatorFile`]).
+    pub fn offset_free_controller(
+        &self,
+        run: usize,
+        settings: &crate::control::MpcSettings,
+    ) -> Result<crate::control::OffsetFreeMpc, ScenarioError> {
+        self.check_offset_free(run)?;
+        let label = self.runs[run].label.clone();
+        let (dm, _, _) = self.offset_free_model()?;
         let mpc = crate::control::Mpc::new(
             label.clone(),
             dm.plant(),
@@ -837,19 +869,12 @@ impl Scenario {
             index: run,
             source,
         })?;
-        let layout = self.layout();
-        let mut h = DMatrix::zeros(2, n);
-        h[(0, layout.position(crate::model::Quantity::BallPosition))] = 1.0;
-        h[(1, layout.position(crate::model::Quantity::Altitude(0)))] = 0.5;
-        h[(1, layout.position(crate::model::Quantity::Altitude(1)))] = 0.5;
-        crate::control::OffsetFreeMpc::new(
+        crate::control::OffsetFreeMpc::reading_the_loop(
             label.clone(),
             mpc,
             self.input_bounds.clone(),
             &dm,
-            estimator,
-            c,
-            h,
+            offset_free_outputs(self.layout()),
         )
         .map_err(|source| ScenarioError::Mpc {
             run: label,
@@ -857,6 +882,20 @@ impl Scenario {
             source,
         })
     }
+}
+
+/// The controlled outputs of the offset-free MPC: the ball's position and the mean altitude
+/// (with more than two drones the target's lifts are then the least-norm ones:
+/// [`crate::control::SteadyState`]).
+pub fn offset_free_outputs(layout: crate::model::StateLayout) -> DMatrix<Real> {
+    use crate::model::Quantity;
+    let n = layout.n_drones;
+    let mut h = DMatrix::zeros(2, layout.n_states());
+    h[(0, layout.position(Quantity::BallPosition))] = 1.0;
+    for i in 0..n {
+        h[(1, layout.position(Quantity::Altitude(i)))] = 1.0 / n as Real;
+    }
+    h
 }
 
 /// An estimator error of run `run`'s kind located at the run when the run chose it.
@@ -891,6 +930,7 @@ pub(super) fn estimator_with_runs(
         state_sd: None,
         initial_sd: None,
         disturbance_sd: None,
+        disturbance_initial_sd: None,
         per_run: vec![],
         model: None,
     });
@@ -908,6 +948,7 @@ pub(super) fn estimator_without_runs(e: Option<&EstimatorFile>) -> Option<Estima
         && e.lift_sd.is_none()
         && e.state_sd.is_none()
         && e.initial_sd.is_none()
-        && e.disturbance_sd.is_none();
+        && e.disturbance_sd.is_none()
+        && e.disturbance_initial_sd.is_none();
     (!empty).then_some(e)
 }

@@ -609,7 +609,11 @@ impl<'a> Simulator<'a> {
             let seen = match &mut self.sensing {
                 _ if self.estimation.is_some() => {
                     let e = self.estimation.as_mut().expect("checked");
-                    e.observe(k, t, &self.x[..ns])
+                    e.observe(k, t, &self.x[..ns]);
+                    if !e.disturbance().is_empty() {
+                        self.controller.read_disturbance(e.disturbance());
+                    }
+                    e.step(k).x_hat
                 }
                 None => &self.x[..ns],
                 Some((sensing, y)) => {

@@ -528,6 +528,12 @@ impl Estimation {
         &self.x_hat
     }
 
+    /// The estimator's disturbances after the last [`Estimation::observe`]
+    /// ([`crate::estimate::Estimator::disturbance`]; empty for most filters).
+    pub fn disturbance(&self) -> &[Real] {
+        self.estimator.disturbance()
+    }
+
     /// The estimate of the last [`Estimation::observe`] as observers see it.
     pub fn step(&self, k: usize) -> super::observer::EstimateStep<'_> {
         super::observer::EstimateStep {

@@ -367,7 +367,7 @@ fn offset_free_mpc_removes_the_offset_of_wind_and_lift_bias() {
     let mut of = offset_free(&dm, mpc);
     let o = closed_loop(&mut of, 120.0);
     let (ob, oz) = offsets(&o.final_state);
-    let d = of.estimator().disturbance().to_vec();
+    let d = of.disturbance().to_vec();
     println!(
         "plain MPC: ball {pb:.3e} m, mean altitude {pz:.3e} m, peak ball {:.3} m; offset-free: \
          ball {ob:.3e} m, mean altitude {oz:.3e} m, peak ball {:.3} m; d_hat = {d:?} ({})",
@@ -422,7 +422,7 @@ fn offset_free_mpc_input_stays_in_its_bounds() {
     assert!(uw.iter().all(|&v| v > 2.0), "{uw:?}");
     assert_eq!(u, [2.0, 2.0]);
     // The prediction used the clipped input: the climb rates differ by B (6.04 - 2).
-    assert!(of.estimator().state()[1] < wide.estimator().state()[1]);
+    assert!(of.estimator().unwrap().state()[1] < wide.estimator().unwrap().state()[1]);
 }
 
 /// More disturbances than measurements are refused; the augmented pair's detectability is
@@ -650,4 +650,407 @@ mod distributed {
         .unwrap_err();
         assert!(matches!(err, EstimateError::Undetectable { .. }), "{err}");
     }
+}
+
+/// The offset-free MPC of `examples/offset-free.toml` on the readings (the noisy camera at
+/// 2.5 Hz, one sample late, 10 % lost; altitudes 1 cm, cable angle 5 mrad), with `seed`.
+mod readings {
+    use colift::control::{Controller, StepInfo};
+    use colift::scenario::{parse, ControllerSpec, Scenario};
+    use colift::sim::{EstimateStep, Observer, Step};
+
+    pub const EXAMPLE: &str = include_str!("../../examples/offset-free.toml");
+
+    /// The example with its seed replaced by `seed` (the plain MPC reads the true state: no
+    /// randomness).
+    pub fn scenario(seed: u64) -> Scenario {
+        assert!(EXAMPLE.contains("\nseed = 13 "));
+        let text = EXAMPLE.replace("\nseed = 13 ", &format!("\nseed = {seed} "));
+        parse("offset-free.toml", &text).unwrap()
+    }
+
+    /// Forwards to the offset-free MPC and keeps the `d_hat` it is given each sample.
+    pub struct KeepDisturbance<'a> {
+        pub inner: &'a mut colift::control::OffsetFreeMpc,
+        pub d: Vec<Vec<f64>>,
+    }
+
+    impl Controller for KeepDisturbance<'_> {
+        fn label(&self) -> &str {
+            self.inner.label()
+        }
+        fn step(&mut self, x: &[f64], x_ref: &[f64], u: &mut [f64]) -> StepInfo {
+            self.inner.step(x, x_ref, u)
+        }
+        fn reset(&mut self) {
+            self.inner.reset()
+        }
+        fn read_disturbance(&mut self, d_hat: &[f64]) {
+            self.d.push(d_hat.to_vec());
+            self.inner.read_disturbance(d_hat)
+        }
+    }
+
+    /// The true state of every sample and the estimate's count.
+    #[derive(Default)]
+    pub struct States {
+        pub x: Vec<Vec<f64>>,
+        pub estimates: usize,
+    }
+
+    impl Observer for States {
+        fn estimate(&mut self, _e: &EstimateStep<'_>) {
+            self.estimates += 1;
+        }
+        fn sample(&mut self, step: &Step<'_>) {
+            self.x.push(step.x.to_vec());
+        }
+    }
+
+    /// One run of `label`: the true states and, for the offset-free run, `d_hat` per sample.
+    pub fn run(sc: &Scenario, label: &str) -> (States, Vec<Vec<f64>>) {
+        let i = sc.run_index(label).unwrap();
+        let mut states = States::default();
+        let mut d = vec![];
+        if sc.run_estimator(i).unwrap().in_the_loop() {
+            let ControllerSpec::Mpc(settings) = &sc.runs[i].controller else {
+                panic!("an MPC run")
+            };
+            let mut of = sc.offset_free_controller(i, settings).unwrap();
+            let mut keep = KeepDisturbance {
+                inner: &mut of,
+                d: vec![],
+            };
+            let run = sc.run_observed(&mut keep, &mut [&mut states]).unwrap();
+            assert!(run.stopped.is_none() && run.crossings.is_empty(), "{run:?}");
+            d = keep.d;
+        } else {
+            let mut c = sc.controllers().unwrap().swap_remove(i);
+            let run = sc.run_observed(c.as_mut(), &mut [&mut states]).unwrap();
+            assert!(run.stopped.is_none() && run.crossings.is_empty(), "{run:?}");
+        }
+        (states, d)
+    }
+
+    /// Means over the last `window` samples of the ball's position and of the mean altitude
+    /// less its reference 0.5 m.
+    pub fn mean_errors(x: &[Vec<f64>], window: usize) -> (f64, f64) {
+        let last = &x[x.len() - window..];
+        let w = window as f64;
+        let ball = last.iter().map(|s| s[5]).sum::<f64>() / w;
+        let alt = last.iter().map(|s| 0.5 * (s[6] + s[7]) - 0.5).sum::<f64>() / w;
+        (ball, alt)
+    }
+}
+
+/// Offset-free MPC on the sensors' real readings (`examples/offset-free.toml`: exact plant,
+/// steady 5 m/s crosswind with drag, lift biases +2 N and -1.5 N; the camera 1 cm at 2.5 Hz,
+/// one sample late, 10 % lost; altitudes 1 cm and cable angle 5 mrad at 5 Hz; seed 13).
+///
+/// The bound, from the noise: with integrating disturbances the loop's gain at zero
+/// frequency from a measured controlled output's noise to the output is -1 (the mean
+/// innovation is zero and the target puts the mean measured output on its reference), so
+/// over a window long against the loop's settling the mean ball error is minus the mean
+/// camera noise of the readings in it: standard deviation `0.01 / sqrt(n_cam)` with
+/// `n_cam = 200 / 2 * 0.9 = 90` readings in the last 40 s (1.05 mm), and for the mean
+/// altitude `0.01 / sqrt(2 * 200)` (0.5 mm). The mean altitude is held below 4 standard
+/// deviations (two-sided normal: 99.994 %; the seeded run is one draw; measured over 8 seeds
+/// its RMS is 5.6e-4 m, the derivation's 5.0e-4). The ball is not at that level: its 40 s
+/// mean wanders with the other sensors' noise through the slow ball loop (RMS over 8 seeds
+/// 1.4e-2 m; 5.3e-3 m with a 10 times slower random walk; README), so its bound, 0.05 m, is
+/// measured, not derived (3.6 times that RMS), while the plain MPC keeps 0.41 m. `d_hat` over the last 40 s: the lift biases within 0.05 N
+/// of the true 2 N and -1.5 N, the load force within 2 % of the beam's drag
+/// `1/2 rho cd A v^2 = 9.19 N` and the ball force within 20 % of the ball's 0.036 N.
+#[test]
+fn offset_free_mpc_on_noisy_multirate_readings_ends_at_noise_level() {
+    let sc = readings::scenario(13);
+    let window = 200;
+    let (plain, _) = readings::run(&sc, "mpc");
+    let (pb, pz) = readings::mean_errors(&plain.x, window);
+    let (of, d) = readings::run(&sc, "mpc-offset-free");
+    assert_eq!(of.estimates, of.x.len(), "an estimate every sample");
+    let (ob, oz) = readings::mean_errors(&of.x, window);
+    let n = d.len();
+    let d_mean: Vec<f64> = (0..4)
+        .map(|j| d[n - window..].iter().map(|v| v[j]).sum::<f64>() / window as f64)
+        .collect();
+    let d_sd: Vec<f64> = (0..4)
+        .map(|j| {
+            let m = d_mean[j];
+            (d[n - window..]
+                .iter()
+                .map(|v| (v[j] - m).powi(2))
+                .sum::<f64>()
+                / window as f64)
+                .sqrt()
+        })
+        .collect();
+    let sd_ball = 0.01 / (window as f64 / 2.0 * 0.9).sqrt();
+    let sd_alt = 0.01 / (2.0 * window as f64).sqrt();
+    println!(
+        "last 40 s: plain MPC mean ball {pb:.3e} m, mean altitude {pz:.3e} m; offset-free \
+         mean ball {ob:.3e} m ({:.2} sd), mean altitude {oz:.3e} m ({:.2} sd); d_hat mean \
+         {d_mean:?}, sd over the window {d_sd:?}",
+        ob / sd_ball,
+        oz / sd_alt
+    );
+    assert!(pb.abs() > 0.3, "plain MPC ball offset {pb}");
+    assert!(ob.abs() < 0.05, "ball {ob:e} (camera-noise sd {sd_ball:e})");
+    assert!(
+        oz.abs() < 4.0 * sd_alt,
+        "altitude {oz:e} against sd {sd_alt:e}"
+    );
+    assert!((d_mean[2] - 2.0).abs() < 0.05, "{d_mean:?}");
+    assert!((d_mean[3] + 1.5).abs() < 0.05, "{d_mean:?}");
+    let drag = |cd: f64, area: f64| 0.5 * 1.225 * cd * area * 25.0;
+    assert!(
+        (d_mean[0] / drag(1.2, 0.5) - 1.0).abs() < 0.02,
+        "{d_mean:?}"
+    );
+    assert!(
+        (d_mean[1] / drag(0.47, 0.005) - 1.0).abs() < 0.2,
+        "{d_mean:?}"
+    );
+}
+
+/// Three drones (the middle one at the beam's centre): a lift bias on every drone leaves
+/// bias combinations that move nothing (an internal force on the rigid load), which no
+/// sensor of the state sees; biases on the outer drones carry every bias that acts.
+#[test]
+fn three_drones_take_the_outer_drones_biases() {
+    let mut params = Params::study();
+    params.m_drones = vec![10.0; 3];
+    let model = Multibody::new(&params, Variant::Exact, Ball::Sliding).unwrap();
+    let layout = StateLayout::new(3);
+    let names = layout.state_names();
+    let row = |name: &str| names.iter().position(|s| s == name).unwrap();
+    let c_of = |rows: &[&str]| {
+        let mut c = DMatrix::zeros(rows.len(), layout.n_states());
+        for (i, r) in rows.iter().enumerate() {
+            c[(i, row(r))] = 1.0;
+        }
+        c
+    };
+    let q_x = DMatrix::from_diagonal_element(14, 14, 1e-6);
+    let all = DisturbanceModel::load_and_bias(&model, TS).unwrap();
+    let rows = ["x", "z1", "z2", "z3", "phi1"];
+    let labels: Vec<String> = rows.iter().map(|s| s.to_string()).collect();
+    let every = OffsetFreeEstimator::new(
+        &all,
+        &c_of(&rows),
+        &diag(&[1e-4; 5]),
+        &labels,
+        &q_x,
+        &diag(&[1.0; 5]),
+    );
+    // The internal force `+1, -2, +1` (normalized) is named: no sensor sees it.
+    let err = every.unwrap_err();
+    println!("biases on all three drones: {err}");
+    assert!(matches!(err, EstimateError::Undetectable { .. }), "{err}");
+    assert!(
+        err.to_string()
+            .contains("0.816 d_bias2 - 0.408 d_bias1 - 0.408 d_bias3"),
+        "{err}"
+    );
+    let outer = DisturbanceModel::load_and_bias_on(&model, TS, &[1, 3]).unwrap();
+    assert_eq!(
+        outer.names(),
+        ["load_force_x", "ball_force_x", "bias1", "bias3"]
+    );
+    let rows = ["x", "z1", "z3", "phi1"];
+    let labels: Vec<String> = rows.iter().map(|s| s.to_string()).collect();
+    OffsetFreeEstimator::new(
+        &outer,
+        &c_of(&rows),
+        &diag(&[1e-4; 4]),
+        &labels,
+        &q_x,
+        &diag(&[1.0; 4]),
+    )
+    .unwrap();
+    assert!(DisturbanceModel::load_and_bias_on(&model, TS, &[3, 1]).is_err());
+    assert!(DisturbanceModel::load_and_bias_on(&model, TS, &[0]).is_err());
+}
+
+/// The offset-free MPC from a file on three drones: the example with a third drone (the
+/// middle one at the beam's centre), lift biases +2, -1 and -1.5 N, the camera, the outer
+/// drones' altitudes and cable angle 1; as for two drones, the mean altitude error over the
+/// last 40 s is within 4 standard deviations of the mean altitude noise (two altitudes
+/// measured here) and the mean ball error below 0.05 m, while the plain MPC keeps an offset.
+#[test]
+fn offset_free_mpc_on_three_drones() {
+    let text = readings::EXAMPLE
+        .replace(
+            "[reference]\n",
+            "[params]\nm_ball = 0.1\nm_beam = 4.0\nhalf_length = 1.0\n\
+             m_drones = [10.0, 10.0, 10.0]\ncable = 1.0\ndamping = 0.5\ngravity = 9.81\n\n\
+             [reference]\n",
+        )
+        .replace("z2 = 0.5\n", "z2 = 0.5\nz3 = 0.5\n")
+        .replace("bias = [2.0, -1.5]", "bias = [2.0, -1.0, -1.5]")
+        .replace(
+            "kind = \"altitude\"\ndrone = 2",
+            "kind = \"altitude\"\ndrone = 3",
+        );
+    assert!(text.contains("drone = 3") && text.contains("-1.0, -1.5"));
+    let sc = colift::scenario::parse("three.toml", &text).unwrap();
+    let window = 200;
+    let (plain, _) = readings::run(&sc, "mpc");
+    let (of, d) = readings::run(&sc, "mpc-offset-free");
+    let mean = |x: &[Vec<f64>]| {
+        let last = &x[x.len() - window..];
+        let w = window as f64;
+        let ball = last.iter().map(|s| s[7]).sum::<f64>() / w;
+        let alt = last
+            .iter()
+            .map(|s| (s[8] + s[9] + s[10]) / 3.0 - 0.5)
+            .sum::<f64>()
+            / w;
+        (ball, alt)
+    };
+    let (pb, pz) = mean(&plain.x);
+    let (ob, oz) = mean(&of.x);
+    let sd_ball = 0.01 / (window as f64 / 2.0 * 0.9).sqrt();
+    let sd_alt = 0.01 / (2.0 * window as f64).sqrt();
+    println!(
+        "three drones, last 40 s: plain MPC ball {pb:.3e} m, mean altitude {pz:.3e} m; \
+         offset-free ball {ob:.3e} m ({:.2} sd), mean altitude {oz:.3e} m ({:.2} sd); last \
+         d_hat {:?}",
+        ob / sd_ball,
+        oz / sd_alt,
+        d.last()
+    );
+    assert!(pb.abs() > 0.1 || pz.abs() > 1e-2, "plain {pb:e} {pz:e}");
+    assert!(ob.abs() < 0.05, "ball {ob:e} (camera-noise sd {sd_ball:e})");
+    assert!(
+        oz.abs() < 4.0 * sd_alt,
+        "altitude {oz:e} against sd {sd_alt:e}"
+    );
+}
+
+/// The spread of the offset-free MPC's mean errors over seeds against the noise bound of
+/// `offset_free_mpc_on_noisy_multirate_readings_ends_at_noise_level` (prints; ignored: 20
+/// runs of 120 s on the exact plant). `cargo test --test it ekf::offset_free_seeds --
+/// --ignored --nocapture`.
+#[test]
+#[ignore]
+fn offset_free_seeds() {
+    let env = |k: &str| std::env::var(k).ok();
+    // Experiments: OFFSET_FREE_FILE a scenario file instead of the example,
+    // OFFSET_FREE_WINDOW the window in samples.
+    let window: usize = env("OFFSET_FREE_WINDOW").map_or(200, |v| v.parse().unwrap());
+    let sd_ball = 0.01 / (window as f64 / 2.0 * 0.9).sqrt();
+    let sd_alt = 0.01 / (2.0 * window as f64).sqrt();
+    let (mut b, mut z, mut d) = (vec![], vec![], vec![]);
+    // Experiments: OFFSET_FREE_SD="1,0.003,0.1,0.1" replaces disturbance_sd (and
+    // OFFSET_FREE_SD0 disturbance_initial_sd),
+    // OFFSET_FREE_SEEDS="5" the number of seeds.
+    let sd = std::env::var("OFFSET_FREE_SD").ok();
+    let seeds: u64 = std::env::var("OFFSET_FREE_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    for seed in 1..=seeds {
+        let mut sc = match env("OFFSET_FREE_FILE") {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).unwrap();
+                let text = text.replace("\nseed = 13 ", &format!("\nseed = {seed} "));
+                colift::scenario::parse("experiment.toml", &text).unwrap()
+            }
+            None => readings::scenario(seed),
+        };
+        let list = |v: &String| -> Vec<f64> { v.split(',').map(|x| x.parse().unwrap()).collect() };
+        let e = sc.estimator.as_mut().unwrap();
+        if let Some(v) = &sd {
+            e.disturbance_sd = Some(list(v));
+        }
+        if let Some(v) = env("OFFSET_FREE_SD0") {
+            e.disturbance_initial_sd = Some(list(&v));
+        }
+        let (of, dh) = readings::run(&sc, "mpc-offset-free");
+        let (ob, oz) = readings::mean_errors(&of.x, window);
+        let n = dh.len();
+        let dm: Vec<f64> = (0..4)
+            .map(|j| dh[n - window..].iter().map(|v| v[j]).sum::<f64>() / window as f64)
+            .collect();
+        println!("seed {seed}: ball {ob:.3e} m, mean altitude {oz:.3e} m, d_hat {dm:?}");
+        if seed == 1 {
+            let blocks: Vec<String> =
+                of.x.chunks(100)
+                    .map(|c| {
+                        format!(
+                            "{:.1e}",
+                            c.iter().map(|s| s[5]).sum::<f64>() / c.len() as f64
+                        )
+                    })
+                    .collect();
+            println!("seed 1: mean ball per 20 s: {}", blocks.join(" "));
+        }
+        b.push(ob);
+        z.push(oz);
+        d.push(dm);
+    }
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    println!(
+        "over {seeds} seeds: RMS mean ball error {:.3e} m (predicted sd {sd_ball:.3e}), RMS mean \
+         altitude error {:.3e} m (predicted {sd_alt:.3e})",
+        rms(&b),
+        rms(&z)
+    );
+    for j in 0..4 {
+        let v: Vec<f64> = d.iter().map(|x| x[j]).collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
+        println!("d_hat[{j}] window mean over seeds: {m:.4} +/- {s:.4} (sd)");
+    }
+}
+
+/// The offset-free loop's sample allocates nothing: the readings, the augmented filter's
+/// update (with the camera's late readings filtered again), `d_hat` handed over, the
+/// controller's step and the filter's prediction (peak bytes held during a sample, after the
+/// first samples; counting allocator of `alloc`).
+#[test]
+fn offset_free_loop_sample_allocates_nothing() {
+    use colift::control::Controller;
+    let sc = readings::scenario(13);
+    let i = sc.run_index("mpc-offset-free").unwrap();
+    let colift::scenario::ControllerSpec::Mpc(settings) = &sc.runs[i].controller else {
+        panic!("an MPC run")
+    };
+    let mut of = sc.offset_free_controller(i, settings).unwrap();
+    let mut est = sc.run_estimation(i, 0).unwrap().expect("the loop's filter");
+    assert_eq!(est.disturbance().len(), 4);
+    of.reset();
+    est.reset();
+    let (x, mut x_ref) = ([0.0; 10], [0.0; 10]);
+    x_ref[6] = 0.5;
+    x_ref[7] = 0.5;
+    let mut u = [0.0; 2];
+    let mut sample = |k: usize, u: &mut [f64; 2]| {
+        let x_hat = est.observe(k, k as f64 * TS, &x).to_vec();
+        of.read_disturbance(est.disturbance());
+        let info = of.step(&x_hat, &x_ref, u);
+        est.command(u);
+        info
+    };
+    for k in 0..5 {
+        sample(k, &mut u);
+    }
+    let mut worst = 0;
+    for k in 5..60 {
+        let mut x_hat = [0.0; 10];
+        let bytes = super::alloc::peak_bytes(|| {
+            x_hat.copy_from_slice(est.observe(k, k as f64 * TS, &x));
+            of.read_disturbance(est.disturbance());
+            let info = of.step(&x_hat, &x_ref, &mut u);
+            assert_eq!(info.status, colift::control::StepStatus::Solved, "{info:?}");
+            est.command(&u);
+        });
+        worst = worst.max(bytes);
+    }
+    assert_eq!(worst, 0, "bytes held during a sample");
+    // Without d_hat given the step is refused (hover, BadInput).
+    let info = of.step(&x, &x_ref, &mut u);
+    assert_eq!(info.status, colift::control::StepStatus::BadInput);
+    assert_eq!(u, [0.0; 2]);
 }

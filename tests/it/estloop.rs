@@ -95,7 +95,11 @@ fn last_row(csv: &str) -> (Vec<String>, Vec<f64>) {
 
 /// `colift simulate examples/offset-free.toml`: under the steady crosswind and the lift
 /// biases the plain MPC (true state) ends off its reference by more than 1 mm, the
-/// offset-free MPC (four sensor rows) within 1e-6 m for the ball and the mean altitude.
+/// offset-free MPC (on the noisy readings: the camera at 2.5 Hz, late, lossy) with its mean
+/// altitude error over the last 40 s within 4 standard deviations of the altitudes' mean
+/// noise and its mean ball error below 0.05 m (the bounds of
+/// `ekf::offset_free_mpc_on_noisy_multirate_readings_ends_at_noise_level`), and the run CSV
+/// has the filter's `_hat` and `_sd` columns.
 #[test]
 fn offset_free_from_a_file_removes_the_offset() {
     let dir = tempfile::tempdir().unwrap();
@@ -105,17 +109,38 @@ fn offset_free_from_a_file_removes_the_offset() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let offsets = |run: &str| {
         let csv = std::fs::read_to_string(out.join(format!("offset-free/{run}.csv"))).unwrap();
-        let (h, r) = last_row(&csv);
-        let col = |n: &str| h.iter().position(|c| c == n).unwrap();
-        let ball = r[col("x")].abs();
-        let mean = (0.5 * (r[col("z1")] + r[col("z2")]) - 0.5).abs();
-        println!("{run}: final |x| = {ball:.3e} m, |mean altitude - 0.5| = {mean:.3e} m");
-        (ball, mean)
+        let (header, _) = last_row(&csv);
+        let col = |n: &str| header.iter().position(|c| c == n).unwrap();
+        let rows: Vec<Vec<f64>> = csv
+            .lines()
+            .skip(1)
+            .map(|l| {
+                l.split(',')
+                    .map(|c| c.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect();
+        let last = &rows[rows.len() - 200..];
+        let ball = last.iter().map(|r| r[col("x")]).sum::<f64>() / 200.0;
+        let mean = last
+            .iter()
+            .map(|r| 0.5 * (r[col("z1")] + r[col("z2")]) - 0.5)
+            .sum::<f64>()
+            / 200.0;
+        println!(
+            "{run}: mean x over the last 40 s {ball:.3e} m, mean altitude - 0.5: {mean:.3e} m"
+        );
+        (ball.abs(), mean.abs(), header.iter().any(|c| c == "x_hat"))
     };
-    let (pb, pz) = offsets("mpc");
-    let (ob, oz) = offsets("mpc-offset-free");
+    let (pb, pz, plain_hat) = offsets("mpc");
+    let (ob, oz, of_hat) = offsets("mpc-offset-free");
     assert!(pb > 1e-3 || pz > 1e-3, "plain MPC offsets {pb:e}, {pz:e}");
-    assert!(ob < 1e-6 && oz < 1e-6, "offset-free offsets {ob:e}, {oz:e}");
+    assert!(ob < 0.05, "offset-free ball {ob:e}");
+    assert!(
+        oz < 4.0 * 0.01 / 400f64.sqrt(),
+        "offset-free altitude {oz:e}"
+    );
+    assert!(of_hat && !plain_hat);
 }
 
 /// A run's `estimator` overrides `[estimator].kind`: the runs read what they name (the
