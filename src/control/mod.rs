@@ -111,6 +111,11 @@ pub trait Controller {
     fn outcome(&self) -> Option<String> {
         None
     }
+
+    /// The disturbances estimated by the loop's estimator at this sample, given just before
+    /// [`Controller::step`] when it estimates any ([`crate::estimate::Estimator::disturbance`]):
+    /// an offset-free controller's target reads them; ignored by default.
+    fn read_disturbance(&mut self, _d_hat: &[Real]) {}
 }
 
 /// Input bounds `lower[i] <= U[i] <= upper[i]`.
