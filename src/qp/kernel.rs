@@ -5,13 +5,69 @@
 //!   row (four partial sums over the columns `j = l mod 4`, combined as
 //!   `(s0 + s2) + (s1 + s3) + tail`), vectorized across rows instead of along them;
 //! * [`Kernel::gather_add`], `y += sum_k A[:, c_k] x_k` as one chain `y_i + a x` per column
-//!   in the order given (the order of one axpy per column).
+//!   in the order given (the order of one axpy per column);
+//! * [`Kernel::paired_affine`], the MPC step's linear term in one pass: `t = A x` on the
+//!   distinct rows of a problem whose rows come in sign pairs (the two sides of a bound),
+//!   `d_{2i} = d0_{2i} + t_i`, `d_{2i+1} = d0_{2i+1} - t_i`, and a [`Scan`] of `d` (finite?
+//!   least entry?) for the solver's idle check, without a second pass.
+//!
+//! The AVX2 path is written with `std::arch` intrinsics on raw column pointers (bounds
+//! checked once per call, not per column): blocks of 8 rows (two registers per partial
+//! sum), one of 4, then single rows as the portable code sums them.
 //!
 //! Both paths do the same IEEE multiplications and additions in the same order (no fused
 //! multiply-add, which would round differently), so they agree bit for bit (tested) and a
 //! step's result does not depend on the CPU's vector width.
 
 use crate::Real;
+
+/// What one pass over a vector `v` found: `finite = sum_i (v_i - v_i)` (0 when every entry
+/// is finite, NaN otherwise) and `least = min_i v_i` (`+inf` for an empty vector; the sign
+/// of a zero minimum is unspecified).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scan {
+    /// 0 if every entry is finite, NaN otherwise.
+    pub finite: Real,
+    /// The smallest entry.
+    pub least: Real,
+}
+
+impl Scan {
+    /// The scan of `v` in four lanes (vectorizable).
+    #[inline]
+    pub fn of(v: &[Real]) -> Scan {
+        let chunks = v.chunks_exact(4);
+        let (mut finite, mut least) = (0.0, Real::INFINITY);
+        for &x in chunks.remainder() {
+            finite += x - x;
+            least = if x < least { x } else { least };
+        }
+        let (mut f, mut l) = ([0.0; 4], [Real::INFINITY; 4]);
+        for c in chunks {
+            for k in 0..4 {
+                f[k] += c[k] - c[k];
+                l[k] = if c[k] < l[k] { c[k] } else { l[k] };
+            }
+        }
+        for k in 0..4 {
+            finite += f[k];
+            least = if l[k] < least { l[k] } else { least };
+        }
+        Scan { finite, least }
+    }
+
+    /// Whether every entry was finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.finite == 0.0
+    }
+}
+
+/// The value `Iterator::sum` starts from (a tail summed from it rounds as `.sum()` does).
+#[inline(always)]
+fn sum_neutral() -> Real {
+    std::iter::empty::<Real>().sum()
+}
 
 /// Which implementation of the kernel runs (`Avx2` on a CPU without it runs `Portable`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,8 +99,47 @@ impl Kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU reported AVX2 (checked on every call, so an `Avx2` made by
             // hand on another CPU runs the portable code).
-            Kernel::Avx2 if has_avx2() => unsafe { matvec_avx2(a, x, y) },
+            Kernel::Avx2 if has_avx2() && !x.is_empty() => unsafe { matvec_avx2(a, x, y) },
             _ => dot4_matvec(a, x, y),
+        }
+    }
+
+    /// `t = A x` (`A` column-major, `t.len()` rows, each row summed as
+    /// [`Kernel::matvec_add`] sums it onto `-0.0`), then `d_{2i} = d0_{2i} + t_i` and
+    /// `d_{2i+1} = d0_{2i+1} - t_i`, and the [`Scan`] of `d`: the linear term of a problem
+    /// whose rows `2i` and `2i + 1` are negations of each other, formed on the distinct rows
+    /// and expanded (bit for bit `d0 + sign * t`, as the two-pass expansion forms it).
+    ///
+    /// # Panics
+    /// If `a.len() != t.len() * x.len()` or `d`, `d0` are not `2 t.len()` long.
+    #[inline]
+    pub fn paired_affine(
+        self,
+        a: &[Real],
+        x: &[Real],
+        d0: &[Real],
+        t: &mut [Real],
+        d: &mut [Real],
+    ) -> Scan {
+        let r = t.len();
+        assert_eq!(a.len(), r * x.len(), "A must be rows x columns");
+        assert!(
+            d.len() == 2 * r && d0.len() == 2 * r,
+            "d and d0 must be 2 rows long"
+        );
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `matvec_add`.
+            Kernel::Avx2 if has_avx2() && !x.is_empty() => unsafe { paired_avx2(a, x, d0, t, d) },
+            _ => {
+                t.fill(-0.0);
+                dot4_matvec(a, x, t);
+                for (i, &ti) in t.iter().enumerate() {
+                    d[2 * i] = d0[2 * i] + ti;
+                    d[2 * i + 1] = d0[2 * i + 1] - ti;
+                }
+                Scan::of(d)
+            }
         }
     }
 
@@ -93,7 +188,181 @@ fn has_avx2() -> bool {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn matvec_avx2(a: &[Real], x: &[Real], y: &mut [Real]) {
-    dot4_matvec(a, x, y);
+    avx2::matvec(a, x, y);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn paired_avx2(a: &[Real], x: &[Real], d0: &[Real], t: &mut [Real], d: &mut [Real]) -> Scan {
+    avx2::paired(a, x, d0, t, d)
+}
+
+/// The AVX2 kernels. Every function here runs only where the CPU has AVX2 and is called
+/// with sizes checked by the public wrappers (`a` is `y.len() x x.len()`, `x` not empty).
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{dot4_block, sum_neutral, Real, Scan};
+    use std::arch::x86_64::*;
+
+    /// Rows `0..4V` of `A x` from `a`, a pointer to row `r0` of column 0 of a column-major
+    /// `A` with `n` rows: register `v` holds rows `4v..4v + 4`, each row summed as
+    /// [`super::super::dot`] sums it (four partial sums over `j mod 4` started at `+0`,
+    /// `(s0 + s2) + (s1 + s3) + tail`, the tail summed from `sum_neutral`).
+    ///
+    /// # Safety
+    /// AVX2; `a.add(j * n + 4V - 1)` is inside the matrix for every column `j < x.len()`.
+    #[inline(always)]
+    unsafe fn rows<const V: usize>(a: *const Real, n: usize, x: &[Real]) -> [__m256d; V] {
+        let quads = x.len() / 4;
+        let mut acc = [[_mm256_setzero_pd(); V]; 4];
+        let mut col = a;
+        for xq in x.chunks_exact(4) {
+            for (l, acc) in acc.iter_mut().enumerate() {
+                let xj = _mm256_set1_pd(xq[l]);
+                let c = col.wrapping_add(l * n);
+                for (v, acc) in acc.iter_mut().enumerate() {
+                    // SAFETY: inside the matrix (the caller's contract).
+                    let av = unsafe { _mm256_loadu_pd(c.add(4 * v)) };
+                    *acc = _mm256_add_pd(*acc, _mm256_mul_pd(av, xj));
+                }
+            }
+            col = col.wrapping_add(4 * n);
+        }
+        let mut tail = [_mm256_set1_pd(sum_neutral()); V];
+        for &xj in &x[4 * quads..] {
+            let xj = _mm256_set1_pd(xj);
+            for (v, tail) in tail.iter_mut().enumerate() {
+                // SAFETY: as above.
+                let av = unsafe { _mm256_loadu_pd(col.add(4 * v)) };
+                *tail = _mm256_add_pd(*tail, _mm256_mul_pd(av, xj));
+            }
+            col = col.wrapping_add(n);
+        }
+        let mut out = [_mm256_setzero_pd(); V];
+        for v in 0..V {
+            let even = _mm256_add_pd(acc[0][v], acc[2][v]);
+            let odd = _mm256_add_pd(acc[1][v], acc[3][v]);
+            out[v] = _mm256_add_pd(_mm256_add_pd(even, odd), tail[v]);
+        }
+        out
+    }
+
+    /// `y += A x`.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
+        let n = y.len();
+        let (ap, yp) = (a.as_ptr(), y.as_mut_ptr());
+        let mut r0 = 0;
+        // SAFETY: rows `r0..r0 + 8` (or 4) exist in every column and in `y`.
+        unsafe {
+            while r0 + 8 <= n {
+                let s = rows::<2>(ap.add(r0), n, x);
+                for (v, s) in s.into_iter().enumerate() {
+                    let yv = yp.add(r0 + 4 * v);
+                    _mm256_storeu_pd(yv, _mm256_add_pd(_mm256_loadu_pd(yv), s));
+                }
+                r0 += 8;
+            }
+            if r0 + 4 <= n {
+                let [s] = rows::<1>(ap.add(r0), n, x);
+                let yv = yp.add(r0);
+                _mm256_storeu_pd(yv, _mm256_add_pd(_mm256_loadu_pd(yv), s));
+                r0 += 4;
+            }
+        }
+        for r in r0..n {
+            dot4_block::<1>(a, x, y, r);
+        }
+    }
+
+    /// `d[8b..8b + 8]` from the sums `s` of distinct rows `4b..4b + 4`: `(t0, -t0, t1, -t1)`
+    /// and `(t2, -t2, t3, -t3)` added to `d0`, and the scan lanes updated.
+    ///
+    /// # Safety
+    /// AVX2; `d0` and `d` hold entries `0..8` from the given pointers.
+    #[inline(always)]
+    unsafe fn expand4(
+        s: __m256d,
+        d0: *const Real,
+        d: *mut Real,
+        fin: &mut __m256d,
+        least: &mut __m256d,
+    ) {
+        let ns = _mm256_xor_pd(s, _mm256_set1_pd(-0.0));
+        let lo = _mm256_unpacklo_pd(s, ns); // t0 -t0 t2 -t2
+        let hi = _mm256_unpackhi_pd(s, ns); // t1 -t1 t3 -t3
+        let halves = [
+            _mm256_permute2f128_pd::<0x20>(lo, hi), // t0 -t0 t1 -t1
+            _mm256_permute2f128_pd::<0x31>(lo, hi), // t2 -t2 t3 -t3
+        ];
+        for (k, h) in halves.into_iter().enumerate() {
+            // SAFETY: the caller's contract.
+            let dv = unsafe { _mm256_add_pd(_mm256_loadu_pd(d0.add(4 * k)), h) };
+            unsafe { _mm256_storeu_pd(d.add(4 * k), dv) };
+            *fin = _mm256_add_pd(*fin, _mm256_sub_pd(dv, dv));
+            *least = _mm256_min_pd(*least, dv);
+        }
+    }
+
+    /// [`super::Kernel::paired_affine`].
+    #[target_feature(enable = "avx2")]
+    pub(super) fn paired(
+        a: &[Real],
+        x: &[Real],
+        d0: &[Real],
+        t: &mut [Real],
+        d: &mut [Real],
+    ) -> Scan {
+        let r = t.len();
+        let (ap, d0p, dp) = (a.as_ptr(), d0.as_ptr(), d.as_mut_ptr());
+        let mut fin = _mm256_setzero_pd();
+        let mut least = _mm256_set1_pd(Real::INFINITY);
+        let mut r0 = 0;
+        // SAFETY: distinct rows `r0..r0 + 8` (or 4) exist in every column, and `d`, `d0`
+        // hold rows `2 r0..2 r0 + 16` (or 8).
+        unsafe {
+            while r0 + 8 <= r {
+                let [s0, s1] = rows::<2>(ap.add(r0), r, x);
+                expand4(s0, d0p.add(2 * r0), dp.add(2 * r0), &mut fin, &mut least);
+                expand4(
+                    s1,
+                    d0p.add(2 * r0 + 8),
+                    dp.add(2 * r0 + 8),
+                    &mut fin,
+                    &mut least,
+                );
+                r0 += 8;
+            }
+            if r0 + 4 <= r {
+                let [s] = rows::<1>(ap.add(r0), r, x);
+                expand4(s, d0p.add(2 * r0), dp.add(2 * r0), &mut fin, &mut least);
+                r0 += 4;
+            }
+        }
+        let (mut f, mut l) = ([0.0; 4], [0.0; 4]);
+        // SAFETY: four lanes each.
+        unsafe {
+            _mm256_storeu_pd(f.as_mut_ptr(), fin);
+            _mm256_storeu_pd(l.as_mut_ptr(), least);
+        }
+        let mut scan = Scan {
+            finite: (f[0] + f[1]) + (f[2] + f[3]),
+            least: l
+                .into_iter()
+                .fold(Real::INFINITY, |m, v| if v < m { v } else { m }),
+        };
+        for i in r0..r {
+            t[i] = -0.0;
+            dot4_block::<1>(a, x, t, i);
+            let (lo, hi) = (d0[2 * i] + t[i], d0[2 * i + 1] - t[i]);
+            (d[2 * i], d[2 * i + 1]) = (lo, hi);
+            for v in [lo, hi] {
+                scan.finite += v - v;
+                scan.least = if v < scan.least { v } else { scan.least };
+            }
+        }
+        scan
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -228,6 +497,47 @@ mod tests {
                 let mut g = y0.to_vec();
                 kernel.gather_add(&a, &picked, &xs, &mut g);
                 prop_assert_eq!(&g, &axpys, "{:?}", kernel);
+            }
+        }
+
+        /// The fused linear term equals the product on `-0.0` expanded by sign
+        /// (`d0 + 1 * t`, `d0 + (-1) * t`, the two-pass form) bit for bit, at every row count
+        /// (blocks of 8 and 4 and single rows) and column count, and its scan is the scan of
+        /// `d` (a NaN or infinity in `x` makes it not finite).
+        #[test]
+        fn paired_affine_equals_the_expanded_product(
+            rows in 0..40usize,
+            cols in 1..24usize,
+            seed in prop::collection::vec(-1.0..1.0f64, 40 * 24 + 80 + 24),
+            poison in prop::option::of((0..24usize, prop::sample::select(vec![Real::NAN, Real::INFINITY]))),
+        ) {
+            let a: Vec<Real> = seed[..rows * cols].iter().map(|v| v * 3.0).collect();
+            let mut x = seed[40 * 24..40 * 24 + cols].to_vec();
+            if let Some((j, v)) = poison {
+                x[j % cols] = v;
+            }
+            let d0: Vec<Real> = seed[40 * 24 + 24..40 * 24 + 24 + 2 * rows].iter().map(|v| v * 7.0).collect();
+            let mut t = vec![-0.0; rows];
+            Kernel::Portable.matvec_add(&a, &x, &mut t);
+            let mut want = vec![0.0; 2 * rows];
+            for i in 0..2 * rows {
+                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                want[i] = d0[i] + sign * t[i / 2];
+            }
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            for kernel in [Kernel::Portable, Kernel::detect(), Kernel::Avx2] {
+                let (mut tw, mut d) = (vec![0.0; rows], vec![0.0; 2 * rows]);
+                let scan = kernel.paired_affine(&a, &x, &d0, &mut tw, &mut d);
+                let of = Scan::of(&want);
+                prop_assert_eq!(scan.is_finite(), of.is_finite(), "{:?}", kernel);
+                if of.is_finite() {
+                    prop_assert_eq!(bits(&d), bits(&want), "{:?}", kernel);
+                    prop_assert_eq!(scan.least, of.least, "{:?}", kernel);
+                } else {
+                    // (A NaN's sign and payload are not specified.)
+                    let same = d.iter().zip(&want).all(|(g, w)| g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()));
+                    prop_assert!(same, "{:?}", kernel);
+                }
             }
         }
     }

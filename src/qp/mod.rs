@@ -61,7 +61,7 @@ mod problem;
 mod replay;
 pub mod riccati;
 
-pub use kernel::Kernel;
+pub use kernel::{Kernel, Scan};
 pub use problem::{Dualization, QpError, QpKkt, QpProblem, QpSolution, RowSoftness};
 pub use replay::{replay, replay_str, QpFile, Replay};
 
@@ -200,6 +200,13 @@ pub struct DualBoxQp {
     kernel: Kernel,
     /// Every multiplier is zero (every row at `Lower`): the slack is `d` itself.
     idle: bool,
+    /// The linear term `d` of the solve (written by [`DualBoxQp::linear_term_mut`]).
+    d: Vec<Real>,
+    /// `d` is in `slack`'s buffer, `self.d` stale: an idle solve swapped the two instead of
+    /// copying (`slack = d` there).
+    d_in_slack: bool,
+    /// The least slack when the last solve ended `Solved` with every multiplier zero.
+    idle_least: Option<Real>,
 }
 
 /// `a . b` with four independent partial sums (a float sum in one chain cannot be
@@ -229,30 +236,6 @@ fn forward(l: &[Real], y: &[Real], mut s: Real) -> Real {
         s -= l * y;
     }
     s
-}
-
-/// `(sum_i (v_i - v_i), min_i v_i)` in four lanes (vectorizable): the sum is 0 if every
-/// `v_i` is finite and NaN otherwise; the minimum is `+inf` for an empty slice.
-#[inline]
-fn finite_and_least(v: &[Real]) -> (Real, Real) {
-    let chunks = v.chunks_exact(4);
-    let (mut finite, mut least) = (0.0, Real::INFINITY);
-    for &x in chunks.remainder() {
-        finite += x - x;
-        least = if x < least { x } else { least };
-    }
-    let (mut f, mut l) = ([0.0; 4], [Real::INFINITY; 4]);
-    for c in chunks {
-        for k in 0..4 {
-            f[k] += c[k] - c[k];
-            l[k] = if c[k] < l[k] { c[k] } else { l[k] };
-        }
-    }
-    for k in 0..4 {
-        finite += f[k];
-        least = if l[k] < least { l[k] } else { least };
-    }
-    (finite, least)
 }
 
 /// Relative pivot below which a row counts as linearly dependent on the free set.
@@ -295,6 +278,9 @@ impl DualBoxQp {
             best_status: vec![Bound::Lower; m],
             kernel: Kernel::detect(),
             idle: true,
+            d: vec![0.0; m],
+            d_in_slack: false,
+            idle_least: None,
         }
     }
 
@@ -553,8 +539,8 @@ impl DualBoxQp {
     }
 
     /// Slack `d + D lambda` of every row into `self.slack`, from scratch.
-    fn compute_slack(&mut self, d: &[Real]) {
-        self.slack.copy_from_slice(d);
+    fn compute_slack(&mut self) {
+        self.slack.copy_from_slice(&self.d);
         // The nonzero multipliers in row order and their values (`order`, `rhs` are free
         // between iterations).
         self.order.clear();
@@ -587,43 +573,92 @@ impl DualBoxQp {
         (best != usize::MAX).then_some(best)
     }
 
-    /// Solves for the given linear term `d`, warm-started from the current multipliers.
-    ///
-    /// The slacks `D lambda + d` are kept current by rank-one updates as multipliers move
-    /// and recomputed from scratch before optimality is declared, so round-off cannot
-    /// accumulate into the certificate.
+    /// The linear term `d` of the next [`DualBoxQp::solve_in_place`], for the caller to
+    /// write whole (its old contents are unspecified).
+    pub fn linear_term_mut(&mut self) -> &mut [Real] {
+        self.d_in_slack = false;
+        &mut self.d
+    }
+
+    /// The least slack `min_i (D lambda + d)_i` when the last solve ended `Solved` with
+    /// every multiplier zero (then the slack is `d`, and the least entry was found in the
+    /// optimality check); `None` after any other solve.
+    pub fn idle_least(&self) -> Option<Real> {
+        self.idle_least
+    }
+
+    /// Solves for the given linear term `d`, warm-started from the current multipliers
+    /// (copies `d` and runs [`DualBoxQp::solve_in_place`]).
     ///
     /// # Panics
     /// If `d` is not `m` long (one entry per multiplier).
     pub fn solve(&mut self, d: &[Real]) -> QpInfo {
         assert_eq!(d.len(), self.m);
+        self.linear_term_mut().copy_from_slice(d);
+        self.solve_in_place()
+    }
+
+    /// Solves for the linear term in [`DualBoxQp::linear_term_mut`], warm-started from the
+    /// current multipliers.
+    ///
+    /// The slacks `D lambda + d` are kept current by rank-one updates as multipliers move
+    /// and recomputed from scratch before optimality is declared, so round-off cannot
+    /// accumulate into the certificate.
+    pub fn solve_in_place(&mut self) -> QpInfo {
+        if self.d_in_slack {
+            self.d.copy_from_slice(&self.slack);
+            self.d_in_slack = false;
+        }
+        let scan = if self.idle {
+            Scan::of(&self.d)
+        } else {
+            Scan {
+                finite: 0.0,
+                least: 0.0,
+            }
+        };
+        self.solve_scanned(scan)
+    }
+
+    /// [`DualBoxQp::solve_in_place`] with `scan` the [`Scan`] of the linear term the caller
+    /// just wrote (formed in the same pass as `d`; only read when every multiplier is zero).
+    pub(crate) fn solve_scanned(&mut self, scan: Scan) -> QpInfo {
         let done = |status, iterations| QpInfo { status, iterations };
+        self.idle_least = None;
+        if self.d_in_slack {
+            self.d.copy_from_slice(&self.slack);
+            self.d_in_slack = false;
+        }
         let mut iterations = 0;
         // A row to add to the free set before the next Newton step.
         let mut entering = None;
         if self.idle && self.budget > 0 {
             // Every multiplier is zero: the slack is `d`, the Newton step on the empty free
-            // set is no step, and one pass copies the slack, checks it is finite and finds
-            // the most violated row (the same iterate and count as the general path).
-            self.slack.copy_from_slice(d);
-            let (finite, least) = finite_and_least(d);
-            if finite != 0.0 {
+            // set is no step, and the scan of `d` (finite? least?) is the optimality check
+            // (the same iterate and count as the general path). The slack takes `d`'s
+            // buffer; `d` is restored from it when it is needed again.
+            std::mem::swap(&mut self.slack, &mut self.d);
+            self.d_in_slack = true;
+            if !scan.is_finite() {
                 return done(QpStatus::NumericalError, 0);
             }
             self.free.clear();
             iterations = 1;
-            if !(-least > self.settings.tolerance) {
+            if !(-scan.least > self.settings.tolerance) {
+                self.idle_least = Some(scan.least);
                 return done(QpStatus::Solved, iterations);
             }
+            self.d.copy_from_slice(&self.slack);
+            self.d_in_slack = false;
             let (mut best, mut best_score) = (0, self.settings.tolerance);
-            for (i, &v) in d.iter().enumerate() {
+            for (i, &v) in self.d.iter().enumerate() {
                 if -v > best_score {
                     (best, best_score) = (i, -v);
                 }
             }
             entering = Some(best);
         } else {
-            if d.iter().any(|v| !v.is_finite()) {
+            if self.d.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, 0);
             }
             self.free.clear();
@@ -635,7 +670,7 @@ impl DualBoxQp {
             if !self.refactor() {
                 return done(QpStatus::NumericalError, 0);
             }
-            self.compute_slack(d);
+            self.compute_slack();
         }
         self.idle = false;
         let mut best: Option<Real> = None;
@@ -703,7 +738,7 @@ impl DualBoxQp {
                     self.lambda.copy_from_slice(&self.best_lambda);
                     self.status.copy_from_slice(&self.best_status);
                 }
-                self.compute_slack(d);
+                self.compute_slack();
                 return self.finish(QpStatus::MaxIterations, iterations);
             }
             // Remember the best iterate only in the second half of the budget: the solves
@@ -727,7 +762,7 @@ impl DualBoxQp {
             entering = match self.most_violated() {
                 Some(i) => Some(i),
                 None => {
-                    self.compute_slack(d);
+                    self.compute_slack();
                     match self.most_violated() {
                         Some(i) => Some(i),
                         None => return self.finish(QpStatus::Solved, iterations),

@@ -407,11 +407,6 @@ impl ConstraintRows {
         };
         Affine { a, b, c }
     }
-
-    /// Number of rows.
-    pub fn len(&self) -> usize {
-        self.weight.len()
-    }
 }
 
 /// Warm-start map: row `i` takes the multiplier of the row one step later in the previous
@@ -691,6 +686,16 @@ impl SignedRows {
         }
     }
 
+    /// Whether rows `2i` and `2i + 1` are distinct row `i` and its negation for every `i`
+    /// (every bound two-sided, no explicit slack): then [`Kernel::paired_affine`] forms `d`.
+    ///
+    /// [`Kernel::paired_affine`]: crate::qp::Kernel::paired_affine
+    fn paired(&self) -> bool {
+        self.rep.len() == 2 * self.distinct.len()
+            && (self.rep.iter().zip(&self.sign).enumerate())
+                .all(|(i, (&r, &s))| r == i / 2 && s == if i % 2 == 0 { 1.0 } else { -1.0 })
+    }
+
     /// `d_i = (d0_i + sign_i t_{rep_i}) + sign_i tq_{rep_i}` (the `tq` term when given):
     /// `d0 + A p + B q` from `t = A p`, `tq = B q` on the distinct rows.
     #[inline]
@@ -765,6 +770,8 @@ pub(super) struct Condensed {
     d0: Vec<Real>,
     /// Row `i` of `[E Eq]` is `sign_i` times distinct row `rep_i`.
     e_rows: SignedRows,
+    /// `e_rows` is in sign pairs ([`SignedRows::paired`]).
+    paired: bool,
     /// `E p` and `Eq q` on the distinct rows (workspace).
     t: Vec<Real>,
     tq: Vec<Real>,
@@ -783,7 +790,6 @@ pub(super) struct Condensed {
     q_used: Vec<Real>,
     q_zero: bool,
     pub solver: DualBoxQp,
-    d: Vec<Real>,
     shift: Vec<Option<usize>>,
     soft_rows: Vec<SoftRow>,
     /// The rows of `soft_rows` when none has an explicit slack (the common case: the
@@ -822,6 +828,7 @@ impl Condensed {
             eq: colmajor_columns(&eq, &q_cols),
             t: vec![0.0; r],
             tq: vec![0.0; r],
+            paired: e_rows.paired(),
             e_rows,
             d0: dual.d0.as_slice().to_vec(),
             u0: rowmajor(&u0),
@@ -836,7 +843,6 @@ impl Condensed {
             q_cols,
             q_zero: true,
             solver: DualBoxQp::new(rowmajor(&dual.dmat), rows.weight.clone(), nz, design.qp),
-            d: vec![0.0; rows.len()],
             shift,
             implicit_rows: rows
                 .soft
@@ -866,7 +872,9 @@ impl Condensed {
         }
         self.q_zero = self.q_used.iter().all(|&v| v == 0.0);
         let mut info = self.solve_relaxed(p, warm);
+        // (A solve that ended with every multiplier zero knows its least slack.)
         if info.status == QpStatus::Solved
+            && !self.solver.idle_least().is_some_and(|l| l >= -1e-9)
             && self
                 .hard_rows
                 .iter()
@@ -878,32 +886,44 @@ impl Condensed {
     }
 
     fn solve_relaxed(&mut self, p: &[Real], warm: bool) -> QpInfo {
-        // `-0.0` is the additive identity (`-0 + x = x` for every `x`, `+0` and `-0`
-        // included), so `t` is each row's sum exactly as `d0 + sum` would add it.
         let kernel = self.solver.kernel();
-        self.t.fill(-0.0);
-        kernel.matvec_add(&self.e, p, &mut self.t);
-        let tq = if self.q_zero {
-            None
+        let scan = if self.q_zero && self.paired {
+            // One pass: `E p` on the distinct rows, `d` expanded by sign, and its scan.
+            let d = self.solver.linear_term_mut();
+            Some(kernel.paired_affine(&self.e, p, &self.d0, &mut self.t, d))
         } else {
-            self.tq.fill(-0.0);
-            kernel.matvec_add(&self.eq, &self.q_used, &mut self.tq);
-            Some(&self.tq[..])
+            // `-0.0` is the additive identity (`-0 + x = x` for every `x`, `+0` and `-0`
+            // included), so `t` is each row's sum exactly as `d0 + sum` would add it.
+            self.t.fill(-0.0);
+            kernel.matvec_add(&self.e, p, &mut self.t);
+            let tq = if self.q_zero {
+                None
+            } else {
+                self.tq.fill(-0.0);
+                kernel.matvec_add(&self.eq, &self.q_used, &mut self.tq);
+                Some(&self.tq[..])
+            };
+            let d = self.solver.linear_term_mut();
+            self.e_rows.expand(&self.d0, &self.t, tq, d);
+            None
         };
-        self.e_rows.expand(&self.d0, &self.t, tq, &mut self.d);
+        let solve = |solver: &mut DualBoxQp| match scan {
+            Some(scan) => solver.solve_scanned(scan),
+            None => solver.solve_in_place(),
+        };
         if warm {
             self.solver.shift(&self.shift);
-            let first = self.solver.solve(&self.d);
+            let first = solve(&mut self.solver);
             if first.status == QpStatus::Solved {
                 return first;
             }
             self.solver.reset();
-            let mut second = self.solver.solve(&self.d);
+            let mut second = self.solver.solve_in_place();
             second.iterations += first.iterations;
             return second;
         }
         self.solver.reset();
-        self.solver.solve(&self.d)
+        solve(&mut self.solver)
     }
 
     /// `U_0` from the current multipliers (for the `p` of the last solve).
@@ -931,6 +951,11 @@ impl Condensed {
 
     /// Largest predicted violation of a state, output or rate bound.
     pub fn predicted_violation(&self) -> Real {
+        // Every multiplier zero and every slack positive: every term below is negative, so
+        // the fold gives exactly 0.
+        if self.solver.idle_least().is_some_and(|l| l > 0.0) {
+            return 0.0;
+        }
         let (slack, lambda) = (self.solver.slack(), self.solver.lambda());
         if let Some(rows) = &self.implicit_rows {
             // The same values folded in the same order as below.
