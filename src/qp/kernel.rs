@@ -209,10 +209,26 @@ mod avx2 {
     /// [`super::super::dot`] sums it (four partial sums over `j mod 4` started at `+0`,
     /// `(s0 + s2) + (s1 + s3) + tail`, the tail summed from `sum_neutral`).
     ///
+    /// With `MASKED` (and `V = 1`) only the lanes of `mask` are read (the others are 0).
+    ///
     /// # Safety
-    /// AVX2; `a.add(j * n + 4V - 1)` is inside the matrix for every column `j < x.len()`.
+    /// AVX2; `a.add(j * n + 4V - 1)` is inside the matrix for every column `j < x.len()`
+    /// (with `MASKED`: `a.add(j * n + l)` for every lane `l` of `mask`).
     #[inline(always)]
-    unsafe fn rows<const V: usize>(a: *const Real, n: usize, x: &[Real]) -> [__m256d; V] {
+    unsafe fn rows<const V: usize, const MASKED: bool>(
+        a: *const Real,
+        n: usize,
+        x: &[Real],
+        mask: __m256i,
+    ) -> [__m256d; V] {
+        // SAFETY: the caller's contract.
+        let load = |p: *const Real| unsafe {
+            if MASKED {
+                _mm256_maskload_pd(p, mask)
+            } else {
+                _mm256_loadu_pd(p)
+            }
+        };
         let quads = x.len() / 4;
         let mut acc = [[_mm256_setzero_pd(); V]; 4];
         let mut col = a;
@@ -221,8 +237,7 @@ mod avx2 {
                 let xj = _mm256_set1_pd(xq[l]);
                 let c = col.wrapping_add(l * n);
                 for (v, acc) in acc.iter_mut().enumerate() {
-                    // SAFETY: inside the matrix (the caller's contract).
-                    let av = unsafe { _mm256_loadu_pd(c.add(4 * v)) };
+                    let av = load(c.wrapping_add(4 * v));
                     *acc = _mm256_add_pd(*acc, _mm256_mul_pd(av, xj));
                 }
             }
@@ -232,8 +247,7 @@ mod avx2 {
         for &xj in &x[4 * quads..] {
             let xj = _mm256_set1_pd(xj);
             for (v, tail) in tail.iter_mut().enumerate() {
-                // SAFETY: as above.
-                let av = unsafe { _mm256_loadu_pd(col.add(4 * v)) };
+                let av = load(col.wrapping_add(4 * v));
                 *tail = _mm256_add_pd(*tail, _mm256_mul_pd(av, xj));
             }
             col = col.wrapping_add(n);
@@ -247,16 +261,18 @@ mod avx2 {
         out
     }
 
-    /// `y += A x`.
+    /// `y += A x`: blocks of 8 rows, one of 4, and the last 1 to 3 rows as one masked block.
     #[target_feature(enable = "avx2")]
     pub(super) fn matvec(a: &[Real], x: &[Real], y: &mut [Real]) {
         let n = y.len();
         let (ap, yp) = (a.as_ptr(), y.as_mut_ptr());
         let mut r0 = 0;
-        // SAFETY: rows `r0..r0 + 8` (or 4) exist in every column and in `y`.
+        let all = _mm256_set1_epi64x(-1);
+        // SAFETY: rows `r0..r0 + 8` (or 4, or the lanes of `mask`) exist in every column
+        // and in `y`.
         unsafe {
             while r0 + 8 <= n {
-                let s = rows::<2>(ap.add(r0), n, x);
+                let s = rows::<2, false>(ap.add(r0), n, x, all);
                 for (v, s) in s.into_iter().enumerate() {
                     let yv = yp.add(r0 + 4 * v);
                     _mm256_storeu_pd(yv, _mm256_add_pd(_mm256_loadu_pd(yv), s));
@@ -264,14 +280,21 @@ mod avx2 {
                 r0 += 8;
             }
             if r0 + 4 <= n {
-                let [s] = rows::<1>(ap.add(r0), n, x);
+                let [s] = rows::<1, false>(ap.add(r0), n, x, all);
                 let yv = yp.add(r0);
                 _mm256_storeu_pd(yv, _mm256_add_pd(_mm256_loadu_pd(yv), s));
                 r0 += 4;
             }
-        }
-        for r in r0..n {
-            dot4_block::<1>(a, x, y, r);
+            if r0 < n {
+                // Lanes `0..n - r0` (1 to 3).
+                let rest = (n - r0) as i64;
+                let mask =
+                    _mm256_cmpgt_epi64(_mm256_set1_epi64x(rest), _mm256_set_epi64x(3, 2, 1, 0));
+                let [s] = rows::<1, true>(ap.add(r0), n, x, mask);
+                let yv = yp.add(r0);
+                let sum = _mm256_add_pd(_mm256_maskload_pd(yv, mask), s);
+                _mm256_maskstore_pd(yv, mask, sum);
+            }
         }
     }
 
@@ -317,12 +340,13 @@ mod avx2 {
         let (ap, d0p, dp) = (a.as_ptr(), d0.as_ptr(), d.as_mut_ptr());
         let mut fin = _mm256_setzero_pd();
         let mut least = _mm256_set1_pd(Real::INFINITY);
+        let all = _mm256_set1_epi64x(-1);
         let mut r0 = 0;
         // SAFETY: distinct rows `r0..r0 + 8` (or 4) exist in every column, and `d`, `d0`
         // hold rows `2 r0..2 r0 + 16` (or 8).
         unsafe {
             while r0 + 8 <= r {
-                let [s0, s1] = rows::<2>(ap.add(r0), r, x);
+                let [s0, s1] = rows::<2, false>(ap.add(r0), r, x, all);
                 expand4(s0, d0p.add(2 * r0), dp.add(2 * r0), &mut fin, &mut least);
                 expand4(
                     s1,
@@ -334,7 +358,7 @@ mod avx2 {
                 r0 += 8;
             }
             if r0 + 4 <= r {
-                let [s] = rows::<1>(ap.add(r0), r, x);
+                let [s] = rows::<1, false>(ap.add(r0), r, x, all);
                 expand4(s, d0p.add(2 * r0), dp.add(2 * r0), &mut fin, &mut least);
                 r0 += 4;
             }

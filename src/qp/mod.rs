@@ -466,16 +466,17 @@ impl DualBoxQp {
     /// Solves `L' y = y` in place on `y[..k]`.
     fn back_substitute(&mut self) {
         let (m, k) = (self.m, self.free.len());
+        let (chol, y) = (&self.chol[..], &mut self.y[..k]);
         for a in (0..k).rev() {
-            // Column `a` of `L` below the diagonal, rows `a + 1..k`, against `y[a + 1..k]`.
-            let mut s = self.y[a];
-            // (Past the end of `chol` only when `a + 1 == k == m`: then nothing is below.)
-            let below = self.chol.get((a + 1) * m + a..).unwrap_or(&[]);
-            let column = below.iter().step_by(m);
-            for (l, y) in column.zip(&self.y[a + 1..k]) {
-                s -= l * y;
+            // Column `a` of `L` below the diagonal, rows `a + 1..k`, against `y[a + 1..k]`
+            // (a plain index walk down the column: the same subtractions in the same order).
+            let diag = a * m + a;
+            let (mut s, mut at) = (y[a], diag);
+            for &yb in &y[a + 1..] {
+                at += m;
+                s -= chol[at] * yb;
             }
-            self.y[a] = s / self.chol[a * m + a];
+            y[a] = s / chol[diag];
         }
     }
 

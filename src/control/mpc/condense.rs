@@ -775,7 +775,8 @@ pub(super) struct Condensed {
     /// `E p` and `Eq q` on the distinct rows (workspace).
     t: Vec<Real>,
     tq: Vec<Real>,
-    /// `U_0 = u0c + U0 p + Mu lambda + U0q q`, row-major.
+    /// `U_0 = u0c + U0 p + Mu lambda + U0q q`: `U0`, `Mu` column-major (for the kernel),
+    /// `U0q` row-major.
     u0: Vec<Real>,
     u0c: Vec<Real>,
     u0q: Vec<Real>,
@@ -831,10 +832,10 @@ impl Condensed {
             paired: e_rows.paired(),
             e_rows,
             d0: dual.d0.as_slice().to_vec(),
-            u0: rowmajor(&u0),
+            u0: u0.as_slice().to_vec(),
             u0c: (-dual.hinv_fc.rows(0, nu)).as_slice().to_vec(),
             u0q: columns(&neg(dual.hinv_fq.rows(0, nu).into_owned()), &q_cols),
-            mu: rowmajor(&(-dual.hinv_gt.rows(0, nu))),
+            mu: (-dual.hinv_gt.rows(0, nu)).as_slice().to_vec(),
             vc: (-dual.hinv_fc.rows(0, nv)).as_slice().to_vec(),
             vp: rowmajor(&(-dual.hinv_f.rows(0, nv))),
             vq: columns(&neg(dual.hinv_fq.rows(0, nv).into_owned()), &q_cols),
@@ -928,11 +929,13 @@ impl Condensed {
 
     /// `U_0` from the current multipliers (for the `p` of the last solve).
     pub fn first_input(&self, p: &[Real], u: &mut [Real]) {
+        // (The kernel sums each row as `add_matvec` does, bit for bit.)
+        let kernel = self.solver.kernel();
         u.copy_from_slice(&self.u0c);
-        add_matvec(&self.u0, p, u);
+        kernel.matvec_add(&self.u0, p, u);
         // With every multiplier zero the product adds nothing.
         if !self.solver.is_idle() {
-            add_matvec(&self.mu, self.solver.lambda(), u);
+            kernel.matvec_add(&self.mu, self.solver.lambda(), u);
         }
         if !self.q_zero {
             add_matvec(&self.u0q, &self.q_used, u);

@@ -37,7 +37,7 @@ pub use view::{CondensedQp, Kkt};
 use super::{Controller, InputBounds, LqrError, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
 use crate::model::{Quantity, StateLayout};
-use crate::qp::{QpSettings, QpStatus};
+use crate::qp::{QpSettings, QpStatus, Scan};
 use crate::Real;
 use builder::Design;
 use condense::{Condensed, Prediction};
@@ -638,7 +638,7 @@ impl Mpc {
                 .max(x[b.index] - b.upper)
                 .max(b.lower - x[b.index]);
         }
-        if self.p.iter().chain(&self.q).any(|v| !v.is_finite()) {
+        if !(Scan::of(&self.p).is_finite() && Scan::of(&self.q).is_finite()) {
             u.fill(0.0);
             self.bounds.clip(u);
             info.status = StepStatus::BadInput;
