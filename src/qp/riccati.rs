@@ -33,8 +33,13 @@
 //! dynamics residual of an infeasible start); the dynamics multipliers follow from
 //! `nu_{k-1} = A' nu_k - (Q~_k dx_k + g~_k)`. Per iteration `O(N (nx^3 + nx^2 nu + nu^3))`
 //! flops. Workspace is allocated once ([`RiccatiIpm::new`]); a solve allocates nothing.
-//! Each Newton solve takes one step of iterative refinement on the unreduced system (its
-//! rounding errors grow like `1 / mu` near the end). The cold start puts the multiplier of
+//! Once `mu` is below `1e-6` each Newton solve takes one step of iterative refinement on
+//! the unreduced system (its rounding errors grow like `1 / mu` near the end). The
+//! factorization forms `M = [A B]' P_{k+1} [A B]` from one product `P_{k+1} [A B]` and
+//! keeps `P_k = Q~_k + A'P_{k+1}A - V'V` (`V = L^-1 B'P_{k+1}A`, `Rh_k = L L'`) exactly
+//! symmetric; diagonal `Q`, `Q_N` are multiplied as diagonals; on x86-64 CPUs with AVX2
+//! the factorization, the Newton solve and the residuals run an AVX2 build of the same
+//! code (the same sums in the same order: the same bits as the portable build). The cold start puts the multiplier of
 //! each slack's row `-s <= 0` at the bound's weight, so that the slack's stationarity holds
 //! at the start (a start at 1 with a hard bound's weight `1e6` made Mehrotra's corrector
 //! drive `mu` up); a corrector that shortens the step below a tenth of the predictor's, or
@@ -48,9 +53,9 @@
 //! and `z_i` near zero at the optimum) leaves the plan `O(sqrt(mu))` away, about `1e-7`
 //! at `mu = 1e-12`, where an active-set method (the dense MPC) is exact. And with a hard
 //! bound's weight `1e6` beside `O(1)` multipliers, Mehrotra's common `sigma mu` can cycle
-//! (mu 0.1 to 0.3 for ever, residuals at round-off). So once the residuals and `mu` are
-//! below `1e-8` (or after 15 iterations with the residuals there), the iterate is
-//! polished on its active set `z_i > t_i`: those rows as equalities, the others dropped,
+//! (mu 0.1 to 0.3 for ever, residuals at round-off). So once the residuals are below
+//! `1e-8` and `mu` below `1e-6` (or after 15 iterations with the residuals there), the
+//! iterate is polished on its active set `z_i > t_i`: those rows as equalities, the others dropped,
 //! solved by proximal iterations `[K, C_A'; C_A, -eps I] d = -r` on the exact system's
 //! residual with one Riccati factorization (weights `1/eps` on the active rows, 0 on the
 //! others; `eps = 1e-9 / max|H|`). The polished point is kept only if its relative KKT
@@ -67,9 +72,17 @@ use serde::{Deserialize, Serialize};
 
 /// The polish is tried once the relative residual and `mu` are below this.
 const POLISH_FROM: Real = 1e-8;
+/// ... and `mu` below this (the active set `z > t` is usually settled well before `mu`
+/// reaches the tolerance; a refused polish costs about one iteration and is not retried
+/// on the same active set).
+const POLISH_MU: Real = 1e-6;
 /// ... or after this many iterations with the residual below [`POLISH_FROM`] (a stalled
 /// centring: the exact penalty's multipliers `1e6` beside `O(1)` ones).
 const POLISH_STALL: u32 = 15;
+/// Iterative refinement of a Newton direction only once `mu` is below this: the reduced
+/// system's rounding errors grow like `1 / mu`, and above it they are far below the
+/// step's own accuracy (the next iteration corrects them).
+const REFINE_BELOW: Real = 1e-6;
 /// Proximal iterations of one polish.
 const POLISH_ITERATIONS: usize = 8;
 /// A polished point is kept if its relative KKT residual, the violation of its dropped
@@ -228,6 +241,11 @@ pub struct RiccatiIpm {
     // Iterative refinement: the first direction and the right-hand side, saved.
     d_save: Vec<Real>,
     r_save: Vec<Real>,
+    /// `[A B]` column-major (`nx x (nx + nu)`).
+    ab: Vec<Real>,
+    /// Whether `Q` and `Q_N` are diagonal (their products are then `nx` multiplications).
+    q_diag: bool,
+    qn_diag: bool,
     /// `P_{k+1}` per stage (column-major, `nx x nx` each).
     pk: Vec<Real>,
     // Factorization per stage.
@@ -244,11 +262,8 @@ pub struct RiccatiIpm {
     gx: Vec<Real>,
     gu: Vec<Real>,
     gs: Vec<Real>,
-    // Scratch.
-    p: Vec<Real>,
-    p_next: Vec<Real>,
-    pa: Vec<Real>,
-    pb: Vec<Real>,
+    // Scratch: `P_{k+1} [A B]` and `V = L^-1 B' P_{k+1} A` of the factorization.
+    pab: Vec<Real>,
     sm: Vec<Real>,
     vx: Vec<Real>,
     vx2: Vec<Real>,
@@ -261,10 +276,14 @@ pub struct RiccatiIpm {
     tried: Vec<bool>,
     has_tried: bool,
     has_solution: bool,
+    /// Whether [`RiccatiIpm::direction`] refines (`mu` below [`REFINE_BELOW`]).
+    refine: bool,
+    /// Whether the AVX2 builds of the kernels run (see [`has_avx2`]).
+    avx2: bool,
 }
 
 /// `sum a_i b_i`.
-#[inline]
+#[inline(always)]
 fn dot(a: &[Real], b: &[Real]) -> Real {
     let mut acc = [0.0; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
@@ -282,7 +301,7 @@ fn dot(a: &[Real], b: &[Real]) -> Real {
 }
 
 /// `y += alpha x`.
-#[inline]
+#[inline(always)]
 fn axpy(alpha: Real, x: &[Real], y: &mut [Real]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
@@ -290,6 +309,7 @@ fn axpy(alpha: Real, x: &[Real], y: &mut [Real]) {
 }
 
 /// `y (+)= M v` for column-major `M` (`rows x v.len()`).
+#[inline(always)]
 fn matvec(m: &[Real], rows: usize, v: &[Real], y: &mut [Real], add: bool) {
     if !add {
         y.fill(0.0);
@@ -302,38 +322,11 @@ fn matvec(m: &[Real], rows: usize, v: &[Real], y: &mut [Real], add: bool) {
 }
 
 /// `y (+)= M' v` for column-major `M` (`v.len() x cols`).
+#[inline(always)]
 fn matvec_t(m: &[Real], rows: usize, v: &[Real], y: &mut [Real], add: bool) {
     for (j, yj) in y.iter_mut().enumerate() {
         let d = dot(&m[j * rows..(j + 1) * rows], v);
         *yj = if add { *yj + d } else { d };
-    }
-}
-
-/// `C = M N` (column-major; `M`: `r x k`, `N`: `k x c`).
-fn matmul(m: &[Real], r: usize, nm: &[Real], k: usize, c: &mut [Real]) {
-    let cols = nm.len() / k;
-    for j in 0..cols {
-        matvec(
-            m,
-            r,
-            &nm[j * k..(j + 1) * k],
-            &mut c[j * r..(j + 1) * r],
-            false,
-        );
-    }
-}
-
-/// `C (+)= M' N` (column-major; `M`: `k x r`, `N`: `k x c`).
-fn matmul_tn(m: &[Real], k: usize, nm: &[Real], c: &mut [Real], add: bool) {
-    let r = m.len() / k;
-    let cols = nm.len() / k;
-    for j in 0..cols {
-        let nj = &nm[j * k..(j + 1) * k];
-        for i in 0..r {
-            let d = dot(&m[i * k..(i + 1) * k], nj);
-            let e = &mut c[j * r + i];
-            *e = if add { *e + d } else { d };
-        }
     }
 }
 
@@ -376,6 +369,76 @@ fn chol_solve(l: &[Real], n: usize, v: &mut [Real]) {
             s -= l[i * n + k] * v[k];
         }
         v[i] = s / l[i * n + i];
+    }
+}
+
+/// Whether this CPU runs the AVX2 builds of the factorization and the Newton solve (the
+/// same code compiled for wider vectors: every sum has the same operations in the same
+/// order, so both give the same bits).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether a square matrix has only zeros off its diagonal.
+fn is_diagonal(m: &DMatrix<Real>) -> bool {
+    let n = m.nrows();
+    (0..n).all(|j| (0..n).all(|i| i == j || m[(i, j)] == 0.0))
+}
+
+/// `C = M N` (column-major; `M`: `r x k`, `N`: `k x c`), by columns of `M` (axpy form, so
+/// the inner loop runs over contiguous memory).
+#[inline(always)]
+fn gemm(m: &[Real], r: usize, nm: &[Real], k: usize, c: &mut [Real]) {
+    for (cc, nc) in c.chunks_exact_mut(r).zip(nm.chunks_exact(k)) {
+        cc.fill(0.0);
+        for (mc, &v) in m.chunks_exact(r).zip(nc) {
+            if v != 0.0 {
+                for (o, a) in cc.iter_mut().zip(mc) {
+                    *o += a * v;
+                }
+            }
+        }
+    }
+}
+
+/// Solves `L y = v` in place (lower factor of [`cholesky`]).
+fn forward_sub(l: &[Real], n: usize, v: &mut [Real]) {
+    for i in 0..n {
+        let mut s = v[i];
+        for k in 0..i {
+            s -= l[k * n + i] * v[k];
+        }
+        v[i] = s / l[i * n + i];
+    }
+}
+
+/// Solves `L' y = v` in place (lower factor of [`cholesky`]).
+fn back_sub(l: &[Real], n: usize, v: &mut [Real]) {
+    for i in (0..n).rev() {
+        let mut s = v[i];
+        for k in i + 1..n {
+            s -= l[i * n + k] * v[k];
+        }
+        v[i] = s / l[i * n + i];
+    }
+}
+
+/// `y = W v` for a weight `W` (column-major `n x n`), diagonal when `diag`.
+fn weight_mul(w: &[Real], diag: bool, v: &[Real], y: &mut [Real]) {
+    let n = v.len();
+    if diag {
+        for (i, (yi, vi)) in y.iter_mut().zip(v).enumerate() {
+            *yi = w[i * n + i] * vi;
+        }
+    } else {
+        matvec(w, n, v, y, false);
     }
 }
 
@@ -565,6 +628,15 @@ impl RiccatiIpm {
             rc: z(m),
             d_save: z(2 * n * (nu + nx) + n * nb + 2 * m),
             r_save: z(2 * n * (nu + nx) + n * nb + 2 * m),
+            ab: problem
+                .a
+                .as_slice()
+                .iter()
+                .chain(problem.b.as_slice())
+                .copied()
+                .collect(),
+            q_diag: is_diagonal(&problem.q),
+            qn_diag: is_diagonal(&problem.qn),
             pk: z(n * nx * nx),
             d_x: z(n * nx),
             e_u: z(n * nu),
@@ -578,10 +650,7 @@ impl RiccatiIpm {
             gx: z(n * nx),
             gu: z(n * nu),
             gs: z(n * nb),
-            p: z(nx * nx),
-            p_next: z(nx * nx),
-            pa: z(nx * nx),
-            pb: z(nx * nu),
+            pab: z(nx * (nx + nu)),
             sm: z(nu * nx),
             vx: z(nx),
             vx2: z(nx),
@@ -592,6 +661,8 @@ impl RiccatiIpm {
             tried: vec![false; m],
             has_tried: false,
             has_solution: false,
+            refine: true,
+            avx2: has_avx2(),
         })
     }
 
@@ -618,6 +689,14 @@ impl RiccatiIpm {
     /// The settings.
     pub fn settings(&self) -> RiccatiSettings {
         self.settings
+    }
+
+    /// Whether the AVX2 builds of the factorization, the Newton solve and the residuals
+    /// run (default: where the CPU has AVX2). They compute the same sums in the same order
+    /// as the portable build, so the result is the same to the bit; `false` forces the
+    /// portable build (for that comparison).
+    pub fn set_avx2(&mut self, on: bool) {
+        self.avx2 = on && has_avx2();
     }
 
     /// The inputs `u_0..u_{N-1}` of the last solve (`nu` each).
@@ -727,7 +806,7 @@ impl RiccatiIpm {
                 break;
             }
             let done = res <= tol && mu <= tol;
-            if done || (res <= POLISH_FROM && (mu <= POLISH_FROM || it >= POLISH_STALL)) {
+            if done || (res <= POLISH_FROM && (mu <= POLISH_MU || it >= POLISH_STALL)) {
                 if let Some(r) = self.polish() {
                     info.status = QpStatus::Solved;
                     info.mu = 0.0;
@@ -746,6 +825,7 @@ impl RiccatiIpm {
                 info.status = QpStatus::NumericalError;
                 break;
             }
+            self.refine = mu <= REFINE_BELOW;
             // Predictor: r_c = t z.
             for i in 0..m {
                 self.rc[i] = self.t[i] * self.z[i];
@@ -1108,6 +1188,22 @@ impl RiccatiIpm {
 
     /// The residuals of the current iterate; returns the largest relative one.
     fn residuals(&mut self) -> Real {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: as in `factor`.
+            return unsafe { self.residuals_avx2() };
+        }
+        self.residuals_body()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn residuals_avx2(&mut self) -> Real {
+        self.residuals_body()
+    }
+
+    #[inline(always)]
+    fn residuals_body(&mut self) -> Real {
         let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
         let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
         let um = n * mu_rows;
@@ -1164,9 +1260,13 @@ impl RiccatiIpm {
             for i in 0..nx {
                 self.vx[i] = self.x[(k - 1) * nx + i] - self.xr[i];
             }
-            let w = if k == n { &self.qn2 } else { &self.q2 };
+            let (w, diag) = if k == n {
+                (&self.qn2, self.qn_diag)
+            } else {
+                (&self.q2, self.q_diag)
+            };
             let rd = &mut self.rd_x[(k - 1) * nx..k * nx];
-            matvec(w, nx, &self.vx, rd, false);
+            weight_mul(w, diag, &self.vx, rd);
             scale_d = scale_d.max(rd.iter().fold(0.0, |m: Real, v| m.max(v.abs())));
             axpy(1.0, &self.nu_d[(k - 1) * nx..k * nx], rd);
             for v in &self.nu_d[(k - 1) * nx..k * nx] {
@@ -1230,6 +1330,22 @@ impl RiccatiIpm {
     /// The barrier weights, the slack elimination and the Riccati factorization of this
     /// iteration; `false` on a pivot that is not positive.
     fn factor(&mut self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU has AVX2 (`has_avx2`).
+            return unsafe { self.factor_avx2() };
+        }
+        self.factor_body()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn factor_avx2(&mut self) -> bool {
+        self.factor_body()
+    }
+
+    #[inline(always)]
+    fn factor_body(&mut self) -> bool {
         let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
         let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
         let um = n * mu_rows;
@@ -1275,58 +1391,70 @@ impl RiccatiIpm {
                 self.hsx[idx] = w_lo - w_hi;
             }
         }
-        // c_k = -re_k: pc_k = P_{k+1} c_k.
-        self.p.copy_from_slice(&self.qn2);
-        for i in 0..nx {
-            self.p[i * nx + i] += self.d_x[(n - 1) * nx + i];
-        }
-        for k in (0..n).rev() {
-            // P = P_{k+1}.
-            matmul(&self.p, nx, &self.a, nx, &mut self.pa);
-            matmul(&self.p, nx, &self.b, nx, &mut self.pb);
-            let l = &mut self.chol[k * nu * nu..(k + 1) * nu * nu];
-            matmul_tn(&self.b, nx, &self.pb, l, false);
-            for (li, ri) in l.iter_mut().zip(&self.r2) {
-                *li += ri;
+        // Backward, P_{k+1} in pk[k]: M = [A B]' P [A B] from PAB = P [A B] (one product),
+        // Rh = R~ + B'PB = L L', V = L^-1 B'PA, K = -L'^-1 V and
+        // P_k = Q~_k + A'PA - V'V (its lower triangle, mirrored: exactly symmetric).
+        {
+            let pn = &mut self.pk[(n - 1) * nx * nx..n * nx * nx];
+            pn.copy_from_slice(&self.qn2);
+            for i in 0..nx {
+                pn[i * nx + i] += self.d_x[(n - 1) * nx + i];
             }
+        }
+        let (a_cols, b_cols) = self.ab.split_at(nx * nx);
+        for k in (0..n).rev() {
+            let (head, tail) = self.pk.split_at_mut(k * nx * nx);
+            gemm(&tail[..nx * nx], nx, &self.ab, nx, &mut self.pab);
+            let (pa, pb) = self.pab.split_at(nx * nx);
+            let l = &mut self.chol[k * nu * nu..(k + 1) * nu * nu];
             for j in 0..nu {
+                let pbj = &pb[j * nx..(j + 1) * nx];
+                for i in j..nu {
+                    l[j * nu + i] = self.r2[j * nu + i] + dot(&b_cols[i * nx..(i + 1) * nx], pbj);
+                }
                 l[j * nu + j] += self.e_u[k * nu + j];
             }
             if !cholesky(l, nu) {
                 return false;
             }
-            // S = (PB)' A, K = -Rh^-1 S.
-            matmul_tn(&self.pb, nx, &self.a, &mut self.sm, false);
             let g = &mut self.gain[k * nu * nx..(k + 1) * nu * nx];
-            for j in 0..nx {
-                let col = &mut g[j * nu..(j + 1) * nu];
-                for (c, s) in col.iter_mut().zip(&self.sm[j * nu..(j + 1) * nu]) {
-                    *c = -s;
+            for (j, (v, gc)) in self
+                .sm
+                .chunks_exact_mut(nu)
+                .zip(g.chunks_exact_mut(nu))
+                .enumerate()
+            {
+                let paj = &pa[j * nx..(j + 1) * nx];
+                for (i, vi) in v.iter_mut().enumerate() {
+                    *vi = dot(&b_cols[i * nx..(i + 1) * nx], paj);
                 }
-                chol_solve(l, nu, col);
+                forward_sub(l, nu, v);
+                for (c, vi) in gc.iter_mut().zip(v.iter()) {
+                    *c = -vi;
+                }
+                back_sub(l, nu, gc);
             }
-            self.pk[k * nx * nx..(k + 1) * nx * nx].copy_from_slice(&self.p);
             if k >= 1 {
-                // P_k = Q~_k + A' P A + S' K.
-                matmul_tn(&self.a, nx, &self.pa, &mut self.p_next, false);
-                matmul_tn(&self.sm, nu, g, &mut self.p_next, true);
-                for (pn, q) in self.p_next.iter_mut().zip(&self.q2) {
-                    *pn += q;
-                }
-                for i in 0..nx {
-                    self.p_next[i * nx + i] += self.d_x[(k - 1) * nx + i];
-                }
-                for i in 0..nx {
-                    for j in i + 1..nx {
-                        let v = 0.5 * (self.p_next[j * nx + i] + self.p_next[i * nx + j]);
-                        self.p_next[j * nx + i] = v;
-                        self.p_next[i * nx + j] = v;
+                let pnew = &mut head[(k - 1) * nx * nx..];
+                let dk = &self.d_x[(k - 1) * nx..k * nx];
+                for j in 0..nx {
+                    let paj = &pa[j * nx..(j + 1) * nx];
+                    let vj = &self.sm[j * nu..(j + 1) * nu];
+                    for i in j..nx {
+                        let vi = &self.sm[i * nu..(i + 1) * nu];
+                        let mut vv = 0.0;
+                        for (x, y) in vi.iter().zip(vj) {
+                            vv += x * y;
+                        }
+                        let e = self.q2[j * nx + i] + dot(&a_cols[i * nx..(i + 1) * nx], paj) - vv;
+                        pnew[j * nx + i] = e;
+                        pnew[i * nx + j] = e;
                     }
+                    pnew[j * nx + j] += dk[j];
                 }
-                std::mem::swap(&mut self.p, &mut self.p_next);
             }
         }
-        self.p.iter().all(|v| v.is_finite())
+        self.pk[..nx * nx].iter().all(|v| v.is_finite())
     }
 
     /// The Newton direction for the complementarity right-hand side in `rc`, with one step
@@ -1335,6 +1463,9 @@ impl RiccatiIpm {
     /// factorization (the reduced system's rounding errors grow like `1 / mu`).
     fn direction(&mut self) {
         self.direction_once();
+        if !self.refine {
+            return;
+        }
         let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
         let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
         let um = n * mu_rows;
@@ -1376,8 +1507,12 @@ impl RiccatiIpm {
                 e[row.j] += row.sign * self.dz[k * mu_rows + r];
             }
             // x_{k+1}: 2Q dx + dnu_k - A' dnu_{k+1} + C_x' dz.
-            let w = if k + 1 == n { &self.qn2 } else { &self.q2 };
-            matvec(w, nx, &self.dx[k * nx..(k + 1) * nx], &mut self.vx, false);
+            let (w, diag) = if k + 1 == n {
+                (&self.qn2, self.qn_diag)
+            } else {
+                (&self.q2, self.q_diag)
+            };
+            weight_mul(w, diag, &self.dx[k * nx..(k + 1) * nx], &mut self.vx);
             let e = &mut self.rd_x[k * nx..(k + 1) * nx];
             for i in 0..nx {
                 let mut v = self.vx[i] + self.dnu[k * nx + i];
@@ -1465,6 +1600,22 @@ impl RiccatiIpm {
 
     /// One solve of the Newton system for the right-hand side in the residual fields.
     fn direction_once(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: as in `factor`.
+            return unsafe { self.direction_once_avx2() };
+        }
+        self.direction_once_body()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn direction_once_avx2(&mut self) {
+        self.direction_once_body()
+    }
+
+    #[inline(always)]
+    fn direction_once_body(&mut self) {
         let (nx, nu, nb, n) = (self.nx, self.nu, self.nb, self.n);
         let (mu_rows, mx_rows) = (self.urows.len(), self.xrows.len());
         let um = n * mu_rows;
@@ -1563,9 +1714,13 @@ impl RiccatiIpm {
         }
         // Dynamics multipliers: dnu_{k-1} = A' dnu_k - (Q~_k dx_k + g~_k), dnu_N = 0.
         for k in (1..=n).rev() {
-            let w = if k == n { &self.qn2 } else { &self.q2 };
+            let (w, diag) = if k == n {
+                (&self.qn2, self.qn_diag)
+            } else {
+                (&self.q2, self.q_diag)
+            };
             let xk = &self.dx[(k - 1) * nx..k * nx];
-            matvec(w, nx, xk, &mut self.vx, false);
+            weight_mul(w, diag, xk, &mut self.vx);
             for i in 0..nx {
                 self.vx[i] += self.d_x[(k - 1) * nx + i] * xk[i] + self.gx[(k - 1) * nx + i];
             }

@@ -413,6 +413,68 @@ fn a_sparse_step_allocates_nothing() {
     assert_eq!(peak, 0);
 }
 
+/// The shifted warm start (`RiccatiSettings::warm_start`) on fig5's 250 states in run
+/// order at N = 12 and 50: the first inputs equal the dense MPC's to 1e-8 as the cold
+/// start's do, every step solved, in fewer interior-point iterations in total.
+#[test]
+fn warm_start_agrees_with_dense_in_fewer_iterations() {
+    let sys = study();
+    let bounds = InputBounds::study(2);
+    let states = fig5_states();
+    for horizon in [12, 50] {
+        let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
+        s.horizon = horizon;
+        let mut dense = Mpc::new("dense", &sys, &bounds, s.clone()).unwrap();
+        let warm = RiccatiSettings {
+            warm_start: true,
+            ..Default::default()
+        };
+        let mut hot = SparseMpc::new("w", &sys, &bounds, &s, warm).unwrap();
+        let mut cold = SparseMpc::new("c", &sys, &bounds, &s, RiccatiSettings::default()).unwrap();
+        let (mut ud, mut uw, mut uc) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let (mut iw, mut ic, mut worst) = (0u32, 0u32, 0.0f64);
+        for (i, (x, r)) in states.iter().enumerate() {
+            dense.step(x, r, &mut ud);
+            let wi = hot.step(x, r, &mut uw);
+            let ci = cold.step(x, r, &mut uc);
+            assert_eq!(wi.status, StepStatus::Solved, "N = {horizon}, state {i}");
+            let d = maxdiff(&ud, &uw);
+            worst = worst.max(d);
+            assert!(
+                d <= 1e-8,
+                "N = {horizon}, state {i}: dense {ud:?} warm {uw:?}"
+            );
+            iw += wi.iterations;
+            ic += ci.iterations;
+        }
+        eprintln!(
+            "fig5 N = {horizon}: warm start {iw} iterations, cold {ic}; |U0 warm - dense| <= {worst:e}"
+        );
+        assert!(iw < ic, "warm {iw} vs cold {ic}");
+    }
+}
+
+/// The AVX2 build of the kernels gives the same bits as the portable one (every sum the
+/// same operations in the same order), on every tenth fig5 state at N = 50.
+#[test]
+fn avx2_and_portable_kernels_agree_to_the_bit() {
+    let sys = study();
+    let bounds = InputBounds::study(2);
+    let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
+    s.horizon = 50;
+    let mut fast = SparseMpc::new("f", &sys, &bounds, &s, RiccatiSettings::default()).unwrap();
+    let mut plain = fast.clone();
+    plain.solver_mut().set_avx2(false);
+    let (mut uf, mut up) = ([0.0; 2], [0.0; 2]);
+    for (x, r) in fig5_states().iter().step_by(10) {
+        let (a, b) = (fast.step(x, r, &mut uf), plain.step(x, r, &mut up));
+        assert_eq!(a.iterations, b.iterations);
+        assert_eq!(uf.map(f64::to_bits), up.map(f64::to_bits));
+        let (pf, pp) = (fast.solver().inputs(), plain.solver().inputs());
+        assert!(pf.iter().zip(pp).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+}
+
 /// Bad data is a typed error naming the key.
 #[test]
 fn bad_settings_are_errors() {

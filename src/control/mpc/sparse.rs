@@ -151,6 +151,11 @@ impl SparseMpc {
         &self.ipm
     }
 
+    /// The solver, mutable (for its settings such as [`RiccatiIpm::set_avx2`]).
+    pub fn solver_mut(&mut self) -> &mut RiccatiIpm {
+        &mut self.ipm
+    }
+
     /// What the solver reported at the last step.
     pub fn last_info(&self) -> Option<RiccatiInfo> {
         self.last
