@@ -3,7 +3,7 @@
 # `cargo bench --bench sparse -- table` (the same closed-loop states, in run order): the
 # median and p99 over each run's steps, the cold first step, and the median of a sample
 # whose model changed (the controller built for it, then its step). Counts do not depend
-# on the machine's load. One valgrind run, one dump per return of each measured function.
+# on the machine's load.
 #   bash benches/sparse_callgrind.sh [CARGO PROFILE ARGS, e.g. --profile test]
 #   SPARSE_BIN=path/to/sparse-bench   a given build (e.g. a copy of the one before a change)
 #   SPARSE_CONFIGS=2x12,16x50         other configurations (drones x horizon)
@@ -20,18 +20,19 @@ for l in sys.stdin:
         print(m["executable"])')
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-args=()
+# One valgrind run per measured function (several --toggle-collect in one run left the
+# sparse dumps empty), one dump per return.
 for f in dense_step sparse_step dense_varying sparse_varying; do
-  args+=(--toggle-collect="sparse::callgrind_$f" --dump-after="sparse::callgrind_$f")
+  valgrind --tool=callgrind --collect-atstart=no --toggle-collect="sparse::callgrind_$f" \
+    --dump-after="sparse::callgrind_$f" --callgrind-out-file="$out/cg-$f.%p" "$bin" callgrind \
+    2>/dev/null >"$out/configs"
 done
-valgrind --tool=callgrind --collect-atstart=no "${args[@]}" \
-  --callgrind-out-file="$out/cg.%p" "$bin" callgrind 2>/dev/null >"$out/configs"
 python3 - "$out" <<'PY'
 import glob, os, re, sys
 out = sys.argv[1]
 configs = [tuple(map(int, l.split())) for l in open(os.path.join(out, "configs")) if l.strip()]
 counts = {k: [] for k in ["dense_step", "sparse_step", "dense_varying", "sparse_varying"]}
-for path in glob.glob(os.path.join(out, "cg.*")):
+for path in glob.glob(os.path.join(out, "cg-*")):
     text = open(path, errors="replace").read(4000)
     t = re.search(r"Trigger: --dump-after=sparse::callgrind_(\w+)", text)
     m = re.search(r"^(?:summary|totals): (\d+)", text, re.M)
