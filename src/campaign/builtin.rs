@@ -30,7 +30,10 @@
 //!   reference (altitudes 2 m, ball at the centre), from which the full-state controllers
 //!   keep the ball until fig5's events (fig5's start is infeasible under the uncertainty:
 //!   every sample loses it at once), so the cost shows in the time of the first fall and the
-//!   time off the beam. Sensor streams `sensor-noise-<name>`,
+//!   time off the beam. `hover-uncertain-sensors` ([`hover_uncertain_sensors`]): a start
+//!   the full-state controllers survive (the ball 0.25 m off, a hover, a knock and a
+//!   reference step, no fig5 events), each controller also reading the consensus filter,
+//!   so P(fall) separates them. Sensor streams `sensor-noise-<name>`,
 //!   `sensor-dropout-<name>` at `(seed, sample)`.
 
 use super::Campaign;
@@ -71,6 +74,7 @@ pub fn names() -> Vec<String> {
                 .map(|(n, _)| format!("fig5-turbulence-{n}")),
         )
         .chain(PARTIAL_MEASUREMENT.iter().map(|n| n.to_string()))
+        .chain(std::iter::once(HOVER_SENSORS.to_string()))
         .collect()
 }
 
@@ -85,6 +89,68 @@ pub const PARTIAL_ESTIMATORS: [(&str, &str); 3] = [
     ("ekf", "ekf"),
 ];
 
+/// Name of the campaign of the cost of partial measurement that starts feasible.
+pub const HOVER_SENSORS: &str = "hover-uncertain-sensors";
+
+/// The estimators of [`HOVER_SENSORS`]: those of [`PARTIAL_ESTIMATORS`] and the consensus
+/// filter (one node per drone, [`HOVER_ROUNDS`] rounds).
+pub const HOVER_ESTIMATORS: [(&str, &str); 4] = [
+    ("true-state", "none"),
+    ("kalman-tv", "kalman-tv"),
+    ("ekf", "ekf"),
+    ("consensus", "consensus"),
+];
+
+/// Consensus rounds per sample of [`HOVER_SENSORS`]: none, each drone its own filter (with
+/// two drones one round already averages exactly, Metropolis weights 1/2, so any
+/// `rounds >= 1` is the centralized `kalman-tv` to round-off: README).
+pub const HOVER_ROUNDS: u64 = 0;
+
+/// Start of [`HOVER_SENSORS`]: the ball this far off the centre, m.
+pub const HOVER_BALL: Real = 0.25;
+
+/// `hover-uncertain-sensors`: the uncertain plant, crosswind, turbulence, lag and sensors
+/// of [`partial_measurement`], 30 s from a hover at the reference (altitudes 2 m) with the
+/// ball at [`HOVER_BALL`], drone 1 knocked 0.2 m down at 10 s (`z1` set to 1.8 m) and both
+/// references stepped to 2.5 m at 20 s, without fig5's events (which knock the ball off
+/// even with the true state); the MPC and the saturated LQR each reading the true state,
+/// the time-varying Kalman filter, the EKF and the consensus filter ([`HOVER_ESTIMATORS`]).
+pub fn hover_uncertain_sensors(seed: u64) -> Result<Campaign, ScenarioError> {
+    use crate::sim::{Event, EventAction};
+    let mut c = with_sensors(true, seed, &HOVER_ESTIMATORS)?;
+    let sc = &mut c.scenario;
+    let layout = sc.layout();
+    let (x, z1, z2) = (
+        layout.position(crate::model::Quantity::BallPosition),
+        layout.position(crate::model::Quantity::Altitude(0)),
+        layout.position(crate::model::Quantity::Altitude(1)),
+    );
+    sc.x0[x] = HOVER_BALL;
+    sc.duration = 30.0;
+    let set = |t, index, value| Event {
+        t,
+        action: EventAction::SetState { index, value },
+    };
+    let reference = |t, index, value| Event {
+        t,
+        action: EventAction::SetReference { index, value },
+    };
+    sc.events = vec![
+        set(10.0, z1, 1.8),
+        reference(20.0, z1, 2.5),
+        reference(20.0, z2, 2.5),
+    ];
+    if let Some(e) = &mut sc.estimator {
+        e.rounds = Some(HOVER_ROUNDS);
+    }
+    sc.name = HOVER_SENSORS.into();
+    sc.description = format!(
+        "The cost of partial measurement from a feasible start: the exact plant, masses and cable length uniform within +-10 %, a {CROSSWIND} m/s crosswind with moderate Dryden turbulence, lifts lagging by {} ms; 30 s from a hover at 2 m with the ball at {HOVER_BALL} m, z1 knocked to 1.8 m at 10 s, both references to 2.5 m at 20 s. MPC and saturated LQR each read the true state, a time-varying Kalman filter, an EKF and a consensus filter with no messages (each drone its own filter), fed by each drone's altitude, climb rate and cable angle, a load cell on drone 1 and a ball camera on drone 2 (1 sample late, 5 % lost).",
+        LAG * 1000.0
+    );
+    Ok(c)
+}
+
 /// `fig5-uncertain` (`hover`: from a hover at the reference) with partial measurement: at
 /// the control rate (5 Hz) each drone's altitude (0.02 m), climb rate (0.05 m/s) and cable
 /// angle (0.005 rad), drone 1 a load cell (0.5 N), drone 2 a ball camera (0.01 m, one
@@ -92,6 +158,15 @@ pub const PARTIAL_ESTIMATORS: [(&str, &str); 3] = [
 /// 1e-4 and initial sd 0.1; every run of fig5 once per [`PARTIAL_ESTIMATORS`] entry
 /// (`mpc-true-state`, `mpc-kalman-tv`, `mpc-ekf`, `lqr-sat-..`).
 pub fn partial_measurement(hover: bool, seed: u64) -> Result<Campaign, ScenarioError> {
+    with_sensors(hover, seed, &PARTIAL_ESTIMATORS)
+}
+
+/// [`partial_measurement`] with the runs of `estimators` (`(label suffix, kind)`).
+fn with_sensors(
+    hover: bool,
+    seed: u64,
+    estimators: &[(&str, &str)],
+) -> Result<Campaign, ScenarioError> {
     use crate::scenario::{EstimatorFile, SensorFile};
     let mut c = fig5_with_spread(0.1, seed)?;
     let sc = &mut c.scenario;
@@ -117,7 +192,7 @@ pub fn partial_measurement(hover: bool, seed: u64) -> Result<Campaign, ScenarioE
     let mut runs = vec![];
     let mut per_run = vec![];
     for run in &sc.runs {
-        for (suffix, kind) in PARTIAL_ESTIMATORS {
+        for &(suffix, kind) in estimators {
             let mut r = run.clone();
             r.label = format!("{}-{suffix}", run.label);
             per_run.push((r.label.clone(), kind.to_string()));
@@ -131,6 +206,9 @@ pub fn partial_measurement(hover: bool, seed: u64) -> Result<Campaign, ScenarioE
         state_sd: Some(1e-4),
         initial_sd: Some(0.1),
         disturbance_sd: None,
+        rounds: None,
+        edges: None,
+        camera_drone: None,
         per_run,
         // The filters are built on the nominal parameters (the draws change the plant's).
         model: Some(sc.params.clone()),
@@ -256,6 +334,9 @@ pub fn fig5_campaign(
 pub fn builtin(name: &str, seed: u64) -> Result<Campaign, ScenarioError> {
     if name == "fig5-uncertain" {
         return fig5_with_spread(0.1, seed);
+    }
+    if name == HOVER_SENSORS {
+        return hover_uncertain_sensors(seed);
     }
     if let Some(i) = PARTIAL_MEASUREMENT.iter().position(|n| *n == name) {
         return partial_measurement(i == 1, seed);

@@ -6,7 +6,8 @@
 //! and then runs as [`Scenario::run_sample`]`(.., i)` with the scenario's `seed` and
 //! `[air].seed` both set to `s` and `[air]`'s sample set to `i`
 //! ([`crate::scenario::AirSpec::sample`]): the turbulence (`"air.turbulence"`), the lift noise
-//! (`"actuator-noise-<j>"`) and the measurement noise (`"measurement-noise-<state>"`) are
+//! (`"actuator-noise-<j>"`), the measurement noise (`"measurement-noise-<state>"`) and the
+//! sensors' readings (`"sensor-noise-<name>"`, `"sensor-dropout-<name>"`) are
 //! the streams `(s, i, name)` ([`Campaign::streams`] lists the ones a campaign uses). The
 //! seeds a scenario file gives (`seed`, `[air].seed`) pick the realization of a plain
 //! `colift simulate`; a campaign replaces them by its own, so sample `i` of a campaign
@@ -222,6 +223,11 @@ impl Campaign {
         let draws = self.uncertainty.draw(self.seed, i);
         let mut plant = self.scenario.clone();
         plant.seed = self.seed;
+        // The filters know the plant no better than the controllers' design: their model is
+        // the nominal scenario's parameters, not the drawn ones (a built-in sets it already).
+        if let Some(e) = &mut plant.estimator {
+            e.model.get_or_insert_with(|| self.scenario.params.clone());
+        }
         if let Some(air) = &mut plant.air {
             air.seed = self.seed;
             air.sample = i;
@@ -234,8 +240,9 @@ impl Campaign {
     }
 
     /// The random streams a sample uses, by name: `params` always, then the turbulence,
-    /// the lift noise of each drone and the measurement noise of each state, when the
-    /// scenario has them (every one opened at `(seed, sample)`).
+    /// the lift noise of each drone, the measurement noise of each state and each sensor's
+    /// noise and (with a dropout probability) dropouts, when the scenario has them (every
+    /// one opened at `(seed, sample)`).
     pub fn streams(&self) -> Vec<String> {
         let sc = &self.scenario;
         let mut out = vec![crate::scenario::distribution::PARAMS_STREAM.to_string()];
@@ -251,6 +258,13 @@ impl Campaign {
         for (i, &s) in sc.measurement.iter().enumerate() {
             if s > 0.0 {
                 out.push(format!("measurement-noise-{}", names[i]));
+            }
+        }
+        for c in sc.sensor_channels().unwrap_or_default() {
+            let name = c.sensor.to_string();
+            out.push(format!("sensor-noise-{name}"));
+            if c.dropout > 0.0 {
+                out.push(format!("sensor-dropout-{name}"));
             }
         }
         out

@@ -793,7 +793,9 @@ fn simulate(
         let mut tension = scenario.tension_watch()?;
         let mut readings = observability::measurement_log(scenario, &dir, label)?;
         let mut recorder = recorded.recorder();
+        let mut traffic = colift::sim::TrafficWatch::default();
         let mut observers: Vec<&mut dyn colift::sim::Observer> = vec![
+            &mut traffic,
             &mut csv,
             &mut metrics,
             &mut timing,
@@ -820,6 +822,9 @@ fn simulate(
         }
         let tension = tension.map(|t| t.into_summary());
         messages.extend(colift_tension_lines(label, tension.as_ref()));
+        messages.extend(traffic.per_sample().map(|(m, b)| {
+            format!("consensus ({label}): {m} messages and {b} bytes per sample between the drones")
+        }));
         csv.into_inner()
             .map_err(internal)?
             .commit()

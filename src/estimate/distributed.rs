@@ -21,8 +21,14 @@
 //! `Q` (`n (n + 1) / 2` each), 8 bytes a number; [`ConsensusKalman::traffic`] counts them.
 //! The prediction is each node's own, `x_i = A x_i + B u`, `P_i = A P_i A' + Q_w` (the input
 //! known to every drone). After construction nothing allocates.
+//!
+//! In the loop ([`ConsensusEstimator`], [`DroneWise`]): each drone's node is fed the readings
+//! of the sensors it carries, and drone `d` applies its own lift computed from its own
+//! node's estimate (the controller of the run on that estimate, its `d`-th input taken):
+//! see [`DroneWise`] for the choices made.
 
-use super::{mul_into, symmetrize, EstimateError, SensorSet, UpdateInfo};
+use super::{mul_into, symmetrize, EstimateError, Estimator, Reading, SensorSet, UpdateInfo};
+use crate::control::{Controller, StepInfo, StepStatus};
 use crate::lti::DiscreteSs;
 use crate::Real;
 use nalgebra::{DMatrix, DVector};
@@ -116,6 +122,28 @@ impl ConsensusKalman {
                 adj[j - 1].push(i - 1);
             }
         }
+        if rounds > 0 && nd > 1 {
+            // Breadth-first from drone 1: with messages, every drone must be reached (the
+            // posterior's factor N assumes averages over the whole team).
+            let mut seen = vec![false; nd];
+            let mut queue = vec![0];
+            seen[0] = true;
+            while let Some(i) = queue.pop() {
+                for &j in &adj[i] {
+                    if !seen[j] {
+                        seen[j] = true;
+                        queue.push(j);
+                    }
+                }
+            }
+            if let Some(d) = seen.iter().position(|s| !s) {
+                return Err(EstimateError::Dimension(format!(
+                    "the neighbour graph does not reach drone {} from drone 1: with messages \
+                     (rounds > 0) it must be connected",
+                    d + 1
+                )));
+            }
+        }
         let weights = (0..nd)
             .map(|i| {
                 let mut w: Vec<(usize, Real)> = adj[i]
@@ -186,6 +214,26 @@ impl ConsensusKalman {
     /// Exchange rounds per sample.
     pub fn rounds(&self) -> usize {
         self.rounds
+    }
+
+    /// Number of nodes (drones).
+    pub fn n_nodes(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Number of states.
+    pub fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Number of inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// Directed links (each undirected edge counted both ways): the messages of one round.
+    pub fn links(&self) -> usize {
+        self.weights.iter().map(|w| w.len() - 1).sum()
     }
 
     /// Node `d`'s (1..n) estimate.
@@ -304,6 +352,333 @@ impl ConsensusKalman {
             node.x.gemv(1.0, &node.p, &node.v, 0.0);
         }
         Ok(info)
+    }
+}
+
+/// The consensus filter in the loop ([`Estimator`]): channel `i` of the run's
+/// [`crate::sim::SensorSuite`] feeds row `rows[i]` of the filter's sensor set (`None`: not
+/// used, a load cell), node `d` reading the rows drone `d` owns.
+///
+/// Late readings are handled as [`super::EkfEstimator`] does: the whole filter is kept for
+/// each of the last `max latency + 1` samples, and a reading taken at `j < k` is applied at
+/// `j` by filtering again from there with the inputs applied since (the exchange rounds of
+/// those samples are sent again, and counted). [`Estimator::state`] and
+/// [`Estimator::covariance`] are drone 1's node; [`Estimator::node_states`] holds every
+/// node's. A measurement update that fails (a node's information matrix not positive
+/// definite) leaves the estimates as predicted and is counted ([`Self::failures`]).
+///
+/// Allocation: with latency 0 nothing is allocated per sample; with latency a kept filter
+/// is a clone (it allocates).
+#[derive(Debug, Clone)]
+pub struct ConsensusEstimator {
+    filter: ConsensusKalman,
+    initial: ConsensusKalman,
+    rows: Vec<Option<usize>>,
+    hist_f: Vec<ConsensusKalman>,
+    hist_u: Vec<Vec<Real>>,
+    hist_y: Vec<Vec<Real>>,
+    y: Vec<Real>,
+    valid: Vec<bool>,
+    stacked: Vec<Real>,
+    traffic: Traffic,
+    k: usize,
+    failures: usize,
+}
+
+impl ConsensusEstimator {
+    /// The loop's estimator around `filter` (at its initial estimates); `rows` maps the
+    /// suite's channels to the filter's rows, `n_rows` the number of rows of its sensor set,
+    /// `latency` the largest latency of a used channel, samples.
+    pub fn new(
+        filter: ConsensusKalman,
+        rows: Vec<Option<usize>>,
+        n_rows: usize,
+        latency: usize,
+    ) -> Result<Self, EstimateError> {
+        if rows.iter().flatten().any(|&r| r >= n_rows) {
+            return Err(EstimateError::Dimension(format!(
+                "a channel feeds a row beyond the filter's {n_rows} rows"
+            )));
+        }
+        let depth = latency + 1;
+        let (n, m, nd) = (filter.n_states(), filter.n_inputs(), filter.n_nodes());
+        let mut e = ConsensusEstimator {
+            hist_f: if depth > 1 {
+                vec![filter.clone(); depth]
+            } else {
+                vec![]
+            },
+            initial: filter.clone(),
+            filter,
+            rows,
+            hist_u: vec![vec![0.0; m]; depth],
+            hist_y: vec![vec![Real::NAN; n_rows]; depth],
+            y: vec![Real::NAN; n_rows],
+            valid: vec![false; n_rows],
+            stacked: vec![0.0; n * nd],
+            traffic: Traffic::default(),
+            k: 0,
+            failures: 0,
+        };
+        e.reset();
+        Ok(e)
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &ConsensusKalman {
+        &self.filter
+    }
+
+    /// Measurement updates that failed since the last reset.
+    pub fn failures(&self) -> usize {
+        self.failures
+    }
+
+    fn depth(&self) -> usize {
+        self.hist_y.len()
+    }
+
+    fn apply(&mut self, slot: usize) -> UpdateInfo {
+        for (i, &v) in self.hist_y[slot].iter().enumerate() {
+            self.y[i] = v;
+            self.valid[i] = v.is_finite();
+        }
+        let before = self.filter.traffic();
+        let info = match self.filter.update(&self.y, &self.valid) {
+            Ok(info) => info,
+            Err(_) => {
+                self.failures += 1;
+                UpdateInfo {
+                    nis: 0.0,
+                    rows_used: 0,
+                    rows_rejected: 0,
+                }
+            }
+        };
+        let after = self.filter.traffic();
+        self.traffic.messages += after.messages - before.messages;
+        self.traffic.bytes += after.bytes - before.bytes;
+        info
+    }
+
+    fn stack(&mut self) {
+        let n = self.filter.n_states();
+        for d in 1..=self.filter.n_nodes() {
+            self.stacked[(d - 1) * n..d * n].copy_from_slice(self.filter.state(d));
+        }
+    }
+}
+
+impl Estimator for ConsensusEstimator {
+    fn n_states(&self) -> usize {
+        self.filter.n_states()
+    }
+
+    fn reset(&mut self) {
+        self.filter.clone_from(&self.initial);
+        for y in &mut self.hist_y {
+            y.fill(Real::NAN);
+        }
+        for u in &mut self.hist_u {
+            u.fill(0.0);
+        }
+        self.traffic = Traffic::default();
+        self.k = 0;
+        self.failures = 0;
+        self.stack();
+    }
+
+    fn update(&mut self, k: usize, arrived: &[Option<Reading>]) -> UpdateInfo {
+        let depth = self.depth();
+        self.k = k;
+        let slot = k % depth;
+        if depth > 1 {
+            self.hist_f[slot].clone_from(&self.filter);
+        }
+        self.hist_y[slot].fill(Real::NAN);
+        let mut earliest = k;
+        let mut rejected = 0;
+        for (c, r) in arrived.iter().enumerate() {
+            let (Some(r), Some(Some(row))) = (r, self.rows.get(c)) else {
+                continue;
+            };
+            if !r.valid {
+                continue;
+            }
+            if r.taken > k || k - r.taken >= depth || !r.value.is_finite() {
+                rejected += 1;
+                continue;
+            }
+            self.hist_y[r.taken % depth][*row] = r.value;
+            earliest = earliest.min(r.taken);
+        }
+        let mut info = UpdateInfo {
+            nis: 0.0,
+            rows_used: 0,
+            rows_rejected: rejected,
+        };
+        if earliest < k {
+            self.filter.clone_from(&self.hist_f[earliest % depth]);
+            for j in earliest..k {
+                let i = self.apply(j % depth);
+                info.rows_used += i.rows_used;
+                info.rows_rejected += i.rows_rejected;
+                self.filter.predict(&self.hist_u[j % depth]);
+                let next = (j + 1) % depth;
+                self.hist_f[next].clone_from(&self.filter);
+            }
+        }
+        let i = self.apply(slot);
+        info.rows_used += i.rows_used;
+        info.rows_rejected += i.rows_rejected;
+        self.stack();
+        info
+    }
+
+    fn predict(&mut self, u: &[Real]) {
+        let slot = self.k % self.depth();
+        let m = self.hist_u[slot].len();
+        self.hist_u[slot].copy_from_slice(&u[..m]);
+        self.filter.predict(&self.hist_u[slot]);
+        self.stack();
+    }
+
+    fn state(&self) -> &[Real] {
+        self.filter.state(1)
+    }
+
+    fn sd(&self, out: &mut [Real]) {
+        let p = self.filter.covariance(1);
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = p[(i, i)].max(0.0).sqrt();
+        }
+    }
+
+    fn covariance(&self) -> &DMatrix<Real> {
+        self.filter.covariance(1)
+    }
+
+    fn nodes(&self) -> usize {
+        self.filter.n_nodes()
+    }
+
+    fn node_states(&self) -> &[Real] {
+        &self.stacked
+    }
+
+    fn traffic(&self) -> Option<Traffic> {
+        Some(self.traffic)
+    }
+}
+
+/// One controller per drone, each reading its own drone's estimate: drone `d` runs its own
+/// copy of the run's controller (LQR: `u = -K (x_hat_d - x_ref)`, its row `d` applied; MPC:
+/// the MPC solved from `x_hat_d`, its own first input applied, with its own warm start) and
+/// applies input `d`.
+///
+/// [`Controller::step`] takes either one state (every drone reads it: the inputs are then
+/// those of the single controller) or the team's estimates stacked node by node
+/// (`n_drones * n` numbers, what [`crate::sim::Estimation`] hands the controller when its
+/// estimator has several nodes, [`Estimator::node_states`]).
+///
+/// The choices made (documented, not hidden): each drone's controller is the whole team's
+/// (it predicts the other drones' inputs from its own estimate, and only its own is
+/// applied); the filters' time update uses the lifts actually applied, as if each drone
+/// broadcast its lift (the [`ConsensusKalman`] model: "the input known to every drone"),
+/// those numbers not counted in [`Traffic`]. The step reports the worst status, the sum of
+/// the drones' solver iterations, whether any input saturated and the largest violations.
+pub struct DroneWise {
+    drones: Vec<Box<dyn Controller>>,
+    scratch: Vec<Vec<Real>>,
+}
+
+impl DroneWise {
+    /// One controller per drone (drone `d` is `drones[d - 1]`), `n_inputs` inputs each (one
+    /// lift per drone: `n_inputs` must be the number of drones).
+    ///
+    /// # Panics
+    /// If there is no controller, or `n_inputs` is not the number of controllers.
+    pub fn new(drones: Vec<Box<dyn Controller>>, n_inputs: usize) -> Self {
+        assert!(
+            !drones.is_empty() && n_inputs == drones.len(),
+            "one controller per drone, one lift per drone"
+        );
+        DroneWise {
+            scratch: vec![vec![0.0; n_inputs]; drones.len()],
+            drones,
+        }
+    }
+
+    /// Number of drones.
+    pub fn n_drones(&self) -> usize {
+        self.drones.len()
+    }
+}
+
+impl std::fmt::Debug for DroneWise {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DroneWise")
+            .field("label", &self.label())
+            .field("drones", &self.drones.len())
+            .finish()
+    }
+}
+
+fn worse(a: StepStatus, b: StepStatus) -> StepStatus {
+    if a == StepStatus::Solved {
+        b
+    } else {
+        a
+    }
+}
+
+impl Controller for DroneWise {
+    fn label(&self) -> &str {
+        self.drones[0].label()
+    }
+
+    /// # Panics
+    /// If `x` is neither one state nor one per drone (`x_ref.len()` numbers each).
+    fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
+        let n = x_ref.len();
+        let nd = self.drones.len();
+        assert!(
+            x.len() == n || x.len() == nd * n,
+            "x has {} numbers: one state ({n}) or one per drone ({})",
+            x.len(),
+            nd * n
+        );
+        let mut info: Option<StepInfo> = None;
+        for (d, c) in self.drones.iter_mut().enumerate() {
+            let xd = if x.len() == n {
+                x
+            } else {
+                &x[d * n..(d + 1) * n]
+            };
+            let i = c.step(xd, x_ref, &mut self.scratch[d]);
+            u[d] = self.scratch[d][d];
+            info = Some(match info {
+                None => i,
+                Some(a) => StepInfo {
+                    status: worse(a.status, i.status),
+                    iterations: a.iterations + i.iterations,
+                    saturated: a.saturated || i.saturated,
+                    predicted_violation: a.predicted_violation.max(i.predicted_violation),
+                    current_violation: a.current_violation.max(i.current_violation),
+                    hard_feasible: match (a.hard_feasible, i.hard_feasible) {
+                        (Some(p), Some(q)) => Some(p && q),
+                        (p, q) => p.or(q),
+                    },
+                },
+            });
+        }
+        info.expect("at least one drone")
+    }
+
+    fn reset(&mut self) {
+        for c in &mut self.drones {
+            c.reset();
+        }
     }
 }
 

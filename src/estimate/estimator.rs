@@ -58,6 +58,20 @@ pub trait Estimator {
     fn sd(&self, out: &mut [Real]);
     /// The covariance `P` of the estimate.
     fn covariance(&self) -> &DMatrix<Real>;
+    /// Number of nodes with an estimate of their own (a distributed filter: one per drone;
+    /// default 1).
+    fn nodes(&self) -> usize {
+        1
+    }
+    /// Every node's estimate, node by node (`nodes() * n_states()` numbers; default: the
+    /// one estimate, [`Estimator::state`]).
+    fn node_states(&self) -> &[Real] {
+        self.state()
+    }
+    /// Messages and bytes the nodes exchanged since the reset (`None`: a centralized filter).
+    fn traffic(&self) -> Option<super::Traffic> {
+        None
+    }
 }
 
 /// Which Kalman filter.

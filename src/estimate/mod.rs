@@ -28,7 +28,7 @@ mod sensor;
 pub use consistency::{
     chi_square_interval, nees, nees_on_range, ChiSquareMean, Consistency, SampleConsistency,
 };
-pub use distributed::{ConsensusKalman, Traffic};
+pub use distributed::{ConsensusEstimator, ConsensusKalman, DroneWise, Traffic};
 pub use disturbance::{DisturbanceModel, OffsetFreeEstimator, BALL_FORCE, LOAD_FORCE};
 pub use ekf::{ExtendedKalman, LoadCell};
 pub use estimator::{EkfEstimator, Estimator, KalmanEstimator, KalmanKind, Reading};

@@ -811,8 +811,21 @@ impl Scenario {
         })
     }
 
-    /// Builds the controller of a run on the design model.
+    /// Builds the controller of a run on the design model (one per drone when the run
+    /// reads the consensus filter, [`crate::estimate::DroneWise`]).
     pub fn controller(
+        &self,
+        index: usize,
+        design: &Design,
+    ) -> Result<Box<dyn Controller>, ScenarioError> {
+        if self.run_estimator(index)? == sensors::EstimatorKind::Consensus {
+            return self.drone_wise_controller(index, design);
+        }
+        self.single_controller(index, design)
+    }
+
+    /// The controller of a run on the design model, one for the whole team.
+    fn single_controller(
         &self,
         index: usize,
         design: &Design,

@@ -344,7 +344,14 @@ impl Scenario {
 }
 
 /// Kinds of `[estimator]` and of a run's `estimator`.
-pub const ESTIMATOR_KINDS: &[&str] = &["none", "kalman", "kalman-tv", "ekf", "offset-free"];
+pub const ESTIMATOR_KINDS: &[&str] = &[
+    "none",
+    "kalman",
+    "kalman-tv",
+    "ekf",
+    "offset-free",
+    "consensus",
+];
 
 /// The `[estimator]` section: the controllers read the estimate of a filter fed by the
 /// `[[sensor]]` readings instead of the true state.
@@ -407,6 +414,18 @@ pub struct EstimatorFile {
     /// [`DEFAULT_DISTURBANCE_SD`], then 1 N per further bias).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disturbance_sd: Option<Vec<Real>>,
+    /// Consensus: exchange rounds per sample (default [`DEFAULT_ROUNDS`]; 0: each drone its
+    /// own filter, no messages).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rounds: Option<u64>,
+    /// Consensus: the neighbour graph, pairs of drones `[i, j]` (default: the line, drone
+    /// `i` with `i + 1`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edges: Option<Vec<[u64; 2]>>,
+    /// Consensus: the drone whose node reads a ball camera fixed on the beam (default 1; a
+    /// carried camera is its carrier's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_drone: Option<u64>,
     /// Per run: `(label, kind)` from the file's `[[runs]] estimator = ..` (not a key of
     /// `[estimator]`).
     #[serde(skip)]
@@ -424,6 +443,10 @@ pub const DEFAULT_LIFT_SD: Real = 1.0;
 pub const DEFAULT_STATE_SD: Real = 1e-4;
 /// Default `initial_sd`.
 pub const DEFAULT_INITIAL_SD: Real = 0.1;
+/// Default consensus `rounds` per sample.
+pub const DEFAULT_ROUNDS: u64 = 10;
+/// Largest consensus `rounds` per sample (the library's limit).
+pub const MAX_ROUNDS: u64 = 10_000;
 /// Default `disturbance_sd` of two drones, N: each disturbance's size per sample (a 5 m/s
 /// wind is 9 N on the beam and 0.036 N on the ball; lift biases of a newton or two), so a
 /// step is learned in a few samples (README, offset-free MPC).
@@ -450,6 +473,9 @@ pub enum EstimatorKind {
     Ekf,
     /// [`crate::control::OffsetFreeMpc`]'s own filter.
     OffsetFree,
+    /// [`crate::estimate::ConsensusEstimator`]: a filter on every drone, exchanging with its
+    /// neighbours; each drone's input from its own estimate ([`crate::estimate::DroneWise`]).
+    Consensus,
 }
 
 impl EstimatorKind {
@@ -461,6 +487,7 @@ impl EstimatorKind {
             "kalman-tv" => EstimatorKind::KalmanTv,
             "ekf" => EstimatorKind::Ekf,
             "offset-free" => EstimatorKind::OffsetFree,
+            "consensus" => EstimatorKind::Consensus,
             _ => return None,
         })
     }
@@ -473,6 +500,7 @@ impl EstimatorKind {
             EstimatorKind::KalmanTv => "kalman-tv",
             EstimatorKind::Ekf => "ekf",
             EstimatorKind::OffsetFree => "offset-free",
+            EstimatorKind::Consensus => "consensus",
         }
     }
 
@@ -481,7 +509,10 @@ impl EstimatorKind {
     pub fn in_the_loop(self) -> bool {
         matches!(
             self,
-            EstimatorKind::Kalman | EstimatorKind::KalmanTv | EstimatorKind::Ekf
+            EstimatorKind::Kalman
+                | EstimatorKind::KalmanTv
+                | EstimatorKind::Ekf
+                | EstimatorKind::Consensus
         )
     }
 }
@@ -544,6 +575,26 @@ impl Scenario {
                     "kind",
                     format!("an estimator for run {label:?}"),
                     "a run of the scenario".into(),
+                ));
+            }
+        }
+        let consensus = (0..self.runs.len())
+            .map(|i| self.run_estimator(i))
+            .collect::<Result<Vec<_>, _>>()?
+            .contains(&EstimatorKind::Consensus)
+            || self.scenario_estimator()? == EstimatorKind::Consensus;
+        for (field, given) in [
+            ("rounds", e.rounds.is_some()),
+            ("edges", e.edges.is_some()),
+            ("camera_drone", e.camera_drone.is_some()),
+        ] {
+            if given && !consensus {
+                return Err(est_invalid(
+                    field,
+                    format!("`{field}` with no run reading \"consensus\""),
+                    "a key of the consensus filter: set kind = \"consensus\" (or a run's \
+                     estimator), or drop it"
+                        .into(),
                 ));
             }
         }
@@ -687,6 +738,13 @@ impl Scenario {
             .as_ref()
             .and_then(|e| e.model.as_ref())
             .unwrap_or(&self.params);
+        if kind == EstimatorKind::Consensus {
+            let design = self.filter_design(params)?;
+            let filter = self.consensus_filter(&design, set, &q_w(&design.b), &p0)?;
+            let estimator = crate::estimate::ConsensusEstimator::new(filter, rows, n_lin, latency)
+                .map_err(to_err)?;
+            return Ok(Some(Estimation::new(suite, Box::new(estimator), m)));
+        }
         let estimator: Box<dyn crate::estimate::Estimator> = if kind == EstimatorKind::Ekf {
             let model =
                 crate::model::Multibody::new(params, crate::model::Variant::Exact, self.ball)?;
@@ -697,13 +755,7 @@ impl Scenario {
                 .map_err(to_err)?;
             Box::new(EkfEstimator::new(filter, rows, latency).map_err(to_err)?)
         } else {
-            let design = if params == &self.params {
-                self.design(self.ts)?.discrete
-            } else {
-                let mut nominal = self.clone();
-                nominal.params = params.clone();
-                nominal.design(self.ts)?.discrete
-            };
+            let design = self.filter_design(params)?;
             let filter = KalmanEstimator::new(
                 if kind == EstimatorKind::Kalman {
                     KalmanKind::SteadyState
@@ -723,6 +775,152 @@ impl Scenario {
             Box::new(filter)
         };
         Ok(Some(Estimation::new(suite, estimator, m)))
+    }
+
+    /// The design model at `Ts` on the filters' parameters `params`.
+    fn filter_design(
+        &self,
+        params: &crate::model::Params,
+    ) -> Result<crate::lti::DiscreteSs, ScenarioError> {
+        Ok(if params == &self.params {
+            self.design(self.ts)?.discrete
+        } else {
+            let mut nominal = self.clone();
+            nominal.params = params.clone();
+            nominal.design(self.ts)?.discrete
+        })
+    }
+
+    /// The consensus filter of `[estimator]` (keys `rounds`, `edges`, `camera_drone`) on
+    /// `design` for the sensor set `set` (a fixed camera given to `camera_drone`): refused
+    /// when the team's set is not detectable, and with `rounds = 0` when a drone's own
+    /// sensors are not (each drone is then its own filter), the directions named.
+    fn consensus_filter(
+        &self,
+        design: &crate::lti::DiscreteSs,
+        set: SensorSet,
+        q_w: &DMatrix<Real>,
+        p0: &DMatrix<Real>,
+    ) -> Result<crate::estimate::ConsensusKalman, ScenarioError> {
+        let e = self.estimator.as_ref();
+        let n = self.layout().n_drones;
+        let rounds = e.and_then(|e| e.rounds).unwrap_or(DEFAULT_ROUNDS);
+        if rounds > MAX_ROUNDS {
+            return Err(est_invalid(
+                "rounds",
+                rounds.to_string(),
+                format!("exchange rounds per sample, 0 to {MAX_ROUNDS}"),
+            ));
+        }
+        let edges: Vec<(usize, usize)> = match e.and_then(|e| e.edges.as_ref()) {
+            None => (1..n).map(|i| (i, i + 1)).collect(),
+            Some(list) => {
+                let mut out = Vec::with_capacity(list.len());
+                for (i, &[a, b]) in list.iter().enumerate() {
+                    if a == b || !(1..=n as u64).contains(&a) || !(1..=n as u64).contains(&b) {
+                        return Err(est_invalid(
+                            &format!("edges[{i}]"),
+                            format!("[{a}, {b}]"),
+                            format!("a pair of distinct drones, each 1 to {n}"),
+                        ));
+                    }
+                    out.push((a as usize, b as usize));
+                }
+                out
+            }
+        };
+        let set = match (set.camera_carrier(), e.and_then(|e| e.camera_drone)) {
+            (Some(_), Some(d)) => {
+                return Err(est_invalid(
+                    "camera_drone",
+                    d.to_string(),
+                    format!(
+                        "only for a ball camera fixed on the beam: this camera is carried by \
+                         drone {} (its node reads it)",
+                        set.camera_carrier().unwrap_or(0)
+                    ),
+                ))
+            }
+            (Some(_), None) => set,
+            (None, d) => {
+                let d = d.unwrap_or(1);
+                if !(1..=n as u64).contains(&d) {
+                    return Err(est_invalid(
+                        "camera_drone",
+                        d.to_string(),
+                        format!("the drone (1 to {n}) whose node reads the fixed camera"),
+                    ));
+                }
+                if set.sensors().iter().any(|m| m.sensor == Sensor::BallCamera) {
+                    set.with_camera_on(d as usize).map_err(|err| {
+                        est_invalid("camera_drone", d.to_string(), err.to_string())
+                    })?
+                } else {
+                    set
+                }
+            }
+        };
+        let x0 = &self.x0;
+        // The team's sensors must be detectable (the centralized filter's check); with no
+        // messages every drone's own.
+        crate::estimate::TimeVaryingKalman::new(design, &set, q_w, x0, p0).map_err(|err| {
+            ScenarioError::Invalid {
+                key: "sensor".into(),
+                value: "\"consensus\"".into(),
+                allowed: err.to_string(),
+            }
+        })?;
+        if rounds == 0 {
+            for d in 1..=n {
+                let local = set.local(d);
+                let why = if local.is_empty() {
+                    "it carries no sensor".to_string()
+                } else {
+                    match crate::estimate::TimeVaryingKalman::new(design, &local, q_w, x0, p0) {
+                        Ok(_) => continue,
+                        Err(err) => err.to_string(),
+                    }
+                };
+                return Err(est_invalid(
+                    "rounds",
+                    "0".into(),
+                    format!(
+                        "with no messages each drone is its own filter, and drone {d}'s own \
+                         sensors do not do: {why}; give rounds >= 1 or drone {d} more sensors"
+                    ),
+                ));
+            }
+        }
+        crate::estimate::ConsensusKalman::new(design, &set, &edges, rounds as usize, q_w, x0, p0)
+            .map_err(|err| est_invalid("edges", format!("{edges:?}"), err.to_string()))
+    }
+
+    /// Run `index`'s controller as [`crate::estimate::DroneWise`]: one copy of it per drone
+    /// (each reading its own node's estimate), when the run reads the consensus filter.
+    pub(super) fn drone_wise_controller(
+        &self,
+        index: usize,
+        design: &super::Design,
+    ) -> Result<Box<dyn crate::control::Controller>, ScenarioError> {
+        let layout = self.layout();
+        if layout.n_inputs() != layout.n_drones {
+            return Err(ScenarioError::Invalid {
+                key: format!("runs[{index}].estimator"),
+                value: "\"consensus\"".into(),
+                allowed: format!(
+                    "one lift per drone: this team has {} inputs for {} drones",
+                    layout.n_inputs(),
+                    layout.n_drones
+                ),
+            });
+        }
+        let drones = (0..layout.n_drones)
+            .map(|_| self.single_controller(index, design))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Box::new(crate::estimate::DroneWise::new(
+            drones,
+            layout.n_inputs(),
+        )))
     }
 
     /// What an offset-free run needs (module documentation of [`EstimatorFile`]).
@@ -891,6 +1089,9 @@ pub(super) fn estimator_with_runs(
         state_sd: None,
         initial_sd: None,
         disturbance_sd: None,
+        rounds: None,
+        edges: None,
+        camera_drone: None,
         per_run: vec![],
         model: None,
     });
@@ -908,6 +1109,9 @@ pub(super) fn estimator_without_runs(e: Option<&EstimatorFile>) -> Option<Estima
         && e.lift_sd.is_none()
         && e.state_sd.is_none()
         && e.initial_sd.is_none()
-        && e.disturbance_sd.is_none();
+        && e.disturbance_sd.is_none()
+        && e.rounds.is_none()
+        && e.edges.is_none()
+        && e.camera_drone.is_none();
     (!empty).then_some(e)
 }

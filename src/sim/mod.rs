@@ -47,7 +47,7 @@ pub mod sensing;
 mod tension;
 
 pub use actuator::{Actuator, ActuatorError, DroneActuator, InputProfile};
-pub use observer::EstimateStep;
+pub use observer::{EstimateStep, TrafficWatch};
 pub use observer::{
     BallWatch, DivergenceGuard, End, Held, Observer, OnSample, Recorder, Start, Step, Substep,
 };

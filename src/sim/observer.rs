@@ -156,6 +156,39 @@ pub struct EstimateStep<'a> {
     pub update: crate::estimate::UpdateInfo,
     /// The covariance `P_k|k`.
     pub covariance: &'a nalgebra::DMatrix<Real>,
+    /// A distributed filter's messages and bytes since the start of the run, this sample's
+    /// exchanges included (`None`: a centralized filter).
+    pub traffic: Option<crate::estimate::Traffic>,
+}
+
+/// The messages a distributed filter exchanged over a run ([`EstimateStep::traffic`]): the
+/// totals and their mean per control step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TrafficWatch {
+    /// Control steps with an estimate.
+    pub steps: u64,
+    /// The totals at the last step (`None`: no distributed filter).
+    pub total: Option<crate::estimate::Traffic>,
+}
+
+impl TrafficWatch {
+    /// Messages and bytes per control step (`None`: no distributed filter, or no step).
+    pub fn per_sample(&self) -> Option<(Real, Real)> {
+        let t = self.total?;
+        (self.steps > 0).then(|| {
+            let s = self.steps as Real;
+            (t.messages as Real / s, t.bytes as Real / s)
+        })
+    }
+}
+
+impl Observer for TrafficWatch {
+    fn estimate(&mut self, e: &EstimateStep<'_>) {
+        self.steps += 1;
+        if e.traffic.is_some() {
+            self.total = e.traffic;
+        }
+    }
 }
 
 /// A closure called at every control step, as an observer:

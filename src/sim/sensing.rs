@@ -519,13 +519,25 @@ impl Estimation {
         self.u_prev.fill(0.0);
     }
 
-    /// Sample `k`: readings of the true `x`, the measurement update; returns `x_hat_k|k`.
+    /// Sample `k`: readings of the true `x`, the measurement update; returns what the
+    /// controller reads: `x_hat_k|k`, or for an estimator of several nodes (a distributed
+    /// filter, [`crate::estimate::Estimator::nodes`]) every node's estimate stacked node by
+    /// node, for a controller that gives each drone its own
+    /// ([`crate::estimate::DroneWise`]). Observers see node 1's ([`Estimation::step`]).
     pub fn observe(&mut self, k: usize, t: Real, x: &[Real]) -> &[Real] {
         self.suite.measure(k, t, x, &self.u_prev);
         self.update = self.estimator.update(k, self.suite.arrived());
         self.x_hat.copy_from_slice(self.estimator.state());
         self.estimator.sd(&mut self.sd);
+        if self.estimator.nodes() > 1 {
+            return self.estimator.node_states();
+        }
         &self.x_hat
+    }
+
+    /// Number of nodes of the estimator (1: centralized).
+    pub fn nodes(&self) -> usize {
+        self.estimator.nodes()
     }
 
     /// The estimate of the last [`Estimation::observe`] as observers see it.
@@ -536,6 +548,7 @@ impl Estimation {
             sd: &self.sd,
             update: self.update,
             covariance: self.estimator.covariance(),
+            traffic: self.estimator.traffic(),
         }
     }
 

@@ -278,3 +278,328 @@ fn partial_measurement_campaigns_are_built_in() {
         );
     }
 }
+
+/// The consensus filter in the loop (`[estimator] kind = "consensus"`): a filter on every
+/// drone fed by the sensors it carries, each drone applying its own input from its own
+/// node's estimate.
+mod consensus {
+    use super::{line_of, located};
+    use colift::campaign::{Campaign, RunOptions};
+    use colift::scenario::{parse, parse_uncertain, EstimatorKind, Scenario, WorkLimits};
+    use colift::sim::{EstimateStep, Observer, Recorder, Step, TrafficWatch};
+
+    /// Two drones on the discrete plant (20 s, Ts = 0.2 s): each drone's altitude, climb
+    /// rate and cable angle, a ball camera on drone 2 one sample late losing 5 %; runs `lqr`
+    /// and `mpc` reading `kind` (`extra` goes into `[estimator]`).
+    fn two(kind: &str, extra: &str) -> String {
+        let mut t = format!(
+            "name = \"cons\"\nduration = 20.0\nts = 0.2\nplant = \"discrete\"\nseed = 7\n\n\
+             [initial]\nx = 0.2\nz1 = 2.5\nz2 = 1.5\n\n[reference]\nz1 = 2.0\nz2 = 2.0\n\n\
+             [estimator]\nkind = \"{kind}\"\n{extra}\n"
+        );
+        for d in 1..=2 {
+            for (k, s) in [("altitude", 0.02), ("climb_rate", 0.05), ("cable_angle", 0.005)] {
+                t += &format!("[[sensor]]\nkind = \"{k}\"\ndrone = {d}\nsigma = {s}\n\n");
+            }
+        }
+        t += "[[sensor]]\nkind = \"ball_camera\"\ndrone = 2\nsigma = 0.01\nlatency = 1\ndropout = 0.05\n\n";
+        t += "[[runs]]\nlabel = \"lqr\"\ncontroller = { type = \"lqr\" }\n\n";
+        t += "[[runs]]\nlabel = \"mpc\"\ncontroller = { type = \"mpc\" }\n";
+        t
+    }
+
+    /// Every step's state and input, and the traffic.
+    #[derive(Default)]
+    struct Trace {
+        rec: Recorder,
+        traffic: TrafficWatch,
+        x_hat: Vec<Vec<f64>>,
+    }
+
+    impl Observer for Trace {
+        fn estimate(&mut self, e: &EstimateStep<'_>) {
+            self.traffic.estimate(e);
+            self.x_hat.push(e.x_hat.to_vec());
+        }
+        fn sample(&mut self, s: &Step<'_>) {
+            self.rec.sample(s);
+        }
+    }
+
+    fn run_all(sc: &Scenario) -> Vec<Trace> {
+        let mut controllers = sc.controllers().unwrap();
+        controllers
+            .iter_mut()
+            .map(|c| {
+                let mut t = Trace::default();
+                let run = sc.run_observed(c.as_mut(), &mut [&mut t]).unwrap();
+                assert!(run.stopped.is_none(), "{:?}", run.stopped);
+                t
+            })
+            .collect()
+    }
+
+    /// Largest `|a - b|` over the steps' states and inputs.
+    fn gap(a: &Trace, b: &Trace) -> (f64, f64) {
+        assert_eq!(a.rec.samples.len(), b.rec.samples.len());
+        let (mut gx, mut gu) = (0.0f64, 0.0f64);
+        for (p, q) in a.rec.samples.iter().zip(&b.rec.samples) {
+            for (u, v) in p.x.iter().zip(&q.x) {
+                gx = gx.max((u - v).abs());
+            }
+            for (u, v) in p.u.iter().zip(&q.u) {
+                gu = gu.max((u - v).abs());
+            }
+        }
+        (gx, gu)
+    }
+
+    /// Two drones: the Metropolis weight of the one link is 1/2, so one round averages
+    /// exactly and the consensus loop (each drone its own LQR / MPC on its own node) is the
+    /// centralized `kalman-tv` loop to round-off; messages: 2 per round per sample, each
+    /// `2 n + n (n + 1)` = 130 numbers; the latency's replays send again.
+    #[test]
+    fn two_drones_one_round_is_the_centralized_loop() {
+        let central = run_all(&parse("tv.toml", &two("kalman-tv", "")).unwrap());
+        let sc = parse("c.toml", &two("consensus", "rounds = 1")).unwrap();
+        assert_eq!(sc.run_estimator(0).unwrap(), EstimatorKind::Consensus);
+        let cons = run_all(&sc);
+        for (i, label) in ["lqr", "mpc"].iter().enumerate() {
+            let (gx, gu) = gap(&central[i], &cons[i]);
+            println!("{label}: consensus (1 round) vs kalman-tv: max |dx| {gx:.2e}, max |du| {gu:.2e} N");
+            assert!(gx < 1e-8 && gu < 1e-6, "{label}: {gx:e} {gu:e}");
+            let t = cons[i].traffic;
+            let total = t.total.unwrap();
+            let steps = cons[i].rec.samples.len() as u64;
+            println!(
+                "{label}: {} messages, {} bytes over {steps} steps ({:?} per step)",
+                total.messages,
+                total.bytes,
+                t.per_sample()
+            );
+            // At least one exchange (2 messages) per sample, at most two (a late camera
+            // reading replays the sample it was taken at).
+            assert!(total.messages >= 2 * steps && total.messages <= 4 * steps);
+            assert_eq!(total.bytes, total.messages * 8 * 130);
+            assert!(central[i].traffic.total.is_none());
+        }
+    }
+
+    /// No messages (`rounds = 0`): node `d` is exactly the time-varying Kalman filter of
+    /// drone `d`'s own sensors (the camera is drone 2's), fed the same readings and inputs.
+    #[test]
+    fn no_messages_is_each_drones_local_filter() {
+        let sc = parse("c0.toml", &two("consensus", "rounds = 0")).unwrap();
+        let traces = run_all(&sc);
+        let lqr = &traces[0];
+        assert_eq!(lqr.traffic.total.unwrap().messages, 0);
+        let n = sc.layout().n_states();
+        let mut cons = sc.run_estimation(0, 0).unwrap().unwrap();
+        let local = |d: usize| {
+            let mut s = parse("tv.toml", &two("kalman-tv", "")).unwrap();
+            s.sensors.retain(|f| f.drone == Some(d as u64));
+            s.run_estimation(0, 0).unwrap().unwrap()
+        };
+        let mut own = [local(1), local(2)];
+        let ts = sc.ts;
+        let mut worst = 0.0f64;
+        let mut apart = 0.0f64;
+        for (k, s) in lqr.rec.samples.iter().enumerate() {
+            let t = k as f64 * ts;
+            let stacked = cons.observe(k, t, &s.x).to_vec();
+            assert_eq!(stacked.len(), 2 * n);
+            for (d, f) in own.iter_mut().enumerate() {
+                let x_d = f.observe(k, t, &s.x);
+                for i in 0..n {
+                    worst = worst.max((stacked[d * n + i] - x_d[i]).abs());
+                }
+            }
+            for i in 0..n {
+                apart = apart.max((stacked[i] - stacked[n + i]).abs());
+            }
+            cons.command(&s.u);
+            for f in &mut own {
+                f.command(&s.u);
+            }
+        }
+        println!("rounds = 0: nodes vs local filters {worst:.2e}; nodes apart {apart:.2e}");
+        assert!(worst < 1e-9, "{worst:e}");
+        assert!(apart > 1e-4, "the two drones' own filters differ: {apart:e}");
+    }
+
+    /// Three drones in a line (the exact plant, design on its linearization): drone 1 its
+    /// altitude and cable angle, drone 2 its climb rate and the camera it carries, drone 3
+    /// its altitude and cable angle; the LQR loop on the consensus filter approaches the
+    /// loop on the centralized `kalman-tv` as the rounds grow (inputs within 1e-6 N at 50
+    /// rounds); 4 messages per round per sample.
+    #[test]
+    fn three_drones_approach_the_centralized_loop_as_rounds_grow() {
+        let base = include_str!("../../examples/three-drones.toml")
+            .replace("duration = 20.0", "duration = 10.0\nts = 0.2\nseed = 3");
+        let i = base.find("[[runs]]").unwrap();
+        let runs = "[[runs]]\nlabel = \"lqr\"\ncontroller = { type = \"lqr\", q = 1.0, r = 0.004 }\n";
+        let sensors = "[[sensor]]\nkind = \"altitude\"\ndrone = 1\nsigma = 0.01\n\n\
+            [[sensor]]\nkind = \"cable_angle\"\ndrone = 1\nsigma = 0.005\n\n\
+            [[sensor]]\nkind = \"climb_rate\"\ndrone = 2\nsigma = 0.02\n\n\
+            [[sensor]]\nkind = \"ball_camera\"\ndrone = 2\nsigma = 0.01\n\n\
+            [[sensor]]\nkind = \"altitude\"\ndrone = 3\nsigma = 0.01\n\n\
+            [[sensor]]\nkind = \"cable_angle\"\ndrone = 3\nsigma = 0.005\n\n";
+        let text = |est: &str| format!("{}[estimator]\n{est}\n\n{sensors}{runs}", &base[..i]);
+        let central = &run_all(&parse("tv.toml", &text("kind = \"kalman-tv\"")).unwrap())[0];
+        let steps = central.rec.samples.len() as u64;
+        let mut gaps = vec![];
+        for rounds in [1u64, 5, 20, 50] {
+            let sc = parse(
+                "c.toml",
+                &text(&format!("kind = \"consensus\"\nrounds = {rounds}")),
+            )
+            .unwrap();
+            let t = &run_all(&sc)[0];
+            let (gx, gu) = gap(central, t);
+            let total = t.traffic.total.unwrap();
+            println!(
+                "3 drones, {rounds:>2} rounds: max |dx| {gx:.2e}, max |du| {gu:.2e} N; {} messages, {} bytes ({} per sample)",
+                total.messages,
+                total.bytes,
+                total.bytes / steps
+            );
+            assert_eq!(total.messages, 4 * rounds * steps);
+            gaps.push(gu);
+        }
+        for w in gaps.windows(2) {
+            assert!(w[1] <= w[0] * 1.05, "{gaps:?}");
+        }
+        assert!(gaps[3] < 1e-6 && gaps[3] < 1e-3 * gaps[0], "{gaps:?}");
+    }
+
+    /// With no messages a drone whose own sensors are not detectable is refused, located at
+    /// `rounds`, naming the drone and the directions; with messages the same sensors run.
+    #[test]
+    fn an_undetectable_drone_without_messages_is_refused() {
+        let text = two("consensus", "rounds = 0")
+            .replace(
+                "[[sensor]]\nkind = \"altitude\"\ndrone = 1\nsigma = 0.02\n\n",
+                "",
+            )
+            .replace(
+                "[[sensor]]\nkind = \"cable_angle\"\ndrone = 1\nsigma = 0.005\n\n",
+                "",
+            );
+        let (line, _, message) = located(&text);
+        println!("{message}");
+        assert_eq!(line, line_of(&text, "rounds = 0"), "{message}");
+        assert!(message.contains("drone 1"), "{message}");
+        assert!(message.contains("z1"), "the directions named: {message}");
+        parse("ok.toml", &text.replace("rounds = 0", "rounds = 1")).unwrap();
+    }
+
+    /// Bad consensus keys are errors at their `file:line:column`.
+    #[test]
+    fn bad_consensus_keys_are_located() {
+        for (extra, needle, what) in [
+            ("edges = [[1, 3]]", "edges", "distinct drones"),
+            ("edges = []\nrounds = 2", "edges", "connected"),
+            ("rounds = 20000", "rounds = 20000", "0 to 10000"),
+            ("camera_drone = 1", "camera_drone", "carried by drone 2"),
+        ] {
+            let text = two("consensus", extra);
+            let (line, _, message) = located(&text);
+            println!("{extra}: {message}");
+            assert_eq!(line, line_of(&text, needle), "{extra}: {message}");
+            assert!(message.contains(what), "{extra}: {message}");
+        }
+        // A consensus key without a run reading the consensus filter.
+        let text = two("kalman-tv", "rounds = 3");
+        let (line, _, message) = located(&text);
+        assert_eq!(line, line_of(&text, "rounds = 3"), "{message}");
+        assert!(message.contains("consensus"), "{message}");
+        // A fixed camera goes to the stated drone's node.
+        let fixed = two("consensus", "camera_drone = 2").replace(
+            "kind = \"ball_camera\"\ndrone = 2\n",
+            "kind = \"ball_camera\"\n",
+        );
+        parse("fixed.toml", &fixed).unwrap();
+        let bad = fixed.replace("camera_drone = 2", "camera_drone = 3");
+        let (line, _, message) = located(&bad);
+        assert_eq!(line, line_of(&bad, "camera_drone = 3"), "{message}");
+    }
+
+    /// A file campaign drawing a mass builds its filters on the nominal parameters: the
+    /// estimates of a sample's filter are those of the nominal scenario's to the bit, and
+    /// differ from a filter on the drawn plant; the campaign's streams list the sensors'.
+    #[test]
+    fn file_campaign_filters_are_nominal_and_sensor_streams_listed() {
+        let text = two("kalman-tv", "").replace(
+            "plant = \"discrete\"\n",
+            "plant = \"discrete\"\n\n[params]\nm_beam = { dist = \"uniform\", low = 3.0, high = 5.0 }\n",
+        );
+        let (sc, uncertainty) = parse_uncertain("mc.toml", &text, &WorkLimits::default()).unwrap();
+        let c = Campaign {
+            scenario: sc.clone(),
+            uncertainty,
+            seed: 5,
+        };
+        let (plant, draws, ok) = c.plant_of(3);
+        ok.unwrap();
+        assert_ne!(plant.params, sc.params, "drawn {draws:?}");
+        assert_eq!(plant.estimator.as_ref().unwrap().model.as_ref(), Some(&sc.params));
+        let mut drawn_filter = plant.clone();
+        drawn_filter.estimator.as_mut().unwrap().model = None;
+        let x = |k: usize| -> Vec<f64> { (0..10).map(|i| 0.01 * (i + k) as f64).collect() };
+        let trace = |s: &Scenario| {
+            let mut e = s.run_estimation(0, 3).unwrap().unwrap();
+            let mut out = vec![];
+            for k in 0..20 {
+                out.push(e.observe(k, 0.2 * k as f64, &x(k)).to_vec());
+                e.command(&[0.5, -0.5]);
+            }
+            out
+        };
+        assert_eq!(trace(&plant), trace(&sc));
+        assert_ne!(trace(&drawn_filter), trace(&sc));
+        // One sample runs.
+        let r = c.collect(0..1, &RunOptions::default()).unwrap();
+        assert_eq!(r[0].rows.len(), 2);
+        let streams = c.streams();
+        println!("{streams:?}");
+        for s in [
+            "params",
+            "sensor-noise-altitude1",
+            "sensor-noise-ball_camera",
+            "sensor-dropout-ball_camera",
+        ] {
+            assert!(streams.iter().any(|t| t == s), "{s} in {streams:?}");
+        }
+        assert!(!streams.iter().any(|t| t == "sensor-dropout-altitude1"));
+    }
+
+    /// `hover-uncertain-sensors`: eight runs (MPC and saturated LQR x true state,
+    /// kalman-tv, EKF, consensus), no fig5 events, a feasible start; filters nominal.
+    #[test]
+    fn hover_campaign_is_built_in() {
+        let c = colift::campaign::builtin::builtin("hover-uncertain-sensors", 1).unwrap();
+        let sc = &c.scenario;
+        let labels: Vec<&str> = sc.runs.iter().map(|r| r.label.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "mpc-true-state",
+                "mpc-kalman-tv",
+                "mpc-ekf",
+                "mpc-consensus",
+                "lqr-sat-true-state",
+                "lqr-sat-kalman-tv",
+                "lqr-sat-ekf",
+                "lqr-sat-consensus"
+            ]
+        );
+        assert_eq!(sc.run_estimator(3).unwrap(), EstimatorKind::Consensus);
+        assert_eq!(sc.x0[5], 0.25);
+        assert_eq!(sc.events.len(), 3);
+        assert!(colift::campaign::builtin::names().contains(&sc.name));
+        assert_eq!(sc.estimator.as_ref().unwrap().model.as_ref(), Some(&sc.params));
+        let streams = c.streams();
+        assert!(streams.iter().any(|s| s == "sensor-noise-tension1"), "{streams:?}");
+        sc.controllers().unwrap();
+    }
+}
