@@ -47,10 +47,10 @@ pub mod sensing;
 mod tension;
 
 pub use actuator::{Actuator, ActuatorError, DroneActuator, InputProfile};
-pub use observer::{EstimateStep, TrafficWatch};
 pub use observer::{
     BallWatch, DivergenceGuard, End, Held, Observer, OnSample, Recorder, Start, Step, Substep,
 };
+pub use observer::{EstimateStep, TrafficWatch};
 pub use outcome::{Note, SampleClock, StopReason};
 pub use plant::{LinearPlant, MultibodyPlant, Plant, PlantError, MULTIBODY_TOLERANCES};
 pub use sensing::{

@@ -298,7 +298,11 @@ mod consensus {
              [estimator]\nkind = \"{kind}\"\n{extra}\n"
         );
         for d in 1..=2 {
-            for (k, s) in [("altitude", 0.02), ("climb_rate", 0.05), ("cable_angle", 0.005)] {
+            for (k, s) in [
+                ("altitude", 0.02),
+                ("climb_rate", 0.05),
+                ("cable_angle", 0.005),
+            ] {
                 t += &format!("[[sensor]]\nkind = \"{k}\"\ndrone = {d}\nsigma = {s}\n\n");
             }
         }
@@ -366,7 +370,9 @@ mod consensus {
         let cons = run_all(&sc);
         for (i, label) in ["lqr", "mpc"].iter().enumerate() {
             let (gx, gu) = gap(&central[i], &cons[i]);
-            println!("{label}: consensus (1 round) vs kalman-tv: max |dx| {gx:.2e}, max |du| {gu:.2e} N");
+            println!(
+                "{label}: consensus (1 round) vs kalman-tv: max |dx| {gx:.2e}, max |du| {gu:.2e} N"
+            );
             assert!(gx < 1e-8 && gu < 1e-6, "{label}: {gx:e} {gu:e}");
             let t = cons[i].traffic;
             let total = t.total.unwrap();
@@ -424,7 +430,10 @@ mod consensus {
         }
         println!("rounds = 0: nodes vs local filters {worst:.2e}; nodes apart {apart:.2e}");
         assert!(worst < 1e-9, "{worst:e}");
-        assert!(apart > 1e-4, "the two drones' own filters differ: {apart:e}");
+        assert!(
+            apart > 1e-4,
+            "the two drones' own filters differ: {apart:e}"
+        );
     }
 
     /// Three drones in a line (the exact plant, design on its linearization): drone 1 its
@@ -437,7 +446,8 @@ mod consensus {
         let base = include_str!("../../examples/three-drones.toml")
             .replace("duration = 20.0", "duration = 10.0\nts = 0.2\nseed = 3");
         let i = base.find("[[runs]]").unwrap();
-        let runs = "[[runs]]\nlabel = \"lqr\"\ncontroller = { type = \"lqr\", q = 1.0, r = 0.004 }\n";
+        let runs =
+            "[[runs]]\nlabel = \"lqr\"\ncontroller = { type = \"lqr\", q = 1.0, r = 0.004 }\n";
         let sensors = "[[sensor]]\nkind = \"altitude\"\ndrone = 1\nsigma = 0.01\n\n\
             [[sensor]]\nkind = \"cable_angle\"\ndrone = 1\nsigma = 0.005\n\n\
             [[sensor]]\nkind = \"climb_rate\"\ndrone = 2\nsigma = 0.02\n\n\
@@ -530,8 +540,10 @@ mod consensus {
     #[test]
     fn file_campaign_filters_are_nominal_and_sensor_streams_listed() {
         let text = two("kalman-tv", "").replace(
-            "plant = \"discrete\"\n",
-            "plant = \"discrete\"\n\n[params]\nm_beam = { dist = \"uniform\", low = 3.0, high = 5.0 }\n",
+            "[initial]\n",
+            "[params]\nm_ball = 0.1\nm_beam = { dist = \"uniform\", low = 3.0, high = 5.0 }\n\
+             half_length = 1.0\nm_drones = [10.0, 10.0]\ncable = 1.0\ndamping = 0.5\n\
+             gravity = 9.81\n\n[initial]\n",
         );
         let (sc, uncertainty) = parse_uncertain("mc.toml", &text, &WorkLimits::default()).unwrap();
         let c = Campaign {
@@ -542,7 +554,10 @@ mod consensus {
         let (plant, draws, ok) = c.plant_of(3);
         ok.unwrap();
         assert_ne!(plant.params, sc.params, "drawn {draws:?}");
-        assert_eq!(plant.estimator.as_ref().unwrap().model.as_ref(), Some(&sc.params));
+        assert_eq!(
+            plant.estimator.as_ref().unwrap().model.as_ref(),
+            Some(&sc.params)
+        );
         let mut drawn_filter = plant.clone();
         drawn_filter.estimator.as_mut().unwrap().model = None;
         let x = |k: usize| -> Vec<f64> { (0..10).map(|i| 0.01 * (i + k) as f64).collect() };
@@ -555,8 +570,11 @@ mod consensus {
             }
             out
         };
-        assert_eq!(trace(&plant), trace(&sc));
-        assert_ne!(trace(&drawn_filter), trace(&sc));
+        // The nominal scenario with the campaign's seed (the sensor streams' seed).
+        let mut nominal = sc.clone();
+        nominal.seed = plant.seed;
+        assert_eq!(trace(&plant), trace(&nominal));
+        assert_ne!(trace(&drawn_filter), trace(&nominal));
         // One sample runs.
         let r = c.collect(0..1, &RunOptions::default()).unwrap();
         assert_eq!(r[0].rows.len(), 2);
@@ -597,9 +615,15 @@ mod consensus {
         assert_eq!(sc.x0[5], 0.25);
         assert_eq!(sc.events.len(), 3);
         assert!(colift::campaign::builtin::names().contains(&sc.name));
-        assert_eq!(sc.estimator.as_ref().unwrap().model.as_ref(), Some(&sc.params));
+        assert_eq!(
+            sc.estimator.as_ref().unwrap().model.as_ref(),
+            Some(&sc.params)
+        );
         let streams = c.streams();
-        assert!(streams.iter().any(|s| s == "sensor-noise-tension1"), "{streams:?}");
+        assert!(
+            streams.iter().any(|s| s == "sensor-noise-tension1"),
+            "{streams:?}"
+        );
         sc.controllers().unwrap();
     }
 }
