@@ -361,12 +361,16 @@ pub const ESTIMATOR_KINDS: &[&str] = &[
 /// kind = "kalman-tv"     # none (the true state) | kalman (steady-state gain) | kalman-tv
 ///                        # (time-varying: multi-rate, dropouts, late readings) | ekf (extended,
 ///                        # on the exact nonlinear model, load cells used) | offset-free (MPC
-///                        # runs: the disturbance-augmented filter and target)
+///                        # runs: the disturbance-augmented filter and target) | consensus (a
+///                        # filter on every drone, messages to its neighbours)
 /// lift_sd = 1.0          # N: process noise Q_w = B diag(lift_sd^2) B' + state_sd^2 I
 /// state_sd = 1e-4        # per-sample process noise on every state, the state's unit
 /// initial_sd = 0.1       # P0 = initial_sd^2 I around the scenario's initial state
 /// disturbance_sd = [10.0, 0.03, 1.0, 1.0]   # offset-free: random walk per sample of
 ///                        # [load_force_x, ball_force_x, bias1, bias2], N
+/// rounds = 10           # consensus: exchange rounds per sample (0: each drone alone)
+/// edges = [[1, 2]]       # consensus: the neighbour graph (default: the line of drones)
+/// camera_drone = 1       # consensus: the node of a ball camera fixed on the beam
 ///
 /// [[runs]]
 /// label = "lqr-true-state"
@@ -393,6 +397,13 @@ pub const ESTIMATOR_KINDS: &[&str] = &[
 ///   offset-free loop is left for later) and starts at rest (`x = 0`, `d = 0`); the
 ///   controlled outputs are the ball's position and the mean altitude.
 ///
+/// * `consensus`: [`crate::estimate::ConsensusEstimator`] on the design model, a node per
+///   drone fed by the sensors it carries (a fixed camera: `camera_drone`'s), `rounds`
+///   exchanges per sample with the neighbours of `edges`; each drone applies its own input
+///   from its own node's estimate ([`crate::estimate::DroneWise`], one copy of the run's
+///   controller per drone). With `rounds = 0` a drone whose own sensors are not detectable
+///   is refused at `rounds`; with `rounds > 0` the graph must be connected.
+///
 /// A sensor set that leaves an unstable or marginal mode unobservable is refused, the
 /// directions named; a run's unknown kind is an error at `runs[i].estimator`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -414,8 +425,8 @@ pub struct EstimatorFile {
     /// [`DEFAULT_DISTURBANCE_SD`], then 1 N per further bias).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disturbance_sd: Option<Vec<Real>>,
-    /// Consensus: exchange rounds per sample (default [`DEFAULT_ROUNDS`]; 0: each drone its
-    /// own filter, no messages).
+    /// Consensus: exchange rounds per sample (default 10; 0: each drone its own filter,
+    /// no messages).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rounds: Option<u64>,
     /// Consensus: the neighbour graph, pairs of drones `[i, j]` (default: the line, drone
