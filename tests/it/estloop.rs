@@ -591,6 +591,56 @@ mod consensus {
         assert!(!streams.iter().any(|t| t == "sensor-dropout-altitude1"));
     }
 
+    /// End to end as a user runs it: `colift simulate` of a consensus scenario prints each
+    /// run's messages and bytes per sample (two drones, 3 rounds: 6 messages per sample and
+    /// the late camera's replays), and `colift montecarlo` runs it as a file campaign.
+    #[test]
+    fn simulate_and_montecarlo_run_the_consensus_filter() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = two("consensus", "rounds = 3").replace("duration = 20.0", "duration = 4.0");
+        let text = text.replace(
+            "[initial]\nx = 0.2\n",
+            "[initial]\nx = { dist = \"uniform\", low = 0.1, high = 0.3 }\n",
+        );
+        let path = dir.path().join("cons.toml");
+        std::fs::write(&path, &text).unwrap();
+        let out = dir.path().join("out");
+        let o = super::colift(&[
+            "simulate",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        println!("{stdout}");
+        for run in ["lqr", "mpc"] {
+            let line = stdout
+                .lines()
+                .find(|l| l.starts_with(&format!("consensus ({run}):")))
+                .unwrap_or_else(|| panic!("no consensus line for {run}: {stdout}"));
+            let m: f64 = line.split_whitespace().nth(2).unwrap().parse().unwrap();
+            assert!((6.0..=12.0).contains(&m), "{line}");
+        }
+        let mc = dir.path().join("mc");
+        let o = super::colift(&[
+            "montecarlo",
+            path.to_str().unwrap(),
+            "--samples",
+            "3",
+            "--jobs",
+            "2",
+            "--out",
+            mc.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let report = std::fs::read_to_string(mc.join("REPORT.md")).unwrap();
+        assert!(
+            report.contains("| lqr |") && report.contains("| mpc |"),
+            "{report}"
+        );
+    }
+
     /// `hover-uncertain-sensors`: eight runs (MPC and saturated LQR x true state,
     /// kalman-tv, EKF, consensus), no fig5 events, a feasible start; filters nominal.
     #[test]
