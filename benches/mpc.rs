@@ -2,7 +2,15 @@
 //! each with its accuracy against a tight Clarabel reference; and horizon scaling.
 //!
 //! Run: `cargo bench --bench mpc`, or `cargo bench --bench mpc --features osqp` to add OSQP
-//! (its C sources build with cmake).
+//! (its C sources build with cmake). The group `mpc_setup` times `Mpc::new` against the
+//! horizon and the team size; two modes outside criterion measure the same set-ups:
+//!
+//! ```text
+//! cargo bench --bench mpc -- setup-times [REPEAT]   Mpc::new median and min (ms) over REPEAT
+//!                                                   builds (default 7) of each design
+//! cargo bench --bench mpc -- setup-once horizon N   one Mpc::new (fig5 at horizon N), for
+//! cargo bench --bench mpc -- setup-once drones N    valgrind --toggle-collect='*setup_once*'
+//! ```
 
 #[path = "support/oracle.rs"]
 mod oracle;
@@ -10,11 +18,11 @@ mod oracle;
 use colift::control::{
     dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings, StepStatus,
 };
-use colift::lti::c2d;
+use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Ball, Multibody, Params, Quantity, StateLayout, Variant};
 use colift::scenario::{builtin, PlantKind};
 use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use nalgebra::DVector;
 use std::hint::black_box;
 
@@ -31,11 +39,36 @@ fn fig5_states() -> States {
         .collect()
 }
 
-fn mpc(horizon: usize) -> Mpc {
+/// What `Mpc::new` takes: the system, its input bounds and the settings.
+type Design = (DiscreteSs, InputBounds, MpcSettings);
+
+/// The fig5 MPC (the study's settings, soft ball bound) at horizon `horizon`.
+fn fig5_design(horizon: usize) -> Design {
     let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
     let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
     s.horizon = horizon;
-    Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
+    (sys, InputBounds::study(2), s)
+}
+
+/// The MPC of `n` drones on the exact model's linearization (`2 (1 + 2n)` states, `n`
+/// inputs, N = 12, soft ball bound), and the continuous model it was discretized from.
+fn team_design(n: usize) -> (Design, colift::lti::ContinuousSs) {
+    let mut p = Params::study();
+    p.m_drones = vec![10.0; n];
+    let layout = StateLayout::new(n);
+    let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
+    let full = model.linearize().unwrap().full;
+    let sys = c2d(&full, 0.2).unwrap();
+    let settings = MpcSettings::study(layout, p.half_length);
+    ((sys, InputBounds::study(n), settings), full)
+}
+
+fn build(d: &Design) -> Mpc {
+    Mpc::new("mpc", &d.0, &d.1, d.2.clone()).unwrap()
+}
+
+fn mpc(horizon: usize) -> Mpc {
+    build(&fig5_design(horizon))
 }
 
 /// A solve of one standard-form QP: the condensed variables and whether the solver said
@@ -194,15 +227,10 @@ fn bench_steps(
 fn drones(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc_step_drones");
     for n in [2, 3, 4, 6, 8] {
-        let mut p = Params::study();
-        p.m_drones = vec![10.0; n];
+        let p = Params::study();
         let layout = StateLayout::new(n);
-        let model = Multibody::new(&p, Variant::Exact, Ball::Sliding).unwrap();
-        let full = model.linearize().unwrap().full;
-        let sys = c2d(&full, 0.2).unwrap();
-        let settings = MpcSettings::study(layout, p.half_length);
-        let bounds = InputBounds::study(n);
-        let mut m = Mpc::new("mpc", &sys, &bounds, settings).unwrap();
+        let (design, full) = team_design(n);
+        let mut m = build(&design);
         let mut plant = LinearPlant::new("exact-linear", &full, 0.2, 1).unwrap();
         let (mut x0, mut r) = (vec![0.0; layout.n_states()], vec![0.0; layout.n_states()]);
         x0[layout.position(Quantity::BallPosition)] = 0.5;
@@ -233,9 +261,78 @@ fn drones(c: &mut Criterion) {
     group.finish();
 }
 
+/// The designs whose set-up is measured: fig5 against the horizon, then the team sizes.
+fn setup_designs() -> Vec<(String, Design)> {
+    let mut out: Vec<(String, Design)> = [12, 25, 50, 100, 200]
+        .into_iter()
+        .map(|n| (format!("horizon/{n}"), fig5_design(n)))
+        .collect();
+    for n in [2, 4, 8] {
+        out.push((format!("drones/{n}"), team_design(n).0));
+    }
+    out
+}
+
+/// `Mpc::new` against the horizon (fig5) and the team size (N = 12).
+fn setup(c: &mut Criterion) {
+    let mut group = c.benchmark_group("mpc_setup");
+    group.sample_size(10);
+    for (name, design) in setup_designs() {
+        group.bench_function(name, |b| b.iter(|| black_box(build(black_box(&design)))));
+    }
+    group.finish();
+}
+
+/// One `Mpc::new`, never inlined, for callgrind's `--toggle-collect`.
+#[inline(never)]
+fn setup_once(d: &Design) -> Mpc {
+    build(black_box(d))
+}
+
+/// `Mpc::new`'s median and min over `repeat` builds of each design (ms).
+fn setup_times(repeat: usize) {
+    println!("Mpc::new over {repeat} builds: median, min (ms)");
+    for (name, design) in setup_designs() {
+        let mut t: Vec<f64> = (0..repeat)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                black_box(build(black_box(&design)));
+                start.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        println!("{name:<12} {:10.3} {:10.3}", t[t.len() / 2], t[0]);
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_secs(1));
-    targets = steps, horizon, drones
+    targets = steps, horizon, drones, setup
 }
-criterion_main!(benches);
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let usage = "setup-once horizon N | setup-once drones N";
+    match args.first().map(String::as_str) {
+        Some("setup-times") => {
+            setup_times(args.get(1).map_or(7, |s| s.parse().expect("REPEAT")));
+        }
+        Some("setup-once") => {
+            let n: usize = args.get(2).and_then(|s| s.parse().ok()).expect(usage);
+            let design = match args.get(1).map(String::as_str) {
+                Some("horizon") => fig5_design(n),
+                Some("drones") => team_design(n).0,
+                _ => panic!("{usage}"),
+            };
+            black_box(setup_once(&design));
+        }
+        _ => {
+            benches();
+            Criterion::default().configure_from_args().final_summary();
+        }
+    }
+}

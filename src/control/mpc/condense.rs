@@ -16,6 +16,8 @@ use nalgebra::{DMatrix, DVector};
 use std::collections::HashMap;
 use std::ops::AddAssign;
 
+mod kernels;
+
 /// `X_k = sx_k p + sv_k v` (`k = 0..=N`) and `U_k = ux_k p + uv_k v` (`k = 0..N-1`) under the
 /// pre-stabilized inputs `U_k = -K (X_k - X_ref) + v_k`.
 ///
@@ -526,7 +528,8 @@ fn same_product_path(rows: usize, cols: usize, inner: usize, rows2: usize, cols2
 /// `h[..n, ..n] += (a b) 2` for `a` (`n x k`) and `b` (`k x n`) whose rows and columns from
 /// `c` on are zero: only the leading `c x c` block is formed, bit for bit the same entries
 /// (the same sums in the same order; the rest of the product is exactly zero) unless that
-/// would change nalgebra's product path, which rounds differently.
+/// would change nalgebra's product path, which rounds differently; the block is added by
+/// [`kernels::add_twice_product`] (bit for bit the formed product added twice).
 fn add_twice_product(h: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>, c: usize) {
     let (n, k) = a.shape();
     let c = if same_product_path(n, n, k, c, c) {
@@ -534,12 +537,7 @@ fn add_twice_product(h: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>
     } else {
         n
     };
-    let p = a.rows(0, c) * b.columns(0, c);
-    for j in 0..c {
-        for i in 0..c {
-            h[(i, j)] += p[(i, j)] * 2.0;
-        }
-    }
+    kernels::add_twice_product(h, a, b, c);
 }
 
 /// The dual the solver sees, `min 1/2 lambda' D lambda + d' lambda, 0 <= lambda <= w`:
@@ -550,11 +548,13 @@ fn add_twice_product(h: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>
 /// ```
 #[derive(Debug, Clone)]
 pub(super) struct Dual {
-    pub dmat: DMatrix<Real>,
+    /// `D`, `m x m` (symmetric: row-major and column-major alike).
+    pub dmat: Vec<Real>,
     pub e: DMatrix<Real>,
     pub eq: DMatrix<Real>,
     pub d0: DVector<Real>,
-    pub hinv_gt: DMatrix<Real>,
+    /// `-H^-1 G'` on the rows of `v` (`nv x m`), row-major.
+    pub vl: Vec<Real>,
     pub hinv_f: DMatrix<Real>,
     pub hinv_fq: DMatrix<Real>,
     pub hinv_fc: DVector<Real>,
@@ -570,24 +570,44 @@ struct DistinctRows {
 }
 
 impl DistinctRows {
+    /// Rows are compared on the bits of `s_i g_i` (`s_i` the sign that makes the first
+    /// nonzero entry positive), first through a 64-bit hash of those bits, then entry by
+    /// entry among the rows of the same hash: the same classes, in the same first-seen order,
+    /// as keying a map on the whole rows, without a key per row.
     fn new(g: &DMatrix<Real>) -> Self {
         let (m, n) = g.shape();
-        let mut seen: HashMap<Vec<u64>, usize> = HashMap::with_capacity(m);
+        let gt = g.transpose();
+        let row = |i: usize| &gt.as_slice()[i * n..(i + 1) * n];
+        let mut seen: HashMap<u64, Vec<usize>> = HashMap::with_capacity(m);
         let (mut distinct, mut norm, mut rep, mut sign) =
             (vec![], vec![], vec![0; m], vec![1.0; m]);
         for i in 0..m {
             // The sign that makes the first nonzero entry positive: rows equal after it are
             // equal up to sign, `s_i g_i = s_r g_r`, so `g_i = s_i s_r g_r`.
-            let s = match (0..n).map(|c| g[(i, c)]).find(|&v| v != 0.0) {
-                Some(v) if v < 0.0 => -1.0,
+            let s: Real = match row(i).iter().find(|&&v| v != 0.0) {
+                Some(&v) if v < 0.0 => -1.0,
                 _ => 1.0,
             };
-            let key: Vec<u64> = (0..n).map(|c| (s * g[(i, c)]).to_bits()).collect();
-            let r = *seen.entry(key).or_insert_with(|| {
-                distinct.push(i);
-                norm.push(s);
-                distinct.len() - 1
+            let hash = row(i).iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &v| {
+                (h ^ (s * v).to_bits()).wrapping_mul(0x0000_0100_0000_01b3)
             });
+            let same = |r: usize| {
+                let t: Real = norm[r];
+                row(distinct[r])
+                    .iter()
+                    .zip(row(i))
+                    .all(|(&a, &b)| (t * a).to_bits() == (s * b).to_bits())
+            };
+            let class = seen.entry(hash).or_default();
+            let r = match class.iter().copied().find(|&r| same(r)) {
+                Some(r) => r,
+                None => {
+                    distinct.push(i);
+                    norm.push(s);
+                    class.push(distinct.len() - 1);
+                    distinct.len() - 1
+                }
+            };
             (rep[i], sign[i]) = (r, s * norm[r]);
         }
         DistinctRows {
@@ -603,10 +623,15 @@ impl Dual {
     /// negation give negated products, bit for bit (IEEE rounding is symmetric in sign, and
     /// each entry is the same sum in the same order), so `D`, `H^-1 G'` and `E` are exactly
     /// those of the full product at a quarter of the work for `D` and half for the rest.
+    /// The solves are [`kernels::cholesky_solve`] (bit for bit nalgebra's) and `G H^-1 G'`
+    /// skips the zero tail of each row of `G` ([`kernels::support_product`]: a predicted
+    /// signal at step `k` depends on `v_0..v_k` only).
     pub fn new(cost: &Cost, rows: &ConstraintRows) -> Result<Self, MpcError> {
         let chol = cost.h.clone().cholesky().ok_or(MpcError::Hessian)?;
+        let l = chol.l_dirty();
         let g = &rows.g;
         let (m, nz) = g.shape();
+        let nv = nz - rows.slacks.len();
         let mut dr = DistinctRows::new(g);
         if !same_product_path(m, m, nz, dr.distinct.len(), dr.distinct.len()) {
             dr = DistinctRows {
@@ -616,15 +641,26 @@ impl Dual {
             };
         }
         let gd = g.select_rows(&dr.distinct);
-        let hinv_gdt = chol.solve(&gd.transpose());
-        let hinv_f = chol.solve(&cost.f);
-        let hinv_fc = chol.solve(&cost.fc);
-        let hinv_fq = chol.solve(&cost.fq);
-        let dd = &gd * &hinv_gdt;
+        let hinv_gdt = kernels::cholesky_solve(l, &gd.transpose());
+        let hinv_f = kernels::cholesky_solve(l, &cost.f);
+        let hinv_fc =
+            kernels::cholesky_solve(l, &DMatrix::from_column_slice(nz, 1, cost.fc.as_slice()));
+        let hinv_fc = DVector::from_column_slice(hinv_fc.as_slice());
+        let hinv_fq = kernels::cholesky_solve(l, &cost.fq);
+        let dd = kernels::support_product(&gd, &hinv_gdt, &kernels::row_supports(&gd));
         let dd = (&dd + dd.transpose()) * 0.5;
         let (rep, sign) = (&dr.rep, &dr.sign);
-        let dmat = DMatrix::from_fn(m, m, |i, j| sign[i] * sign[j] * dd[(rep[i], rep[j])]);
-        let hinv_gt = DMatrix::from_fn(g.ncols(), m, |r, j| sign[j] * hinv_gdt[(r, rep[j])]);
+        // `D` is exactly symmetric (`dd` is), so its row `i` is its column `i`:
+        // `D_ij = s_i s_j dd[rep_j, rep_i]`, read down column `rep_i` of `dd`.
+        let mut dmat = Vec::with_capacity(m * m);
+        for i in 0..m {
+            let col = dd.column(rep[i]);
+            dmat.extend((0..m).map(|j| sign[i] * sign[j] * col[rep[j]]));
+        }
+        let mut vl = Vec::with_capacity(nv * m);
+        for r in 0..nv {
+            vl.extend((0..m).map(|j| -(sign[j] * hinv_gdt[(r, rep[j])])));
+        }
         let gd_hinv_f = &gd * &hinv_f;
         let e = DMatrix::from_fn(m, cost.f.ncols(), |i, c| {
             rows.hx[(i, c)] + sign[i] * gd_hinv_f[(rep[i], c)]
@@ -636,7 +672,7 @@ impl Dual {
             e,
             eq,
             d0,
-            hinv_gt,
+            vl,
             hinv_f,
             hinv_fq,
             hinv_fc,
@@ -827,15 +863,15 @@ impl Condensed {
             u0: rowmajor(&u0),
             u0c: (-dual.hinv_fc.rows(0, nu)).as_slice().to_vec(),
             u0q: columns(&neg(dual.hinv_fq.rows(0, nu).into_owned()), &q_cols),
-            mu: rowmajor(&(-dual.hinv_gt.rows(0, nu))),
+            mu: dual.vl[..nu * rows.len()].to_vec(),
             vc: (-dual.hinv_fc.rows(0, nv)).as_slice().to_vec(),
             vp: rowmajor(&(-dual.hinv_f.rows(0, nv))),
             vq: columns(&neg(dual.hinv_fq.rows(0, nv).into_owned()), &q_cols),
-            vl: rowmajor(&(-dual.hinv_gt.rows(0, nv))),
+            vl: dual.vl,
             q_used: vec![0.0; q_cols.len()],
             q_cols,
             q_zero: true,
-            solver: DualBoxQp::new(rowmajor(&dual.dmat), rows.weight.clone(), nz, design.qp),
+            solver: DualBoxQp::new(dual.dmat, rows.weight.clone(), nz, design.qp),
             d: vec![0.0; rows.len()],
             shift,
             implicit_rows: rows
