@@ -48,7 +48,8 @@ enum MergeCommand {
 #[derive(clap::Args, Debug)]
 struct RunArgs {
     /// A scenario file with distributions, a built-in campaign (fig5-uncertain,
-    /// fig5-spread-5/10/20, fig5-turbulence-light/moderate/severe) or a built-in scenario
+    /// fig5-spread-5/10/20, fig5-turbulence-light/moderate/severe, fig5-uncertain-sensors,
+    /// fig5-hover-sensors, hover-uncertain-sensors) or a built-in scenario
     /// (fig3, fig4, fig5: nothing drawn).
     scenario: Option<String>,
     /// Number of samples.

@@ -496,22 +496,11 @@ impl Estimator for ConsensusEstimator {
             self.hist_f[slot].clone_from(&self.filter);
         }
         self.hist_y[slot].fill(Real::NAN);
-        let mut earliest = k;
-        let mut rejected = 0;
-        for (c, r) in arrived.iter().enumerate() {
-            let (Some(r), Some(Some(row))) = (r, self.rows.get(c)) else {
-                continue;
-            };
-            if !r.valid {
-                continue;
-            }
-            if r.taken > k || k - r.taken >= depth || !r.value.is_finite() {
-                rejected += 1;
-                continue;
-            }
-            self.hist_y[r.taken % depth][*row] = r.value;
-            earliest = earliest.min(r.taken);
-        }
+        let hist_y = &mut self.hist_y;
+        let (earliest, rejected) =
+            super::estimator::file_readings(k, depth, arrived, &self.rows, |s, row, v| {
+                hist_y[s][row] = v;
+            });
         let mut info = UpdateInfo {
             nis: 0.0,
             rows_used: 0,

@@ -80,6 +80,36 @@ pub trait Estimator {
     }
 }
 
+/// Files the readings that arrived at sample `k` under the sample they were taken
+/// (`file(slot, row, value)`, `slot = taken % depth`), for a filter that keeps `depth`
+/// samples of history; `rows[c]` is channel `c`'s row (`None`: not read). Returns the
+/// earliest sample a reading was taken (`k` when none was late) and the number rejected:
+/// taken after `k`, older than the history, or not finite.
+pub(crate) fn file_readings(
+    k: usize,
+    depth: usize,
+    arrived: &[Option<Reading>],
+    rows: &[Option<usize>],
+    mut file: impl FnMut(usize, usize, Real),
+) -> (usize, usize) {
+    let (mut earliest, mut rejected) = (k, 0);
+    for (c, r) in arrived.iter().enumerate() {
+        let (Some(r), Some(Some(row))) = (r, rows.get(c)) else {
+            continue;
+        };
+        if !r.valid {
+            continue;
+        }
+        if r.taken > k || k - r.taken >= depth || !r.value.is_finite() {
+            rejected += 1;
+            continue;
+        }
+        file(r.taken % depth, *row, r.value);
+        earliest = earliest.min(r.taken);
+    }
+    (earliest, rejected)
+}
+
 /// Which Kalman filter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KalmanKind {
@@ -372,24 +402,11 @@ impl Estimator for KalmanEstimator {
         self.hist_p[slot].copy_from(&self.p);
         self.hist_y[slot].fill(Real::NAN);
         self.hist_new[slot].fill(false);
-        let mut earliest = k;
-        let mut rejected = 0;
-        for (c, r) in arrived.iter().enumerate() {
-            let (Some(r), Some(Some(row))) = (r, self.rows.get(c)) else {
-                continue;
-            };
-            if !r.valid {
-                continue;
-            }
-            if r.taken > k || k - r.taken >= depth || !r.value.is_finite() {
-                rejected += 1;
-                continue;
-            }
-            let s = r.taken % depth;
-            self.hist_y[s][*row] = r.value;
-            self.hist_new[s][*row] = true;
-            earliest = earliest.min(r.taken);
-        }
+        let (hist_y, hist_new) = (&mut self.hist_y, &mut self.hist_new);
+        let (earliest, rejected) = file_readings(k, depth, arrived, &self.rows, |s, row, v| {
+            hist_y[s][row] = v;
+            hist_new[s][row] = true;
+        });
         let (mut nis, mut used) = (0.0, 0);
         if earliest < k {
             let s0 = earliest % depth;
@@ -568,22 +585,10 @@ impl Estimator for EkfEstimator {
             self.hist_f[slot].clone_from(&self.filter);
         }
         self.hist_y[slot].fill(Real::NAN);
-        let mut earliest = k;
-        let mut rejected = 0;
-        for (c, r) in arrived.iter().enumerate() {
-            let (Some(r), Some(Some(row))) = (r, self.rows.get(c)) else {
-                continue;
-            };
-            if !r.valid {
-                continue;
-            }
-            if r.taken > k || k - r.taken >= depth || !r.value.is_finite() {
-                rejected += 1;
-                continue;
-            }
-            self.hist_y[r.taken % depth][*row] = r.value;
-            earliest = earliest.min(r.taken);
-        }
+        let hist_y = &mut self.hist_y;
+        let (earliest, rejected) = file_readings(k, depth, arrived, &self.rows, |s, row, v| {
+            hist_y[s][row] = v;
+        });
         let mut info = UpdateInfo {
             nis: 0.0,
             rows_used: 0,

@@ -933,7 +933,7 @@ fn offset_free_mpc_on_three_drones() {
 /// runs of 120 s on the exact plant). `cargo test --test it ekf::offset_free_seeds --
 /// --ignored --nocapture`.
 #[test]
-#[ignore]
+#[ignore = "exploration: prints the offset-free loop over 20 seeds and tunings"]
 fn offset_free_seeds() {
     let env = |k: &str| std::env::var(k).ok();
     // Experiments: OFFSET_FREE_FILE a scenario file instead of the example,
