@@ -25,7 +25,10 @@
 //! 5. Accepted only with `R + B'PB > 0`, `rho(A - BK) < 1 - STABILITY_MARGIN` and a finite
 //!    `P`; otherwise a typed [`LqrError`] says which condition failed.
 //! 4. Newton steps in correction form polish every result: with `F(P)` and `A_cl = A - BK`,
-//!    solve the Stein equation `A_cl' X A_cl - X = -F(P)` and take `P + X`.
+//!    solve the Stein equation `A_cl' X A_cl - X = -F(P)` and take `P + X` (Newton's
+//!    quadratic convergence). The Stein equation is solved by its Kronecker form up to 10
+//!    states (`O(n^6)`) and by Smith's doubling above (`O(n^3 log)`, quadratic in the number
+//!    of doublings); without regularization the polish runs up to 24 states.
 //!
 //! Every loop has a limit and every decomposition is bounded ([`crate::linalg`]).
 
@@ -233,11 +236,20 @@ fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrErr
 }
 
 /// Largest state dimension for which the Stein equation is solved by its Kronecker form
-/// (an `n^2 x n^2` LU); above it by Smith's doubling.
-const KRONECKER_MAX_STATES: usize = 24;
+/// (an `n^2 x n^2` LU, `O(n^6)`: 324 x 324 at 18 states, 94 % of a 4-drone MPC set-up); above
+/// it by Smith's doubling (`O(n^3)` per doubling, see [`stein`]). Every system of the study
+/// (fig3-fig5, 10 states) takes the Kronecker path, as before.
+const KRONECKER_MAX_STATES: usize = 10;
+
+/// Largest state dimension whose doubling solution is polished by Newton steps when no
+/// regularization was needed (above it the doubling's own accuracy is kept).
+const POLISH_MAX_STATES: usize = 24;
 
 /// Solves `A' X A - X = -F` for a stable `A` (`X = sum_k A'^k F A^k`): Kronecker LU for
-/// small `n`, else Smith's doubling `X <- X + A_j' X A_j`, `A_{j+1} = A_j^2` (bounded).
+/// small `n`, else Smith's doubling `X_{j+1} = X_j + A_j' X_j A_j`, `A_{j+1} = A_j^2`, which
+/// after `j` doublings holds the first `2^j` terms of the sum, so its error falls as
+/// `rho(A)^(2^j)` (quadratic convergence; at most [`MAX_DOUBLING`] doublings, `None` if they
+/// do not suffice or an iterate is not finite).
 fn stein(a: &DMatrix<Real>, f: &DMatrix<Real>) -> Option<DMatrix<Real>> {
     let n = a.nrows();
     if n <= KRONECKER_MAX_STATES {
@@ -457,7 +469,7 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             };
             (&p1 + p1.transpose()) * 0.5
         };
-        let (p, t, steps) = if n <= KRONECKER_MAX_STATES || delta != 0.0 {
+        let (p, t, steps) = if n <= POLISH_MAX_STATES || delta != 0.0 {
             newton(&d, p0, budget)
         } else {
             let t = d.terms(&p0);

@@ -24,6 +24,7 @@ mod position_loop;
 mod qp;
 mod report;
 mod sensors;
+mod setup;
 mod sim;
 mod sparse;
 mod support;

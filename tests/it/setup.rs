@@ -1,0 +1,88 @@
+//! The set-up at scale: the pre-stabilizing LQR's `dare` on teams of 4, 8 and 16 drones
+//! (above 10 states its Newton polish solves the Stein equation by Smith's doubling instead of
+//! the Kronecker form), checked against facts that need no other solver: the Riccati residual,
+//! the closed loop's spectral radius, and the simulated closed-loop cost `x0' P x0`.
+
+use colift::control::{dare, riccati_residual};
+use colift::lti::{c2d, DiscreteSs};
+use colift::model::{Ball, Multibody, Params, StateLayout, Variant};
+use nalgebra::{DMatrix, DVector};
+
+/// The exact model's linearization of `n` drones at 0.2 s, and the study's weights
+/// (`Q = I`, `R = 0.004 I`, as [`colift::control::MpcSettings::study`]).
+fn team(n: usize) -> (DiscreteSs, DMatrix<f64>, DMatrix<f64>) {
+    let mut p = Params::study();
+    p.m_drones = vec![10.0; n];
+    let full = Multibody::new(&p, Variant::Exact, Ball::Sliding)
+        .unwrap()
+        .linearize()
+        .unwrap()
+        .full;
+    let sys = c2d(&full, 0.2).unwrap();
+    let nx = StateLayout::new(n).n_states();
+    assert_eq!(sys.n_states(), nx);
+    (
+        sys,
+        DMatrix::identity(nx, nx),
+        DMatrix::identity(n, n) * 0.004,
+    )
+}
+
+/// `dare` at 4, 8 and 16 drones (18, 34, 66 states): the relative residual of the Riccati
+/// equation, computed here independently, at most 1e-9; `A - BK` stable (its powers vanish);
+/// and the closed loop's cost from a fixed start, summed by simulation until the
+/// state has decayed below 1e-13 of its start, equals `x0' P x0` to 1e-9 relative (the
+/// stabilizing solution is the cost-to-go of its own gain).
+#[test]
+fn team_dare_solves_the_riccati_equation_and_is_the_cost_to_go() {
+    for n in [4, 8, 16] {
+        let (sys, q, r) = team(n);
+        let d = dare(&sys, &q, &r).unwrap();
+        let (a, b) = (&sys.a, &sys.b);
+        let g = &r + b.transpose() * &d.p * b;
+        let bpa = b.transpose() * &d.p * a;
+        let apa = a.transpose() * &d.p * a;
+        let f = &apa - &d.p - bpa.transpose() * g.clone().lu().solve(&bpa).unwrap() + &q;
+        let rel = f.norm() / (q.norm() + apa.norm() + d.p.norm());
+        assert!(rel <= 1e-9, "{n} drones: residual {rel:e}");
+        assert!(riccati_residual(&sys, &q, &r, &d.p) <= 1e-9);
+        assert!(d.residual <= 1e-9, "{n} drones: {:e}", d.residual);
+        // The gain is the one of P.
+        let k = g.lu().solve(&bpa).unwrap();
+        assert!((&k - &d.k).norm() <= 1e-9 * k.norm(), "{n} drones: gain");
+        let acl = a - b * &d.k;
+        let rho = d.spectral_radius;
+        assert!(rho < 1.0, "{n} drones: spectral radius {rho}");
+        // Independently of the eigenvalue routine: `||A_cl^(2^j)||` falls below 1e-6 within 40
+        // squarings (a spectral radius at or above 1 keeps it from 0).
+        let mut pow = acl.clone();
+        let mut squarings = 0;
+        while pow.norm() > 1e-6 {
+            pow = &pow * &pow;
+            squarings += 1;
+            assert!(squarings <= 40, "{n} drones: A - BK is not stable");
+        }
+        // Closed-loop cost of a start that excites every state.
+        let nx = sys.n_states();
+        let x0 = DVector::from_fn(nx, |i, _| 0.3 + 0.1 * ((i * 7) % 5) as f64 - 0.2);
+        let (mut x, mut cost) = (x0.clone(), 0.0);
+        let mut steps = 0;
+        while x.norm() > 1e-13 * x0.norm() {
+            let u = -&d.k * &x;
+            cost += x.dot(&(&q * &x)) + u.dot(&(&r * &u));
+            x = &acl * &x;
+            steps += 1;
+            assert!(steps < 200_000, "{n} drones: the closed loop did not decay");
+        }
+        let want = x0.dot(&(&d.p * &x0));
+        assert!(
+            (cost - want).abs() <= 1e-9 * want,
+            "{n} drones: simulated cost {cost} against x0'Px0 {want}"
+        );
+        println!(
+            "{n} drones ({nx} states): residual {:.1e}, rho {rho:.6}, cost {cost:.6e} vs {want:.6e} \
+             in {steps} steps, {} iterations",
+            d.residual, d.iterations
+        );
+    }
+}
