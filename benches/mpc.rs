@@ -267,7 +267,7 @@ fn setup_designs() -> Vec<(String, Design)> {
         .into_iter()
         .map(|n| (format!("horizon/{n}"), fig5_design(n)))
         .collect();
-    for n in [2, 4, 8] {
+    for n in [2, 4, 8, 16] {
         out.push((format!("drones/{n}"), team_design(n).0));
     }
     out

@@ -403,6 +403,34 @@ impl MpcBuilder {
     /// Those of [`MpcBuilder::validate`]; [`MpcError::Terminal`] if the Riccati terminal
     /// weight cannot be computed; [`MpcError::Prestabilization`]; [`MpcError::Hessian`].
     pub fn build(self, label: impl Into<String>) -> Result<Mpc, MpcError> {
+        let check_hard_feasibility = self.check_hard_feasibility;
+        let (design, target) = self.into_design()?;
+        let pred = Prediction::new(&design)?;
+        let main = Condensed::build(&design, &pred, false)?;
+        let any_soft = design
+            .state_bounds
+            .iter()
+            .chain(&design.output_bounds)
+            .chain(&design.rate_bounds)
+            .any(|b| b.softness != Softness::Hard);
+        let hard = if check_hard_feasibility && any_soft {
+            Some(Condensed::build(&design, &pred, true)?)
+        } else {
+            None
+        };
+        Ok(Mpc::from_parts(
+            label.into(),
+            design,
+            &pred,
+            main,
+            hard,
+            target,
+        ))
+    }
+
+    /// Validates and returns the design in matrices and its steady-state target (with
+    /// outputs).
+    pub(super) fn into_design(self) -> Result<(Design, Option<SteadyState>), MpcError> {
         self.validate()?;
         let (nx, nu) = (self.sys.n_states(), self.sys.n_inputs());
         let qn = match &self.terminal {
@@ -438,27 +466,7 @@ impl MpcBuilder {
             prestabilize: self.prestabilize,
             sys: self.sys,
         };
-        let pred = Prediction::new(&design)?;
-        let main = Condensed::build(&design, &pred, false)?;
-        let any_soft = design
-            .state_bounds
-            .iter()
-            .chain(&design.output_bounds)
-            .chain(&design.rate_bounds)
-            .any(|b| b.softness != Softness::Hard);
-        let hard = if self.check_hard_feasibility && any_soft {
-            Some(Condensed::build(&design, &pred, true)?)
-        } else {
-            None
-        };
-        Ok(Mpc::from_parts(
-            label.into(),
-            design,
-            &pred,
-            main,
-            hard,
-            target,
-        ))
+        Ok((design, target))
     }
 }
 

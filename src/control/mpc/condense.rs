@@ -17,6 +17,34 @@ use std::collections::HashMap;
 use std::ops::AddAssign;
 
 mod kernels;
+mod structured;
+
+/// Horizon from which the set-up is formed by its structure ([`Condensing::Structured`]):
+/// chosen by measurement (`cargo bench --bench mpc -- setup-times`), above every horizon of
+/// the golden runs (fig3-fig5: N = 12), which keep the exact path's bits.
+pub(super) const STRUCTURED_MIN_HORIZON: usize = 40;
+
+/// How the prediction and the cost are formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Condensing {
+    /// The dense sums in the order of the reference implementation (bit for bit what every
+    /// earlier version gave).
+    Exact,
+    /// From the impulse response `A_cl^m B` (module `structured`): `O(N^2)` small blocks,
+    /// rounding differently.
+    Structured,
+}
+
+impl Condensing {
+    /// [`Condensing::Structured`] from [`STRUCTURED_MIN_HORIZON`] on.
+    pub fn of(design: &Design) -> Self {
+        if design.horizon >= STRUCTURED_MIN_HORIZON {
+            Condensing::Structured
+        } else {
+            Condensing::Exact
+        }
+    }
+}
 
 /// `X_k = sx_k p + sv_k v` (`k = 0..=N`) and `U_k = ux_k p + uv_k v` (`k = 0..N-1`) under the
 /// pre-stabilized inputs `U_k = -K (X_k - X_ref) + v_k`.
@@ -34,11 +62,19 @@ pub(super) struct Prediction {
     pub sv: Vec<DMatrix<Real>>,
     pub ux: Vec<DMatrix<Real>>,
     pub uv: Vec<DMatrix<Real>>,
+    /// `A_cl^m B` (`m < N`) on the structured path.
+    gamma: Option<Vec<DMatrix<Real>>>,
 }
 
 impl Prediction {
-    /// The prediction of `design`; a failed LQR design is [`MpcError::Prestabilization`].
+    /// The prediction of `design` on the path [`Condensing::of`] chooses; a failed LQR
+    /// design is [`MpcError::Prestabilization`].
     pub fn new(design: &Design) -> Result<Self, MpcError> {
+        Self::with(design, Condensing::of(design))
+    }
+
+    /// The prediction of `design` on path `path` (which the cost and dual then follow).
+    pub fn with(design: &Design, path: Condensing) -> Result<Self, MpcError> {
         let sys = &design.sys;
         let (nx, nu, n) = (sys.n_states(), sys.n_inputs(), design.horizon);
         let np = 2 * nx;
@@ -54,6 +90,25 @@ impl Prediction {
         ref_sel.view_mut((0, nx), (nx, nx)).fill_with_identity();
         let mut sx = vec![DMatrix::zeros(nx, np)];
         sx[0].view_mut((0, 0), (nx, nx)).fill_with_identity();
+        if path == Condensing::Structured {
+            let gamma = structured::impulse(design, &k);
+            let (sv, uv) = structured::prediction_blocks(design, &k, &gamma);
+            let mut ux = Vec::with_capacity(n);
+            for step in 0..n {
+                let uxk = -&k * (&sx[step] - &ref_sel);
+                sx.push(&sys.a * &sx[step] + &sys.b * &uxk);
+                ux.push(uxk);
+            }
+            return Ok(Prediction {
+                k,
+                ref_sel,
+                sx,
+                sv,
+                ux,
+                uv,
+                gamma: Some(gamma),
+            });
+        }
         let mut sv = vec![DMatrix::zeros(nx, nv)];
         let (mut ux, mut uv) = (vec![], vec![]);
         for step in 0..n {
@@ -73,6 +128,7 @@ impl Prediction {
             sv,
             ux,
             uv,
+            gamma: None,
         })
     }
 }
@@ -442,7 +498,11 @@ pub(super) struct Cost {
 }
 
 impl Cost {
+    /// The cost of `design` on `pred`'s path.
     pub fn new(design: &Design, pred: &Prediction, rows: &ConstraintRows) -> Self {
+        if let Some(gamma) = &pred.gamma {
+            return structured::cost(design, pred, gamma, rows);
+        }
         let (nx, nu, n) = (design.sys.n_states(), design.sys.n_inputs(), design.horizon);
         let (np, nq, nv) = (2 * nx, 2 * nu, nu * n);
         let nz = nv + rows.slacks.len();
@@ -843,7 +903,11 @@ impl Condensed {
         let nv = nu * design.horizon;
         let rows = ConstraintRows::new(design, pred, hard);
         let cost = Cost::new(design, pred, &rows);
-        let dual = Dual::new(&cost, &rows)?;
+        let dual = if pred.gamma.is_some() {
+            structured::dual(&cost, &rows)?
+        } else {
+            Dual::new(&cost, &rows)?
+        };
         let nz = cost.h.nrows();
         let q_cols: Vec<usize> = (0..2 * nu)
             .filter(|&j| {
@@ -1026,8 +1090,203 @@ impl Condensed {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::mpc::{MpcSettings, TerminalWeight};
+    use crate::control::InputBounds;
+    use crate::model::{Quantity, StateLayout};
     use crate::qp::Kernel;
     use proptest::prelude::*;
+
+    fn fig5_sys() -> crate::lti::DiscreteSs {
+        let p = crate::model::Params::study();
+        crate::lti::c2d(&crate::model::paper_linear(&p).unwrap(), 0.2).unwrap()
+    }
+
+    /// fig5's MPC (soft L1 ball bound) at horizon `n`.
+    fn fig5(n: usize) -> Design {
+        let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
+        s.horizon = n;
+        s.builder(&fig5_sys(), &InputBounds::study(2))
+            .into_design()
+            .unwrap()
+            .0
+    }
+
+    /// Every other part the structured cost handles: a Riccati terminal weight, a rate
+    /// weight, a soft ball bound with a quadratic weight (explicit slacks), a hard rate bound.
+    fn general(n: usize) -> Design {
+        let sys = fig5_sys();
+        let layout = StateLayout::new(2);
+        let ball = layout.position(Quantity::BallPosition);
+        let q = DMatrix::from_fn(
+            10,
+            10,
+            |i, j| if i == j { 1.0 + 0.1 * i as Real } else { 0.0 },
+        );
+        crate::control::Mpc::builder(&sys, n)
+            .weights(q, DMatrix::identity(2, 2) * 0.004)
+            .terminal(TerminalWeight::Riccati)
+            .rate_weight(DMatrix::from_row_slice(2, 2, &[0.02, 0.005, 0.005, 0.03]))
+            .input_bounds(InputBounds::study(2))
+            .state_bound(StateBound {
+                index: ball,
+                lower: -1.0,
+                upper: 1.0,
+                softness: Softness::Soft {
+                    l1: 50.0,
+                    quadratic: 10.0,
+                },
+            })
+            .rate_bound(StateBound {
+                index: 0,
+                lower: -40.0,
+                upper: 40.0,
+                softness: Softness::Hard,
+            })
+            .into_design()
+            .unwrap()
+            .0
+    }
+
+    /// `max |a - b| / max |b|`.
+    fn rel(a: &[Real], b: &[Real]) -> Real {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0.0, |m: Real, v| m.max(v.abs()));
+        let diff = a
+            .iter()
+            .zip(b)
+            .fold(0.0, |m: Real, (x, y)| m.max((x - y).abs()));
+        diff / scale.max(Real::MIN_POSITIVE)
+    }
+
+    /// The structured set-up against the exact one at a horizon where both run (N = 48, and
+    /// N = 13 for the general design): the prediction, `H`, `F`, `Fq`, the constant, `D`,
+    /// `E`, `d0`, `-H^-1 G'` to 1e-10 relative (measured: about 1e-13 and below), then the
+    /// multipliers and the first input of the MPC from fig5-like states, some of which make
+    /// the ball bound active, to 1e-9 relative.
+    #[test]
+    fn structured_set_up_agrees_with_the_exact_one() {
+        let layout = StateLayout::new(2);
+        for (name, design) in [("fig5", fig5(48)), ("general", general(13))] {
+            let exact = Prediction::with(&design, Condensing::Exact).unwrap();
+            let st = Prediction::with(&design, Condensing::Structured).unwrap();
+            assert!(exact.gamma.is_none() && st.gamma.is_some());
+            for k in 0..exact.sv.len() {
+                assert!(
+                    rel(st.sv[k].as_slice(), exact.sv[k].as_slice()) <= 1e-12,
+                    "{name}"
+                );
+            }
+            let (re, rs) = (
+                ConstraintRows::new(&design, &exact, false),
+                ConstraintRows::new(&design, &st, false),
+            );
+            assert!(rel(rs.g.as_slice(), re.g.as_slice()) <= 1e-12, "{name}: G");
+            let (ce, cs) = (
+                Cost::new(&design, &exact, &re),
+                Cost::new(&design, &st, &rs),
+            );
+            let tol = 1e-10;
+            let check = |what: &str, a: &[Real], b: &[Real]| {
+                let r = rel(a, b);
+                println!("{name} {what}: {r:.1e}");
+                assert!(r <= tol, "{name} {what}: {r:e}");
+            };
+            check("H", cs.h.as_slice(), ce.h.as_slice());
+            check("F", cs.f.as_slice(), ce.f.as_slice());
+            check("Fq", cs.fq.as_slice(), ce.fq.as_slice());
+            check("c", cs.c.as_slice(), ce.c.as_slice());
+            assert_eq!(cs.fc, ce.fc);
+            let (de, ds) = (
+                Dual::new(&ce, &re).unwrap(),
+                structured::dual(&cs, &rs).unwrap(),
+            );
+            check("D", &ds.dmat, &de.dmat);
+            check("E", ds.e.as_slice(), de.e.as_slice());
+            check("Eq", ds.eq.as_slice(), de.eq.as_slice());
+            check("d0", ds.d0.as_slice(), de.d0.as_slice());
+            check("H^-1 G'", &ds.vl, &de.vl);
+            check("H^-1 F", ds.hinv_f.as_slice(), de.hinv_f.as_slice());
+            // The MPC's first input on fig5-like states.
+            let (mut me, mut ms) = (
+                Condensed::build(&design, &exact, false).unwrap(),
+                Condensed::build(&design, &st, false).unwrap(),
+            );
+            let ball = layout.position(Quantity::BallPosition);
+            let ball_rate = layout.rate(Quantity::BallPosition);
+            let mut active = 0;
+            for (b, v, z) in [
+                (0.3, 0.0, 0.5),
+                (0.8, 0.6, -0.3),
+                (-0.9, -0.8, 1.0),
+                (0.0, 0.0, 0.0),
+            ] {
+                let mut p = vec![0.0; 20];
+                p[ball] = b;
+                p[ball_rate] = v;
+                p[layout.position(Quantity::Altitude(0))] = z;
+                p[layout.position(Quantity::Altitude(1))] = -0.5 * z;
+                let q = vec![0.0; 4];
+                let (ie, is) = (me.solve(&p, &q, false), ms.solve(&p, &q, false));
+                assert_eq!(ie.status, QpStatus::Solved, "{name}");
+                assert_eq!(is.status, QpStatus::Solved, "{name}");
+                active += usize::from(!me.solver.is_idle());
+                let (mut ue, mut us) = (vec![0.0; 2], vec![0.0; 2]);
+                me.first_input(&p, &mut ue);
+                ms.first_input(&p, &mut us);
+                let scale = ue.iter().fold(1.0, |m: Real, v| m.max(v.abs()));
+                let du = ue
+                    .iter()
+                    .zip(&us)
+                    .fold(0.0, |m: Real, (a, b)| m.max((a - b).abs()));
+                println!("{name} U0 {ue:?}: {:.1e} relative", du / scale);
+                assert!(du <= 1e-9 * scale, "{name}: U0 {ue:?} against {us:?}");
+                let lam = rel(ms.solver.lambda(), me.solver.lambda());
+                assert!(
+                    lam <= 1e-9 || me.solver.is_idle(),
+                    "{name}: multipliers {lam:e}"
+                );
+            }
+            assert!(active >= 1, "{name}: no state made a bound active");
+        }
+    }
+
+    /// Prints `Condensed::build`'s time on both paths against the horizon (fig5), the
+    /// measurement behind [`STRUCTURED_MIN_HORIZON`]:
+    /// `cargo test --lib control::mpc::condense::tests::probe -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "a measurement that prints; run by hand"]
+    fn probe_condensing_crossover() {
+        for n in [12, 16, 20, 25, 30, 35, 40, 50, 70, 100] {
+            let design = fig5(n);
+            let mut line = format!("N = {n:3}:");
+            for path in [Condensing::Exact, Condensing::Structured] {
+                let mut best = Real::INFINITY;
+                for _ in 0..5 {
+                    let start = std::time::Instant::now();
+                    let pred = Prediction::with(&design, path).unwrap();
+                    std::hint::black_box(Condensed::build(&design, &pred, false).unwrap());
+                    best = best.min(start.elapsed().as_secs_f64() * 1e3);
+                }
+                line += &format!(" {path:?} {best:8.3} ms");
+            }
+            println!("{line}");
+        }
+    }
+
+    /// The path switches at [`STRUCTURED_MIN_HORIZON`]; the golden runs' horizon (12) is
+    /// exact.
+    #[test]
+    fn the_structured_path_starts_at_its_horizon() {
+        assert_eq!(Condensing::of(&fig5(12)), Condensing::Exact);
+        assert_eq!(
+            Condensing::of(&fig5(STRUCTURED_MIN_HORIZON - 1)),
+            Condensing::Exact
+        );
+        assert_eq!(
+            Condensing::of(&fig5(STRUCTURED_MIN_HORIZON)),
+            Condensing::Structured
+        );
+    }
 
     proptest! {
         /// `d0 + A p + B q` formed on the distinct rows up to sign and expanded equals the
