@@ -129,7 +129,13 @@ pub(super) fn cost(
         yc.push(y);
     }
     let wy: Vec<DMatrix<Real>> = yc.iter().map(|y| &w * y).collect();
-    let qn_gamma: Vec<DMatrix<Real>> = gamma.iter().map(|g| &design.qn * g).collect();
+    // The terminal term of every block at once: `Gt' Q_N Gt`, `Gt = [Gamma_{N-1} .. Gamma_0]`.
+    let mut gt = DMatrix::zeros(nx, nv);
+    for j in 0..n {
+        gt.view_mut((0, j * nu), (nx, nu))
+            .copy_from(&gamma[n - 1 - j]);
+    }
+    let terminal = gt.transpose() * (&design.qn * &gt);
 
     // The Hessian, block by block (column-major blocks: dots of contiguous columns).
     let mut h = DMatrix::zeros(nz, nz);
@@ -149,16 +155,12 @@ pub(super) fn cost(
             }
             let j = n - len;
             let i = j - delta;
-            let (gi, qgj) = (&gamma[n - 1 - i], &qn_gamma[n - 1 - j]);
             for a in 0..nu {
                 for b in 0..nu {
-                    let term = dot(
-                        &gi.as_slice()[a * nx..(a + 1) * nx],
-                        &qgj.as_slice()[b * nx..(b + 1) * nx],
-                    );
-                    let v = 2.0 * (t_run[a * nu + b] + term);
-                    h[(i * nu + a, j * nu + b)] = v;
-                    h[(j * nu + b, i * nu + a)] = v;
+                    let (ia, jb) = (i * nu + a, j * nu + b);
+                    let v = 2.0 * (t_run[a * nu + b] + terminal[(ia, jb)]);
+                    h[(ia, jb)] = v;
+                    h[(jb, ia)] = v;
                 }
             }
         }
@@ -240,53 +242,114 @@ pub(super) fn cost(
     Cost { h, f, fq, fc, c }
 }
 
-/// Rows of one block of the triangular solves and columns of one block of `W' W`.
+/// Rows of one block of the factor and its solves, and columns of one block of `W' W`.
 const NB: usize = 64;
 
-/// `x[start.., :] <- L[start.., start..]^-1 x[start.., :]` for lower-triangular `L`, the rows
-/// of `x` before `start` being zero (blocks of [`NB`] rows: a matrix product for the update
-/// of each block, a small triangular solve on its diagonal block). `false` on a zero pivot.
-fn forward_blocked(l: &DMatrix<Real>, x: &mut DMatrix<Real>, start: usize) -> bool {
-    let n = l.nrows();
-    let mut r0 = start;
-    while r0 < n {
-        let nb = NB.min(n - r0);
-        if r0 > start {
-            let (done, mut rest) = x.rows_range_pair_mut(start..r0, r0..r0 + nb);
-            rest.gemm(-1.0, &l.view((r0, start), (nb, r0 - start)), &done, 1.0);
-        }
-        if !l
-            .view((r0, r0), (nb, nb))
-            .solve_lower_triangular_mut(&mut x.rows_mut(r0, nb))
-        {
-            return false;
-        }
-        r0 += nb;
-    }
-    true
+/// A blocked Cholesky factor `H = L L'` (blocks of [`NB`] rows from 0) with the inverses of
+/// its diagonal blocks, so that its factorization and triangular solves are matrix
+/// products (matrixmultiply) apart from the small diagonal blocks.
+struct Factor {
+    l: DMatrix<Real>,
+    lt: DMatrix<Real>,
+    /// `L_kk^-1` and its transpose for each diagonal block `k`.
+    inv: Vec<DMatrix<Real>>,
+    invt: Vec<DMatrix<Real>>,
 }
 
-/// `x <- L'^-1 x` for lower-triangular `L`, with `lt = L'` (blocks of [`NB`] rows from the
-/// bottom). `false` on a zero pivot.
-fn backward_blocked(l: &DMatrix<Real>, lt: &DMatrix<Real>, x: &mut DMatrix<Real>) -> bool {
-    let n = l.nrows();
-    let mut r1 = n;
-    while r1 > 0 {
-        let nb = NB.min(r1);
-        let r0 = r1 - nb;
-        if r1 < n {
-            let (mut cur, done) = x.rows_range_pair_mut(r0..r1, r1..n);
-            cur.gemm(-1.0, &lt.view((r0, r1), (nb, n - r1)), &done, 1.0);
+impl Factor {
+    /// Right-looking blocked Cholesky: per block column `L_11 = chol(A_11)`,
+    /// `L_21 = A_21 L_11'^-1`, `A_22 -= L_21 L_21'`. `None` unless `h` is positive definite.
+    fn new(mut a: DMatrix<Real>) -> Option<Self> {
+        let n = a.nrows();
+        let mut l = DMatrix::zeros(n, n);
+        let (mut inv, mut invt) = (vec![], vec![]);
+        let mut k0 = 0;
+        while k0 < n {
+            let kb = NB.min(n - k0);
+            let l11 = a
+                .view((k0, k0), (kb, kb))
+                .into_owned()
+                .cholesky()?
+                .l_dirty()
+                .lower_triangle();
+            let mut i11 = DMatrix::identity(kb, kb);
+            if !l11.solve_lower_triangular_mut(&mut i11) {
+                return None;
+            }
+            l.view_mut((k0, k0), (kb, kb)).copy_from(&l11);
+            let rest = n - k0 - kb;
+            if rest > 0 {
+                let i11t = i11.transpose();
+                let mut l21 = DMatrix::zeros(rest, kb);
+                l21.gemm(1.0, &a.view((k0 + kb, k0), (rest, kb)), &i11t, 0.0);
+                let l21t = l21.transpose();
+                a.view_mut((k0 + kb, k0 + kb), (rest, rest))
+                    .gemm(-1.0, &l21, &l21t, 1.0);
+                l.view_mut((k0 + kb, k0), (rest, kb)).copy_from(&l21);
+                invt.push(i11t);
+            } else {
+                invt.push(i11.transpose());
+            }
+            inv.push(i11);
+            k0 += kb;
         }
-        if !l
-            .view((r0, r0), (nb, nb))
-            .tr_solve_lower_triangular_mut(&mut x.rows_mut(r0, nb))
-        {
-            return false;
+        if !l.iter().all(|v| v.is_finite()) {
+            return None;
         }
-        r1 = r0;
+        let lt = l.transpose();
+        Some(Factor { l, lt, inv, invt })
     }
-    true
+
+    /// `x[start.., :] <- L[start.., start..]^-1 x[start.., :]`, the rows of `x` before
+    /// `start` being zero: block by block, the update as one product, the diagonal block by
+    /// its inverse (a trailing block of a triangular inverse is the inverse of the trailing
+    /// block).
+    fn forward(&self, x: &mut DMatrix<Real>, start: usize) {
+        let (n, c) = (self.l.nrows(), x.ncols());
+        let mut r0 = start;
+        while r0 < n {
+            let k = r0 / NB;
+            let r1 = ((k + 1) * NB).min(n);
+            let nb = r1 - r0;
+            if r0 > start {
+                let (done, mut cur) = x.rows_range_pair_mut(start..r0, r0..r1);
+                cur.gemm(
+                    -1.0,
+                    &self.l.view((r0, start), (nb, r0 - start)),
+                    &done,
+                    1.0,
+                );
+            }
+            let off = r0 - k * NB;
+            let mut y = DMatrix::zeros(nb, c);
+            y.gemm(
+                1.0,
+                &self.inv[k].view((off, off), (nb, nb)),
+                &x.rows(r0, nb),
+                0.0,
+            );
+            x.rows_mut(r0, nb).copy_from(&y);
+            r0 = r1;
+        }
+    }
+
+    /// `x <- L'^-1 x`, block by block from the bottom.
+    fn backward(&self, x: &mut DMatrix<Real>) {
+        let (n, c) = (self.l.nrows(), x.ncols());
+        let blocks = self.inv.len();
+        for k in (0..blocks).rev() {
+            let r0 = k * NB;
+            let r1 = ((k + 1) * NB).min(n);
+            let nb = r1 - r0;
+            if r1 < n {
+                let (mut cur, done) = x.rows_range_pair_mut(r0..r1, r1..n);
+                cur.gemm(-1.0, &self.lt.view((r0, r1), (nb, n - r1)), &done, 1.0);
+            }
+            let mut y = DMatrix::zeros(nb, c);
+            y.gemm(1.0, &self.invt[k], &x.rows(r0, nb), 0.0);
+            x.rows_mut(r0, nb).copy_from(&y);
+        }
+    }
 }
 
 /// The dual on the structured path: with `J` the reversal of `z`, `J H J = L L'` (so
@@ -303,12 +366,7 @@ pub(super) fn dual(cost: &Cost, rows: &ConstraintRows) -> Result<super::Dual, su
     let nv = nz - rows.slacks.len();
     let rev = |i: usize| nz - 1 - i;
     let hr = DMatrix::from_fn(nz, nz, |i, j| h[(rev(i), rev(j))]);
-    let l = hr
-        .cholesky()
-        .ok_or(super::MpcError::Hessian)?
-        .l_dirty()
-        .lower_triangle();
-    let lt = l.transpose();
+    let factor = Factor::new(hr).ok_or(super::MpcError::Hessian)?;
     let dr = super::DistinctRows::new(g);
     let r = dr.distinct.len();
     // Where each distinct row's reversed column starts (`nz - support`), columns sorted by it.
@@ -332,9 +390,7 @@ pub(super) fn dual(cost: &Cost, rows: &ConstraintRows) -> Result<super::Dual, su
         let cb = NB.min(r - c0);
         let s0 = starts[order[c0]];
         let mut block = w.columns(c0, cb).into_owned();
-        if !forward_blocked(&l, &mut block, s0) {
-            return Err(super::MpcError::Hessian);
-        }
+        factor.forward(&mut block, s0);
         w.columns_mut(c0, cb).copy_from(&block);
         c0 += cb;
     }
@@ -365,16 +421,13 @@ pub(super) fn dual(cost: &Cost, rows: &ConstraintRows) -> Result<super::Dual, su
         }
     }
     // H^-1 G_d' = J L'^-1 W (reversed rows).
-    if !backward_blocked(&l, &lt, &mut w) {
-        return Err(super::MpcError::Hessian);
-    }
+    factor.backward(&mut w);
     let xr = w;
     // H^-1 B for the small right-hand sides.
     let solve = |b: &DMatrix<Real>| -> Result<DMatrix<Real>, super::MpcError> {
         let mut y = DMatrix::from_fn(nz, b.ncols(), |t, c| b[(rev(t), c)]);
-        if !forward_blocked(&l, &mut y, 0) || !backward_blocked(&l, &lt, &mut y) {
-            return Err(super::MpcError::Hessian);
-        }
+        factor.forward(&mut y, 0);
+        factor.backward(&mut y);
         Ok(DMatrix::from_fn(nz, b.ncols(), |t, c| y[(rev(t), c)]))
     };
     let hinv_f = solve(&cost.f)?;
