@@ -5,6 +5,7 @@
 //! cargo bench --bench steps -- callgrind          the steps for benches/callgrind.sh (per-step
 //!                                                 instruction counts under valgrind)
 //! cargo bench --bench steps -- setup              Mpc::new time against the horizon
+//! cargo bench --bench steps -- heap               the QP solver's storage against N
 //! cargo bench --bench steps -- drones [REPEAT]    per-step wall times against the team size
 //! cargo bench --bench steps -- export DIR         the 250 fig5 QPs as qp::QpFile JSON with
 //!                                                 colift's U_0 (for benches/daqp/run.sh)
@@ -189,6 +190,13 @@ fn main() {
                 );
             }
         }
+        "heap" => {
+            println!("QP solver storage (D as stored, its factor's workspace, work vectors):");
+            for n in [12, 50, 100, 200] {
+                let m = mpc(n);
+                println!("  N = {n:<4} {:>12} bytes", m.solver_bytes());
+            }
+        }
         "setup" => {
             for n in [12, 50, 100, 200] {
                 let mut best = f64::INFINITY;
@@ -218,7 +226,9 @@ fn main() {
             eprintln!("{} QPs written to {}", states.len(), dir.display());
         }
         other => {
-            eprintln!("unknown mode {other}: times | drones | callgrind | setup | export DIR");
+            eprintln!(
+                "unknown mode {other}: times | drones | callgrind | heap | setup | export DIR"
+            );
             std::process::exit(2);
         }
     }

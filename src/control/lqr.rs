@@ -581,24 +581,75 @@ impl Controller for LqrController {
 
     fn step(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> StepInfo {
         assert!(x.len() == self.n && x_ref.len() == self.n && u.len() * self.n == self.k.len());
-        // `e = X - X_ref` once for every row of `K`, and in the same pass a finiteness
-        // check without branches (`v - v` is 0 for a finite `v`, NaN otherwise).
-        let mut finite = 0.0;
-        for (e, (&x, &r)) in self.e.iter_mut().zip(x.iter().zip(x_ref)) {
-            *e = x - r;
-            finite += (x - x) + (r - r);
-        }
-        if finite != 0.0 {
+        // The team sizes of 1 to 4 drones (`2 (1 + 2n)` states, `n` inputs) on arrays whose
+        // loops unroll; any other size on slices. The same operations in the same order.
+        let finite = match (self.n, u.len()) {
+            (6, 1) => law_fixed::<6, 1>(&self.k, x, x_ref, u),
+            (10, 2) => law_fixed::<10, 2>(&self.k, x, x_ref, u),
+            (14, 3) => law_fixed::<14, 3>(&self.k, x, x_ref, u),
+            (18, 4) => law_fixed::<18, 4>(&self.k, x, x_ref, u),
+            _ => law(&self.k, &mut self.e, x, x_ref, u),
+        };
+        if !finite {
             u.fill(0.0);
             return StepInfo {
                 status: StepStatus::BadInput,
                 ..StepInfo::static_law(false)
             };
         }
-        for (ui, row) in u.iter_mut().zip(self.k.chunks_exact(self.n)) {
-            *ui = -row.iter().zip(&self.e).map(|(k, e)| k * e).sum::<Real>();
-        }
         let saturated = self.saturation.as_ref().is_some_and(|s| s.clip(u));
         StepInfo::static_law(saturated)
     }
+}
+
+/// `u = -K e`, `e = x - x_ref` (`K` row-major, `e` the workspace), each row summed as
+/// `Iterator::sum` sums it; false (and `u` unspecified) if an entry of `x` or `x_ref` is
+/// not finite. `e` is formed once for every row of `K`, and in the same pass a finiteness
+/// check without branches (`v - v` is 0 for a finite `v`, NaN otherwise).
+#[inline]
+fn law(k: &[Real], e: &mut [Real], x: &[Real], x_ref: &[Real], u: &mut [Real]) -> bool {
+    let mut finite = 0.0;
+    for (e, (&x, &r)) in e.iter_mut().zip(x.iter().zip(x_ref)) {
+        *e = x - r;
+        finite += (x - x) + (r - r);
+    }
+    if finite != 0.0 {
+        return false;
+    }
+    for (ui, row) in u.iter_mut().zip(k.chunks_exact(e.len())) {
+        *ui = -row.iter().zip(&*e).map(|(k, e)| k * e).sum::<Real>();
+    }
+    true
+}
+
+/// [`law`] for `N` states and `M` inputs on arrays (every loop unrolled, no bounds checks
+/// inside): the same subtractions, products and sums in the same order, so the same bits.
+#[inline(always)]
+fn law_fixed<const N: usize, const M: usize>(
+    k: &[Real],
+    x: &[Real],
+    x_ref: &[Real],
+    u: &mut [Real],
+) -> bool {
+    let (x, r): (&[Real; N], &[Real; N]) = (x.try_into().unwrap(), x_ref.try_into().unwrap());
+    let u: &mut [Real; M] = u.try_into().unwrap();
+    let mut e = [0.0; N];
+    let mut finite = 0.0;
+    for j in 0..N {
+        e[j] = x[j] - r[j];
+        finite += (x[j] - x[j]) + (r[j] - r[j]);
+    }
+    if finite != 0.0 {
+        return false;
+    }
+    for (i, ui) in u.iter_mut().enumerate() {
+        let row: &[Real; N] = k[i * N..(i + 1) * N].try_into().unwrap();
+        // `Iterator::sum`'s own start and order: a fold of `+` from its neutral value.
+        let mut s: Real = std::iter::empty::<Real>().sum();
+        for j in 0..N {
+            s += row[j] * e[j];
+        }
+        *ui = -s;
+    }
+    true
 }

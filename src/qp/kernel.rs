@@ -170,6 +170,33 @@ impl Kernel {
             _ => chain(a, x, y, at),
         }
     }
+
+    /// [`Kernel::gather_add`] on a matrix whose rows and columns come in sign pairs, given
+    /// by its distinct block: `A_{2i+a, 2j+b} = (-1)^(a+b) B_ij` with `B` row-major
+    /// `y.len()/2` square (here: the paired dual Hessian, read by rows as its columns). For
+    /// each column `c` in order, with `p_i = B[c/2][i] (s_c x_c)` (`s_c = -1` for odd `c`),
+    /// `y_{2i} += p_i` and `y_{2i+1} -= p_i`: the same roundings as `y + A[:, c] x_c` (a
+    /// negation is exact), with half the multiplications and loads.
+    ///
+    /// # Panics
+    /// If `y` is odd in length, `b` not `y.len()/2` square, `x` and `cols` differ in length
+    /// or a column is out of range.
+    #[inline]
+    pub fn paired_gather_add(self, b: &[Real], cols: &[usize], x: &[Real], y: &mut [Real]) {
+        assert_eq!(cols.len(), x.len());
+        let r = y.len() / 2;
+        assert!(
+            y.len() % 2 == 0 && b.len() == r * r,
+            "B must be y.len()/2 square"
+        );
+        assert!(cols.iter().all(|&c| c < 2 * r), "column out of A");
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `matvec_add`.
+            Kernel::Avx2 if has_avx2() => unsafe { paired_gather_avx2(b, cols, x, y) },
+            _ => paired_chain(b, cols, x, y),
+        }
+    }
 }
 
 /// Whether this CPU runs the `Avx2` kernel (std caches the answer).
@@ -327,6 +354,60 @@ mod avx2 {
         }
     }
 
+    /// Distinct rows `i0..i0 + 4V` of [`super::Kernel::paired_gather_add`]: the even and the
+    /// odd entries of `y` (`y0` points at entry `2 i0`) de-interleaved into registers once,
+    /// then per column one load of `B`'s row, one product, one addition and one
+    /// subtraction per four rows, and interleaved back.
+    ///
+    /// # Safety
+    /// AVX2; `b` is `r x r` with `i0 + 4V <= r`, `y0` holds `8V` entries, every column in
+    /// `cols` is below `2r`, `x` as long as `cols`.
+    #[inline(always)]
+    pub(super) unsafe fn paired_block<const V: usize>(
+        b: *const Real,
+        r: usize,
+        cols: &[usize],
+        x: &[Real],
+        y0: *mut Real,
+        i0: usize,
+    ) {
+        let (mut even, mut odd) = ([_mm256_setzero_pd(); V], [_mm256_setzero_pd(); V]);
+        for v in 0..V {
+            // SAFETY: the caller's contract.
+            let (lo, hi) = unsafe {
+                (
+                    _mm256_loadu_pd(y0.add(8 * v)),     // e0 o0 e1 o1
+                    _mm256_loadu_pd(y0.add(8 * v + 4)), // e2 o2 e3 o3
+                )
+            };
+            // unpack: e0 e2 e1 e3 / o0 o2 o1 o3, then lanes (0, 2, 1, 3).
+            even[v] = _mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_unpacklo_pd(lo, hi));
+            odd[v] = _mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_unpackhi_pd(lo, hi));
+        }
+        for (&c, &xc) in cols.iter().zip(x) {
+            // `s_c x_c`: the sign bit flipped for an odd column (an exact negation).
+            let xs = Real::from_bits(xc.to_bits() ^ (((c & 1) as u64) << 63));
+            let xv = _mm256_set1_pd(xs);
+            // SAFETY: row `c / 2` of `b`, entries `i0..i0 + 4V`.
+            let row = unsafe { b.add((c / 2) * r + i0) };
+            for v in 0..V {
+                let p = _mm256_mul_pd(unsafe { _mm256_loadu_pd(row.add(4 * v)) }, xv);
+                even[v] = _mm256_add_pd(even[v], p);
+                odd[v] = _mm256_sub_pd(odd[v], p);
+            }
+        }
+        for v in 0..V {
+            // e0 o0 e2 o2 / e1 o1 e3 o3, then the 128-bit halves back in order.
+            let a = _mm256_unpacklo_pd(even[v], odd[v]);
+            let c = _mm256_unpackhi_pd(even[v], odd[v]);
+            // SAFETY: the caller's contract.
+            unsafe {
+                _mm256_storeu_pd(y0.add(8 * v), _mm256_permute2f128_pd::<0x20>(a, c));
+                _mm256_storeu_pd(y0.add(8 * v + 4), _mm256_permute2f128_pd::<0x31>(a, c));
+            }
+        }
+    }
+
     /// [`super::Kernel::paired_affine`].
     #[target_feature(enable = "avx2")]
     pub(super) fn paired(
@@ -394,6 +475,68 @@ mod avx2 {
 fn gather_avx2(a: &[Real], cols: &[usize], x: &[Real], y: &mut [Real]) {
     let n = y.len();
     chain(a, x, y, |k| cols[k] * n);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn paired_gather_avx2(b: &[Real], cols: &[usize], x: &[Real], y: &mut [Real]) {
+    let r = y.len() / 2;
+    let mut i0 = 0;
+    // SAFETY: distinct rows `i0..i0 + 4V` exist in every row of `b` (`r` long) and `y`
+    // holds entries `2 i0..2 (i0 + 4V)`; every column is below `2r` (checked by the caller).
+    unsafe {
+        while i0 + 16 <= r {
+            avx2::paired_block::<4>(b.as_ptr(), r, cols, x, y.as_mut_ptr().add(2 * i0), i0);
+            i0 += 16;
+        }
+        while i0 + 4 <= r {
+            avx2::paired_block::<1>(b.as_ptr(), r, cols, x, y.as_mut_ptr().add(2 * i0), i0);
+            i0 += 4;
+        }
+    }
+    for i in i0..r {
+        paired_block::<1>(b, cols, x, y, i);
+    }
+}
+
+/// [`Kernel::paired_gather_add`]: distinct rows in blocks of 16 and 4 kept in registers
+/// across the columns, then one by one.
+#[inline(always)]
+fn paired_chain(b: &[Real], cols: &[usize], x: &[Real], y: &mut [Real]) {
+    let r = y.len() / 2;
+    let mut i0 = 0;
+    while i0 + 16 <= r {
+        paired_block::<16>(b, cols, x, y, i0);
+        i0 += 16;
+    }
+    while i0 + 4 <= r {
+        paired_block::<4>(b, cols, x, y, i0);
+        i0 += 4;
+    }
+    for i in i0..r {
+        paired_block::<1>(b, cols, x, y, i);
+    }
+}
+
+#[inline(always)]
+fn paired_block<const B: usize>(b: &[Real], cols: &[usize], x: &[Real], y: &mut [Real], i0: usize) {
+    let r = y.len() / 2;
+    let (mut even, mut odd) = ([0.0; B], [0.0; B]);
+    for k in 0..B {
+        (even[k], odd[k]) = (y[2 * (i0 + k)], y[2 * (i0 + k) + 1]);
+    }
+    for (&c, &xc) in cols.iter().zip(x) {
+        let xs = if c % 2 == 0 { xc } else { -xc };
+        let row: &[Real; B] = b[(c / 2) * r + i0..][..B].try_into().unwrap();
+        for k in 0..B {
+            let p = row[k] * xs;
+            even[k] += p;
+            odd[k] -= p;
+        }
+    }
+    for k in 0..B {
+        (y[2 * (i0 + k)], y[2 * (i0 + k) + 1]) = (even[k], odd[k]);
+    }
 }
 
 /// `dot4_block` over blocks of 8 rows, one of 4, then row by row (each row's sum is the
@@ -521,6 +664,35 @@ mod tests {
                 let mut g = y0.to_vec();
                 kernel.gather_add(&a, &picked, &xs, &mut g);
                 prop_assert_eq!(&g, &axpys, "{:?}", kernel);
+            }
+        }
+
+        /// The paired gather equals the dense gather on the expanded matrix bit for bit, at
+        /// every size (blocks of 16, 4 and single distinct rows) and column list.
+        #[test]
+        fn paired_gather_equals_the_dense_gather(
+            r in 0..40usize,
+            seed in prop::collection::vec(-1.0..1.0f64, 40 * 40 + 80 + 12),
+            picks in prop::collection::vec(0..80usize, 0..12),
+        ) {
+            let m = 2 * r;
+            let b: Vec<Real> = seed[..r * r].iter().map(|v| v * 5.0).collect();
+            let mut dense = vec![0.0; m * m];
+            for i in 0..m {
+                for j in 0..m {
+                    let v = b[(i / 2) * r + j / 2];
+                    dense[i * m + j] = if (i + j) % 2 == 0 { v } else { -v };
+                }
+            }
+            let cols: Vec<usize> = if m == 0 { vec![] } else { picks.iter().map(|c| c % m).collect() };
+            let x: Vec<Real> = seed[40 * 40 + 80..][..cols.len()].to_vec();
+            let y0 = &seed[40 * 40..40 * 40 + m];
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            for kernel in [Kernel::Portable, Kernel::detect(), Kernel::Avx2] {
+                let (mut want, mut got) = (y0.to_vec(), y0.to_vec());
+                kernel.gather_add(&dense, &cols, &x, &mut want);
+                kernel.paired_gather_add(&b, &cols, &x, &mut got);
+                prop_assert_eq!(bits(&got), bits(&want), "{:?}", kernel);
             }
         }
 

@@ -170,13 +170,49 @@ pub struct QpInfo {
     pub iterations: u32,
 }
 
+/// The dual Hessian as the solver stores it.
+#[derive(Debug, Clone)]
+enum Hessian {
+    /// `D` row-major, `m x m`.
+    Dense(Vec<Real>),
+    /// Rows and columns in sign pairs (rows `2i`, `2i + 1` of `G` are a row and its
+    /// negation, the two sides of a bound): `D_{2i+a, 2j+b} = (-1)^(a+b) B_ij`, the
+    /// distinct block `B` row-major, `m/2 x m/2` (a quarter of the memory). A negation is
+    /// exact, so every product and sum the solver forms is the dense one bit for bit.
+    Paired(Vec<Real>),
+}
+
+/// The distinct block `B` of a row-major `m x m` matrix whose rows and columns come in
+/// exact sign pairs (`D_{2i+1, j} = -D_{2i, j}` and `D_{i, 2j+1} = -D_{i, 2j}`, compared on
+/// their bits), or `None`.
+fn paired_block(dmat: &[Real], m: usize) -> Option<Vec<Real>> {
+    if m == 0 || m % 2 != 0 {
+        return None;
+    }
+    let neg = |a: Real, b: Real| (-a).to_bits() == b.to_bits();
+    for i in (0..m).step_by(2) {
+        let (even, odd) = (&dmat[i * m..(i + 1) * m], &dmat[(i + 1) * m..(i + 2) * m]);
+        let rows = even.iter().zip(odd).all(|(&a, &b)| neg(a, b));
+        let cols = even.chunks_exact(2).all(|p| neg(p[0], p[1]));
+        if !(rows && cols) {
+            return None;
+        }
+    }
+    let r = m / 2;
+    let mut b = Vec::with_capacity(r * r);
+    for i in 0..r {
+        b.extend(dmat[2 * i * m..(2 * i + 1) * m].iter().step_by(2));
+    }
+    Some(b)
+}
+
 /// The box-constrained dual QP with its workspace.
 #[derive(Debug, Clone)]
 pub struct DualBoxQp {
     m: usize,
     max_free: usize,
-    /// `D`, row-major `m x m`.
-    dmat: Vec<Real>,
+    /// `D` ([`Hessian`]).
+    hess: Hessian,
     /// Upper bounds `w` (`INFINITY` for hard rows).
     upper: Vec<Real>,
     settings: QpSettings,
@@ -185,8 +221,10 @@ pub struct DualBoxQp {
     previous: Vec<Bound>,
     free: Vec<usize>,
     order: Vec<usize>,
-    /// Lower Cholesky factor of `D_WW`, row-major with stride `m`.
+    /// Lower Cholesky factor of `D_WW`, row-major with stride `stride` (`max_free`: at most
+    /// that many rows are ever free).
     chol: Vec<Real>,
+    stride: usize,
     rhs: Vec<Real>,
     y: Vec<Real>,
     slack: Vec<Real>,
@@ -238,6 +276,16 @@ fn forward(l: &[Real], y: &[Real], mut s: Real) -> Real {
     s
 }
 
+/// `y += sum_k D[:, cols[k]] x[k]` (rows of the symmetric `D`, which are its columns), in
+/// the order of `cols`, on either storage of `D` (the same operations bit for bit).
+#[inline]
+fn add_columns(kernel: Kernel, hess: &Hessian, cols: &[usize], x: &[Real], y: &mut [Real]) {
+    match hess {
+        Hessian::Dense(v) => kernel.gather_add(v, cols, x, y),
+        Hessian::Paired(b) => kernel.paired_gather_add(b, cols, x, y),
+    }
+}
+
 /// Relative pivot below which a row counts as linearly dependent on the free set.
 const DEPENDENCY: Real = 1e-11;
 
@@ -246,11 +294,51 @@ impl DualBoxQp {
     /// positive semidefinite with positive diagonal, of rank at most `n_primal`, the number
     /// of primal variables) and the multiplier bounds `upper` (> 0).
     ///
+    /// When the rows of `D` come in exact sign pairs (rows and columns `2i + 1` the
+    /// negations of `2i`, as the two sides of every bound give), only the distinct block is
+    /// kept ([`DualBoxQp::paired`]); the solves are the same bit for bit.
+    ///
     /// # Panics
     /// If the sizes disagree (a programming error of the caller).
     pub fn new(dmat: Vec<Real>, upper: Vec<Real>, n_primal: usize, settings: QpSettings) -> Self {
         let m = upper.len();
         assert_eq!(dmat.len(), m * m, "D must be m x m");
+        let hess = match paired_block(&dmat, m) {
+            Some(b) => Hessian::Paired(b),
+            None => Hessian::Dense(dmat),
+        };
+        Self::with_hessian(hess, upper, n_primal, settings)
+    }
+
+    /// Sets up the solver for a dual Hessian whose rows and columns come in sign pairs,
+    /// `D_{2i+a, 2j+b} = (-1)^(a+b) B_ij` for `a, b` in `{0, 1}`, given only the distinct
+    /// block `B` (row-major `m/2 x m/2`, `m = upper.len()`): the problem of a `G` whose rows
+    /// `2i` and `2i + 1` are `g_i` and `-g_i` (`B = G_d H^-1 G_d'` over the distinct rows
+    /// `G_d`). Stores a quarter of the dense `D`; [`DualBoxQp::new`] with the dense `D` gives
+    /// the same solver.
+    ///
+    /// # Panics
+    /// If `m` is odd or `block` is not `m/2 x m/2`.
+    pub fn paired(
+        block: Vec<Real>,
+        upper: Vec<Real>,
+        n_primal: usize,
+        settings: QpSettings,
+    ) -> Self {
+        let m = upper.len();
+        assert!(m % 2 == 0, "paired rows: m must be even");
+        assert_eq!(block.len(), (m / 2) * (m / 2), "B must be m/2 x m/2");
+        Self::with_hessian(Hessian::Paired(block), upper, n_primal, settings)
+    }
+
+    fn with_hessian(
+        hess: Hessian,
+        upper: Vec<Real>,
+        n_primal: usize,
+        settings: QpSettings,
+    ) -> Self {
+        let m = upper.len();
+        let max_free = n_primal.min(m);
         let hard_weight = upper
             .iter()
             .copied()
@@ -258,8 +346,8 @@ impl DualBoxQp {
             .fold(1.0, Real::max);
         DualBoxQp {
             m,
-            max_free: n_primal.min(m),
-            dmat,
+            max_free,
+            hess,
             upper,
             settings,
             lambda: vec![0.0; m],
@@ -267,7 +355,8 @@ impl DualBoxQp {
             previous: vec![Bound::Lower; m],
             free: Vec::with_capacity(m),
             order: Vec::with_capacity(m),
-            chol: vec![0.0; m * m],
+            chol: vec![0.0; max_free * max_free],
+            stride: max_free,
             rhs: vec![0.0; m],
             y: vec![0.0; m],
             slack: vec![0.0; m],
@@ -282,6 +371,33 @@ impl DualBoxQp {
             d_in_slack: false,
             idle_least: None,
         }
+    }
+
+    /// Whether `D` is stored as its distinct block of sign pairs ([`DualBoxQp::paired`]).
+    pub fn is_paired(&self) -> bool {
+        matches!(self.hess, Hessian::Paired(_))
+    }
+
+    /// Bytes of the solver's heap storage (`D` as stored, the Cholesky factor's workspace
+    /// and every work vector; capacities, not lengths).
+    pub fn heap_bytes(&self) -> usize {
+        let f = std::mem::size_of::<Real>();
+        let (u, b) = (std::mem::size_of::<usize>(), std::mem::size_of::<Bound>());
+        let hess = match &self.hess {
+            Hessian::Dense(v) | Hessian::Paired(v) => v.capacity(),
+        };
+        f * (hess
+            + self.upper.capacity()
+            + self.lambda.capacity()
+            + self.chol.capacity()
+            + self.rhs.capacity()
+            + self.y.capacity()
+            + self.slack.capacity()
+            + self.col.capacity()
+            + self.best_lambda.capacity()
+            + self.d.capacity())
+            + u * (self.free.capacity() + self.order.capacity())
+            + b * (self.status.capacity() + self.previous.capacity() + self.best_status.capacity())
     }
 
     /// The dense kernel the solver uses ([`Kernel::detect`] unless set).
@@ -406,13 +522,23 @@ impl DualBoxQp {
 
     #[inline]
     fn d(&self, i: usize, j: usize) -> Real {
-        self.dmat[i * self.m + j]
+        match &self.hess {
+            Hessian::Dense(v) => v[i * self.m + j],
+            Hessian::Paired(b) => {
+                let x = b[(i / 2) * (self.m / 2) + j / 2];
+                if (i ^ j) & 1 == 0 {
+                    x
+                } else {
+                    -x
+                }
+            }
+        }
     }
 
     /// Tries to append row `i` to the Cholesky factor of `D_WW`; on success `i` joins `W`.
     /// On failure (dependent row) `col[..k]` holds `L^-1 D_Wi`.
     fn append(&mut self, i: usize) -> bool {
-        let (m, k) = (self.m, self.free.len());
+        let (m, k) = (self.stride, self.free.len());
         for a in 0..k {
             let s = forward(
                 &self.chol[a * m..a * m + a],
@@ -449,13 +575,13 @@ impl DualBoxQp {
                 self.lambda[i] = self.bound_value(i, bound);
             }
         }
-        let m = self.m;
+        let m = self.stride;
         (0..self.free.len()).all(|a| self.chol[a * m..=a * m + a].iter().all(|v| v.is_finite()))
     }
 
     /// Solves `L L' y = rhs` on `y[..k]`.
     fn chol_solve(&mut self) {
-        let (m, k) = (self.m, self.free.len());
+        let (m, k) = (self.stride, self.free.len());
         for a in 0..k {
             let s = forward(&self.chol[a * m..a * m + a], &self.y[..a], self.rhs[a]);
             self.y[a] = s / self.chol[a * m + a];
@@ -465,7 +591,7 @@ impl DualBoxQp {
 
     /// Solves `L' y = y` in place on `y[..k]`.
     fn back_substitute(&mut self) {
-        let (m, k) = (self.m, self.free.len());
+        let (m, k) = (self.stride, self.free.len());
         let (chol, y) = (&self.chol[..], &mut self.y[..k]);
         for a in (0..k).rev() {
             // Column `a` of `L` below the diagonal, rows `a + 1..k`, against `y[a + 1..k]`
@@ -494,8 +620,16 @@ impl DualBoxQp {
     fn add_column(&mut self, j: usize, factor: Real) {
         if factor != 0.0 {
             let m = self.m;
-            self.kernel
-                .axpy(&self.dmat[j * m..(j + 1) * m], factor, &mut self.slack);
+            match &self.hess {
+                Hessian::Dense(v) => {
+                    self.kernel
+                        .axpy(&v[j * m..(j + 1) * m], factor, &mut self.slack)
+                }
+                Hessian::Paired(b) => {
+                    self.kernel
+                        .paired_gather_add(b, &[j], &[factor], &mut self.slack)
+                }
+            }
         }
     }
 
@@ -516,7 +650,7 @@ impl DualBoxQp {
         let j = self.free.remove(pos);
         self.status[j] = bound;
         self.set_lambda(j, self.bound_value(j, bound));
-        let (m, k) = (self.m, self.free.len());
+        let (m, k) = (self.stride, self.free.len());
         for r in pos..k {
             self.chol
                 .copy_within((r + 1) * m..(r + 1) * m + r + 2, r * m);
@@ -554,8 +688,13 @@ impl DualBoxQp {
             self.rhs[a] = self.lambda[j];
         }
         let k = self.order.len();
-        self.kernel
-            .gather_add(&self.dmat, &self.order, &self.rhs[..k], &mut self.slack);
+        add_columns(
+            self.kernel,
+            &self.hess,
+            &self.order,
+            &self.rhs[..k],
+            &mut self.slack,
+        );
     }
 
     /// The fixed multiplier that most wants to move (a row with `lambda = 0` violated, or a
@@ -662,16 +801,9 @@ impl DualBoxQp {
             if self.d.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, 0);
             }
-            self.free.clear();
-            for i in 0..self.m {
-                if self.status[i] == Bound::Free {
-                    self.free.push(i);
-                }
-            }
-            if !self.refactor() {
+            if !self.start_general() {
                 return done(QpStatus::NumericalError, 0);
             }
-            self.compute_slack();
         }
         self.idle = false;
         let mut best: Option<Real> = None;
@@ -729,8 +861,13 @@ impl DualBoxQp {
                 if finite != 0.0 {
                     return self.finish(QpStatus::NumericalError, iterations);
                 }
-                self.kernel
-                    .gather_add(&self.dmat, &self.free, &self.rhs[..k], &mut self.slack);
+                add_columns(
+                    self.kernel,
+                    &self.hess,
+                    &self.free,
+                    &self.rhs[..k],
+                    &mut self.slack,
+                );
             }
             if iterations >= self.budget {
                 // Keep the best iterate seen (the current one included).
@@ -771,6 +908,22 @@ impl DualBoxQp {
                 }
             };
         }
+    }
+
+    /// The free list of the current bounds, its factor and the slacks from scratch (the start
+    /// of a solve from given multipliers). Returns false if a pivot is not finite.
+    fn start_general(&mut self) -> bool {
+        self.free.clear();
+        for i in 0..self.m {
+            if self.status[i] == Bound::Free {
+                self.free.push(i);
+            }
+        }
+        if !self.refactor() {
+            return false;
+        }
+        self.compute_slack();
+        true
     }
 
     /// The end of a solve that moved multipliers: notes whether any row is still active.
@@ -850,7 +1003,7 @@ mod tests {
 
     /// `L L'` of the factor against `D_WW` of the current free set.
     fn factor_error(qp: &DualBoxQp) -> Real {
-        let (m, k) = (qp.m, qp.free.len());
+        let (m, k) = (qp.stride, qp.free.len());
         let mut worst: Real = 0.0;
         for a in 0..k {
             for b in 0..=a {
@@ -863,7 +1016,75 @@ mod tests {
         worst
     }
 
+    /// A random paired problem: `B = Gd Gd'` over `r` distinct rows of `nz` columns (rank
+    /// `min(r, nz)`), expanded to the dense `D` of rows `(g_i, -g_i)`, `d` around zero (some
+    /// rows violated), weights soft and hard.
+    fn paired_problem(
+        g: &[Real],
+        r: usize,
+        nz: usize,
+        dvals: &[Real],
+    ) -> (Vec<Real>, Vec<Real>, Vec<Real>, Vec<Real>) {
+        let m = 2 * r;
+        let mut b = vec![0.0; r * r];
+        for i in 0..r {
+            for j in 0..r {
+                b[i * r + j] = (0..nz).map(|c| g[i * nz + c] * g[j * nz + c]).sum();
+            }
+        }
+        let mut dense = vec![0.0; m * m];
+        for i in 0..m {
+            for j in 0..m {
+                let v = b[(i / 2) * r + j / 2];
+                dense[i * m + j] = if (i + j) % 2 == 0 { v } else { -v };
+            }
+        }
+        // Bounds `-1 - e_i <= g_i z - t_i <= 1 + e_i`: d_{2i} + d_{2i+1} > 0.
+        let mut d = vec![0.0; m];
+        for i in 0..r {
+            let (t, e) = (dvals[2 * i] * 3.0, dvals[2 * i + 1].abs());
+            (d[2 * i], d[2 * i + 1]) = (1.0 + e - t, 1.0 + e + t);
+        }
+        let upper = (0..m)
+            .map(|i| if i % 4 < 2 { 2.0 } else { Real::INFINITY })
+            .collect();
+        (b, dense, d, upper)
+    }
+
     proptest! {
+        /// The paired storage solves bit for bit as the dense one (multipliers, bounds,
+        /// slacks, status and iterations), over a warm-started sequence, and [`DualBoxQp::new`]
+        /// finds the pairing of a dense `D` by itself.
+        #[test]
+        fn paired_storage_solves_as_the_dense(
+            g in prop::collection::vec(-1.0..1.0f64, 12 * 5),
+            dvals in prop::collection::vec(-1.0..1.0f64, 3 * 24),
+        ) {
+            let (r, nz) = (12, 5);
+            let (b, dense, d, upper) = paired_problem(&g, r, nz, &dvals[..24]);
+            let settings = QpSettings::default();
+            let mut full = DualBoxQp::with_hessian(Hessian::Dense(dense.clone()), upper.clone(), nz, settings);
+            let mut auto = DualBoxQp::new(dense, upper.clone(), nz, settings);
+            let mut folded = DualBoxQp::paired(b, upper, nz, settings);
+            prop_assert!(!full.is_paired() && auto.is_paired() && folded.is_paired());
+            prop_assert!(folded.heap_bytes() < full.heap_bytes());
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let mut dk = d.clone();
+            for round in 0..3 {
+                for (i, v) in dk.iter_mut().enumerate() {
+                    *v = d[i] + 0.5 * dvals[24 * round + i];
+                }
+                let a = full.solve(&dk);
+                for other in [&mut auto, &mut folded] {
+                    let o = other.solve(&dk);
+                    prop_assert_eq!(a, o);
+                    prop_assert_eq!(bits(full.lambda()), bits(other.lambda()));
+                    prop_assert_eq!(bits(full.slack()), bits(other.slack()));
+                    prop_assert_eq!(full.bounds(), other.bounds());
+                }
+            }
+        }
+
         /// The Givens downdate after removing any row leaves the factor of the rest.
         #[test]
         fn release_downdates_the_factor(

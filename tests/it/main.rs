@@ -26,5 +26,6 @@ mod report;
 mod sensors;
 mod sim;
 mod sparse;
+mod step;
 mod support;
 mod team;

@@ -499,6 +499,13 @@ impl Mpc {
         }
     }
 
+    /// Bytes of the QP solver's heap storage (the dual Hessian as stored, its factor's
+    /// workspace, the work vectors; [`crate::qp::DualBoxQp::heap_bytes`]), the hard
+    /// problem's solver included.
+    pub fn solver_bytes(&self) -> usize {
+        self.main.solver.heap_bytes() + self.hard.as_ref().map_or(0, |h| h.solver.heap_bytes())
+    }
+
     /// The settings it was built from by [`Mpc::new`] (`None` when built by the builder).
     pub fn settings(&self) -> Option<&MpcSettings> {
         self.settings.as_ref()
