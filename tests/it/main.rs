@@ -27,5 +27,6 @@ mod sensors;
 mod setup;
 mod sim;
 mod sparse;
+mod step;
 mod support;
 mod team;
