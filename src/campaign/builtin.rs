@@ -114,7 +114,9 @@ pub const HOVER_BALL: Real = 0.25;
 /// ball at [`HOVER_BALL`], drone 1 knocked 0.2 m down at 10 s (`z1` set to 1.8 m) and both
 /// references stepped to 2.5 m at 20 s, without fig5's events (which knock the ball off
 /// even with the true state); the MPC and the saturated LQR each reading the true state,
-/// the time-varying Kalman filter, the EKF and the consensus filter ([`HOVER_ESTIMATORS`]).
+/// the time-varying Kalman filter, the EKF and the consensus filter ([`HOVER_ESTIMATORS`]),
+/// whose process noise covers the air's drag on the beam and the ball
+/// (`[estimator] force_sd` = [`wind_force_sd`]).
 pub fn hover_uncertain_sensors(seed: u64) -> Result<Campaign, ScenarioError> {
     use crate::sim::{Event, EventAction};
     let mut c = with_sensors(true, seed, &HOVER_ESTIMATORS)?;
@@ -140,8 +142,12 @@ pub fn hover_uncertain_sensors(seed: u64) -> Result<Campaign, ScenarioError> {
         reference(20.0, z1, 2.5),
         reference(20.0, z2, 2.5),
     ];
+    // The filters' process noise covers the air's drag (README: without it every filter
+    // trusts its windless model, its NEES per state is 500-900 and the ball is lost).
+    let force_sd = wind_force_sd(sc)?.map(|f| f.to_vec());
     if let Some(e) = &mut sc.estimator {
         e.rounds = Some(HOVER_ROUNDS);
+        e.force_sd = force_sd;
     }
     sc.name = HOVER_SENSORS.into();
     sc.description = format!(
@@ -205,6 +211,7 @@ fn with_sensors(
         lift_sd: Some(1.0),
         state_sd: Some(1e-4),
         initial_sd: Some(0.1),
+        force_sd: None,
         disturbance_sd: None,
         disturbance_initial_sd: None,
         rounds: None,
@@ -228,6 +235,38 @@ fn with_sensors(
         if hover { "; from a hover at the reference (altitudes 2 m, ball at the centre)" } else { "" }
     );
     Ok(c)
+}
+
+/// The air's drag as the filters' process noise: `[load_force_x, ball_force_x]`, N, the RMS
+/// horizontal drag on the beam and on the ball at rest in the scenario's air (`None`
+/// without `[air]` or `[drag]`). With the wind `(w_x + u, w_z)`, `u ~ N(0, s_u^2)` and
+/// `w_z ~ N(0, s_w^2)` independent (the Dryden model's intensities; 0 without turbulence),
+/// the drag `F_x = -k |v - w| (v_x - w_x)`, `k = 1/2 rho Cd A`, at rest has
+///
+/// ```text
+/// E[F_x^2] = k^2 (E[w_x^4] + s_w^2 E[w_x^2]),
+/// E[w_x^4] = w^4 + 6 w^2 s_u^2 + 3 s_u^4,   E[w_x^2] = w^2 + s_u^2
+/// ```
+///
+/// exactly (`(|w| w_x)^2 = (w_x^2 + w_z^2) w_x^2`). In `hover-uncertain-sensors` (5 m/s,
+/// moderate turbulence: `s_u` = 3.03, `s_w` = 1.54 m/s) that is 2.84 N on the beam and
+/// 0.042 N on the ball, against a steady drag of 1.47 N and 0.022 N.
+pub fn wind_force_sd(sc: &crate::scenario::Scenario) -> Result<Option<[Real; 2]>, ScenarioError> {
+    let (Some(air), Some(drag)) = (&sc.air, &sc.drag) else {
+        return Ok(None);
+    };
+    let (su, sw) = match &air.turbulence {
+        Some(t) => {
+            let d = t.model([air.wind_x, air.wind_z])?;
+            (d.sigma_u, d.sigma_w)
+        }
+        None => (0.0, 0.0),
+    };
+    let w = air.wind_x;
+    let w2 = w * w + su * su;
+    let w4 = w.powi(4) + 6.0 * w * w * su * su + 3.0 * su.powi(4);
+    let f = |b: &BodyDrag| 0.5 * air.rho * b.drag_area() * (w4 + sw * sw * w2).sqrt();
+    Ok(Some([f(&drag.beam), f(&drag.ball)]))
 }
 
 /// Fig. 5 on the exact plant with masses and cable length uniform within `+-spread`

@@ -366,6 +366,9 @@ pub const ESTIMATOR_KINDS: &[&str] = &[
 /// lift_sd = 1.0          # N: process noise Q_w = B diag(lift_sd^2) B' + state_sd^2 I
 /// state_sd = 1e-4        # per-sample process noise on every state, the state's unit
 /// initial_sd = 0.1       # P0 = initial_sd^2 I around the scenario's initial state
+/// force_sd = [2.8, 0.041] # N: unmodelled horizontal forces on the load and on the ball
+///                        # (the wind's drag) as process noise through their columns B_f:
+///                        # Q_w += B_f diag(force_sd^2) B_f'
 /// disturbance_sd = [10.0, 0.03, 1.0, 1.0]   # offset-free: random walk per sample of
 ///                        # [load_force_x, ball_force_x, bias1, bias<n>], N
 /// disturbance_initial_sd = [20.0, 0.1, 5.0, 5.0]   # offset-free: P0 of the disturbances
@@ -423,6 +426,13 @@ pub struct EstimatorFile {
     /// Initial standard deviation of every state (default 0.1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_sd: Option<Real>,
+    /// Process noise of unmodelled horizontal forces `[load_force_x, ball_force_x]`, N per
+    /// sample (the air's drag on the beam and on the ball): `Q_w` gains
+    /// `B_f diag(force_sd^2) B_f'` with `B_f` the forces' columns from the mechanism (default
+    /// none; every filter: for offset-free on the plant states, beside the disturbances'
+    /// random walk).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_sd: Option<Vec<Real>>,
     /// Offset-free: the disturbances' random walk per sample, one standard deviation per
     /// disturbance `[load_force_x, ball_force_x, bias1, ..]`, N (default
     /// [`DEFAULT_DISTURBANCE_SD`], then 1 N per further bias).
@@ -537,6 +547,8 @@ struct Noise {
     lift: Real,
     state: Real,
     initial: Real,
+    /// `[load_force_x, ball_force_x]`, N (`None`: no force noise).
+    force: Option<[Real; 2]>,
 }
 
 impl Scenario {
@@ -659,6 +671,21 @@ impl Scenario {
                 DEFAULT_INITIAL_SD,
                 false,
             )?,
+            force: match e.and_then(|e| e.force_sd.as_ref()) {
+                None => None,
+                Some(v) if v.len() == 2 && v.iter().all(|v| v.is_finite() && *v >= 0.0) => {
+                    Some([v[0], v[1]])
+                }
+                Some(v) => {
+                    return Err(est_invalid(
+                        "force_sd",
+                        format!("{v:?}"),
+                        "two standard deviations, finite and >= 0, N: [load_force_x, \
+                         ball_force_x]"
+                            .into(),
+                    ))
+                }
+            },
         })
     }
 
@@ -741,21 +768,40 @@ impl Scenario {
             allowed: err.to_string(),
         };
         let n = self.layout().n_states();
-        let q_w = |b: &DMatrix<Real>| {
-            b * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
-                * b.transpose()
-                + DMatrix::from_diagonal_element(n, n, noise.state * noise.state)
-        };
-        let p0 = DMatrix::from_diagonal_element(n, n, noise.initial * noise.initial);
-        let m = self.layout().n_inputs();
         let params = self
             .estimator
             .as_ref()
             .and_then(|e| e.model.as_ref())
             .unwrap_or(&self.params);
+        // The force columns of the filter's model (the design's variant, or the exact one
+        // for the EKF), when `force_sd` asks for them.
+        let force_columns = |variant: crate::model::Variant| -> Result<_, ScenarioError> {
+            let Some(sd) = noise.force else {
+                return Ok(None);
+            };
+            let model = crate::model::Multibody::new(params, variant, self.ball)?;
+            let dm = DisturbanceModel::load_and_bias_on(&model, self.ts, &[])
+                .map_err(|e| est_invalid("force_sd", format!("{sd:?}"), e.to_string()))?;
+            Ok(Some((dm.b_d().clone(), sd)))
+        };
+        let q_w = |b: &DMatrix<Real>, f: &Option<(DMatrix<Real>, [Real; 2])>| {
+            let mut q = b
+                * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
+                * b.transpose()
+                + DMatrix::from_diagonal_element(n, n, noise.state * noise.state);
+            if let Some((b_f, sd)) = f {
+                for (j, s) in sd.iter().enumerate() {
+                    q.ger(s * s, &b_f.column(j), &b_f.column(j), 1.0);
+                }
+            }
+            q
+        };
+        let p0 = DMatrix::from_diagonal_element(n, n, noise.initial * noise.initial);
+        let m = self.layout().n_inputs();
         if kind == EstimatorKind::Consensus {
             let design = self.filter_design(params)?;
-            let filter = self.consensus_filter(&design, set, &q_w(&design.b), &p0)?;
+            let f = force_columns(self.design)?;
+            let filter = self.consensus_filter(&design, set, &q_w(&design.b, &f), &p0)?;
             let estimator = crate::estimate::ConsensusEstimator::new(filter, rows, n_lin, latency)
                 .map_err(to_err)?;
             return Ok(Some(Estimation::new(suite, Box::new(estimator), m)));
@@ -768,11 +814,14 @@ impl Scenario {
             let b = crate::lti::c2d(&model.linearize()?.full, self.ts)
                 .map_err(|e| est_invalid("kind", format!("\"{name}\""), e.to_string()))?
                 .b;
-            let filter = ExtendedKalman::new(model, self.ts, &set, &cells, &q_w(&b), &self.x0, &p0)
-                .map_err(to_err)?;
+            let f = force_columns(crate::model::Variant::Exact)?;
+            let filter =
+                ExtendedKalman::new(model, self.ts, &set, &cells, &q_w(&b, &f), &self.x0, &p0)
+                    .map_err(to_err)?;
             Box::new(EkfEstimator::new(filter, rows, latency).map_err(to_err)?)
         } else {
             let design = self.filter_design(params)?;
+            let f = force_columns(self.design)?;
             let filter = KalmanEstimator::new(
                 if kind == EstimatorKind::Kalman {
                     KalmanKind::SteadyState
@@ -781,7 +830,7 @@ impl Scenario {
                 },
                 &design,
                 &set,
-                &q_w(&design.b),
+                &q_w(&design.b, &f),
                 &self.x0,
                 &p0,
                 rows,
@@ -1013,7 +1062,8 @@ impl Scenario {
 
     /// The offset-free runs' filter ([`OffsetFreeKalman`]) on the sensor rows `set`, fed by
     /// the suite's channels (`rows`), late by at most `latency` samples: `Q_x = B
-    /// diag(lift_sd^2) B' + state_sd^2 I` with the exact model's `B`, `Q_d =
+    /// diag(lift_sd^2) B' + state_sd^2 I` with the exact model's `B` (plus `B_f
+    /// diag(force_sd^2) B_f'` with the load and ball force columns, given `force_sd`), `Q_d =
     /// diag(disturbance_sd^2)`, from `[initial]` with `P0_x = initial_sd^2 I` and `d = 0`
     /// with `P0_d = diag(disturbance_initial_sd^2)`.
     fn offset_free_estimator(
@@ -1030,6 +1080,13 @@ impl Scenario {
             * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
             * b.transpose()
             + DMatrix::from_diagonal_element(n, n, noise.state * noise.state);
+        let mut q_x = q_x;
+        if let Some(sd) = noise.force {
+            // The load and ball forces are the model's first two disturbance columns.
+            for (j, s) in sd.iter().enumerate() {
+                q_x.ger(s * s, &dm.b_d().column(j), &dm.b_d().column(j), 1.0);
+            }
+        }
         let diag = |sd: &[Real]| {
             DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
                 sd.len(),
@@ -1135,6 +1192,7 @@ pub(super) fn estimator_with_runs(
         lift_sd: None,
         state_sd: None,
         initial_sd: None,
+        force_sd: None,
         disturbance_sd: None,
         disturbance_initial_sd: None,
         rounds: None,
@@ -1157,6 +1215,7 @@ pub(super) fn estimator_without_runs(e: Option<&EstimatorFile>) -> Option<Estima
         && e.lift_sd.is_none()
         && e.state_sd.is_none()
         && e.initial_sd.is_none()
+        && e.force_sd.is_none()
         && e.disturbance_sd.is_none()
         && e.disturbance_initial_sd.is_none()
         && e.rounds.is_none()

@@ -269,6 +269,105 @@ fn bad_estimator_keys_are_located() {
     assert!(stderr.contains(&at), "{stderr}");
 }
 
+/// `force_sd` (the air's drag as process noise): the filter's one-step prior covariance
+/// grows by exactly `B_f diag(force_sd^2) B_f'`, `B_f` the load and ball force columns of
+/// the filter's model (the design variant's mechanism), and a bad value is located.
+#[test]
+fn force_sd_is_process_noise_through_the_force_columns() {
+    use colift::estimate::DisturbanceModel;
+    use colift::model::{Multibody, Variant};
+    let sd = [2.0, 0.05];
+    let with = SENSORS.replace(
+        "initial_sd = 0.1 ",
+        &format!("force_sd = [{}, {}]\ninitial_sd = 0.1 ", sd[0], sd[1]),
+    );
+    assert_ne!(with, SENSORS);
+    let prior = |text: &str| {
+        let sc = parse("f.toml", text).unwrap();
+        let mut e = sc.run_estimation(0, 0).unwrap().unwrap();
+        e.observe(0, 0.0, &sc.x0);
+        e.command(&[0.0, 0.0]);
+        (sc.clone(), e.step(0).covariance.clone())
+    };
+    let (sc, p_without) = prior(SENSORS);
+    let (_, p_with) = prior(&with);
+    let model = Multibody::new(&sc.params, Variant::Paper, sc.ball).unwrap();
+    let b_f = DisturbanceModel::load_and_bias_on(&model, sc.ts, &[])
+        .unwrap()
+        .b_d()
+        .clone();
+    assert_eq!(b_f.ncols(), 2);
+    let s2 = nalgebra::DVector::from_vec(vec![sd[0] * sd[0], sd[1] * sd[1]]);
+    let expected = &b_f * nalgebra::DMatrix::from_diagonal(&s2) * b_f.transpose();
+    let gap = (&p_with - &p_without - &expected).amax();
+    println!(
+        "|P_with - P_without - B_f S B_f'| = {gap:.2e}, |B_f S B_f'| = {:.2e}",
+        expected.amax()
+    );
+    assert!(expected.amax() > 1e-4, "{}", expected.amax());
+    assert!(gap < 1e-12 * expected.amax().max(1.0), "{gap}");
+    // The ball's force moves the ball's rate; the load's swings the cables.
+    assert!(b_f[(0, 1)].abs() > 0.1, "{b_f}");
+    assert!(
+        b_f[(3, 0)].abs() > 1e-3 && b_f[(4, 0)].abs() > 1e-3,
+        "{b_f}"
+    );
+
+    for bad in ["[2.0]", "[2.0, -0.1]"] {
+        let text = SENSORS.replace(
+            "initial_sd = 0.1 ",
+            &format!("force_sd = {bad}\ninitial_sd = 0.1 "),
+        );
+        let (line, _, msg) = located(&text);
+        assert_eq!(line, line_of(&text, "force_sd ="), "{msg}");
+        assert!(msg.contains("ball_force_x"), "{msg}");
+    }
+}
+
+/// `campaign::builtin::wind_force_sd` is the RMS drag of the beam and the ball at rest: a
+/// seeded Monte Carlo of `1/2 rho Cd A |w| w_x` over the Dryden intensities of the campaign
+/// (200 000 draws, stream `estloop-wind-check`) agrees within 3 % (the estimate's relative
+/// sd is about 0.4 %).
+#[test]
+fn wind_force_sd_is_the_rms_drag() {
+    let c = colift::campaign::builtin::builtin("hover-uncertain-sensors", 1).unwrap();
+    let sc = &c.scenario;
+    let derived = colift::campaign::builtin::wind_force_sd(sc)
+        .unwrap()
+        .unwrap();
+    let air = sc.air.as_ref().unwrap();
+    let d = air
+        .turbulence
+        .as_ref()
+        .unwrap()
+        .model([air.wind_x, air.wind_z])
+        .unwrap();
+    let mut s = colift::random::Stream::new(1, 0, "estloop-wind-check");
+    let n = 200_000;
+    let mut sum = 0.0;
+    for _ in 0..n {
+        let wx = air.wind_x + d.sigma_u * s.normal();
+        let wz = d.sigma_w * s.normal();
+        let f = (wx * wx + wz * wz).sqrt() * wx;
+        sum += f * f;
+    }
+    let rms = (sum / n as f64).sqrt();
+    let drag = sc.drag.as_ref().unwrap();
+    for (i, body) in [&drag.beam, &drag.ball].into_iter().enumerate() {
+        let mc = 0.5 * air.rho * body.drag_area() * rms;
+        println!(
+            "force {i}: derived {:.4} N, Monte Carlo {mc:.4} N",
+            derived[i]
+        );
+        assert!(
+            (derived[i] / mc - 1.0).abs() < 0.03,
+            "{} vs {mc}",
+            derived[i]
+        );
+    }
+    assert!((derived[0] - 2.84).abs() < 0.01 && (derived[1] - 0.0417).abs() < 1e-3);
+}
+
 /// The partial-measurement campaigns: six runs (two controllers x true state, kalman-tv,
 /// ekf), the filters on the nominal parameters, one sample runs every run.
 #[test]
@@ -700,5 +799,259 @@ mod consensus {
             "{streams:?}"
         );
         sc.controllers().unwrap();
+    }
+}
+
+/// Why the filters lose the ball in `hover-uncertain-sensors` (issue 13): one or two of the
+/// campaign's samples with everything, then one factor removed at a time, printing per run
+/// the first crossing, the worst estimation error of each state over the first 3 s and
+/// the mean NEES over those samples (`cargo test --test it estloop::ablation --
+/// --ignored --nocapture`; a probe, it prints and asserts nothing).
+mod ablation {
+    use colift::campaign::Campaign;
+    use colift::estimate::nees_on_range;
+    use colift::scenario::Scenario;
+    use colift::sim::{EstimateStep, Observer, Step};
+
+    /// True states, estimates and covariances of the first samples.
+    #[derive(Default)]
+    pub(super) struct Trace {
+        pub x: Vec<Vec<f64>>,
+        pub x_hat: Vec<Vec<f64>>,
+        pub p: Vec<nalgebra::DMatrix<f64>>,
+    }
+
+    impl Observer for Trace {
+        fn estimate(&mut self, e: &EstimateStep<'_>) {
+            self.x_hat.push(e.x_hat.to_vec());
+            self.p.push(e.covariance.clone());
+        }
+        fn sample(&mut self, s: &Step<'_>) {
+            self.x.push(s.x[..10].to_vec());
+        }
+    }
+
+    /// The plant of sample `i` (`nominal`: the campaign's nominal parameters instead of the
+    /// draw), as [`Campaign::plant_of`] makes it.
+    pub(super) fn plant(c: &Campaign, i: u64, nominal: bool) -> Scenario {
+        if nominal {
+            let mut p = c.scenario.clone();
+            p.seed = c.seed;
+            if let Some(air) = &mut p.air {
+                air.seed = c.seed;
+                air.sample = i;
+            }
+            p
+        } else {
+            let (p, _, ok) = c.plant_of(i);
+            ok.unwrap();
+            p
+        }
+    }
+
+    type Change = fn(&mut Scenario);
+
+    fn variants() -> Vec<(&'static str, bool, Change)> {
+        vec![
+            ("everything", false, |_| {}),
+            ("nominal plant", true, |_| {}),
+            ("no wind (turbulence kept)", false, |s| {
+                s.air.as_mut().unwrap().wind_x = 0.0
+            }),
+            ("no turbulence", false, |s| {
+                s.air.as_mut().unwrap().turbulence = None
+            }),
+            ("no air at all", false, |s| s.air = None),
+            ("no lift lag", false, |s| s.actuator.clear()),
+            ("sensor noise / 1000", false, |s| {
+                for m in &mut s.sensors {
+                    m.sigma *= 1e-3;
+                }
+            }),
+            ("camera on time, none lost", false, |s| {
+                for m in &mut s.sensors {
+                    m.latency = 0;
+                    m.dropout = 0.0;
+                }
+            }),
+            ("nominal, no air", true, |s| s.air = None),
+            ("nominal, no air, no lag, ideal camera", true, |s| {
+                s.air = None;
+                s.actuator.clear();
+                for m in &mut s.sensors {
+                    m.latency = 0;
+                    m.dropout = 0.0;
+                }
+            }),
+        ]
+    }
+
+    /// Runs every run of `plant` (controllers designed on `design`) for `duration` s and
+    /// prints one line per run.
+    pub(super) fn report(design: &Scenario, plant: &Scenario, sample: u64, skip_consensus: bool) {
+        let names = plant.layout().state_names();
+        let mut controllers = design.controllers().unwrap();
+        for (run, c) in controllers.iter_mut().enumerate() {
+            let label = design.runs[run].label.clone();
+            if skip_consensus && label.contains("consensus") {
+                continue;
+            }
+            let mut trace = Trace::default();
+            let r = plant.run_sample(c.as_mut(), &mut [&mut trace], sample);
+            let r = match r {
+                Ok(r) => r,
+                Err(e) => {
+                    println!("  {label:<24} not run: {e}");
+                    continue;
+                }
+            };
+            let first = r
+                .crossings
+                .first()
+                .map_or("none".to_string(), |c| format!("{:.2}", c.t));
+            let mut line = format!("  {label:<24} first crossing {first:>5}");
+            if !trace.x_hat.is_empty() {
+                let upto = trace.x_hat.len().min(16);
+                let mut worst = vec![0.0f64; 10];
+                let (mut nees, mut dof) = (0.0, 0);
+                for k in 0..upto {
+                    for (i, w) in worst.iter_mut().enumerate() {
+                        *w = w.max((trace.x[k][i] - trace.x_hat[k][i]).abs());
+                    }
+                    if k > 0 {
+                        let (v, d) =
+                            nees_on_range(&trace.x[k], &trace.x_hat[k], &trace.p[k], 1e-12)
+                                .unwrap();
+                        nees += v;
+                        dof = d;
+                    }
+                }
+                line += &format!(
+                    "  NEES/dof {:>8.1} ({dof} dof)  worst error to 3 s:",
+                    nees / (upto - 1) as f64 / dof as f64
+                );
+                for (i, w) in worst.iter().enumerate() {
+                    line += &format!(" {}={w:.3}", names[i]);
+                }
+            }
+            if let Some(s) = &r.stopped {
+                line += &format!("  stopped: {s}");
+            }
+            println!("{line}");
+        }
+    }
+
+    #[test]
+    #[ignore = "a probe: prints the ablation of hover-uncertain-sensors (about a minute)"]
+    fn hover_filters() {
+        let c = colift::campaign::builtin::builtin("hover-uncertain-sensors", 1).unwrap();
+        let duration = std::env::var("ABLATION_DURATION")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(4.0);
+        // ABLATION_CONSENSUS=r: the consensus runs too, with r rounds.
+        let rounds: Option<u64> = std::env::var("ABLATION_CONSENSUS")
+            .ok()
+            .and_then(|v| v.parse().ok());
+        let mut c = c;
+        if let Some(r) = rounds {
+            c.scenario.estimator.as_mut().unwrap().rounds = Some(r);
+        }
+        let samples: Vec<u64> = std::env::var("ABLATION_SAMPLES")
+            .ok()
+            .map(|v| v.split(',').filter_map(|s| s.parse().ok()).collect())
+            .unwrap_or(vec![0, 1]);
+        for i in samples {
+            for (name, nominal, change) in variants() {
+                let mut plant = plant(&c, i, nominal);
+                change(&mut plant);
+                plant.duration = duration;
+                println!("sample {i}, {name}:");
+                report(&c.scenario, &plant, i, rounds.is_none());
+            }
+        }
+    }
+
+    /// Falls per run of `c` over samples `0..n` (two jobs), printed under `title`.
+    pub(super) fn falls(c: &Campaign, n: u64, title: &str) -> Vec<(String, usize)> {
+        let options = colift::campaign::RunOptions {
+            jobs: 2,
+            series_below: 0,
+            ..Default::default()
+        };
+        let results = c.collect(0..n, &options).unwrap();
+        let mut out: Vec<(String, usize)> = c
+            .scenario
+            .runs
+            .iter()
+            .map(|r| (r.label.clone(), 0))
+            .collect();
+        let mut line = format!("{title:<44}");
+        for (j, (label, count)) in out.iter_mut().enumerate() {
+            *count = results
+                .iter()
+                .filter(|r| r.rows[j].get("fell") == Some(1.0))
+                .count();
+            let stopped = results.iter().filter(|r| r.rows[j].stop.is_some()).count();
+            line += &format!(" {label} {count}/{n}");
+            if stopped > 0 {
+                line += &format!(" ({stopped} stopped)");
+            }
+        }
+        println!("{line}");
+        out
+    }
+
+    /// The campaign without its consensus runs (or with only them and the true state).
+    pub(super) fn without_consensus(mut c: Campaign) -> Campaign {
+        c.scenario.runs.retain(|r| !r.label.contains("consensus"));
+        if let Some(e) = &mut c.scenario.estimator {
+            e.per_run.retain(|(label, _)| !label.contains("consensus"));
+            e.rounds = None;
+        }
+        c
+    }
+
+    /// The process-noise sweep of the filters in `hover-uncertain-sensors`: P(fall) of
+    /// every run over `SWEEP_SAMPLES` samples (default 10) for `state_sd` and the air's
+    /// drag as force noise (`force_sd`, derived by `campaign::builtin::wind_force_sd`)
+    /// (`cargo test --test it estloop::ablation::hover_sweep -- --ignored --nocapture`).
+    #[test]
+    #[ignore = "a probe: prints P(fall) per tuning (minutes)"]
+    fn hover_sweep() {
+        let n = std::env::var("SWEEP_SAMPLES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(10);
+        let base = without_consensus(
+            colift::campaign::builtin::builtin("hover-uncertain-sensors", 1).unwrap(),
+        );
+        let derived = colift::campaign::builtin::wind_force_sd(&base.scenario)
+            .unwrap()
+            .unwrap();
+        println!("derived force_sd {derived:?}");
+        let settings: Vec<(f64, Option<f64>, f64)> = vec![
+            (1e-4, None, 1.0),
+            (1e-3, None, 1.0),
+            (1e-2, None, 1.0),
+            (3e-2, None, 1.0),
+            (1e-4, Some(0.5), 1.0),
+            (1e-4, Some(1.0), 1.0),
+            (1e-4, Some(2.0), 1.0),
+            (1e-3, Some(1.0), 1.0),
+            (1e-4, Some(1.0), 3.0),
+        ];
+        for (state_sd, scale, lift_sd) in settings {
+            let mut c = base.clone();
+            let e = c.scenario.estimator.as_mut().unwrap();
+            e.state_sd = Some(state_sd);
+            e.lift_sd = Some(lift_sd);
+            e.force_sd = scale.map(|k| vec![k * derived[0], k * derived[1]]);
+            falls(
+                &c,
+                n,
+                &format!("state_sd {state_sd:e}, force x {scale:?}, lift {lift_sd}:"),
+            );
+        }
     }
 }
