@@ -1054,4 +1054,46 @@ mod ablation {
             );
         }
     }
+
+    /// The remedy, as a test that can fail: on sample 1 of `hover-uncertain-sensors` (the
+    /// LQR reading kalman-tv, the first 3 s) the filter without force noise is far too
+    /// confident (mean NEES per degree of freedom above 100: the wind it does not model),
+    /// and with the campaign's derived `force_sd` it is consistent (below 3; the chi-square
+    /// mean of 10 dof over 15 samples is 1).
+    #[test]
+    fn the_air_as_force_noise_makes_the_filter_consistent() {
+        let c = colift::campaign::builtin::builtin("hover-uncertain-sensors", 1).unwrap();
+        assert!(c.scenario.estimator.as_ref().unwrap().force_sd.is_some());
+        let nees_per_dof = |force: bool| {
+            let mut plant = plant(&c, 1, false);
+            plant.duration = 3.0;
+            let mut design = c.scenario.clone();
+            if !force {
+                plant.estimator.as_mut().unwrap().force_sd = None;
+                design.estimator.as_mut().unwrap().force_sd = None;
+            }
+            let run = design
+                .runs
+                .iter()
+                .position(|r| r.label == "lqr-sat-kalman-tv")
+                .unwrap();
+            let mut controllers = design.controllers().unwrap();
+            let mut trace = Trace::default();
+            plant
+                .run_sample(controllers[run].as_mut(), &mut [&mut trace], 1)
+                .unwrap();
+            let mut sum = 0.0;
+            for k in 1..trace.x_hat.len() {
+                sum += nees_on_range(&trace.x[k], &trace.x_hat[k], &trace.p[k], 1e-12)
+                    .unwrap()
+                    .0
+                    / 10.0;
+            }
+            sum / (trace.x_hat.len() - 1) as f64
+        };
+        let (without, with) = (nees_per_dof(false), nees_per_dof(true));
+        println!("NEES/dof over 3 s: {without:.1} without force noise, {with:.2} with");
+        assert!(without > 100.0, "{without}");
+        assert!(with < 3.0, "{with}");
+    }
 }
