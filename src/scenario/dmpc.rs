@@ -8,11 +8,12 @@
 //! ```toml
 //! controller = { type = "dmpc", scheme = "jacobi", horizon = 12, q = 1.0, r = 0.004,
 //!                iterations = 10, tolerance = 1e-6, warm_start = true, ball_l1 = 0.0,
-//!                ball_quadratic = 1000.0, rho = 1.0, relaxation = 1.0, jacobi_weight = 0.25,
-//!                mode = "synchronous", network = { latency = 0, drop = 0.2, seed = 7 } }
+//!                ball_quadratic = 1000.0, rho = 1.0, relaxation = 1.0, rho_balance = 10.0,
+//!                jacobi_weight = 0.25, jacobi_acceleration = true, mode = "synchronous", network = { latency = 0, drop = 0.2, seed = 7 } }
 //! ```
 //!
-//! * `scheme`: `jacobi` (cooperative, exact line search unless `jacobi_weight` is given),
+//! * `scheme`: `jacobi` (cooperative, exact line search unless `jacobi_weight` is given;
+//!   `jacobi_acceleration` extrapolates it with a restart),
 //!   `admm` (consensus on the shared load trajectory) or `noncooperative` (the Nash
 //!   baseline).
 //! * `network.drop` is the probability that a message is lost, per message and link; the
@@ -36,7 +37,8 @@ use serde::{Deserialize, Serialize};
 /// The keys of `type = "dmpc"` beyond `horizon`, `q` and `r` (for the messages that list
 /// what a type takes).
 pub const DMPC_KEYS: &str = "horizon, q, r, scheme, iterations, tolerance, warm_start, \
-                             ball_l1, ball_quadratic, rho, relaxation, jacobi_weight, mode, network";
+                             ball_l1, ball_quadratic, rho, relaxation, rho_balance, jacobi_weight, \
+                             jacobi_acceleration, mode, network";
 
 /// The network of a `dmpc` controller as written in a file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -65,6 +67,8 @@ pub(super) fn keys_given(c: &ControllerFile) -> Vec<&'static str> {
         ("rho", c.rho.is_some()),
         ("relaxation", c.relaxation.is_some()),
         ("jacobi_weight", c.jacobi_weight.is_some()),
+        ("jacobi_acceleration", c.jacobi_acceleration.is_some()),
+        ("rho_balance", c.rho_balance.is_some()),
         ("mode", c.mode.is_some()),
         ("network", c.network.is_some()),
     ]
@@ -95,6 +99,8 @@ pub(super) fn settings_from_file(
     s.rho = c.rho.unwrap_or(s.rho);
     s.relaxation = c.relaxation.unwrap_or(s.relaxation);
     s.jacobi_weight = c.jacobi_weight.or(s.jacobi_weight);
+    s.jacobi_acceleration = c.jacobi_acceleration.unwrap_or(s.jacobi_acceleration);
+    s.rho_balance = c.rho_balance.unwrap_or(s.rho_balance);
     s.mode = c.mode.unwrap_or(s.mode);
     let net = c.network.unwrap_or_default();
     s.network.latency = net.latency.unwrap_or(s.network.latency);
@@ -116,6 +122,8 @@ pub(super) fn to_file(c: &mut ControllerFile, s: &DmpcSettings, seed: u64) {
     c.rho = Some(s.rho);
     c.relaxation = Some(s.relaxation);
     c.jacobi_weight = s.jacobi_weight;
+    c.jacobi_acceleration = Some(s.jacobi_acceleration);
+    c.rho_balance = Some(s.rho_balance);
     c.mode = Some(s.mode);
     c.network = Some(NetworkFile {
         latency: Some(s.network.latency),

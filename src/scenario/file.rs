@@ -289,6 +289,12 @@ pub struct ControllerFile {
     /// DMPC Jacobi step weight (absent: the exact line search).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jacobi_weight: Option<Real>,
+    /// DMPC Jacobi acceleration (Nesterov extrapolation with restart).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jacobi_acceleration: Option<bool>,
+    /// DMPC ADMM residual balancing factor (0: `rho` fixed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho_balance: Option<Real>,
     /// DMPC agents: `synchronous` or `threads`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mode: Option<crate::control::distributed::Mode>,

@@ -73,6 +73,44 @@ fn settings(scheme: Scheme, m: usize, iterations: u32) -> DmpcSettings {
     }
 }
 
+/// The probes' and tests' configurations by name: `jacobi-accel` (accelerated, the
+/// default), `jacobi-line` (the plain line search), `jacobi-plane` (the plane search),
+/// `admm` (`rho = 1` fixed), `admm-balance` (residual balancing, `mu = 10`),
+/// `admm-balance-relax` (and over-relaxation 1.6).
+fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
+    let jacobi = |accel, plane| DmpcSettings {
+        jacobi_acceleration: accel,
+        jacobi_momentum: plane,
+        ..settings(Scheme::Jacobi, m, iterations)
+    };
+    let admm = |balance, relaxation| DmpcSettings {
+        rho_balance: balance,
+        relaxation,
+        ..settings(Scheme::Admm, m, iterations)
+    };
+    match name {
+        "jacobi-accel" => jacobi(true, false),
+        "jacobi-line" => jacobi(false, false),
+        "jacobi-plane" => jacobi(false, true),
+        "admm" => admm(0.0, 1.0),
+        "admm-balance" => admm(10.0, 1.0),
+        "admm-balance-relax" => admm(10.0, 1.6),
+        // `admm-b<mu>-r<alpha>[-rho<rho>]`: any balancing factor, relaxation and rho.
+        other if other.starts_with("admm-b") => {
+            let parts: Vec<&str> = other.split('-').collect();
+            let mut s = admm(
+                parts[1][1..].parse().unwrap(),
+                parts[2][1..].parse().unwrap(),
+            );
+            if let Some(rho) = parts.get(3) {
+                s.rho = rho[3..].parse().unwrap();
+            }
+            s
+        }
+        other => panic!("no configuration {other}"),
+    }
+}
+
 /// The worst first-input distance to the centralized MPC over `states` seeded random
 /// states, and the most rounds taken.
 fn first_input_error(m: usize, s: &DmpcSettings, states: u64) -> (f64, u32) {
@@ -113,10 +151,7 @@ fn jacobi_and_admm_first_inputs_converge_to_the_centralized_mpc() {
     // Jacobi with the line search on two drones: measured 4.1e-5 N after 300 rounds and
     // 1.5e-6 after 3000 (session 7; slow as the block-preconditioned condition number
     // predicts, see the README); held to a tenth and to 1e-5.
-    let line = |p| DmpcSettings {
-        jacobi_momentum: false,
-        ..settings(Scheme::Jacobi, 2, p)
-    };
+    let line = |p| named_settings("jacobi-line", 2, p);
     let (coarse, _) = first_input_error(2, &line(300), 6);
     let (err, rounds) = first_input_error(2, &line(3000), 6);
     eprintln!("jacobi M = 2: {coarse:.1e} after 300 rounds, {err:.1e} after at most {rounds}");
@@ -138,6 +173,29 @@ fn larger_teams_first_inputs_converge_to_the_centralized_mpc() {
     assert!(err < 1e-6, "admm M = 4: {err:e} after {rounds} rounds");
 }
 
+/// Issue 14's convergence must-show beyond two drones: the accelerated Jacobi (Nesterov's
+/// extrapolation with a restart, the default) and ADMM with residual balancing (`mu = 10`)
+/// bring the first inputs within 1e-6 N of the centralized MPC's on seeded random states at
+/// 3, 4 and 8 drones within a stated round limit (the team stops earlier at tolerance
+/// 1e-12); every plan within the input bounds (`first_input_error`). Limits: about twice
+/// the worst measured by `probe_rounds_to_a_micronewton` (README, Distributed MPC).
+#[test]
+fn accelerated_jacobi_and_balanced_admm_converge_at_three_four_and_eight_drones() {
+    for (m, states) in [(3, 3), (4, 3), (8, 2)] {
+        for (name, limit) in [("jacobi-accel", JACOBI_LIMIT), ("admm-balance", ADMM_LIMIT)] {
+            let (err, rounds) = first_input_error(m, &named_settings(name, m, limit), states);
+            eprintln!(
+                "{name} M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds"
+            );
+            assert!(err < 1e-6, "{name} M = {m}: {err:e} after {rounds} rounds");
+        }
+    }
+}
+
+/// Round limits of the convergence test at 3, 4 and 8 drones.
+const JACOBI_LIMIT: u32 = 3000;
+const ADMM_LIMIT: u32 = 3000;
+
 /// The diagnosis of the slow line search, as a test that can fail: colift's Jacobi with the
 /// line search is, round for round, the dense block iteration written independently here
 /// (block optima by projected Newton on the dense team cost, the step by bisection), and
@@ -149,10 +207,7 @@ fn jacobi_line_search_is_the_dense_block_iteration() {
         let sys = team_sys(m);
         let (x, r) = random_state(m, sample);
         let rounds = 40;
-        let s = DmpcSettings {
-            jacobi_momentum: false,
-            ..settings(Scheme::Jacobi, m, rounds)
-        };
+        let s = named_settings("jacobi-line", m, rounds);
         let dense = DenseTeam::new(&sys, &s, &x, &r);
         let mut central = centralized(&sys, &s);
         let mut u = vec![0.0; m];
@@ -191,34 +246,33 @@ fn every_iterate_is_within_the_input_bounds_and_the_jacobi_cost_never_rises() {
         let sys = team_sys(m);
         for sample in 0..3 {
             let (x, r) = random_state(m, 100 + sample);
-            let mut last = f64::INFINITY;
+            let names = ["jacobi-line", "jacobi-accel", "admm", "admm-balance"];
+            let mut last = [f64::INFINITY; 4];
             for p in 1..=30 {
-                for scheme in [Scheme::Jacobi, Scheme::Admm] {
-                    let s = settings(scheme, m, p);
+                for (c, name) in names.iter().enumerate() {
+                    let s = named_settings(name, m, p);
+                    let jacobi = s.scheme == Scheme::Jacobi;
                     let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
                     let mut u = vec![0.0; m];
                     d.step(&x, &r, &mut u);
                     for a in d.agents() {
                         for &v in a.plan() {
-                            assert!(
-                                (-35.0..=30.0).contains(&v),
-                                "{} iterate {p}: {v}",
-                                scheme.as_str()
-                            );
+                            assert!((-35.0..=30.0).contains(&v), "{name} iterate {p}: {v}");
                         }
                     }
-                    if scheme == Scheme::Jacobi {
+                    if jacobi {
                         let j = d.team_cost();
                         assert!(
-                            j <= last * (1.0 + 1e-12) + 1e-12,
-                            "M = {m}, state {sample}: cost rose at iterate {p}: {last} -> {j}"
+                            j <= last[c] * (1.0 + 1e-12) + 1e-12,
+                            "{name} M = {m}, state {sample}: cost rose at iterate {p}: {} -> {j}",
+                            last[c]
                         );
                         // The line search's step is in [0, 1].
                         assert!(d
                             .agents()
                             .iter()
                             .all(|a| (0.0..=1.0).contains(&a.last_step())));
-                        last = j;
+                        last[c] = j;
                     }
                 }
             }
@@ -245,9 +299,20 @@ fn threaded_agents_give_the_synchronous_inputs_bit_for_bit() {
     let m = 4;
     let sys = team_sys(m);
     let (x, r) = random_state(m, 7);
-    for scheme in [Scheme::Jacobi, Scheme::Admm, Scheme::NonCooperative] {
-        let mut s = DmpcSettings::study(scheme, m);
+    let configs = [
+        ("jacobi", DmpcSettings::study(Scheme::Jacobi, m)),
+        ("admm", DmpcSettings::study(Scheme::Admm, m)),
+        (
+            "noncooperative",
+            DmpcSettings::study(Scheme::NonCooperative, m),
+        ),
+        ("jacobi-accel", named_settings("jacobi-accel", m, 5)),
+        ("admm-balance", named_settings("admm-balance", m, 5)),
+    ];
+    for (name, mut s) in configs {
         s.iterations = 5;
+        s.warm_start = true;
+        s.tolerance = 1e-6;
         s.network.drop = 0.2;
         s.network.latency = 1;
         s.network.seed = 3;
@@ -257,12 +322,12 @@ fn threaded_agents_give_the_synchronous_inputs_bit_for_bit() {
         let a = closed_loop(&sys, &mut sync, &x, &r, 15);
         let b = closed_loop(&sys, &mut threads, &x, &r, 15);
         let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&a), bits(&b), "{}", scheme.as_str());
+        assert_eq!(bits(&a), bits(&b), "{name}");
         assert_eq!(sync.stats(), threads.stats());
         // The same run again after a reset: the same inputs (the drop streams restart).
         sync.reset();
         let c = closed_loop(&sys, &mut sync, &x, &r, 15);
-        assert_eq!(bits(&a), bits(&c), "{} after a reset", scheme.as_str());
+        assert_eq!(bits(&a), bits(&c), "{name} after a reset");
     }
 }
 
@@ -271,26 +336,45 @@ fn messages_are_counted_per_exchange() {
     let m = 5;
     let sys = team_sys(m);
     let (x, r) = random_state(m, 9);
-    let mut s = DmpcSettings::study(Scheme::Jacobi, m);
-    s.iterations = 3;
-    s.tolerance = 1e-300;
-    let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
-    let mut u = vec![0.0; m];
-    d.step(&x, &r, &mut u);
-    // 3 rounds + the first exchange, 2 (M - 1) messages each.
-    assert_eq!(d.stats().traffic.messages, 4 * 2 * 4);
-    assert_eq!(d.messages_last_sample(), 32);
     let n = StateLayout::new(m).n_states() as u64;
     // The line search's two scalars ride with the trajectory; the plane search's five sums
-    // and two minima instead with `jacobi_momentum`.
-    assert_eq!(d.stats().traffic.bytes, 32 * (8 * (n * 12 + 2) + 16));
-    assert_eq!(d.stats().traffic.dropped, 0);
-    assert_eq!(d.stats().outcome(), None);
+    // and two minima instead with `jacobi_momentum`; the accelerated line search's six
+    // (`grad'd`, `r d'd`, `r |Y|^2`, `r Y'd`, `grad's` summed, `-a_lo` by the minimum);
+    // ADMM's residual balancing one
+    // (its contribution's change, summed), plain ADMM none.
+    for (name, extra) in [
+        ("jacobi-line", 2),
+        ("jacobi-plane", 7),
+        ("jacobi-accel", 6),
+        ("admm", 0),
+        ("admm-balance", 1),
+    ] {
+        let mut s = named_settings(name, m, 3);
+        s.tolerance = 1e-300;
+        let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+        let mut u = vec![0.0; m];
+        d.step(&x, &r, &mut u);
+        // 3 rounds + the first exchange, 2 (M - 1) messages each.
+        assert_eq!(d.stats().traffic.messages, 4 * 2 * 4, "{name}");
+        assert_eq!(d.messages_last_sample(), 32, "{name}");
+        assert_eq!(
+            d.stats().traffic.bytes,
+            32 * (8 * (n * 12 + extra) + 16),
+            "{name}"
+        );
+        assert_eq!(d.stats().traffic.dropped, 0);
+        assert_eq!(d.stats().outcome(), None);
+    }
 }
 
 /// A fig5-like scenario for `m` drones on the exact plant: the ball displaced at 15 s,
 /// drone 1 displaced at 20 s, a reference step at 30 s.
 fn team_scenario(m: usize) -> colift::scenario::Scenario {
+    parse("team.toml", &team_text(m)).unwrap()
+}
+
+/// The text of [`team_scenario`].
+fn team_text(m: usize) -> String {
     let masses = vec!["10.0"; m].join(", ");
     let mut text = format!(
         "name = \"team\"\nduration = 40.0\nplant = \"exact\"\ndesign = \"exact\"\n\
@@ -309,7 +393,58 @@ fn team_scenario(m: usize) -> colift::scenario::Scenario {
         text += &format!("[[events]]\nt = 30.0\nreference = \"z{i}\"\nvalue = 3.0\n");
     }
     text += "[[runs]]\nlabel = \"lqr\"\ncontroller = { type = \"lqr\", q = 1.0, r = 0.004 }\n";
-    parse("team.toml", &text).unwrap()
+    text
+}
+
+/// `jacobi_acceleration` and `rho_balance` from a file land in their settings (omitted: the
+/// study's), and a bad value is a located error naming the key and what is allowed.
+#[test]
+fn the_acceleration_and_balancing_keys_of_a_file_and_their_errors() {
+    use colift::scenario::ControllerSpec;
+    let runs = "[[runs]]\nlabel = \"a\"\ncontroller = { type = \"dmpc\", scheme = \"admm\", rho_balance = 4.0 }\n\
+                [[runs]]\nlabel = \"j\"\ncontroller = { type = \"dmpc\", jacobi_acceleration = false }\n\
+                [[runs]]\nlabel = \"d\"\ncontroller = { type = \"dmpc\" }\n";
+    let sc = parse("t.toml", &(team_text(3) + runs)).unwrap();
+    let dmpc = |k: usize| match &sc.runs[k].controller {
+        ControllerSpec::Dmpc(s) => s.clone(),
+        other => panic!("{other:?}"),
+    };
+    let study = DmpcSettings::study(Scheme::Jacobi, 3);
+    assert_eq!(dmpc(1).rho_balance, 4.0);
+    assert_eq!(dmpc(1).jacobi_acceleration, study.jacobi_acceleration);
+    assert!(!dmpc(2).jacobi_acceleration);
+    assert_eq!(dmpc(2).rho_balance, study.rho_balance);
+    assert_eq!(dmpc(3).jacobi_acceleration, study.jacobi_acceleration);
+    for (line, needles) in [
+        (
+            "controller = { type = \"dmpc\", scheme = \"admm\", rho_balance = 0.5 }",
+            [
+                "runs[1].controller.rho_balance",
+                "0.5",
+                "0 (rho fixed) or a finite factor > 1",
+            ],
+        ),
+        (
+            "controller = { type = \"dmpc\", jacobi_acceleration = 1 }",
+            ["jacobi_acceleration", "1", "bool"],
+        ),
+        (
+            "controller = { type = \"lqr\", rho_balance = 10.0 }",
+            ["rho_balance", "dmpc", "only"],
+        ),
+    ] {
+        let text = team_text(3) + &format!("[[runs]]\nlabel = \"d\"\n{line}\n");
+        let e = parse("bad.toml", &text).unwrap_err();
+        let msg = e.to_string();
+        let want_line = text.lines().count();
+        assert!(
+            msg.starts_with(&format!("bad.toml:{want_line}:")),
+            "{line}: not located on line {want_line}: {msg}"
+        );
+        for n in needles {
+            assert!(msg.contains(n), "{line}: `{n}` not in {msg}");
+        }
+    }
 }
 
 /// The built-in `team-N` on the exact plant with the DMPC (10 rounds per sample): the same
@@ -396,8 +531,18 @@ fn a_synchronous_step_allocates_nothing() {
     let m = 3;
     let sys = team_sys(m);
     let (x, r) = random_state(m, 21);
-    for scheme in [Scheme::Jacobi, Scheme::Admm, Scheme::NonCooperative] {
-        let mut s = DmpcSettings::study(scheme, m);
+    let configs = [
+        ("jacobi", DmpcSettings::study(Scheme::Jacobi, m)),
+        ("admm", DmpcSettings::study(Scheme::Admm, m)),
+        (
+            "noncooperative",
+            DmpcSettings::study(Scheme::NonCooperative, m),
+        ),
+        ("jacobi-accel", named_settings("jacobi-accel", m, 10)),
+        ("admm-balance", named_settings("admm-balance", m, 10)),
+    ];
+    for (name, mut s) in configs {
+        s.warm_start = true;
         s.network.drop = 0.3;
         s.network.latency = 2;
         let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
@@ -408,7 +553,7 @@ fn a_synchronous_step_allocates_nothing() {
                 d.step(&x, &r, &mut u);
             }
         });
-        assert_eq!(peak, 0, "{} allocated {peak} bytes", scheme.as_str());
+        assert_eq!(peak, 0, "{name} allocated {peak} bytes");
     }
 }
 
@@ -425,6 +570,12 @@ fn bad_settings_name_the_key() {
         ("network.latency", |s| s.network.latency = 1000),
         ("r", |s| s.r = vec![0.004]),
         ("rho", |s| s.rho = 0.0),
+        ("rho_balance", |s| s.rho_balance = 0.5),
+        ("rho_balance", |s| s.rho_balance = f64::NAN),
+        ("jacobi_acceleration", |s| {
+            s.jacobi_momentum = true;
+            s.jacobi_acceleration = true
+        }),
     ] {
         let mut s = DmpcSettings::study(Scheme::Admm, 2);
         f(&mut s);
@@ -794,6 +945,7 @@ fn probe_jacobi_against_a_dense_reference() {
                 }
                 let mut s = settings(Scheme::Jacobi, m, p);
                 s.jacobi_momentum = false;
+                s.jacobi_acceleration = false;
                 let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s.clone()).unwrap();
                 let mut u = vec![0.0; m];
                 d.step(&x, &r, &mut u);
@@ -849,8 +1001,7 @@ fn probe_jacobi_round_by_round() {
         .unwrap();
     let sys = team_sys(m);
     let (x, r) = random_state(m, sample);
-    let mut s0 = settings(Scheme::Jacobi, m, 1);
-    s0.jacobi_momentum = false;
+    let s0 = named_settings("jacobi-line", m, 1);
     let dense = DenseTeam::new(&sys, &s0, &x, &r);
     let run = |p: u32| {
         let s = DmpcSettings {
@@ -911,22 +1062,19 @@ fn probe_rounds_to_a_micronewton() {
         .split(',')
         .map(|v| v.parse().unwrap())
         .collect();
+    let names: Vec<String> = std::env::var("DMPC_PROBE_SCHEMES")
+        .unwrap_or("jacobi-accel,jacobi-line,admm,admm-balance,admm-balance-relax".into())
+        .split(',')
+        .map(String::from)
+        .collect();
     for m in teams {
         let states = if m >= 8 { 2 } else { 3 };
-        let configs = [
-            ("jacobi plane", Scheme::Jacobi, true),
-            ("jacobi line", Scheme::Jacobi, false),
-            ("admm rho=1", Scheme::Admm, false),
-        ];
-        for (name, scheme, momentum) in configs {
+        for name in &names {
             let mut worst = 0;
             for sample in 0..states {
                 let mut p = 25;
                 let found = loop {
-                    let s = DmpcSettings {
-                        jacobi_momentum: momentum,
-                        ..settings(scheme, m, p)
-                    };
+                    let s = named_settings(name, m, p);
                     let sys = team_sys(m);
                     let mut central = centralized(&sys, &s);
                     let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
@@ -958,6 +1106,68 @@ fn probe_rounds_to_a_micronewton() {
                 format!("<= {worst}")
             };
             eprintln!("M = {m} {name}: rounds to 1e-6 (worst of {states} states): {text}");
+        }
+    }
+}
+
+/// Exploration (printed): per seeded state, the first-input error against the centralized
+/// MPC after 50, 100, .. 3200 rounds, the accelerated Jacobi's refused steps and ADMM's final
+/// `rho`. `DMPC_PROBE_M`, `DMPC_PROBE_SCHEMES` (names of `named_settings`), `DMPC_PROBE_STATES`.
+#[test]
+#[ignore = "exploration: prints the error by round per state"]
+fn probe_errors_by_round() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
+    let teams: Vec<usize> = env("DMPC_PROBE_M", "3")
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let states: u64 = env("DMPC_PROBE_STATES", "3").parse().unwrap();
+    let names = env("DMPC_PROBE_SCHEMES", "jacobi-accel,admm-balance");
+    for m in teams {
+        let sys = team_sys(m);
+        for name in names.split(',') {
+            for sample in 0..states {
+                let (x, r) = random_state(m, sample);
+                let s0 = named_settings(name, m, 1);
+                let mut line = format!("M = {m} {name} state {sample}:");
+                for p in [50, 100, 200, 400, 800, 1600, 3200] {
+                    let s = named_settings(name, m, p);
+                    let mut central = centralized(&sys, &s);
+                    let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+                    let (mut uc, mut ud) = (vec![0.0; m], vec![0.0; m]);
+                    central.step(&x, &r, &mut uc);
+                    let info = d.step(&x, &r, &mut ud);
+                    let err = uc
+                        .iter()
+                        .zip(&ud)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    let a = &d.agents()[0];
+                    line += &format!(
+                        " {p}:{err:.1e} ({} r, {} ref, rho {}, a {:.1e}",
+                        info.iterations,
+                        a.restarts(),
+                        a.rho(),
+                        a.last_step()
+                    );
+                    if std::env::var("DMPC_PROBE_RESIDUAL").is_ok() {
+                        let dense = DenseTeam::new(&sys, &s0, &x, &r);
+                        let (ud, uc) = plans(&d, &mut central, m, 12);
+                        let mut un = ud.clone();
+                        let a_dense = dense.jacobi_round(&mut un);
+                        line += &format!(
+                            ", res {:.1e} central {:.1e}, J-J* {:.1e}, dense round a {a_dense:.1e} res {:.1e}, qp {:?}",
+                            dense.residual(&ud),
+                            dense.residual(&uc),
+                            dense.cost(&ud) - dense.cost(&uc),
+                            dense.residual(&un),
+                            d.agents().iter().map(|a| a.last_status()).collect::<Vec<_>>()
+                        );
+                    }
+                    line += ")";
+                }
+                eprintln!("{line}");
+            }
         }
     }
 }

@@ -20,6 +20,13 @@ const PLANE_MINS: usize = 2;
 const BETA_MAX: Real = 10.0;
 /// Newton steps of the plane search (each with an exact line search).
 const PLANE_STEPS: usize = 30;
+/// Accelerated Jacobi: refuse a step that raises the team cost (and restart).
+const REFUSE: bool = true;
+/// Accelerated Jacobi: restart when the step went uphill at `Y` (the gradient scheme).
+const GRADIENT_RESTART: bool = true;
+/// Accelerated Jacobi: `grad' d / 2`, `r d'd`, `r |Y|^2`, `r Y'd`, `grad' s / 2` summed,
+/// `-a_lo` by the minimum.
+const ACCEL_ENTRIES: usize = 6;
 
 /// The largest `beta` in `[0, BETA_MAX]` with `lower <= v + beta s <= upper`.
 fn extrapolation_limit(v: &[Real], s: &[Real], lower: Real, upper: Real) -> Real {
@@ -34,13 +41,15 @@ fn extrapolation_limit(v: &[Real], s: &[Real], lower: Real, upper: Real) -> Real
     beta.max(0.0)
 }
 
-/// `argmin_{t in [0, 1]}` of a convex piecewise quadratic `phi(t) / 2 = a1 t + a2 t^2 / 2 +
+/// `argmin_{t in [from, 1]}` (`0 <= from <= 1`) of a convex piecewise quadratic `phi(t) / 2 = a1 t + a2 t^2 / 2 +
 /// sum_k (l1 s_k + rb s_k^2) / 2`, `s_k = max(0, |y_k + t dy_k| - L)`, `ball(k) = (y_k,
 /// dy_k)`, exactly: `phi'` is piecewise linear with breakpoints where `|y_k + t dy_k| = L`;
-/// from `t = 0` piece by piece to the right, the root of the piece's `phi'` if it lies
+/// from `t = from` piece by piece to the right, the root of the piece's `phi'` if it lies
 /// within the piece, else on to the next breakpoint (at most `2 N + 1` pieces; a jump of
 /// `phi'` across zero at a breakpoint returns the breakpoint).
+#[allow(clippy::too_many_arguments)]
 fn min_on_segment(
+    from: Real,
     a1: Real,
     a2: Real,
     nh: usize,
@@ -50,9 +59,9 @@ fn min_on_segment(
     ball: impl Fn(usize) -> (Real, Real),
 ) -> Real {
     if !(a2 > 0.0 && a2.is_finite() && a1.is_finite()) {
-        return 0.0;
+        return from;
     }
-    let mut t: Real = 0.0;
+    let mut t: Real = from;
     for _ in 0..2 * nh + 2 {
         // The next breakpoint after t.
         let mut next: Real = 1.0;
@@ -88,7 +97,85 @@ fn min_on_segment(
         }
         let root = t - g / h;
         if root <= next {
-            return root.clamp(0.0, 1.0);
+            return root.clamp(from, 1.0);
+        }
+        if next >= 1.0 {
+            return 1.0;
+        }
+        t = next;
+    }
+    t
+}
+
+/// [`min_on_segment`] with the slope at `t = 0` given: `g0 = phi'(0+) / 2` (accurate, from the
+/// drones' gradients), the pieces' slopes as `g0` plus the change since `0+`, stage by stage
+/// (`rb t dy^2` on a stage active with the same sign at both, else the two slopes), so the
+/// large terms `q E dE` that cancel near the optimum are never summed.
+#[allow(clippy::too_many_arguments)]
+fn min_on_segment_sloped(
+    from: Real,
+    g0: Real,
+    a2: Real,
+    nh: usize,
+    l: Real,
+    l1: Real,
+    rb: Real,
+    ball: impl Fn(usize) -> (Real, Real),
+) -> Real {
+    if !(a2 > 0.0 && a2.is_finite() && g0.is_finite()) {
+        return from;
+    }
+    // The slope of stage k's penalty / 2 on a piece where it is active with sign sg, at t.
+    let slope =
+        |y: Real, dy: Real, sg: Real, t: Real| (0.5 * l1 + rb * (sg * (y + t * dy) - l)) * sg * dy;
+    let active0 = |y: Real, dy: Real| {
+        if y.abs() > l || (y.abs() == l && y * dy > 0.0) {
+            y.signum()
+        } else {
+            0.0
+        }
+    };
+    let mut t: Real = from;
+    for _ in 0..2 * nh + 2 {
+        let mut next: Real = 1.0;
+        for k in 0..nh {
+            let (y, dy) = ball(k);
+            if dy != 0.0 {
+                for edge in [l, -l] {
+                    let tb = (edge - y) / dy;
+                    if tb > t && tb < next {
+                        next = tb;
+                    }
+                }
+            }
+        }
+        let mid = 0.5 * (t + next);
+        let (mut g, mut h) = (g0 + a2 * t, a2);
+        for k in 0..nh {
+            let (y, dy) = ball(k);
+            let ym = y + mid * dy;
+            let sg = if ym.abs() > l { ym.signum() } else { 0.0 };
+            let sg0 = active0(y, dy);
+            if sg != 0.0 {
+                h += rb * dy * dy;
+            }
+            if sg != 0.0 && sg == sg0 {
+                g += rb * t * dy * dy;
+            } else {
+                if sg != 0.0 {
+                    g += slope(y, dy, sg, t);
+                }
+                if sg0 != 0.0 {
+                    g -= slope(y, dy, sg0, 0.0);
+                }
+            }
+        }
+        if !(g.is_finite() && h.is_finite()) || g >= 0.0 {
+            return t;
+        }
+        let root = t - g / h;
+        if root <= next {
+            return root.clamp(from, 1.0);
         }
         if next >= 1.0 {
             return 1.0;
@@ -132,6 +219,29 @@ pub struct Agent {
     line_search: bool,
     /// Jacobi with the plane search (momentum): five sums and two minima more.
     momentum: bool,
+    /// Accelerated Jacobi: `r_i |Y_i|^2` and `-a_lo,i` (the minimum) more.
+    accel: bool,
+    /// Accelerated Jacobi: the plan `U^k` and `U^(k-1)`, the copies `E(U^k)`, `E(U^(k-1))`
+    /// (`U` and `total` hold `Y`, `E(Y)` during a round), the extrapolation `beta` of the
+    /// next round, Nesterov's `t`, the team cost at `U^k`, the refused steps.
+    u_x: Vec<Real>,
+    u_xprev: Vec<Real>,
+    e_x: Vec<Real>,
+    e_xprev: Vec<Real>,
+    beta: Real,
+    t_nesterov: Real,
+    j_x: Real,
+    a_cap: Real,
+    restarts: u64,
+    /// ADMM residual balancing: `mu` (0: off), the level of `rho` (`qps[level]`), the
+    /// middle level (`rho` as set), the set `rho`, its contribution and `E` of the last
+    /// exchange.
+    balance: Real,
+    level: usize,
+    mid: usize,
+    base_rho: Real,
+    own_last: Vec<Real>,
+    e_last: Vec<Real>,
     /// Plane search: its previous step `U_i^k - U_i^(k-1)` and its copy's `E^k - E^(k-1)`.
     s_u: Vec<Real>,
     s_e: Vec<Real>,
@@ -145,7 +255,8 @@ pub struct Agent {
     /// `Gamma_i' W Gamma_i` (`W`: `w`, or the identity for ADMM).
     gram: DMatrix<Real>,
     gb: DMatrix<Real>,
-    qp: QpProblem,
+    /// The local QP (ADMM with residual balancing: one per level of `rho`).
+    qps: Vec<QpProblem>,
     /// Local law: gains on the states it reads.
     k_own: [Real; 6],
     u: Vec<Real>,
@@ -207,19 +318,26 @@ impl Agent {
         let quadratic = settings.ball_quadratic;
         let qs = QpSettings::default();
         let ident = DMatrix::<Real>::identity(nh, nh);
-        let qp = match settings.scheme {
-            Scheme::Admm => {
-                let h = &ident * (2.0 * r) + &gram * settings.rho;
-                QpProblem::new(
-                    h,
-                    DVector::zeros(nh),
-                    ident.clone(),
-                    vec![lower; nh],
-                    vec![upper; nh],
-                    vec![RowSoftness::Hard; nh],
-                    qs,
-                )
-            }
+        let balance = match settings.scheme {
+            Scheme::Admm => settings.rho_balance,
+            _ => 0.0,
+        };
+        let mid = if balance > 0.0 { super::RHO_LEVELS } else { 0 };
+        let rho_at = |level: usize| settings.rho * (2.0 as Real).powi(level as i32 - mid as i32);
+        let admm_qp = |rho: Real| {
+            let h = &ident * (2.0 * r) + &gram * rho;
+            QpProblem::new(
+                h,
+                DVector::zeros(nh),
+                ident.clone(),
+                vec![lower; nh],
+                vec![upper; nh],
+                vec![RowSoftness::Hard; nh],
+                qs.clone(),
+            )
+        };
+        let qps = match settings.scheme {
+            Scheme::Admm => (0..=2 * mid).map(|l| admm_qp(rho_at(l))).collect(),
             _ => {
                 let h = (&gram + &ident * r) * 2.0;
                 let mut g = DMatrix::zeros(2 * nh, nh);
@@ -231,7 +349,7 @@ impl Agent {
                 hi.extend(vec![half_length; nh]);
                 let mut soft = vec![RowSoftness::Hard; nh];
                 soft.extend(vec![RowSoftness::Soft { l1, quadratic }; nh]);
-                QpProblem::new(h, DVector::zeros(nh), g, lo, hi, soft, qs)
+                QpProblem::new(h, DVector::zeros(nh), g, lo, hi, soft, qs.clone()).map(|q| vec![q])
             }
         }
         .map_err(|e| DmpcError::Local {
@@ -242,8 +360,9 @@ impl Agent {
         for (s, &c) in own.iter().chain(load.iter()).enumerate() {
             k_own[s] = k[(index, c)];
         }
-        let line_search = Self::extra_entries(settings) > 0;
-        let momentum = Self::extra_entries(settings) == PLANE_SUMS + PLANE_MINS;
+        let line_search = settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none();
+        let momentum = line_search && settings.jacobi_momentum;
+        let accel = line_search && settings.jacobi_acceleration && !momentum;
         let len = n * nh + Self::extra_entries(settings);
         Ok(Agent {
             index,
@@ -264,6 +383,22 @@ impl Agent {
             r,
             line_search,
             momentum,
+            accel,
+            u_x: vec![0.0; nh],
+            u_xprev: vec![0.0; nh],
+            e_x: vec![0.0; n * nh],
+            e_xprev: vec![0.0; n * nh],
+            beta: 0.0,
+            t_nesterov: 1.0,
+            j_x: Real::INFINITY,
+            a_cap: 1.0,
+            restarts: 0,
+            balance,
+            level: mid,
+            mid,
+            base_rho: settings.rho,
+            own_last: vec![0.0; n * nh],
+            e_last: vec![0.0; n * nh],
             s_u: vec![0.0; nh],
             s_e: vec![0.0; n * nh],
             last_b: 0.0,
@@ -274,7 +409,7 @@ impl Agent {
             step_weight: settings.jacobi_weight.unwrap_or(1.0 / m as Real),
             gram,
             gb,
-            qp,
+            qps,
             k_own,
             u: vec![0.0; nh],
             base: vec![0.0; n * nh],
@@ -297,13 +432,20 @@ impl Agent {
     /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), 7 with
     /// the plane search (those, `r_i U_i' s_i`, `r_i s_i' s_i`, `r_i d_i' s_i` summed, then
     /// the two extrapolation limits `beta_U`, `beta_V`, reduced by the minimum), else 0.
+    /// With `jacobi_acceleration` 4 (those two, `r_i |Y_i|^2` summed and the step's lower
+    /// limit `-a_lo,i` reduced by the minimum); ADMM with residual balancing 1 (its
+    /// contribution's change `|e_i^k - e_i^(k-1)|^2`, summed: the dual residual).
     pub fn extra_entries(settings: &DmpcSettings) -> usize {
         if settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none() {
             if settings.jacobi_momentum {
                 PLANE_SUMS + PLANE_MINS
+            } else if settings.jacobi_acceleration {
+                ACCEL_ENTRIES
             } else {
                 2
             }
+        } else if settings.scheme == Scheme::Admm && settings.rho_balance > 0.0 {
+            1
         } else {
             0
         }
@@ -312,8 +454,11 @@ impl Agent {
     /// Of the [`Agent::extra_entries`], how many at the end are reduced by the minimum (the
     /// others are summed).
     pub fn min_entries(settings: &DmpcSettings) -> usize {
-        if Self::extra_entries(settings) == PLANE_SUMS + PLANE_MINS {
+        let line = settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none();
+        if line && settings.jacobi_momentum {
             PLANE_MINS
+        } else if line && settings.jacobi_acceleration {
+            1
         } else {
             0
         }
@@ -356,7 +501,27 @@ impl Agent {
         self.zbar.fill(0.0);
         self.dual.fill(0.0);
         self.cold = true;
-        self.qp.reset();
+        for qp in &mut self.qps {
+            qp.reset();
+        }
+        self.set_level(self.mid);
+    }
+
+    /// `rho` at `level` (`rho 2^(level - mid)`, exact).
+    fn set_level(&mut self, level: usize) {
+        self.level = level;
+        self.rho = self.base_rho * (2.0 as Real).powi(level as i32 - self.mid as i32);
+    }
+
+    /// The ADMM penalty `rho` in use (moved by residual balancing).
+    pub fn rho(&self) -> Real {
+        self.rho
+    }
+
+    /// Accelerated Jacobi: the steps refused since the agent was built (the team cost would
+    /// have risen; each restarts the momentum).
+    pub fn restarts(&self) -> u64 {
+        self.restarts
     }
 
     /// Starts a sample from the components it reads of `x` and `x_ref`: its contribution
@@ -393,14 +558,26 @@ impl Agent {
             self.u.fill(0.0);
             self.zbar.fill(0.0);
             self.dual.fill(0.0);
-            self.qp.reset();
+            for qp in &mut self.qps {
+                qp.reset();
+            }
+            self.set_level(self.mid);
         }
         for v in &mut self.u {
             *v = v.clamp(self.lower, self.upper);
         }
         self.s_u.fill(0.0);
         self.s_e.fill(0.0);
+        // Accelerated Jacobi: no momentum at the start of a sample.
+        self.u_xprev.copy_from_slice(&self.u);
+        self.e_xprev.fill(0.0);
+        self.beta = 0.0;
+        self.t_nesterov = 1.0;
+        self.j_x = Real::INFINITY;
+        self.a_cap = 1.0;
         self.refresh();
+        let len = self.base.len();
+        self.own_last.copy_from_slice(&self.e[..len]);
     }
 
     /// `e_i = base + Gamma_i U_i`.
@@ -450,10 +627,12 @@ impl Agent {
 
     /// After the first exchange of a sample: a cold ADMM starts its consensus copy at `E`.
     pub fn after_first_exchange(&mut self) {
+        let len = self.base.len();
         if self.scheme == Scheme::Admm && self.cold {
-            self.zbar.copy_from_slice(&self.total);
+            self.zbar.copy_from_slice(&self.total[..len]);
             self.dual.fill(0.0);
         }
+        self.e_last.copy_from_slice(&self.total[..len]);
         self.cold = false;
     }
 
@@ -461,6 +640,23 @@ impl Agent {
     pub fn iterate(&mut self) -> Real {
         let nh = self.pred.horizon;
         let n = self.pred.n;
+        if self.accel {
+            // Y = U + beta (U - U^(k-1)) and its E, linear in the plans; U and E kept.
+            let len = self.base.len();
+            let beta = self.beta;
+            self.u_x.copy_from_slice(&self.u);
+            self.e_x.copy_from_slice(&self.total[..len]);
+            for ((y, &x), &xp) in self.u.iter_mut().zip(&self.u_x).zip(&self.u_xprev) {
+                *y = x + beta * (x - xp);
+            }
+            for ((t, &x), &xp) in self.total[..len]
+                .iter_mut()
+                .zip(&self.e_x)
+                .zip(&self.e_xprev)
+            {
+                *t = x + beta * (x - xp);
+            }
+        }
         if self.line_search {
             // The state before the candidate; if the local QP fails below, the candidate is
             // the current plan (`d_i = 0`, its contribution unchanged).
@@ -518,29 +714,39 @@ impl Agent {
                 }
             }
         }
-        let rows = self.qp.n_rows();
+        let qp = &mut self.qps[self.level];
+        let rows = qp.n_rows();
         // The QP's data are valid by construction (finite f, ordered bounds) unless the
-        // state was not finite; then keep the plan.
-        if self.qp.set_f(&self.f).is_err()
-            || self
-                .qp
-                .set_bounds(&self.lo[..rows], &self.hi[..rows])
-                .is_err()
+        // state was not finite; then keep the plan (accelerated: the candidate is `Y`
+        // clipped to the bounds).
+        if qp.set_f(&self.f).is_err() || qp.set_bounds(&self.lo[..rows], &self.hi[..rows]).is_err()
         {
             self.last_status = QpStatus::NumericalError;
-            self.plane_extras();
+            if self.accel {
+                self.f.copy_from_slice(&self.u);
+                return self.accelerated_candidate();
+            }
+            self.kept_plan_extras();
             return 0.0;
         }
-        let sol = self.qp.solve();
+        let sol = qp.solve();
         self.last_status = sol.status();
         if matches!(
             sol.status(),
             QpStatus::NumericalError | QpStatus::Infeasible
         ) {
-            self.plane_extras();
+            if self.accel {
+                self.f.copy_from_slice(&self.u);
+                return self.accelerated_candidate();
+            }
+            self.kept_plan_extras();
             return 0.0;
         }
         let z = sol.z();
+        if self.accel {
+            self.f.copy_from_slice(z);
+            return self.accelerated_candidate();
+        }
         if self.line_search {
             // The candidate U_i*: its contribution goes out with r_i U_i' d_i and
             // r_i d_i' d_i; the step is taken after the exchange (after_exchange).
@@ -572,7 +778,78 @@ impl Agent {
             *u = new;
         }
         self.refresh();
+        if self.balance > 0.0 {
+            // The dual residual's share: |e_i^k - e_i^(k-1)|^2, summed by the sweeps.
+            let len = self.base.len();
+            let mut s: Real = 0.0;
+            for (o, &e) in self.own_last.iter_mut().zip(&self.e[..len]) {
+                s += (e - *o) * (e - *o);
+                *o = e;
+            }
+            self.e[len] = s;
+        }
         change
+    }
+
+    /// The message's extras when the local QP failed and the plan is kept: the plane
+    /// search's, and a zero change for residual balancing.
+    fn kept_plan_extras(&mut self) {
+        if self.balance > 0.0 {
+            let len = self.base.len();
+            self.e[len] = 0.0;
+        }
+        self.plane_extras();
+    }
+
+    /// Accelerated Jacobi: the candidate `V_i` (the block optimum at `Y`, in `f`, clipped to
+    /// the bounds) into the plan and the contribution, with the message's numbers: `grad_i'
+    /// d_i / 2` and `grad_i' s_i / 2` (`grad_i` the team cost's gradient in `U_i` at `Y`, from
+    /// `g = Gamma_i' W E(Y)` and the ball stages; accurate where `sum q E dE` is not: near the
+    /// optimum `dE` is 1e-8 of `E`), `r_i d_i'd_i`, `r_i |Y_i|^2`, `r_i Y_i'd_i` (`d_i = V_i -
+    /// Y_i`, `s_i = U_i - U_i^(k-1)`) and `-a_lo,i`, `a_lo,i` the least step from `Y_i`
+    /// towards `V_i` within the bounds (0 when `Y_i` is). Returns 0 (the distance to the
+    /// block optimum is taken after the exchange).
+    fn accelerated_candidate(&mut self) -> Real {
+        let (n, nh) = (self.pred.n, self.pred.horizon);
+        // The half gradient at Y: g + r Y + Gb' beta, beta_k the ball stage's slope.
+        for j in 0..nh {
+            self.tmp[j] = self.g[j] + self.r * self.u[j];
+        }
+        for k in 0..nh {
+            let y = self.total[k * n + self.ball] + self.ref_ball;
+            let sv = y.abs() - self.half_length;
+            if sv > 0.0 {
+                let beta = (0.5 * self.l1 + self.quadratic * sv) * y.signum();
+                for j in 0..=k {
+                    self.tmp[j] += self.gb[(k, j)] * beta;
+                }
+            }
+        }
+        let mut acc: [Real; 5] = [0.0; 5];
+        let (mut dmax, mut alo): (Real, Real) = (0.0, 0.0);
+        for j in 0..nh {
+            let (y, v) = (self.u[j], self.f[j].clamp(self.lower, self.upper));
+            let d = v - y;
+            let sj = self.u_x[j] - self.u_xprev[j];
+            acc[0] += self.tmp[j] * d;
+            acc[1] += self.r * d * d;
+            acc[2] += self.r * y * y;
+            acc[3] += self.r * y * d;
+            acc[4] += self.tmp[j] * sj;
+            dmax = dmax.max(d.abs());
+            if y > self.upper {
+                alo = alo.max((y - self.upper) / (y - v));
+            } else if y < self.lower {
+                alo = alo.max((self.lower - y) / (v - y));
+            }
+            self.u[j] = v;
+        }
+        self.refresh();
+        let len = self.base.len();
+        self.e[len..len + 5].copy_from_slice(&acc);
+        self.e[len + 5] = -alo.min(1.0);
+        self.dmax = dmax;
+        0.0
     }
 
     /// After an exchange, ADMM's consensus and dual updates from the new `E`; returns the
@@ -583,6 +860,9 @@ impl Agent {
     /// then `U_i <- U_i + a (U_i* - U_i)`, `E <- E + a (E* - E)`; returns `max |U_i* - U_i|`
     /// (the distance to its block optimum, zero exactly at the team optimum).
     pub fn after_exchange(&mut self) -> Real {
+        if self.accel {
+            return self.accelerated_step();
+        }
         if self.momentum {
             let (a, b) = self.plane_search_step();
             self.last_step = a;
@@ -624,10 +904,13 @@ impl Agent {
             return 0.0;
         }
         let (n, m) = (self.pred.n, self.pred.m as Real);
+        let len = self.base.len();
         let sigma = self.rho / m;
         let relax = self.relax;
         let mut residual: Real = 0.0;
-        for c in 0..self.total.len() {
+        // Residual balancing: |E - W|^2, and the dual residual's parts (below).
+        let (mut r2, mut xv, mut vv): (Real, Real, Real) = (0.0, 0.0, 0.0);
+        for c in 0..len {
             let comp = c % n;
             // Over-relaxed: E^ = alpha E + (1 - alpha) W (Boyd et al. 2011, 3.4.3).
             let e_hat = relax * self.total[c] + (1.0 - relax) * self.zbar[c];
@@ -638,11 +921,138 @@ impl Agent {
             } else {
                 sigma * a / (2.0 * q + sigma)
             };
+            if self.balance > 0.0 {
+                let dx = (self.total[c] - self.e_last[c]) / m;
+                let v = dx - (w - self.zbar[c]) / m;
+                xv += dx * v;
+                vv += v * v;
+                r2 += (self.total[c] - w) * (self.total[c] - w);
+            }
             self.zbar[c] = w;
             self.dual[c] += e_hat - w;
             residual = residual.max((self.total[c] - w).abs());
         }
+        if self.balance > 0.0 {
+            self.balance_rho(r2, xv, vv);
+        }
         residual
+    }
+
+    /// Residual balancing (Boyd et al. 2011, 3.4.1) on ADMM in sharing form, with the
+    /// drones' contributions `x_i = e_i` and their copies `z_i` (`sum z_i = W`): the primal
+    /// residual `|r|^2 = sum_i |x_i - z_i|^2 = |E - W|^2 / M`, the dual residual
+    /// `|s|^2 = rho^2 sum_i |z_i^k - z_i^(k-1)|^2 = rho^2 (S - 2 M xbar'v + M |v|^2)`,
+    /// `z_i^k - z_i^(k-1) = dx_i - v`, `v = dxbar - dzbar`, `S = sum_i |dx_i|^2` (the summed
+    /// scalar of the message), `dxbar = (E^k - E^(k-1)) / M`, `dzbar = (W^k - W^(k-1)) / M`.
+    /// `rho` doubles when `|r| > mu |s|` and halves when `|s| > mu |r|` (within the levels), the
+    /// scaled dual `D` divided by the same factor; every drone holds the same numbers, so
+    /// every drone moves `rho` alike.
+    fn balance_rho(&mut self, r2: Real, xv: Real, vv: Real) {
+        let len = self.base.len();
+        let m = self.pred.m as Real;
+        let ssum = self.total[len];
+        self.e_last.copy_from_slice(&self.total[..len]);
+        let r2 = r2 / m;
+        let s2 = self.rho * self.rho * (ssum - 2.0 * m * xv + m * vv).max(0.0);
+        let mu2 = self.balance * self.balance;
+        let factor = if r2 > mu2 * s2 && self.level < 2 * self.mid {
+            self.set_level(self.level + 1);
+            0.5
+        } else if s2 > mu2 * r2 && self.level > 0 {
+            self.set_level(self.level - 1);
+            2.0
+        } else {
+            return;
+        };
+        for d in &mut self.dual {
+            *d *= factor;
+        }
+    }
+
+    /// Accelerated Jacobi after the exchange: the exact line search from `Y` towards `V`
+    /// over `a` in `[a_lo, 1]` (`a_lo` the team's least step within the bounds; the slope at
+    /// `a = 0` the summed `grad' d`, accurate), then `U^(k+1) = Y + a (V - Y)`. The momentum
+    /// restarts (`beta = 0` next round; O'Donoghue and Candes 2015, the gradient scheme) when
+    /// the step went uphill at `Y`, `grad(Y)' (U^(k+1) - U^k) = beta grad's + a grad'd > 0`;
+    /// and a step whose team cost `J(Y + a (V - Y))` is above `J(U^k) (1 + 1e-12)` is refused
+    /// (`U^(k+1) = U^k`, the momentum restarts), so `J` does not rise beyond round-off. Else
+    /// `beta = (t_k - 1) / t_(k+1)`, `t_(k+1) = (1 + sqrt(1 + 4 t_k^2)) / 2` (FISTA's).
+    /// Returns `max |V_i - Y_i|` (infinite on a refused step: the team does not stop on it).
+    fn accelerated_step(&mut self) -> Real {
+        let (n, nh) = (self.pred.n, self.pred.horizon);
+        let len = n * nh;
+        let t = &self.total[len..len + ACCEL_ENTRIES];
+        let (gd, s2, s0, s1, gs) = (t[0], t[1], t[2], t[3], t[4]);
+        let alo = (-t[5]).clamp(0.0, 1.0);
+        let mut a2 = s2;
+        for c in 0..len {
+            let de = self.total[c] - self.prev[c];
+            a2 += self.w[c % n] * de * de;
+        }
+        let exact = min_on_segment_sloped(
+            alo,
+            gd,
+            a2,
+            nh,
+            self.half_length,
+            self.l1,
+            self.quadratic,
+            |k| {
+                let i = k * n + self.ball;
+                (self.prev[i] + self.ref_ball, self.total[i] - self.prev[i])
+            },
+        );
+        // The step: the exact one, but no longer than the shortest exact step of the
+        // sample so far (an estimate of 1/L, which Nesterov's scheme assumes).
+        let a = exact.min(self.a_cap).max(alo);
+        if exact > alo {
+            self.a_cap = self.a_cap.min(exact);
+        }
+        let mut j = s0 + 2.0 * a * s1 + a * a * s2;
+        for c in 0..len {
+            let v = self.prev[c] + a * (self.total[c] - self.prev[c]);
+            j += self.w[c % n] * v * v;
+        }
+        for k in 0..nh {
+            let i = k * n + self.ball;
+            let y = self.prev[i] + a * (self.total[i] - self.prev[i]) + self.ref_ball;
+            let sv = (y.abs() - self.half_length).max(0.0);
+            j += self.l1 * sv + self.quadratic * sv * sv;
+        }
+        let uphill = GRADIENT_RESTART && self.beta * gs + a * gd > 0.0;
+        self.last_step = a;
+        self.total[len..].fill(0.0);
+        if REFUSE && self.beta > 0.0 && !(j <= self.j_x * (1.0 + 1e-12)) {
+            // Refused: back to U^k, E(U^k); the momentum restarts.
+            self.total[..len].copy_from_slice(&self.e_x);
+            self.e_xprev.copy_from_slice(&self.e_x);
+            self.u.copy_from_slice(&self.u_x);
+            self.u_xprev.copy_from_slice(&self.u_x);
+            self.t_nesterov = 1.0;
+            self.beta = 0.0;
+            self.restarts += 1;
+            return Real::INFINITY;
+        }
+        std::mem::swap(&mut self.u_xprev, &mut self.u_x);
+        std::mem::swap(&mut self.e_xprev, &mut self.e_x);
+        for (t, &p) in self.total[..len].iter_mut().zip(&self.prev) {
+            *t = p + a * (*t - p);
+        }
+        for (u, &y) in self.u.iter_mut().zip(&self.u_old) {
+            *u = (y + a * (*u - y)).clamp(self.lower, self.upper);
+        }
+        self.j_x = self.j_x.min(j);
+        if uphill {
+            self.t_nesterov = 1.0;
+            self.beta = 0.0;
+            self.restarts += 1;
+        } else {
+            let t = self.t_nesterov;
+            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
+            self.beta = (t - 1.0) / t_next;
+            self.t_nesterov = t_next;
+        }
+        self.dmax
     }
 
     /// The exact line search: `argmin_{a in [0, 1]} phi(a)`, `phi(a) = J(U + a d)`, a convex
@@ -659,10 +1069,19 @@ impl Agent {
             a2 += q * de * de;
             a1 += q * self.prev[c] * de;
         }
-        min_on_segment(a1, a2, nh, self.half_length, self.l1, self.quadratic, |k| {
-            let i = k * n + self.ball;
-            (self.prev[i] + self.ref_ball, self.total[i] - self.prev[i])
-        })
+        min_on_segment(
+            0.0,
+            a1,
+            a2,
+            nh,
+            self.half_length,
+            self.l1,
+            self.quadratic,
+            |k| {
+                let i = k * n + self.ball;
+                (self.prev[i] + self.ref_ball, self.total[i] - self.prev[i])
+            },
+        )
     }
 
     /// The plane search's message entries after the line search's two: `r_i U_i' s_i`,
@@ -785,7 +1204,7 @@ impl Agent {
             // Exact line search of phi from (a, b) towards the target.
             let a1 = (ga + haa * a + hab * b) * pa + (gb + hab * a + hbb * b) * pb;
             let a2 = haa * pa * pa + 2.0 * hab * pa * pb + hbb * pb * pb;
-            let step = min_on_segment(a1, a2, nh, l, l1, rb, |k| {
+            let step = min_on_segment(0.0, a1, a2, nh, l, l1, rb, |k| {
                 let (y0, dy, sy) = stage(k);
                 (y0 + a * dy + b * sy, pa * dy + pb * sy)
             });

@@ -42,7 +42,20 @@
 //!   metric of the drones' block Hessians `D` (colift's iterates equal an independent dense
 //!   iteration to 1e-9), whose cost gap shrinks by about `4 / kappa` per round, `kappa` the
 //!   condition number of `D^-1/2 H D^-1/2` (136 to 3600 on the test states); the plane search
-//!   converges in far fewer rounds (README, Distributed MPC).
+//!   converges in far fewer rounds at 3 drones but is not robust (README, Distributed MPC).
+//!   With `jacobi_acceleration` the iteration is Nesterov's accelerated one in the same
+//!   metric (FISTA's `t_k`, with the function-value restart of O'Donoghue and Candes 2015):
+//!   each drone extrapolates its own plan `Y_i = U_i + beta_k (U_i - U_i^(k-1))` (and its
+//!   copy `E(Y) = E + beta_k (E - E^(k-1))`, linear, no message), solves its local QP at `Y`
+//!   for `V_i`, and the exchange brings `E(V)`, `r_i Y_i'd_i`, `r_i d_i'd_i`, `r_i |Y_i|^2`
+//!   (summed) and `-a_lo,i` (by the minimum; `a_lo,i` the least `a` with
+//!   `Y_i + a (V_i - Y_i)` within the bounds). The step minimizes `J(Y + a (V - Y))` exactly
+//!   over `a` in `[a_lo, 1]`, so every iterate is within the bounds; when the extrapolation
+//!   was on and `J` there is above `J(U^k)` (every drone knows both, from the same numbers),
+//!   the team refuses the step, keeps `U^k` and restarts the momentum (`beta = 0` next
+//!   round), so `J` never rises. On a quadratic piece with no bound active and `a = 1/L`
+//!   this is accelerated gradient descent preconditioned by `D`: the cost gap shrinks by
+//!   about `1/sqrt(kappa)` per round instead of `4/kappa`.
 //! * [`Scheme::Admm`]: the sharing form `min sum_i f_i(U_i) + g(sum_i e_i)`,
 //!   `f_i = U_i' R_i U_i` on the box, `g(E) = E' Qbar E + ball penalty`; each drone keeps a
 //!   copy of the consensus trajectory `W` (`= M zbar`) and of the scaled dual `D`:
@@ -51,7 +64,13 @@
 //!   (closed form, piecewise quadratic on the ball rows), `D <- D + E - W` (Boyd et al.,
 //!   Distributed optimization and statistical learning via ADMM, 2011, section 7.3); with
 //!   over-relaxation `alpha` (`relaxation`) `E` in the last two is `alpha E + (1 - alpha) W`
-//!   (their section 3.4.3).
+//!   (their section 3.4.3). With `rho_balance = mu > 0`, residual balancing (their section
+//!   3.4.1): after each exchange every drone computes the primal residual `|E - W| /
+//!   sqrt(M)` and the dual residual `rho |z^k - z^(k-1)|` of the drones' copies (from `E`,
+//!   `W`, and one summed scalar of the message: each drone's `|e_i^k - e_i^(k-1)|^2`), and
+//!   doubles `rho` when the first exceeds `mu` times the second, halves it the other way,
+//!   dividing the scaled dual by the same factor, within `rho 2^-6 ..= rho 2^6`: one local
+//!   QP factored per level at set-up, so a change allocates nothing.
 //! * [`Scheme::NonCooperative`]: each drone minimizes its own cost (`Qbar` restricted to
 //!   its own and the load's states, its input, the ball penalty) against the others' plans,
 //!   full step: a Nash iteration, the baseline that shows what cooperation buys.
@@ -70,6 +89,7 @@ pub mod network;
 mod prediction;
 
 pub use agent::Agent;
+
 pub use network::{Delivery, Link, NetworkSettings, Traffic, MAX_LATENCY};
 pub use prediction::TeamPrediction;
 
@@ -158,6 +178,22 @@ pub struct DmpcSettings {
     /// measured faster at 3 drones, but stalling on some states at 2 and 4 (README).
     #[serde(default = "default_momentum")]
     pub jacobi_momentum: bool,
+    /// Jacobi with the line search (`jacobi_weight = None`): accelerate it (Nesterov's
+    /// extrapolation with a function-value restart, O'Donoghue and Candes 2015). Each drone
+    /// extrapolates its own plan, `Y_i = U_i + beta (U_i - U_i^(k-1))`, solves its local QP
+    /// there, and the team steps from `Y` towards the block optima by the exact line search
+    /// restricted to the steps that keep every plan within its bounds; a step that would raise
+    /// the team cost is refused and the momentum restarts, so every iterate is within the
+    /// bounds and the cost never rises. The message carries four numbers beyond `E` instead
+    /// of two. Exclusive with `jacobi_momentum`.
+    #[serde(default = "default_acceleration")]
+    pub jacobi_acceleration: bool,
+    /// ADMM residual balancing (Boyd et al. 2011, 3.4.1): the factor `mu` (> 1) by which the
+    /// primal and dual residuals may differ before `rho` is doubled or halved (the scaled
+    /// dual rescaled), within `rho 2^-RHO_LEVELS ..= rho 2^RHO_LEVELS` (a local QP factored
+    /// per level at set-up); 0: `rho` fixed.
+    #[serde(default = "default_rho_balance")]
+    pub rho_balance: Real,
     /// The network.
     pub network: NetworkSettings,
     /// How the agents run.
@@ -182,6 +218,8 @@ impl DmpcSettings {
             jacobi_weight: None,
             relaxation: default_relaxation(),
             jacobi_momentum: default_momentum(),
+            jacobi_acceleration: default_acceleration(),
+            rho_balance: default_rho_balance(),
             network: NetworkSettings::default(),
             mode: Mode::Synchronous,
         }
@@ -237,6 +275,20 @@ impl DmpcSettings {
                 return bad("jacobi_weight", a.to_string(), "in (0, 1]");
             }
         }
+        if self.jacobi_momentum && self.jacobi_acceleration {
+            return bad(
+                "jacobi_acceleration",
+                "true".into(),
+                "false when `jacobi_momentum` is true (one of the two)",
+            );
+        }
+        if !(self.rho_balance.is_finite() && (self.rho_balance == 0.0 || self.rho_balance > 1.0)) {
+            return bad(
+                "rho_balance",
+                self.rho_balance.to_string(),
+                "0 (rho fixed) or a finite factor > 1",
+            );
+        }
         if !(self.relaxation.is_finite() && (1.0..2.0).contains(&self.relaxation)) {
             return bad("relaxation", self.relaxation.to_string(), "in [1, 2)");
         }
@@ -265,6 +317,17 @@ fn default_relaxation() -> Real {
 fn default_momentum() -> bool {
     false
 }
+
+fn default_acceleration() -> bool {
+    false
+}
+
+fn default_rho_balance() -> Real {
+    0.0
+}
+
+/// ADMM residual balancing: `rho` ranges over `rho 2^-RHO_LEVELS ..= rho 2^RHO_LEVELS`.
+pub const RHO_LEVELS: usize = 6;
 
 /// A distributed MPC that cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
