@@ -20,10 +20,6 @@ const PLANE_MINS: usize = 2;
 const BETA_MAX: Real = 10.0;
 /// Newton steps of the plane search (each with an exact line search).
 const PLANE_STEPS: usize = 30;
-/// Accelerated Jacobi: refuse a step that raises the team cost (and restart).
-const REFUSE: bool = true;
-/// Accelerated Jacobi: restart when the step went uphill at `Y` (the gradient scheme).
-const GRADIENT_RESTART: bool = true;
 /// Accelerated Jacobi: `grad' d / 2`, `r d'd`, `r |Y|^2`, `r Y'd`, `grad' s / 2` summed,
 /// `-a_lo` by the minimum.
 const ACCEL_ENTRIES: usize = 6;
@@ -432,8 +428,9 @@ impl Agent {
     /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), 7 with
     /// the plane search (those, `r_i U_i' s_i`, `r_i s_i' s_i`, `r_i d_i' s_i` summed, then
     /// the two extrapolation limits `beta_U`, `beta_V`, reduced by the minimum), else 0.
-    /// With `jacobi_acceleration` 4 (those two, `r_i |Y_i|^2` summed and the step's lower
-    /// limit `-a_lo,i` reduced by the minimum); ADMM with residual balancing 1 (its
+    /// With `jacobi_acceleration` 6 (`grad_i'd_i / 2`, `r_i d_i'd_i`, `r_i |Y_i|^2`,
+    /// `r_i Y_i'd_i`, `grad_i's_i / 2` summed, the step's lower limit `-a_lo,i` reduced by the
+    /// minimum); ADMM with residual balancing 1 (its
     /// contribution's change `|e_i^k - e_i^(k-1)|^2`, summed: the dual residual).
     pub fn extra_entries(settings: &DmpcSettings) -> usize {
         if settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none() {
@@ -971,7 +968,8 @@ impl Agent {
 
     /// Accelerated Jacobi after the exchange: the exact line search from `Y` towards `V`
     /// over `a` in `[a_lo, 1]` (`a_lo` the team's least step within the bounds; the slope at
-    /// `a = 0` the summed `grad' d`, accurate), then `U^(k+1) = Y + a (V - Y)`. The momentum
+    /// `a = 0` the summed `grad' d`, accurate), capped by the shortest exact step of the
+    /// sample so far (an estimate of `1/L`), then `U^(k+1) = Y + a (V - Y)`. The momentum
     /// restarts (`beta = 0` next round; O'Donoghue and Candes 2015, the gradient scheme) when
     /// the step went uphill at `Y`, `grad(Y)' (U^(k+1) - U^k) = beta grad's + a grad'd > 0`;
     /// and a step whose team cost `J(Y + a (V - Y))` is above `J(U^k) (1 + 1e-12)` is refused
@@ -1019,10 +1017,10 @@ impl Agent {
             let sv = (y.abs() - self.half_length).max(0.0);
             j += self.l1 * sv + self.quadratic * sv * sv;
         }
-        let uphill = GRADIENT_RESTART && self.beta * gs + a * gd > 0.0;
+        let uphill = self.beta * gs + a * gd > 0.0;
         self.last_step = a;
         self.total[len..].fill(0.0);
-        if REFUSE && self.beta > 0.0 && !(j <= self.j_x * (1.0 + 1e-12)) {
+        if self.beta > 0.0 && !(j <= self.j_x * (1.0 + 1e-12)) {
             // Refused: back to U^k, E(U^k); the momentum restarts.
             self.total[..len].copy_from_slice(&self.e_x);
             self.e_xprev.copy_from_slice(&self.e_x);

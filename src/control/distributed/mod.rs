@@ -47,15 +47,19 @@
 //!   metric (FISTA's `t_k`, with the function-value restart of O'Donoghue and Candes 2015):
 //!   each drone extrapolates its own plan `Y_i = U_i + beta_k (U_i - U_i^(k-1))` (and its
 //!   copy `E(Y) = E + beta_k (E - E^(k-1))`, linear, no message), solves its local QP at `Y`
-//!   for `V_i`, and the exchange brings `E(V)`, `r_i Y_i'd_i`, `r_i d_i'd_i`, `r_i |Y_i|^2`
-//!   (summed) and `-a_lo,i` (by the minimum; `a_lo,i` the least `a` with
-//!   `Y_i + a (V_i - Y_i)` within the bounds). The step minimizes `J(Y + a (V - Y))` exactly
-//!   over `a` in `[a_lo, 1]`, so every iterate is within the bounds; when the extrapolation
-//!   was on and `J` there is above `J(U^k)` (every drone knows both, from the same numbers),
-//!   the team refuses the step, keeps `U^k` and restarts the momentum (`beta = 0` next
-//!   round), so `J` never rises. On a quadratic piece with no bound active and `a = 1/L`
-//!   this is accelerated gradient descent preconditioned by `D`: the cost gap shrinks by
-//!   about `1/sqrt(kappa)` per round instead of `4/kappa`.
+//!   for `V_i`, and the exchange brings `E(V)`, `grad_i(Y)'d_i`, `grad_i(Y)'s_i`,
+//!   `r_i d_i'd_i`, `r_i |Y_i|^2`, `r_i Y_i'd_i` (summed) and `-a_lo,i` (by the minimum;
+//!   `a_lo,i` the least `a` with `Y_i + a (V_i - Y_i)` within the bounds). The step minimizes
+//!   `J(Y + a (V - Y))` exactly over `a` in `[a_lo, 1]` (its slope at 0 the summed
+//!   `grad'd`: the usual `sum q E dE` loses every digit near the optimum, where `dE` is 1e-8
+//!   of `E`, and stalled both line searches near 1e-6 N), capped by the shortest exact step
+//!   of the sample (an estimate of `1/L`), so every iterate is within the bounds. The
+//!   momentum restarts (`beta = 0` next round) when the step went uphill at `Y` (the gradient
+//!   scheme), and when `J` there is above `J(U^k) (1 + 1e-12)` (every drone knows both, from
+//!   the same numbers) the team refuses the step and keeps `U^k`, so `J` does not rise beyond
+//!   round-off. On a quadratic piece with no bound active this is accelerated gradient
+//!   descent preconditioned by `D`: the cost gap shrinks by about `1/sqrt(kappa)` per round
+//!   instead of `4/kappa`.
 //! * [`Scheme::Admm`]: the sharing form `min sum_i f_i(U_i) + g(sum_i e_i)`,
 //!   `f_i = U_i' R_i U_i` on the box, `g(E) = E' Qbar E + ball penalty`; each drone keeps a
 //!   copy of the consensus trajectory `W` (`= M zbar`) and of the scaled dual `D`:
@@ -182,10 +186,12 @@ pub struct DmpcSettings {
     /// extrapolation with a function-value restart, O'Donoghue and Candes 2015). Each drone
     /// extrapolates its own plan, `Y_i = U_i + beta (U_i - U_i^(k-1))`, solves its local QP
     /// there, and the team steps from `Y` towards the block optima by the exact line search
-    /// restricted to the steps that keep every plan within its bounds; a step that would raise
-    /// the team cost is refused and the momentum restarts, so every iterate is within the
-    /// bounds and the cost never rises. The message carries four numbers beyond `E` instead
-    /// of two. Exclusive with `jacobi_momentum`.
+    /// restricted to the steps that keep every plan within its bounds (and no longer than the
+    /// sample's shortest exact step); the momentum restarts when a step went uphill at `Y`,
+    /// and a step that would raise the team cost is refused (the momentum restarts), so every
+    /// iterate is within the bounds and the cost does not rise beyond round-off. The message
+    /// carries six numbers beyond `E` instead of two. Default off (closed-loop effect at 3
+    /// and 10 rounds not measured yet). Exclusive with `jacobi_momentum`.
     #[serde(default = "default_acceleration")]
     pub jacobi_acceleration: bool,
     /// ADMM residual balancing (Boyd et al. 2011, 3.4.1): the factor `mu` (> 1) by which the
