@@ -85,6 +85,30 @@ def test_first_inputs_converge_to_the_centralized_mpc(sys, scheme):
     print(f"{scheme}, M = 2: worst |U_0 - U_0*| = {worst:.2e} N")
 
 
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(scheme="jacobi", jacobi_acceleration=True),
+        dict(scheme="admm", rho_balance=10.0, relaxation=1.6),
+    ],
+)
+def test_accelerated_jacobi_and_balanced_admm_reach_the_centralized_mpc(sys, kw):
+    """The session-8 settings through the binding: on two drones both reach the
+    centralized first inputs to 1e-6 N within 2,000 rounds from a cold start."""
+    central = centralized(sys)
+    dmpc = colift.Dmpc(sys, iterations=2_000, tolerance=1e-12, warm_start=False, **kw)
+    rng = np.random.default_rng(20261214)
+    for sample in range(4):
+        x, r = random_state(rng)
+        central.reset()
+        uc, ci = central.step(x, r)
+        assert ci.solved
+        dmpc.reset()
+        ud, info = dmpc.step(x, r)
+        assert float(np.max(np.abs(uc - ud))) < 1e-6, (kw, sample, uc, ud, info)
+        assert info.fallbacks == []
+
+
 def test_noncooperative_is_not_the_team_optimum(sys):
     """The Nash iteration (each drone its own cost) is a different controller: on a state
     with the ball off centre and the inputs inside their bounds, it converges (measured:
@@ -156,6 +180,8 @@ def test_bad_settings_name_the_key(sys):
         (dict(r=[0.004, -1.0]), "r"),
         (dict(iterations=0), "iterations"),
         (dict(rho=0.0), "rho"),
+        (dict(rho_balance=0.5), "rho_balance"),
+        (dict(jacobi_acceleration=True, jacobi_momentum=True), "jacobi_acceleration"),
         (dict(lower=[0.0, 0.0], upper=[0.0, 1.0]), "lower"),
     ]
     for kw, key in cases:
