@@ -49,29 +49,38 @@ def centralized(sys, quadratic=1000.0):
     )
 
 
-@pytest.mark.parametrize("scheme", ["jacobi", "admm"])
-def test_first_inputs_converge_to_the_centralized_mpc(sys, scheme):
-    central = centralized(sys)
-    # Jacobi with the fixed step 1/M: on two drones its exact line search (the default)
-    # converges more slowly here (1.4e-6 N after 20,000 rounds on the third state; open, see
-    # the README's distributed MPC section), the fixed step to round-off.
-    weight = 0.5 if scheme == "jacobi" else None
-    dmpc = colift.Dmpc(
-        sys, scheme, iterations=20_000, tolerance=1e-12, warm_start=False, jacobi_weight=weight
-    )
-    assert (dmpc.scheme, dmpc.n_drones, dmpc.horizon) == (scheme, 2, N)
-    rng = np.random.default_rng(20261213)
-    worst = 0.0
-    for sample in range(6):
+def cold_errors(central, dmpc, seed, samples):
+    """`(max |U_0 - U_0*|, info)` of `dmpc` against the centralized MPC on `samples` seeded
+    random states, both reset (cold) before each."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(samples):
         x, r = random_state(rng)
         central.reset()
         uc, ci = central.step(x, r)
         assert ci.solved
         dmpc.reset()
         ud, info = dmpc.step(x, r)
-        err = float(np.max(np.abs(uc - ud)))
+        out.append((float(np.max(np.abs(uc - ud))), info))
+    return out
+
+
+@pytest.mark.parametrize("scheme", ["jacobi", "admm"])
+def test_first_inputs_converge_to_the_centralized_mpc(sys, scheme):
+    central = centralized(sys)
+    # Jacobi with the fixed step 1/M: on two drones its exact line search (the default)
+    # stops about 1.4e-6 N away (its slope at 0 loses its digits near the optimum; the
+    # accelerated search below does not: README, distributed MPC), the fixed step reaches
+    # round-off.
+    weight = 0.5 if scheme == "jacobi" else None
+    dmpc = colift.Dmpc(
+        sys, scheme, iterations=20_000, tolerance=1e-12, warm_start=False, jacobi_weight=weight
+    )
+    assert (dmpc.scheme, dmpc.n_drones, dmpc.horizon) == (scheme, 2, N)
+    worst = 0.0
+    for sample, (err, info) in enumerate(cold_errors(central, dmpc, 20261213, 6)):
         worst = max(worst, err)
-        assert err < 1e-6, (scheme, sample, uc, ud, info)
+        assert err < 1e-6, (scheme, sample, info)
         # (1e-12 is below what the rounds reach: they stop at the limit, and say so.)
         assert info.fallbacks == [] and info.status in ("solved", "max_iterations")
         assert info.converged == (info.status == "solved")
@@ -97,15 +106,8 @@ def test_accelerated_jacobi_and_balanced_admm_reach_the_centralized_mpc(sys, kw)
     centralized first inputs to 1e-6 N within 2,000 rounds from a cold start."""
     central = centralized(sys)
     dmpc = colift.Dmpc(sys, iterations=2_000, tolerance=1e-12, warm_start=False, **kw)
-    rng = np.random.default_rng(20261214)
-    for sample in range(4):
-        x, r = random_state(rng)
-        central.reset()
-        uc, ci = central.step(x, r)
-        assert ci.solved
-        dmpc.reset()
-        ud, info = dmpc.step(x, r)
-        assert float(np.max(np.abs(uc - ud))) < 1e-6, (kw, sample, uc, ud, info)
+    for sample, (err, info) in enumerate(cold_errors(central, dmpc, 20261214, 4)):
+        assert err < 1e-6, (kw, sample, info)
         assert info.fallbacks == []
 
 
