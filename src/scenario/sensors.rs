@@ -551,6 +551,25 @@ struct Noise {
     force: Option<[Real; 2]>,
 }
 
+impl Noise {
+    /// The process noise `Q_w = B diag(lift^2) B' + state^2 I (+ B_f diag(force^2) B_f')` of a
+    /// model with input columns `b` and the load and ball force columns `b_f` (its first two
+    /// columns are used; `None`: no force noise, as without `force_sd`).
+    fn process(&self, b: &DMatrix<Real>, b_f: Option<&DMatrix<Real>>) -> DMatrix<Real> {
+        let n = b.nrows();
+        let mut q = b
+            * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), self.lift * self.lift)
+            * b.transpose()
+            + DMatrix::from_diagonal_element(n, n, self.state * self.state);
+        if let (Some(b_f), Some(sd)) = (b_f, self.force) {
+            for (j, s) in sd.iter().enumerate() {
+                q.ger(s * s, &b_f.column(j), &b_f.column(j), 1.0);
+            }
+        }
+        q
+    }
+}
+
 impl Scenario {
     /// The estimator run `run` reads: its `estimator` override, else `[estimator].kind`, else
     /// the true state. An unknown name is an error at `runs[i].estimator` or
@@ -782,20 +801,9 @@ impl Scenario {
             let model = crate::model::Multibody::new(params, variant, self.ball)?;
             let dm = DisturbanceModel::load_and_bias_on(&model, self.ts, &[])
                 .map_err(|e| est_invalid("force_sd", format!("{sd:?}"), e.to_string()))?;
-            Ok(Some((dm.b_d().clone(), sd)))
+            Ok(Some(dm.b_d().clone()))
         };
-        let q_w = |b: &DMatrix<Real>, f: &Option<(DMatrix<Real>, [Real; 2])>| {
-            let mut q = b
-                * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
-                * b.transpose()
-                + DMatrix::from_diagonal_element(n, n, noise.state * noise.state);
-            if let Some((b_f, sd)) = f {
-                for (j, s) in sd.iter().enumerate() {
-                    q.ger(s * s, &b_f.column(j), &b_f.column(j), 1.0);
-                }
-            }
-            q
-        };
+        let q_w = |b: &DMatrix<Real>, b_f: &Option<DMatrix<Real>>| noise.process(b, b_f.as_ref());
         let p0 = DMatrix::from_diagonal_element(n, n, noise.initial * noise.initial);
         let m = self.layout().n_inputs();
         if kind == EstimatorKind::Consensus {
@@ -1075,18 +1083,8 @@ impl Scenario {
         let noise = self.noise()?;
         let (dm, d_sd, d0_sd) = self.offset_free_model()?;
         let n = self.layout().n_states();
-        let b = &dm.plant().b;
-        let q_x = b
-            * DMatrix::from_diagonal_element(b.ncols(), b.ncols(), noise.lift * noise.lift)
-            * b.transpose()
-            + DMatrix::from_diagonal_element(n, n, noise.state * noise.state);
-        let mut q_x = q_x;
-        if let Some(sd) = noise.force {
-            // The load and ball forces are the model's first two disturbance columns.
-            for (j, s) in sd.iter().enumerate() {
-                q_x.ger(s * s, &dm.b_d().column(j), &dm.b_d().column(j), 1.0);
-            }
-        }
+        // The load and ball forces are the model's first two disturbance columns.
+        let q_x = noise.process(&dm.plant().b, Some(dm.b_d()));
         let diag = |sd: &[Real]| {
             DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
                 sd.len(),
