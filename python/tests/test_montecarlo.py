@@ -223,6 +223,9 @@ def test_gil_released_while_running(campaign_file):
 def test_ctrl_c_stops_a_campaign(campaign_file):
     # SIGINT from another thread while the main thread runs a long campaign (about a
     # minute of samples): the campaign stops between samples with KeyboardInterrupt.
+    # Python's own handler is installed for the test: a process started in the background
+    # of a non-interactive shell inherits SIGINT ignored, and then Python installs none.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
     t0 = time.perf_counter()
     timer.start()
@@ -231,4 +234,5 @@ def test_ctrl_c_stops_a_campaign(campaign_file):
             colift.montecarlo(campaign_file, 100_000, seed=1, jobs=2)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert time.perf_counter() - t0 < 20
