@@ -9,9 +9,43 @@
 #   bash benches/team_callgrind.sh [TEAMS] [HORIZON] [SCHEME] [ITERATIONS] [SECONDS]
 #   (defaults: 8,64  12  jacobi  10  3: the ball displaced at 2 s, so the last samples run
 #   to the iteration limit; COLIFT_BIN: the binary, default target/release/colift)
+#
+#   bash benches/team_callgrind.sh channel [TEAMS] [REPS]
+#   (defaults 4,8,16,32,64 and 50): one round of drone 1's prediction products through the
+#   dense `TeamPrediction` and through the channel (`ChannelPrediction`), N = 12, counted
+#   apart (the probe `channel::probe_channel_work` of the test binary, its `dense_round`
+#   and `channel_round`; IT_BIN: the test binary, default the newest target/debug/deps/it-*).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { echo "team_callgrind.sh: valgrind not found, skipped"; exit 0; }
+if [ "${1:-}" = channel ]; then
+  teams=${2:-4,8,16,32,64}; reps=${3:-50}
+  it=${IT_BIN:-$(ls -t target/debug/deps/it-* 2>/dev/null | grep -v '\.d$' | head -1)}
+  [ -x "$it" ] || { echo "team_callgrind.sh: no test binary (cargo test --test it --no-run)"; exit 1; }
+  out=$(mktemp -d)
+  trap 'rm -rf "$out"' EXIT
+  echo "| drones | dense instructions per round | channel instructions per round | dense / channel |"
+  echo "|---:|---:|---:|---:|"
+  for m in ${teams//,/ }; do
+    for f in dense_round channel_round; do
+      CHANNEL_PROBE_M=$m CHANNEL_PROBE_REPS=$reps valgrind --tool=callgrind --collect-atstart=no \
+        --toggle-collect="*channel::$f" --callgrind-out-file="$out/cg.$m.$f" "$it" \
+        channel::probe_channel_work --ignored --exact --test-threads=1 >/dev/null 2>"$out/log.$m.$f" \
+        || { cat "$out/log.$m.$f"; exit 1; }
+    done
+    python3 - "$out" "$m" "$reps" <<'PY'
+import os, re, sys
+out, m, reps = sys.argv[1], sys.argv[2], int(sys.argv[3])
+def total(f):
+    text = open(os.path.join(out, f"cg.{m}.{f}")).read()
+    return int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
+calls = 7 * reps
+d, c = total("dense_round") / calls, total("channel_round") / calls
+print(f"| {m} | {d:,.0f} | {c:,.0f} | {d / c:.1f} |")
+PY
+  done
+  exit 0
+fi
 bin=${COLIFT_BIN:-target/release/colift}
 teams=${1:-8,64}; horizon=${2:-12}; scheme=${3:-jacobi}; iters=${4:-10}; secs=${5:-3}
 out=$(mktemp -d)

@@ -4,6 +4,7 @@ mod actuator;
 mod air;
 pub mod alloc;
 mod campaign;
+mod channel;
 mod cli;
 mod consistency;
 mod darex;

@@ -89,10 +89,14 @@
 //! Random streams: `dmpc-link-a-b` (message drops on the link from drone `a` to `b`).
 
 mod agent;
+mod channel;
 pub mod network;
 mod prediction;
 
 pub use agent::Agent;
+pub use channel::{
+    ChannelError, ChannelFit, ChannelPrediction, CHANNEL_TOLERANCE, RANK_TOLERANCE, REFINEMENTS,
+};
 
 pub use network::{Delivery, Link, NetworkSettings, Traffic, MAX_LATENCY};
 pub use prediction::TeamPrediction;
