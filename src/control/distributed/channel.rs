@@ -516,16 +516,21 @@ impl ChannelPrediction {
         let mk = self.markov[i].as_slice();
         for k in 1..=nh {
             let row = &mut out[(k - 1) * r..k * r];
-            let (g, gl) = (&self.gv[i + 1][k - 1], &self.gv[0][k - 1]);
-            for (o, x) in row.iter_mut().enumerate() {
-                let mut s = 0.0;
-                for (c, &xc) in own.iter().enumerate() {
-                    s += g[(o, c)] * xc;
+            // G_k V_b' is q x |b|, column-major: column c at c q ..
+            let (g, gl) = (
+                self.gv[i + 1][k - 1].as_slice(),
+                self.gv[0][k - 1].as_slice(),
+            );
+            row.fill(0.0);
+            for (col, &xc) in g.chunks_exact(r).zip(own) {
+                for (x, &gv) in row.iter_mut().zip(col) {
+                    *x += gv * xc;
                 }
-                for (c, &xc) in load.iter().enumerate() {
-                    s += gl[(o, c)] * xc;
+            }
+            for (col, &xc) in gl.chunks_exact(r).zip(load) {
+                for (x, &gv) in row.iter_mut().zip(col) {
+                    *x += gv * xc;
                 }
-                *x = s;
             }
             for (j, &uj) in u.iter().enumerate().take(k) {
                 if uj != 0.0 {
@@ -543,19 +548,23 @@ impl ChannelPrediction {
     fn block_error(&self, b: usize, x: &[Real], x_ref: &[Real], w: &[Real], out: &mut [Real]) {
         let (r, nh) = (self.q, self.horizon);
         let nb = self.blocks[b].len();
-        let vbb = &self.vb[b];
+        let vbb = self.vb[b].as_slice();
         for k in 1..=nh {
-            let p = &self.lambda_pow[b][k - 1];
+            let p = self.lambda_pow[b][k - 1].as_slice();
             let wk = &w[(k - 1) * r..k * r];
-            for s in 0..nb {
-                let mut e = -x_ref[s];
-                for (c, &xc) in x.iter().enumerate() {
-                    e += p[(s, c)] * xc;
+            let o = &mut out[(k - 1) * nb..k * nb];
+            for (e, &xr) in o.iter_mut().zip(x_ref) {
+                *e = -xr;
+            }
+            for (col, &xc) in p.chunks_exact(nb).zip(x) {
+                for (e, &pv) in o.iter_mut().zip(col) {
+                    *e += pv * xc;
                 }
-                for (c, &wc) in wk.iter().enumerate() {
-                    e += vbb[(s, c)] * wc;
+            }
+            for (col, &wc) in vbb.chunks_exact(nb).zip(wk) {
+                for (e, &vv) in o.iter_mut().zip(col) {
+                    *e += vv * wc;
                 }
-                out[(k - 1) * nb + s] = e;
             }
         }
     }
@@ -584,22 +593,30 @@ impl ChannelPrediction {
     fn block_offset(&self, b: usize, x: &[Real], x_ref: &[Real], out: &mut [Real]) -> Real {
         let (r, nh) = (self.q, self.horizon);
         let nb = self.blocks[b].len();
-        let vq = &self.vq[b];
+        let vq = self.vq[b].as_slice();
+        let qb = &self.qb[b];
         let mut cost = 0.0;
         let mut l = [0.0; 4];
         for k in 1..=nh {
-            let p = &self.lambda_pow[b][k - 1];
-            for s in 0..nb {
-                let mut e = -x_ref[s];
-                for (c, &xc) in x.iter().enumerate() {
-                    e += p[(s, c)] * xc;
+            let p = self.lambda_pow[b][k - 1].as_slice();
+            let l = &mut l[..nb];
+            for (e, &xr) in l.iter_mut().zip(x_ref) {
+                *e = -xr;
+            }
+            for (col, &xc) in p.chunks_exact(nb).zip(x) {
+                for (e, &pv) in l.iter_mut().zip(col) {
+                    *e += pv * xc;
                 }
-                l[s] = e;
-                cost += self.qb[b][s] * e * e;
+            }
+            for (&e, &w) in l.iter().zip(qb) {
+                cost += w * e * e;
             }
             let row = &mut out[(k - 1) * r..k * r];
-            for (o, h) in row.iter_mut().enumerate() {
-                *h = (0..nb).map(|s| vq[(o, s)] * l[s]).sum();
+            row.fill(0.0);
+            for (col, &e) in vq.chunks_exact(r).zip(l.iter()) {
+                for (h, &v) in row.iter_mut().zip(col) {
+                    *h += v * e;
+                }
             }
         }
         cost
@@ -622,11 +639,15 @@ impl ChannelPrediction {
     /// drone's gradient is `Gamma_r,i' y`.
     pub fn weighted(&self, w: &[Real], h: &[Real], out: &mut [Real]) {
         let (r, nh) = (self.q, self.horizon);
+        let qr = self.qr.as_slice();
         for k in 0..nh {
             let wk = &w[k * r..(k + 1) * r];
-            for o in 0..r {
-                let s: Real = (0..r).map(|c| self.qr[(o, c)] * wk[c]).sum();
-                out[k * r + o] = s + h[k * r + o];
+            let o = &mut out[k * r..(k + 1) * r];
+            o.copy_from_slice(&h[k * r..(k + 1) * r]);
+            for (col, &wc) in qr.chunks_exact(r).zip(wk) {
+                for (x, &qv) in o.iter_mut().zip(col) {
+                    *x += qv * wc;
+                }
             }
         }
     }
