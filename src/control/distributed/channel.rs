@@ -154,14 +154,15 @@ pub struct ChannelPrediction {
     /// The state indices of each block: block 0 the ball's `[x', x]`, block `i + 1` drone
     /// `i`'s `[z_i', phi_i', z_i, phi_i]`.
     pub blocks: Vec<Vec<usize>>,
-    /// `Lambda_b^k`, `k = 1..N`, per block: `lambda_pow[b][k - 1]`.
+    /// `(Lambda_b^k)'` (column-major: column `s` is row `s` of `Lambda_b^k`), `k = 1..N`, per
+    /// block: `lambda_pow[b][k - 1]`.
     lambda_pow: Vec<Vec<DMatrix<Real>>>,
     /// `G_k V_b'` (`q x |b|`), `k = 1..N`, per block.
     gv: Vec<Vec<DMatrix<Real>>>,
     /// `V_b' Q_b` (`q x |b|`) per block.
     vq: Vec<DMatrix<Real>>,
-    /// `V_b` (`|b| x q`) per block.
-    vb: Vec<DMatrix<Real>>,
+    /// `V_b'` (`q x |b|`: column `s` is row `s` of `V_b`) per block.
+    vbt: Vec<DMatrix<Real>>,
     /// `Q_b` (the diagonal) per block.
     qb: Vec<Vec<Real>>,
     /// `Q_r = V' Q V` (`q x q`).
@@ -425,7 +426,7 @@ impl ChannelPrediction {
             let mut p = lam.clone();
             let mut pows = vec![];
             for _ in 0..horizon {
-                pows.push(p.clone());
+                pows.push(p.transpose());
                 p = lam * &p;
             }
             lambda_pow.push(pows);
@@ -482,7 +483,7 @@ impl ChannelPrediction {
             lambda_pow,
             gv,
             vq,
-            vb,
+            vbt: vb.iter().map(|x| x.transpose()).collect(),
             qb,
             qr,
             markov,
@@ -548,23 +549,17 @@ impl ChannelPrediction {
     fn block_error(&self, b: usize, x: &[Real], x_ref: &[Real], w: &[Real], out: &mut [Real]) {
         let (r, nh) = (self.q, self.horizon);
         let nb = self.blocks[b].len();
-        let vbb = self.vb[b].as_slice();
+        let vbt = self.vbt[b].as_slice();
         for k in 1..=nh {
-            let p = self.lambda_pow[b][k - 1].as_slice();
+            let pt = self.lambda_pow[b][k - 1].as_slice();
             let wk = &w[(k - 1) * r..k * r];
             let o = &mut out[(k - 1) * nb..k * nb];
-            for (e, &xr) in o.iter_mut().zip(x_ref) {
-                *e = -xr;
-            }
-            for (col, &xc) in p.chunks_exact(nb).zip(x) {
-                for (e, &pv) in o.iter_mut().zip(col) {
-                    *e += pv * xc;
-                }
-            }
-            for (col, &wc) in vbb.chunks_exact(nb).zip(wk) {
-                for (e, &vv) in o.iter_mut().zip(col) {
-                    *e += vv * wc;
-                }
+            for (s, e) in o.iter_mut().enumerate() {
+                let ps = &pt[s * nb..(s + 1) * nb];
+                let vs = &vbt[s * r..(s + 1) * r];
+                let lx: Real = ps.iter().zip(x).map(|(a, b)| a * b).sum();
+                let vw: Real = vs.iter().zip(wk).map(|(a, b)| a * b).sum();
+                *e = lx + vw - x_ref[s];
             }
         }
     }
@@ -598,15 +593,15 @@ impl ChannelPrediction {
         let mut cost = 0.0;
         let mut l = [0.0; 4];
         for k in 1..=nh {
-            let p = self.lambda_pow[b][k - 1].as_slice();
+            let pt = self.lambda_pow[b][k - 1].as_slice();
             let l = &mut l[..nb];
-            for (e, &xr) in l.iter_mut().zip(x_ref) {
-                *e = -xr;
-            }
-            for (col, &xc) in p.chunks_exact(nb).zip(x) {
-                for (e, &pv) in l.iter_mut().zip(col) {
-                    *e += pv * xc;
-                }
+            for (s, e) in l.iter_mut().enumerate() {
+                let lx: Real = pt[s * nb..(s + 1) * nb]
+                    .iter()
+                    .zip(x)
+                    .map(|(a, b)| a * b)
+                    .sum();
+                *e = lx - x_ref[s];
             }
             for (&e, &w) in l.iter().zip(qb) {
                 cost += w * e * e;
