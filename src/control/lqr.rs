@@ -209,25 +209,48 @@ pub fn riccati_residual(
 /// (a short sampling period) is not mistaken for none.
 const PBH_TOLERANCE: Real = 1e-13;
 
-/// PBH test: every eigenvalue `l` with `|l| >= 1` must leave `[A - l I, B]` with full row rank.
+/// PBH test: every eigenvalue `l` with `|l| >= 1` must leave `[A - l I, B]` with full row rank
+/// (its least singular value above [`PBH_TOLERANCE`] times the data's scale).
+///
+/// Each distinct value is tested once, and a conjugate pair once: `[A - conj(l) I, B]` is the
+/// complex conjugate of `[A - l I, B]`, with the same singular values. A real `l` (imaginary
+/// part exactly zero, as the real Schur form gives it) is tested by the real SVD of the
+/// real matrix (the same singular values, about a quarter of the complex SVD's work). An
+/// undamped team has many modes on the unit circle, each of which is tested.
 fn check_stabilizable(a: &DMatrix<Real>, b: &DMatrix<Real>) -> Result<(), LqrError> {
     let n = a.nrows();
     let scale = a.norm().max(b.norm()).max(1.0);
+    let mut tested: Vec<Complex<Real>> = vec![];
     for l in linalg::eigenvalues(a)? {
         if l.norm() < 1.0 - 1e-10 {
             continue;
         }
-        let mut m = DMatrix::<Complex<Real>>::zeros(n, n + b.ncols());
-        for i in 0..n {
-            for j in 0..n {
-                m[(i, j)] =
-                    Complex::new(a[(i, j)], 0.0) - if i == j { l } else { Complex::new(0.0, 0.0) };
-            }
-            for j in 0..b.ncols() {
-                m[(i, n + j)] = Complex::new(b[(i, j)], 0.0);
-            }
+        let key = Complex::new(l.re, l.im.abs());
+        if tested.contains(&key) {
+            continue;
         }
-        let smin = linalg::singular_values_complex(&m)?.min();
+        tested.push(key);
+        let smin = if l.im == 0.0 {
+            let mut m = DMatrix::<Real>::zeros(n, n + b.ncols());
+            m.view_mut((0, 0), (n, n)).copy_from(a);
+            for i in 0..n {
+                m[(i, i)] -= l.re;
+            }
+            m.view_mut((0, n), (n, b.ncols())).copy_from(b);
+            linalg::singular_values(&m)?.min()
+        } else {
+            let mut m = DMatrix::<Complex<Real>>::zeros(n, n + b.ncols());
+            for i in 0..n {
+                for j in 0..n {
+                    m[(i, j)] = Complex::new(a[(i, j)], 0.0)
+                        - if i == j { l } else { Complex::new(0.0, 0.0) };
+                }
+                for j in 0..b.ncols() {
+                    m[(i, n + j)] = Complex::new(b[(i, j)], 0.0);
+                }
+            }
+            linalg::singular_values_complex(&m)?.min()
+        };
         if smin <= PBH_TOLERANCE * scale {
             return Err(LqrError::NotStabilizable(l));
         }

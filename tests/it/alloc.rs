@@ -52,7 +52,8 @@ pub fn peak_bytes<F: FnOnce()>(f: F) -> usize {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn count<F: FnMut()>(mut f: F) -> usize {
+/// Allocations made by this thread while `f` runs.
+pub fn count<F: FnMut()>(mut f: F) -> usize {
     let before = ALLOCATIONS.with(|c| c.get());
     f();
     ALLOCATIONS.with(|c| c.get()) - before

@@ -1,7 +1,9 @@
 //! The set-up at scale: the pre-stabilizing LQR's `dare` on teams of 4, 8 and 16 drones
 //! (above 10 states its Newton polish solves the Stein equation by Smith's doubling instead of
 //! the Kronecker form), checked against facts that need no other solver: the Riccati residual,
-//! the closed loop's spectral radius, and the simulated closed-loop cost `x0' P x0`.
+//! the closed loop's spectral radius, and the simulated closed-loop cost `x0' P x0`. And the
+//! structured set-up of long horizons (the dual Hessian handed over as its distinct block, the
+//! plan solved with the Hessian's factor) against an independent dense solve.
 
 use colift::control::{dare, riccati_residual};
 use colift::lti::{c2d, DiscreteSs};
@@ -85,4 +87,96 @@ fn team_dare_solves_the_riccati_equation_and_is_the_cost_to_go() {
             d.residual, d.iterations
         );
     }
+}
+
+/// The structured set-up (from N = 40) on fig5 at N = 60, from states that make the soft
+/// ball bound active: the plan, which the structured path solves with the Hessian's factor
+/// when it is asked for, is the minimizer `v = -H^-1 (f + G' lambda)` that nalgebra's dense
+/// Cholesky of the condensed `H` gives for the same multipliers (`Mpc::last_solution`), to
+/// 1e-9 relative; the step's input (formed from the factor's trailing block) is the plan's
+/// first; the solver keeps the dual Hessian as its distinct block of sign pairs (a quarter
+/// of the dense `(6N)^2`); and neither the step nor the plan allocates.
+#[test]
+fn structured_plan_is_the_dense_minimizer_and_allocates_nothing() {
+    use colift::control::{dlqr, Controller, InputBounds, Mpc, MpcSettings};
+    use colift::model::{paper_linear, Quantity};
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let layout = StateLayout::new(2);
+    let n = 60;
+    let mut s = MpcSettings::study(layout, 1.0);
+    s.horizon = n;
+    let k = dlqr(
+        &sys,
+        &DMatrix::from_diagonal(&DVector::from_vec(s.q.clone())),
+        &DMatrix::from_diagonal(&DVector::from_vec(s.r.clone())),
+    )
+    .unwrap()
+    .k;
+    let mut mpc = Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap();
+    let (nx, nu) = (10, 2);
+    let m = 6 * n;
+    let dense_d = m * m * 8;
+    assert!(
+        mpc.solver_bytes() < dense_d / 3,
+        "solver {} bytes against a dense D of {dense_d}",
+        mpc.solver_bytes()
+    );
+    let (ball, ball_rate) = (
+        layout.position(Quantity::BallPosition),
+        layout.rate(Quantity::BallPosition),
+    );
+    let mut active = 0;
+    for (b, v, z) in [(0.3, 0.0, 0.5), (0.8, 0.6, -0.3), (-0.9, -0.8, 1.0)] {
+        let mut x = vec![0.0; nx];
+        x[ball] = b;
+        x[ball_rate] = v;
+        x[layout.position(Quantity::Altitude(0))] = z;
+        x[layout.position(Quantity::Altitude(1))] = -0.5 * z;
+        let x_ref = vec![0.0; nx];
+        let mut u = [0.0; 2];
+        let (mut inputs, mut states) = (vec![], vec![]);
+        let allocations = crate::alloc::count(|| {
+            mpc.step(&x, &x_ref, &mut u);
+            let plan = mpc.plan().expect("solved");
+            std::hint::black_box(plan.inputs[0]);
+        });
+        assert_eq!(allocations, 0, "the step and the plan allocated");
+        let plan = mpc.plan().unwrap();
+        inputs.extend_from_slice(plan.inputs);
+        states.extend_from_slice(plan.states);
+        for j in 0..nu {
+            assert!(
+                (inputs[j] - u[j]).abs() <= 1e-9 * u[j].abs().max(1.0),
+                "U_0 {u:?} against the plan's {:?}",
+                &inputs[..nu]
+            );
+        }
+        // v_k = U_k + K (X_k - X_ref), X_0 = x.
+        let v: Vec<f64> = (0..n)
+            .flat_map(|step| {
+                let xk = DVector::from_column_slice(if step == 0 {
+                    &x
+                } else {
+                    &states[(step - 1) * nx..step * nx]
+                });
+                let kx = &k * (xk - DVector::from_column_slice(&x_ref));
+                (0..nu)
+                    .map(|j| inputs[step * nu + j] + kx[j])
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let (z, lambda) = mpc.last_solution(&x, &x_ref);
+        active += usize::from(lambda.iter().any(|&l| l != 0.0));
+        let scale = z.amax().max(1.0);
+        let diff = (0..n * nu).fold(0.0f64, |d, i| d.max((v[i] - z[i]).abs()));
+        println!(
+            "N = {n}, ball {b}: plan against the dense minimizer {:.1e}",
+            diff / scale
+        );
+        assert!(
+            diff <= 1e-9 * scale,
+            "plan {diff:e} off the dense minimizer"
+        );
+    }
+    assert!(active >= 1, "no state made the ball bound active");
 }

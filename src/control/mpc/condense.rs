@@ -59,11 +59,15 @@ pub(super) struct Prediction {
     /// `X_ref = ref_sel p`.
     pub ref_sel: DMatrix<Real>,
     pub sx: Vec<DMatrix<Real>>,
+    /// `sv_k` and `uv_k` on the exact path (empty on the structured one, where their rows
+    /// come from `gamma`: [`Prediction::state_row`], [`Prediction::input_row`]).
     pub sv: Vec<DMatrix<Real>>,
     pub ux: Vec<DMatrix<Real>>,
     pub uv: Vec<DMatrix<Real>>,
     /// `A_cl^m B` (`m < N`) on the structured path.
     gamma: Option<Vec<DMatrix<Real>>>,
+    /// `-K A_cl^m B` (`m < N`) on the structured path (empty on the exact one).
+    kgamma: Vec<DMatrix<Real>>,
 }
 
 impl Prediction {
@@ -92,7 +96,7 @@ impl Prediction {
         sx[0].view_mut((0, 0), (nx, nx)).fill_with_identity();
         if path == Condensing::Structured {
             let gamma = structured::impulse(design, &k);
-            let (sv, uv) = structured::prediction_blocks(design, &k, &gamma);
+            let kgamma = gamma.iter().map(|g| -&k * g).collect();
             let mut ux = Vec::with_capacity(n);
             for step in 0..n {
                 let uxk = -&k * (&sx[step] - &ref_sel);
@@ -103,10 +107,11 @@ impl Prediction {
                 k,
                 ref_sel,
                 sx,
-                sv,
+                sv: vec![],
                 ux,
-                uv,
+                uv: vec![],
                 gamma: Some(gamma),
+                kgamma,
             });
         }
         let mut sv = vec![DMatrix::zeros(nx, nv)];
@@ -129,7 +134,92 @@ impl Prediction {
             ux,
             uv,
             gamma: None,
+            kgamma: vec![],
         })
+    }
+
+    /// `nv` long, the blocks `v_j` (`j < k`) from `block(k - 1 - j)`, `v_k` from `last`.
+    fn toeplitz_row(
+        &self,
+        k: usize,
+        block: impl Fn(usize, &mut [Real]),
+        last: Option<&[Real]>,
+    ) -> DVector<Real> {
+        let (nu, n) = (self.k.nrows(), self.sx.len() - 1);
+        let mut a = DVector::zeros(nu * n);
+        let s = a.as_mut_slice();
+        for j in 0..k {
+            block(k - 1 - j, &mut s[j * nu..(j + 1) * nu]);
+        }
+        if let Some(last) = last {
+            s[k * nu..(k + 1) * nu].copy_from_slice(last);
+        }
+        a
+    }
+
+    /// Row `i` of `sv_k` (state `i` at step `k` as a map of `v`): on the structured path
+    /// the blocks `Gamma_{k-1-j}[i, :]`.
+    pub fn state_row(&self, k: usize, i: usize) -> DVector<Real> {
+        match &self.gamma {
+            None => self.sv[k].row(i).transpose(),
+            Some(gamma) => self.toeplitz_row(
+                k,
+                |m, out| {
+                    for (c, o) in out.iter_mut().enumerate() {
+                        *o = gamma[m][(i, c)];
+                    }
+                },
+                None,
+            ),
+        }
+    }
+
+    /// Row `j` of `uv_k` (input `j` at step `k` as a map of `v`): on the structured path
+    /// the blocks `(-K Gamma_{k-1-j'})[j, :]`, then `e_j` at `v_k`.
+    pub fn input_row(&self, k: usize, j: usize) -> DVector<Real> {
+        match &self.gamma {
+            None => self.uv[k].row(j).transpose(),
+            Some(_) => {
+                let nu = self.k.nrows();
+                let mut unit = vec![0.0; nu];
+                unit[j] = 1.0;
+                self.toeplitz_row(
+                    k,
+                    |m, out| {
+                        for (c, o) in out.iter_mut().enumerate() {
+                            *o = self.kgamma[m][(j, c)];
+                        }
+                    },
+                    Some(&unit),
+                )
+            }
+        }
+    }
+
+    /// `c_i sv_k + d_i uv_k` for rows `c_i` of `c` and `d_i` of `d` (output `i` at step
+    /// `k` as a map of `v`).
+    fn output_row(
+        &self,
+        c: &DMatrix<Real>,
+        d: &DMatrix<Real>,
+        i: usize,
+        k: usize,
+    ) -> DVector<Real> {
+        let (ci, di) = (c.row(i), d.row(i));
+        match &self.gamma {
+            None => (ci * &self.sv[k] + di * &self.uv[k]).transpose(),
+            Some(gamma) => {
+                let last: Vec<Real> = di.iter().copied().collect();
+                self.toeplitz_row(
+                    k,
+                    |m, out| {
+                        let block = ci * &gamma[m] + di * &self.kgamma[m];
+                        out.copy_from_slice(block.as_slice());
+                    },
+                    Some(&last),
+                )
+            }
+        }
     }
 }
 
@@ -227,7 +317,9 @@ impl RowsBuilder {
     ) -> usize {
         let nv = a.len();
         let mut g = DVector::zeros(self.nz);
-        g.rows_mut(0, nv).copy_from(&(a * sign));
+        for (gc, &ac) in g.iter_mut().zip(a.iter()) {
+            *gc = ac * sign;
+        }
         if let Some(s) = slack {
             g[nv + s] = -1.0;
         }
@@ -375,7 +467,7 @@ impl ConstraintRows {
         let zq = DVector::zeros(nq);
         for k in 0..n {
             for j in 0..nu {
-                let (a, b) = (pred.uv[k].row(j).transpose(), pred.ux[k].row(j).transpose());
+                let (a, b) = (pred.input_row(k, j), pred.ux[k].row(j).transpose());
                 for (side, sign, hv) in [
                     (0, 1.0, design.input_bounds.upper[j]),
                     (1, -1.0, -design.input_bounds.lower[j]),
@@ -406,14 +498,9 @@ impl ConstraintRows {
             slacks,
         } = bounds;
         let m = rb.h0.len();
-        let mut g = DMatrix::zeros(m, nz);
-        let mut hx = DMatrix::zeros(m, np);
-        let mut hq = DMatrix::zeros(m, nq);
-        for i in 0..m {
-            g.row_mut(i).copy_from(&rb.g[i].transpose());
-            hx.row_mut(i).copy_from(&rb.hx[i].transpose());
-            hq.row_mut(i).copy_from(&rb.hq[i].transpose());
-        }
+        let g = DMatrix::from_fn(m, nz, |i, c| rb.g[i][c]);
+        let hx = DMatrix::from_fn(m, np, |i, c| rb.hx[i][c]);
+        let hq = DMatrix::from_fn(m, nq, |i, c| rb.hq[i][c]);
         ConstraintRows {
             g,
             h0: DVector::from_vec(rb.h0),
@@ -440,26 +527,20 @@ impl ConstraintRows {
         let nu = design.sys.n_inputs();
         let mut c = DVector::zeros(nq);
         let (a, b) = match signal {
-            Signal::State => (
-                pred.sv[k].row(index).transpose(),
-                pred.sx[k].row(index).transpose(),
-            ),
+            Signal::State => (pred.state_row(k, index), pred.sx[k].row(index).transpose()),
             Signal::Output => {
                 let (ci, di) = (design.c.row(index), design.d.row(index));
                 (
-                    (ci * &pred.sv[k] + di * &pred.uv[k]).transpose(),
+                    pred.output_row(&design.c, &design.d, index, k),
                     (ci * &pred.sx[k] + di * &pred.ux[k]).transpose(),
                 )
             }
             Signal::Rate if k == 0 => {
                 c[nu + index] = -1.0;
-                (
-                    pred.uv[0].row(index).transpose(),
-                    pred.ux[0].row(index).transpose(),
-                )
+                (pred.input_row(0, index), pred.ux[0].row(index).transpose())
             }
             Signal::Rate => (
-                (pred.uv[k].row(index) - pred.uv[k - 1].row(index)).transpose(),
+                pred.input_row(k, index) - pred.input_row(k - 1, index),
                 (pred.ux[k].row(index) - pred.ux[k - 1].row(index)).transpose(),
             ),
         };
@@ -603,16 +684,80 @@ fn add_twice_product(h: &mut DMatrix<Real>, a: &DMatrix<Real>, b: &DMatrix<Real>
 /// ```
 #[derive(Debug, Clone)]
 pub(super) struct Dual {
-    /// `D`, `m x m` (symmetric: row-major and column-major alike).
-    pub dmat: Vec<Real>,
+    /// `D` as the solver is handed it.
+    pub dmat: DualHessian,
     pub e: DMatrix<Real>,
     pub eq: DMatrix<Real>,
     pub d0: DVector<Real>,
-    /// `-H^-1 G'` on the rows of `v` (`nv x m`), row-major.
-    pub vl: Vec<Real>,
+    /// `-H^-1 G' lambda` of the plan.
+    pub vl: PlanMap,
+    /// `-H^-1 G'`'s first `nu` rows (those of `v_0`), column-major `nu x m` (the kernel's
+    /// layout for `U_0`).
+    pub mu: Vec<Real>,
     pub hinv_f: DMatrix<Real>,
     pub hinv_fq: DMatrix<Real>,
     pub hinv_fc: DVector<Real>,
+}
+
+/// The dual Hessian `D` as it is handed to the solver.
+#[derive(Debug, Clone)]
+pub(super) enum DualHessian {
+    /// `D`, `m x m` (symmetric: row-major and column-major alike); [`DualBoxQp::new`] finds
+    /// a sign pairing of its rows by itself.
+    Dense(Vec<Real>),
+    /// The distinct block `B` of a `D` whose rows `2i` and `2i + 1` are a row of `G` and its
+    /// negation, `D_{2i+a, 2j+b} = (-1)^(a+b) B_ij`, row-major `m/2 x m/2`
+    /// ([`DualBoxQp::paired`]): the dense `D` is never formed.
+    Paired(Vec<Real>),
+}
+
+impl DualHessian {
+    /// The solver of this `D` with multiplier bounds `upper`.
+    fn solver(self, upper: Vec<Real>, n_primal: usize, qp: crate::qp::QpSettings) -> DualBoxQp {
+        match self {
+            DualHessian::Dense(d) => DualBoxQp::new(d, upper, n_primal, qp),
+            DualHessian::Paired(b) => DualBoxQp::paired(b, upper, n_primal, qp),
+        }
+    }
+
+    /// The dense `m x m` `D` (for tests).
+    #[cfg(test)]
+    fn dense(&self, m: usize) -> Vec<Real> {
+        match self {
+            DualHessian::Dense(d) => d.clone(),
+            DualHessian::Paired(b) => {
+                let h = m / 2;
+                let sign = |i: usize| if i % 2 == 0 { 1.0 } else { -1.0 };
+                (0..m * m)
+                    .map(|k| {
+                        let (i, j) = (k / m, k % m);
+                        sign(i) * sign(j) * b[(i / 2) * h + j / 2]
+                    })
+                    .collect()
+            }
+        }
+    }
+}
+
+/// `-H^-1 G' lambda` for the whole plan `v`.
+#[derive(Debug, Clone)]
+pub(super) enum PlanMap {
+    /// `-H^-1 G'` on the rows of `v`, `nv x m` row-major (the exact path).
+    Dense(Vec<Real>),
+    /// Solved when the plan is asked for, by the factor of the Hessian (the structured
+    /// path: `nz^2` doubles kept instead of `nv m`, and no set-up solve of `m` columns).
+    Solve(structured::PlanSolve),
+}
+
+impl PlanMap {
+    /// `-H^-1 G'` on the rows of `v` (`nv x m` row-major; for tests).
+    #[cfg(test)]
+    fn dense(&self, g: &DMatrix<Real>, nv: usize) -> Vec<Real> {
+        match self {
+            PlanMap::Dense(vl) => vl.clone(),
+            PlanMap::Solve(s) => s.dense(g, nv),
+        }
+    }
 }
 
 /// The rows of `g` up to sign: `g_i = sign_i g_{rep_i}` exactly (bit for bit), with the
@@ -681,7 +826,7 @@ impl Dual {
     /// The solves are [`kernels::cholesky_solve`] (bit for bit nalgebra's) and `G H^-1 G'`
     /// skips the zero tail of each row of `G` ([`kernels::support_product`]: a predicted
     /// signal at step `k` depends on `v_0..v_k` only).
-    pub fn new(cost: &Cost, rows: &ConstraintRows) -> Result<Self, MpcError> {
+    pub fn new(cost: &Cost, rows: &ConstraintRows, nu: usize) -> Result<Self, MpcError> {
         let chol = cost.h.clone().cholesky().ok_or(MpcError::Hessian)?;
         let l = chol.l_dirty();
         let g = &rows.g;
@@ -716,6 +861,12 @@ impl Dual {
         for r in 0..nv {
             vl.extend((0..m).map(|j| -(sign[j] * hinv_gdt[(r, rep[j])])));
         }
+        // `-H^-1 G'`'s first `nu` rows, column-major (the kernel's layout), from `vl`
+        // (row-major, `m` columns).
+        let mu = (0..m)
+            .flat_map(|j| (0..nu).map(move |r| (r, j)))
+            .map(|(r, j)| vl[r * m + j])
+            .collect();
         let gd_hinv_f = &gd * &hinv_f;
         let e = DMatrix::from_fn(m, cost.f.ncols(), |i, c| {
             rows.hx[(i, c)] + sign[i] * gd_hinv_f[(rep[i], c)]
@@ -723,11 +874,12 @@ impl Dual {
         let d0 = &rows.h0 + g * &hinv_fc;
         let eq = &rows.hq + g * &hinv_fq;
         Ok(Dual {
-            dmat,
+            dmat: DualHessian::Dense(dmat),
             e,
             eq,
             d0,
-            vl,
+            vl: PlanMap::Dense(vl),
+            mu,
             hinv_f,
             hinv_fq,
             hinv_fc,
@@ -877,11 +1029,12 @@ pub(super) struct Condensed {
     u0c: Vec<Real>,
     u0q: Vec<Real>,
     mu: Vec<Real>,
-    /// `v = vc + Vp p + Vq q + Vl lambda` (the whole plan), row-major.
+    /// `v = vc + Vp p + Vq q + Vl lambda` (the whole plan), row-major; `Vl lambda` by
+    /// [`PlanMap`].
     vc: Vec<Real>,
     vp: Vec<Real>,
     vq: Vec<Real>,
-    vl: Vec<Real>,
+    vl: PlanMap,
     /// The columns of `q` that enter the problem, and their values at the last solve.
     q_cols: Vec<usize>,
     q_used: Vec<Real>,
@@ -904,9 +1057,9 @@ impl Condensed {
         let rows = ConstraintRows::new(design, pred, hard);
         let cost = Cost::new(design, pred, &rows);
         let dual = if pred.gamma.is_some() {
-            structured::dual(&cost, &rows)?
+            structured::dual(&cost, &rows, nu)?
         } else {
-            Dual::new(&cost, &rows)?
+            Dual::new(&cost, &rows, nu)?
         };
         let nz = cost.h.nrows();
         let q_cols: Vec<usize> = (0..2 * nu)
@@ -924,7 +1077,6 @@ impl Condensed {
             dual.eq.select_rows(&e_rows.distinct),
         );
         let r = e_rows.distinct.len();
-        let m_rows = rows.weight.len();
         Ok(Condensed {
             e: e.as_slice().to_vec(),
             eq: colmajor_columns(&eq, &q_cols),
@@ -936,12 +1088,7 @@ impl Condensed {
             u0: u0.as_slice().to_vec(),
             u0c: (-dual.hinv_fc.rows(0, nu)).as_slice().to_vec(),
             u0q: columns(&neg(dual.hinv_fq.rows(0, nu).into_owned()), &q_cols),
-            // `-H^-1 G'`'s first `nu` rows, column-major (the kernel's layout), from `vl`
-            // (row-major, `m` columns).
-            mu: (0..m_rows)
-                .flat_map(|j| (0..nu).map(move |r| (r, j)))
-                .map(|(r, j)| dual.vl[r * m_rows + j])
-                .collect(),
+            mu: dual.mu,
             vc: (-dual.hinv_fc.rows(0, nv)).as_slice().to_vec(),
             vp: rowmajor(&(-dual.hinv_f.rows(0, nv))),
             vq: columns(&neg(dual.hinv_fq.rows(0, nv).into_owned()), &q_cols),
@@ -949,7 +1096,7 @@ impl Condensed {
             q_used: vec![0.0; q_cols.len()],
             q_cols,
             q_zero: true,
-            solver: DualBoxQp::new(dual.dmat, rows.weight.clone(), nz, design.qp),
+            solver: dual.dmat.solver(rows.weight.clone(), nz, design.qp),
             shift,
             implicit_rows: rows
                 .soft
@@ -1048,11 +1195,18 @@ impl Condensed {
         }
     }
 
-    /// The pre-stabilized plan `v` from the current multipliers.
-    pub fn plan(&self, p: &[Real], v: &mut [Real]) {
+    /// The pre-stabilized plan `v` from the current multipliers (allocates nothing).
+    pub fn plan(&mut self, p: &[Real], v: &mut [Real]) {
         v.copy_from_slice(&self.vc);
         add_matvec(&self.vp, p, v);
-        add_matvec(&self.vl, self.solver.lambda(), v);
+        match &mut self.vl {
+            PlanMap::Dense(vl) => add_matvec(vl, self.solver.lambda(), v),
+            // With every multiplier zero the term is zero.
+            PlanMap::Solve(s) if !self.solver.is_idle() => {
+                s.add(&self.parts.g, self.solver.lambda(), v)
+            }
+            PlanMap::Solve(_) => {}
+        }
         if !self.q_zero {
             add_matvec(&self.vq, &self.q_used, v);
         }
@@ -1112,7 +1266,8 @@ mod tests {
     }
 
     /// Every other part the structured cost handles: a Riccati terminal weight, a rate
-    /// weight, a soft ball bound with a quadratic weight (explicit slacks), a hard rate bound.
+    /// weight, a soft ball bound with a quadratic weight (explicit slacks), a hard rate
+    /// bound, a soft bound on an output with a feedthrough (`Y = x_ball + 0.1 x_0 + 0.05 u_0`).
     fn general(n: usize) -> Design {
         let sys = fig5_sys();
         let layout = StateLayout::new(2);
@@ -1142,6 +1297,27 @@ mod tests {
                 upper: 40.0,
                 softness: Softness::Hard,
             })
+            .outputs(
+                DMatrix::from_fn(1, 10, |_, j| {
+                    if j == ball {
+                        1.0
+                    } else if j == 0 {
+                        0.1
+                    } else {
+                        0.0
+                    }
+                }),
+                DMatrix::from_row_slice(1, 2, &[0.05, 0.0]),
+            )
+            .output_bound(StateBound {
+                index: 0,
+                lower: -1.2,
+                upper: 1.2,
+                softness: Softness::Soft {
+                    l1: 30.0,
+                    quadratic: 0.0,
+                },
+            })
             .into_design()
             .unwrap()
             .0
@@ -1170,11 +1346,16 @@ mod tests {
             let exact = Prediction::with(&design, Condensing::Exact).unwrap();
             let st = Prediction::with(&design, Condensing::Structured).unwrap();
             assert!(exact.gamma.is_none() && st.gamma.is_some());
+            let (nx, nu) = (design.sys.n_states(), design.sys.n_inputs());
             for k in 0..exact.sv.len() {
-                assert!(
-                    rel(st.sv[k].as_slice(), exact.sv[k].as_slice()) <= 1e-12,
-                    "{name}"
-                );
+                for i in 0..nx {
+                    let (a, b) = (st.state_row(k, i), exact.state_row(k, i));
+                    assert!(rel(a.as_slice(), b.as_slice()) <= 1e-12, "{name}");
+                }
+                for j in (0..nu).filter(|_| k < exact.uv.len()) {
+                    let (a, b) = (st.input_row(k, j), exact.input_row(k, j));
+                    assert!(rel(a.as_slice(), b.as_slice()) <= 1e-12, "{name}");
+                }
             }
             let (re, rs) = (
                 ConstraintRows::new(&design, &exact, false),
@@ -1197,14 +1378,16 @@ mod tests {
             check("c", cs.c.as_slice(), ce.c.as_slice());
             assert_eq!(cs.fc, ce.fc);
             let (de, ds) = (
-                Dual::new(&ce, &re).unwrap(),
-                structured::dual(&cs, &rs).unwrap(),
+                Dual::new(&ce, &re, nu).unwrap(),
+                structured::dual(&cs, &rs, nu).unwrap(),
             );
-            check("D", &ds.dmat, &de.dmat);
+            let (m, nv) = (re.g.nrows(), nu * design.horizon);
+            check("D", &ds.dmat.dense(m), &de.dmat.dense(m));
             check("E", ds.e.as_slice(), de.e.as_slice());
             check("Eq", ds.eq.as_slice(), de.eq.as_slice());
             check("d0", ds.d0.as_slice(), de.d0.as_slice());
-            check("H^-1 G'", &ds.vl, &de.vl);
+            check("H^-1 G'", &ds.vl.dense(&rs.g, nv), &de.vl.dense(&re.g, nv));
+            check("mu", &ds.mu, &de.mu);
             check("H^-1 F", ds.hinv_f.as_slice(), de.hinv_f.as_slice());
             // The MPC's first input on fig5-like states.
             let (mut me, mut ms) = (
@@ -1245,8 +1428,19 @@ mod tests {
                     lam <= 1e-9 || me.solver.is_idle(),
                     "{name}: multipliers {lam:e}"
                 );
+                // The whole plan (the structured one solved with the factor).
+                let (mut ve, mut vs) = (vec![0.0; nv], vec![0.0; nv]);
+                me.plan(&p, &mut ve);
+                ms.plan(&p, &mut vs);
+                let dv = rel(&vs, &ve);
+                println!("{name} plan: {dv:.1e} relative");
+                assert!(dv <= 1e-9, "{name}: plan {dv:e}");
             }
             assert!(active >= 1, "{name}: no state made a bound active");
+            // fig5's rows come in sign pairs: the structured path hands the solver the
+            // distinct block (the general design's explicit slacks have one-sided rows).
+            assert_eq!(ms.solver.is_paired(), name == "fig5", "{name}");
+            assert!(matches!(ds.dmat, DualHessian::Paired(_)) == (name == "fig5"));
         }
     }
 

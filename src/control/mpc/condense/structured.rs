@@ -18,6 +18,8 @@
 //! T_delta(L) = sum_{t < L} Yc(t + delta)' W Yc(t)     (a running sum over L)
 //! ```
 //!
+//! whose terms are the blocks of one Gram product `Y' W Y`, `Y = [Yc(0) .. Yc(N-1)]`.
+//!
 //! The linear terms use the adjoint recursion: for `d >= 2`, `Yc(d) = C_y Gamma_{d-2}` with
 //! `C_y = [A_cl; -K A_cl; K - K A_cl]`, so with `Z_k = W L_k` (`L_k` the signals' parts in
 //! `[p; q]`), `lambda_{N+1} = Q_N e_N`, `lambda_m = C_y' Z_m + A_cl' lambda_{m+1}`:
@@ -25,6 +27,11 @@
 //! ```text
 //! [F Fq]_j = 2 (Yc(0)' Z_j + Yc(1)' Z_{j+1} + B' lambda_{j+2})
 //! ```
+//!
+//! The dual ([`dual`]) factors the reversed Hessian once; the solver gets the distinct block
+//! of `D` directly when the rows come in sign pairs, `U_0`'s multiplier map comes from the
+//! factor's trailing block, and the plan is solved with the factor when it is asked for
+//! ([`PlanSolve`]), so neither the dense `D` nor `H^-1 G'` is formed.
 //!
 //! These round differently from the exact path's sums (not bit for bit), which is why they
 //! are used only from [`super::STRUCTURED_MIN_HORIZON`] on, where the golden runs never go;
@@ -47,39 +54,6 @@ pub(super) fn impulse(design: &Design, k: &DMatrix<Real>) -> Vec<DMatrix<Real>> 
         g = next;
     }
     out
-}
-
-/// `sv_k` and `uv_k` (`k = 0..=N`, `uv` to `N - 1`) by block copies of `Gamma` and
-/// `-K Gamma`: `sv_k[:, j] = Gamma_{k-1-j}`, `uv_k[:, j] = -K Gamma_{k-1-j}` (`j < k`), `I`
-/// (`j = k`).
-pub(super) fn prediction_blocks(
-    design: &Design,
-    k: &DMatrix<Real>,
-    gamma: &[DMatrix<Real>],
-) -> (Vec<DMatrix<Real>>, Vec<DMatrix<Real>>) {
-    let (nx, nu, n) = (design.sys.n_states(), design.sys.n_inputs(), design.horizon);
-    let nv = nu * n;
-    let kg: Vec<DMatrix<Real>> = gamma.iter().map(|g| -k * g).collect();
-    let mut sv = Vec::with_capacity(n + 1);
-    let mut uv = Vec::with_capacity(n);
-    for step in 0..=n {
-        let mut s = DMatrix::zeros(nx, nv);
-        for j in 0..step {
-            s.view_mut((0, j * nu), (nx, nu))
-                .copy_from(&gamma[step - 1 - j]);
-        }
-        sv.push(s);
-        if step < n {
-            let mut u = DMatrix::zeros(nu, nv);
-            for j in 0..step {
-                u.view_mut((0, j * nu), (nu, nu))
-                    .copy_from(&kg[step - 1 - j]);
-            }
-            u.view_mut((0, step * nu), (nu, nu)).fill_with_identity();
-            uv.push(u);
-        }
-    }
-    (sv, uv)
 }
 
 /// The condensed cost of `design` by the structure (see the module documentation).
@@ -128,7 +102,13 @@ pub(super) fn cost(
         u_prev = u;
         yc.push(y);
     }
-    let wy: Vec<DMatrix<Real>> = yc.iter().map(|y| &w * y).collect();
+    // The Gram matrix of the stacked signals, `M = Y' W Y` with `Y = [Yc(0) .. Yc(N-1)]`:
+    // its block `(a, b)` is `Yc(a)' W Yc(b)`, every term of the running sums in one product.
+    let mut ymat = DMatrix::zeros(ny, nv);
+    for (t, y) in yc.iter().enumerate() {
+        ymat.columns_mut(t * nu, nu).copy_from(y);
+    }
+    let gram = ymat.transpose() * (&w * &ymat);
     // The terminal term of every block at once: `Gt' Q_N Gt`, `Gt = [Gamma_{N-1} .. Gamma_0]`.
     let mut gt = DMatrix::zeros(nx, nv);
     for j in 0..n {
@@ -137,20 +117,17 @@ pub(super) fn cost(
     }
     let terminal = gt.transpose() * (&design.qn * &gt);
 
-    // The Hessian, block by block (column-major blocks: dots of contiguous columns).
+    // The Hessian, block by block: `T_delta(len) = sum_{t < len} M(t + delta, t)`.
     let mut h = DMatrix::zeros(nz, nz);
-    let dot = |a: &[Real], b: &[Real]| a.iter().zip(b).map(|(x, y)| x * y).sum::<Real>();
     let mut t_run = vec![0.0; nu * nu];
     for delta in 0..n {
         t_run.fill(0.0);
         for len in 1..=n - delta {
-            let (ya, wb) = (&yc[len - 1 + delta], &wy[len - 1]);
-            for a in 0..nu {
-                for b in 0..nu {
-                    t_run[a * nu + b] += dot(
-                        &ya.as_slice()[a * ny..(a + 1) * ny],
-                        &wb.as_slice()[b * ny..(b + 1) * ny],
-                    );
+            let (ta, tb) = ((len - 1 + delta) * nu, (len - 1) * nu);
+            for b in 0..nu {
+                let col = &gram.as_slice()[(tb + b) * nv + ta..(tb + b) * nv + ta + nu];
+                for (a, &g) in col.iter().enumerate() {
+                    t_run[a * nu + b] += g;
                 }
             }
             let j = n - len;
@@ -352,18 +329,93 @@ impl Factor {
     }
 }
 
+/// `-H^-1 G' lambda` of the plan from the factor `J H J = L L'` of the reversed Hessian:
+/// `G' lambda` over the nonzero multipliers, then a forward and a back substitution
+/// (`O(nz^2)` per plan, as the dense `nv x m` product it replaces, without storing it).
+#[derive(Debug, Clone)]
+pub(in crate::control::mpc) struct PlanSolve {
+    /// `L`, column-major `nz x nz` (its strict upper triangle zero).
+    l: DMatrix<Real>,
+    /// The right-hand side and solution in reversed order (`nz`).
+    work: Vec<Real>,
+}
+
+impl PlanSolve {
+    /// `v[q] += (-H^-1 G' lambda)[q]` for the rows `q` of `v` (`G` is `m x nz`).
+    pub fn add(&mut self, g: &DMatrix<Real>, lambda: &[Real], v: &mut [Real]) {
+        let nz = self.l.nrows();
+        let (gs, m) = (g.as_slice(), g.nrows());
+        let x = &mut self.work;
+        // x = J G' lambda.
+        x.fill(0.0);
+        for (j, &lj) in lambda.iter().enumerate() {
+            if lj != 0.0 {
+                for (t, xt) in x.iter_mut().enumerate() {
+                    *xt += lj * gs[(nz - 1 - t) * m + j];
+                }
+            }
+        }
+        let l = self.l.as_slice();
+        // L y = x (by columns), then L' x = y (dots down the columns).
+        let first = x.iter().position(|&v| v != 0.0).unwrap_or(nz);
+        for t in first..nz {
+            let col = &l[t * nz..(t + 1) * nz];
+            let yt = x[t] / col[t];
+            x[t] = yt;
+            for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
+                *xk -= lk * yt;
+            }
+        }
+        for t in (0..nz).rev() {
+            let col = &l[t * nz..(t + 1) * nz];
+            let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
+            x[t] = (x[t] - s) / col[t];
+        }
+        for (q, vq) in v.iter_mut().enumerate() {
+            *vq -= x[nz - 1 - q];
+        }
+    }
+
+    /// `-H^-1 G'` on the rows of `v` (`nv x m` row-major), column by column (for tests).
+    #[cfg(test)]
+    pub fn dense(&self, g: &DMatrix<Real>, nv: usize) -> Vec<Real> {
+        let m = g.nrows();
+        let mut solve = self.clone();
+        let mut out = vec![0.0; nv * m];
+        let mut lambda = vec![0.0; m];
+        let mut v = vec![0.0; nv];
+        for j in 0..m {
+            lambda[j] = 1.0;
+            v.fill(0.0);
+            solve.add(g, &lambda, &mut v);
+            lambda[j] = 0.0;
+            for q in 0..nv {
+                out[q * m + j] = v[q];
+            }
+        }
+        out
+    }
+}
+
 /// The dual on the structured path: with `J` the reversal of `z`, `J H J = L L'` (so
 /// `H = U U'`, `U = J L J` upper triangular), `W = L^-1 J G_d'` for the distinct rows `G_d`
 /// of `G` up to sign. A row of `G` at predicted step `k` is zero past `v_k`, so its column of
 /// `J G_d'` is zero before `nz - s` (`s` its support) and so is its column of `W`: the solves
 /// start there. Then `D_d = G_d H^-1 G_d' = W' W` on the distinct rows (one triangle, by
-/// blocks over their common support), `H^-1 G_d' = J L'^-1 W`, both expanded by sign.
-pub(super) fn dual(cost: &Cost, rows: &ConstraintRows) -> Result<super::Dual, super::MpcError> {
+/// blocks over their common support), handed to the solver as the distinct block of sign
+/// pairs when the rows of `G` come in pairs `g, -g` (else expanded by sign). Of
+/// `H^-1 G_d' = J L'^-1 W` only the first `nu` rows are formed (those of `U_0`: the last
+/// `nu` of the back substitution, which needs only the trailing `nu x nu` block of `L`);
+/// the plan solves with `L` when it is asked for ([`PlanSolve`]).
+pub(super) fn dual(
+    cost: &Cost,
+    rows: &ConstraintRows,
+    nu: usize,
+) -> Result<super::Dual, super::MpcError> {
     let h = &cost.h;
     let nz = h.nrows();
     let g = &rows.g;
     let m = g.nrows();
-    let nv = nz - rows.slacks.len();
     let rev = |i: usize| nz - 1 - i;
     let hr = DMatrix::from_fn(nz, nz, |i, j| h[(rev(i), rev(j))]);
     let factor = Factor::new(hr).ok_or(super::MpcError::Hessian)?;
@@ -394,7 +446,8 @@ pub(super) fn dual(cost: &Cost, rows: &ConstraintRows) -> Result<super::Dual, su
         w.columns_mut(c0, cb).copy_from(&block);
         c0 += cb;
     }
-    // D_d = W' W, block (I, J >= I) over the rows from J's start (I's columns start earlier).
+    // D_d = W' W, block (I, J >= I) over the rows from J's start (I's columns start earlier);
+    // only the upper triangle of `dd` is formed and read.
     let wt = w.transpose();
     let mut dd = DMatrix::zeros(r, r);
     let mut i0 = 0;
@@ -415,52 +468,82 @@ pub(super) fn dual(cost: &Cost, rows: &ConstraintRows) -> Result<super::Dual, su
         }
         i0 += ib;
     }
-    for i in 0..r {
-        for j in 0..i {
-            dd[(i, j)] = dd[(j, i)];
+    let upper = |a: usize, b: usize| if a <= b { dd[(a, b)] } else { dd[(b, a)] };
+    // The first `nu` rows of `H^-1 G_d'`: rows `nz - nu..` of `L'^-1 W`, by the back
+    // substitution on the trailing block (`tail` row `t - (nz - nu)`).
+    let t0 = nz - nu;
+    let l = &factor.l;
+    let mut tail = DMatrix::zeros(nu, r);
+    for c in 0..r {
+        for t in (t0..nz).rev() {
+            let mut s = w[(t, c)];
+            for k in t + 1..nz {
+                s -= l[(k, t)] * tail[(k - t0, c)];
+            }
+            tail[(t - t0, c)] = s / l[(t, t)];
         }
     }
-    // H^-1 G_d' = J L'^-1 W (reversed rows).
-    factor.backward(&mut w);
-    let xr = w;
     // H^-1 B for the small right-hand sides.
-    let solve = |b: &DMatrix<Real>| -> Result<DMatrix<Real>, super::MpcError> {
+    let solve = |b: &DMatrix<Real>| -> DMatrix<Real> {
         let mut y = DMatrix::from_fn(nz, b.ncols(), |t, c| b[(rev(t), c)]);
         factor.forward(&mut y, 0);
         factor.backward(&mut y);
-        Ok(DMatrix::from_fn(nz, b.ncols(), |t, c| y[(rev(t), c)]))
+        DMatrix::from_fn(nz, b.ncols(), |t, c| y[(rev(t), c)])
     };
-    let hinv_f = solve(&cost.f)?;
-    let hinv_fq = solve(&cost.fq)?;
-    let hinv_fc = solve(&DMatrix::from_column_slice(nz, 1, cost.fc.as_slice()))?;
+    let hinv_f = solve(&cost.f);
+    let hinv_fq = solve(&cost.fq);
+    let hinv_fc = solve(&DMatrix::from_column_slice(nz, 1, cost.fc.as_slice()));
     let hinv_fc = nalgebra::DVector::from_column_slice(hinv_fc.as_slice());
     let (rep, sign) = (&dr.rep, &dr.sign);
     // Row i of G is sign_i times distinct row rep_i, whose column of W is pos[rep_i].
     let col: Vec<usize> = rep.iter().map(|&q| pos[q]).collect();
-    let mut dmat = Vec::with_capacity(m * m);
-    for i in 0..m {
-        let di = dd.column(col[i]);
-        let si = sign[i];
-        dmat.extend(col.iter().zip(sign).map(|(&cj, &sj)| si * sj * di[cj]));
-    }
-    let mut vl = Vec::with_capacity(nv * m);
-    for q in 0..nv {
-        let row = xr.row(rev(q));
-        vl.extend(col.iter().zip(sign).map(|(&cj, &sj)| -(sj * row[cj])));
+    let paired = m % 2 == 0
+        && (0..m / 2).all(|i| col[2 * i] == col[2 * i + 1] && sign[2 * i] == -sign[2 * i + 1]);
+    let dmat = if paired {
+        let half = m / 2;
+        let mut b = Vec::with_capacity(half * half);
+        for i in 0..half {
+            let (ci, si) = (col[2 * i], sign[2 * i]);
+            b.extend((0..half).map(|j| si * sign[2 * j] * upper(ci, col[2 * j])));
+        }
+        super::DualHessian::Paired(b)
+    } else {
+        let mut dmat = Vec::with_capacity(m * m);
+        for i in 0..m {
+            let (ci, si) = (col[i], sign[i]);
+            dmat.extend(
+                col.iter()
+                    .zip(sign)
+                    .map(|(&cj, &sj)| si * sj * upper(ci, cj)),
+            );
+        }
+        super::DualHessian::Dense(dmat)
+    };
+    let mut mu = Vec::with_capacity(nu * m);
+    for (&cj, &sj) in col.iter().zip(sign) {
+        // Row q of `H^-1 G'` is row `rev(q) = nz - 1 - q` of `L'^-1 W`.
+        mu.extend((0..nu).map(|q| -(sj * tail[(nu - 1 - q, cj)])));
     }
     let gd = g.select_rows(&dr.distinct);
-    let gd_hinv_f = &gd * &hinv_f;
+    let (gd_hinv_f, gd_hinv_fq) = (&gd * &hinv_f, &gd * &hinv_fq);
+    let gd_hinv_fc = &gd * &hinv_fc;
     let e = DMatrix::from_fn(m, cost.f.ncols(), |i, c| {
         rows.hx[(i, c)] + sign[i] * gd_hinv_f[(rep[i], c)]
     });
-    let d0 = &rows.h0 + g * &hinv_fc;
-    let eq = &rows.hq + g * &hinv_fq;
+    let eq = DMatrix::from_fn(m, cost.fq.ncols(), |i, c| {
+        rows.hq[(i, c)] + sign[i] * gd_hinv_fq[(rep[i], c)]
+    });
+    let d0 = nalgebra::DVector::from_fn(m, |i, _| rows.h0[i] + sign[i] * gd_hinv_fc[rep[i]]);
     Ok(super::Dual {
         dmat,
         e,
         eq,
         d0,
-        vl,
+        vl: super::PlanMap::Solve(PlanSolve {
+            l: factor.l,
+            work: vec![0.0; nz],
+        }),
+        mu,
         hinv_f,
         hinv_fq,
         hinv_fc,
