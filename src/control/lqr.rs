@@ -375,12 +375,14 @@ fn doubling_with(d: &Data, delta: Real) -> Option<(DMatrix<Real>, usize)> {
     doubling(a_s, g, (&q_s + q_s.transpose()) * 0.5)
 }
 
-/// Spectral radius of `A - BK`, or infinity for a non-finite gain.
-fn closed_loop_radius(d: &Data, k: &DMatrix<Real>) -> Result<Real, LqrError> {
+/// Spectral radius of `A - BK` and its eigenvalues (largest modulus first), or infinity
+/// and none for a non-finite gain.
+fn closed_loop_radius(d: &Data, k: &DMatrix<Real>) -> Result<(Real, Vec<Complex<Real>>), LqrError> {
     if k.iter().any(|v| !v.is_finite()) {
-        return Ok(Real::INFINITY);
+        return Ok((Real::INFINITY, vec![]));
     }
-    Ok(linalg::spectral_radius(&(&d.a - &d.b * k))?)
+    let poles = linalg::eigenvalues(&(&d.a - &d.b * k))?;
+    Ok((poles.first().map_or(0.0, |l| l.norm()), poles))
 }
 
 fn validate(pb: &DareProblem) -> Result<(), LqrError> {
@@ -439,6 +441,12 @@ const REGULARIZATIONS: [Real; 3] = [1e-8, 1e-4, 1.0];
 /// Solves the DARE with cross term for its stabilizing solution (see the module
 /// documentation for the method); never returns a `P` whose closed loop is not stable.
 pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
+    dare_with_poles(pb).map(|(d, _)| d)
+}
+
+/// [`dare_cross`] and the eigenvalues of its `A - BK`, as its stability check found them
+/// (so that [`dlqr_cross`] does not compute them again).
+fn dare_with_poles(pb: DareProblem) -> Result<(Dare, Vec<Complex<Real>>), LqrError> {
     validate(&pb)?;
     let (n, m) = (pb.sys.n_states(), pb.sys.n_inputs());
     let s0 = DMatrix::zeros(n, m);
@@ -480,7 +488,7 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
                 s: d.s.clone(),
             };
             let k0 = reg.terms(&p0).k;
-            if closed_loop_radius(&d, &k0)? >= 1.0 {
+            if closed_loop_radius(&d, &k0)?.0 >= 1.0 {
                 continue;
             }
             // Hewer: P1 solves A_cl' P A_cl - P = -(Q - S K0 - K0'S' + K0' R K0).
@@ -503,7 +511,7 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             indefinite_gain = true;
             continue;
         };
-        let rho = closed_loop_radius(&d, &k)?;
+        let (rho, poles) = closed_loop_radius(&d, &k)?;
         let iterations = it + steps + usize::from(delta != 0.0);
         // Newton that uses its whole budget converges linearly: the maximal solution has a
         // closed-loop mode on the unit circle, so it is not accepted as stabilizing.
@@ -513,13 +521,14 @@ pub fn dare_cross(pb: DareProblem) -> Result<Dare, LqrError> {
             if pf.iter().any(|v| !v.is_finite()) {
                 return Err(LqrError::Overflow(sigma));
             }
-            return Ok(Dare {
+            let dare = Dare {
                 p: pf,
                 k,
                 spectral_radius: rho,
                 iterations,
                 residual: t.relative,
-            });
+            };
+            return Ok((dare, poles));
         }
         if best.as_ref().is_none_or(|b| rho < b.3) {
             best = Some((p, t, iterations, rho));
@@ -557,8 +566,8 @@ fn classic(sys: &DiscreteSs, q: &DMatrix<Real>, r: &DMatrix<Real>) -> Result<(),
 
 /// Designs the discrete LQR with cross term `S` (cost `x'Qx + 2x'Su + u'Ru`).
 pub fn dlqr_cross(pb: DareProblem) -> Result<Lqr, LqrError> {
-    let d = dare_cross(pb)?;
-    let closed_loop_poles = linalg::eigenvalues(&(&pb.sys.a - &pb.sys.b * &d.k))?;
+    // The eigenvalues of `A - BK` for this very `K` (the same matrix, the same bits).
+    let (d, closed_loop_poles) = dare_with_poles(pb)?;
     Ok(Lqr {
         k: d.k,
         p: d.p,

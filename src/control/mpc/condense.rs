@@ -285,6 +285,8 @@ pub(super) struct ConstraintRows {
     pub soft: Vec<SoftRow>,
     /// Rows of hard bounds (violated at the optimum: the hard problem is infeasible).
     pub hard: Vec<usize>,
+    /// `G` row-major (the same entries).
+    pub g_rows: Vec<Real>,
     keys: Vec<RowKey>,
     last_step: Vec<usize>,
 }
@@ -294,7 +296,8 @@ struct RowsBuilder {
     n_slacks: usize,
     np: usize,
     nq: usize,
-    g: Vec<DVector<Real>>,
+    /// The rows of `G`, row-major (`nz` each).
+    g: Vec<Real>,
     h0: Vec<Real>,
     hx: Vec<DVector<Real>>,
     hq: Vec<DVector<Real>>,
@@ -316,14 +319,15 @@ impl RowsBuilder {
         key: RowKey,
     ) -> usize {
         let nv = a.len();
-        let mut g = DVector::zeros(self.nz);
-        for (gc, &ac) in g.iter_mut().zip(a.iter()) {
+        let start = self.g.len();
+        self.g.resize(start + self.nz, 0.0);
+        let g = &mut self.g[start..];
+        for (gc, &ac) in g.iter_mut().zip(a.as_slice()) {
             *gc = ac * sign;
         }
         if let Some(s) = slack {
             g[nv + s] = -1.0;
         }
-        self.g.push(g);
         self.h0.push(h0);
         self.hx.push(b * -sign);
         self.hq.push(c * -sign);
@@ -333,9 +337,9 @@ impl RowsBuilder {
     }
 
     fn push_nonneg(&mut self, nv: usize, slack: usize, key: RowKey) -> usize {
-        let mut g = DVector::zeros(self.nz);
-        g[nv + slack] = -1.0;
-        self.g.push(g);
+        let start = self.g.len();
+        self.g.resize(start + self.nz, 0.0);
+        self.g[start + nv + slack] = -1.0;
         self.h0.push(0.0);
         self.hx.push(DVector::zeros(self.np));
         self.hq.push(DVector::zeros(self.nq));
@@ -498,7 +502,17 @@ impl ConstraintRows {
             slacks,
         } = bounds;
         let m = rb.h0.len();
-        let g = DMatrix::from_fn(m, nz, |i, c| rb.g[i][c]);
+        // G column-major from its rows, eight rows (one cache line of a column) at a time.
+        let mut g = DMatrix::zeros(m, nz);
+        let gs = g.as_mut_slice();
+        for i0 in (0..m).step_by(8) {
+            let i1 = (i0 + 8).min(m);
+            for c in 0..nz {
+                for i in i0..i1 {
+                    gs[c * m + i] = rb.g[i * nz + c];
+                }
+            }
+        }
         let hx = DMatrix::from_fn(m, np, |i, c| rb.hx[i][c]);
         let hq = DMatrix::from_fn(m, nq, |i, c| rb.hq[i][c]);
         ConstraintRows {
@@ -510,6 +524,7 @@ impl ConstraintRows {
             slacks,
             soft: if hard { vec![] } else { soft },
             hard: hard_rows,
+            g_rows: rb.g,
             keys: rb.keys,
             last_step,
         }
@@ -774,10 +789,9 @@ impl DistinctRows {
     /// nonzero entry positive), first through a 64-bit hash of those bits, then entry by
     /// entry among the rows of the same hash: the same classes, in the same first-seen order,
     /// as keying a map on the whole rows, without a key per row.
-    fn new(g: &DMatrix<Real>) -> Self {
-        let (m, n) = g.shape();
-        let gt = g.transpose();
-        let row = |i: usize| &gt.as_slice()[i * n..(i + 1) * n];
+    fn new(rows: &[Real], n: usize) -> Self {
+        let m = rows.len() / n.max(1);
+        let row = |i: usize| &rows[i * n..(i + 1) * n];
         let mut seen: HashMap<u64, Vec<usize>> = HashMap::with_capacity(m);
         let (mut distinct, mut norm, mut rep, mut sign) =
             (vec![], vec![], vec![0; m], vec![1.0; m]);
@@ -832,7 +846,7 @@ impl Dual {
         let g = &rows.g;
         let (m, nz) = g.shape();
         let nv = nz - rows.slacks.len();
-        let mut dr = DistinctRows::new(g);
+        let mut dr = DistinctRows::new(&rows.g_rows, nz);
         if !same_product_path(m, m, nz, dr.distinct.len(), dr.distinct.len()) {
             dr = DistinctRows {
                 distinct: (0..m).collect(),
@@ -1453,6 +1467,47 @@ mod tests {
         for n in [12, 16, 20, 25, 30, 35, 40, 50, 70, 100] {
             let design = fig5(n);
             let mut line = format!("N = {n:3}:");
+            for path in [Condensing::Exact, Condensing::Structured] {
+                let mut best = Real::INFINITY;
+                for _ in 0..5 {
+                    let start = std::time::Instant::now();
+                    let pred = Prediction::with(&design, path).unwrap();
+                    std::hint::black_box(Condensed::build(&design, &pred, false).unwrap());
+                    best = best.min(start.elapsed().as_secs_f64() * 1e3);
+                }
+                line += &format!(" {path:?} {best:8.3} ms");
+            }
+            println!("{line}");
+        }
+    }
+
+    /// The MPC of `n` drones on the exact model's linearization (`2 (1 + 2n)` states, N =
+    /// 12, the study's weights and soft ball bound), as `benches/mpc.rs` builds it.
+    fn team(n: usize) -> Design {
+        use crate::model::{Ball, Multibody, Variant};
+        let mut p = crate::model::Params::study();
+        p.m_drones = vec![10.0; n];
+        let full = Multibody::new(&p, Variant::Exact, Ball::Sliding)
+            .unwrap()
+            .linearize()
+            .unwrap()
+            .full;
+        let sys = crate::lti::c2d(&full, 0.2).unwrap();
+        MpcSettings::study(StateLayout::new(n), p.half_length)
+            .builder(&sys, &InputBounds::study(n))
+            .into_design()
+            .unwrap()
+            .0
+    }
+
+    /// Prints `Condensed::build`'s time on both paths against the team size at N = 12:
+    /// `cargo test --lib control::mpc::condense::tests::probe_team -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "a measurement that prints; run by hand"]
+    fn probe_team_crossover() {
+        for drones in [2, 3, 4, 6, 8, 16] {
+            let design = team(drones);
+            let mut line = format!("{drones:2} drones:");
             for path in [Condensing::Exact, Condensing::Structured] {
                 let mut best = Real::INFINITY;
                 for _ in 0..5 {

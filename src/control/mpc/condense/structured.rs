@@ -151,10 +151,12 @@ pub(super) fn cost(
             .copy_from(&(&pred.sx[step] - &pred.ref_sel));
         e
     };
-    let mut c = DMatrix::zeros(npq, npq);
-    let mut z = Vec::with_capacity(n);
+    // Every L_k stacked (block row k of `lt`), so that `Z_k = W L_k` for all k is one product
+    // (the memory of `lt` read as the `ny x (N npq)` matrix of all columns of all L_k) and
+    // the constant `sum_k L_k' W L_k` another.
+    let mut lt = DMatrix::zeros(ny * n, npq);
     for step in 0..n {
-        let mut l = DMatrix::zeros(ny, npq);
+        let mut l = lt.view_mut((step * ny, 0), (ny, npq));
         if step >= 1 {
             l.view_mut((0, 0), (nx, npq)).copy_from(&ek(step));
         }
@@ -173,10 +175,11 @@ pub(super) fn cost(
                     .copy_from(&(&pred.ux[step] - &pred.ux[step - 1]));
             }
         }
-        let zk = &w * &l;
-        c += l.transpose() * &zk;
-        z.push(zk);
     }
+    let wide = DMatrix::from_column_slice(ny, n * npq, lt.as_slice());
+    let zt = DMatrix::from_column_slice(ny * n, npq, (&w * &wide).as_slice());
+    let z = |step: usize| zt.view((step * ny, 0), (ny, npq));
+    let mut c = lt.transpose() * &zt;
     let en = ek(n);
     let qn_en = &design.qn * &en;
     c += en.transpose() * &qn_en;
@@ -197,15 +200,15 @@ pub(super) fn cost(
     for m in (2..=n).rev() {
         let mut next = &acl_t * &lambda[m + 1];
         if m < n {
-            next += &cy_t * &z[m];
+            next += &cy_t * z(m);
         }
         lambda[m] = next;
     }
     let mut fall = DMatrix::zeros(nz, npq);
     for j in 0..n {
-        let mut fj = yc[0].transpose() * &z[j] + &b_t * &lambda[j + 2];
+        let mut fj = yc[0].transpose() * z(j) + &b_t * &lambda[j + 2];
         if j + 1 < n {
-            fj += yc[1].transpose() * &z[j + 1];
+            fj += yc[1].transpose() * z(j + 1);
         }
         fall.view_mut((j * nu, 0), (nu, npq)).copy_from(&(fj * 2.0));
     }
@@ -417,14 +420,19 @@ pub(super) fn dual(
     let g = &rows.g;
     let m = g.nrows();
     let rev = |i: usize| nz - 1 - i;
-    let hr = DMatrix::from_fn(nz, nz, |i, j| h[(rev(i), rev(j))]);
+    // `J H J` (column-major, `(i, j) -> (nz-1-i, nz-1-j)`) is `H`'s entries in reverse order.
+    let mut hr = DMatrix::zeros(nz, nz);
+    for (a, &b) in hr.as_mut_slice().iter_mut().zip(h.as_slice().iter().rev()) {
+        *a = b;
+    }
     let factor = Factor::new(hr).ok_or(super::MpcError::Hessian)?;
-    let dr = super::DistinctRows::new(g);
+    let g_row = |i: usize| &rows.g_rows[i * nz..(i + 1) * nz];
+    let dr = super::DistinctRows::new(&rows.g_rows, nz);
     let r = dr.distinct.len();
     // Where each distinct row's reversed column starts (`nz - support`), columns sorted by it.
     let start_of = |i: usize| {
-        let row = g.row(dr.distinct[i]);
-        let support = (0..nz).rev().find(|&c| row[c] != 0.0).map_or(0, |c| c + 1);
+        let row = g_row(dr.distinct[i]);
+        let support = row.iter().rposition(|&v| v != 0.0).map_or(0, |c| c + 1);
         nz - support
     };
     let starts: Vec<usize> = (0..r).map(start_of).collect();
@@ -435,7 +443,13 @@ pub(super) fn dual(
     for (c, &i) in order.iter().enumerate() {
         pos[i] = c;
     }
-    let mut w = DMatrix::from_fn(nz, r, |t, c| g[(dr.distinct[order[c]], rev(t))]);
+    // Column c of W starts as the reversed row `distinct[order[c]]` of G.
+    let mut w = DMatrix::zeros(nz, r);
+    for (c, wc) in w.as_mut_slice().chunks_exact_mut(nz).enumerate() {
+        for (a, &b) in wc.iter_mut().zip(g_row(dr.distinct[order[c]]).iter().rev()) {
+            *a = b;
+        }
+    }
     // Forward solves by blocks of columns, each from its first column's start.
     let mut c0 = 0;
     while c0 < r {
