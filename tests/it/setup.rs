@@ -116,10 +116,12 @@ fn structured_plan_is_the_dense_minimizer_and_allocates_nothing() {
     let (nx, nu) = (10, 2);
     let m = 6 * n;
     let dense_d = m * m * 8;
+    // The distinct block is a quarter of the dense D; the factor's workspace and the work
+    // vectors come on top, and a dense D alone would be all of `dense_d`.
+    let bytes = mpc.solver_bytes();
     assert!(
-        mpc.solver_bytes() < dense_d / 3,
-        "solver {} bytes against a dense D of {dense_d}",
-        mpc.solver_bytes()
+        (dense_d / 4..dense_d / 2).contains(&bytes),
+        "solver {bytes} bytes against a dense D of {dense_d}"
     );
     let (ball, ball_rate) = (
         layout.position(Quantity::BallPosition),
