@@ -606,6 +606,8 @@ class Dmpc:
         jacobi_momentum: bool = False,
         jacobi_acceleration: bool = False,
         rho_balance: float = 0.0,
+        rho_ball: float = 1.0,
+        admm_acceleration: bool = False,
         latency: int = 0,
         drop: float = 0.0,
         seed: int = 0,

@@ -99,11 +99,15 @@ def test_first_inputs_converge_to_the_centralized_mpc(sys, scheme):
     [
         dict(scheme="jacobi", jacobi_acceleration=True),
         dict(scheme="admm", rho_balance=10.0, relaxation=1.6),
+        dict(scheme="jacobi", jacobi_momentum=True),
+        dict(scheme="admm", admm_acceleration=True, rho=0.3, rho_ball=100.0),
     ],
 )
 def test_accelerated_jacobi_and_balanced_admm_reach_the_centralized_mpc(sys, kw):
-    """The session-8 settings through the binding: on two drones both reach the
-    centralized first inputs to 1e-6 N within 2,000 rounds from a cold start."""
+    """The session-8 and session-9 settings through the binding (accelerated Jacobi,
+    balanced ADMM, conjugate directions, accelerated ADMM with its ball rows weighted): on
+    two drones each reaches the centralized first inputs to 1e-6 N within 2,000 rounds from
+    a cold start."""
     central = centralized(sys)
     dmpc = colift.Dmpc(sys, iterations=2_000, tolerance=1e-12, warm_start=False, **kw)
     for sample, (err, info) in enumerate(cold_errors(central, dmpc, 20261214, 4)):
@@ -184,6 +188,8 @@ def test_bad_settings_name_the_key(sys):
         (dict(rho=0.0), "rho"),
         (dict(rho_balance=0.5), "rho_balance"),
         (dict(jacobi_acceleration=True, jacobi_momentum=True), "jacobi_acceleration"),
+        (dict(rho_ball=0.0), "rho_ball"),
+        (dict(admm_acceleration=True, rho_balance=10.0), "admm_acceleration"),
         (dict(lower=[0.0, 0.0], upper=[0.0, 1.0]), "lower"),
     ]
     for kw, key in cases:

@@ -9,13 +9,16 @@
 //! controller = { type = "dmpc", scheme = "jacobi", horizon = 12, q = 1.0, r = 0.004,
 //!                iterations = 10, tolerance = 1e-6, warm_start = true, ball_l1 = 0.0,
 //!                ball_quadratic = 1000.0, rho = 1.0, relaxation = 1.0, rho_balance = 10.0,
-//!                jacobi_weight = 0.25, jacobi_acceleration = true, mode = "synchronous", network = { latency = 0, drop = 0.2, seed = 7 } }
+//!                rho_ball = 1.0, admm_acceleration = false, jacobi_weight = 0.25,
+//!                jacobi_acceleration = true, jacobi_momentum = false, mode = "synchronous",
+//!                network = { latency = 0, drop = 0.2, seed = 7 } }
 //! ```
 //!
 //! * `scheme`: `jacobi` (cooperative, exact line search unless `jacobi_weight` is given;
-//!   `jacobi_acceleration` extrapolates it with a restart),
-//!   `admm` (consensus on the shared load trajectory) or `noncooperative` (the Nash
-//!   baseline).
+//!   `jacobi_acceleration` extrapolates it with a restart, `jacobi_momentum` takes
+//!   conjugate directions), `admm` (consensus on the shared load trajectory;
+//!   `admm_acceleration` extrapolates it with a restart, `rho_ball` weighs its ball rows) or
+//!   `noncooperative` (the Nash baseline).
 //! * `network.drop` is the probability that a message is lost, per message and link; the
 //!   drop streams are `Stream::new(seed, 0, "dmpc-link-a-b")` with `seed` the network's
 //!   `seed`, by default the scenario's `seed`.
@@ -37,8 +40,9 @@ use serde::{Deserialize, Serialize};
 /// The keys of `type = "dmpc"` beyond `horizon`, `q` and `r` (for the messages that list
 /// what a type takes).
 pub const DMPC_KEYS: &str = "horizon, q, r, scheme, iterations, tolerance, warm_start, \
-                             ball_l1, ball_quadratic, rho, relaxation, rho_balance, jacobi_weight, \
-                             jacobi_acceleration, mode, network";
+                             ball_l1, ball_quadratic, rho, relaxation, rho_balance, rho_ball, \
+                             admm_acceleration, jacobi_weight, jacobi_acceleration, \
+                             jacobi_momentum, mode, network";
 
 /// The network of a `dmpc` controller as written in a file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -69,6 +73,9 @@ pub(super) fn keys_given(c: &ControllerFile) -> Vec<&'static str> {
         ("jacobi_weight", c.jacobi_weight.is_some()),
         ("jacobi_acceleration", c.jacobi_acceleration.is_some()),
         ("rho_balance", c.rho_balance.is_some()),
+        ("rho_ball", c.rho_ball.is_some()),
+        ("admm_acceleration", c.admm_acceleration.is_some()),
+        ("jacobi_momentum", c.jacobi_momentum.is_some()),
         ("mode", c.mode.is_some()),
         ("network", c.network.is_some()),
     ]
@@ -101,6 +108,9 @@ pub(super) fn settings_from_file(
     s.jacobi_weight = c.jacobi_weight.or(s.jacobi_weight);
     s.jacobi_acceleration = c.jacobi_acceleration.unwrap_or(s.jacobi_acceleration);
     s.rho_balance = c.rho_balance.unwrap_or(s.rho_balance);
+    s.rho_ball = c.rho_ball.unwrap_or(s.rho_ball);
+    s.admm_acceleration = c.admm_acceleration.unwrap_or(s.admm_acceleration);
+    s.jacobi_momentum = c.jacobi_momentum.unwrap_or(s.jacobi_momentum);
     s.mode = c.mode.unwrap_or(s.mode);
     let net = c.network.unwrap_or_default();
     s.network.latency = net.latency.unwrap_or(s.network.latency);
@@ -124,6 +134,9 @@ pub(super) fn to_file(c: &mut ControllerFile, s: &DmpcSettings, seed: u64) {
     c.jacobi_weight = s.jacobi_weight;
     c.jacobi_acceleration = Some(s.jacobi_acceleration);
     c.rho_balance = Some(s.rho_balance);
+    c.rho_ball = Some(s.rho_ball);
+    c.admm_acceleration = Some(s.admm_acceleration);
+    c.jacobi_momentum = Some(s.jacobi_momentum);
     c.mode = Some(s.mode);
     c.network = Some(NetworkFile {
         latency: Some(s.network.latency),

@@ -295,6 +295,15 @@ pub struct ControllerFile {
     /// DMPC ADMM residual balancing factor (0: `rho` fixed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rho_balance: Option<Real>,
+    /// DMPC ADMM penalty on the ball's rows, a factor of `rho`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho_ball: Option<Real>,
+    /// DMPC ADMM acceleration (fast ADMM with restart).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub admm_acceleration: Option<bool>,
+    /// DMPC Jacobi conjugate directions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jacobi_momentum: Option<bool>,
     /// DMPC agents: `synchronous` or `threads`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mode: Option<crate::control::distributed::Mode>,

@@ -73,10 +73,12 @@ fn settings(scheme: Scheme, m: usize, iterations: u32) -> DmpcSettings {
     }
 }
 
-/// The probes' and tests' configurations by name: `jacobi-accel` (accelerated, the
-/// default), `jacobi-line` (the plain line search), `jacobi-plane` (the plane search),
+/// The probes' and tests' configurations by name: `jacobi-accel` (accelerated),
+/// `jacobi-line` (the plain line search), `jacobi-conj` (conjugate directions,
+/// `jacobi_momentum`),
 /// `admm` (`rho = 1` fixed), `admm-balance` (residual balancing, `mu = 10`),
-/// `admm-balance-relax` (and over-relaxation 1.6).
+/// `admm-balance-relax` (and over-relaxation 1.6), `admm-fast` (accelerated with restart,
+/// `rho = 0.3`, `rho_ball = 100`).
 fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
     let jacobi = |accel, plane| DmpcSettings {
         jacobi_acceleration: accel,
@@ -91,10 +93,16 @@ fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
     match name {
         "jacobi-accel" => jacobi(true, false),
         "jacobi-line" => jacobi(false, false),
-        "jacobi-plane" => jacobi(false, true),
+        "jacobi-conj" => jacobi(false, true),
         "admm" => admm(0.0, 1.0),
         "admm-balance" => admm(10.0, 1.0),
         "admm-balance-relax" => admm(10.0, 1.6),
+        "admm-fast" => DmpcSettings {
+            rho: 0.3,
+            rho_ball: 100.0,
+            admm_acceleration: true,
+            ..settings(Scheme::Admm, m, iterations)
+        },
         // `admm-b<mu>-r<alpha>[-rho<rho>]`: any balancing factor, relaxation and rho.
         other if other.starts_with("admm-b") => {
             let parts: Vec<&str> = other.split('-').collect();
@@ -186,6 +194,7 @@ fn larger_teams_first_inputs_converge_to_the_centralized_mpc() {
 #[test]
 fn accelerated_jacobi_and_balanced_admm_converge_to_the_centralized_mpc() {
     let cases = [
+        ("jacobi-accel", 3, 1600),
         ("jacobi-accel", 4, 800),
         ("jacobi-accel", 8, 1600),
         ("admm-balance-relax", 3, 6400),
@@ -195,6 +204,42 @@ fn accelerated_jacobi_and_balanced_admm_converge_to_the_centralized_mpc() {
         let (err, rounds) = first_input_error(m, &named_settings(name, m, limit), 3);
         eprintln!("{name} M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds");
         assert!(err < 1e-6, "{name} M = {m}: {err:e} after {rounds} rounds");
+    }
+}
+
+/// Issue 14's convergence must-show with conjugate directions (`jacobi_momentum`): the first
+/// inputs within 1e-6 N of the centralized MPC's at 2, 3, 4 and 8 drones on seeded random
+/// states, every plan within the input bounds (`first_input_error`), within a stated round
+/// limit (the team stops earlier at tolerance 1e-12).
+#[test]
+fn conjugate_jacobi_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
+    for (m, limit) in [(2, 200), (3, 200), (4, 200), (8, 400)] {
+        let (err, rounds) = first_input_error(m, &named_settings("jacobi-conj", m, limit), 3);
+        eprintln!(
+            "jacobi-conj M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds"
+        );
+        assert!(
+            err < 1e-6,
+            "jacobi-conj M = {m}: {err:e} after {rounds} rounds"
+        );
+    }
+}
+
+/// Issue 14's convergence must-show with the accelerated ADMM (`admm_acceleration`, `rho =
+/// 0.3`, `rho_ball = 100`): the first inputs within 1e-6 N of the centralized MPC's at 2, 3, 4
+/// and 8 drones on seeded random states, every plan within the input bounds, within a stated
+/// round limit.
+#[test]
+fn accelerated_admm_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
+    for (m, limit) in [(2, 1600), (3, 1600), (4, 1600), (8, 1600)] {
+        let (err, rounds) = first_input_error(m, &named_settings("admm-fast", m, limit), 3);
+        eprintln!(
+            "admm-fast M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds"
+        );
+        assert!(
+            err < 1e-6,
+            "admm-fast M = {m}: {err:e} after {rounds} rounds"
+        );
     }
 }
 
@@ -248,8 +293,15 @@ fn every_iterate_is_within_the_input_bounds_and_the_jacobi_cost_never_rises() {
         let sys = team_sys(m);
         for sample in 0..3 {
             let (x, r) = random_state(m, 100 + sample);
-            let names = ["jacobi-line", "jacobi-accel", "admm", "admm-balance"];
-            let mut last = [f64::INFINITY; 4];
+            let names = [
+                "jacobi-line",
+                "jacobi-accel",
+                "jacobi-conj",
+                "admm",
+                "admm-balance",
+                "admm-fast",
+            ];
+            let mut last = [f64::INFINITY; 6];
             for p in 1..=30 {
                 for (c, name) in names.iter().enumerate() {
                     let s = named_settings(name, m, p);
@@ -269,17 +321,40 @@ fn every_iterate_is_within_the_input_bounds_and_the_jacobi_cost_never_rises() {
                             "{name} M = {m}, state {sample}: cost rose at iterate {p}: {} -> {j}",
                             last[c]
                         );
-                        // The line search's step is in [0, 1].
+                        // The line search's step is in [0, 1] (the conjugate one >= 0).
+                        let top = if *name == "jacobi-conj" {
+                            1e3 + 1.0
+                        } else {
+                            1.0
+                        };
                         assert!(d
                             .agents()
                             .iter()
-                            .all(|a| (0.0..=1.0).contains(&a.last_step())));
+                            .all(|a| (0.0..=top).contains(&a.last_step())));
                         last[c] = j;
                     }
                 }
             }
         }
     }
+}
+
+/// Every scheme and setting the message-layer tests run, at `iterations` rounds: the study's
+/// three schemes and the named accelerated, conjugate and balanced settings.
+fn every_setting(m: usize, iterations: u32) -> Vec<(&'static str, DmpcSettings)> {
+    let study = |scheme| DmpcSettings {
+        iterations,
+        ..DmpcSettings::study(scheme, m)
+    };
+    let mut v = vec![
+        ("jacobi", study(Scheme::Jacobi)),
+        ("admm", study(Scheme::Admm)),
+        ("noncooperative", study(Scheme::NonCooperative)),
+    ];
+    for name in ["jacobi-accel", "jacobi-conj", "admm-balance", "admm-fast"] {
+        v.push((name, named_settings(name, m, iterations)));
+    }
+    v
 }
 
 /// Runs `steps` samples of the closed loop on the linear model and returns every input.
@@ -301,18 +376,7 @@ fn threaded_agents_give_the_synchronous_inputs_bit_for_bit() {
     let m = 4;
     let sys = team_sys(m);
     let (x, r) = random_state(m, 7);
-    let configs = [
-        ("jacobi", DmpcSettings::study(Scheme::Jacobi, m)),
-        ("admm", DmpcSettings::study(Scheme::Admm, m)),
-        (
-            "noncooperative",
-            DmpcSettings::study(Scheme::NonCooperative, m),
-        ),
-        ("jacobi-accel", named_settings("jacobi-accel", m, 5)),
-        ("admm-balance", named_settings("admm-balance", m, 5)),
-    ];
-    for (name, mut s) in configs {
-        s.iterations = 5;
+    for (name, mut s) in every_setting(m, 5) {
         s.warm_start = true;
         s.tolerance = 1e-6;
         s.network.drop = 0.2;
@@ -339,17 +403,18 @@ fn messages_are_counted_per_exchange() {
     let sys = team_sys(m);
     let (x, r) = random_state(m, 9);
     let n = StateLayout::new(m).n_states() as u64;
-    // The line search's two scalars ride with the trajectory; the plane search's five sums
-    // and two minima instead with `jacobi_momentum`; the accelerated line search's six
+    // The line search's two scalars ride with the trajectory; the conjugate directions' six
+    // sums and four minima instead with `jacobi_momentum`; the accelerated line search's six
     // (`grad'd`, `r d'd`, `r |Y|^2`, `r Y'd`, `grad's` summed, `-a_lo` by the minimum);
     // ADMM's residual balancing one
     // (its contribution's change, summed), plain ADMM none.
     for (name, extra) in [
         ("jacobi-line", 2),
-        ("jacobi-plane", 7),
+        ("jacobi-conj", 10),
         ("jacobi-accel", 6),
         ("admm", 0),
         ("admm-balance", 1),
+        ("admm-fast", 1),
     ] {
         let mut s = named_settings(name, m, 3);
         s.tolerance = 1e-300;
@@ -405,7 +470,8 @@ fn the_acceleration_and_balancing_keys_of_a_file_and_their_errors() {
     use colift::scenario::ControllerSpec;
     let runs = "[[runs]]\nlabel = \"a\"\ncontroller = { type = \"dmpc\", scheme = \"admm\", rho_balance = 4.0 }\n\
                 [[runs]]\nlabel = \"j\"\ncontroller = { type = \"dmpc\", jacobi_acceleration = false }\n\
-                [[runs]]\nlabel = \"d\"\ncontroller = { type = \"dmpc\" }\n";
+                [[runs]]\nlabel = \"d\"\ncontroller = { type = \"dmpc\" }\n\
+                [[runs]]\nlabel = \"f\"\ncontroller = { type = \"dmpc\", scheme = \"admm\", admm_acceleration = true, rho_ball = 100.0, jacobi_momentum = true }\n";
     let sc = parse("t.toml", &(team_text(3) + runs)).unwrap();
     let dmpc = |k: usize| match &sc.runs[k].controller {
         ControllerSpec::Dmpc(s) => s.clone(),
@@ -417,6 +483,9 @@ fn the_acceleration_and_balancing_keys_of_a_file_and_their_errors() {
     assert!(!dmpc(2).jacobi_acceleration);
     assert_eq!(dmpc(2).rho_balance, study.rho_balance);
     assert_eq!(dmpc(3).jacobi_acceleration, study.jacobi_acceleration);
+    assert!(dmpc(4).admm_acceleration && dmpc(4).jacobi_momentum);
+    assert_eq!(dmpc(4).rho_ball, 100.0);
+    assert_eq!(dmpc(3).rho_ball, study.rho_ball);
     for (line, needles) in [
         (
             "controller = { type = \"dmpc\", scheme = \"admm\", rho_balance = 0.5 }",
@@ -533,17 +602,7 @@ fn a_synchronous_step_allocates_nothing() {
     let m = 3;
     let sys = team_sys(m);
     let (x, r) = random_state(m, 21);
-    let configs = [
-        ("jacobi", DmpcSettings::study(Scheme::Jacobi, m)),
-        ("admm", DmpcSettings::study(Scheme::Admm, m)),
-        (
-            "noncooperative",
-            DmpcSettings::study(Scheme::NonCooperative, m),
-        ),
-        ("jacobi-accel", named_settings("jacobi-accel", m, 10)),
-        ("admm-balance", named_settings("admm-balance", m, 10)),
-    ];
-    for (name, mut s) in configs {
+    for (name, mut s) in every_setting(m, 10) {
         s.warm_start = true;
         s.network.drop = 0.3;
         s.network.latency = 2;
@@ -577,6 +636,12 @@ fn bad_settings_name_the_key() {
         ("jacobi_acceleration", |s| {
             s.jacobi_momentum = true;
             s.jacobi_acceleration = true
+        }),
+        ("rho_ball", |s| s.rho_ball = 0.0),
+        ("rho_ball", |s| s.rho_ball = f64::INFINITY),
+        ("admm_acceleration", |s| {
+            s.rho_balance = 10.0;
+            s.admm_acceleration = true
         }),
     ] {
         let mut s = DmpcSettings::study(Scheme::Admm, 2);
@@ -1065,7 +1130,10 @@ fn probe_rounds_to_a_micronewton() {
         .map(|v| v.parse().unwrap())
         .collect();
     let names: Vec<String> = std::env::var("DMPC_PROBE_SCHEMES")
-        .unwrap_or("jacobi-accel,jacobi-line,admm,admm-balance,admm-balance-relax".into())
+        .unwrap_or(
+            "jacobi-conj,admm-fast,jacobi-accel,jacobi-line,admm,admm-balance,admm-balance-relax"
+                .into(),
+        )
         .split(',')
         .map(String::from)
         .collect();
@@ -1170,6 +1238,118 @@ fn probe_errors_by_round() {
                 }
                 eprintln!("{line}");
             }
+        }
+    }
+}
+
+/// The closed-loop cost `sum_k e_k' Q e_k + u_k' R u_k` of a run's samples (team-bench's).
+fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[f64], r: &[f64]) -> f64 {
+    samples
+        .iter()
+        .map(|s| {
+            let e: f64 =
+                s.x.iter()
+                    .zip(&s.x_ref)
+                    .zip(q)
+                    .map(|((x, xr), w)| w * (x - xr) * (x - xr))
+                    .sum();
+            e + s.u.iter().zip(r).map(|(u, w)| w * u * u).sum::<f64>()
+        })
+        .sum()
+}
+
+/// Exploration (printed): what the defaults are chosen from. On team-bench's runs (the
+/// built-in `team-N`, its first 10 s, horizon 12, the exact plant), per setting of
+/// `named_settings` in the closed loop (warm start, tolerance 1e-6) at 1, 3 and 10 rounds
+/// per sample: the closed-loop cost relative to the centralized dense MPC's, the ball's
+/// falls, the rounds per sample. `DMPC_PROBE_M` (default 2,4,8), `DMPC_PROBE_SCHEMES`,
+/// `DMPC_PROBE_ROUNDS` (default 1,3,10), `DMPC_PROBE_DURATION` (s, default 10). Rerun:
+/// `cargo test --test it distributed::probe_closed_loop -- --ignored --nocapture`.
+#[test]
+#[ignore = "exploration: prints closed-loop costs per setting"]
+fn probe_closed_loop_of_the_settings() {
+    use colift::scenario::team::TeamSpec;
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
+    let list =
+        |k: &str, d: &str| -> Vec<String> { env(k, d).split(',').map(String::from).collect() };
+    let duration: f64 = env("DMPC_PROBE_DURATION", "10").parse().unwrap();
+    let rounds: Vec<u32> = list("DMPC_PROBE_ROUNDS", "1,3,10")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let names = list(
+        "DMPC_PROBE_SCHEMES",
+        "jacobi-line,jacobi-accel,jacobi-conj,admm,admm-balance,admm-balance-relax,admm-fast",
+    );
+    for m in list("DMPC_PROBE_M", "2,4,8") {
+        let m: usize = m.parse().unwrap();
+        let mut spec = TeamSpec::new(m);
+        spec.duration = duration;
+        let sc = spec.scenario().unwrap();
+        let design = sc.design(sc.ts).unwrap();
+        let study = DmpcSettings::study(Scheme::Jacobi, m);
+        let ball = StateBound {
+            index: StateLayout::new(m).position(Quantity::BallPosition),
+            lower: -sc.params.half_length,
+            upper: sc.params.half_length,
+            softness: Softness::Soft {
+                l1: 1e-12,
+                quadratic: study.ball_quadratic,
+            },
+        };
+        let mut central = Mpc::builder(&design.discrete, study.horizon)
+            .weights(
+                DMatrix::from_diagonal(&study.q.clone().into()),
+                DMatrix::from_diagonal(&study.r.clone().into()),
+            )
+            .input_bounds(sc.input_bounds.clone())
+            .state_bound(ball)
+            .build("central")
+            .unwrap();
+        let mut samples = vec![];
+        let run = sc
+            .run_one(&mut central, &mut |s| samples.push(s.to_sample()))
+            .unwrap();
+        let reference = closed_loop_cost(&samples, &study.q, &study.r);
+        eprintln!(
+            "team-{m} central-dense: cost {reference:.6}, falls {}",
+            run.crossings.len()
+        );
+        for name in &names {
+            let mut line = format!("team-{m} {name}:");
+            for &p in &rounds {
+                let s = DmpcSettings {
+                    warm_start: true,
+                    tolerance: 1e-6,
+                    ..named_settings(name, m, p)
+                };
+                let mut d = Dmpc::new(
+                    "d",
+                    &design.discrete,
+                    &sc.input_bounds,
+                    sc.params.half_length,
+                    s,
+                )
+                .unwrap();
+                let mut samples = vec![];
+                let run = sc
+                    .run_one(&mut d, &mut |s| samples.push(s.to_sample()))
+                    .unwrap();
+                let cost = closed_loop_cost(&samples, &study.q, &study.r);
+                let st = d.stats();
+                line += &format!(
+                    "  {p}: cost/central {:.4}, falls {}{}, {:.1} rounds",
+                    cost / reference,
+                    run.crossings.len(),
+                    if run.stopped.is_some() {
+                        " (stopped)"
+                    } else {
+                        ""
+                    },
+                    st.iterations as f64 / st.samples.max(1) as f64
+                );
+            }
+            eprintln!("{line}");
         }
     }
 }

@@ -12,29 +12,110 @@ use std::sync::Arc;
 /// moves the optimum by at most `1e-12 / rho`.
 const MIN_L1: Real = 1e-12;
 
-/// Plane search: the summed scalars of a message (`r U'd`, `r d'd`, `r U's`, `r s's`,
-/// `r d's`) and the minimized ones (`beta_U`, `beta_V`).
-const PLANE_SUMS: usize = 5;
-const PLANE_MINS: usize = 2;
-/// The largest extrapolation along the previous step the plane search considers.
-const BETA_MAX: Real = 10.0;
-/// Newton steps of the plane search (each with an exact line search).
-const PLANE_STEPS: usize = 30;
+/// Accelerated ADMM: a round whose combined residual is not below `ETA` times the last
+/// restarts the extrapolation (Goldstein, O'Donoghue, Setzer, Baraniuk 2014, algorithm 8).
+const ETA: Real = 0.999;
+
+/// Conjugate directions (`jacobi_momentum`): the summed scalars of a message (`g'd`,
+/// `g'd_prev`, `g'p_prev`, `r d'd`, `r d'p_prev`, `r p_prev'p_prev`, `g` the half gradient)
+/// and the minimized ones (the extrapolation limits `c`, `b_U`, `b_V`, `b_W`).
+const CONJ_SUMS: usize = 6;
+const CONJ_MINS: usize = 4;
+/// The largest extrapolation (along `d` beyond the block optima, along the previous
+/// direction from the hull's corners) the conjugate search considers; the input bounds
+/// limit it first wherever an input moves.
+const CONJ_MAX: Real = 1e3;
 /// Accelerated Jacobi: `grad' d / 2`, `r d'd`, `r |Y|^2`, `r Y'd`, `grad' s / 2` summed,
 /// `-a_lo` by the minimum.
 const ACCEL_ENTRIES: usize = 6;
 
-/// The largest `beta` in `[0, BETA_MAX]` with `lower <= v + beta s <= upper`.
-fn extrapolation_limit(v: &[Real], s: &[Real], lower: Real, upper: Real) -> Real {
-    let mut beta = BETA_MAX;
-    for (&vj, &sj) in v.iter().zip(s) {
+/// The largest `beta` in `[0, max]` with `lower - SLACK <= v + beta s <= upper + SLACK` for
+/// every pair `(v, s)` (`v` within the bounds). The slack keeps an input that sits on its
+/// bound with a round-off move `s` (1e-16 N) from blocking everyone's extrapolation; the
+/// step's plan is clipped to the bounds (so its copy of `E` is off by at most `SLACK` per
+/// input times the prediction's gain).
+fn extrapolation_limit(
+    pairs: impl Iterator<Item = (Real, Real)>,
+    lower: Real,
+    upper: Real,
+    max: Real,
+) -> Real {
+    let mut beta = max;
+    for (vj, sj) in pairs {
         if sj > 0.0 {
-            beta = beta.min((upper - vj) / sj);
+            beta = beta.min((upper + SLACK - vj) / sj);
         } else if sj < 0.0 {
-            beta = beta.min((lower - vj) / sj);
+            beta = beta.min((lower - SLACK - vj) / sj);
         }
     }
     beta.max(0.0)
+}
+
+/// Conjugate directions: every `CONJ_REFRESH`-th round of a sample the drones send their
+/// contributions at the current plans instead of a candidate, so every copy of `E(U)` is
+/// summed afresh (steps beyond 1 amplify a copy's round-off, `E(U^(k+1)) = (1 - a) E(U^k) +
+/// a E(V^k) + ..`), and the directions restart.
+const CONJ_REFRESH: u32 = 25;
+
+/// A local QP's input within `SNAP` N of its bound is put on it (the QP stops within 1e-10 of
+/// an active bound, either side): an input resting on its bound then has `d = 0` exactly, not a
+/// round-off move whose product with that input's large gradient (its bound's multiplier,
+/// 1e2 N) swamps the slope `g'd` near the optimum (1e-13) and stalled the accelerated and
+/// conjugate searches at 1e-5 to 1e-4 N.
+const SNAP: Real = 1e-9;
+
+/// `v` clipped to `[lower, upper]`, on the bound when within [`SNAP`] of it.
+fn snap(v: Real, lower: Real, upper: Real) -> Real {
+    let v = v.clamp(lower, upper);
+    if upper - v <= SNAP {
+        upper
+    } else if v - lower <= SNAP {
+        lower
+    } else {
+        v
+    }
+}
+
+/// How far, N, the conjugate search's extrapolation limits let an input pass its bound
+/// before the plan is clipped back ([`extrapolation_limit`]).
+const SLACK: Real = 1e-10;
+
+/// The next breakpoint after `t` (at most 1) of a stage-wise ball penalty along a line:
+/// the least `tb` in `(t, 1)` with `|y_k + tb dy_k| = l`, `ball(k) = (y_k, dy_k)`, else 1.
+fn next_breakpoint(t: Real, nh: usize, l: Real, ball: &impl Fn(usize) -> (Real, Real)) -> Real {
+    let mut next: Real = 1.0;
+    for k in 0..nh {
+        let (y, dy) = ball(k);
+        if dy != 0.0 {
+            for edge in [l, -l] {
+                let tb = (edge - y) / dy;
+                if tb > t && tb < next {
+                    next = tb;
+                }
+            }
+        }
+    }
+    next
+}
+
+/// The largest `a` with `(a, a beta)` in the hull of `(0, 0)`, `(1 + c, 0)`, `(0, b_u)`,
+/// `(1, b_v)`, `(1 + c, b_w)` (under the chain through the last three; `beta > 0`).
+fn hull_limit(beta: Real, c: Real, b_u: Real, b_v: Real, b_w: Real) -> Real {
+    let den = beta - (b_v - b_u);
+    let a1 = if den > 0.0 { b_u / den } else { Real::INFINITY };
+    if a1 <= 1.0 {
+        return a1.max(0.0);
+    }
+    if c <= 0.0 {
+        return 1.0;
+    }
+    let den = beta - (b_w - b_v) / c;
+    let a2 = if den > 0.0 {
+        1.0 + (b_v - beta) / den
+    } else {
+        Real::INFINITY
+    };
+    a2.clamp(1.0, 1.0 + c)
 }
 
 /// `argmin_{t in [from, 1]}` (`0 <= from <= 1`) of a convex piecewise quadratic `phi(t) / 2 = a1 t + a2 t^2 / 2 +
@@ -59,19 +140,7 @@ fn min_on_segment(
     }
     let mut t: Real = from;
     for _ in 0..2 * nh + 2 {
-        // The next breakpoint after t.
-        let mut next: Real = 1.0;
-        for k in 0..nh {
-            let (y, dy) = ball(k);
-            if dy != 0.0 {
-                for edge in [l, -l] {
-                    let tb = (edge - y) / dy;
-                    if tb > t && tb < next {
-                        next = tb;
-                    }
-                }
-            }
-        }
+        let next = next_breakpoint(t, nh, l, &ball);
         // phi' / 2 on the piece (t, next), extended linearly, at t; its slope.
         let mid = 0.5 * (t + next);
         let (mut g, mut h) = (a1 + a2 * t, a2);
@@ -133,18 +202,7 @@ fn min_on_segment_sloped(
     };
     let mut t: Real = from;
     for _ in 0..2 * nh + 2 {
-        let mut next: Real = 1.0;
-        for k in 0..nh {
-            let (y, dy) = ball(k);
-            if dy != 0.0 {
-                for edge in [l, -l] {
-                    let tb = (edge - y) / dy;
-                    if tb > t && tb < next {
-                        next = tb;
-                    }
-                }
-            }
-        }
+        let next = next_breakpoint(t, nh, l, &ball);
         let mid = 0.5 * (t + next);
         let (mut g, mut h) = (g0 + a2 * t, a2);
         for k in 0..nh {
@@ -213,7 +271,7 @@ pub struct Agent {
     step_weight: Real,
     /// Jacobi with the exact line search: the message carries two scalars more.
     line_search: bool,
-    /// Jacobi with the plane search (momentum): five sums and two minima more.
+    /// Jacobi with conjugate directions (`jacobi_momentum`): six sums and four minima more.
     momentum: bool,
     /// Accelerated Jacobi: `r_i |Y_i|^2` and `-a_lo,i` (the minimum) more.
     accel: bool,
@@ -233,15 +291,37 @@ pub struct Agent {
     /// middle level (`rho` as set), the set `rho`, its contribution and `E` of the last
     /// exchange.
     balance: Real,
+    /// ADMM's penalty weight per state component (1, `rho_ball` on the ball's rows).
+    rw: Vec<Real>,
+    /// Accelerated ADMM: on; the extrapolated `W^`, `D^` (team copies) and its own `z_i^`,
+    /// its own consensus copy `z_i`, the round's new `W`, `D`, `z_i`, Nesterov's `alpha`,
+    /// the last combined residual.
+    fast: bool,
+    w_hat: Vec<Real>,
+    d_hat: Vec<Real>,
+    z_own: Vec<Real>,
+    z_hat: Vec<Real>,
+    w_new: Vec<Real>,
+    d_new: Vec<Real>,
+    z_new: Vec<Real>,
+    alpha_f: Real,
+    c_prev: Real,
     level: usize,
     mid: usize,
     base_rho: Real,
     own_last: Vec<Real>,
     e_last: Vec<Real>,
-    /// Plane search: its previous step `U_i^k - U_i^(k-1)` and its copy's `E^k - E^(k-1)`.
+    /// Conjugate directions: its previous direction `p_i`, the copy of the team's `Gamma p`,
+    /// its previous block direction `d_i`, the team's previous `g'd` (0: no previous
+    /// direction, the next round restarts), the last `beta`.
     s_u: Vec<Real>,
     s_e: Vec<Real>,
+    d_prev: Vec<Real>,
+    gd_prev: Real,
     last_b: Real,
+    /// Conjugate directions: the rounds of this sample, and whether this one refreshes `E`.
+    conj_round: u32,
+    refreshing: bool,
     /// Line search: the plan, the contribution and `E` before the candidate step, and the
     /// candidate's largest change.
     u_old: Vec<Real>,
@@ -305,8 +385,12 @@ impl Agent {
             _ => q.clone(),
         };
         let r = settings.r[index];
+        // ADMM's penalty per state component: `rho`, on the ball's rows `rho_ball rho`.
+        let rw: Vec<Real> = (0..n)
+            .map(|c| if c == ball { settings.rho_ball } else { 1.0 })
+            .collect();
         let gram = match settings.scheme {
-            Scheme::Admm => pred.gram(index, &vec![1.0; n]),
+            Scheme::Admm => pred.gram(index, &rw),
             _ => pred.gram(index, &w),
         };
         let gb = pred.rows_of(index, ball);
@@ -318,6 +402,7 @@ impl Agent {
             Scheme::Admm => settings.rho_balance,
             _ => 0.0,
         };
+        let fast = settings.scheme == Scheme::Admm && settings.admm_acceleration && balance == 0.0;
         let mid = if balance > 0.0 { super::RHO_LEVELS } else { 0 };
         let rho_at = |level: usize| settings.rho * (2.0 as Real).powi(level as i32 - mid as i32);
         let admm_qp = |rho: Real| {
@@ -390,6 +475,17 @@ impl Agent {
             a_cap: 1.0,
             restarts: 0,
             balance,
+            rw,
+            fast,
+            w_hat: vec![0.0; n * nh],
+            d_hat: vec![0.0; n * nh],
+            z_own: vec![0.0; n * nh],
+            z_hat: vec![0.0; n * nh],
+            w_new: vec![0.0; n * nh],
+            d_new: vec![0.0; n * nh],
+            z_new: vec![0.0; n * nh],
+            alpha_f: 1.0,
+            c_prev: Real::INFINITY,
             level: mid,
             mid,
             base_rho: settings.rho,
@@ -397,7 +493,11 @@ impl Agent {
             e_last: vec![0.0; n * nh],
             s_u: vec![0.0; nh],
             s_e: vec![0.0; n * nh],
+            d_prev: vec![0.0; nh],
+            gd_prev: 0.0,
             last_b: 0.0,
+            conj_round: 0,
+            refreshing: false,
             u_old: vec![0.0; nh],
             prev: vec![0.0; len],
             dmax: 0.0,
@@ -425,9 +525,10 @@ impl Agent {
     }
 
     /// Numbers a message carries beyond the `n N` of the predicted trajectory: 2 for Jacobi
-    /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), 7 with
-    /// the plane search (those, `r_i U_i' s_i`, `r_i s_i' s_i`, `r_i d_i' s_i` summed, then
-    /// the two extrapolation limits `beta_U`, `beta_V`, reduced by the minimum), else 0.
+    /// with the line search (`r_i U_i' d_i`, `r_i d_i' d_i`, summed by the sweeps), 10 with
+    /// the conjugate directions of `jacobi_momentum` (`g_i'd_i`, `g_i'd_i^-`, `g_i'p_i`,
+    /// `r_i d_i'd_i`, `r_i d_i'p_i`, `r_i p_i'p_i` summed, then the four extrapolation limits
+    /// `c`, `b_U`, `b_V`, `b_W`, reduced by the minimum), else 0.
     /// With `jacobi_acceleration` 6 (`grad_i'd_i / 2`, `r_i d_i'd_i`, `r_i |Y_i|^2`,
     /// `r_i Y_i'd_i`, `grad_i's_i / 2` summed, the step's lower limit `-a_lo,i` reduced by the
     /// minimum); ADMM with residual balancing 1 (its
@@ -435,13 +536,15 @@ impl Agent {
     pub fn extra_entries(settings: &DmpcSettings) -> usize {
         if settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none() {
             if settings.jacobi_momentum {
-                PLANE_SUMS + PLANE_MINS
+                CONJ_SUMS + CONJ_MINS
             } else if settings.jacobi_acceleration {
                 ACCEL_ENTRIES
             } else {
                 2
             }
-        } else if settings.scheme == Scheme::Admm && settings.rho_balance > 0.0 {
+        } else if settings.scheme == Scheme::Admm
+            && (settings.rho_balance > 0.0 || settings.admm_acceleration)
+        {
             1
         } else {
             0
@@ -453,7 +556,7 @@ impl Agent {
     pub fn min_entries(settings: &DmpcSettings) -> usize {
         let line = settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none();
         if line && settings.jacobi_momentum {
-            PLANE_MINS
+            CONJ_MINS
         } else if line && settings.jacobi_acceleration {
             1
         } else {
@@ -466,12 +569,14 @@ impl Agent {
         self.pred.n
     }
 
-    /// The step of its last Jacobi line search (`a` in `[0, 1]`).
+    /// The step of its last Jacobi line search (`a` in `[0, 1]`; with `jacobi_momentum` the
+    /// step along the conjugate direction, `>= 0`, beyond 1 within the bounds).
     pub fn last_step(&self) -> Real {
         self.last_step
     }
 
-    /// The momentum weight `b` of its last plane search (0 without it).
+    /// The `beta` of its last conjugate direction (`jacobi_momentum`; 0 without it or on a
+    /// restart).
     pub fn last_momentum(&self) -> Real {
         self.last_b
     }
@@ -565,6 +670,10 @@ impl Agent {
         }
         self.s_u.fill(0.0);
         self.s_e.fill(0.0);
+        self.d_prev.fill(0.0);
+        self.gd_prev = 0.0;
+        self.conj_round = 0;
+        self.refreshing = false;
         // Accelerated Jacobi: no momentum at the start of a sample.
         self.u_xprev.copy_from_slice(&self.u);
         self.e_xprev.fill(0.0);
@@ -631,6 +740,19 @@ impl Agent {
         }
         self.e_last.copy_from_slice(&self.total[..len]);
         self.cold = false;
+        if self.fast {
+            // z_i = e_i - (E - W) / M (their sum W), no extrapolation yet: the first round
+            // is plain ADMM's.
+            let inv_m = 1.0 / self.pred.m as Real;
+            for c in 0..len {
+                self.z_own[c] = self.e[c] - (self.total[c] - self.zbar[c]) * inv_m;
+            }
+            self.z_hat.copy_from_slice(&self.z_own);
+            self.w_hat.copy_from_slice(&self.zbar);
+            self.d_hat.copy_from_slice(&self.dual);
+            self.alpha_f = 1.0;
+            self.c_prev = Real::INFINITY;
+        }
     }
 
     /// One local update from its copy of `E`; returns the largest change of its plan.
@@ -661,6 +783,15 @@ impl Agent {
             self.prev.copy_from_slice(&self.total);
             self.dmax = 0.0;
         }
+        if self.momentum {
+            self.conj_round += 1;
+            if self.conj_round % CONJ_REFRESH == 0 {
+                // A refresh: its contribution at the current plan goes out (no candidate).
+                self.refreshing = true;
+                self.refresh();
+                return 0.0;
+            }
+        }
         match self.scheme {
             Scheme::Jacobi | Scheme::NonCooperative => {
                 for ((t, &e), &w) in self
@@ -688,16 +819,25 @@ impl Agent {
                 }
             }
             Scheme::Admm => {
-                // c = (E - W + D) / M;  f = rho Gamma' c - rho (Gamma' Gamma) U
+                // c = (E - W + D) / M (accelerated: e_i - z_i^ + D^ / M, the same when not
+                // extrapolated);  f = rho Gamma' R c - rho (Gamma' R Gamma) U, R the weights
                 let inv_m = 1.0 / self.pred.m as Real;
-                for (((t, &e), &z), &d) in self
-                    .tmp
-                    .iter_mut()
-                    .zip(&self.total)
-                    .zip(&self.zbar)
-                    .zip(&self.dual)
-                {
-                    *t = (e - z + d) * inv_m;
+                if self.fast {
+                    for c in 0..self.tmp.len() {
+                        let v = (self.e[c] - self.z_hat[c]) + self.d_hat[c] * inv_m;
+                        self.tmp[c] = self.rw[c % n] * v;
+                    }
+                } else {
+                    for (c, (((t, &e), &z), &d)) in self
+                        .tmp
+                        .iter_mut()
+                        .zip(&self.total)
+                        .zip(&self.zbar)
+                        .zip(&self.dual)
+                        .enumerate()
+                    {
+                        *t = self.rw[c % n] * ((e - z + d) * inv_m);
+                    }
                 }
                 self.pred
                     .apply_transpose(self.index, &self.tmp, &mut self.g);
@@ -723,6 +863,10 @@ impl Agent {
                 self.f.copy_from_slice(&self.u);
                 return self.accelerated_candidate();
             }
+            if self.momentum {
+                self.f.copy_from_slice(&self.u);
+                return self.conjugate_candidate();
+            }
             self.kept_plan_extras();
             return 0.0;
         }
@@ -736,6 +880,10 @@ impl Agent {
                 self.f.copy_from_slice(&self.u);
                 return self.accelerated_candidate();
             }
+            if self.momentum {
+                self.f.copy_from_slice(&self.u);
+                return self.conjugate_candidate();
+            }
             self.kept_plan_extras();
             return 0.0;
         }
@@ -743,6 +891,10 @@ impl Agent {
         if self.accel {
             self.f.copy_from_slice(z);
             return self.accelerated_candidate();
+        }
+        if self.momentum {
+            self.f.copy_from_slice(z);
+            return self.conjugate_candidate();
         }
         if self.line_search {
             // The candidate U_i*: its contribution goes out with r_i U_i' d_i and
@@ -761,7 +913,6 @@ impl Agent {
             self.e[len] = s1;
             self.e[len + 1] = s2;
             self.dmax = dmax;
-            self.plane_extras();
             return 0.0;
         }
         let a = match self.scheme {
@@ -785,17 +936,33 @@ impl Agent {
             }
             self.e[len] = s;
         }
+        self.fast_extra();
         change
     }
 
-    /// The message's extras when the local QP failed and the plan is kept: the plane
-    /// search's, and a zero change for residual balancing.
+    /// Accelerated ADMM: the message's summed scalar, `alpha^2 sum_c R_c (e_i - z_i^)_c^2`
+    /// (`alpha` the over-relaxation; the drones' part of the combined residual).
+    fn fast_extra(&mut self) {
+        if !self.fast {
+            return;
+        }
+        let (n, len) = (self.pred.n, self.base.len());
+        let mut s: Real = 0.0;
+        for c in 0..len {
+            let v = self.e[c] - self.z_hat[c];
+            s += self.rw[c % n] * v * v;
+        }
+        self.e[len] = self.relax * self.relax * s;
+    }
+
+    /// The message's extras when the local QP failed and the plan is kept: a zero change
+    /// for residual balancing.
     fn kept_plan_extras(&mut self) {
         if self.balance > 0.0 {
             let len = self.base.len();
             self.e[len] = 0.0;
         }
-        self.plane_extras();
+        self.fast_extra();
     }
 
     /// Accelerated Jacobi: the candidate `V_i` (the block optimum at `Y`, in `f`, clipped to
@@ -807,25 +974,12 @@ impl Agent {
     /// towards `V_i` within the bounds (0 when `Y_i` is). Returns 0 (the distance to the
     /// block optimum is taken after the exchange).
     fn accelerated_candidate(&mut self) -> Real {
-        let (n, nh) = (self.pred.n, self.pred.horizon);
-        // The half gradient at Y: g + r Y + Gb' beta, beta_k the ball stage's slope.
-        for j in 0..nh {
-            self.tmp[j] = self.g[j] + self.r * self.u[j];
-        }
-        for k in 0..nh {
-            let y = self.total[k * n + self.ball] + self.ref_ball;
-            let sv = y.abs() - self.half_length;
-            if sv > 0.0 {
-                let beta = (0.5 * self.l1 + self.quadratic * sv) * y.signum();
-                for j in 0..=k {
-                    self.tmp[j] += self.gb[(k, j)] * beta;
-                }
-            }
-        }
+        let nh = self.pred.horizon;
+        self.half_gradient();
         let mut acc: [Real; 5] = [0.0; 5];
         let (mut dmax, mut alo): (Real, Real) = (0.0, 0.0);
         for j in 0..nh {
-            let (y, v) = (self.u[j], self.f[j].clamp(self.lower, self.upper));
+            let (y, v) = (self.u[j], snap(self.f[j], self.lower, self.upper));
             let d = v - y;
             let sj = self.u_x[j] - self.u_xprev[j];
             acc[0] += self.tmp[j] * d;
@@ -849,6 +1003,165 @@ impl Agent {
         0.0
     }
 
+    /// Half the team cost's gradient in `U_i` at the plan `U_i` and the copy `E` (`g = Gamma_i'
+    /// W E` computed before): `g + r U_i + Gb' beta`, `beta_k` the ball stage's slope, into
+    /// `tmp[..N]`.
+    fn half_gradient(&mut self) {
+        let (n, nh) = (self.pred.n, self.pred.horizon);
+        for j in 0..nh {
+            self.tmp[j] = self.g[j] + self.r * self.u[j];
+        }
+        for k in 0..nh {
+            let y = self.total[k * n + self.ball] + self.ref_ball;
+            let sv = y.abs() - self.half_length;
+            if sv > 0.0 {
+                let beta = (0.5 * self.l1 + self.quadratic * sv) * y.signum();
+                for j in 0..=k {
+                    self.tmp[j] += self.gb[(k, j)] * beta;
+                }
+            }
+        }
+    }
+
+    /// Conjugate directions: the candidate `V_i` (the block optimum at `U`, in `f`, clipped
+    /// to the bounds) into the plan and the contribution, with the message's numbers, all
+    /// from drone `i`'s own data (`g_i` its half gradient at `U`, accurate; `d_i = V_i -
+    /// U_i`, `p_i` its previous direction, `d_i^-` its previous block direction): summed
+    /// `g_i'd_i`, `g_i'd_i^-`, `g_i'p_i`, `r_i d_i'd_i`, `r_i d_i'p_i`, `r_i p_i'p_i`; reduced
+    /// by the minimum the extrapolation limits `c_i` (along `d_i` beyond `V_i`), `b_U`,
+    /// `b_V` (along `p_i` from `U_i`, `V_i`) and `b_W = min(b_V, ..)` from `U_i + (1 + c_i)
+    /// d_i`. Returns 0.
+    fn conjugate_candidate(&mut self) -> Real {
+        let nh = self.pred.horizon;
+        self.half_gradient();
+        let mut acc: [Real; CONJ_SUMS] = [0.0; CONJ_SUMS];
+        let mut dmax: Real = 0.0;
+        for j in 0..nh {
+            let v = snap(self.f[j], self.lower, self.upper);
+            let d = v - self.u[j];
+            let (dp, p) = (self.d_prev[j], self.s_u[j]);
+            acc[0] += self.tmp[j] * d;
+            acc[1] += self.tmp[j] * dp;
+            acc[2] += self.tmp[j] * p;
+            acc[3] += self.r * d * d;
+            acc[4] += self.r * d * p;
+            acc[5] += self.r * p * p;
+            dmax = dmax.max(d.abs());
+            self.f[j] = v;
+        }
+        let (lo, hi) = (self.lower, self.upper);
+        let (u, v, p) = (&self.u, &self.f, &self.s_u);
+        let d = |j: usize| v[j] - u[j];
+        let c = extrapolation_limit((0..nh).map(|j| (v[j], d(j))), lo, hi, CONJ_MAX);
+        let b_u = extrapolation_limit(u.iter().copied().zip(p.iter().copied()), lo, hi, CONJ_MAX);
+        let b_v = extrapolation_limit(v.iter().copied().zip(p.iter().copied()), lo, hi, CONJ_MAX);
+        let w = |j: usize| (u[j] + (1.0 + c) * d(j)).clamp(lo, hi);
+        let b_w = extrapolation_limit((0..nh).map(|j| (w(j), p[j])), lo, hi, CONJ_MAX).min(b_v);
+        self.u.copy_from_slice(&self.f[..nh]);
+        self.refresh();
+        let len = self.base.len();
+        self.e[len..len + CONJ_SUMS].copy_from_slice(&acc);
+        self.e[len + CONJ_SUMS..len + CONJ_SUMS + CONJ_MINS].copy_from_slice(&[c, b_u, b_v, b_w]);
+        self.dmax = dmax;
+        0.0
+    }
+
+    /// Conjugate directions after the exchange (nonlinear conjugate gradients preconditioned
+    /// by the block map, Polak-Ribiere+): `beta = max(0, (g'd^- - g'd) / -(g'd)^-)` from the
+    /// summed numbers (0 in the first round of a sample, after a restart, and when `p = d +
+    /// beta p^-` would not descend), then the exact line search of `J(U + a p)` over `a` in
+    /// `[0, a_max]`, its slope at 0 `g'd + beta g'p^-` (accurate), `a_max` the largest step
+    /// within the hull of `U`, `U + (1 + c) d` and the extrapolations along `p^-` from `U`,
+    /// `V`, `U + (1 + c) d` (each a plan within the bounds for every drone, so every point of
+    /// the hull is). `Gamma p = (E(V) - E(U)) + beta Gamma p^-` is linear in what every drone
+    /// holds. A step that ends on the hull's edge restarts the directions next round.
+    /// Returns `max |V_i - U_i|`.
+    fn conjugate_step(&mut self) -> Real {
+        let (n, nh) = (self.pred.n, self.pred.horizon);
+        let len = n * nh;
+        if self.refreshing {
+            // E(U) summed afresh; no step; the directions restart. Not a stopping round.
+            self.refreshing = false;
+            self.total[len..].fill(0.0);
+            self.gd_prev = 0.0;
+            self.last_step = 0.0;
+            self.last_b = 0.0;
+            return Real::INFINITY;
+        }
+        let t = &self.total[len..len + CONJ_SUMS + CONJ_MINS];
+        let (gd, gdp, gp, rdd, rdp, rpp) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+        let lim = |v: Real| {
+            if v.is_finite() {
+                v.clamp(0.0, CONJ_MAX)
+            } else {
+                0.0
+            }
+        };
+        let (c, b_u, b_v, b_w) = (lim(t[6]), lim(t[7]), lim(t[8]), lim(t[9]));
+        let mut beta = if self.gd_prev < 0.0 && gd < 0.0 {
+            ((gdp - gd) / -self.gd_prev).max(0.0)
+        } else {
+            0.0
+        };
+        if !beta.is_finite() || gd + beta * gp >= 0.0 {
+            beta = 0.0;
+        }
+        let slope = gd + beta * gp;
+        let a_max = if beta > 0.0 {
+            hull_limit(beta, c, b_u, b_v, b_w)
+        } else {
+            1.0 + c
+        };
+        let mut a2 = rdd + 2.0 * beta * rdp + beta * beta * rpp;
+        for i in 0..len {
+            let dp = self.total[i] - self.prev[i] + beta * self.s_e[i];
+            a2 += self.w[i % n] * dp * dp;
+        }
+        let step = if slope < 0.0 && a_max > 0.0 {
+            let (prev, total, s_e) = (&self.prev, &self.total, &self.s_e);
+            let (ball, ref_ball) = (self.ball, self.ref_ball);
+            a_max
+                * min_on_segment_sloped(
+                    0.0,
+                    a_max * slope,
+                    a_max * a_max * a2,
+                    nh,
+                    self.half_length,
+                    self.l1,
+                    self.quadratic,
+                    |k| {
+                        let i = k * n + ball;
+                        let dp = total[i] - prev[i] + beta * s_e[i];
+                        (prev[i] + ref_ball, a_max * dp)
+                    },
+                )
+        } else {
+            0.0
+        };
+        for i in 0..len {
+            let dp = self.total[i] - self.prev[i] + beta * self.s_e[i];
+            self.s_e[i] = dp;
+            self.total[i] = self.prev[i] + step * dp;
+        }
+        self.total[len..].fill(0.0);
+        for j in 0..nh {
+            let d = self.u[j] - self.u_old[j];
+            let p = d + beta * self.s_u[j];
+            self.d_prev[j] = d;
+            self.s_u[j] = p;
+            self.u[j] = (self.u_old[j] + step * p).clamp(self.lower, self.upper);
+        }
+        self.gd_prev = gd;
+        if beta > 0.0 && step >= a_max * (1.0 - 1e-12) {
+            // On the hull's edge: the next round starts the directions again.
+            self.gd_prev = 0.0;
+        }
+        self.last_step = step;
+        self.last_b = beta;
+        self.refresh();
+        self.dmax
+    }
+
     /// After an exchange, ADMM's consensus and dual updates from the new `E`; returns the
     /// primal residual `max |E - W|` (0 for the other schemes).
     ///
@@ -861,27 +1174,7 @@ impl Agent {
             return self.accelerated_step();
         }
         if self.momentum {
-            let (a, b) = self.plane_search_step();
-            self.last_step = a;
-            self.last_b = b;
-            let len = self.base.len();
-            for ((t, &p), se) in self.total[..len]
-                .iter_mut()
-                .zip(&self.prev)
-                .zip(self.s_e.iter_mut())
-            {
-                let step = a * (*t - p) + b * *se;
-                *se = step;
-                *t = p + step;
-            }
-            self.total[len..].fill(0.0);
-            for ((u, &uo), su) in self.u.iter_mut().zip(&self.u_old).zip(self.s_u.iter_mut()) {
-                let new = (uo + a * (*u - uo) + b * *su).clamp(self.lower, self.upper);
-                *su = new - uo;
-                *u = new;
-            }
-            self.refresh();
-            return self.dmax;
+            return self.conjugate_step();
         }
         if self.line_search {
             let a = self.line_search_step();
@@ -900,9 +1193,11 @@ impl Agent {
         if self.scheme != Scheme::Admm {
             return 0.0;
         }
+        if self.fast {
+            return self.fast_admm_step();
+        }
         let (n, m) = (self.pred.n, self.pred.m as Real);
         let len = self.base.len();
-        let sigma = self.rho / m;
         let relax = self.relax;
         let mut residual: Real = 0.0;
         // Residual balancing: |E - W|^2, and the dual residual's parts (below).
@@ -913,6 +1208,7 @@ impl Agent {
             let e_hat = relax * self.total[c] + (1.0 - relax) * self.zbar[c];
             let a = self.dual[c] + e_hat;
             let q = self.q[comp];
+            let sigma = self.rho * self.rw[comp] / m;
             let w = if comp == self.ball {
                 self.ball_prox(a, q, sigma)
             } else {
@@ -932,6 +1228,69 @@ impl Agent {
         if self.balance > 0.0 {
             self.balance_rho(r2, xv, vv);
         }
+        residual
+    }
+
+    /// Accelerated ADMM after the exchange (Goldstein, O'Donoghue, Setzer, Baraniuk 2014,
+    /// "Fast alternating direction optimization methods", algorithm 8, in sharing form with
+    /// the weighted penalty `rho R`): `E^ = alpha E + (1 - alpha) W^` (over-relaxed), the
+    /// prox `W = argmin g(W) + rho/(2M) |W - D^ - E^|_R^2` per component, `D = D^ + E^ - W`,
+    /// `z_i = alpha e_i + (1 - alpha) z_i^ - (E^ - W) / M`; the combined residual
+    /// `c = rho (|D - D^|_R^2 / M + sum_i |z_i - z_i^|_R^2)`, its sum `S - |E^ - W^|_R^2 / M +
+    /// |W - W^|_R^2 / M` (`S` the message's summed scalar, `sum z_i^ = W^`). When `c <
+    /// ETA c_prev` the next `W^`, `D^`, `z_i^` extrapolate by `(a_k - 1) / a_(k+1)`,
+    /// `a_(k+1) = (1 + sqrt(1 + 4 a_k^2)) / 2`; else they restart from the round's start
+    /// (`a = 1`, `c_prev / ETA`). Every drone holds the same `E`, `W`, `D`, so all take the
+    /// same decision. Returns `max |E - W|`.
+    fn fast_admm_step(&mut self) -> Real {
+        let (n, m) = (self.pred.n, self.pred.m as Real);
+        let len = self.base.len();
+        let relax = self.relax;
+        let (mut dd, mut ev, mut ww): (Real, Real, Real) = (0.0, 0.0, 0.0);
+        let mut residual: Real = 0.0;
+        for c in 0..len {
+            let comp = c % n;
+            let rw = self.rw[comp];
+            let e_hat = relax * self.total[c] + (1.0 - relax) * self.w_hat[c];
+            let a = self.d_hat[c] + e_hat;
+            let q = self.q[comp];
+            let sigma = self.rho * rw / m;
+            let w = if comp == self.ball {
+                self.ball_prox(a, q, sigma)
+            } else {
+                sigma * a / (2.0 * q + sigma)
+            };
+            self.w_new[c] = w;
+            self.d_new[c] = a - w;
+            self.z_new[c] = relax * self.e[c] + (1.0 - relax) * self.z_hat[c] - (e_hat - w) / m;
+            dd += rw * (e_hat - w) * (e_hat - w);
+            ev += rw * (e_hat - self.w_hat[c]) * (e_hat - self.w_hat[c]);
+            ww += rw * (w - self.w_hat[c]) * (w - self.w_hat[c]);
+            residual = residual.max((self.total[c] - w).abs());
+        }
+        let ssum = self.total[len];
+        let ck = self.rho * (dd / m + (ssum - ev / m).max(0.0) + ww / m);
+        if ck < ETA * self.c_prev {
+            let a_next = 0.5 * (1.0 + (1.0 + 4.0 * self.alpha_f * self.alpha_f).sqrt());
+            let beta = (self.alpha_f - 1.0) / a_next;
+            for c in 0..len {
+                self.w_hat[c] = self.w_new[c] + beta * (self.w_new[c] - self.zbar[c]);
+                self.d_hat[c] = self.d_new[c] + beta * (self.d_new[c] - self.dual[c]);
+                self.z_hat[c] = self.z_new[c] + beta * (self.z_new[c] - self.z_own[c]);
+            }
+            self.alpha_f = a_next;
+            self.c_prev = ck;
+        } else {
+            self.w_hat.copy_from_slice(&self.zbar);
+            self.d_hat.copy_from_slice(&self.dual);
+            self.z_hat.copy_from_slice(&self.z_own);
+            self.alpha_f = 1.0;
+            self.c_prev /= ETA;
+            self.restarts += 1;
+        }
+        self.zbar.copy_from_slice(&self.w_new);
+        self.dual.copy_from_slice(&self.d_new);
+        self.z_own.copy_from_slice(&self.z_new);
         residual
     }
 
@@ -1080,139 +1439,6 @@ impl Agent {
                 (self.prev[i] + self.ref_ball, self.total[i] - self.prev[i])
             },
         )
-    }
-
-    /// The plane search's message entries after the line search's two: `r_i U_i' s_i`,
-    /// `r_i s_i' s_i`, `r_i d_i' s_i` (`d_i = U_i* - U_i`, `s_i` its previous step) and the
-    /// extrapolation limits along `s_i` from `U_i` and from `U_i*`. Reads `u_old` (`U_i`) and
-    /// `u` (the candidate `U_i*`, or `U_i` when the local QP failed).
-    fn plane_extras(&mut self) {
-        if !self.momentum {
-            return;
-        }
-        let (mut s3, mut s4, mut s5): (Real, Real, Real) = (0.0, 0.0, 0.0);
-        for ((&uo, &uc), &su) in self.u_old.iter().zip(&self.u).zip(&self.s_u) {
-            s3 += self.r * uo * su;
-            s4 += self.r * su * su;
-            s5 += self.r * (uc - uo) * su;
-        }
-        let len = self.base.len();
-        self.e[len + 2] = s3;
-        self.e[len + 3] = s4;
-        self.e[len + 4] = s5;
-        self.e[len + 5] = extrapolation_limit(&self.u_old, &self.s_u, self.lower, self.upper);
-        self.e[len + 6] = extrapolation_limit(&self.u, &self.s_u, self.lower, self.upper);
-    }
-
-    /// The plane search: `argmin phi(a, b) = J(U + a d + b s)` over the quadrilateral with
-    /// corners `(0, -1)` (`U^(k-1)`), `(1, 0)` (`U*`), `(1, beta_V)`, `(0, beta_U)`, whose
-    /// points are convex combinations of plans within the bounds. From the line search's
-    /// `(a, 0)`: Newton steps on the quadratic piece of `phi` at the point, minimized over
-    /// the quadrilateral, each followed by an exact line search of `phi` towards that
-    /// minimizer, so `phi` never rises. On the unconstrained quadratic this is the
-    /// conjugate-gradient step preconditioned by the drones' blocks.
-    fn plane_search_step(&self) -> (Real, Real) {
-        let (n, nh) = (self.pred.n, self.pred.horizon);
-        let len = n * nh;
-        let t = &self.total[len..len + PLANE_SUMS + PLANE_MINS];
-        let (beta_u, beta_v) = (t[5].clamp(0.0, BETA_MAX), t[6].clamp(0.0, BETA_MAX));
-        // The quadratic part of phi / 2: g' x + x' H x / 2.
-        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (t[0], t[2], t[1], t[4], t[3]);
-        for c in 0..len {
-            let q = self.w[c % n];
-            let (e, de, se) = (self.prev[c], self.total[c] - self.prev[c], self.s_e[c]);
-            ga += q * e * de;
-            gb += q * e * se;
-            haa += q * de * de;
-            hab += q * de * se;
-            hbb += q * se * se;
-        }
-        let (l, rb, l1) = (self.half_length, self.quadratic, self.l1);
-        let stage = |k: usize| {
-            let i = k * n + self.ball;
-            (
-                self.prev[i] + self.ref_ball,
-                self.total[i] - self.prev[i],
-                self.s_e[i],
-            )
-        };
-        let corners = [(0.0, -1.0), (1.0, 0.0), (1.0, beta_v), (0.0, beta_u)];
-        let inside = |a: Real, b: Real| {
-            (0.0..=1.0).contains(&a) && b >= a - 1.0 && b <= beta_u + a * (beta_v - beta_u)
-        };
-        let (mut a, mut b) = (self.line_search_step(), 0.0);
-        for _ in 0..PLANE_STEPS {
-            // Gradient and Hessian of phi / 2 at (a, b).
-            let (mut g0, mut g1) = (ga + haa * a + hab * b, gb + hab * a + hbb * b);
-            let (mut h00, mut h01, mut h11) = (haa, hab, hbb);
-            for k in 0..nh {
-                let (y0, dy, sy) = stage(k);
-                let y = y0 + a * dy + b * sy;
-                let s = y.abs() - l;
-                if s > 0.0 {
-                    let w = (0.5 * l1 + rb * s) * y.signum();
-                    g0 += w * dy;
-                    g1 += w * sy;
-                    h00 += rb * dy * dy;
-                    h01 += rb * dy * sy;
-                    h11 += rb * sy * sy;
-                }
-            }
-            let model = |pa: Real, pb: Real| {
-                g0 * pa + g1 * pb + 0.5 * (h00 * pa * pa + 2.0 * h01 * pa * pb + h11 * pb * pb)
-            };
-            // The piece's minimizer over the quadrilateral.
-            let det = h00 * h11 - h01 * h01;
-            let mut target = None;
-            if h00 > 0.0 && det > 1e-12 * h00 * h11 {
-                let ta = a - (h11 * g0 - h01 * g1) / det;
-                let tb = b - (h00 * g1 - h01 * g0) / det;
-                if inside(ta, tb) {
-                    target = Some((ta, tb));
-                }
-            }
-            let (ta, tb) = target.unwrap_or_else(|| {
-                let mut best = (a, b, 0.0);
-                for j in 0..4 {
-                    let (v0, v1) = (corners[j], corners[(j + 1) % 4]);
-                    let (ea, eb) = (v1.0 - v0.0, v1.1 - v0.1);
-                    let (pa, pb) = (v0.0 - a, v0.1 - b);
-                    let slope =
-                        g0 * ea + g1 * eb + (h00 * pa + h01 * pb) * ea + (h01 * pa + h11 * pb) * eb;
-                    let curv = h00 * ea * ea + 2.0 * h01 * ea * eb + h11 * eb * eb;
-                    let s = if curv > 0.0 {
-                        (-slope / curv).clamp(0.0, 1.0)
-                    } else if slope < 0.0 {
-                        1.0
-                    } else {
-                        0.0
-                    };
-                    let (za, zb) = (v0.0 + s * ea, v0.1 + s * eb);
-                    let val = model(za - a, zb - b);
-                    if val < best.2 {
-                        best = (za, zb, val);
-                    }
-                }
-                (best.0, best.1)
-            });
-            let (pa, pb) = (ta - a, tb - b);
-            if pa.abs().max(pb.abs()) <= 1e-15 {
-                break;
-            }
-            // Exact line search of phi from (a, b) towards the target.
-            let a1 = (ga + haa * a + hab * b) * pa + (gb + hab * a + hbb * b) * pb;
-            let a2 = haa * pa * pa + 2.0 * hab * pa * pb + hbb * pb * pb;
-            let step = min_on_segment(0.0, a1, a2, nh, l, l1, rb, |k| {
-                let (y0, dy, sy) = stage(k);
-                (y0 + a * dy + b * sy, pa * dy + pb * sy)
-            });
-            if step * pa.abs().max(pb.abs()) <= 1e-15 {
-                break;
-            }
-            a += step * pa;
-            b += step * pb;
-        }
-        (a.clamp(0.0, 1.0), b)
     }
 
     /// `argmin_w q w^2 + l1 s + rho_b s^2 + sigma/2 (w - a)^2`, `s = max(0, |w + ref| - L)`.

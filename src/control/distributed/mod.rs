@@ -31,18 +31,25 @@
 //!   with `J` strictly convex and continuously differentiable (`w -> 0`) and bounds per
 //!   drone, the iterates converge to the centralized optimum (Stewart, Venkat, Rawlings,
 //!   Wright, Pannocchia 2010). The stopping test is `max_i |U_i* - U_i|` (zero exactly at
-//!   the optimum), not the step taken. With `jacobi_momentum` (off by default) the step is
-//!   searched in the plane of `d` and the team's previous step `s = U^k - U^(k-1)`:
-//!   `U <- U + a d + b s`, `(a, b)` minimizing `J` over the quadrilateral with corners
-//!   `U^(k-1)`, `U*`, `U* + beta_V s`, `U + beta_U s` (`beta` the largest extrapolations
-//!   within the bounds, reduced by the minimum in the exchange), so the iterate is a convex
-//!   combination of plans within the bounds and `J` is no higher than after the line search;
-//!   on a quadratic piece with no bound active this is the conjugate-gradient step
-//!   preconditioned by the drones' blocks. Why: Jacobi is exactly steepest descent in the
-//!   metric of the drones' block Hessians `D` (colift's iterates equal an independent dense
-//!   iteration to 1e-9), whose cost gap shrinks by about `4 / kappa` per round, `kappa` the
-//!   condition number of `D^-1/2 H D^-1/2` (136 to 3600 on the test states); the plane search
-//!   converges in far fewer rounds at 3 drones but is not robust (README, Distributed MPC).
+//!   the optimum), not the step taken. Why it is slow: Jacobi is exactly steepest descent
+//!   in the metric of the drones' block Hessians `D` (colift's iterates equal an independent
+//!   dense iteration to 1e-9), whose cost gap shrinks by about `4 / kappa` per round,
+//!   `kappa` the condition number of `D^-1/2 H D^-1/2` (136 to 3600 on the test states).
+//!   With `jacobi_momentum` the team takes conjugate directions instead (nonlinear conjugate
+//!   gradients preconditioned by the block map, Polak-Ribiere+; Nocedal and Wright 2006,
+//!   5.2): `d = V - U` (`V` the block optima at `U`), `p = d + beta p^-`, `beta = max(0,
+//!   g'(d - d^-) / (g'd)^-)` (`g` the team cost's gradient, each sum of the drones' own
+//!   numbers, accurate near the optimum), `U <- U + a p` with the exact line search over
+//!   `a` in `[0, a_max]`. `a_max` keeps every plan within its bounds: every drone reports
+//!   (minimum in the exchange) how far it can extrapolate along `d` beyond `V` (`c`) and
+//!   along `p^-` from `U`, `V` and `U + (1 + c) d`; the step stays in the hull of those
+//!   plans, each within the bounds for every drone. `Gamma p` is linear in what every drone
+//!   holds, so the message carries ten numbers beyond `E` and no second exchange. Steps
+//!   beyond 1 are allowed (the plain line search stops at 1, where the convex combination
+//!   ends). A step on the hull's edge, a non-descending `p` and a sample's first round
+//!   restart the directions. On a quadratic piece with no bound changing it is the
+//!   block-preconditioned conjugate-gradient method (at most as many rounds as free inputs
+//!   in exact arithmetic).
 //!   With `jacobi_acceleration` the iteration is Nesterov's accelerated one in the same
 //!   metric (FISTA's `t_k`, with the function-value restart of O'Donoghue and Candes 2015):
 //!   each drone extrapolates its own plan `Y_i = U_i + beta_k (U_i - U_i^(k-1))` (and its
@@ -174,12 +181,12 @@ pub struct DmpcSettings {
     /// ADMM over-relaxation `alpha` in `[1, 2)` (1: plain ADMM).
     #[serde(default = "default_relaxation")]
     pub relaxation: Real,
-    /// Jacobi with the line search (`jacobi_weight = None`): search the plane of the
-    /// combined direction and the team's previous step (momentum; the block-preconditioned
-    /// conjugate-gradient step on a quadratic piece) instead of the line. Every iterate
-    /// stays a convex combination of plans within the bounds and the cost still never
-    /// rises; the message carries seven numbers beyond `E` instead of two. Default off:
-    /// measured faster at 3 drones, but stalling on some states at 2 and 4 (README).
+    /// Jacobi with the line search (`jacobi_weight = None`): conjugate directions
+    /// (nonlinear conjugate gradients preconditioned by the drones' block optima,
+    /// Polak-Ribiere+, restarted on the bounds' hull edge), the exact line search along
+    /// them within the input bounds. Every iterate is within the bounds and the cost never
+    /// rises; the message carries ten numbers beyond `E` instead of two. (Sessions 7 and 8:
+    /// a plane search of the direction and the previous step, replaced in session 9.)
     #[serde(default = "default_momentum")]
     pub jacobi_momentum: bool,
     /// Jacobi with the line search (`jacobi_weight = None`): accelerate it (Nesterov's
@@ -200,6 +207,17 @@ pub struct DmpcSettings {
     /// per level at set-up); 0: `rho` fixed.
     #[serde(default = "default_rho_balance")]
     pub rho_balance: Real,
+    /// ADMM's penalty on the ball's rows of the consensus, as a factor of `rho` (> 0; 1: one
+    /// `rho` for every row). The team cost's curvature on those rows is up to `1 +
+    /// ball_quadratic / q` times the others' where the ball bound is active.
+    #[serde(default = "default_rho_ball")]
+    pub rho_ball: Real,
+    /// ADMM accelerated (Goldstein, O'Donoghue, Setzer, Baraniuk 2014, fast ADMM with
+    /// restart): the consensus copy, the dual and each drone's share of the copy extrapolated
+    /// by Nesterov's weights, restarted when the combined residual does not fall by
+    /// `0.999`; one summed number more per message. Exclusive with `rho_balance`.
+    #[serde(default = "default_admm_acceleration")]
+    pub admm_acceleration: bool,
     /// The network.
     pub network: NetworkSettings,
     /// How the agents run.
@@ -226,6 +244,8 @@ impl DmpcSettings {
             jacobi_momentum: default_momentum(),
             jacobi_acceleration: default_acceleration(),
             rho_balance: default_rho_balance(),
+            rho_ball: default_rho_ball(),
+            admm_acceleration: default_admm_acceleration(),
             network: NetworkSettings::default(),
             mode: Mode::Synchronous,
         }
@@ -295,6 +315,20 @@ impl DmpcSettings {
                 "0 (rho fixed) or a finite factor > 1",
             );
         }
+        if !(self.rho_ball.is_finite() && self.rho_ball > 0.0 && self.rho_ball <= 1e6) {
+            return bad(
+                "rho_ball",
+                self.rho_ball.to_string(),
+                "finite, > 0 and <= 1e6",
+            );
+        }
+        if self.admm_acceleration && self.rho_balance > 0.0 {
+            return bad(
+                "admm_acceleration",
+                "true".into(),
+                "false when `rho_balance` is not 0 (one of the two)",
+            );
+        }
         if !(self.relaxation.is_finite() && (1.0..2.0).contains(&self.relaxation)) {
             return bad("relaxation", self.relaxation.to_string(), "in [1, 2)");
         }
@@ -330,6 +364,14 @@ fn default_acceleration() -> bool {
 
 fn default_rho_balance() -> Real {
     0.0
+}
+
+fn default_rho_ball() -> Real {
+    1.0
+}
+
+fn default_admm_acceleration() -> bool {
+    false
 }
 
 /// ADMM residual balancing: `rho` ranges over `rho 2^-RHO_LEVELS ..= rho 2^RHO_LEVELS`.
