@@ -88,7 +88,9 @@ def test_first_inputs_converge_to_the_centralized_mpc(sys, scheme):
         # of the N n predicted errors (with the line search also its two scalars)
         # plus a 16-byte header.
         assert info.messages == 2 * (M - 1) * (info.rounds + 1)
+        # (ADMM's residual balancing, on by default, one summed number.)
         numbers = N * 10 + (2 if scheme == "jacobi" and weight is None else 0)
+        numbers += 1 if scheme == "admm" else 0
         assert info.bytes == info.messages * (8 * numbers + 16)
         assert info.dropped == 0
     print(f"{scheme}, M = 2: worst |U_0 - U_0*| = {worst:.2e} N")
@@ -187,9 +189,7 @@ def test_bad_settings_name_the_key(sys):
         (dict(iterations=0), "iterations"),
         (dict(rho=0.0), "rho"),
         (dict(rho_balance=0.5), "rho_balance"),
-        (dict(jacobi_acceleration=True, jacobi_momentum=True), "jacobi_acceleration"),
         (dict(rho_ball=0.0), "rho_ball"),
-        (dict(admm_acceleration=True, rho_balance=10.0), "admm_acceleration"),
         (dict(lower=[0.0, 0.0], upper=[0.0, 1.0]), "lower"),
     ]
     for kw, key in cases:

@@ -64,11 +64,16 @@ fn random_state(m: usize, sample: u64) -> (Vec<f64>, Vec<f64>) {
     (x, r)
 }
 
+/// The convergence tests' settings: no warm start, tolerance 1e-12, and the session-8
+/// defaults the older tests were written for (`rho` fixed, the plain line search; the
+/// named settings below set their own).
 fn settings(scheme: Scheme, m: usize, iterations: u32) -> DmpcSettings {
     DmpcSettings {
         iterations,
         tolerance: 1e-12,
         warm_start: false,
+        rho_balance: 0.0,
+        jacobi_momentum: false,
         ..DmpcSettings::study(scheme, m)
     }
 }
@@ -633,16 +638,8 @@ fn bad_settings_name_the_key() {
         ("rho", |s| s.rho = 0.0),
         ("rho_balance", |s| s.rho_balance = 0.5),
         ("rho_balance", |s| s.rho_balance = f64::NAN),
-        ("jacobi_acceleration", |s| {
-            s.jacobi_momentum = true;
-            s.jacobi_acceleration = true
-        }),
         ("rho_ball", |s| s.rho_ball = 0.0),
         ("rho_ball", |s| s.rho_ball = f64::INFINITY),
-        ("admm_acceleration", |s| {
-            s.rho_balance = 10.0;
-            s.admm_acceleration = true
-        }),
     ] {
         let mut s = DmpcSettings::study(Scheme::Admm, 2);
         f(&mut s);

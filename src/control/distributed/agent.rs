@@ -398,11 +398,11 @@ impl Agent {
         let quadratic = settings.ball_quadratic;
         let qs = QpSettings::default();
         let ident = DMatrix::<Real>::identity(nh, nh);
+        let fast = settings.scheme == Scheme::Admm && settings.admm_acceleration;
         let balance = match settings.scheme {
-            Scheme::Admm => settings.rho_balance,
+            Scheme::Admm if !fast => settings.rho_balance,
             _ => 0.0,
         };
-        let fast = settings.scheme == Scheme::Admm && settings.admm_acceleration && balance == 0.0;
         let mid = if balance > 0.0 { super::RHO_LEVELS } else { 0 };
         let rho_at = |level: usize| settings.rho * (2.0 as Real).powi(level as i32 - mid as i32);
         let admm_qp = |rho: Real| {
@@ -442,8 +442,8 @@ impl Agent {
             k_own[s] = k[(index, c)];
         }
         let line_search = settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none();
-        let momentum = line_search && settings.jacobi_momentum;
-        let accel = line_search && settings.jacobi_acceleration && !momentum;
+        let accel = line_search && settings.jacobi_acceleration;
+        let momentum = line_search && settings.jacobi_momentum && !accel;
         let len = n * nh + Self::extra_entries(settings);
         Ok(Agent {
             index,
@@ -535,10 +535,10 @@ impl Agent {
     /// contribution's change `|e_i^k - e_i^(k-1)|^2`, summed: the dual residual).
     pub fn extra_entries(settings: &DmpcSettings) -> usize {
         if settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none() {
-            if settings.jacobi_momentum {
-                CONJ_SUMS + CONJ_MINS
-            } else if settings.jacobi_acceleration {
+            if settings.jacobi_acceleration {
                 ACCEL_ENTRIES
+            } else if settings.jacobi_momentum {
+                CONJ_SUMS + CONJ_MINS
             } else {
                 2
             }
@@ -555,10 +555,10 @@ impl Agent {
     /// others are summed).
     pub fn min_entries(settings: &DmpcSettings) -> usize {
         let line = settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none();
-        if line && settings.jacobi_momentum {
-            CONJ_MINS
-        } else if line && settings.jacobi_acceleration {
+        if line && settings.jacobi_acceleration {
             1
+        } else if line && settings.jacobi_momentum {
+            CONJ_MINS
         } else {
             0
         }

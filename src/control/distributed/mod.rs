@@ -185,8 +185,10 @@ pub struct DmpcSettings {
     /// (nonlinear conjugate gradients preconditioned by the drones' block optima,
     /// Polak-Ribiere+, restarted on the bounds' hull edge), the exact line search along
     /// them within the input bounds. Every iterate is within the bounds and the cost never
-    /// rises; the message carries ten numbers beyond `E` instead of two. (Sessions 7 and 8:
-    /// a plane search of the direction and the previous step, replaced in session 9.)
+    /// rises; the message carries ten numbers beyond `E` instead of two. Default on (session
+    /// 9: the lowest closed-loop cost of the Jacobi settings at 3 and 10 rounds on `team-2`,
+    /// `team-4`, `team-8`; README); `jacobi_acceleration` replaces it when set. (Sessions 7
+    /// and 8: a plane search of the direction and the previous step, replaced in session 9.)
     #[serde(default = "default_momentum")]
     pub jacobi_momentum: bool,
     /// Jacobi with the line search (`jacobi_weight = None`): accelerate it (Nesterov's
@@ -197,14 +199,17 @@ pub struct DmpcSettings {
     /// sample's shortest exact step); the momentum restarts when a step went uphill at `Y`,
     /// and a step that would raise the team cost is refused (the momentum restarts), so every
     /// iterate is within the bounds and the cost does not rise beyond round-off. The message
-    /// carries six numbers beyond `E` instead of two. Default off (closed-loop effect at 3
-    /// and 10 rounds not measured yet). Exclusive with `jacobi_momentum`.
+    /// carries six numbers beyond `E` instead of two. Default off (session 9: no lower
+    /// closed-loop cost than the line search at 1, 3 or 10 rounds; README). When set it
+    /// replaces `jacobi_momentum`.
     #[serde(default = "default_acceleration")]
     pub jacobi_acceleration: bool,
     /// ADMM residual balancing (Boyd et al. 2011, 3.4.1): the factor `mu` (> 1) by which the
     /// primal and dual residuals may differ before `rho` is doubled or halved (the scaled
     /// dual rescaled), within `rho 2^-RHO_LEVELS ..= rho 2^RHO_LEVELS` (a local QP factored
-    /// per level at set-up); 0: `rho` fixed.
+    /// per level at set-up); 0: `rho` fixed. Default 10 (session 9: the closed-loop cost at 10
+    /// rounds on `team-8` 1.0067 of the centralized against 1.0148 with `rho` fixed, the same
+    /// at 2 and 4 drones; README). Not used with `admm_acceleration`.
     #[serde(default = "default_rho_balance")]
     pub rho_balance: Real,
     /// ADMM's penalty on the ball's rows of the consensus, as a factor of `rho` (> 0; 1: one
@@ -215,7 +220,9 @@ pub struct DmpcSettings {
     /// ADMM accelerated (Goldstein, O'Donoghue, Setzer, Baraniuk 2014, fast ADMM with
     /// restart): the consensus copy, the dual and each drone's share of the copy extrapolated
     /// by Nesterov's weights, restarted when the combined residual does not fall by
-    /// `0.999`; one summed number more per message. Exclusive with `rho_balance`.
+    /// `0.999`; one summed number more per message. When set it replaces `rho_balance`.
+    /// Default off (session 9: 1.15 to 1.60 times the centralized closed-loop cost at 1 round,
+    /// 1.02 to 1.09 at 3; README); the setting that converges at 8 drones.
     #[serde(default = "default_admm_acceleration")]
     pub admm_acceleration: bool,
     /// The network.
@@ -301,13 +308,6 @@ impl DmpcSettings {
                 return bad("jacobi_weight", a.to_string(), "in (0, 1]");
             }
         }
-        if self.jacobi_momentum && self.jacobi_acceleration {
-            return bad(
-                "jacobi_acceleration",
-                "true".into(),
-                "false when `jacobi_momentum` is true (one of the two)",
-            );
-        }
         if !(self.rho_balance.is_finite() && (self.rho_balance == 0.0 || self.rho_balance > 1.0)) {
             return bad(
                 "rho_balance",
@@ -320,13 +320,6 @@ impl DmpcSettings {
                 "rho_ball",
                 self.rho_ball.to_string(),
                 "finite, > 0 and <= 1e6",
-            );
-        }
-        if self.admm_acceleration && self.rho_balance > 0.0 {
-            return bad(
-                "admm_acceleration",
-                "true".into(),
-                "false when `rho_balance` is not 0 (one of the two)",
             );
         }
         if !(self.relaxation.is_finite() && (1.0..2.0).contains(&self.relaxation)) {
@@ -355,7 +348,7 @@ fn default_relaxation() -> Real {
 }
 
 fn default_momentum() -> bool {
-    false
+    true
 }
 
 fn default_acceleration() -> bool {
@@ -363,7 +356,7 @@ fn default_acceleration() -> bool {
 }
 
 fn default_rho_balance() -> Real {
-    0.0
+    10.0
 }
 
 fn default_rho_ball() -> Real {
