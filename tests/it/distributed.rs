@@ -193,9 +193,9 @@ fn larger_teams_first_inputs_converge_to_the_centralized_mpc() {
 /// earlier at tolerance 1e-12); every plan within the input bounds (`first_input_error`).
 /// Measured (`probe_errors_by_round`): accelerated Jacobi within 1e-6 after 400 rounds at 4
 /// drones and 800 at 8 (the team stopped after at most 736); balanced ADMM after 3200 at 3
-/// and 400 at 4. Limits about twice those. Not shown: the accelerated Jacobi at 3 drones
-/// (two of the three states 4.4e-4 and 1.4e-5 N off after 3200 rounds) and ADMM at 8 (one
-/// state 0.34 N off after 3200).
+/// and 400 at 4. Limits about twice those. The accelerated Jacobi at 3 drones since session
+/// 9's snap of the local QPs' inputs to their bounds (before: 4.4e-4 and 1.4e-5 N off after
+/// 3200 rounds; now within 800).
 #[test]
 fn accelerated_jacobi_and_balanced_admm_converge_to_the_centralized_mpc() {
     let cases = [
@@ -205,7 +205,14 @@ fn accelerated_jacobi_and_balanced_admm_converge_to_the_centralized_mpc() {
         ("admm-balance-relax", 3, 6400),
         ("admm-balance-relax", 4, 800),
     ];
-    for (name, m, limit) in cases {
+    assert_converges(&cases);
+}
+
+/// For each `(setting, drones, round limit)`: the first inputs within 1e-6 N of the
+/// centralized MPC's on 3 seeded states, every plan within the input bounds
+/// (`first_input_error`).
+fn assert_converges(cases: &[(&str, usize, u32)]) {
+    for &(name, m, limit) in cases {
         let (err, rounds) = first_input_error(m, &named_settings(name, m, limit), 3);
         eprintln!("{name} M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds");
         assert!(err < 1e-6, "{name} M = {m}: {err:e} after {rounds} rounds");
@@ -218,16 +225,8 @@ fn accelerated_jacobi_and_balanced_admm_converge_to_the_centralized_mpc() {
 /// limit (the team stops earlier at tolerance 1e-12).
 #[test]
 fn conjugate_jacobi_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
-    for (m, limit) in [(2, 200), (3, 200), (4, 200), (8, 400)] {
-        let (err, rounds) = first_input_error(m, &named_settings("jacobi-conj", m, limit), 3);
-        eprintln!(
-            "jacobi-conj M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds"
-        );
-        assert!(
-            err < 1e-6,
-            "jacobi-conj M = {m}: {err:e} after {rounds} rounds"
-        );
-    }
+    let c = "jacobi-conj";
+    assert_converges(&[(c, 2, 200), (c, 3, 200), (c, 4, 200), (c, 8, 400)]);
 }
 
 /// Issue 14's convergence must-show with the accelerated ADMM (`admm_acceleration`, `rho =
@@ -236,16 +235,8 @@ fn conjugate_jacobi_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
 /// round limit.
 #[test]
 fn accelerated_admm_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
-    for (m, limit) in [(2, 1600), (3, 1600), (4, 1600), (8, 1600)] {
-        let (err, rounds) = first_input_error(m, &named_settings("admm-fast", m, limit), 3);
-        eprintln!(
-            "admm-fast M = {m}: worst |U_0 - U_0*| = {err:.1e} after at most {rounds} rounds"
-        );
-        assert!(
-            err < 1e-6,
-            "admm-fast M = {m}: {err:e} after {rounds} rounds"
-        );
-    }
+    let a = "admm-fast";
+    assert_converges(&[(a, 2, 1600), (a, 3, 1600), (a, 4, 1600), (a, 8, 1600)]);
 }
 
 /// The diagnosis of the slow line search, as a test that can fail: colift's Jacobi with the
