@@ -785,7 +785,7 @@ impl Agent {
         }
         if self.momentum {
             self.conj_round += 1;
-            if self.conj_round % CONJ_REFRESH == 0 {
+            if self.conj_round.is_multiple_of(CONJ_REFRESH) {
                 // A refresh: its contribution at the current plan goes out (no candidate).
                 self.refreshing = true;
                 self.refresh();
