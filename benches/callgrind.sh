@@ -5,6 +5,10 @@
 #   bash benches/callgrind.sh            (needs valgrind)
 #   STEPS_BIN=path/to/steps bash benches/callgrind.sh   (a given build of the steps bench,
 #                                        e.g. a copy of the one before a change)
+#   bash benches/callgrind.sh each-cold  (every MPC step solved cold: the controller reset
+#                                        before it, the reset not counted; the argument goes
+#                                        to the steps bench, which builds before session 9
+#                                        ignore)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { echo "callgrind.sh: valgrind not found, skipped"; exit 0; }
@@ -24,7 +28,7 @@ for f in mpc lqr; do
     lqr) sym='<colift::control::lqr::LqrController as colift::control::Controller>::step' ;;
   esac
   valgrind --tool=callgrind --collect-atstart=no --toggle-collect="$sym" --dump-after="$sym" \
-    --callgrind-out-file="$out/$f.%p" "$bin" callgrind 2>/dev/null >/dev/null
+    --callgrind-out-file="$out/$f.%p" "$bin" callgrind "$@" 2>/dev/null >/dev/null
 done
 python3 - "$out" <<'PY'
 import glob, os, re, sys

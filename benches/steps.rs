@@ -2,8 +2,14 @@
 //!
 //! ```text
 //! cargo bench --bench steps -- times [REPEAT]     per-step wall times: median, p99, worst, cold
-//! cargo bench --bench steps -- callgrind          the steps for benches/callgrind.sh (per-step
-//!                                                 instruction counts under valgrind)
+//! cargo bench --bench steps -- callgrind [each-cold]
+//!                                                 the steps for benches/callgrind.sh (per-step
+//!                                                 instruction counts under valgrind); with
+//!                                                 each-cold every MPC step is solved cold
+//!                                                 (the controller reset before it)
+//! cargo bench --bench steps -- iterations         active-set iterations per fig5 step, warm
+//!                                                 (the run) and each solved cold; the slowest
+//!                                                 warm steps
 //! cargo bench --bench steps -- setup              Mpc::new time against the horizon
 //! cargo bench --bench steps -- heap               the QP solver's storage against N
 //! cargo bench --bench steps -- drones [REPEAT]    per-step wall times against the team size
@@ -156,7 +162,11 @@ fn main() {
     match mode {
         "callgrind" => {
             let mut m = mpc(12);
+            let each_cold = args.get(1).is_some_and(|a| a == "each-cold");
             for (x, r) in &states {
+                if each_cold {
+                    m.reset();
+                }
                 fig5_one_step(&mut m, x, r, &mut u);
             }
             let mut l = lqr();
@@ -164,6 +174,38 @@ fn main() {
                 fig5_one_lqr_step(&mut l, x, r, &mut u);
             }
             eprintln!("{} steps of each", states.len());
+        }
+        "iterations" => {
+            let (mut warm, mut cold) = (mpc(12), mpc(12));
+            let (mut it_w, mut it_c) = (vec![], vec![]);
+            for (x, r) in &states {
+                it_w.push(warm.step(x, r, &mut u).iterations);
+                cold.reset();
+                it_c.push(cold.step(x, r, &mut u).iterations);
+            }
+            let stats = |v: &[u32]| {
+                let mut s = v.to_vec();
+                s.sort_unstable();
+                let mean = s.iter().map(|&i| f64::from(i)).sum::<f64>() / s.len() as f64;
+                let (med, max) = (s[s.len() / 2], s[s.len() - 1]);
+                format!(
+                    "first step {}, median {med}, max {max}, mean {mean:.2}",
+                    v[0]
+                )
+            };
+            println!("fig5 N = 12, active-set iterations per step");
+            println!("warm (the run):          {}", stats(&it_w));
+            println!("each solved cold:        {}", stats(&it_c));
+            let mut order: Vec<usize> = (0..states.len()).collect();
+            order.sort_by_key(|&k| (std::cmp::Reverse(it_w[k]), k));
+            for &k in &order[..8] {
+                println!(
+                    "step {k:3} (t = {:4.1} s): {:2} iterations warm, {:2} cold",
+                    k as f64 * 0.2,
+                    it_w[k],
+                    it_c[k]
+                );
+            }
         }
         "times" => {
             let repeat = args.get(1).map_or(200, |s| s.parse().unwrap());
@@ -227,7 +269,7 @@ fn main() {
         }
         other => {
             eprintln!(
-                "unknown mode {other}: times | drones | callgrind | heap | setup | export DIR"
+                "unknown mode {other}: times | drones | callgrind | iterations | heap | setup | export DIR"
             );
             std::process::exit(2);
         }
