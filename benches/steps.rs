@@ -17,12 +17,17 @@
 //!                                                 colift's U_0 (for benches/daqp/run.sh)
 //! ```
 //!
+//! The word `normalized` among the arguments (`times 10 normalized`, `callgrind each-cold
+//! normalized`, `iterations normalized`) builds every MPC with the QP solver's
+//! `Entering::Normalized` instead of the default rule.
+//!
 //! The states are those of the fig5 run on the discrete plant, in run order, so the warm
 //! starts are the run's.
 
 use colift::control::{dlqr, Controller, InputBounds, LqrController, Mpc, MpcSettings};
 use colift::lti::c2d;
 use colift::model::{paper_linear, Ball, Multibody, Params, Quantity, StateLayout, Variant};
+use colift::qp::Entering;
 use colift::scenario::{builtin, PlantKind};
 use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use std::hint::black_box;
@@ -41,11 +46,16 @@ fn fig5_states() -> States {
         .collect()
 }
 
+/// The QP entering rule of every MPC built here (set once from the arguments).
+static ENTERING: std::sync::OnceLock<Entering> = std::sync::OnceLock::new();
+
 fn mpc(horizon: usize) -> Mpc {
     let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
     let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
     s.horizon = horizon;
-    Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap()
+    let mut m = Mpc::new("mpc", &sys, &InputBounds::study(2), s).unwrap();
+    m.set_entering(ENTERING.get().copied().unwrap_or_default());
+    m
 }
 
 fn lqr() -> LqrController {
@@ -156,6 +166,14 @@ fn main() {
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
+    let normalized = args.iter().any(|a| a == "normalized");
+    let rule = if normalized {
+        Entering::Normalized
+    } else {
+        Entering::MostViolated
+    };
+    ENTERING.set(rule).unwrap();
+    let args: Vec<String> = args.into_iter().filter(|a| a != "normalized").collect();
     let mode = args.first().map_or("times", String::as_str);
     let states = fig5_states();
     let mut u = [0.0; 2];

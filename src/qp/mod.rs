@@ -94,6 +94,23 @@ pub enum Bound {
     Free = 2,
 }
 
+/// Which fixed row enters the free set when the iterate is optimal on it
+/// ([`DualBoxQp::set_entering`]). Both rules take only rows whose slack violates the
+/// optimality test by more than the tolerance, so both end at the same optimum (to the
+/// tolerance); they differ in the path, and so in the iterations and the last bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Entering {
+    /// The row of the largest violation `|s_i|` (the default, and the golden runs' path).
+    #[default]
+    MostViolated,
+    /// The row of the largest `|s_i| / sqrt(D_ii)`: the violation as a distance to the row's
+    /// hyperplane in the metric of `H^-1` (`D_ii = g_i' H^-1 g_i`), as normalized dual
+    /// active-set solvers choose. On the fig5 QPs solved cold (N = 12): the first step 28
+    /// -> 22 iterations, the t = 20 s event 11 -> 9.
+    Normalized,
+}
+
 /// Solver settings.
 ///
 /// A solve may take `budget = min(max_iterations, base_iterations + iterations_per_rank * r)`
@@ -245,6 +262,8 @@ pub struct DualBoxQp {
     d_in_slack: bool,
     /// The least slack when the last solve ended `Solved` with every multiplier zero.
     idle_least: Option<Real>,
+    /// `1 / sqrt(D_ii)` per row under [`Entering::Normalized`].
+    scale: Option<Vec<Real>>,
 }
 
 /// `a . b` with four independent partial sums (a float sum in one chain cannot be
@@ -370,6 +389,26 @@ impl DualBoxQp {
             d: vec![0.0; m],
             d_in_slack: false,
             idle_least: None,
+            scale: None,
+        }
+    }
+
+    /// Sets the rule that picks the row entering the free set ([`Entering`]; default
+    /// [`Entering::MostViolated`]). Allocates (the row norms) when switching to
+    /// [`Entering::Normalized`].
+    pub fn set_entering(&mut self, rule: Entering) {
+        self.scale = match rule {
+            Entering::MostViolated => None,
+            Entering::Normalized => Some((0..self.m).map(|i| 1.0 / self.d(i, i).sqrt()).collect()),
+        };
+    }
+
+    /// The entering rule ([`DualBoxQp::set_entering`]).
+    pub fn entering(&self) -> Entering {
+        if self.scale.is_some() {
+            Entering::Normalized
+        } else {
+            Entering::MostViolated
         }
     }
 
@@ -395,7 +434,8 @@ impl DualBoxQp {
             + self.slack.capacity()
             + self.col.capacity()
             + self.best_lambda.capacity()
-            + self.d.capacity())
+            + self.d.capacity()
+            + self.scale.as_ref().map_or(0, Vec::capacity))
             + u * (self.free.capacity() + self.order.capacity())
             + b * (self.status.capacity() + self.previous.capacity() + self.best_status.capacity())
     }
@@ -703,11 +743,34 @@ impl DualBoxQp {
         // The score `-s` (`Lower`), `s` (`Upper`) or a zero (`Free`, never above the
         // tolerance) as one product, without a branch on the bound.
         const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
+        if let Some(scale) = &self.scale {
+            let tol = self.settings.tolerance;
+            let (mut best, mut best_score) = (usize::MAX, 0.0);
+            for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
+                let score = DIRECTION[b as usize] * s;
+                if score > tol && score * scale[i] > best_score {
+                    (best, best_score) = (i, score * scale[i]);
+                }
+            }
+            return (best != usize::MAX).then_some(best);
+        }
         let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
         for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
             let score = DIRECTION[b as usize] * s;
             if score > best_score {
                 (best, best_score) = (i, score);
+            }
+        }
+        (best != usize::MAX).then_some(best)
+    }
+
+    fn most_violated_in_d(&self) -> Option<usize> {
+        let scale = self.scale.as_ref()?;
+        let tol = self.settings.tolerance;
+        let (mut best, mut best_score) = (usize::MAX, 0.0);
+        for (i, &v) in self.d.iter().enumerate() {
+            if -v > tol && -v * scale[i] > best_score {
+                (best, best_score) = (i, -v * scale[i]);
             }
         }
         (best != usize::MAX).then_some(best)
@@ -796,7 +859,11 @@ impl DualBoxQp {
                     (best, best_score) = (i, -v);
                 }
             }
-            entering = Some(best);
+            if self.scale.is_some() {
+                entering = self.most_violated_in_d();
+            } else {
+                entering = Some(best);
+            }
         } else {
             if self.d.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, 0);

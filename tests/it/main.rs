@@ -9,6 +9,7 @@ mod consistency;
 mod darex;
 mod distributed;
 mod ekf;
+mod entering;
 mod estimate;
 mod estloop;
 mod examples;

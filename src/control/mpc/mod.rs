@@ -499,6 +499,16 @@ impl Mpc {
         }
     }
 
+    /// Sets the QP solver's entering rule ([`crate::qp::Entering`]; default
+    /// [`crate::qp::Entering::MostViolated`], the golden runs' path), on the hard problem's
+    /// solver too. Allocates the row norms (call it after building, not in a step).
+    pub fn set_entering(&mut self, rule: crate::qp::Entering) {
+        self.main.solver.set_entering(rule);
+        if let Some(h) = &mut self.hard {
+            h.solver.set_entering(rule);
+        }
+    }
+
     /// Bytes of the QP solver's heap storage (the dual Hessian as stored, its factor's
     /// workspace, the work vectors; [`crate::qp::DualBoxQp::heap_bytes`]), the hard
     /// problem's solver included.
