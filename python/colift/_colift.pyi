@@ -603,7 +603,7 @@ class Dmpc:
         rho: float = 1.0,
         jacobi_weight: Optional[float] = None,
         relaxation: float = 1.0,
-        jacobi_momentum: bool = True,
+        jacobi_momentum: bool = False,
         jacobi_acceleration: bool = False,
         rho_balance: float = 10.0,
         rho_ball: float = 1.0,

@@ -161,7 +161,7 @@ impl PyDmpc {
     /// states for `M` drones). Settings (defaults the study's: `Q = I`, `R = 0.004 I`,
     /// `N = 12`): `q` (n) and `r` (M) the diagonals, `iterations` per sample, `tolerance`
     /// on the plans' moves (N), `warm_start`, the ball bound's `ball_l1` and
-    /// `ball_quadratic`, ADMM's `rho`, Jacobi's step `jacobi_weight` (None: the exact line search), ADMM's over-relaxation `relaxation` in [1, 2), `jacobi_momentum` (conjugate directions: the line search along the block-preconditioned conjugate direction within the bounds, default on),
+    /// `ball_quadratic`, ADMM's `rho`, Jacobi's step `jacobi_weight` (None: the exact line search), ADMM's over-relaxation `relaxation` in [1, 2), `jacobi_momentum` (conjugate directions: the line search along the block-preconditioned conjugate direction within the bounds, default off),
     /// `jacobi_acceleration` (Nesterov's extrapolation of the line search with a restart,
     /// default off; replaces `jacobi_momentum` when set), ADMM's residual balancing
     /// `rho_balance` (the factor `mu > 1` between the residuals before `rho` doubles or
@@ -173,7 +173,7 @@ impl PyDmpc {
     /// `[-35, 30]` N) and `half_length` the beam's `L`. Bad values raise
     /// `ColiftValueError` naming the setting (`q`, `network.drop`, ..).
     #[new]
-    #[pyo3(signature = (sys, scheme = "jacobi", *, horizon = 12, q = None, r = None, iterations = 10, tolerance = 1e-6, warm_start = true, ball_l1 = 0.0, ball_quadratic = 1000.0, rho = 1.0, jacobi_weight = None, relaxation = 1.0, jacobi_momentum = true, jacobi_acceleration = false, rho_balance = 10.0, rho_ball = 1.0, admm_acceleration = false, latency = 0, drop = 0.0, seed = 0, mode = "synchronous", lower = None, upper = None, half_length = 1.0, label = "dmpc"))]
+    #[pyo3(signature = (sys, scheme = "jacobi", *, horizon = 12, q = None, r = None, iterations = 10, tolerance = 1e-6, warm_start = true, ball_l1 = 0.0, ball_quadratic = 1000.0, rho = 1.0, jacobi_weight = None, relaxation = 1.0, jacobi_momentum = false, jacobi_acceleration = false, rho_balance = 10.0, rho_ball = 1.0, admm_acceleration = false, latency = 0, drop = 0.0, seed = 0, mode = "synchronous", lower = None, upper = None, half_length = 1.0, label = "dmpc"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,

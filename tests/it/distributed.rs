@@ -553,12 +553,14 @@ fn with_a_fifth_of_the_messages_lost_the_run_completes_and_reports_the_losses() 
                 }
                 falls.push(run.crossings.len());
             }
-            // Printed, not asserted: not yet measured in colift (session 6 ran out of build
-            // time); the README says so.
             eprintln!(
                 "team-{m} {}: falls without / with 20 % lost: {falls:?}",
                 scheme.as_str()
             );
+            // Issue 14's must-show, on this seeded run: the ball stays on the beam with a
+            // fifth of the messages lost, under the default settings (with conjugate
+            // directions, `jacobi_momentum`, it fell on team-2 and team-4: README).
+            assert_eq!(falls, [0, 0], "team-{m} {}", scheme.as_str());
         }
     }
 }

@@ -189,9 +189,11 @@ pub struct DmpcSettings {
     /// (nonlinear conjugate gradients preconditioned by the drones' block optima,
     /// Polak-Ribiere+, restarted on the bounds' hull edge), the exact line search along
     /// them within the input bounds. Every iterate is within the bounds and the cost never
-    /// rises; the message carries ten numbers beyond `E` instead of two. Default on (session
-    /// 9: the lowest closed-loop cost of the Jacobi settings at 3 and 10 rounds on `team-2`,
-    /// `team-4`, `team-8`; README); `jacobi_acceleration` replaces it when set. (Sessions 7
+    /// rises; the message carries ten numbers beyond `E` instead of two. Default off: it has
+    /// the lowest closed-loop cost of the Jacobi settings at 3 and 10 rounds on `team-2`,
+    /// `team-4`, `team-8` without losses, but with a fifth of the messages lost it lost the
+    /// ball on `team-2` and `team-4`, where the line search keeps it (README);
+    /// `jacobi_acceleration` replaces it when set. (Sessions 7
     /// and 8: a plane search of the direction and the previous step, replaced in session 9.)
     #[serde(default = "default_momentum")]
     pub jacobi_momentum: bool,
@@ -352,7 +354,7 @@ fn default_relaxation() -> Real {
 }
 
 fn default_momentum() -> bool {
-    true
+    false
 }
 
 fn default_acceleration() -> bool {
