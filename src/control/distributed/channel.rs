@@ -649,17 +649,8 @@ impl ChannelPrediction {
 
     /// `Gamma_i' Q E` (`out`: `N`) from `y` of [`ChannelPrediction::weighted`].
     pub fn gradient(&self, i: usize, y: &[Real], out: &mut [Real]) {
-        let (r, nh) = (self.q, self.horizon);
         let mk = self.markov[i].as_slice();
-        for (j, o) in out.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for k in j + 1..=nh {
-                let col = &mk[(k - 1 - j) * r..(k - j) * r];
-                let yk = &y[(k - 1) * r..k * r];
-                s += col.iter().zip(yk).map(|(a, b)| a * b).sum::<Real>();
-            }
-            *o = s;
-        }
+        super::prediction::markov_transpose(mk, self.q, self.horizon, y, out);
     }
 
     /// `E' Q E` from `W`, `h` and the summed constant `c0` (the offsets' returns):

@@ -79,17 +79,7 @@ impl TeamPrediction {
 
     /// `out = Gamma_i' v` (`v`: `nN`, `out`: `N`).
     pub fn apply_transpose(&self, i: usize, v: &[Real], out: &mut [Real]) {
-        let (n, nh) = (self.n, self.horizon);
-        let mk = self.markov[i].as_slice();
-        for (j, o) in out.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for k in j + 1..=nh {
-                let col = &mk[(k - 1 - j) * n..(k - j) * n];
-                let vk = &v[(k - 1) * n..k * n];
-                s += col.iter().zip(vk).map(|(a, b)| a * b).sum::<Real>();
-            }
-            *o = s;
-        }
+        markov_transpose(self.markov[i].as_slice(), self.n, self.horizon, v, out);
     }
 
     /// `Gamma_i' W Gamma_i` (`N x N`) for the diagonal stage weight `w` (length `n`).
@@ -127,5 +117,20 @@ impl TeamPrediction {
             }
         }
         g
+    }
+}
+
+/// The transposed convolution with Markov parameters of `block` rows:
+/// `out_j = sum_{j < k <= N} m_{k-1-j}' v_k` over the horizon `N = nh`, with `m_t` the
+/// `t`-th column-major block of `mk` and `v_k` the `k`-th block of `v` (`N block` long).
+pub(super) fn markov_transpose(mk: &[Real], block: usize, nh: usize, v: &[Real], out: &mut [Real]) {
+    for (j, o) in out.iter_mut().enumerate() {
+        let mut s = 0.0;
+        for k in j + 1..=nh {
+            let col = &mk[(k - 1 - j) * block..(k - j) * block];
+            let vk = &v[(k - 1) * block..k * block];
+            s += col.iter().zip(vk).map(|(a, b)| a * b).sum::<Real>();
+        }
+        *o = s;
     }
 }
