@@ -673,16 +673,7 @@ impl ChannelPrediction {
         let nh = self.horizon;
         let mk = &self.markov[i];
         let c = mk.transpose() * &self.qr * mk;
-        let mut g = DMatrix::zeros(nh, nh);
-        for j in 0..nh {
-            for l in j..nh {
-                let top = j.max(l);
-                let s: Real = (0..nh - top).map(|d| c[(d + top - j, d + top - l)]).sum();
-                g[(j, l)] = s;
-                g[(l, j)] = s;
-            }
-        }
-        g
+        super::prediction::markov_gram(&c, nh)
     }
 
     /// Rows of `Gamma_i` at state `index` (`N x N`, lower triangular: stage `k`, input `j`),

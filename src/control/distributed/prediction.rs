@@ -95,16 +95,7 @@ impl TeamPrediction {
                 c[(b, a)] = s;
             }
         }
-        let mut g = DMatrix::zeros(nh, nh);
-        for j in 0..nh {
-            for l in j..nh {
-                let top = j.max(l);
-                let s: Real = (0..nh - top).map(|d| c[(d + top - j, d + top - l)]).sum();
-                g[(j, l)] = s;
-                g[(l, j)] = s;
-            }
-        }
-        g
+        markov_gram(&c, nh)
     }
 
     /// Rows of `Gamma_i` at state `index` (`N x N`, lower triangular): stage `k`, input `j`.
@@ -133,4 +124,19 @@ pub(super) fn markov_transpose(mk: &[Real], block: usize, nh: usize, v: &[Real],
         }
         *o = s;
     }
+}
+
+/// `Gamma' W Gamma` (`N x N`) from the Markov parameters' products `c[(a, b)] = m_a' W m_b`:
+/// entry `(j, l)` is `sum_{d < N - max(j, l)} c[(d + max(j, l) - j, d + max(j, l) - l)]`.
+pub(super) fn markov_gram(c: &DMatrix<Real>, nh: usize) -> DMatrix<Real> {
+    let mut g = DMatrix::zeros(nh, nh);
+    for j in 0..nh {
+        for l in j..nh {
+            let top = j.max(l);
+            let s: Real = (0..nh - top).map(|d| c[(d + top - j, d + top - l)]).sum();
+            g[(j, l)] = s;
+            g[(l, j)] = s;
+        }
+    }
+    g
 }
