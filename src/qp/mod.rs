@@ -54,8 +54,10 @@
 //! ```
 
 use crate::Real;
+use hessian::{paired_block, Hessian};
 use serde::Serialize;
 
+mod hessian;
 mod kernel;
 mod problem;
 mod replay;
@@ -187,42 +189,6 @@ pub struct QpInfo {
     pub iterations: u32,
 }
 
-/// The dual Hessian as the solver stores it.
-#[derive(Debug, Clone)]
-enum Hessian {
-    /// `D` row-major, `m x m`.
-    Dense(Vec<Real>),
-    /// Rows and columns in sign pairs (rows `2i`, `2i + 1` of `G` are a row and its
-    /// negation, the two sides of a bound): `D_{2i+a, 2j+b} = (-1)^(a+b) B_ij`, the
-    /// distinct block `B` row-major, `m/2 x m/2` (a quarter of the memory). A negation is
-    /// exact, so every product and sum the solver forms is the dense one bit for bit.
-    Paired(Vec<Real>),
-}
-
-/// The distinct block `B` of a row-major `m x m` matrix whose rows and columns come in
-/// exact sign pairs (`D_{2i+1, j} = -D_{2i, j}` and `D_{i, 2j+1} = -D_{i, 2j}`, compared on
-/// their bits), or `None`.
-fn paired_block(dmat: &[Real], m: usize) -> Option<Vec<Real>> {
-    if m == 0 || m % 2 != 0 {
-        return None;
-    }
-    let neg = |a: Real, b: Real| (-a).to_bits() == b.to_bits();
-    for i in (0..m).step_by(2) {
-        let (even, odd) = (&dmat[i * m..(i + 1) * m], &dmat[(i + 1) * m..(i + 2) * m]);
-        let rows = even.iter().zip(odd).all(|(&a, &b)| neg(a, b));
-        let cols = even.chunks_exact(2).all(|p| neg(p[0], p[1]));
-        if !(rows && cols) {
-            return None;
-        }
-    }
-    let r = m / 2;
-    let mut b = Vec::with_capacity(r * r);
-    for i in 0..r {
-        b.extend(dmat[2 * i * m..(2 * i + 1) * m].iter().step_by(2));
-    }
-    Some(b)
-}
-
 /// The box-constrained dual QP with its workspace.
 #[derive(Debug, Clone)]
 pub struct DualBoxQp {
@@ -295,14 +261,10 @@ fn forward(l: &[Real], y: &[Real], mut s: Real) -> Real {
     s
 }
 
-/// `y += sum_k D[:, cols[k]] x[k]` (rows of the symmetric `D`, which are its columns), in
-/// the order of `cols`, on either storage of `D` (the same operations bit for bit).
+/// `y += sum_k D[:, cols[k]] x[k]` in the order of `cols` ([`Hessian::add_columns`]).
 #[inline]
 fn add_columns(kernel: Kernel, hess: &Hessian, cols: &[usize], x: &[Real], y: &mut [Real]) {
-    match hess {
-        Hessian::Dense(v) => kernel.gather_add(v, cols, x, y),
-        Hessian::Paired(b) => kernel.paired_gather_add(b, cols, x, y),
-    }
+    hess.add_columns(kernel, cols, x, y);
 }
 
 /// Relative pivot below which a row counts as linearly dependent on the free set.
@@ -414,7 +376,7 @@ impl DualBoxQp {
 
     /// Whether `D` is stored as its distinct block of sign pairs ([`DualBoxQp::paired`]).
     pub fn is_paired(&self) -> bool {
-        matches!(self.hess, Hessian::Paired(_))
+        self.hess.is_paired()
     }
 
     /// Bytes of the solver's heap storage (`D` as stored, the Cholesky factor's workspace
@@ -422,20 +384,17 @@ impl DualBoxQp {
     pub fn heap_bytes(&self) -> usize {
         let f = std::mem::size_of::<Real>();
         let (u, b) = (std::mem::size_of::<usize>(), std::mem::size_of::<Bound>());
-        let hess = match &self.hess {
-            Hessian::Dense(v) | Hessian::Paired(v) => v.capacity(),
-        };
-        f * (hess
-            + self.upper.capacity()
-            + self.lambda.capacity()
-            + self.chol.capacity()
-            + self.rhs.capacity()
-            + self.y.capacity()
-            + self.slack.capacity()
-            + self.col.capacity()
-            + self.best_lambda.capacity()
-            + self.d.capacity()
-            + self.scale.as_ref().map_or(0, Vec::capacity))
+        self.hess.heap_bytes()
+            + f * (self.upper.capacity()
+                + self.lambda.capacity()
+                + self.chol.capacity()
+                + self.rhs.capacity()
+                + self.y.capacity()
+                + self.slack.capacity()
+                + self.col.capacity()
+                + self.best_lambda.capacity()
+                + self.d.capacity()
+                + self.scale.as_ref().map_or(0, Vec::capacity))
             + u * (self.free.capacity() + self.order.capacity())
             + b * (self.status.capacity() + self.previous.capacity() + self.best_status.capacity())
     }
@@ -562,17 +521,7 @@ impl DualBoxQp {
 
     #[inline]
     fn d(&self, i: usize, j: usize) -> Real {
-        match &self.hess {
-            Hessian::Dense(v) => v[i * self.m + j],
-            Hessian::Paired(b) => {
-                let x = b[(i / 2) * (self.m / 2) + j / 2];
-                if (i ^ j) & 1 == 0 {
-                    x
-                } else {
-                    -x
-                }
-            }
-        }
+        self.hess.entry(self.m, i, j)
     }
 
     /// Tries to append row `i` to the Cholesky factor of `D_WW`; on success `i` joins `W`.
@@ -655,21 +604,12 @@ impl DualBoxQp {
         self.add_column(j, delta);
     }
 
-    /// `slack += D e_j factor` (row `j` of the symmetric `D`: contiguous).
+    /// `slack += D e_j factor` ([`Hessian::add_column`]).
     #[inline]
     fn add_column(&mut self, j: usize, factor: Real) {
         if factor != 0.0 {
-            let m = self.m;
-            match &self.hess {
-                Hessian::Dense(v) => {
-                    self.kernel
-                        .axpy(&v[j * m..(j + 1) * m], factor, &mut self.slack)
-                }
-                Hessian::Paired(b) => {
-                    self.kernel
-                        .paired_gather_add(b, &[j], &[factor], &mut self.slack)
-                }
-            }
+            self.hess
+                .add_column(self.kernel, j, factor, &mut self.slack);
         }
     }
 
