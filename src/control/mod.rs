@@ -38,9 +38,9 @@ pub use lqr::{
     LqrError,
 };
 pub use mpc::{
-    CondensedQp, Kkt, Mpc, MpcBuilder, MpcError, MpcSettings, Plan, Reference, Softness, SparseMpc,
-    StateBound, SteadyState, StepParams, Terminal, TerminalWeight, DEFAULT_BALL_L1, HARD_PENALTY,
-    MAX_HORIZON, TARGET_TOLERANCE,
+    CondensedQp, DualStorage, Kkt, Mpc, MpcBuilder, MpcError, MpcSettings, Plan, Reference,
+    Softness, SparseMpc, StateBound, SteadyState, StepParams, Terminal, TerminalWeight,
+    DEFAULT_BALL_L1, HARD_PENALTY, MAX_HORIZON, TARGET_TOLERANCE,
 };
 
 pub use offset_free::OffsetFreeMpc;

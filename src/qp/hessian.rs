@@ -2,9 +2,143 @@
 //! solver reads it: an entry `D_ij` (when a row enters the factor of the free set), a column
 //! added to the slacks (`slack += D e_j t`, one multiplier moved) and a sum of columns (the
 //! Newton step over the free set, the slacks recomputed from the nonzero multipliers).
+//!
+//! [`Hessian::Implicit`] stores no block of `D`: a [`DualColumns`] source computes a column
+//! `B e_j` of the distinct block of sign pairs on demand, and a cache of a bounded number of
+//! columns (least recently used out) keeps those of the rows in play. Its memory is
+//! `(slots + 1) r + O(r)` doubles for `r = m/2` distinct rows (linear in the horizon),
+//! against `r^2` for [`Hessian::Paired`]; the diagonal `B_jj` is kept whole (the entering
+//! rules and the dependency test read it). Its columns round differently from a stored
+//! block (they are the source's, not the set-up's), so it is used only where chosen
+//! explicitly or from the horizon the MPC measured.
 
 use super::kernel::Kernel;
 use crate::Real;
+use std::cell::RefCell;
+use std::sync::Arc;
+
+/// A source of the columns of the distinct block `B` of a paired dual Hessian
+/// (`D_{2i+a, 2j+b} = (-1)^(a+b) B_ij`, `B` symmetric positive semidefinite, `r x r`).
+///
+/// A column must be a deterministic function of `j` (the same bits every time it is
+/// formed): the cache may drop a column and form it again.
+pub trait DualColumns: std::fmt::Debug + Send + Sync {
+    /// `r`, the number of distinct rows.
+    fn size(&self) -> usize;
+    /// Length of the workspace [`DualColumns::column`] needs.
+    fn work_len(&self) -> usize;
+    /// `out = B e_j` (`r` long), with `work` ([`DualColumns::work_len`] long) to spare;
+    /// allocates nothing.
+    fn column(&self, j: usize, work: &mut [Real], out: &mut [Real]);
+}
+
+/// Marks an empty slot or a column without one.
+const NONE: u32 = u32::MAX;
+
+/// The columns of [`Hessian::Implicit`] formed so far: `slots` of `r` doubles.
+#[derive(Debug, Clone)]
+struct Cache {
+    cols: Vec<Real>,
+    /// The column in each slot (`NONE`: empty).
+    tag: Vec<u32>,
+    /// The slot of each column (`NONE`: not cached).
+    slot_of: Vec<u32>,
+    /// The clock at each slot's last use (the least recent is replaced).
+    used: Vec<u64>,
+    clock: u64,
+    work: Vec<Real>,
+    /// Columns formed since construction (each a call of [`DualColumns::column`]).
+    formed: u64,
+}
+
+/// `D` by its columns on demand ([`Hessian::Implicit`]).
+#[derive(Debug, Clone)]
+pub(super) struct Implicit {
+    source: Arc<dyn DualColumns>,
+    /// `B_jj`.
+    diag: Vec<Real>,
+    cache: RefCell<Cache>,
+}
+
+impl Implicit {
+    /// `slots >= 1` cached columns.
+    pub(super) fn new(source: Arc<dyn DualColumns>, diag: Vec<Real>, slots: usize) -> Self {
+        let r = source.size();
+        assert_eq!(
+            diag.len(),
+            r,
+            "the diagonal must have one entry per distinct row"
+        );
+        let slots = slots.clamp(1, r.max(1));
+        let cache = Cache {
+            cols: vec![0.0; slots * r],
+            tag: vec![NONE; slots],
+            slot_of: vec![NONE; r],
+            used: vec![0; slots],
+            clock: 0,
+            work: vec![0.0; source.work_len()],
+            formed: 0,
+        };
+        Implicit {
+            source,
+            diag,
+            cache: RefCell::new(cache),
+        }
+    }
+
+    /// Calls `f` with column `j` of `B` (formed into the least recently used slot if it is
+    /// not cached).
+    #[inline]
+    fn with_column<T>(&self, j: usize, f: impl FnOnce(&[Real]) -> T) -> T {
+        let mut c = self.cache.borrow_mut();
+        let c = &mut *c;
+        let r = self.diag.len();
+        c.clock += 1;
+        let slot = match c.slot_of[j] {
+            NONE => {
+                let (mut s, mut oldest) = (0, u64::MAX);
+                for (k, &u) in c.used.iter().enumerate() {
+                    if u < oldest {
+                        (s, oldest) = (k, u);
+                    }
+                }
+                if c.tag[s] != NONE {
+                    c.slot_of[c.tag[s] as usize] = NONE;
+                }
+                self.source
+                    .column(j, &mut c.work, &mut c.cols[s * r..(s + 1) * r]);
+                c.formed += 1;
+                c.tag[s] = j as u32;
+                c.slot_of[j] = s as u32;
+                s
+            }
+            s => s as usize,
+        };
+        c.used[slot] = c.clock;
+        f(&c.cols[slot * r..(slot + 1) * r])
+    }
+
+    /// `y_{2i} += B_ij t`, `y_{2i+1} -= B_ij t` for the column `c` of `D` (`t` signed for an
+    /// odd `c`).
+    #[inline]
+    fn add(&self, c: usize, x: Real, y: &mut [Real]) {
+        let t = if c % 2 == 0 { x } else { -x };
+        self.with_column(c / 2, |col| {
+            for (pair, &b) in y.chunks_exact_mut(2).zip(col) {
+                let p = b * t;
+                pair[0] += p;
+                pair[1] -= p;
+            }
+        });
+    }
+
+    fn heap_bytes(&self) -> usize {
+        let c = self.cache.borrow();
+        let f = std::mem::size_of::<Real>();
+        f * (self.diag.capacity() + c.cols.capacity() + c.work.capacity() + c.used.capacity())
+            + std::mem::size_of::<u32>() * (c.tag.capacity() + c.slot_of.capacity())
+    }
+}
 
 /// The dual Hessian as the solver stores it.
 #[derive(Debug, Clone)]
@@ -16,6 +150,9 @@ pub(super) enum Hessian {
     /// distinct block `B` row-major, `m/2 x m/2` (a quarter of the memory). A negation is
     /// exact, so every product and sum the solver forms is the dense one bit for bit.
     Paired(Vec<Real>),
+    /// Rows and columns in sign pairs as [`Hessian::Paired`], the columns of `B` formed on
+    /// demand by a [`DualColumns`] source and cached in a bounded number of slots.
+    Implicit(Implicit),
 }
 
 /// The distinct block `B` of a row-major `m x m` matrix whose rows and columns come in
@@ -56,6 +193,19 @@ impl Hessian {
                     -x
                 }
             }
+            Hessian::Implicit(h) => {
+                let (p, q) = (i / 2, j / 2);
+                let x = if p == q {
+                    h.diag[p]
+                } else {
+                    h.with_column(q, |col| col[p])
+                };
+                if (i ^ j) & 1 == 0 {
+                    x
+                } else {
+                    -x
+                }
+            }
         }
     }
 
@@ -66,6 +216,7 @@ impl Hessian {
         match self {
             Hessian::Dense(v) => kernel.axpy(&v[j * m..(j + 1) * m], t, y),
             Hessian::Paired(b) => kernel.paired_gather_add(b, &[j], &[t], y),
+            Hessian::Implicit(h) => h.add(j, t, y),
         }
     }
 
@@ -76,6 +227,11 @@ impl Hessian {
         match self {
             Hessian::Dense(v) => kernel.gather_add(v, cols, x, y),
             Hessian::Paired(b) => kernel.paired_gather_add(b, cols, x, y),
+            Hessian::Implicit(h) => {
+                for (&c, &t) in cols.iter().zip(x) {
+                    h.add(c, t, y);
+                }
+            }
         }
     }
 
@@ -84,11 +240,105 @@ impl Hessian {
         matches!(self, Hessian::Paired(_))
     }
 
+    /// Whether `D` is formed on demand ([`Hessian::Implicit`]).
+    pub(super) fn is_implicit(&self) -> bool {
+        matches!(self, Hessian::Implicit(_))
+    }
+
+    /// Columns the implicit storage has formed since construction (0 for a stored `D`).
+    pub(super) fn columns_formed(&self) -> u64 {
+        match self {
+            Hessian::Implicit(h) => h.cache.borrow().formed,
+            _ => 0,
+        }
+    }
+
     /// Bytes of the storage (capacities).
     pub(super) fn heap_bytes(&self) -> usize {
         let f = std::mem::size_of::<Real>();
         match self {
             Hessian::Dense(v) | Hessian::Paired(v) => f * v.capacity(),
+            Hessian::Implicit(h) => h.heap_bytes(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::{DualBoxQp, QpSettings};
+    use proptest::prelude::*;
+
+    /// Columns read from a stored `B` (row-major `r x r`, symmetric).
+    #[derive(Debug)]
+    struct Stored {
+        b: Vec<Real>,
+        r: usize,
+    }
+
+    impl DualColumns for Stored {
+        fn size(&self) -> usize {
+            self.r
+        }
+        fn work_len(&self) -> usize {
+            1
+        }
+        fn column(&self, j: usize, work: &mut [Real], out: &mut [Real]) {
+            work[0] = 0.0;
+            out.copy_from_slice(&self.b[j * self.r..(j + 1) * self.r]);
+        }
+    }
+
+    proptest! {
+        /// With the columns of a stored `B`, the implicit storage solves bit for bit as the
+        /// paired one (status, iterations, multipliers, slacks, bounds) over warm-started
+        /// rounds, with a cache of 1, 2 or every column: the cache (slots replaced, columns
+        /// formed again) never changes a result. A cache of every column forms each at most
+        /// once, and the implicit storage is smaller than the paired block.
+        #[test]
+        fn implicit_storage_solves_as_the_paired(
+            g in prop::collection::vec(-1.0..1.0f64, 16 * 6),
+            dvals in prop::collection::vec(-1.0..1.0f64, 4 * 32),
+        ) {
+            let (r, nz) = (16, 6);
+            let m = 2 * r;
+            let mut b = vec![0.0; r * r];
+            for i in 0..r {
+                for j in 0..r {
+                    b[i * r + j] = (0..nz).map(|c| g[i * nz + c] * g[j * nz + c]).sum::<Real>()
+                        + if i == j { 1e-3 } else { 0.0 };
+                }
+            }
+            let diag: Vec<Real> = (0..r).map(|i| b[i * r + i]).collect();
+            let upper: Vec<Real> = (0..m)
+                .map(|i| if i % 4 < 2 { 2.0 } else { Real::INFINITY })
+                .collect();
+            let settings = QpSettings::default();
+            let source: Arc<dyn DualColumns> = Arc::new(Stored { b: b.clone(), r });
+            let mut paired = DualBoxQp::paired(b, upper.clone(), nz, settings);
+            let mut implicit: Vec<DualBoxQp> = [1, 2, r]
+                .iter()
+                .map(|&s| DualBoxQp::implicit(source.clone(), diag.clone(), s, upper.clone(), nz, settings))
+                .collect();
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let mut d = vec![0.0; m];
+            for round in 0..4 {
+                for i in 0..r {
+                    let (t, e) = (dvals[32 * round + 2 * i] * 3.0, dvals[32 * round + 2 * i + 1].abs());
+                    (d[2 * i], d[2 * i + 1]) = (1.0 + e - t, 1.0 + e + t);
+                }
+                let a = paired.solve(&d);
+                for other in &mut implicit {
+                    prop_assert!(other.is_implicit() && !other.is_paired());
+                    let o = other.solve(&d);
+                    prop_assert_eq!(a, o);
+                    prop_assert_eq!(bits(paired.lambda()), bits(other.lambda()));
+                    prop_assert_eq!(bits(paired.slack()), bits(other.slack()));
+                    prop_assert_eq!(paired.bounds(), other.bounds());
+                }
+            }
+            prop_assert!(implicit[2].columns_formed() <= r as u64);
+            prop_assert!(implicit[0].heap_bytes() < paired.heap_bytes());
         }
     }
 }

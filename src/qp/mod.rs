@@ -54,8 +54,10 @@
 //! ```
 
 use crate::Real;
-use hessian::{paired_block, Hessian};
+pub use hessian::DualColumns;
+use hessian::{paired_block, Hessian, Implicit};
 use serde::Serialize;
+use std::sync::Arc;
 
 mod hessian;
 mod kernel;
@@ -310,6 +312,69 @@ impl DualBoxQp {
         assert!(m % 2 == 0, "paired rows: m must be even");
         assert_eq!(block.len(), (m / 2) * (m / 2), "B must be m/2 x m/2");
         Self::with_hessian(Hessian::Paired(block), upper, n_primal, settings)
+    }
+
+    /// Sets up the solver for a dual Hessian in sign pairs as [`DualBoxQp::paired`], whose
+    /// distinct block `B` is not stored: `source` forms a column `B e_j` when the solver
+    /// needs it and at most `slots` columns are kept (the least recently used replaced), so
+    /// the storage is `(slots + 1) r` doubles plus `O(r)` (`r = m/2`) instead of `r^2`.
+    /// `diag` is `B_jj`. The solves are those of the paired solver with `B`'s columns as the
+    /// source forms them.
+    ///
+    /// # Panics
+    /// If `m` is odd or `source` and `diag` are not `m/2` long.
+    pub fn implicit(
+        source: Arc<dyn DualColumns>,
+        diag: Vec<Real>,
+        slots: usize,
+        upper: Vec<Real>,
+        n_primal: usize,
+        settings: QpSettings,
+    ) -> Self {
+        let m = upper.len();
+        assert!(m % 2 == 0, "paired rows: m must be even");
+        assert_eq!(source.size(), m / 2, "the source must have m/2 columns");
+        let hess = Hessian::Implicit(Implicit::new(source, diag, slots));
+        Self::with_hessian(hess, upper, n_primal, settings)
+    }
+
+    /// Whether `D` is formed on demand ([`DualBoxQp::implicit`]).
+    pub fn is_implicit(&self) -> bool {
+        self.hess.is_implicit()
+    }
+
+    /// Columns of `D` formed on demand since construction (0 unless
+    /// [`DualBoxQp::is_implicit`]).
+    pub fn columns_formed(&self) -> u64 {
+        self.hess.columns_formed()
+    }
+
+    /// `out = D e_j` as the solver reads it (any storage; for tests and oracles).
+    ///
+    /// # Panics
+    /// If `out` is not `m` long or `j >= m`.
+    pub fn dual_column(&self, j: usize, out: &mut [Real]) {
+        assert!(
+            out.len() == self.m && j < self.m,
+            "D e_j: j < m, out m long"
+        );
+        out.fill(0.0);
+        self.hess.add_column(self.kernel, j, 1.0, out);
+    }
+
+    /// `D_ii` as the solver reads it (for tests and oracles).
+    ///
+    /// # Panics
+    /// If `i >= m`.
+    pub fn dual_diagonal(&self, i: usize) -> Real {
+        assert!(i < self.m, "D_ii: i < m");
+        self.d(i, i)
+    }
+
+    /// Bytes of `D` as stored (the dense matrix, the distinct block, or the implicit
+    /// storage's cached columns and diagonal; part of [`DualBoxQp::heap_bytes`]).
+    pub fn hessian_bytes(&self) -> usize {
+        self.hess.heap_bytes()
     }
 
     fn with_hessian(

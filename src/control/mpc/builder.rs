@@ -30,6 +30,37 @@ impl From<super::Terminal> for TerminalWeight {
     }
 }
 
+/// How the QP solver keeps the dual Hessian `D = G H^-1 G'` ([`MpcBuilder::dual_hessian`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DualStorage {
+    /// [`DualStorage::Implicit`] with [`DualStorage::DEFAULT_SLOTS`] from horizon
+    /// [`DualStorage::IMPLICIT_MIN_HORIZON`] on (where every bound is two-sided), stored
+    /// below (every golden run: N = 12).
+    #[default]
+    Auto,
+    /// Stored whole: dense, or its distinct block of sign pairs (`(m/2)^2` doubles, `m` the
+    /// number of rows: `(3N)^2` for fig5).
+    Stored,
+    /// Not stored: a column of the distinct block is formed when the solver needs it (by
+    /// the factor of the Hessian the plan keeps: `O(nz^2 + m nz)` flops) and at most
+    /// `slots` columns are cached, `(slots + 1) m/2` doubles plus `O(m)`. Needs the
+    /// structured set-up (horizon at least 40) and every bound two-sided; its columns round
+    /// differently from the stored block's.
+    Implicit {
+        /// Cached columns (at least 1).
+        slots: usize,
+    },
+}
+
+impl DualStorage {
+    /// The horizon from which [`DualStorage::Auto`] is implicit.
+    pub const IMPLICIT_MIN_HORIZON: usize = 100;
+    /// The cached columns of [`DualStorage::Auto`]'s implicit storage.
+    pub const DEFAULT_SLOTS: usize = 32;
+    /// Most cached columns allowed.
+    pub const MAX_SLOTS: usize = 4096;
+}
+
 /// Builder of an [`Mpc`] on any [`DiscreteSs`]:
 ///
 /// ```text
@@ -79,6 +110,7 @@ pub struct MpcBuilder {
     qp: QpSettings,
     check_hard_feasibility: bool,
     prestabilize: bool,
+    dual: DualStorage,
 }
 
 /// A validated design in matrices (what the condensing reads).
@@ -99,6 +131,7 @@ pub(super) struct Design {
     pub u_ref: Vec<Real>,
     pub qp: QpSettings,
     pub prestabilize: bool,
+    pub dual: DualStorage,
 }
 
 fn invalid(key: &str, value: impl std::fmt::Debug, allowed: impl Into<String>) -> MpcError {
@@ -214,6 +247,7 @@ impl MpcBuilder {
             qp: QpSettings::default(),
             check_hard_feasibility: false,
             prestabilize: true,
+            dual: DualStorage::Auto,
         }
     }
 
@@ -295,6 +329,13 @@ impl MpcBuilder {
         self
     }
 
+    /// How the solver keeps the dual Hessian ([`DualStorage`]; default
+    /// [`DualStorage::Auto`]).
+    pub fn dual_hessian(mut self, storage: DualStorage) -> Self {
+        self.dual = storage;
+        self
+    }
+
     /// Checks every setting.
     ///
     /// # Errors
@@ -302,12 +343,29 @@ impl MpcBuilder {
     /// `input_bounds`, a bound's `l1`/`quadratic` or `qp.tolerance`; [`MpcError::Bound`] for
     /// an empty interval (`input_bounds[j]`, `state_bounds[i]`, `output_bounds[i]`,
     /// `rate_bounds[i]`); [`MpcError::Index`] for a state bound's index;
-    /// [`MpcError::Invalid`] for `outputs`, an output or rate bound's index or
-    /// `input_reference`.
+    /// [`MpcError::Invalid`] for `outputs`, an output or rate bound's index,
+    /// `input_reference` or `dual_hessian`.
     pub fn validate(&self) -> Result<(), MpcError> {
         let (nx, nu) = (self.sys.n_states(), self.sys.n_inputs());
         if !(1..=MAX_HORIZON).contains(&self.horizon) {
             return Err(MpcError::Horizon(self.horizon));
+        }
+        if let DualStorage::Implicit { slots } = self.dual {
+            if !(1..=DualStorage::MAX_SLOTS).contains(&slots) {
+                return Err(invalid(
+                    "dual_hessian.slots",
+                    slots,
+                    format!("1 to {} cached columns", DualStorage::MAX_SLOTS),
+                ));
+            }
+            let least = super::condense::STRUCTURED_MIN_HORIZON;
+            if self.horizon < least {
+                return Err(invalid(
+                    "dual_hessian",
+                    self.dual,
+                    format!("the implicit dual Hessian needs horizon >= {least} (the structured set-up); N = {}", self.horizon),
+                ));
+            }
         }
         check_weight_matrix("q", &self.q, nx, false)?;
         check_weight_matrix("r", &self.r, nu, true)?;
@@ -464,6 +522,7 @@ impl MpcBuilder {
             u_ref: self.input_reference.unwrap_or_else(|| vec![0.0; nu]),
             qp: self.qp,
             prestabilize: self.prestabilize,
+            dual: self.dual,
             sys: self.sys,
         };
         Ok((design, target))

@@ -15,6 +15,7 @@ use crate::Real;
 use nalgebra::{DMatrix, DVector};
 use std::collections::HashMap;
 use std::ops::AddAssign;
+use std::sync::Arc;
 
 mod kernels;
 mod structured;
@@ -724,14 +725,39 @@ pub(super) enum DualHessian {
     /// negation, `D_{2i+a, 2j+b} = (-1)^(a+b) B_ij`, row-major `m/2 x m/2`
     /// ([`DualBoxQp::paired`]): the dense `D` is never formed.
     Paired(Vec<Real>),
+    /// Sign pairs as [`DualHessian::Paired`], `B` not formed: its columns on demand from the
+    /// factor of the reversed Hessian ([`structured::FactorColumns`]) with `slots` cached
+    /// ([`DualBoxQp::implicit`]); `diag` is `B_jj`.
+    Implicit {
+        l: Arc<DMatrix<Real>>,
+        starts: Vec<usize>,
+        diag: Vec<Real>,
+        slots: usize,
+    },
 }
 
 impl DualHessian {
-    /// The solver of this `D` with multiplier bounds `upper`.
-    fn solver(self, upper: Vec<Real>, n_primal: usize, qp: crate::qp::QpSettings) -> DualBoxQp {
+    /// The solver of this `D` with multiplier bounds `upper` (`g` the rows of `G`, which
+    /// the implicit storage shares).
+    fn solver(
+        self,
+        upper: Vec<Real>,
+        n_primal: usize,
+        qp: crate::qp::QpSettings,
+        g: &Arc<DMatrix<Real>>,
+    ) -> DualBoxQp {
         match self {
             DualHessian::Dense(d) => DualBoxQp::new(d, upper, n_primal, qp),
             DualHessian::Paired(b) => DualBoxQp::paired(b, upper, n_primal, qp),
+            DualHessian::Implicit {
+                l,
+                starts,
+                diag,
+                slots,
+            } => {
+                let source = structured::FactorColumns::new(l, g.clone(), starts);
+                DualBoxQp::implicit(Arc::new(source), diag, slots, upper, n_primal, qp)
+            }
         }
     }
 
@@ -750,6 +776,7 @@ impl DualHessian {
                     })
                     .collect()
             }
+            DualHessian::Implicit { .. } => panic!("the implicit D is not formed"),
         }
     }
 }
@@ -982,7 +1009,8 @@ impl SignedRows {
 #[derive(Debug, Clone)]
 pub(super) struct QpParts {
     pub cost: Cost,
-    pub g: DMatrix<Real>,
+    /// `G` (shared with an implicit dual Hessian's column source).
+    pub g: Arc<DMatrix<Real>>,
     pub h0: DVector<Real>,
     pub hx: DMatrix<Real>,
     pub hq: DMatrix<Real>,
@@ -1071,7 +1099,7 @@ impl Condensed {
         let rows = ConstraintRows::new(design, pred, hard);
         let cost = Cost::new(design, pred, &rows);
         let dual = if pred.gamma.is_some() {
-            structured::dual(&cost, &rows, nu)?
+            structured::dual(&cost, &rows, nu, design.dual)?
         } else {
             Dual::new(&cost, &rows, nu)?
         };
@@ -1091,6 +1119,7 @@ impl Condensed {
             dual.eq.select_rows(&e_rows.distinct),
         );
         let r = e_rows.distinct.len();
+        let g = Arc::new(rows.g);
         Ok(Condensed {
             e: e.as_slice().to_vec(),
             eq: colmajor_columns(&eq, &q_cols),
@@ -1110,7 +1139,7 @@ impl Condensed {
             q_used: vec![0.0; q_cols.len()],
             q_cols,
             q_zero: true,
-            solver: dual.dmat.solver(rows.weight.clone(), nz, design.qp),
+            solver: dual.dmat.solver(rows.weight.clone(), nz, design.qp, &g),
             shift,
             implicit_rows: rows
                 .soft
@@ -1121,7 +1150,7 @@ impl Condensed {
             hard_rows: rows.hard.clone(),
             parts: QpParts {
                 row_weight: rows.weight,
-                g: rows.g,
+                g,
                 h0: rows.h0,
                 hx: rows.hx,
                 hq: rows.hq,
@@ -1258,7 +1287,7 @@ impl Condensed {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::mpc::{MpcSettings, TerminalWeight};
+    use crate::control::mpc::{DualStorage, MpcSettings, TerminalWeight};
     use crate::control::InputBounds;
     use crate::model::{Quantity, StateLayout};
     use crate::qp::Kernel;
@@ -1393,7 +1422,7 @@ mod tests {
             assert_eq!(cs.fc, ce.fc);
             let (de, ds) = (
                 Dual::new(&ce, &re, nu).unwrap(),
-                structured::dual(&cs, &rs, nu).unwrap(),
+                structured::dual(&cs, &rs, nu, DualStorage::Stored).unwrap(),
             );
             let (m, nv) = (re.g.nrows(), nu * design.horizon);
             check("D", &ds.dmat.dense(m), &de.dmat.dense(m));
@@ -1519,6 +1548,86 @@ mod tests {
                 line += &format!(" {path:?} {best:8.3} ms");
             }
             println!("{line}");
+        }
+    }
+
+    /// A random stable system (6 states, 2 inputs): three damped rotations
+    /// `0.9 [cos t, -sin t; sin t, cos t]` coupled by `0.05 R` (`|R_ij| <= 1`, so
+    /// `|A| < 0.9 + 0.3`, spectral radius below 1 as `dlqr`'s design checks), unit weights,
+    /// input bounds and a soft two-sided bound on `x_0`.
+    fn stable(n: usize) -> Design {
+        let v = |k: usize| ((k * 7919 + 13) as Real * 0.618_034).sin();
+        let a = DMatrix::from_fn(6, 6, |i, j| {
+            let t = 0.3 + 0.4 * (i / 2) as Real;
+            let rot = match (i / 2 == j / 2, i % 2, j % 2) {
+                (false, _, _) => 0.0,
+                (true, 0, 0) | (true, 1, 1) => 0.9 * t.cos(),
+                (true, 0, 1) => -0.9 * t.sin(),
+                _ => 0.9 * t.sin(),
+            };
+            rot + 0.05 * v(i * 6 + j)
+        });
+        let b = DMatrix::from_fn(6, 2, |i, j| v(100 + i * 2 + j));
+        let sys = crate::lti::DiscreteSs::new(a, b, 0.1).unwrap();
+        crate::control::Mpc::builder(&sys, n)
+            .weights(DMatrix::identity(6, 6), DMatrix::identity(2, 2) * 0.1)
+            .input_bounds(InputBounds {
+                lower: vec![-1.0; 2],
+                upper: vec![1.0; 2],
+            })
+            .state_bound(StateBound {
+                index: 0,
+                lower: -0.5,
+                upper: 0.5,
+                softness: Softness::Soft {
+                    l1: 50.0,
+                    quadratic: 0.0,
+                },
+            })
+            .into_design()
+            .unwrap()
+            .0
+    }
+
+    /// The implicit dual Hessian (columns formed from the plan's factor, 4 cached) against
+    /// the stored distinct block at N = 40, 100 and 200 on fig5 and a random stable system:
+    /// every column `D e_j` and every diagonal entry to 1e-12 relative (measured: at most
+    /// 1.5e-14, fig5 at N = 200), and the implicit storage below a tenth of the block from
+    /// N = 100 on (at N = 200: 29.6 kB against 2.88 MB).
+    #[test]
+    fn implicit_columns_equal_the_stored_block() {
+        for n in [40, 100, 200] {
+            for (name, design) in [("fig5", fig5(n)), ("stable", stable(n))] {
+                let pred = Prediction::new(&design).unwrap();
+                let with = |dual: DualStorage| {
+                    let mut d = design.clone();
+                    d.dual = dual;
+                    Condensed::build(&d, &pred, false).unwrap().solver
+                };
+                let (st, im) = (
+                    with(DualStorage::Stored),
+                    with(DualStorage::Implicit { slots: 4 }),
+                );
+                assert!(st.is_paired() && im.is_implicit(), "{name} N = {n}");
+                let m = st.n_rows();
+                let (mut a, mut b) = (vec![0.0; m], vec![0.0; m]);
+                let (mut col, mut diag): (Real, Real) = (0.0, 0.0);
+                for j in 0..m {
+                    st.dual_column(j, &mut a);
+                    im.dual_column(j, &mut b);
+                    col = col.max(rel(&b, &a));
+                    let (x, y) = (st.dual_diagonal(j), im.dual_diagonal(j));
+                    diag = diag.max((x - y).abs() / x.abs());
+                }
+                let (bs, bi) = (st.hessian_bytes(), im.hessian_bytes());
+                println!("{name} N = {n}: columns {col:.1e}, diagonal {diag:.1e}, D {bs} B against {bi} B implicit");
+                assert!(
+                    col <= 1e-12 && diag <= 1e-12,
+                    "{name} N = {n}: {col:e} {diag:e}"
+                );
+                assert!(n < 100 || 10 * bi < bs, "{name} N = {n}: {bi} of {bs}");
+                assert!(im.columns_formed() <= m as u64 / 2, "each pair formed once");
+            }
         }
     }
 

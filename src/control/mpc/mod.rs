@@ -29,7 +29,7 @@ mod sparse;
 mod target;
 mod view;
 
-pub use builder::{MpcBuilder, TerminalWeight};
+pub use builder::{DualStorage, MpcBuilder, TerminalWeight};
 pub use sparse::SparseMpc;
 pub use target::{SteadyState, TARGET_TOLERANCE};
 pub use view::{CondensedQp, Kkt};
@@ -516,6 +516,13 @@ impl Mpc {
         self.main.solver.heap_bytes() + self.hard.as_ref().map_or(0, |h| h.solver.heap_bytes())
     }
 
+    /// Bytes of the dual Hessian as the solver stores it ([`crate::qp::DualBoxQp::hessian_bytes`],
+    /// the hard problem's included): part of [`Mpc::solver_bytes`].
+    pub fn dual_hessian_bytes(&self) -> usize {
+        self.main.solver.hessian_bytes()
+            + self.hard.as_ref().map_or(0, |h| h.solver.hessian_bytes())
+    }
+
     /// The settings it was built from by [`Mpc::new`] (`None` when built by the builder).
     pub fn settings(&self) -> Option<&MpcSettings> {
         self.settings.as_ref()
@@ -544,7 +551,7 @@ impl Mpc {
         CondensedQp {
             h: parts.cost.h.clone(),
             f: &parts.cost.f * &p + &parts.cost.fq * &q + &parts.cost.fc,
-            g: parts.g.clone(),
+            g: (*parts.g).clone(),
             hvec: &parts.h0 + &parts.hx * &p + &parts.hq * &q,
             row_weight: parts.row_weight.clone(),
             constant: full.dot(&(&parts.cost.c * &full)),

@@ -37,10 +37,12 @@
 //! are used only from [`super::STRUCTURED_MIN_HORIZON`] on, where the golden runs never go;
 //! `condense`'s tests hold the two paths together.
 
-use super::super::builder::Design;
+use super::super::builder::{Design, DualStorage};
 use super::{ConstraintRows, Cost};
+use crate::qp::DualColumns;
 use crate::Real;
 use nalgebra::DMatrix;
+use std::sync::Arc;
 
 /// `Gamma_m = A_cl^m B`, `m = 0..n`.
 pub(super) fn impulse(design: &Design, k: &DMatrix<Real>) -> Vec<DMatrix<Real>> {
@@ -337,8 +339,9 @@ impl Factor {
 /// (`O(nz^2)` per plan, as the dense `nv x m` product it replaces, without storing it).
 #[derive(Debug, Clone)]
 pub(in crate::control::mpc) struct PlanSolve {
-    /// `L`, column-major `nz x nz` (its strict upper triangle zero).
-    l: DMatrix<Real>,
+    /// `L`, column-major `nz x nz` (its strict upper triangle zero; shared with an implicit
+    /// dual Hessian's [`FactorColumns`]).
+    l: Arc<DMatrix<Real>>,
     /// The right-hand side and solution in reversed order (`nz`).
     work: Vec<Real>,
 }
@@ -400,6 +403,73 @@ impl PlanSolve {
     }
 }
 
+/// The columns of the distinct block `B` of a paired `D = G H^-1 G'` on demand
+/// ([`DualColumns`]): `B e_j = G_e H^-1 g_{2j}` (`G_e` the rows `2i` of `G`) by a forward and
+/// a back substitution with the factor `J H J = L L'` the plan keeps (the reversed row
+/// `J g_{2j}` is zero before its start: the forward solve begins there), then one pass down
+/// the columns of `G`. `O(nz^2 + m nz)` flops, `nz` doubles of work, no storage of its own
+/// beyond the starts: `L` and `G` are shared with the plan and the oracles.
+#[derive(Debug)]
+pub(in crate::control::mpc) struct FactorColumns {
+    l: Arc<DMatrix<Real>>,
+    /// `G`, `m x nz` column-major.
+    g: Arc<DMatrix<Real>>,
+    /// Where the reversed row `J g_{2j}` starts being nonzero.
+    starts: Vec<usize>,
+}
+
+impl FactorColumns {
+    /// The source of the factor `l`, the rows `g` and the starts of the pairs' reversed rows.
+    pub fn new(l: Arc<DMatrix<Real>>, g: Arc<DMatrix<Real>>, starts: Vec<usize>) -> Self {
+        assert_eq!(g.nrows(), 2 * starts.len(), "G must have two rows per pair");
+        assert_eq!(g.ncols(), l.nrows(), "G and L must share nz");
+        FactorColumns { l, g, starts }
+    }
+}
+
+impl DualColumns for FactorColumns {
+    fn size(&self) -> usize {
+        self.starts.len()
+    }
+
+    fn work_len(&self) -> usize {
+        self.l.nrows()
+    }
+
+    fn column(&self, j: usize, work: &mut [Real], out: &mut [Real]) {
+        let (l, g) = (self.l.as_slice(), self.g.as_slice());
+        let (nz, m) = (self.l.nrows(), self.g.nrows());
+        let x = &mut work[..nz];
+        // x = J g_{2j}, then L y = x (by columns from the start), then L' x = y.
+        for (t, xt) in x.iter_mut().enumerate() {
+            *xt = g[(nz - 1 - t) * m + 2 * j];
+        }
+        for t in self.starts[j]..nz {
+            let col = &l[t * nz..(t + 1) * nz];
+            let yt = x[t] / col[t];
+            x[t] = yt;
+            for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
+                *xk -= lk * yt;
+            }
+        }
+        for t in (0..nz).rev() {
+            let col = &l[t * nz..(t + 1) * nz];
+            let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
+            x[t] = (x[t] - s) / col[t];
+        }
+        // out_i = g_{2i} . H^-1 g_{2j}, (H^-1 g_{2j})_q = x_{nz-1-q}, down the columns of G.
+        out.fill(0.0);
+        for q in 0..nz {
+            let hq = x[nz - 1 - q];
+            if hq != 0.0 {
+                for (o, pair) in out.iter_mut().zip(g[q * m..(q + 1) * m].chunks_exact(2)) {
+                    *o += pair[0] * hq;
+                }
+            }
+        }
+    }
+}
+
 /// The dual on the structured path: with `J` the reversal of `z`, `J H J = L L'` (so
 /// `H = U U'`, `U = J L J` upper triangular), `W = L^-1 J G_d'` for the distinct rows `G_d`
 /// of `G` up to sign. A row of `G` at predicted step `k` is zero past `v_k`, so its column of
@@ -410,10 +480,15 @@ impl PlanSolve {
 /// `H^-1 G_d' = J L'^-1 W` only the first `nu` rows are formed (those of `U_0`: the last
 /// `nu` of the back substitution, which needs only the trailing `nu x nu` block of `L`);
 /// the plan solves with `L` when it is asked for ([`PlanSolve`]).
+///
+/// With an implicit storage ([`DualStorage`]) `W' W` is not formed: only its diagonal (the
+/// squared column norms of `W`), and the solver forms the columns from the factor
+/// ([`FactorColumns`]).
 pub(super) fn dual(
     cost: &Cost,
     rows: &ConstraintRows,
     nu: usize,
+    storage: DualStorage,
 ) -> Result<super::Dual, super::MpcError> {
     let h = &cost.h;
     let nz = h.nrows();
@@ -460,12 +535,35 @@ pub(super) fn dual(
         w.columns_mut(c0, cb).copy_from(&block);
         c0 += cb;
     }
+    let (rep, sign) = (&dr.rep, &dr.sign);
+    // Row i of G is sign_i times distinct row rep_i, whose column of W is pos[rep_i].
+    let col: Vec<usize> = rep.iter().map(|&q| pos[q]).collect();
+    let paired = m % 2 == 0
+        && (0..m / 2).all(|i| col[2 * i] == col[2 * i + 1] && sign[2 * i] == -sign[2 * i + 1]);
+    let horizon = (nz - rows.slacks.len()) / nu.max(1);
+    let slots = match storage {
+        DualStorage::Stored => None,
+        DualStorage::Auto => (paired && horizon >= DualStorage::IMPLICIT_MIN_HORIZON)
+            .then_some(DualStorage::DEFAULT_SLOTS),
+        DualStorage::Implicit { slots } => {
+            if !paired {
+                return Err(super::MpcError::Invalid {
+                    key: "dual_hessian".into(),
+                    value: format!("{storage:?}"),
+                    allowed: "the implicit dual Hessian needs every bound two-sided and no \
+                              quadratic slack weight (rows in sign pairs); use Stored or Auto"
+                        .into(),
+                });
+            }
+            Some(slots)
+        }
+    };
     // D_d = W' W, block (I, J >= I) over the rows from J's start (I's columns start earlier);
     // only the upper triangle of `dd` is formed and read.
     let wt = w.transpose();
-    let mut dd = DMatrix::zeros(r, r);
+    let mut dd = DMatrix::zeros(if slots.is_some() { 0 } else { r }, r);
     let mut i0 = 0;
-    while i0 < r {
+    while slots.is_none() && i0 < r {
         let ib = NB.min(r - i0);
         let mut j0 = i0;
         while j0 < r {
@@ -508,12 +606,18 @@ pub(super) fn dual(
     let hinv_fq = solve(&cost.fq);
     let hinv_fc = solve(&DMatrix::from_column_slice(nz, 1, cost.fc.as_slice()));
     let hinv_fc = nalgebra::DVector::from_column_slice(hinv_fc.as_slice());
-    let (rep, sign) = (&dr.rep, &dr.sign);
-    // Row i of G is sign_i times distinct row rep_i, whose column of W is pos[rep_i].
-    let col: Vec<usize> = rep.iter().map(|&q| pos[q]).collect();
-    let paired = m % 2 == 0
-        && (0..m / 2).all(|i| col[2 * i] == col[2 * i + 1] && sign[2 * i] == -sign[2 * i + 1]);
-    let dmat = if paired {
+    let factor_l = Arc::new(factor.l);
+    let dmat = if let Some(slots) = slots {
+        let half = m / 2;
+        super::DualHessian::Implicit {
+            l: factor_l.clone(),
+            starts: (0..half).map(|i| starts[rep[2 * i]]).collect(),
+            diag: (0..half)
+                .map(|i| w.column(col[2 * i]).norm_squared())
+                .collect(),
+            slots,
+        }
+    } else if paired {
         let half = m / 2;
         let mut b = Vec::with_capacity(half * half);
         for i in 0..half {
@@ -554,7 +658,7 @@ pub(super) fn dual(
         eq,
         d0,
         vl: super::PlanMap::Solve(PlanSolve {
-            l: factor.l,
+            l: factor_l,
             work: vec![0.0; nz],
         }),
         mu,
