@@ -10,13 +10,18 @@
 //!                                                   builds (default 7) of each design
 //! cargo bench --bench mpc -- setup-once horizon N   one Mpc::new (fig5 at horizon N), for
 //! cargo bench --bench mpc -- setup-once drones N    valgrind --toggle-collect='*setup_once*'
+//! cargo bench --bench mpc -- dual-storage [N ..]    the dual Hessian stored and implicit
+//!                                                   (fig5, default N = 50 100 200 400):
+//!                                                   bytes, Mpc::new, steps, U_0 agreement
+//! cargo bench --bench mpc -- setup-once-implicit N  one Mpc::new, fig5, implicit dual Hessian
 //! ```
 
 #[path = "support/oracle.rs"]
 mod oracle;
 
 use colift::control::{
-    dlqr, CondensedQp, Controller, InputBounds, LqrController, Mpc, MpcSettings, StepStatus,
+    dlqr, CondensedQp, Controller, DualStorage, InputBounds, LqrController, Mpc, MpcSettings,
+    StepStatus,
 };
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Ball, Multibody, Params, Quantity, StateLayout, Variant};
@@ -289,6 +294,12 @@ fn setup_once(d: &Design) -> Mpc {
     build(black_box(d))
 }
 
+/// One fig5 set-up at horizon `n` with `storage`, never inlined (callgrind).
+#[inline(never)]
+fn setup_once_with(n: usize, storage: DualStorage) -> Mpc {
+    build_with(black_box(n), storage).0
+}
+
 /// `Mpc::new`'s median and min over `repeat` builds of each design (ms).
 fn setup_times(repeat: usize) {
     println!("Mpc::new over {repeat} builds: median, min (ms)");
@@ -302,6 +313,129 @@ fn setup_times(repeat: usize) {
             .collect();
         t.sort_by(f64::total_cmp);
         println!("{name:<12} {:10.3} {:10.3}", t[t.len() / 2], t[0]);
+    }
+}
+
+/// The fig5 MPC at horizon `n` with the dual Hessian kept as `storage`, and its set-up time.
+fn build_with(n: usize, storage: DualStorage) -> (Mpc, f64) {
+    let (sys, bounds, s) = fig5_design(n);
+    let start = std::time::Instant::now();
+    let m = s
+        .builder(&sys, &bounds)
+        .dual_hessian(storage)
+        .build("mpc")
+        .unwrap();
+    (m, start.elapsed().as_secs_f64() * 1e3)
+}
+
+/// Step times (us) of `m` over `states` in order: the first (cold), the median, the worst;
+/// and every `U_0`.
+fn timed_steps(m: &mut Mpc, states: &States) -> (f64, f64, f64, Vec<[f64; 2]>) {
+    let mut u = [0.0; 2];
+    let mut us = Vec::with_capacity(states.len());
+    let mut t: Vec<f64> = states
+        .iter()
+        .map(|(x, r)| {
+            let start = std::time::Instant::now();
+            black_box(m.step(black_box(x), r, &mut u));
+            let dt = start.elapsed().as_secs_f64() * 1e6;
+            us.push(u);
+            dt
+        })
+        .collect();
+    let first = t[0];
+    t.sort_by(f64::total_cmp);
+    (first, t[t.len() / 2], t[t.len() - 1], us)
+}
+
+/// The states of a closed loop of the fig5 MPC at horizon `n` (stored `D`) on the linear
+/// plant from the ball at 0.9 m moving at 0.8 m/s, the drones 0.5 m apart in altitude:
+/// the soft ball bound active on the first steps.
+fn hard_states(n: usize, steps: usize) -> States {
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let layout = StateLayout::new(2);
+    let (mut m, _) = build_with(n, DualStorage::Stored);
+    let mut x = DVector::zeros(10);
+    x[layout.position(Quantity::BallPosition)] = 0.9;
+    x[layout.rate(Quantity::BallPosition)] = 0.8;
+    x[layout.position(Quantity::Altitude(0))] = 0.5;
+    x[layout.position(Quantity::Altitude(1))] = -0.5;
+    let r = vec![0.0; 10];
+    let mut u = [0.0; 2];
+    let mut out = vec![];
+    for _ in 0..steps {
+        out.push((x.as_slice().to_vec(), r.clone()));
+        m.step(x.as_slice(), &r, &mut u);
+        x = &sys.a * &x + &sys.b * DVector::from_column_slice(&u);
+    }
+    out
+}
+
+/// The dual Hessian stored (its distinct block) and implicit (columns on demand, the
+/// default cache) on fig5 at each horizon: its bytes and the solver's, `Mpc::new` (median
+/// of 3), the steps over the fig5 run's states and over a closed loop that makes the ball
+/// bound active (cold first step, median, worst; us), and the largest `U_0` difference.
+fn dual_storage(horizons: &[usize]) {
+    let fig5 = fig5_states();
+    println!(
+        "fig5, dual Hessian stored | implicit ({} cached columns)",
+        DualStorage::DEFAULT_SLOTS
+    );
+    println!(
+        "{:>4} {:>7} {:>10} {:>10} {:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8}",
+        "N",
+        "storage",
+        "D bytes",
+        "solver B",
+        "setup ms",
+        "cold us",
+        "med us",
+        "worst us",
+        "hard 1st",
+        "hard med",
+        "hard max",
+        "dU0 N"
+    );
+    for &n in horizons {
+        let hard = hard_states(n, 40);
+        let mut first: Option<(Vec<[f64; 2]>, Vec<[f64; 2]>)> = None;
+        for storage in [
+            DualStorage::Stored,
+            DualStorage::Implicit {
+                slots: DualStorage::DEFAULT_SLOTS,
+            },
+        ] {
+            let mut setup: Vec<f64> = (0..3).map(|_| build_with(n, storage).1).collect();
+            setup.sort_by(f64::total_cmp);
+            let (mut m, _) = build_with(n, storage);
+            let bytes = (m.dual_hessian_bytes(), m.solver_bytes());
+            let (c, med, worst, u_fig5) = timed_steps(&mut m, &fig5);
+            let cols = m.dual_columns_formed();
+            let (mut m, _) = build_with(n, storage);
+            let (hc, hmed, hworst, u_hard) = timed_steps(&mut m, &hard);
+            let hcols = m.dual_columns_formed();
+            let diff = match &first {
+                None => {
+                    first = Some((u_fig5, u_hard));
+                    0.0
+                }
+                Some((a, b)) => a
+                    .iter()
+                    .zip(&u_fig5)
+                    .chain(b.iter().zip(&u_hard))
+                    .flat_map(|(p, q)| (0..2).map(move |j| (p[j] - q[j]).abs()))
+                    .fold(0.0, f64::max),
+            };
+            let name = if matches!(storage, DualStorage::Stored) {
+                "stored"
+            } else {
+                "implicit"
+            };
+            println!(
+                "{n:>4} {name:>7} {:>10} {:>10} {:>9.2} | {c:>8.2} {med:>8.2} {worst:>8.2} {cols:>5} | {hc:>8.2} {hmed:>8.2} {hworst:>8.2} {hcols:>5} | {diff:>8.1e}",
+                bytes.0, bytes.1, setup[1]
+            );
+        }
     }
 }
 
@@ -320,6 +454,29 @@ fn main() {
     match args.first().map(String::as_str) {
         Some("setup-times") => {
             setup_times(args.get(1).map_or(7, |s| s.parse().expect("REPEAT")));
+        }
+        Some("dual-storage") => {
+            let horizons: Vec<usize> = args[1..]
+                .iter()
+                .map(|s| s.parse().expect("dual-storage [N ..]"))
+                .collect();
+            if horizons.is_empty() {
+                dual_storage(&[50, 100, 200, 400]);
+            } else {
+                dual_storage(&horizons);
+            }
+        }
+        Some("setup-once-implicit") => {
+            let n: usize = args
+                .get(1)
+                .and_then(|s| s.parse().ok())
+                .expect("setup-once-implicit N");
+            black_box(setup_once_with(
+                n,
+                DualStorage::Implicit {
+                    slots: DualStorage::DEFAULT_SLOTS,
+                },
+            ));
         }
         Some("setup-once") => {
             let n: usize = args.get(2).and_then(|s| s.parse().ok()).expect(usage);

@@ -3,7 +3,8 @@
 //! the Kronecker form), checked against facts that need no other solver: the Riccati residual,
 //! the closed loop's spectral radius, and the simulated closed-loop cost `x0' P x0`. And the
 //! structured set-up of long horizons (the dual Hessian handed over as its distinct block, the
-//! plan solved with the Hessian's factor) against an independent dense solve.
+//! plan solved with the Hessian's factor) against an independent dense solve; and the implicit
+//! dual Hessian of long horizons (columns on demand) against the stored one, and its memory.
 
 use colift::control::{dare, riccati_residual};
 use colift::lti::{c2d, DiscreteSs};
@@ -181,4 +182,87 @@ fn structured_plan_is_the_dense_minimizer_and_allocates_nothing() {
         );
     }
     assert!(active >= 1, "no state made the ball bound active");
+}
+
+/// The fig5 MPC at horizon `n` with the dual Hessian kept as `storage`.
+fn fig5_with(n: usize, storage: colift::control::DualStorage) -> colift::control::Mpc {
+    use colift::control::{InputBounds, MpcSettings};
+    use colift::model::paper_linear;
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let mut s = MpcSettings::study(StateLayout::new(2), 1.0);
+    s.horizon = n;
+    s.builder(&sys, &InputBounds::study(2))
+        .dual_hessian(storage)
+        .build("mpc")
+        .unwrap()
+}
+
+/// The implicit dual Hessian (columns formed from the plan's factor when a row enters, 4
+/// cached so that columns are dropped and formed again) in the fig5 closed loop at N = 100
+/// and 200 on the linear plant, from the ball at 0.9 m moving out at 0.8 m/s (the soft
+/// ball bound active on the first steps): every step's `U_0` within 1e-8 N of the stored
+/// block's (the same states fed to both), the implicit solution's KKT residuals below 1e-9,
+/// and no step allocates (the columns go to slots allocated at set-up).
+#[test]
+fn implicit_dual_hessian_steps_as_the_stored_and_allocates_nothing() {
+    use colift::control::{Controller, DualStorage};
+    use colift::model::{paper_linear, Quantity};
+    let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
+    let layout = StateLayout::new(2);
+    for n in [100, 200] {
+        let mut stored = fig5_with(n, DualStorage::Stored);
+        let mut implicit = fig5_with(n, DualStorage::Implicit { slots: 4 });
+        let mut x = DVector::zeros(10);
+        x[layout.position(Quantity::BallPosition)] = 0.9;
+        x[layout.rate(Quantity::BallPosition)] = 0.8;
+        x[layout.position(Quantity::Altitude(0))] = 0.5;
+        x[layout.position(Quantity::Altitude(1))] = -0.5;
+        let r = vec![0.0; 10];
+        let (mut us, mut ui) = ([0.0; 2], [0.0; 2]);
+        let (mut du, mut kkt, mut active): (f64, f64, usize) = (0.0, 0.0, 0);
+        for _ in 0..20 {
+            stored.step(x.as_slice(), &r, &mut us);
+            let allocations = crate::alloc::count(|| {
+                implicit.step(x.as_slice(), &r, &mut ui);
+            });
+            assert_eq!(allocations, 0, "N = {n}: the implicit step allocated");
+            du = du.max((us[0] - ui[0]).abs().max((us[1] - ui[1]).abs()));
+            let (z, l) = implicit.last_solution(x.as_slice(), &r);
+            active += usize::from(l.iter().any(|&v| v != 0.0));
+            kkt = kkt.max(implicit.qp(x.as_slice(), &r).kkt(&z, &l).max());
+            x = &sys.a * &x + &sys.b * DVector::from_column_slice(&us);
+        }
+        println!(
+            "N = {n}: |U_0 implicit - stored| {du:.1e} N, KKT {kkt:.1e}, {active} steps active"
+        );
+        assert!(
+            active >= 3,
+            "N = {n}: the ball bound was active on {active} steps"
+        );
+        assert!(du <= 1e-8, "N = {n}: U_0 {du:e} N off the stored path's");
+        assert!(kkt <= 1e-9, "N = {n}: KKT {kkt:e}");
+    }
+}
+
+/// The implicit dual Hessian's memory grows linearly in the horizon: at N = 50, 100, 200
+/// and 400 (fig5, 32 cached columns) it is below `850 N` bytes (`(32 + 1) 3N` doubles of
+/// cached columns and work, the `3N` diagonal and the slot indices: about `820 N`), and
+/// from N = 200 on below a fifteenth of the distinct block `(3N)^2 * 8` that the stored
+/// path keeps (2.88 MB at N = 200); the default stays the stored block.
+#[test]
+fn implicit_dual_hessian_memory_grows_linearly() {
+    use colift::control::DualStorage;
+    assert_eq!(DualStorage::default(), DualStorage::Stored);
+    let implicit = DualStorage::IMPLICIT;
+    for n in [50, 100, 200, 400] {
+        let m = fig5_with(n, implicit);
+        let (bytes, block) = (m.dual_hessian_bytes(), (3 * n) * (3 * n) * 8);
+        println!(
+            "N = {n}: implicit D {bytes} B ({:.0} N), solver {} B, stored block {block} B",
+            bytes as f64 / n as f64,
+            m.solver_bytes()
+        );
+        assert!(bytes <= 850 * n, "N = {n}: {bytes} B");
+        assert!(n < 200 || 15 * bytes < block, "N = {n}: {bytes} of {block}");
+    }
 }

@@ -31,34 +31,40 @@ impl From<super::Terminal> for TerminalWeight {
 }
 
 /// How the QP solver keeps the dual Hessian `D = G H^-1 G'` ([`MpcBuilder::dual_hessian`]).
+///
+/// A trade of memory for the time of an active-set change, measured on fig5
+/// (`cargo bench --bench mpc -- dual-storage`): the implicit storage keeps `D` in linear
+/// memory (164 kB at N = 200 against the block's 2.88 MB) and leaves the steps without an
+/// active row as fast (they never read `D`), but every column a row brings in costs
+/// `O(N^2)` flops instead of a read, so a cold step at N = 200 took milliseconds where the
+/// stored block's takes 0.15 ms. Hence stored by default at every horizon.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DualStorage {
-    /// [`DualStorage::Implicit`] with [`DualStorage::DEFAULT_SLOTS`] from horizon
-    /// [`DualStorage::IMPLICIT_MIN_HORIZON`] on (where every bound is two-sided), stored
-    /// below (every golden run: N = 12).
-    #[default]
-    Auto,
     /// Stored whole: dense, or its distinct block of sign pairs (`(m/2)^2` doubles, `m` the
     /// number of rows: `(3N)^2` for fig5).
+    #[default]
     Stored,
     /// Not stored: a column of the distinct block is formed when the solver needs it (by
     /// the factor of the Hessian the plan keeps: `O(nz^2 + m nz)` flops) and at most
-    /// `slots` columns are cached, `(slots + 1) m/2` doubles plus `O(m)`. Needs the
-    /// structured set-up (horizon at least 40) and every bound two-sided; its columns round
-    /// differently from the stored block's.
+    /// `slots` columns are cached, `(slots + 1) m/2` doubles plus `O(m + nz)`. Needs the
+    /// structured set-up (horizon at least 40) and every bound two-sided with no quadratic
+    /// slack weight; its columns round differently from the stored block's (to about
+    /// 1e-14 relative on fig5).
     Implicit {
-        /// Cached columns (at least 1).
+        /// Cached columns (1 to [`DualStorage::MAX_SLOTS`]).
         slots: usize,
     },
 }
 
 impl DualStorage {
-    /// The horizon from which [`DualStorage::Auto`] is implicit.
-    pub const IMPLICIT_MIN_HORIZON: usize = 100;
-    /// The cached columns of [`DualStorage::Auto`]'s implicit storage.
+    /// A cache of 32 columns: more than the rows active at once in fig5's runs.
     pub const DEFAULT_SLOTS: usize = 32;
     /// Most cached columns allowed.
     pub const MAX_SLOTS: usize = 4096;
+    /// [`DualStorage::Implicit`] with [`DualStorage::DEFAULT_SLOTS`].
+    pub const IMPLICIT: DualStorage = DualStorage::Implicit {
+        slots: DualStorage::DEFAULT_SLOTS,
+    };
 }
 
 /// Builder of an [`Mpc`] on any [`DiscreteSs`]:
@@ -247,7 +253,7 @@ impl MpcBuilder {
             qp: QpSettings::default(),
             check_hard_feasibility: false,
             prestabilize: true,
-            dual: DualStorage::Auto,
+            dual: DualStorage::Stored,
         }
     }
 
@@ -330,7 +336,7 @@ impl MpcBuilder {
     }
 
     /// How the solver keeps the dual Hessian ([`DualStorage`]; default
-    /// [`DualStorage::Auto`]).
+    /// [`DualStorage::Stored`]).
     pub fn dual_hessian(mut self, storage: DualStorage) -> Self {
         self.dual = storage;
         self

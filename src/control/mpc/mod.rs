@@ -523,6 +523,13 @@ impl Mpc {
             + self.hard.as_ref().map_or(0, |h| h.solver.hessian_bytes())
     }
 
+    /// Columns of the dual Hessian formed on demand so far (0 unless it is implicit:
+    /// [`crate::control::DualStorage::Implicit`]).
+    pub fn dual_columns_formed(&self) -> u64 {
+        self.main.solver.columns_formed()
+            + self.hard.as_ref().map_or(0, |h| h.solver.columns_formed())
+    }
+
     /// The settings it was built from by [`Mpc::new`] (`None` when built by the builder).
     pub fn settings(&self) -> Option<&MpcSettings> {
         self.settings.as_ref()

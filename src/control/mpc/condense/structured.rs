@@ -407,8 +407,9 @@ impl PlanSolve {
 /// ([`DualColumns`]): `B e_j = G_e H^-1 g_{2j}` (`G_e` the rows `2i` of `G`) by a forward and
 /// a back substitution with the factor `J H J = L L'` the plan keeps (the reversed row
 /// `J g_{2j}` is zero before its start: the forward solve begins there), then one pass down
-/// the columns of `G`. `O(nz^2 + m nz)` flops, `nz` doubles of work, no storage of its own
-/// beyond the starts: `L` and `G` are shared with the plan and the oracles.
+/// the columns of `G`, each over the pairs whose rows reach it (a row at predicted step `k`
+/// is zero past `v_k`: about half of `G`). `O(nz^2 + m nz)` flops, `nz` doubles of work,
+/// `O(m + nz)` indices of its own: `L` and `G` are shared with the plan and the oracles.
 #[derive(Debug)]
 pub(in crate::control::mpc) struct FactorColumns {
     l: Arc<DMatrix<Real>>,
@@ -416,6 +417,10 @@ pub(in crate::control::mpc) struct FactorColumns {
     g: Arc<DMatrix<Real>>,
     /// Where the reversed row `J g_{2j}` starts being nonzero.
     starts: Vec<usize>,
+    /// The pairs by their support `nz - start`, longest first, and for each column `q` of
+    /// `G` how many of them reach it (support above `q`).
+    by_support: Vec<u32>,
+    reach: Vec<u32>,
 }
 
 impl FactorColumns {
@@ -423,7 +428,19 @@ impl FactorColumns {
     pub fn new(l: Arc<DMatrix<Real>>, g: Arc<DMatrix<Real>>, starts: Vec<usize>) -> Self {
         assert_eq!(g.nrows(), 2 * starts.len(), "G must have two rows per pair");
         assert_eq!(g.ncols(), l.nrows(), "G and L must share nz");
-        FactorColumns { l, g, starts }
+        let nz = l.nrows();
+        let mut by_support: Vec<u32> = (0..starts.len() as u32).collect();
+        by_support.sort_by_key(|&i| starts[i as usize]);
+        let reach = (0..nz)
+            .map(|q| starts.iter().filter(|&&s| nz - s > q).count() as u32)
+            .collect();
+        FactorColumns {
+            l,
+            g,
+            starts,
+            by_support,
+            reach,
+        }
     }
 }
 
@@ -457,13 +474,16 @@ impl DualColumns for FactorColumns {
             let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
             x[t] = (x[t] - s) / col[t];
         }
-        // out_i = g_{2i} . H^-1 g_{2j}, (H^-1 g_{2j})_q = x_{nz-1-q}, down the columns of G.
+        // out_i = g_{2i} . H^-1 g_{2j}, (H^-1 g_{2j})_q = x_{nz-1-q}, down the columns of G
+        // over the pairs that reach column q (the others' entries there are zero).
         out.fill(0.0);
         for q in 0..nz {
             let hq = x[nz - 1 - q];
             if hq != 0.0 {
-                for (o, pair) in out.iter_mut().zip(g[q * m..(q + 1) * m].chunks_exact(2)) {
-                    *o += pair[0] * hq;
+                let col = &g[q * m..(q + 1) * m];
+                for &i in &self.by_support[..self.reach[q] as usize] {
+                    let i = i as usize;
+                    out[i] += col[2 * i] * hq;
                 }
             }
         }
@@ -540,18 +560,15 @@ pub(super) fn dual(
     let col: Vec<usize> = rep.iter().map(|&q| pos[q]).collect();
     let paired = m % 2 == 0
         && (0..m / 2).all(|i| col[2 * i] == col[2 * i + 1] && sign[2 * i] == -sign[2 * i + 1]);
-    let horizon = (nz - rows.slacks.len()) / nu.max(1);
     let slots = match storage {
         DualStorage::Stored => None,
-        DualStorage::Auto => (paired && horizon >= DualStorage::IMPLICIT_MIN_HORIZON)
-            .then_some(DualStorage::DEFAULT_SLOTS),
         DualStorage::Implicit { slots } => {
             if !paired {
                 return Err(super::MpcError::Invalid {
                     key: "dual_hessian".into(),
                     value: format!("{storage:?}"),
                     allowed: "the implicit dual Hessian needs every bound two-sided and no \
-                              quadratic slack weight (rows in sign pairs); use Stored or Auto"
+                              quadratic slack weight (rows in sign pairs); use Stored"
                         .into(),
                 });
             }
