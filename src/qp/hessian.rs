@@ -6,7 +6,7 @@
 //! [`Hessian::Implicit`] stores no block of `D`: a [`DualColumns`] source computes a column
 //! `B e_j` of the distinct block of sign pairs on demand, and a cache of a bounded number of
 //! columns (least recently used out) keeps those of the rows in play. Its memory is
-//! `(slots + 1) r + O(r)` doubles for `r = m/2` distinct rows (linear in the horizon),
+//! `(slots + 3) r + O(r)` doubles for `r = m/2` distinct rows (linear in the horizon),
 //! against `r^2` for [`Hessian::Paired`]; the diagonal `B_jj` is kept whole (the entering
 //! rules and the dependency test read it). Its columns round differently from a stored
 //! block (they are the source's, not the set-up's), so it is used only where chosen
@@ -30,6 +30,16 @@ pub trait DualColumns: std::fmt::Debug + Send + Sync {
     /// `out = B e_j` (`r` long), with `work` ([`DualColumns::work_len`] long) to spare;
     /// allocates nothing.
     fn column(&self, j: usize, work: &mut [Real], out: &mut [Real]);
+
+    /// `out = B c` for a combination `c` of columns (`r` long) in about the time of one
+    /// column, with `work` to spare, returning true; or false (the default: the solver then
+    /// sums the columns one by one). A sum of many columns that are not cached (the slacks
+    /// recomputed from every nonzero multiplier) is then one product instead of one
+    /// column formed per multiplier.
+    fn combine(&self, c: &[Real], work: &mut [Real], out: &mut [Real]) -> bool {
+        let _ = (c, work, out);
+        false
+    }
 }
 
 /// Marks an empty slot or a column without one.
@@ -47,6 +57,9 @@ struct Cache {
     used: Vec<u64>,
     clock: u64,
     work: Vec<Real>,
+    /// A combination of columns and its product ([`DualColumns::combine`]), `r` each.
+    coef: Vec<Real>,
+    comb: Vec<Real>,
     /// Columns formed since construction (each a call of [`DualColumns::column`]).
     formed: u64,
 }
@@ -77,6 +90,8 @@ impl Implicit {
             used: vec![0; slots],
             clock: 0,
             work: vec![0.0; source.work_len()],
+            coef: vec![0.0; r],
+            comb: vec![0.0; r],
             formed: 0,
         };
         Implicit {
@@ -132,10 +147,56 @@ impl Implicit {
         });
     }
 
+    /// `y += sum_k D[:, cols[k]] x[k]`: the cached columns one by one, the others (when
+    /// there are two or more and the source combines) as one product `B c`.
+    fn add_columns(&self, cols: &[usize], x: &[Real], y: &mut [Real]) {
+        let uncached = {
+            let c = self.cache.borrow();
+            cols.iter().filter(|&&j| c.slot_of[j / 2] == NONE).count()
+        };
+        if uncached >= 2 {
+            let mut c = self.cache.borrow_mut();
+            let c = &mut *c;
+            c.coef.fill(0.0);
+            for (&j, &t) in cols.iter().zip(x) {
+                if c.slot_of[j / 2] == NONE {
+                    c.coef[j / 2] += if j % 2 == 0 { t } else { -t };
+                }
+            }
+            if self.source.combine(&c.coef, &mut c.work, &mut c.comb) {
+                for (pair, &p) in y.chunks_exact_mut(2).zip(&c.comb) {
+                    pair[0] += p;
+                    pair[1] -= p;
+                }
+                for (&j, &t) in cols.iter().zip(x) {
+                    let cached = c.slot_of[j / 2] != NONE;
+                    if cached {
+                        let (s, r) = (c.slot_of[j / 2] as usize, self.diag.len());
+                        let t = if j % 2 == 0 { t } else { -t };
+                        for (pair, &b) in y.chunks_exact_mut(2).zip(&c.cols[s * r..(s + 1) * r]) {
+                            let p = b * t;
+                            pair[0] += p;
+                            pair[1] -= p;
+                        }
+                    }
+                }
+                return;
+            }
+        }
+        for (&j, &t) in cols.iter().zip(x) {
+            self.add(j, t, y);
+        }
+    }
+
     fn heap_bytes(&self) -> usize {
         let c = self.cache.borrow();
         let f = std::mem::size_of::<Real>();
-        f * (self.diag.capacity() + c.cols.capacity() + c.work.capacity() + c.used.capacity())
+        f * (self.diag.capacity()
+            + c.cols.capacity()
+            + c.work.capacity()
+            + c.used.capacity()
+            + c.coef.capacity()
+            + c.comb.capacity())
             + std::mem::size_of::<u32>() * (c.tag.capacity() + c.slot_of.capacity())
     }
 }
@@ -227,11 +288,7 @@ impl Hessian {
         match self {
             Hessian::Dense(v) => kernel.gather_add(v, cols, x, y),
             Hessian::Paired(b) => kernel.paired_gather_add(b, cols, x, y),
-            Hessian::Implicit(h) => {
-                for (&c, &t) in cols.iter().zip(x) {
-                    h.add(c, t, y);
-                }
-            }
+            Hessian::Implicit(h) => h.add_columns(cols, x, y),
         }
     }
 

@@ -317,7 +317,7 @@ impl DualBoxQp {
     /// Sets up the solver for a dual Hessian in sign pairs as [`DualBoxQp::paired`], whose
     /// distinct block `B` is not stored: `source` forms a column `B e_j` when the solver
     /// needs it and at most `slots` columns are kept (the least recently used replaced), so
-    /// the storage is `(slots + 1) r` doubles plus `O(r)` (`r = m/2`) instead of `r^2`.
+    /// the storage is `(slots + 3) r` doubles plus `O(r)` (`r = m/2`) instead of `r^2`.
     /// `diag` is `B_jj`. The solves are those of the paired solver with `B`'s columns as the
     /// source forms them.
     ///

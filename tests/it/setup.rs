@@ -245,8 +245,9 @@ fn implicit_dual_hessian_steps_as_the_stored_and_allocates_nothing() {
 }
 
 /// The implicit dual Hessian's memory grows linearly in the horizon: at N = 50, 100, 200
-/// and 400 (fig5, 32 cached columns) it is below `850 N` bytes (`(32 + 1) 3N` doubles of
-/// cached columns and work, the `3N` diagonal and the slot indices: about `820 N`), and
+/// and 400 (fig5, 32 cached columns) it is below `900 N` bytes (`(32 + 3) 3N` doubles of
+/// cached columns, work and a combination's buffers, the `3N` diagonal and the slot indices:
+/// about `870 N`), and
 /// from N = 200 on below a fifteenth of the distinct block `(3N)^2 * 8` that the stored
 /// path keeps (2.88 MB at N = 200); the default stays the stored block.
 #[test]
@@ -262,7 +263,7 @@ fn implicit_dual_hessian_memory_grows_linearly() {
             bytes as f64 / n as f64,
             m.solver_bytes()
         );
-        assert!(bytes <= 850 * n, "N = {n}: {bytes} B");
+        assert!(bytes <= 900 * n, "N = {n}: {bytes} B");
         assert!(n < 200 || 15 * bytes < block, "N = {n}: {bytes} of {block}");
     }
 }

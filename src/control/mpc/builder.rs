@@ -46,7 +46,7 @@ pub enum DualStorage {
     Stored,
     /// Not stored: a column of the distinct block is formed when the solver needs it (by
     /// the factor of the Hessian the plan keeps: `O(nz^2 + m nz)` flops) and at most
-    /// `slots` columns are cached, `(slots + 1) m/2` doubles plus `O(m + nz)`. Needs the
+    /// `slots` columns are cached, `(slots + 3) m/2` doubles plus `O(m + nz)`. Needs the
     /// structured set-up (horizon at least 40) and every bound two-sided with no quadratic
     /// slack weight; its columns round differently from the stored block's (to about
     /// 1e-14 relative on fig5).

@@ -1290,7 +1290,7 @@ mod tests {
     use crate::control::mpc::{DualStorage, MpcSettings, TerminalWeight};
     use crate::control::InputBounds;
     use crate::model::{Quantity, StateLayout};
-    use crate::qp::Kernel;
+    use crate::qp::{DualColumns, Kernel};
     use proptest::prelude::*;
 
     fn fig5_sys() -> crate::lti::DiscreteSs {
@@ -1627,6 +1627,33 @@ mod tests {
                 );
                 assert!(n < 100 || 10 * bi < bs, "{name} N = {n}: {bi} of {bs}");
                 assert!(im.columns_formed() <= m as u64 / 2, "each pair formed once");
+                // A combination of seven columns in one product against the stored block's.
+                let rows = ConstraintRows::new(&design, &pred, false);
+                let cost = Cost::new(&design, &pred, &rows);
+                let nu = design.sys.n_inputs();
+                let implicit = DualStorage::Implicit { slots: 4 };
+                let DualHessian::Implicit { l, starts, .. } =
+                    structured::dual(&cost, &rows, nu, implicit).unwrap().dmat
+                else {
+                    panic!("{name} N = {n}: not implicit");
+                };
+                let source = structured::FactorColumns::new(l, Arc::new(rows.g.clone()), starts);
+                let r = m / 2;
+                let mut coef = vec![0.0; r];
+                let mut want = vec![0.0; r];
+                for k in 0..7 {
+                    let p = (k * 37 + n) % r;
+                    coef[p] = 1.0 + k as Real * 0.25 - if k % 2 == 0 { 2.0 } else { 0.0 };
+                    st.dual_column(2 * p, &mut a);
+                    for (w, pair) in want.iter_mut().zip(a.chunks_exact(2)) {
+                        *w += coef[p] * pair[0];
+                    }
+                }
+                let (mut work, mut got) = (vec![0.0; source.work_len()], vec![0.0; r]);
+                assert!(source.combine(&coef, &mut work, &mut got));
+                let comb = rel(&got, &want);
+                println!("{name} N = {n}: seven columns combined {comb:.1e}");
+                assert!(comb <= 1e-12, "{name} N = {n}: combined {comb:e}");
             }
         }
     }

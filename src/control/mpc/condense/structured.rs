@@ -474,8 +474,49 @@ impl DualColumns for FactorColumns {
             let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
             x[t] = (x[t] - s) / col[t];
         }
-        // out_i = g_{2i} . H^-1 g_{2j}, (H^-1 g_{2j})_q = x_{nz-1-q}, down the columns of G
-        // over the pairs that reach column q (the others' entries there are zero).
+        self.rows_times(x, out);
+    }
+
+    fn combine(&self, c: &[Real], work: &mut [Real], out: &mut [Real]) -> bool {
+        let (l, g) = (self.l.as_slice(), self.g.as_slice());
+        let (nz, m) = (self.l.nrows(), self.g.nrows());
+        let x = &mut work[..nz];
+        // x = J G_e' c down the columns of G (over the pairs that reach each), then the two
+        // substitutions from the first nonzero.
+        for (q, xq) in x.iter_mut().rev().enumerate() {
+            let col = &g[q * m..(q + 1) * m];
+            let mut s = 0.0;
+            for &i in &self.by_support[..self.reach[q] as usize] {
+                let i = i as usize;
+                s += c[i] * col[2 * i];
+            }
+            *xq = s;
+        }
+        let first = x.iter().position(|&v| v != 0.0).unwrap_or(nz);
+        for t in first..nz {
+            let col = &l[t * nz..(t + 1) * nz];
+            let yt = x[t] / col[t];
+            x[t] = yt;
+            for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
+                *xk -= lk * yt;
+            }
+        }
+        for t in (0..nz).rev() {
+            let col = &l[t * nz..(t + 1) * nz];
+            let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
+            x[t] = (x[t] - s) / col[t];
+        }
+        self.rows_times(x, out);
+        true
+    }
+}
+
+impl FactorColumns {
+    /// `out_i = g_{2i} . h` with `h_q = x_{nz-1-q}`, down the columns of `G` over the pairs
+    /// that reach column `q` (the others' entries there are zero).
+    fn rows_times(&self, x: &[Real], out: &mut [Real]) {
+        let g = self.g.as_slice();
+        let (nz, m) = (self.l.nrows(), self.g.nrows());
         out.fill(0.0);
         for q in 0..nz {
             let hq = x[nz - 1 - q];
