@@ -14,8 +14,7 @@
 
 use super::kernel::Kernel;
 use crate::Real;
-use std::cell::RefCell;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 
 /// A source of the columns of the distinct block `B` of a paired dual Hessian
 /// (`D_{2i+a, 2j+b} = (-1)^(a+b) B_ij`, `B` symmetric positive semidefinite, `r x r`).
@@ -64,13 +63,25 @@ struct Cache {
     formed: u64,
 }
 
-/// `D` by its columns on demand ([`Hessian::Implicit`]).
-#[derive(Debug, Clone)]
+/// `D` by its columns on demand ([`Hessian::Implicit`]). The cache is behind a mutex (the
+/// solver reads `D` through `&self`; a solver stays `Send + Sync`), locked once per read of
+/// `D` and never contended: a solver is used by one thread at a time.
+#[derive(Debug)]
 pub(super) struct Implicit {
     source: Arc<dyn DualColumns>,
     /// `B_jj`.
     diag: Vec<Real>,
-    cache: RefCell<Cache>,
+    cache: Mutex<Cache>,
+}
+
+impl Clone for Implicit {
+    fn clone(&self) -> Self {
+        Implicit {
+            source: self.source.clone(),
+            diag: self.diag.clone(),
+            cache: Mutex::new(self.lock().clone()),
+        }
+    }
 }
 
 impl Implicit {
@@ -97,15 +108,21 @@ impl Implicit {
         Implicit {
             source,
             diag,
-            cache: RefCell::new(cache),
+            cache: Mutex::new(cache),
         }
+    }
+
+    /// The cache (a poisoned lock is taken over: the cache is valid between any two of its
+    /// operations, and a column is written whole before it is tagged).
+    fn lock(&self) -> MutexGuard<'_, Cache> {
+        self.cache.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// Calls `f` with column `j` of `B` (formed into the least recently used slot if it is
     /// not cached).
     #[inline]
     fn with_column<T>(&self, j: usize, f: impl FnOnce(&[Real]) -> T) -> T {
-        let mut c = self.cache.borrow_mut();
+        let mut c = self.lock();
         let c = &mut *c;
         let r = self.diag.len();
         c.clock += 1;
@@ -119,6 +136,7 @@ impl Implicit {
                 }
                 if c.tag[s] != NONE {
                     c.slot_of[c.tag[s] as usize] = NONE;
+                    c.tag[s] = NONE;
                 }
                 self.source
                     .column(j, &mut c.work, &mut c.cols[s * r..(s + 1) * r]);
@@ -150,13 +168,13 @@ impl Implicit {
     /// `y += sum_k D[:, cols[k]] x[k]`: the cached columns one by one, the others (when
     /// there are two or more and the source combines) as one product `B c`.
     fn add_columns(&self, cols: &[usize], x: &[Real], y: &mut [Real]) {
-        let uncached = {
-            let c = self.cache.borrow();
-            cols.iter().filter(|&&j| c.slot_of[j / 2] == NONE).count()
-        };
+        let mut guard = self.lock();
+        let uncached = cols
+            .iter()
+            .filter(|&&j| guard.slot_of[j / 2] == NONE)
+            .count();
         if uncached >= 2 {
-            let mut c = self.cache.borrow_mut();
-            let c = &mut *c;
+            let c = &mut *guard;
             c.coef.fill(0.0);
             for (&j, &t) in cols.iter().zip(x) {
                 if c.slot_of[j / 2] == NONE {
@@ -183,13 +201,14 @@ impl Implicit {
                 return;
             }
         }
+        drop(guard);
         for (&j, &t) in cols.iter().zip(x) {
             self.add(j, t, y);
         }
     }
 
     fn heap_bytes(&self) -> usize {
-        let c = self.cache.borrow();
+        let c = self.lock();
         let f = std::mem::size_of::<Real>();
         f * (self.diag.capacity()
             + c.cols.capacity()
@@ -305,7 +324,7 @@ impl Hessian {
     /// Columns the implicit storage has formed since construction (0 for a stored `D`).
     pub(super) fn columns_formed(&self) -> u64 {
         match self {
-            Hessian::Implicit(h) => h.cache.borrow().formed,
+            Hessian::Implicit(h) => h.lock().formed,
             _ => 0,
         }
     }
