@@ -590,6 +590,9 @@ pub struct LqrController {
     label: String,
     /// Gain, row-major, `m x n`.
     k: Vec<Real>,
+    /// The same gain column-major (`kt[j m + i] = K_ij`): the fixed-size laws sum every
+    /// input's row in one pass over the states, the inputs side by side.
+    kt: Vec<Real>,
     n: usize,
     saturation: Option<InputBounds>,
     /// `X - X_ref` of the step (workspace).
@@ -604,6 +607,7 @@ impl LqrController {
         saturation: Option<InputBounds>,
     ) -> Self {
         let n = k.ncols();
+        let kt = k.as_slice().to_vec();
         let k = (0..k.nrows())
             .flat_map(|i| (0..n).map(move |j| (i, j)))
             .map(|(i, j)| k[(i, j)])
@@ -611,6 +615,7 @@ impl LqrController {
         LqrController {
             label: label.into(),
             k,
+            kt,
             n,
             saturation,
             e: vec![0.0; n],
@@ -628,10 +633,10 @@ impl Controller for LqrController {
         // The team sizes of 1 to 4 drones (`2 (1 + 2n)` states, `n` inputs) on arrays whose
         // loops unroll; any other size on slices. The same operations in the same order.
         let finite = match (self.n, u.len()) {
-            (6, 1) => law_fixed::<6, 1>(&self.k, x, x_ref, u),
-            (10, 2) => law_fixed::<10, 2>(&self.k, x, x_ref, u),
-            (14, 3) => law_fixed::<14, 3>(&self.k, x, x_ref, u),
-            (18, 4) => law_fixed::<18, 4>(&self.k, x, x_ref, u),
+            (6, 1) => law_fixed::<6, 1>(&self.kt, x, x_ref, u),
+            (10, 2) => law_fixed::<10, 2>(&self.kt, x, x_ref, u),
+            (14, 3) => law_fixed::<14, 3>(&self.kt, x, x_ref, u),
+            (18, 4) => law_fixed::<18, 4>(&self.kt, x, x_ref, u),
             _ => law(&self.k, &mut self.e, x, x_ref, u),
         };
         if !finite {
@@ -666,34 +671,40 @@ fn law(k: &[Real], e: &mut [Real], x: &[Real], x_ref: &[Real], u: &mut [Real]) -
     true
 }
 
-/// [`law`] for `N` states and `M` inputs on arrays (every loop unrolled, no bounds checks
-/// inside): the same subtractions, products and sums in the same order, so the same bits.
+/// [`law`] for `N` states and `M` inputs on arrays, from the column-major gain `kt`
+/// (`kt[j M + i] = K_ij`): every loop unrolled, no bounds checks inside, and the `M` sums
+/// side by side (one pass over the states, the inputs in the lanes of a vector): each
+/// input's products and sums in the same order as [`law`]'s, so the same bits. The
+/// finiteness test sums in another order, which does not matter: a sum of zeros is zero,
+/// and any `NaN` makes it `NaN`.
 #[inline(always)]
 fn law_fixed<const N: usize, const M: usize>(
-    k: &[Real],
+    kt: &[Real],
     x: &[Real],
     x_ref: &[Real],
     u: &mut [Real],
 ) -> bool {
     let (x, r): (&[Real; N], &[Real; N]) = (x.try_into().unwrap(), x_ref.try_into().unwrap());
     let u: &mut [Real; M] = u.try_into().unwrap();
+    let kt: &[Real] = &kt[..N * M];
     let mut e = [0.0; N];
-    let mut finite = 0.0;
+    let mut finite = [0.0; 2];
     for j in 0..N {
         e[j] = x[j] - r[j];
-        finite += (x[j] - x[j]) + (r[j] - r[j]);
+        finite[j % 2] += (x[j] - x[j]) + (r[j] - r[j]);
     }
-    if finite != 0.0 {
+    if finite[0] + finite[1] != 0.0 {
         return false;
     }
-    for (i, ui) in u.iter_mut().enumerate() {
-        let row: &[Real; N] = k[i * N..(i + 1) * N].try_into().unwrap();
-        // `Iterator::sum`'s own start and order: a fold of `+` from its neutral value.
-        let mut s: Real = std::iter::empty::<Real>().sum();
-        for j in 0..N {
-            s += row[j] * e[j];
+    // `Iterator::sum`'s own start and order: a fold of `+` from its neutral value.
+    let mut s: [Real; M] = [std::iter::empty::<Real>().sum(); M];
+    for j in 0..N {
+        for i in 0..M {
+            s[i] += kt[j * M + i] * e[j];
         }
-        *ui = -s;
+    }
+    for i in 0..M {
+        u[i] = -s[i];
     }
     true
 }

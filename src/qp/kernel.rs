@@ -19,6 +19,7 @@
 //! multiply-add, which would round differently), so they agree bit for bit (tested) and a
 //! step's result does not depend on the CPU's vector width.
 
+use super::Bound;
 use crate::Real;
 
 /// What one pass over a vector `v` found: `finite = sum_i (v_i - v_i)` (0 when every entry
@@ -196,6 +197,81 @@ impl Kernel {
             Kernel::Avx2 if has_avx2() => unsafe { paired_gather_avx2(b, cols, x, y) },
             _ => paired_chain(b, cols, x, y),
         }
+    }
+
+    /// The solver's entering scan: the first row of the largest score among the rows whose
+    /// score exceeds `tol` (> 0), or `None`. The score of row `i` is `-s_i` at
+    /// [`Bound::Lower`], `s_i` at [`Bound::Upper`] and 0 at [`Bound::Free`] (a `NaN` score
+    /// never wins); with `scale`, the row of the largest `score_i scale_i` among those with
+    /// `score_i > tol`. Only comparisons decide, so every kernel picks the same row as the
+    /// plain loop (tested).
+    ///
+    /// # Panics
+    /// If `status`, `slack` (and `scale`) differ in length.
+    #[inline]
+    pub fn entering(
+        self,
+        status: &[Bound],
+        slack: &[Real],
+        scale: Option<&[Real]>,
+        tol: Real,
+    ) -> Option<usize> {
+        assert_eq!(status.len(), slack.len());
+        if let Some(scale) = scale {
+            assert_eq!(scale.len(), slack.len());
+        }
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `matvec_add`.
+            Kernel::Avx2 if has_avx2() => unsafe { entering_avx2(status, slack, scale, tol) },
+            _ => entering_plain(status, slack, scale, tol),
+        }
+    }
+}
+
+/// [`Kernel::entering`] as one loop (the reference).
+#[inline(always)]
+fn entering_plain(
+    status: &[Bound],
+    slack: &[Real],
+    scale: Option<&[Real]>,
+    tol: Real,
+) -> Option<usize> {
+    // The score `-s` (`Lower`), `s` (`Upper`) or a zero (`Free`, never above the
+    // tolerance) as one product, without a branch on the bound.
+    const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
+    if let Some(scale) = scale {
+        let (mut best, mut best_score) = (usize::MAX, 0.0);
+        for (i, (&b, s)) in status.iter().zip(slack).enumerate() {
+            let score = DIRECTION[b as usize] * s;
+            if score > tol && score * scale[i] > best_score {
+                (best, best_score) = (i, score * scale[i]);
+            }
+        }
+        return (best != usize::MAX).then_some(best);
+    }
+    let (mut best, mut best_score) = (usize::MAX, tol);
+    for (i, (&b, s)) in status.iter().zip(slack).enumerate() {
+        let score = DIRECTION[b as usize] * s;
+        if score > best_score {
+            (best, best_score) = (i, score);
+        }
+    }
+    (best != usize::MAX).then_some(best)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn entering_avx2(
+    status: &[Bound],
+    slack: &[Real],
+    scale: Option<&[Real]>,
+    tol: Real,
+) -> Option<usize> {
+    match scale {
+        // SAFETY: the lengths agree (checked by the caller).
+        Some(scale) => unsafe { avx2::entering::<true>(status, slack, scale.as_ptr(), tol) },
+        None => unsafe { avx2::entering::<false>(status, slack, slack.as_ptr(), tol) },
     }
 }
 
@@ -406,6 +482,99 @@ mod avx2 {
                 _mm256_storeu_pd(y0.add(8 * v + 4), _mm256_permute2f128_pd::<0x31>(a, c));
             }
         }
+    }
+
+    /// [`super::Kernel::entering`] four rows at a time: each lane keeps the first row of
+    /// its largest value (strictly greater replaces), then the lanes are merged (the
+    /// largest value, the lowest row among equals), then the last rows one by one. The
+    /// value of a row is its score (`SCALED`: its score times `scale`, or 0 when the score
+    /// does not exceed `tol`), starting from `tol` (`SCALED`: 0).
+    ///
+    /// # Safety
+    /// AVX2; `status` and `slack` of one length, and with `SCALED` `scale` that many
+    /// entries (otherwise not read).
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn entering<const SCALED: bool>(
+        status: &[super::Bound],
+        slack: &[Real],
+        scale: *const Real,
+        tol: Real,
+    ) -> Option<usize> {
+        let n = slack.len();
+        let floor = if SCALED { 0.0 } else { tol };
+        let (st, sp) = (status.as_ptr().cast::<u8>(), slack.as_ptr());
+        let (tolv, neg) = (_mm256_set1_pd(tol), _mm256_set1_pd(-0.0));
+        let (lower, upper) = (_mm256_setzero_si256(), _mm256_set1_epi64x(1));
+        let (mut best, mut at) = (_mm256_set1_pd(floor), _mm256_set1_epi64x(-1));
+        let (mut idx, four) = (_mm256_set_epi64x(3, 2, 1, 0), _mm256_set1_epi64x(4));
+        let blocks = n / 4;
+        for q in 0..blocks {
+            // SAFETY: rows `4q..4q + 4` exist in all three (`Bound` is one byte:
+            // `repr(u8)`).
+            let (b, s) = unsafe {
+                let b4 = u32::from_le_bytes(st.add(4 * q).cast::<[u8; 4]>().read());
+                (
+                    _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(b4 as i32)),
+                    _mm256_loadu_pd(sp.add(4 * q)),
+                )
+            };
+            let is_lower = _mm256_castsi256_pd(_mm256_cmpeq_epi64(b, lower));
+            let is_upper = _mm256_castsi256_pd(_mm256_cmpeq_epi64(b, upper));
+            let score = _mm256_or_pd(
+                _mm256_and_pd(is_lower, _mm256_xor_pd(s, neg)),
+                _mm256_and_pd(is_upper, s),
+            );
+            let value = if SCALED {
+                // SAFETY: as above.
+                let c = unsafe { _mm256_loadu_pd(scale.add(4 * q)) };
+                let over = _mm256_cmp_pd::<_CMP_GT_OQ>(score, tolv);
+                _mm256_and_pd(over, _mm256_mul_pd(score, c))
+            } else {
+                score
+            };
+            let gt = _mm256_cmp_pd::<_CMP_GT_OQ>(value, best);
+            best = _mm256_blendv_pd(best, value, gt);
+            at = _mm256_castpd_si256(_mm256_blendv_pd(
+                _mm256_castsi256_pd(at),
+                _mm256_castsi256_pd(idx),
+                gt,
+            ));
+            idx = _mm256_add_epi64(idx, four);
+        }
+        let (mut bv, mut bi) = ([0.0; 4], [0i64; 4]);
+        // SAFETY: four lanes into four entries.
+        unsafe {
+            _mm256_storeu_pd(bv.as_mut_ptr(), best);
+            _mm256_storeu_si256(bi.as_mut_ptr().cast(), at);
+        }
+        let (mut win, mut win_value) = (usize::MAX, floor);
+        for l in 0..4 {
+            if bi[l] >= 0 {
+                let i = bi[l] as usize;
+                if bv[l] > win_value || (bv[l] == win_value && i < win) {
+                    (win, win_value) = (i, bv[l]);
+                }
+            }
+        }
+        const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
+        for i in 4 * blocks..n {
+            let score = DIRECTION[status[i] as usize] * slack[i];
+            let value = if SCALED {
+                // SAFETY: row `i` exists.
+                let c = unsafe { *scale.add(i) };
+                if score > tol {
+                    score * c
+                } else {
+                    0.0
+                }
+            } else {
+                score
+            };
+            if value > win_value {
+                (win, win_value) = (i, value);
+            }
+        }
+        (win != usize::MAX).then_some(win)
     }
 
     /// [`super::Kernel::paired_affine`].
@@ -693,6 +862,37 @@ mod tests {
                 kernel.gather_add(&dense, &cols, &x, &mut want);
                 kernel.paired_gather_add(&b, &cols, &x, &mut got);
                 prop_assert_eq!(bits(&got), bits(&want), "{:?}", kernel);
+            }
+        }
+
+        /// The entering scan picks the plain loop's row on every kernel, with and without
+        /// the scale, at every length (blocks of four and the tail), with ties (repeated
+        /// slacks), free rows, and a `NaN` or infinite slack.
+        #[test]
+        fn entering_scan_picks_the_plain_loops_row(
+            n in 0..40usize,
+            seed in prop::collection::vec(-1.0..1.0f64, 40 * 3),
+            ties in 0..4usize,
+            poison in prop::option::of((0..40usize, prop::sample::select(vec![Real::NAN, Real::INFINITY, Real::NEG_INFINITY]))),
+            tol in prop::sample::select(vec![1e-10, 0.3]),
+        ) {
+            let status: Vec<Bound> = seed[..n].iter().map(|v| match ((v + 1.0) * 1.5) as usize {
+                0 => Bound::Lower,
+                1 => Bound::Upper,
+                _ => Bound::Free,
+            }).collect();
+            let mut slack: Vec<Real> = (0..n).map(|i| (seed[40 + i] * 4.0).round() / (1.0 + ties as Real)).collect();
+            if let Some((i, v)) = poison {
+                if n > 0 {
+                    slack[i % n] = v;
+                }
+            }
+            let scale: Vec<Real> = seed[80..80 + n].iter().map(|v| 0.5 + v.abs()).collect();
+            for sc in [None, Some(&scale[..])] {
+                let want = entering_plain(&status, &slack, sc, tol);
+                for kernel in [Kernel::Portable, Kernel::detect(), Kernel::Avx2] {
+                    prop_assert_eq!(kernel.entering(&status, &slack, sc, tol), want, "{:?}", kernel);
+                }
             }
         }
 

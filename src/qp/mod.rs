@@ -85,6 +85,7 @@ pub enum QpStatus {
 
 /// Where a multiplier is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Bound {
     /// `lambda_i = 0`: the row is inactive.
     Lower = 0,
@@ -579,13 +580,27 @@ impl DualBoxQp {
     /// On failure (dependent row) `col[..k]` holds `L^-1 D_Wi`.
     fn append(&mut self, i: usize) -> bool {
         let (m, k) = (self.stride, self.free.len());
+        // `D_Wi` into `col` (one match on the storage, not one per entry), then the forward
+        // solve in place: the same entries and operations as entry by entry.
+        let (free, col) = (&self.free[..k], &mut self.col[..k]);
+        match &self.hess {
+            Hessian::Dense(v) => {
+                for (c, &j) in col.iter_mut().zip(free) {
+                    *c = v[j * self.m + i];
+                }
+            }
+            Hessian::Paired(b) => {
+                let (r, half) = (self.m / 2, i / 2);
+                for (c, &j) in col.iter_mut().zip(free) {
+                    let x = b[(j / 2) * r + half];
+                    *c = if (i ^ j) & 1 == 0 { x } else { -x };
+                }
+            }
+        }
         for a in 0..k {
-            let s = forward(
-                &self.chol[a * m..a * m + a],
-                &self.col[..a],
-                self.d(self.free[a], i),
-            );
-            self.col[a] = s / self.chol[a * m + a];
+            let row = &self.chol[a * m..=a * m + a];
+            let (done, rest) = self.col.split_at_mut(a);
+            rest[0] = forward(&row[..a], done, rest[0]) / row[a];
         }
         let delta = self.d(i, i) - self.col[..k].iter().map(|v| v * v).sum::<Real>();
         // At most `rank D <= n_primal` rows can be independent, whatever round-off says.
@@ -738,42 +753,14 @@ impl DualBoxQp {
     }
 
     /// The fixed multiplier that most wants to move (a row with `lambda = 0` violated, or a
-    /// soft row at its weight satisfied), by more than the tolerance.
+    /// soft row at its weight satisfied), by more than the tolerance ([`Kernel::entering`]).
     fn most_violated(&self) -> Option<usize> {
-        // The score `-s` (`Lower`), `s` (`Upper`) or a zero (`Free`, never above the
-        // tolerance) as one product, without a branch on the bound.
-        const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
-        if let Some(scale) = &self.scale {
-            let tol = self.settings.tolerance;
-            let (mut best, mut best_score) = (usize::MAX, 0.0);
-            for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
-                let score = DIRECTION[b as usize] * s;
-                if score > tol && score * scale[i] > best_score {
-                    (best, best_score) = (i, score * scale[i]);
-                }
-            }
-            return (best != usize::MAX).then_some(best);
-        }
-        let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
-        for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
-            let score = DIRECTION[b as usize] * s;
-            if score > best_score {
-                (best, best_score) = (i, score);
-            }
-        }
-        (best != usize::MAX).then_some(best)
-    }
-
-    fn most_violated_in_d(&self) -> Option<usize> {
-        let scale = self.scale.as_ref()?;
-        let tol = self.settings.tolerance;
-        let (mut best, mut best_score) = (usize::MAX, 0.0);
-        for (i, &v) in self.d.iter().enumerate() {
-            if -v > tol && -v * scale[i] > best_score {
-                (best, best_score) = (i, -v * scale[i]);
-            }
-        }
-        (best != usize::MAX).then_some(best)
+        self.kernel.entering(
+            &self.status,
+            &self.slack,
+            self.scale.as_deref(),
+            self.settings.tolerance,
+        )
     }
 
     /// The linear term `d` of the next [`DualBoxQp::solve_in_place`], for the caller to
@@ -853,17 +840,9 @@ impl DualBoxQp {
             }
             self.d.copy_from_slice(&self.slack);
             self.d_in_slack = false;
-            let (mut best, mut best_score) = (0, self.settings.tolerance);
-            for (i, &v) in self.d.iter().enumerate() {
-                if -v > best_score {
-                    (best, best_score) = (i, -v);
-                }
-            }
-            if self.scale.is_some() {
-                entering = self.most_violated_in_d();
-            } else {
-                entering = Some(best);
-            }
+            // Every row at `Lower` and the slack `d`: the entering row of `d` (one exists,
+            // since the least entry is below `-tolerance`).
+            entering = self.most_violated();
         } else {
             if self.d.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, 0);
