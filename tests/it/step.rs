@@ -29,7 +29,8 @@ fn the_dual_hessian_is_stored_as_its_distinct_block() {
 
 /// The LQR step (arrays for 6, 10, 14 and 18 states, slices otherwise) gives bit for bit
 /// `u_i = -sum_j K_ij (x_j - r_j)` summed as `Iterator::sum` does, for every team size
-/// and a size without an array path; a non-finite state is `BadInput` with `u = 0`.
+/// and a size without an array path; a non-finite state or reference is `BadInput` with
+/// `u = 0`.
 #[test]
 fn the_lqr_step_is_the_plain_sum_bit_for_bit() {
     use colift::control::LqrController;
@@ -53,6 +54,16 @@ fn the_lqr_step_is_the_plain_sum_bit_for_bit() {
         let mut u = vec![1.0; m];
         assert_eq!(
             c.step(&x, &vec![0.0; n], &mut u).status,
+            StepStatus::BadInput
+        );
+        assert!(u.iter().all(|&v| v == 0.0));
+        // An infinite reference in the first state (the four-at-a-time finiteness test's
+        // first lane) is `BadInput` too.
+        let mut r = vec![0.0; n];
+        r[0] = f64::NEG_INFINITY;
+        let mut u = vec![1.0; m];
+        assert_eq!(
+            c.step(&vec![0.0; n], &r, &mut u).status,
             StepStatus::BadInput
         );
         assert!(u.iter().all(|&v| v == 0.0));
