@@ -296,6 +296,39 @@ fn forward(l: &[Real], y: &[Real], mut s: Real) -> Real {
     s
 }
 
+/// `L y = b` in place on `y` (`b` in, the solution out; `L` lower triangular, row-major with
+/// stride `m`), two rows at a time: rows `a` and `a + 1` subtract the terms `c < a` side by
+/// side, then row `a` divides and row `a + 1` subtracts its last term. Each row's
+/// subtractions in the order of `c`, as [`forward`] row by row, so the same bits; the two
+/// independent chains halve the loop overhead and the chain latency.
+#[inline]
+fn forward_solve(chol: &[Real], m: usize, y: &mut [Real]) {
+    let k = y.len();
+    let mut a = 0;
+    while a + 2 <= k {
+        let (r0, r1) = (
+            &chol[a * m..=a * m + a],
+            &chol[(a + 1) * m..=(a + 1) * m + a + 1],
+        );
+        let (done, rest) = y.split_at_mut(a);
+        let (mut s0, mut s1) = (rest[0], rest[1]);
+        for ((l0, l1), yc) in r0[..a].iter().zip(&r1[..a]).zip(&*done) {
+            s0 -= l0 * yc;
+            s1 -= l1 * yc;
+        }
+        let y0 = s0 / r0[a];
+        rest[0] = y0;
+        s1 -= r1[a] * y0;
+        rest[1] = s1 / r1[a + 1];
+        a += 2;
+    }
+    if a < k {
+        let r = &chol[a * m..=a * m + a];
+        let (done, rest) = y.split_at_mut(a);
+        rest[0] = forward(&r[..a], done, rest[0]) / r[a];
+    }
+}
+
 /// `y += sum_k D[:, cols[k]] x[k]` (rows of the symmetric `D`, which are its columns), in
 /// the order of `cols`, on either storage of `D` (the same operations bit for bit).
 #[inline]
@@ -597,11 +630,7 @@ impl DualBoxQp {
                 }
             }
         }
-        for a in 0..k {
-            let row = &self.chol[a * m..=a * m + a];
-            let (done, rest) = self.col.split_at_mut(a);
-            rest[0] = forward(&row[..a], done, rest[0]) / row[a];
-        }
+        forward_solve(&self.chol, m, &mut self.col[..k]);
         let delta = self.d(i, i) - self.col[..k].iter().map(|v| v * v).sum::<Real>();
         // At most `rank D <= n_primal` rows can be independent, whatever round-off says.
         if k >= self.max_free || !(delta > DEPENDENCY * self.d(i, i)) {
@@ -637,10 +666,8 @@ impl DualBoxQp {
     /// Solves `L L' y = rhs` on `y[..k]`.
     fn chol_solve(&mut self) {
         let (m, k) = (self.stride, self.free.len());
-        for a in 0..k {
-            let s = forward(&self.chol[a * m..a * m + a], &self.y[..a], self.rhs[a]);
-            self.y[a] = s / self.chol[a * m + a];
-        }
+        self.y[..k].copy_from_slice(&self.rhs[..k]);
+        forward_solve(&self.chol, m, &mut self.y[..k]);
         self.back_substitute();
     }
 
@@ -1195,6 +1222,29 @@ mod tests {
                     prop_assert_eq!(full.bounds(), other.bounds());
                 }
             }
+        }
+
+        /// The two-rows-at-a-time forward solve is the row-by-row one bit for bit, at every
+        /// size (odd and even) and stride.
+        #[test]
+        fn forward_solve_is_row_by_row(
+            k in 0..12usize,
+            extra in 0..3usize,
+            seed in prop::collection::vec(-1.0..1.0f64, 14 * 14 + 12),
+        ) {
+            let m = k + extra;
+            let chol: Vec<Real> = (0..m * m)
+                .map(|ij| if ij % m == ij / m { 1.5 + seed[ij % seed.len()] } else { seed[ij % seed.len()] })
+                .collect();
+            let b = &seed[14 * 14..14 * 14 + k];
+            let mut want = vec![0.0; k];
+            for a in 0..k {
+                want[a] = forward(&chol[a * m..a * m + a], &want[..a], b[a]) / chol[a * m + a];
+            }
+            let mut got = b.to_vec();
+            forward_solve(&chol, m, &mut got);
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
         }
 
         /// The Givens downdate after removing any row leaves the factor of the rest.
