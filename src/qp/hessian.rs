@@ -289,6 +289,39 @@ impl Hessian {
         }
     }
 
+    /// `col[c] = D_(rows[c]), i` for every `c` (one match on the storage, not one per
+    /// entry; the same entries as [`Hessian::entry`]).
+    #[inline]
+    pub(super) fn gather_column(&self, m: usize, i: usize, rows: &[usize], col: &mut [Real]) {
+        let sign = |j: usize, x: Real| if (i ^ j) & 1 == 0 { x } else { -x };
+        match self {
+            Hessian::Dense(v) => {
+                for (c, &j) in col.iter_mut().zip(rows) {
+                    *c = v[j * m + i];
+                }
+            }
+            Hessian::Paired(b) => {
+                let (r, half) = (m / 2, i / 2);
+                for (c, &j) in col.iter_mut().zip(rows) {
+                    *c = sign(j, b[(j / 2) * r + half]);
+                }
+            }
+            Hessian::Implicit(h) => {
+                let half = i / 2;
+                h.with_column(half, |b| {
+                    for (c, &j) in col.iter_mut().zip(rows) {
+                        let x = if j / 2 == half {
+                            h.diag[half]
+                        } else {
+                            b[j / 2]
+                        };
+                        *c = sign(j, x);
+                    }
+                })
+            }
+        }
+    }
+
     /// `y += D e_j t` (row `j` of the symmetric `D`: contiguous), `t != 0`.
     #[inline]
     pub(super) fn add_column(&self, kernel: Kernel, j: usize, t: Real, y: &mut [Real]) {

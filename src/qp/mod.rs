@@ -89,6 +89,7 @@ pub enum QpStatus {
 
 /// Where a multiplier is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Bound {
     /// `lambda_i = 0`: the row is inactive.
     Lower = 0,
@@ -261,6 +262,39 @@ fn forward(l: &[Real], y: &[Real], mut s: Real) -> Real {
         s -= l * y;
     }
     s
+}
+
+/// `L y = b` in place on `y` (`b` in, the solution out; `L` lower triangular, row-major with
+/// stride `m`), two rows at a time: rows `a` and `a + 1` subtract the terms `c < a` side by
+/// side, then row `a` divides and row `a + 1` subtracts its last term. Each row's
+/// subtractions in the order of `c`, as [`forward`] row by row, so the same bits; the two
+/// independent chains halve the loop overhead and the chain latency.
+#[inline]
+fn forward_solve(chol: &[Real], m: usize, y: &mut [Real]) {
+    let k = y.len();
+    let mut a = 0;
+    while a + 2 <= k {
+        let (r0, r1) = (
+            &chol[a * m..=a * m + a],
+            &chol[(a + 1) * m..=(a + 1) * m + a + 1],
+        );
+        let (done, rest) = y.split_at_mut(a);
+        let (mut s0, mut s1) = (rest[0], rest[1]);
+        for ((l0, l1), yc) in r0[..a].iter().zip(&r1[..a]).zip(&*done) {
+            s0 -= l0 * yc;
+            s1 -= l1 * yc;
+        }
+        let y0 = s0 / r0[a];
+        rest[0] = y0;
+        s1 -= r1[a] * y0;
+        rest[1] = s1 / r1[a + 1];
+        a += 2;
+    }
+    if a < k {
+        let r = &chol[a * m..=a * m + a];
+        let (done, rest) = y.split_at_mut(a);
+        rest[0] = forward(&r[..a], done, rest[0]) / r[a];
+    }
 }
 
 /// `y += sum_k D[:, cols[k]] x[k]` in the order of `cols` ([`Hessian::add_columns`]).
@@ -593,14 +627,11 @@ impl DualBoxQp {
     /// On failure (dependent row) `col[..k]` holds `L^-1 D_Wi`.
     fn append(&mut self, i: usize) -> bool {
         let (m, k) = (self.stride, self.free.len());
-        for a in 0..k {
-            let s = forward(
-                &self.chol[a * m..a * m + a],
-                &self.col[..a],
-                self.d(self.free[a], i),
-            );
-            self.col[a] = s / self.chol[a * m + a];
-        }
+        // `D_Wi` into `col` (one match on the storage, not one per entry), then the forward
+        // solve in place: the same entries and operations as entry by entry.
+        self.hess
+            .gather_column(self.m, i, &self.free[..k], &mut self.col[..k]);
+        forward_solve(&self.chol, m, &mut self.col[..k]);
         let delta = self.d(i, i) - self.col[..k].iter().map(|v| v * v).sum::<Real>();
         // At most `rank D <= n_primal` rows can be independent, whatever round-off says.
         if k >= self.max_free || !(delta > DEPENDENCY * self.d(i, i)) {
@@ -636,10 +667,8 @@ impl DualBoxQp {
     /// Solves `L L' y = rhs` on `y[..k]`.
     fn chol_solve(&mut self) {
         let (m, k) = (self.stride, self.free.len());
-        for a in 0..k {
-            let s = forward(&self.chol[a * m..a * m + a], &self.y[..a], self.rhs[a]);
-            self.y[a] = s / self.chol[a * m + a];
-        }
+        self.y[..k].copy_from_slice(&self.rhs[..k]);
+        forward_solve(&self.chol, m, &mut self.y[..k]);
         self.back_substitute();
     }
 
@@ -743,42 +772,14 @@ impl DualBoxQp {
     }
 
     /// The fixed multiplier that most wants to move (a row with `lambda = 0` violated, or a
-    /// soft row at its weight satisfied), by more than the tolerance.
+    /// soft row at its weight satisfied), by more than the tolerance ([`Kernel::entering`]).
     fn most_violated(&self) -> Option<usize> {
-        // The score `-s` (`Lower`), `s` (`Upper`) or a zero (`Free`, never above the
-        // tolerance) as one product, without a branch on the bound.
-        const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
-        if let Some(scale) = &self.scale {
-            let tol = self.settings.tolerance;
-            let (mut best, mut best_score) = (usize::MAX, 0.0);
-            for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
-                let score = DIRECTION[b as usize] * s;
-                if score > tol && score * scale[i] > best_score {
-                    (best, best_score) = (i, score * scale[i]);
-                }
-            }
-            return (best != usize::MAX).then_some(best);
-        }
-        let (mut best, mut best_score) = (usize::MAX, self.settings.tolerance);
-        for (i, (&b, s)) in self.status.iter().zip(&self.slack).enumerate() {
-            let score = DIRECTION[b as usize] * s;
-            if score > best_score {
-                (best, best_score) = (i, score);
-            }
-        }
-        (best != usize::MAX).then_some(best)
-    }
-
-    fn most_violated_in_d(&self) -> Option<usize> {
-        let scale = self.scale.as_ref()?;
-        let tol = self.settings.tolerance;
-        let (mut best, mut best_score) = (usize::MAX, 0.0);
-        for (i, &v) in self.d.iter().enumerate() {
-            if -v > tol && -v * scale[i] > best_score {
-                (best, best_score) = (i, -v * scale[i]);
-            }
-        }
-        (best != usize::MAX).then_some(best)
+        self.kernel.entering(
+            &self.status,
+            &self.slack,
+            self.scale.as_deref(),
+            self.settings.tolerance,
+        )
     }
 
     /// The linear term `d` of the next [`DualBoxQp::solve_in_place`], for the caller to
@@ -858,17 +859,9 @@ impl DualBoxQp {
             }
             self.d.copy_from_slice(&self.slack);
             self.d_in_slack = false;
-            let (mut best, mut best_score) = (0, self.settings.tolerance);
-            for (i, &v) in self.d.iter().enumerate() {
-                if -v > best_score {
-                    (best, best_score) = (i, -v);
-                }
-            }
-            if self.scale.is_some() {
-                entering = self.most_violated_in_d();
-            } else {
-                entering = Some(best);
-            }
+            // Every row at `Lower` and the slack `d`: the entering row of `d` (one exists,
+            // since the least entry is below `-tolerance`).
+            entering = self.most_violated();
         } else {
             if self.d.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, 0);
@@ -1221,6 +1214,29 @@ mod tests {
                     prop_assert_eq!(full.bounds(), other.bounds());
                 }
             }
+        }
+
+        /// The two-rows-at-a-time forward solve is the row-by-row one bit for bit, at every
+        /// size (odd and even) and stride.
+        #[test]
+        fn forward_solve_is_row_by_row(
+            k in 0..12usize,
+            extra in 0..3usize,
+            seed in prop::collection::vec(-1.0..1.0f64, 14 * 14 + 12),
+        ) {
+            let m = k + extra;
+            let chol: Vec<Real> = (0..m * m)
+                .map(|ij| if ij % m == ij / m { 1.5 + seed[ij % seed.len()] } else { seed[ij % seed.len()] })
+                .collect();
+            let b = &seed[14 * 14..14 * 14 + k];
+            let mut want = vec![0.0; k];
+            for a in 0..k {
+                want[a] = forward(&chol[a * m..a * m + a], &want[..a], b[a]) / chol[a * m + a];
+            }
+            let mut got = b.to_vec();
+            forward_solve(&chol, m, &mut got);
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
         }
 
         /// The Givens downdate after removing any row leaves the factor of the rest.
