@@ -6,9 +6,16 @@
 # do not depend on the machine's load. Prints, per team size, the per-drone count per
 # sample and per round, and the functions where the instructions go (inclusive, per drone
 # per sample).
-#   bash benches/team_callgrind.sh [TEAMS] [HORIZON] [SCHEME] [ITERATIONS] [SECONDS]
-#   (defaults: 8,64  12  jacobi  10  3: the ball displaced at 2 s, so the last samples run
-#   to the iteration limit; COLIFT_BIN: the binary, default target/release/colift)
+#   bash benches/team_callgrind.sh [TEAMS] [HORIZON] [SCHEME] [ITERATIONS] [SECONDS] [PREDICTION]
+#   (defaults: 8,64  12  jacobi  10  3  auto: the ball displaced at 2 s, so the last samples
+#   run to the iteration limit; PREDICTION auto, dense or channel, team-bench's
+#   --predictions; COLIFT_BIN: the binary, default target/release/colift)
+#
+#   bash benches/team_callgrind.sh step [TEAMS] [ITERATIONS] [PREDICTION] [SAMPLES]
+#   (defaults 4,8,16,32,64  3  auto  5): `Dmpc::step` alone on the linear team model (the
+#   probe `distributed::probe_step_work` of the test binary, every sample exactly ITERATIONS
+#   rounds, no exact plant), instructions per drone per sample and per exchange; PREDICTION
+#   auto, dense or channel; IT_BIN as below.
 #
 #   bash benches/team_callgrind.sh channel [TEAMS] [REPS]
 #   (defaults 4,8,16,32,64 and 50): one round of drone 1's prediction products through the
@@ -46,15 +53,39 @@ PY
   done
   exit 0
 fi
+if [ "${1:-}" = step ]; then
+  teams=${2:-4,8,16,32,64}; iters=${3:-3}; pred=${4:-auto}; samples=${5:-5}
+  it=${IT_BIN:-$(ls -t target/debug/deps/it-* 2>/dev/null | grep -v '\.d$' | head -1)}
+  [ -x "$it" ] || { echo "team_callgrind.sh: no test binary (cargo test --test it --no-run)"; exit 1; }
+  out=$(mktemp -d)
+  trap 'rm -rf "$out"' EXIT
+  for m in ${teams//,/ }; do
+    DMPC_STEP_M=$m DMPC_STEP_ITERS=$iters DMPC_STEP_PRED=$pred DMPC_STEP_SAMPLES=$samples \
+      valgrind --tool=callgrind --collect-atstart=no \
+      --toggle-collect='*Dmpc as colift::control::Controller>::step' \
+      --callgrind-out-file="$out/cg.$m" "$it" distributed::probe_step_work --ignored --exact \
+      --test-threads=1 --nocapture >"$out/stdout.$m" 2>"$out/log.$m" || { cat "$out/log.$m"; exit 1; }
+    python3 - "$out" "$m" "$iters" "$pred" "$samples" <<'PY'
+import os, re, sys
+out, m, iters, pred, samples = sys.argv[1:]
+text = open(os.path.join(out, f"cg.{m}")).read()
+total = int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
+line = [l for l in open(os.path.join(out, f"stdout.{m}")) if l.startswith("M = ")][0].strip()
+per = total / int(m) / int(samples)
+print(f"| {m} | {pred} | {iters} | {per:,.0f} | {per / (int(iters) + 1):,.0f} | {line} |")
+PY
+  done
+  exit 0
+fi
 bin=${COLIFT_BIN:-target/release/colift}
-teams=${1:-8,64}; horizon=${2:-12}; scheme=${3:-jacobi}; iters=${4:-10}; secs=${5:-3}
+teams=${1:-8,64}; horizon=${2:-12}; scheme=${3:-jacobi}; iters=${4:-10}; secs=${5:-3}; pred=${6:-auto}
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 sym='*team_bench::Recorded as colift::control::Controller>::step'
 for m in ${teams//,/ }; do
   valgrind --tool=callgrind --collect-atstart=no --toggle-collect="$sym" \
     --callgrind-out-file="$out/cg.$m" "$bin" team-bench --teams "$m" --horizons "$horizon" \
-    --schemes "$scheme" --iterations "$iters" --duration "$secs" --out "$out/tb.$m" \
+    --schemes "$scheme" --iterations "$iters" --duration "$secs" --predictions "$pred" --out "$out/tb.$m" \
     >/dev/null 2>"$out/log.$m" || { cat "$out/log.$m"; exit 1; }
   callgrind_annotate --inclusive=yes --threshold=99.5 "$out/cg.$m" 2>/dev/null >"$out/ann.$m" || true
   python3 - "$out" "$m" "$horizon" "$scheme" "$iters" "$secs" <<'PY'
@@ -64,7 +95,8 @@ m = int(m)
 text = open(os.path.join(out, f"cg.{m}")).read()
 total = int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
 rows = list(csv.DictReader(open(os.path.join(out, f"tb.{m}", "team-bench.csv"))))
-row = [r for r in rows if r["controller"] == scheme][0]
+row = [r for r in rows if r["controller"] in (scheme, scheme + "-channel")][0]
+scheme = row["controller"]
 samples = math.ceil(float(secs) / 0.2 - 1e-9)
 rounds = float(row["mean_rounds"])
 per = total / m / samples

@@ -612,6 +612,7 @@ class Dmpc:
         drop: float = 0.0,
         seed: int = 0,
         mode: Literal["synchronous", "threads"] = "synchronous",
+        prediction: Literal["auto", "dense", "channel"] = "auto",
         lower: Optional[ArrayLike] = None,
         upper: Optional[ArrayLike] = None,
         half_length: float = 1.0,
@@ -637,6 +638,12 @@ class Dmpc:
         """Benchmark reference: the Rust step over the rows in one Rust loop, ns."""
     @property
     def scheme(self) -> str: ...
+    @property
+    def prediction(self) -> str:
+        """``"channel"`` or ``"dense"``: the prediction the agents run on (what
+        ``"auto"`` chose: the channel, messages of ``2 q N + 1`` numbers with ``q = 8``,
+        for Jacobi with the plain line search or a ``jacobi_weight`` on a model with an
+        exact channel)."""
     @property
     def n_drones(self) -> int: ...
     @property

@@ -9,7 +9,7 @@ use crate::linear::PyDiscrete;
 use crate::mpc::{PyStepInfo, STATE_WHAT};
 use crate::stepping::{time_steps, Buffers};
 use colift::control::distributed::{
-    Dmpc, DmpcError, DmpcSettings, DmpcStats, Mode, NetworkSettings, Scheme,
+    Dmpc, DmpcError, DmpcSettings, DmpcStats, Mode, NetworkSettings, Prediction, Scheme,
 };
 use colift::control::{Controller, InputBounds};
 use pyo3::prelude::*;
@@ -169,11 +169,13 @@ impl PyDmpc {
     /// the ball's rows as a factor of `rho`, default 1) and `admm_acceleration` (fast ADMM
     /// with restart, default off; replaces `rho_balance` when set); the
     /// network's `latency` (samples), `drop` (probability per message) and `seed`;
-    /// `mode` `"synchronous"` or `"threads"`; `lower`, `upper` the lift bounds (default
+    /// `mode` `"synchronous"` or `"threads"`; `prediction` `"auto"` (the channel
+    /// prediction where it applies: Jacobi with the plain line search or a `jacobi_weight`
+    /// on a model with an exact channel), `"dense"` or `"channel"`; `lower`, `upper` the lift bounds (default
     /// `[-35, 30]` N) and `half_length` the beam's `L`. Bad values raise
     /// `ColiftValueError` naming the setting (`q`, `network.drop`, ..).
     #[new]
-    #[pyo3(signature = (sys, scheme = "jacobi", *, horizon = 12, q = None, r = None, iterations = 10, tolerance = 1e-6, warm_start = true, ball_l1 = 0.0, ball_quadratic = 1000.0, rho = 1.0, jacobi_weight = None, relaxation = 1.0, jacobi_momentum = false, jacobi_acceleration = false, rho_balance = 10.0, rho_ball = 1.0, admm_acceleration = false, latency = 0, drop = 0.0, seed = 0, mode = "synchronous", lower = None, upper = None, half_length = 1.0, label = "dmpc"))]
+    #[pyo3(signature = (sys, scheme = "jacobi", *, horizon = 12, q = None, r = None, iterations = 10, tolerance = 1e-6, warm_start = true, ball_l1 = 0.0, ball_quadratic = 1000.0, rho = 1.0, jacobi_weight = None, relaxation = 1.0, jacobi_momentum = false, jacobi_acceleration = false, rho_balance = 10.0, rho_ball = 1.0, admm_acceleration = false, latency = 0, drop = 0.0, seed = 0, mode = "synchronous", prediction = "auto", lower = None, upper = None, half_length = 1.0, label = "dmpc"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -199,6 +201,7 @@ impl PyDmpc {
         drop: f64,
         seed: u64,
         mode: &str,
+        prediction: &str,
         lower: Option<&Bound<'_, PyAny>>,
         upper: Option<&Bound<'_, PyAny>>,
         half_length: f64,
@@ -223,6 +226,16 @@ impl PyDmpc {
             &[
                 ("synchronous", Mode::Synchronous),
                 ("threads", Mode::Threads),
+            ],
+        )?;
+        let prediction = choose(
+            py,
+            "prediction",
+            prediction,
+            &[
+                ("auto", Prediction::Auto),
+                ("dense", Prediction::Dense),
+                ("channel", Prediction::Channel),
             ],
         )?;
         let study = DmpcSettings::study(scheme, m);
@@ -260,6 +273,7 @@ impl PyDmpc {
             rho_balance,
             rho_ball,
             admm_acceleration,
+            prediction,
             network: NetworkSettings {
                 latency,
                 drop,
@@ -424,6 +438,11 @@ impl PyDmpc {
     #[getter]
     fn scheme(&self) -> &'static str {
         self.inner.settings().scheme.as_str()
+    }
+    /// The prediction the agents run on: `"channel"` or `"dense"` (what `"auto"` chose).
+    #[getter]
+    fn prediction(&self) -> &'static str {
+        self.inner.prediction().as_str()
     }
     /// Number of drones.
     #[getter]

@@ -32,7 +32,7 @@
 //! `DIR/team-bench.json` (several folders merged: a grid run in parts).
 
 use super::{input, internal, Failure};
-use colift::control::distributed::{Dmpc, DmpcSettings, Scheme};
+use colift::control::distributed::{Dmpc, DmpcSettings, Prediction, Scheme};
 use colift::control::{
     Controller, Mpc, MpcSettings, Softness, SparseMpc, StateBound, StepInfo, Terminal,
 };
@@ -76,6 +76,11 @@ pub struct TeamBenchArgs {
     /// tolerance 1e-6 N, at most 200 rounds).
     #[arg(long, value_delimiter = ',')]
     iterations: Option<Vec<String>>,
+    /// Predictions of the distributed schemes (default auto): auto, dense, channel. The
+    /// `prediction` column says which ran (`auto`'s choice); the figure draws a scheme on the
+    /// channel as `<scheme>-channel`; `channel` where it does not apply is a skipped case.
+    #[arg(long, value_delimiter = ',')]
+    predictions: Option<Vec<String>>,
     /// Simulated seconds of each run (default 10: both disturbances).
     #[arg(long)]
     duration: Option<Real>,
@@ -108,6 +113,10 @@ struct Case {
     drones: usize,
     horizon: usize,
     controller: String,
+    /// The distributed schemes' prediction, `dense` or `channel` (empty: centralized, or
+    /// a table written before the setting).
+    #[serde(default)]
+    prediction: String,
     iterations: String,
     #[serde(deserialize_with = "nan_from_null")]
     per_drone_median_us: Real,
@@ -137,6 +146,15 @@ struct Case {
 }
 
 impl Case {
+    /// The figure's series: the controller, `-channel` appended on the channel prediction.
+    fn series(&self) -> String {
+        if self.prediction == "channel" {
+            format!("{}-channel", self.controller)
+        } else {
+            self.controller.clone()
+        }
+    }
+
     fn skipped(
         drones: usize,
         horizon: usize,
@@ -148,6 +166,7 @@ impl Case {
             drones,
             horizon,
             controller: controller.into(),
+            prediction: String::new(),
             iterations: iterations.into(),
             per_drone_median_us: Real::NAN,
             per_drone_p99_us: Real::NAN,
@@ -249,6 +268,7 @@ struct Grid {
     horizons: Vec<usize>,
     controllers: Vec<String>,
     counts: Vec<Option<u32>>,
+    predictions: Vec<Prediction>,
 }
 
 fn grid(args: &TeamBenchArgs) -> Result<Grid, Failure> {
@@ -299,11 +319,26 @@ fn grid(args: &TeamBenchArgs) -> Result<Grid, Failure> {
             })
             .collect::<Result<_, _>>()?,
     };
+    let predictions = match &args.predictions {
+        None => vec![Prediction::Auto],
+        Some(list) => list
+            .iter()
+            .map(|p| match p.as_str() {
+                "auto" => Ok(Prediction::Auto),
+                "dense" => Ok(Prediction::Dense),
+                "channel" => Ok(Prediction::Channel),
+                _ => Err(input(anyhow::anyhow!(
+                    "--predictions {p:?}: auto, dense or channel"
+                ))),
+            })
+            .collect::<Result<_, _>>()?,
+    };
     Ok(Grid {
         teams,
         horizons,
         controllers,
         counts,
+        predictions,
     })
 }
 
@@ -335,6 +370,7 @@ fn central_case(
             drones: m,
             horizon: 0,
             controller: name.into(),
+            prediction: String::new(),
             iterations: "-".into(),
             per_drone_median_us: med,
             per_drone_p99_us: quantile(&mut timed.ns, 0.99),
@@ -365,6 +401,7 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
         horizons,
         controllers,
         counts,
+        predictions,
     } = grid(&args)?;
     let wants = |c: &str| controllers.iter().any(|x| x == c);
     let duration = args.duration.unwrap_or(10.0);
@@ -468,7 +505,10 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                     reference = reference.or(Some(("central-sparse", cost)));
                 }
             }
-            for scheme in [Scheme::Jacobi, Scheme::Admm, Scheme::NonCooperative] {
+            for (scheme, &prediction) in [Scheme::Jacobi, Scheme::Admm, Scheme::NonCooperative]
+                .into_iter()
+                .flat_map(|s| predictions.iter().map(move |p| (s, p)))
+            {
                 if !wants(scheme.as_str()) {
                     continue;
                 }
@@ -489,16 +529,32 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                         scheme,
                         iterations: count.unwrap_or(200),
                         tolerance: 1e-6,
+                        prediction,
                         ..base.clone()
                     };
-                    let d = Dmpc::new(
+                    let d = match Dmpc::new(
                         scheme.as_str(),
                         &design.discrete,
                         &sc.input_bounds,
                         sc.params.half_length,
                         settings,
-                    )
-                    .map_err(input)?;
+                    ) {
+                        Ok(d) => d,
+                        Err(e) if prediction == Prediction::Channel => {
+                            let mut case = Case::skipped(
+                                m,
+                                horizon,
+                                scheme.as_str(),
+                                &label,
+                                format!("skipped: {e}"),
+                            );
+                            case.prediction = "channel".into();
+                            cases.push(case);
+                            continue;
+                        }
+                        Err(e) => return Err(input(e)),
+                    };
+                    let used = d.prediction().as_str().to_string();
                     let mut rec = Recorded {
                         inner: d,
                         per_drone_ns: vec![],
@@ -523,6 +579,7 @@ pub fn run(args: TeamBenchArgs) -> Result<(), Failure> {
                         drones: m,
                         horizon,
                         controller: scheme.as_str().into(),
+                        prediction: used,
                         iterations: label,
                         per_drone_median_us: quantile(&mut rec.per_drone_ns, 0.5),
                         per_drone_p99_us: quantile(&mut rec.per_drone_ns, 0.99),
@@ -552,7 +609,7 @@ fn progress_line(c: &Case) -> String {
         "team-bench: {} drones, N = {}, {} {}: per drone median {:.1} us, p99 {:.1}, max {:.1}; team {:.1} us; {:.0} messages; {:.1} rounds; cost/central {:.4}; on beam {}{}",
         c.drones,
         c.horizon,
-        c.controller,
+        c.series(),
         c.iterations,
         c.per_drone_median_us,
         c.per_drone_p99_us,
@@ -573,6 +630,7 @@ fn write_outputs(cases: &[Case], out: &Path) -> Result<(), Failure> {
         "N",
         "horizon",
         "controller",
+        "prediction",
         "iter",
         "drone med us",
         "p99 us",
@@ -587,7 +645,7 @@ fn write_outputs(cases: &[Case], out: &Path) -> Result<(), Failure> {
         "note",
     ]);
     let mut csv = String::from(
-        "drones,horizon,controller,iterations,per_drone_median_us,per_drone_p99_us,\
+        "drones,horizon,controller,prediction,iterations,per_drone_median_us,per_drone_p99_us,\
          per_drone_max_us,team_total_median_us,messages_per_sample,bytes_per_sample,\
          mean_rounds,cost,cost_vs_central,reference,falls,ball_on_beam,note\n",
     );
@@ -604,6 +662,7 @@ fn write_outputs(cases: &[Case], out: &Path) -> Result<(), Failure> {
             c.drones.to_string(),
             c.horizon.to_string(),
             c.controller.clone(),
+            c.prediction.clone(),
             c.iterations.clone(),
             num(c.per_drone_median_us, 1),
             num(c.per_drone_p99_us, 1),
@@ -624,10 +683,11 @@ fn write_outputs(cases: &[Case], out: &Path) -> Result<(), Failure> {
             c.note.clone(),
         ]);
         csv += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
             c.drones,
             c.horizon,
             c.controller,
+            c.prediction,
             c.iterations,
             c.per_drone_median_us,
             c.per_drone_p99_us,
@@ -725,6 +785,7 @@ fn line_colour(controller: &str, iterations: &str) -> Rgb {
         "central-sparse" => (255, 127, 14),
         "jacobi" => [(107, 174, 214), (49, 130, 189), (8, 81, 156), (8, 38, 84)][shade],
         "admm" => [(116, 196, 118), (49, 163, 84), (0, 109, 44), (0, 60, 24)][shade],
+        "jacobi-channel" => [(253, 174, 107), (230, 85, 13), (166, 54, 3), (100, 30, 0)][shade],
         _ => [
             (188, 189, 220),
             (158, 154, 200),
@@ -744,7 +805,7 @@ impl TeamFigure {
         horizons.dedup();
         let mut keys: Vec<(String, String)> = vec![];
         for c in cases.iter().filter(ran) {
-            let k = (c.controller.clone(), c.iterations.clone());
+            let k = (c.series(), c.iterations.clone());
             if !keys.contains(&k) {
                 keys.push(k);
             }
@@ -776,9 +837,7 @@ impl TeamFigure {
                         let mut points: Vec<(Real, Real)> = cases
                             .iter()
                             .filter(ran)
-                            .filter(|c| {
-                                c.horizon == h && c.controller == k.0 && c.iterations == k.1
-                            })
+                            .filter(|c| c.horizon == h && c.series() == k.0 && c.iterations == k.1)
                             .map(|c| (c.drones as Real, c.per_drone_median_us))
                             .collect();
                         points.sort_by(|a, b| a.0.total_cmp(&b.0));

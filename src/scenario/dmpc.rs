@@ -11,7 +11,7 @@
 //!                ball_quadratic = 1000.0, rho = 1.0, relaxation = 1.0, rho_balance = 10.0,
 //!                rho_ball = 1.0, admm_acceleration = false, jacobi_weight = 0.25,
 //!                jacobi_acceleration = true, jacobi_momentum = false, mode = "synchronous",
-//!                network = { latency = 0, drop = 0.2, seed = 7 } }
+//!                prediction = "auto", network = { latency = 0, drop = 0.2, seed = 7 } }
 //! ```
 //!
 //! * `scheme`: `jacobi` (cooperative, exact line search unless `jacobi_weight` is given;
@@ -22,6 +22,11 @@
 //! * `network.drop` is the probability that a message is lost, per message and link; the
 //!   drop streams are `Stream::new(seed, 0, "dmpc-link-a-b")` with `seed` the network's
 //!   `seed`, by default the scenario's `seed`.
+//! * `prediction`: `auto` (the default: the channel prediction, messages of `2 q N + 1`
+//!   numbers with `q = 8` at every team size, for Jacobi with the plain line search or a
+//!   `jacobi_weight` on a model with an exact channel; the dense one otherwise), `dense`
+//!   (messages carry the team's error trajectory, `n N` numbers) or `channel` (an error
+//!   where it does not apply: another scheme or setting, or a model without an exact channel).
 //! * `mode`: `synchronous` (one thread, the drones in a fixed order) or `threads` (one thread
 //!   per drone, messages through channels; the same inputs bit for bit).
 //!
@@ -42,7 +47,7 @@ use serde::{Deserialize, Serialize};
 pub const DMPC_KEYS: &str = "horizon, q, r, scheme, iterations, tolerance, warm_start, \
                              ball_l1, ball_quadratic, rho, relaxation, rho_balance, rho_ball, \
                              admm_acceleration, jacobi_weight, jacobi_acceleration, \
-                             jacobi_momentum, mode, network";
+                             jacobi_momentum, prediction, mode, network";
 
 /// The network of a `dmpc` controller as written in a file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -76,6 +81,7 @@ pub(super) fn keys_given(c: &ControllerFile) -> Vec<&'static str> {
         ("rho_ball", c.rho_ball.is_some()),
         ("admm_acceleration", c.admm_acceleration.is_some()),
         ("jacobi_momentum", c.jacobi_momentum.is_some()),
+        ("prediction", c.prediction.is_some()),
         ("mode", c.mode.is_some()),
         ("network", c.network.is_some()),
     ]
@@ -111,6 +117,7 @@ pub(super) fn settings_from_file(
     s.rho_ball = c.rho_ball.unwrap_or(s.rho_ball);
     s.admm_acceleration = c.admm_acceleration.unwrap_or(s.admm_acceleration);
     s.jacobi_momentum = c.jacobi_momentum.unwrap_or(s.jacobi_momentum);
+    s.prediction = c.prediction.unwrap_or(s.prediction);
     s.mode = c.mode.unwrap_or(s.mode);
     let net = c.network.unwrap_or_default();
     s.network.latency = net.latency.unwrap_or(s.network.latency);
@@ -137,6 +144,7 @@ pub(super) fn to_file(c: &mut ControllerFile, s: &DmpcSettings, seed: u64) {
     c.rho_ball = Some(s.rho_ball);
     c.admm_acceleration = Some(s.admm_acceleration);
     c.jacobi_momentum = Some(s.jacobi_momentum);
+    c.prediction = Some(s.prediction);
     c.mode = Some(s.mode);
     c.network = Some(NetworkFile {
         latency: Some(s.network.latency),
@@ -214,7 +222,7 @@ impl RunDmpc {
         let s = self.inner.settings();
         let samples = st.samples.max(1) as Real;
         let mut text = format!(
-            "distributed MPC ({}, {} drones), {} samples: {:.1} rounds per sample ({} samples at the limit of {}), {:.0} messages and {:.1} kB per sample",
+            "distributed MPC ({}, {} drones), {} samples: {:.1} rounds per sample ({} samples at the limit of {}), {:.0} messages and {:.1} kB per sample ({} prediction)",
             s.scheme.as_str(),
             self.inner.agents().len(),
             st.samples,
@@ -223,6 +231,7 @@ impl RunDmpc {
             s.iterations,
             st.traffic.messages as Real / samples,
             st.traffic.bytes as Real / samples / 1e3,
+            self.inner.prediction().as_str(),
         );
         match st.outcome() {
             Some(o) => {

@@ -304,6 +304,9 @@ pub struct ControllerFile {
     /// DMPC Jacobi conjugate directions.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jacobi_momentum: Option<bool>,
+    /// DMPC prediction: `auto`, `dense` or `channel`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prediction: Option<crate::control::distributed::Prediction>,
     /// DMPC agents: `synchronous` or `threads`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mode: Option<crate::control::distributed::Mode>,

@@ -1,7 +1,7 @@
 //! Distributed MPC: convergence to the centralized MPC, feasible and monotone Jacobi
 //! iterates, the message layer (threads = synchronous, bit for bit), drops and fallback.
 
-use colift::control::distributed::{Dmpc, DmpcSettings, Mode, Scheme};
+use colift::control::distributed::{Dmpc, DmpcSettings, Mode, Prediction, Scheme};
 use colift::control::{Controller, InputBounds, Mpc, Softness, StateBound};
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{Ball, Multibody, Params, Quantity, StateLayout, Variant};
@@ -98,7 +98,19 @@ fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
     match name {
         "jacobi-accel" => jacobi(true, false),
         "jacobi-line" => jacobi(false, false),
+        "jacobi-line-dense" => DmpcSettings {
+            prediction: Prediction::Dense,
+            ..jacobi(false, false)
+        },
+        "jacobi-line-channel" => DmpcSettings {
+            prediction: Prediction::Channel,
+            ..jacobi(false, false)
+        },
         "jacobi-conj" => jacobi(false, true),
+        "jacobi-conj-dense" => DmpcSettings {
+            prediction: Prediction::Dense,
+            ..jacobi(false, true)
+        },
         "admm" => admm(0.0, 1.0),
         "admm-balance" => admm(10.0, 1.0),
         "admm-balance-relax" => admm(10.0, 1.6),
@@ -219,14 +231,17 @@ fn assert_converges(cases: &[(&str, usize, u32)]) {
     }
 }
 
-/// Issue 14's convergence must-show with conjugate directions (`jacobi_momentum`): the first
+/// Issue 14's convergence must-show with conjugate directions (`jacobi_momentum`, on the
+/// channel prediction since session 10; at 3 drones also on the dense one): the first
 /// inputs within 1e-6 N of the centralized MPC's at 2, 3, 4 and 8 drones on seeded random
 /// states, every plan within the input bounds (`first_input_error`), within a stated round
 /// limit (the team stops earlier at tolerance 1e-12).
 #[test]
 fn conjugate_jacobi_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
+    // On the channel prediction (`auto`), and at 3 drones on the dense one.
     let c = "jacobi-conj";
     assert_converges(&[(c, 2, 200), (c, 3, 200), (c, 4, 200), (c, 8, 400)]);
+    assert_converges(&[("jacobi-conj-dense", 3, 200)]);
 }
 
 /// Issue 14's convergence must-show with the accelerated ADMM (`admm_acceleration`, `rho =
@@ -350,6 +365,23 @@ fn every_setting(m: usize, iterations: u32) -> Vec<(&'static str, DmpcSettings)>
     for name in ["jacobi-accel", "jacobi-conj", "admm-balance", "admm-fast"] {
         v.push((name, named_settings(name, m, iterations)));
     }
+    // The study's Jacobi runs on the channel (`prediction = "auto"`); the dense path too,
+    // and the fixed step on the channel.
+    v.push((
+        "jacobi-dense",
+        DmpcSettings {
+            prediction: Prediction::Dense,
+            ..study(Scheme::Jacobi)
+        },
+    ));
+    v.push((
+        "jacobi-weight-channel",
+        DmpcSettings {
+            prediction: Prediction::Channel,
+            jacobi_weight: Some(0.25),
+            ..study(Scheme::Jacobi)
+        },
+    ));
     v
 }
 
@@ -404,8 +436,25 @@ fn messages_are_counted_per_exchange() {
     // (`grad'd`, `r d'd`, `r |Y|^2`, `r Y'd`, `grad's` summed, `-a_lo` by the minimum);
     // ADMM's residual balancing one
     // (its contribution's change, summed), plain ADMM none.
+    // On the channel (`jacobi-line` and `jacobi-conj` under `auto`) a message is `2 q N + 1`
+    // numbers (`W`'s and `h`'s stages, `c0`; `q = 8`) and the scheme's scalars, whatever the
+    // team size.
+    for (name, len) in [
+        ("jacobi-line", 2 * 8 * 12 + 1 + 2),
+        ("jacobi-line-channel", 195),
+        ("jacobi-conj", 2 * 8 * 12 + 1 + 10),
+    ] {
+        let mut s = named_settings(name, m, 3);
+        s.tolerance = 1e-300;
+        let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+        assert_eq!(d.prediction(), Prediction::Channel, "{name}");
+        let mut u = vec![0.0; m];
+        d.step(&x, &r, &mut u);
+        assert_eq!(d.stats().traffic.messages, 32, "{name}");
+        assert_eq!(d.stats().traffic.bytes, 32 * (8 * len + 16), "{name}");
+    }
     for (name, extra) in [
-        ("jacobi-line", 2),
+        ("jacobi-line-dense", 2),
         ("jacobi-conj", 10),
         ("jacobi-accel", 6),
         ("admm", 0),
@@ -414,6 +463,7 @@ fn messages_are_counted_per_exchange() {
     ] {
         let mut s = named_settings(name, m, 3);
         s.tolerance = 1e-300;
+        s.prediction = Prediction::Dense;
         let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
         let mut u = vec![0.0; m];
         d.step(&x, &r, &mut u);
@@ -633,6 +683,7 @@ fn bad_settings_name_the_key() {
         ("rho_balance", |s| s.rho_balance = f64::NAN),
         ("rho_ball", |s| s.rho_ball = 0.0),
         ("rho_ball", |s| s.rho_ball = f64::INFINITY),
+        ("prediction", |s| s.prediction = Prediction::Channel),
     ] {
         let mut s = DmpcSettings::study(Scheme::Admm, 2);
         f(&mut s);
@@ -1342,4 +1393,228 @@ fn probe_closed_loop_of_the_settings() {
             eprintln!("{line}");
         }
     }
+}
+
+/// The agents on the channel prediction (issue 14): Jacobi with the exact line search on
+/// `W` (`8 N`) and `h` instead of `E` (`(4M + 2) N`) is the same iteration. On seeded random
+/// states at 3, 4 and 8 drones, after every round count from 1 to 30, the plans equal the
+/// dense prediction's to 1e-8 relative (both run exactly that many rounds), every plan
+/// within the input bounds.
+#[test]
+fn channel_jacobi_iterates_equal_the_dense_jacobis_round_by_round() {
+    for (m, sample) in [(3, 30), (4, 31), (8, 32)] {
+        let sys = team_sys(m);
+        let (x, r) = random_state(m, sample);
+        let mut worst: f64 = 0.0;
+        for rounds in 1..=30 {
+            let run = |prediction| {
+                let mut s = named_settings("jacobi-line", m, rounds);
+                s.tolerance = 1e-300;
+                s.prediction = prediction;
+                let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+                let mut u = vec![0.0; m];
+                d.step(&x, &r, &mut u);
+                assert_eq!(d.prediction(), prediction);
+                assert_eq!(d.last_rounds(), rounds);
+                let plans: Vec<f64> = d.agents().iter().flat_map(|a| a.plan().to_vec()).collect();
+                assert!(plans.iter().all(|v| (-35.0..=30.0).contains(v)));
+                (plans, d.team_cost())
+            };
+            let (dense, jd) = run(Prediction::Dense);
+            let (chan, jc) = run(Prediction::Channel);
+            let scale = dense.iter().fold(1.0_f64, |a, v| a.max(v.abs()));
+            let diff = dense
+                .iter()
+                .zip(&chan)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            worst = worst.max(diff / scale);
+            assert!(
+                diff <= 1e-8 * scale,
+                "M = {m}, {rounds} rounds: |U_channel - U_dense| = {diff:e} (scale {scale})"
+            );
+            // The team cost from W, h, c0 is E'QE + ..: the same to 1e-9 relative.
+            assert!(
+                (jc - jd).abs() <= 1e-9 * jd.abs(),
+                "M = {m}: J {jc} vs {jd}"
+            );
+        }
+        eprintln!("M = {m}: worst relative |U_channel - U_dense| over 30 rounds {worst:.1e}");
+    }
+}
+
+/// On the channel, Jacobi with the plain line search still converges to the centralized
+/// MPC: at 2 drones within 1e-5 N of its first inputs after 3000 rounds on the convergence
+/// tests' states (the dense line search's measured floor, `jacobi_and_admm_first_inputs_..`),
+/// every plan within the bounds (`first_input_error`). (At 3 drones and more the plain line
+/// search is slow on either prediction, 5.9 -> 0.69 N from 30 to 1000 rounds at 3; the
+/// channel's conjugate directions converge there: `conjugate_jacobi_converges_..` runs on
+/// the channel.)
+#[test]
+fn channel_jacobi_converges_to_the_centralized_mpc() {
+    let line = |m, p| named_settings("jacobi-line-channel", m, p);
+    let (err, rounds) = first_input_error(2, &line(2, 3000), 6);
+    eprintln!("channel jacobi M = 2: {err:.1e} after at most {rounds} rounds");
+    assert!(err < 1e-5, "channel jacobi M = 2: {err:e}");
+}
+
+/// `prediction = "auto"` takes the channel only where it applies: the study's Jacobi and
+/// conjugate directions on the exact team model are on it; the accelerated Jacobi, ADMM and
+/// the Nash scheme, and a model
+/// whose coupling is not through a channel, are on the dense prediction (and say why);
+/// `"channel"` there is an error naming the key.
+#[test]
+fn the_prediction_setting_takes_the_channel_where_it_applies() {
+    let m = 3;
+    let sys = team_sys(m);
+    let b = InputBounds::study(m);
+    let build = |sys: &DiscreteSs, s: DmpcSettings| Dmpc::new("d", sys, &b, 1.0, s);
+    for s in [
+        DmpcSettings::study(Scheme::Jacobi, m),
+        named_settings("jacobi-conj", m, 3),
+    ] {
+        let d = build(&sys, s).unwrap();
+        assert_eq!(d.prediction(), Prediction::Channel);
+        assert_eq!(d.dense_because(), None);
+    }
+    for s in [
+        named_settings("jacobi-accel", m, 3),
+        DmpcSettings::study(Scheme::Admm, m),
+        DmpcSettings::study(Scheme::NonCooperative, m),
+    ] {
+        let d = build(&sys, s.clone()).unwrap();
+        assert_eq!(d.prediction(), Prediction::Dense, "{s:?}");
+        assert!(d.dense_because().unwrap().contains("not on the channel"));
+        let e = build(
+            &sys,
+            DmpcSettings {
+                prediction: Prediction::Channel,
+                ..s
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("`prediction`"), "{e}");
+    }
+    // Drone 1's altitude rate driven by drone 3's angle: no longer block diagonal plus a
+    // channel.
+    let mut bent = sys.clone();
+    let l = StateLayout::new(m);
+    bent.a[(
+        l.rate(Quantity::Altitude(0)),
+        l.position(Quantity::CableAngle(2)),
+    )] += 1e-3;
+    let d = build(&bent, DmpcSettings::study(Scheme::Jacobi, m)).unwrap();
+    assert_eq!(d.prediction(), Prediction::Dense);
+    assert!(d
+        .dense_because()
+        .unwrap()
+        .contains("not block diagonal plus a channel"));
+    let s = DmpcSettings {
+        prediction: Prediction::Channel,
+        ..DmpcSettings::study(Scheme::Jacobi, m)
+    };
+    let e = build(&bent, s).unwrap_err().to_string();
+    assert!(
+        e.starts_with("`prediction`") && e.contains("exact channel"),
+        "{e}"
+    );
+}
+
+/// `prediction` in a scenario file: `auto` when omitted, `dense` and `channel` as given; a
+/// bad value, and `channel` with a scheme not on it, are located errors naming the key.
+#[test]
+fn the_prediction_key_of_a_file_and_its_errors() {
+    use colift::scenario::ControllerSpec;
+    let runs = "[[runs]]\nlabel = \"a\"\ncontroller = { type = \"dmpc\" }\n\
+                [[runs]]\nlabel = \"d\"\ncontroller = { type = \"dmpc\", prediction = \"dense\" }\n\
+                [[runs]]\nlabel = \"c\"\ncontroller = { type = \"dmpc\", prediction = \"channel\" }\n";
+    let sc = parse("t.toml", &(team_text(3) + runs)).unwrap();
+    let got: Vec<Prediction> = sc
+        .runs
+        .iter()
+        .skip(1)
+        .map(|r| match &r.controller {
+            ControllerSpec::Dmpc(s) => s.prediction,
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(
+        got,
+        [Prediction::Auto, Prediction::Dense, Prediction::Channel]
+    );
+    for (line, needles) in [
+        (
+            "controller = { type = \"dmpc\", prediction = \"sparse\" }",
+            ["prediction", "sparse", "channel"],
+        ),
+        (
+            "controller = { type = \"dmpc\", scheme = \"admm\", prediction = \"channel\" }",
+            [
+                "runs[1].controller.prediction",
+                "admm",
+                "\"auto\" or \"dense\"",
+            ],
+        ),
+    ] {
+        let text = team_text(3) + &format!("[[runs]]\nlabel = \"d\"\n{line}\n");
+        let msg = parse("bad.toml", &text).unwrap_err().to_string();
+        let want_line = text.lines().count();
+        assert!(
+            msg.starts_with(&format!("bad.toml:{want_line}:")),
+            "{line}: not located on line {want_line}: {msg}"
+        );
+        for n in needles {
+            assert!(msg.contains(n), "{line}: `{n}` not in {msg}");
+        }
+    }
+}
+
+/// Exploration (printed): the distributed MPC's step alone on the linear team model, for
+/// instruction counts per drone per sample (`bash benches/team_callgrind.sh step`, which
+/// counts only `Dmpc::step` under callgrind) and the per-drone compute time.
+/// `DMPC_STEP_M` drones (8), `DMPC_STEP_ITERS` rounds per sample (3, every sample runs them
+/// all: tolerance 1e-300), `DMPC_STEP_PRED` (`dense` or `channel`, default `auto`),
+/// `DMPC_STEP_SCHEME` (`jacobi`), `DMPC_STEP_SAMPLES` (5; from a seeded random state, warm
+/// started).
+#[test]
+#[ignore = "exploration: the step's work for callgrind"]
+fn probe_step_work() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.into());
+    let m: usize = env("DMPC_STEP_M", "8").parse().unwrap();
+    let iters: u32 = env("DMPC_STEP_ITERS", "3").parse().unwrap();
+    let samples: usize = env("DMPC_STEP_SAMPLES", "5").parse().unwrap();
+    let prediction = match env("DMPC_STEP_PRED", "auto").as_str() {
+        "dense" => Prediction::Dense,
+        "channel" => Prediction::Channel,
+        _ => Prediction::Auto,
+    };
+    let scheme = match env("DMPC_STEP_SCHEME", "jacobi").as_str() {
+        "admm" => Scheme::Admm,
+        "noncooperative" => Scheme::NonCooperative,
+        _ => Scheme::Jacobi,
+    };
+    let sys = team_sys(m);
+    let s = DmpcSettings {
+        iterations: iters,
+        tolerance: 1e-300,
+        prediction,
+        ..DmpcSettings::study(scheme, m)
+    };
+    let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+    let (x0, r) = random_state(m, 5);
+    let mut x = nalgebra::DVector::from_column_slice(&x0);
+    let mut u = vec![0.0; m];
+    let mut ns = vec![];
+    for _ in 0..samples {
+        d.step(x.as_slice(), &r, &mut u);
+        ns.extend_from_slice(d.last_compute_ns());
+        x = &sys.a * &x + &sys.b * nalgebra::DVector::from_column_slice(&u);
+    }
+    ns.sort_unstable();
+    println!(
+        "M = {m}, {} prediction, {iters} rounds, {samples} samples: per-drone median {:.1} us; {} bytes per sample",
+        d.prediction().as_str(),
+        ns[ns.len() / 2] as f64 / 1e3,
+        d.stats().traffic.bytes / samples as u64
+    );
 }

@@ -1,6 +1,7 @@
 //! One drone's controller: its plan, its local QP, its copy of the team's prediction.
 
-use super::prediction::TeamPrediction;
+use super::channel::ChannelPrediction;
+use super::prediction::{markov_transpose, TeamPrediction};
 use super::{DmpcError, DmpcSettings, Scheme};
 use crate::model::{Quantity, StateLayout};
 use crate::qp::{QpProblem, QpSettings, QpStatus, RowSoftness};
@@ -239,6 +240,34 @@ fn min_on_segment_sloped(
     t
 }
 
+/// A drone's part of the channel prediction (Jacobi on [`ChannelPrediction`]): its
+/// message is, stage by stage, its contribution `c_i,k` to the channel trajectory `W_k`
+/// and its term of the cost offset `h_k` (`q` numbers each), then its constant `c0_i`, then
+/// the scheme's scalars; the team sums give `W`, `h`, `c0`, from which `E_k = L_k + V W_k`
+/// is never formed: the gradient is `Gamma_r,i' ((I (x) Q_r) W + h)`, the line search's
+/// sums `h'dW + W'Q_r dW` and `dW'Q_r dW`, the ball's rows `l_k + v_x' W_k`.
+#[derive(Debug, Clone)]
+struct ChannelPart {
+    pred: Arc<ChannelPrediction>,
+    /// Channel dimension `q`.
+    q: usize,
+    /// `c_i` at `U_i = 0` this sample (`q N`): `G_k (V_i' x_i + V_L' x_L / M)`.
+    base: Vec<Real>,
+    /// `h_i + h_L / M` (`q N`) and `c0_i + c0_L / M` of this sample.
+    h: Vec<Real>,
+    c0: Real,
+    /// The ball's predicted position at `W = 0` (`N`): `(Lambda_L^k x_L)_x - x_ref,L + x_ref`
+    /// (the reference added back), and `V`'s row at the ball's position (`q`).
+    ball0: Vec<Real>,
+    vball: Vec<Real>,
+    /// `y = (I (x) Q_r) W + h` at the round's `W` (`q N`).
+    y: Vec<Real>,
+    /// Scratch: `2 N` (the ball's block error), `N` twice (the line search's ball rows).
+    scratch: Vec<Real>,
+    yb: Vec<Real>,
+    dyb: Vec<Real>,
+}
+
 /// The controller object of drone `i` (0-based).
 ///
 /// It reads from the team's state only its own components (`z_i'`, `phi_i'`, `z_i`,
@@ -349,6 +378,10 @@ pub struct Agent {
     ref_ball: Real,
     cold: bool,
     last_status: QpStatus,
+    /// On the channel prediction: its part ([`ChannelPart`]); `None`: on [`TeamPrediction`].
+    chan: Option<ChannelPart>,
+    /// Length of the message's trajectory part: `n N` dense, `2 q N + 1` on the channel.
+    traj: usize,
 }
 
 impl Agent {
@@ -362,6 +395,7 @@ impl Agent {
         upper: Real,
         half_length: Real,
         k: &DMatrix<Real>,
+        channel: Option<Arc<ChannelPrediction>>,
     ) -> Result<Self, DmpcError> {
         let (n, nh, m) = (pred.n, pred.horizon, pred.m);
         let layout = StateLayout::new(m);
@@ -389,11 +423,31 @@ impl Agent {
         let rw: Vec<Real> = (0..n)
             .map(|c| if c == ball { settings.rho_ball } else { 1.0 })
             .collect();
-        let gram = match settings.scheme {
-            Scheme::Admm => pred.gram(index, &rw),
-            _ => pred.gram(index, &w),
+        let (gram, gb) = match (&channel, settings.scheme) {
+            (Some(c), _) => (c.gram(index), c.rows_of(index, ball)),
+            (None, Scheme::Admm) => (pred.gram(index, &rw), pred.rows_of(index, ball)),
+            (None, _) => (pred.gram(index, &w), pred.rows_of(index, ball)),
         };
-        let gb = pred.rows_of(index, ball);
+        let chan = channel.map(|c| {
+            let q = c.q;
+            ChannelPart {
+                q,
+                base: vec![0.0; q * nh],
+                h: vec![0.0; q * nh],
+                c0: 0.0,
+                ball0: vec![0.0; nh],
+                vball: c.v.row(ball).iter().copied().collect(),
+                y: vec![0.0; q * nh],
+                scratch: vec![0.0; 2 * nh],
+                yb: vec![0.0; nh],
+                dyb: vec![0.0; nh],
+                pred: c,
+            }
+        });
+        let traj = match &chan {
+            Some(c) => 2 * c.q * nh + 1,
+            None => n * nh,
+        };
         let l1 = settings.ball_l1.max(MIN_L1);
         let quadratic = settings.ball_quadratic;
         let qs = QpSettings::default();
@@ -444,7 +498,7 @@ impl Agent {
         let line_search = settings.scheme == Scheme::Jacobi && settings.jacobi_weight.is_none();
         let accel = line_search && settings.jacobi_acceleration;
         let momentum = line_search && settings.jacobi_momentum && !accel;
-        let len = n * nh + Self::extra_entries(settings);
+        let len = traj + Self::extra_entries(settings);
         Ok(Agent {
             index,
             scheme: settings.scheme,
@@ -492,7 +546,7 @@ impl Agent {
             own_last: vec![0.0; n * nh],
             e_last: vec![0.0; n * nh],
             s_u: vec![0.0; nh],
-            s_e: vec![0.0; n * nh],
+            s_e: vec![0.0; traj],
             d_prev: vec![0.0; nh],
             gd_prev: 0.0,
             last_b: 0.0,
@@ -521,7 +575,73 @@ impl Agent {
             ref_ball: 0.0,
             cold: true,
             last_status: QpStatus::Solved,
+            chan,
+            traj,
         })
+    }
+
+    /// Numbers per message: the trajectory part (`n N` on the dense prediction, `2 q N + 1`
+    /// on the channel: `W`'s and `h`'s stages interleaved, then `c0`) and the
+    /// [`Agent::extra_entries`].
+    pub fn message_len(&self) -> usize {
+        self.e.len()
+    }
+
+    /// Numbers per stage of the message's trajectory part (what a stale message is shifted
+    /// by): `n` dense, `2 q` on the channel.
+    pub fn message_stage(&self) -> usize {
+        match &self.chan {
+            Some(c) => 2 * c.q,
+            None => self.pred.n,
+        }
+    }
+
+    /// Whether it runs on the channel prediction.
+    pub fn on_channel(&self) -> bool {
+        self.chan.is_some()
+    }
+
+    /// `E' Q E` of its copy of the team's prediction (dense: from `E`; on the channel:
+    /// `sum_k W_k' Q_r W_k + 2 h_k' W_k + c0`).
+    pub fn predicted_cost(&self) -> Real {
+        match &self.chan {
+            None => {
+                let (n, nh) = (self.pred.n, self.pred.horizon);
+                let e = &self.total;
+                let mut j = 0.0;
+                for k in 0..nh {
+                    for c in 0..n {
+                        j += self.q[c] * e[k * n + c] * e[k * n + c];
+                    }
+                }
+                j
+            }
+            Some(c) => {
+                let (q, nh) = (c.q, self.pred.horizon);
+                let qr = c.pred.qr.as_slice();
+                let mut j = self.total[2 * q * nh];
+                for k in 0..nh {
+                    let st = &self.total[2 * q * k..2 * q * (k + 1)];
+                    let (w, h) = st.split_at(q);
+                    for (o, (&wo, &ho)) in w.iter().zip(h).enumerate() {
+                        let qw: Real = (0..q).map(|cc| qr[cc * q + o] * w[cc]).sum();
+                        j += wo * (qw + 2.0 * ho);
+                    }
+                }
+                j
+            }
+        }
+    }
+
+    /// The ball's predicted position at stage `k + 1` of its copy of the prediction.
+    pub fn predicted_ball(&self, k: usize) -> Real {
+        match &self.chan {
+            None => self.total[k * self.pred.n + self.ball] + self.ref_ball,
+            Some(c) => {
+                let w = &self.total[2 * c.q * k..2 * c.q * k + c.q];
+                c.ball0[k] + c.vball.iter().zip(w).map(|(a, b)| a * b).sum::<Real>()
+            }
+        }
     }
 
     /// Numbers a message carries beyond the `n N` of the predicted trajectory: 2 for Jacobi
@@ -631,6 +751,10 @@ impl Agent {
     /// stage, and its plan (the previous one shifted by a stage when `warm`, else zero
     /// clipped to the bounds).
     pub fn begin(&mut self, x: &[Real], x_ref: &[Real], warm: bool) {
+        if self.chan.is_some() {
+            self.begin_channel(x, x_ref, warm);
+            return;
+        }
         let (n, nh) = (self.pred.n, self.pred.horizon);
         let share = 1.0 / self.pred.m as Real;
         self.base.fill(0.0);
@@ -686,8 +810,181 @@ impl Agent {
         self.own_last.copy_from_slice(&self.e[..len]);
     }
 
+    /// [`Agent::begin`] on the channel: its contribution without inputs `G_k (V_i' x_i +
+    /// V_L' x_L / M)`, its term of the offset `h_i + h_L / M` and of the constant `c0_i +
+    /// c0_L / M`, the ball's predicted position at `W = 0`, and its plan (shifted when
+    /// `warm`). Nothing of length `n N`.
+    fn begin_channel(&mut self, x: &[Real], x_ref: &[Real], warm: bool) {
+        let nh = self.pred.horizon;
+        let share = 1.0 / self.pred.m as Real;
+        let (i, ball) = (self.index, self.ball);
+        let own = self.own.map(|c| x[c]);
+        let own_ref = self.own.map(|c| x_ref[c]);
+        let load = self.load.map(|c| x[c]);
+        let load_ref = self.load.map(|c| x_ref[c]);
+        let load_share = load.map(|v| v * share);
+        let c = self.chan.as_mut().expect("on the channel");
+        let p = &*c.pred;
+        p.contribution(i, &own, &load_share, &[], &mut c.base);
+        let c0_own = p.own_offset(i, &own, &own_ref, &mut c.h);
+        let c0_load = p.load_offset(&load, &load_ref, &mut c.y);
+        for (h, &l) in c.h.iter_mut().zip(&c.y) {
+            *h += l * share;
+        }
+        c.c0 = c0_own + c0_load * share;
+        c.y.fill(0.0);
+        p.load_error(&load, &load_ref, &c.y, &mut c.scratch);
+        for (k, b) in c.ball0.iter_mut().enumerate() {
+            *b = c.scratch[2 * k + 1] + x_ref[ball];
+        }
+        self.ref_ball = x_ref[ball];
+        if warm && !self.cold {
+            self.u.rotate_left(1);
+            let last = self.u[nh.saturating_sub(2).min(nh - 1)];
+            self.u[nh - 1] = last;
+        } else {
+            self.u.fill(0.0);
+            for qp in &mut self.qps {
+                qp.reset();
+            }
+        }
+        for v in &mut self.u {
+            *v = v.clamp(self.lower, self.upper);
+        }
+        // Conjugate directions: none at the start of a sample.
+        self.s_u.fill(0.0);
+        self.s_e.fill(0.0);
+        self.d_prev.fill(0.0);
+        self.gd_prev = 0.0;
+        self.conj_round = 0;
+        self.refreshing = false;
+        self.refresh();
+    }
+
+    /// On the channel: `e_i` = stage by stage `(c_i,k, h_i,k)`, then `c0_i`, the scalars
+    /// zeroed; `c_i,k = base_k + sum_{j<k} A_r^(k-1-j) b_r,i u_i,j`.
+    fn refresh_channel(&mut self) {
+        let nh = self.pred.horizon;
+        let Agent {
+            chan, e, u, index, ..
+        } = self;
+        let c = chan.as_ref().expect("on the channel");
+        let q = c.q;
+        let mk = c.pred.markov[*index].as_slice();
+        for k in 1..=nh {
+            let st = &mut e[2 * q * (k - 1)..2 * q * k];
+            let (row, h) = st.split_at_mut(q);
+            row.copy_from_slice(&c.base[q * (k - 1)..q * k]);
+            for (j, &uj) in u.iter().enumerate().take(k) {
+                if uj != 0.0 {
+                    let col = &mk[(k - 1 - j) * q..(k - j) * q];
+                    for (x, &m) in row.iter_mut().zip(col) {
+                        *x += m * uj;
+                    }
+                }
+            }
+            h.copy_from_slice(&c.h[q * (k - 1)..q * k]);
+        }
+        e[2 * q * nh] = c.c0;
+        e[2 * q * nh + 1..].fill(0.0);
+    }
+
+    /// On the channel, the local QP's data from its copy of `(W, h)`: `y = (I (x) Q_r) W +
+    /// h`, `f = 2 Gamma_r,i' y - 2 (Gamma_i' Q Gamma_i) U_i`, the ball rows' bounds from
+    /// `x_k = l_k + v_x' W_k`.
+    fn channel_local_data(&mut self) {
+        let nh = self.pred.horizon;
+        let Agent {
+            chan,
+            total,
+            g,
+            f,
+            gram,
+            gb,
+            u,
+            lo,
+            hi,
+            index,
+            ..
+        } = self;
+        let c = chan.as_mut().expect("on the channel");
+        let q = c.q;
+        let qr = c.pred.qr.as_slice();
+        for k in 0..nh {
+            let (w, h) = total[2 * q * k..2 * q * (k + 1)].split_at(q);
+            let yk = &mut c.y[q * k..q * (k + 1)];
+            yk.copy_from_slice(h);
+            for (col, &wc) in qr.chunks_exact(q).zip(w) {
+                for (x, &qv) in yk.iter_mut().zip(col) {
+                    *x += qv * wc;
+                }
+            }
+        }
+        markov_transpose(c.pred.markov[*index].as_slice(), q, nh, &c.y, g);
+        for j in 0..nh {
+            let gu: Real = (0..nh).map(|l| gram[(j, l)] * u[l]).sum();
+            f[j] = 2.0 * (g[j] - gu);
+        }
+        for k in 0..nh {
+            let w = &total[2 * q * k..2 * q * k + q];
+            let xk = c.ball0[k] + c.vball.iter().zip(w).map(|(a, b)| a * b).sum::<Real>();
+            let gbu: Real = (0..=k).map(|j| gb[(k, j)] * u[j]).sum();
+            let cc = xk - gbu;
+            lo[k] = self.lower;
+            hi[k] = self.upper;
+            lo[nh + k] = -self.half_length - cc;
+            hi[nh + k] = self.half_length - cc;
+        }
+    }
+
+    /// The exact line search on the channel: `phi(a) = J(U + a d)` from `W`, `W* - W`,
+    /// `y` of the round and the two summed scalars (`a1 = s1 + y'dW`, `a2 = s2 + dW' (I (x)
+    /// Q_r) dW`), the ball's rows `(x_k, v_x' dW_k)`.
+    fn line_search_channel(&mut self) -> Real {
+        let nh = self.pred.horizon;
+        let Agent {
+            chan, total, prev, ..
+        } = self;
+        let c = chan.as_mut().expect("on the channel");
+        let q = c.q;
+        let qr = c.pred.qr.as_slice();
+        let l = 2 * q * nh + 1;
+        let (mut a1, mut a2) = (total[l], total[l + 1]);
+        for k in 0..nh {
+            let st = 2 * q * k;
+            let (w, wp) = (&total[st..st + q], &prev[st..st + q]);
+            let yk = &c.y[q * k..q * (k + 1)];
+            let (mut xb, mut dxb) = (c.ball0[k], 0.0);
+            for o in 0..q {
+                let d = w[o] - wp[o];
+                a1 += yk[o] * d;
+                xb += c.vball[o] * wp[o];
+                dxb += c.vball[o] * d;
+                let qd: Real = (0..q).map(|cc| qr[cc * q + o] * (w[cc] - wp[cc])).sum();
+                a2 += d * qd;
+            }
+            c.yb[k] = xb;
+            c.dyb[k] = dxb;
+        }
+        let (yb, dyb) = (&c.yb, &c.dyb);
+        min_on_segment(
+            0.0,
+            a1,
+            a2,
+            nh,
+            self.half_length,
+            self.l1,
+            self.quadratic,
+            |k| (yb[k], dyb[k]),
+        )
+    }
+
     /// `e_i = base + Gamma_i U_i`.
     fn refresh(&mut self) {
+        if self.chan.is_some() {
+            self.refresh_channel();
+            return;
+        }
         let len = self.base.len();
         self.pred.apply(self.index, &self.u, &mut self.e[..len]);
         self.e[len..].fill(0.0);
@@ -696,7 +993,9 @@ impl Agent {
         }
     }
 
-    /// Its contribution `e_i` to the team's predicted error trajectory.
+    /// Its message: its contribution `e_i` to the team's predicted error trajectory (dense,
+    /// `n N`), or on the channel, stage by stage, its `c_i,k` and `h_i,k` (`q` each), then
+    /// `c0_i`; then the scheme's scalars ([`Agent::message_len`]).
     pub fn contribution(&self) -> &[Real] {
         &self.e
     }
@@ -706,7 +1005,9 @@ impl Agent {
         &mut self.total
     }
 
-    /// Its copy of the team's predicted error trajectory `E`.
+    /// Its copy of the team's sums: `E` (dense) or, stage by stage, `W_k` and `h_k`, then
+    /// `c0` (on the channel; [`Agent::predicted_cost`], [`Agent::predicted_ball`] read it in
+    /// either layout).
     pub fn total(&self) -> &[Real] {
         &self.total
     }
@@ -733,6 +1034,10 @@ impl Agent {
 
     /// After the first exchange of a sample: a cold ADMM starts its consensus copy at `E`.
     pub fn after_first_exchange(&mut self) {
+        if self.chan.is_some() {
+            self.cold = false;
+            return;
+        }
         let len = self.base.len();
         if self.scheme == Scheme::Admm && self.cold {
             self.zbar.copy_from_slice(&self.total[..len]);
@@ -793,6 +1098,9 @@ impl Agent {
             }
         }
         match self.scheme {
+            Scheme::Jacobi | Scheme::NonCooperative if self.chan.is_some() => {
+                self.channel_local_data();
+            }
             Scheme::Jacobi | Scheme::NonCooperative => {
                 for ((t, &e), &w) in self
                     .tmp
@@ -909,7 +1217,7 @@ impl Agent {
                 *u = new;
             }
             self.refresh();
-            let len = self.base.len();
+            let len = self.traj;
             self.e[len] = s1;
             self.e[len + 1] = s2;
             self.dmax = dmax;
@@ -1007,12 +1315,12 @@ impl Agent {
     /// W E` computed before): `g + r U_i + Gb' beta`, `beta_k` the ball stage's slope, into
     /// `tmp[..N]`.
     fn half_gradient(&mut self) {
-        let (n, nh) = (self.pred.n, self.pred.horizon);
+        let nh = self.pred.horizon;
         for j in 0..nh {
             self.tmp[j] = self.g[j] + self.r * self.u[j];
         }
         for k in 0..nh {
-            let y = self.total[k * n + self.ball] + self.ref_ball;
+            let y = self.predicted_ball(k);
             let sv = y.abs() - self.half_length;
             if sv > 0.0 {
                 let beta = (0.5 * self.l1 + self.quadratic * sv) * y.signum();
@@ -1059,7 +1367,7 @@ impl Agent {
         let b_w = extrapolation_limit((0..nh).map(|j| (w(j), p[j])), lo, hi, CONJ_MAX).min(b_v);
         self.u.copy_from_slice(&self.f[..nh]);
         self.refresh();
-        let len = self.base.len();
+        let len = self.traj;
         self.e[len..len + CONJ_SUMS].copy_from_slice(&acc);
         self.e[len + CONJ_SUMS..len + CONJ_SUMS + CONJ_MINS].copy_from_slice(&[c, b_u, b_v, b_w]);
         self.dmax = dmax;
@@ -1078,7 +1386,7 @@ impl Agent {
     /// Returns `max |V_i - U_i|`.
     fn conjugate_step(&mut self) -> Real {
         let (n, nh) = (self.pred.n, self.pred.horizon);
-        let len = n * nh;
+        let len = self.traj;
         if self.refreshing {
             // E(U) summed afresh; no step; the directions restart. Not a stopping round.
             self.refreshing = false;
@@ -1113,11 +1421,46 @@ impl Agent {
             1.0 + c
         };
         let mut a2 = rdd + 2.0 * beta * rdp + beta * beta * rpp;
-        for i in 0..len {
-            let dp = self.total[i] - self.prev[i] + beta * self.s_e[i];
-            a2 += self.w[i % n] * dp * dp;
+        if let Some(c) = self.chan.as_mut() {
+            // On the channel: dp'(I (x) Q_r) dp on W's stages; the ball's rows.
+            let q = c.q;
+            let qr = c.pred.qr.as_slice();
+            let (total, prev, s_e) = (&self.total, &self.prev, &self.s_e);
+            for k in 0..nh {
+                let st = 2 * q * k;
+                let dp = |o: usize| total[st + o] - prev[st + o] + beta * s_e[st + o];
+                let (mut xb, mut dxb) = (c.ball0[k], 0.0);
+                for o in 0..q {
+                    let d = dp(o);
+                    xb += c.vball[o] * prev[st + o];
+                    dxb += c.vball[o] * d;
+                    let qd: Real = (0..q).map(|cc| qr[cc * q + o] * dp(cc)).sum();
+                    a2 += d * qd;
+                }
+                c.yb[k] = xb;
+                c.dyb[k] = a_max * dxb;
+            }
+        } else {
+            for i in 0..len {
+                let dp = self.total[i] - self.prev[i] + beta * self.s_e[i];
+                a2 += self.w[i % n] * dp * dp;
+            }
         }
-        let step = if slope < 0.0 && a_max > 0.0 {
+        let step = if slope < 0.0 && a_max > 0.0 && self.chan.is_some() {
+            let c = self.chan.as_ref().expect("on the channel");
+            let (yb, dyb) = (&c.yb, &c.dyb);
+            a_max
+                * min_on_segment_sloped(
+                    0.0,
+                    a_max * slope,
+                    a_max * a_max * a2,
+                    nh,
+                    self.half_length,
+                    self.l1,
+                    self.quadratic,
+                    |k| (yb[k], dyb[k]),
+                )
+        } else if slope < 0.0 && a_max > 0.0 {
             let (prev, total, s_e) = (&self.prev, &self.total, &self.s_e);
             let (ball, ref_ball) = (self.ball, self.ref_ball);
             a_max
@@ -1177,9 +1520,13 @@ impl Agent {
             return self.conjugate_step();
         }
         if self.line_search {
-            let a = self.line_search_step();
+            let a = if self.chan.is_some() {
+                self.line_search_channel()
+            } else {
+                self.line_search_step()
+            };
             self.last_step = a;
-            let len = self.base.len();
+            let len = self.traj;
             for (t, &p) in self.total[..len].iter_mut().zip(&self.prev) {
                 *t = p + a * (*t - p);
             }

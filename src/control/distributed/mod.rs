@@ -86,6 +86,23 @@
 //!   its own and the load's states, its input, the ball penalty) against the others' plans,
 //!   full step: a Nash iteration, the baseline that shows what cooperation buys.
 //!
+//! **What a message carries** ([`Prediction`]). On the dense prediction ([`TeamPrediction`])
+//! a message is `E` (`n N` numbers, `n = 4M + 2`) and every drone's products with it cost
+//! `O(n N^2)`: the per-drone work grows with the team. The team model is exactly `A = Lambda
+//! + V D V'`, `B = V B_r` with `q = 8` channel directions at every team size
+//! ([`ChannelPrediction`]), so `E_k = L_k + V W_k` with `L_k` local block by block and the
+//! channel trajectory `W = sum_i c_i` (`q N`), and `E'QE = sum_k W_k' Q_r W_k + 2 h_k' W_k +
+//! c0`, `h = sum_i h_i` (`q N`, one term per drone and the ball's shares). With `prediction
+//! = "auto"` (the default) or `"channel"` the Jacobi schemes (the line search, plain or with
+//! conjugate directions, and a fixed `jacobi_weight`) exchange, stage by stage, `c_i,k` and
+//! `h_i,k`, then `c0_i` and the scheme's scalars: `2 q N + 1` numbers plus those, whatever
+//! `M` (`h` and `c0` do not change within a sample; they ride in every message so that a
+//! stale one is whole). A drone's gradient is `Gamma_r,i' ((I (x) Q_r) W + h)`, the line
+//! search's sums `h'dW + W'Q_r dW` and `dW'Q_r dW`, the ball's rows `l_k + v_x' W_k`: the same
+//! arithmetic problem, rounded differently (equal to the dense iterates to 1e-8). The
+//! accelerated Jacobi, ADMM and the Nash scheme are on the dense prediction (`auto` falls
+//! back to it and [`Dmpc::dense_because`] says why; `"channel"` is then an error).
+//!
 //! Every sample: begin (read the states, shift the plans as a warm start), one exchange,
 //! then up to `iterations` rounds of (local update, exchange); the team stops when every
 //! drone's plan moved less than `tolerance` (and, for ADMM, `max |E - W|` is below it);
@@ -152,6 +169,44 @@ pub enum Mode {
     Synchronous,
     /// One thread per drone, messages through channels (allocates its messages).
     Threads,
+}
+
+/// Which condensed prediction the agents work on (what a message carries).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The channel where it applies (a scheme on the channel, [`Prediction::supports`], and
+    /// a model that [`ChannelPrediction::new`] accepts), the dense one otherwise
+    /// ([`Dmpc::prediction`] says which was used).
+    #[default]
+    Auto,
+    /// [`TeamPrediction`]: a message carries the team's error trajectory `E` (`n N`
+    /// numbers, `n = 4M + 2`), the per-drone work per round grows with `M`.
+    Dense,
+    /// [`ChannelPrediction`]: a message carries the channel trajectory `W` and the cost's
+    /// offset `h` (`q N` each, `q = 8` at every team size) and its constant `c0`; the
+    /// per-drone work per round does not depend on `M`. An error where it does not apply.
+    Channel,
+}
+
+impl Prediction {
+    /// The name in files and tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Prediction::Auto => "auto",
+            Prediction::Dense => "dense",
+            Prediction::Channel => "channel",
+        }
+    }
+
+    /// Whether the agents of `settings` can run on the channel: cooperative Jacobi with the
+    /// exact line search (plain or with the conjugate directions of `jacobi_momentum`) or a
+    /// fixed `jacobi_weight`; not `jacobi_acceleration`, ADMM or the non-cooperative scheme
+    /// (on the dense prediction only).
+    pub fn supports(settings: &DmpcSettings) -> bool {
+        settings.scheme == Scheme::Jacobi
+            && (settings.jacobi_weight.is_some() || !settings.jacobi_acceleration)
+    }
 }
 
 /// Settings of the distributed MPC.
@@ -231,6 +286,10 @@ pub struct DmpcSettings {
     /// 1.02 to 1.09 at 3; README); the setting that converges at 8 drones.
     #[serde(default = "default_admm_acceleration")]
     pub admm_acceleration: bool,
+    /// The prediction the agents work on (default [`Prediction::Auto`]: the channel for
+    /// the schemes it supports on a model with an exact channel).
+    #[serde(default)]
+    pub prediction: Prediction,
     /// The network.
     pub network: NetworkSettings,
     /// How the agents run.
@@ -259,6 +318,7 @@ impl DmpcSettings {
             rho_balance: default_rho_balance(),
             rho_ball: default_rho_ball(),
             admm_acceleration: default_admm_acceleration(),
+            prediction: Prediction::Auto,
             network: NetworkSettings::default(),
             mode: Mode::Synchronous,
         }
@@ -330,6 +390,13 @@ impl DmpcSettings {
         }
         if !(self.relaxation.is_finite() && (1.0..2.0).contains(&self.relaxation)) {
             return bad("relaxation", self.relaxation.to_string(), "in [1, 2)");
+        }
+        if self.prediction == Prediction::Channel && !Prediction::supports(self) {
+            return bad(
+                "prediction",
+                format!("\"channel\" with scheme \"{}\"", self.scheme.as_str()),
+                "\"channel\" for jacobi with the line search (plain or jacobi_momentum) or a jacobi_weight, not jacobi_acceleration; \"auto\" or \"dense\" otherwise",
+            );
         }
         if self.network.latency > MAX_LATENCY {
             return bad(
@@ -551,6 +618,8 @@ pub struct Dmpc {
     last_rounds: u32,
     half_length: Real,
     ball: usize,
+    used: Prediction,
+    refusal: Option<String>,
 }
 
 impl Dmpc {
@@ -580,6 +649,29 @@ impl Dmpc {
             });
         }
         let pred = Arc::new(TeamPrediction::new(sys, settings.horizon));
+        let (channel, refusal) = match settings.prediction {
+            Prediction::Dense => (None, None),
+            Prediction::Auto if !Prediction::supports(&settings) => (
+                None,
+                Some(format!(
+                    "scheme {} with these settings is not on the channel",
+                    settings.scheme.as_str()
+                )),
+            ),
+            p => match ChannelPrediction::new(sys, settings.horizon, &settings.q) {
+                Ok(c) => (Some(Arc::new(c)), None),
+                Err(e) if p == Prediction::Channel => {
+                    return Err(DmpcError::Invalid {
+                        key: "prediction".into(),
+                        value: "\"channel\"".into(),
+                        allowed: format!(
+                            "a model with an exact channel ({e}); \"auto\" or \"dense\" otherwise"
+                        ),
+                    })
+                }
+                Err(e) => (None, Some(e.to_string())),
+            },
+        };
         let lqr = dlqr(
             sys,
             &DMatrix::from_diagonal(&settings.q.clone().into()),
@@ -596,15 +688,17 @@ impl Dmpc {
                     bounds.upper[i],
                     half_length,
                     &lqr.k,
+                    channel.clone(),
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let len = n * settings.horizon + Agent::extra_entries(&settings);
+        let len = agents[0].message_len();
+        let stage = agents[0].message_stage();
         let net = settings.network;
         let ends = (0..m)
             .map(|i| Endpoint {
-                from_left: (i > 0).then(|| Link::new(&net, i - 1, i, len, n)),
-                from_right: (i + 1 < m).then(|| Link::new(&net, i + 1, i, len, n)),
+                from_left: (i > 0).then(|| Link::new(&net, i - 1, i, len, stage)),
+                from_right: (i + 1 < m).then(|| Link::new(&net, i + 1, i, len, stage)),
                 recv_l: vec![0.0; len],
                 recv_r: vec![0.0; len],
                 lsum: vec![0.0; len],
@@ -633,7 +727,25 @@ impl Dmpc {
             last_rounds: 0,
             half_length,
             ball: StateLayout::new(m).position(Quantity::BallPosition),
+            used: if channel.is_some() {
+                Prediction::Channel
+            } else {
+                Prediction::Dense
+            },
+            refusal,
         })
+    }
+
+    /// The prediction the agents run on: [`Prediction::Channel`] or [`Prediction::Dense`]
+    /// (what [`Prediction::Auto`] chose).
+    pub fn prediction(&self) -> Prediction {
+        self.used
+    }
+
+    /// Why [`Prediction::Auto`] fell back to the dense prediction (`None` on the channel or
+    /// when `dense` was asked for).
+    pub fn dense_because(&self) -> Option<&str> {
+        self.refusal.as_deref()
     }
 
     /// The agents (drone `i` at index `i - 1`).
@@ -669,20 +781,14 @@ impl Dmpc {
     /// The team cost `J(U)` of the current plans (with the ball penalty), from drone 1's copy
     /// of `E`.
     pub fn team_cost(&self) -> Real {
-        let (n, nh) = (self.agents[0].n_states(), self.settings.horizon);
-        let e = self.agents[0].total();
-        let mut j = 0.0;
-        for k in 0..nh {
-            for c in 0..n {
-                j += self.settings.q[c] * e[k * n + c] * e[k * n + c];
-            }
-        }
+        let nh = self.settings.horizon;
+        let a0 = &self.agents[0];
+        let mut j = a0.predicted_cost();
         for (a, &r) in self.agents.iter().zip(&self.settings.r) {
             j += r * a.plan().iter().map(|u| u * u).sum::<Real>();
         }
-        let x_ref = self.agents[0].ball_reference();
         for k in 0..nh {
-            let s = ((e[k * n + self.ball] + x_ref).abs() - self.half_length).max(0.0);
+            let s = (a0.predicted_ball(k).abs() - self.half_length).max(0.0);
             j += self.settings.ball_l1 * s + self.settings.ball_quadratic * s * s;
         }
         j
@@ -949,10 +1055,9 @@ impl Controller for Dmpc {
         }
         self.sample += 1;
         self.warm = true;
-        let e = self.agents[0].total();
-        let n = self.agents[0].n_states();
+        let a0 = &self.agents[0];
         let violation = (0..self.settings.horizon)
-            .map(|k| (e[k * n + self.ball] + x_ref[self.ball]).abs() - self.half_length)
+            .map(|k| a0.predicted_ball(k).abs() - self.half_length)
             .fold(0.0, Real::max);
         StepInfo {
             status: if converged {
