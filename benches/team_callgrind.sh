@@ -70,7 +70,7 @@ import os, re, sys
 out, m, iters, pred, samples = sys.argv[1:]
 text = open(os.path.join(out, f"cg.{m}")).read()
 total = int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
-line = [l for l in open(os.path.join(out, f"stdout.{m}")) if l.startswith("M = ")][0].strip()
+line = [l[l.index("M = "):] for l in open(os.path.join(out, f"stdout.{m}")) if "M = " in l][0].strip()
 per = total / int(m) / int(samples)
 print(f"| {m} | {pred} | {iters} | {per:,.0f} | {per / (int(iters) + 1):,.0f} | {line} |")
 PY

@@ -642,7 +642,7 @@ class Dmpc:
     def prediction(self) -> str:
         """``"channel"`` or ``"dense"``: the prediction the agents run on (what
         ``"auto"`` chose: the channel, messages of ``2 q N + 1`` numbers with ``q = 8``,
-        for Jacobi with the plain line search or a ``jacobi_weight`` on a model with an
+        for the ``"jacobi"`` scheme, every setting, on a model with an
         exact channel)."""
     @property
     def n_drones(self) -> int: ...

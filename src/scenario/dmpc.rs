@@ -23,10 +23,10 @@
 //!   drop streams are `Stream::new(seed, 0, "dmpc-link-a-b")` with `seed` the network's
 //!   `seed`, by default the scenario's `seed`.
 //! * `prediction`: `auto` (the default: the channel prediction, messages of `2 q N + 1`
-//!   numbers with `q = 8` at every team size, for Jacobi with the plain line search or a
-//!   `jacobi_weight` on a model with an exact channel; the dense one otherwise), `dense`
-//!   (messages carry the team's error trajectory, `n N` numbers) or `channel` (an error
-//!   where it does not apply: another scheme or setting, or a model without an exact channel).
+//!   numbers with `q = 8` at every team size, for the `jacobi` scheme (every setting) on a
+//!   model with an exact channel; the dense one otherwise), `dense` (messages carry the
+//!   team's error trajectory, `n N` numbers) or `channel` (an error where it does not apply:
+//!   `admm` or `noncooperative`, or a model without an exact channel).
 //! * `mode`: `synchronous` (one thread, the drones in a fixed order) or `threads` (one thread
 //!   per drone, messages through channels; the same inputs bit for bit).
 //!

@@ -443,6 +443,7 @@ fn messages_are_counted_per_exchange() {
         ("jacobi-line", 2 * 8 * 12 + 1 + 2),
         ("jacobi-line-channel", 195),
         ("jacobi-conj", 2 * 8 * 12 + 1 + 10),
+        ("jacobi-accel", 2 * 8 * 12 + 1 + 6),
     ] {
         let mut s = named_settings(name, m, 3);
         s.tolerance = 1e-300;
@@ -1399,16 +1400,23 @@ fn probe_closed_loop_of_the_settings() {
 /// `W` (`8 N`) and `h` instead of `E` (`(4M + 2) N`) is the same iteration. On seeded random
 /// states at 3, 4 and 8 drones, after every round count from 1 to 30, the plans equal the
 /// dense prediction's to 1e-8 relative (both run exactly that many rounds), every plan
-/// within the input bounds.
+/// within the input bounds; the conjugate directions and the accelerated line search at 4
+/// drones likewise.
 #[test]
 fn channel_jacobi_iterates_equal_the_dense_jacobis_round_by_round() {
-    for (m, sample) in [(3, 30), (4, 31), (8, 32)] {
+    for (name, m, sample) in [
+        ("jacobi-line", 3, 30),
+        ("jacobi-line", 4, 31),
+        ("jacobi-line", 8, 32),
+        ("jacobi-conj", 4, 33),
+        ("jacobi-accel", 4, 34),
+    ] {
         let sys = team_sys(m);
         let (x, r) = random_state(m, sample);
         let mut worst: f64 = 0.0;
         for rounds in 1..=30 {
             let run = |prediction| {
-                let mut s = named_settings("jacobi-line", m, rounds);
+                let mut s = named_settings(name, m, rounds);
                 s.tolerance = 1e-300;
                 s.prediction = prediction;
                 let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
@@ -1431,15 +1439,17 @@ fn channel_jacobi_iterates_equal_the_dense_jacobis_round_by_round() {
             worst = worst.max(diff / scale);
             assert!(
                 diff <= 1e-8 * scale,
-                "M = {m}, {rounds} rounds: |U_channel - U_dense| = {diff:e} (scale {scale})"
+                "{name} M = {m}, {rounds} rounds: |U_channel - U_dense| = {diff:e} (scale {scale})"
             );
             // The team cost from W, h, c0 is E'QE + ..: the same to 1e-9 relative.
             assert!(
                 (jc - jd).abs() <= 1e-9 * jd.abs(),
-                "M = {m}: J {jc} vs {jd}"
+                "{name} M = {m}: J {jc} vs {jd}"
             );
         }
-        eprintln!("M = {m}: worst relative |U_channel - U_dense| over 30 rounds {worst:.1e}");
+        eprintln!(
+            "{name} M = {m}: worst relative |U_channel - U_dense| over 30 rounds {worst:.1e}"
+        );
     }
 }
 
@@ -1458,8 +1468,8 @@ fn channel_jacobi_converges_to_the_centralized_mpc() {
     assert!(err < 1e-5, "channel jacobi M = 2: {err:e}");
 }
 
-/// `prediction = "auto"` takes the channel only where it applies: the study's Jacobi and
-/// conjugate directions on the exact team model are on it; the accelerated Jacobi, ADMM and
+/// `prediction = "auto"` takes the channel only where it applies: the study's Jacobi, its
+/// conjugate directions and the accelerated one on the exact team model are on it; ADMM and
 /// the Nash scheme, and a model
 /// whose coupling is not through a channel, are on the dense prediction (and say why);
 /// `"channel"` there is an error naming the key.
@@ -1472,13 +1482,13 @@ fn the_prediction_setting_takes_the_channel_where_it_applies() {
     for s in [
         DmpcSettings::study(Scheme::Jacobi, m),
         named_settings("jacobi-conj", m, 3),
+        named_settings("jacobi-accel", m, 3),
     ] {
         let d = build(&sys, s).unwrap();
         assert_eq!(d.prediction(), Prediction::Channel);
         assert_eq!(d.dense_because(), None);
     }
     for s in [
-        named_settings("jacobi-accel", m, 3),
         DmpcSettings::study(Scheme::Admm, m),
         DmpcSettings::study(Scheme::NonCooperative, m),
     ] {

@@ -521,8 +521,8 @@ impl Agent {
             accel,
             u_x: vec![0.0; nh],
             u_xprev: vec![0.0; nh],
-            e_x: vec![0.0; n * nh],
-            e_xprev: vec![0.0; n * nh],
+            e_x: vec![0.0; traj],
+            e_xprev: vec![0.0; traj],
             beta: 0.0,
             t_nesterov: 1.0,
             j_x: Real::INFINITY,
@@ -851,6 +851,13 @@ impl Agent {
         for v in &mut self.u {
             *v = v.clamp(self.lower, self.upper);
         }
+        // Accelerated Jacobi: no momentum at the start of a sample.
+        self.u_xprev.copy_from_slice(&self.u);
+        self.e_xprev.fill(0.0);
+        self.beta = 0.0;
+        self.t_nesterov = 1.0;
+        self.j_x = Real::INFINITY;
+        self.a_cap = 1.0;
         // Conjugate directions: none at the start of a sample.
         self.s_u.fill(0.0);
         self.s_e.fill(0.0);
@@ -1066,7 +1073,7 @@ impl Agent {
         let n = self.pred.n;
         if self.accel {
             // Y = U + beta (U - U^(k-1)) and its E, linear in the plans; U and E kept.
-            let len = self.base.len();
+            let len = self.traj;
             let beta = self.beta;
             self.u_x.copy_from_slice(&self.u);
             self.e_x.copy_from_slice(&self.total[..len]);
@@ -1304,7 +1311,7 @@ impl Agent {
             self.u[j] = v;
         }
         self.refresh();
-        let len = self.base.len();
+        let len = self.traj;
         self.e[len..len + 5].copy_from_slice(&acc);
         self.e[len + 5] = -alo.min(1.0);
         self.dmax = dmax;
@@ -1684,10 +1691,13 @@ impl Agent {
     /// Returns `max |V_i - Y_i|` (infinite on a refused step: the team does not stop on it).
     fn accelerated_step(&mut self) -> Real {
         let (n, nh) = (self.pred.n, self.pred.horizon);
-        let len = n * nh;
+        let len = self.traj;
         let t = &self.total[len..len + ACCEL_ENTRIES];
         let (gd, s2, s0, s1, gs) = (t[0], t[1], t[2], t[3], t[4]);
         let alo = (-t[5]).clamp(0.0, 1.0);
+        if self.chan.is_some() {
+            return self.accelerated_step_channel(gd, s2, s0, s1, gs, alo);
+        }
         let mut a2 = s2;
         for c in 0..len {
             let de = self.total[c] - self.prev[c];
@@ -1723,6 +1733,88 @@ impl Agent {
             let sv = (y.abs() - self.half_length).max(0.0);
             j += self.l1 * sv + self.quadratic * sv * sv;
         }
+        self.accelerated_finish(a, j, gs, gd)
+    }
+
+    /// On the channel: `sum_k dW_k' Q_r dW_k` (`dW` the `W` of `total` less that of `prev`),
+    /// and the ball's rows at `prev` and along `dW`, `(x_k, v_x' dW_k)`, into `yb`, `dyb`.
+    fn channel_dw(&mut self) -> Real {
+        let nh = self.pred.horizon;
+        let Agent {
+            chan, total, prev, ..
+        } = self;
+        let c = chan.as_mut().expect("on the channel");
+        let q = c.q;
+        let qr = c.pred.qr.as_slice();
+        let mut a2 = 0.0;
+        for k in 0..nh {
+            let st = 2 * q * k;
+            let (w, wp) = (&total[st..st + q], &prev[st..st + q]);
+            let (mut xb, mut dxb) = (c.ball0[k], 0.0);
+            for o in 0..q {
+                let d = w[o] - wp[o];
+                xb += c.vball[o] * wp[o];
+                dxb += c.vball[o] * d;
+                let qd: Real = (0..q).map(|cc| qr[cc * q + o] * (w[cc] - wp[cc])).sum();
+                a2 += d * qd;
+            }
+            c.yb[k] = xb;
+            c.dyb[k] = dxb;
+        }
+        a2
+    }
+
+    /// Accelerated Jacobi after the exchange, on the channel ([`Agent::accelerated_step`]'s
+    /// arithmetic with `E'QE` from `W`, `h`, `c0`).
+    fn accelerated_step_channel(
+        &mut self,
+        gd: Real,
+        s2: Real,
+        s0: Real,
+        s1: Real,
+        gs: Real,
+        alo: Real,
+    ) -> Real {
+        let nh = self.pred.horizon;
+        let a2 = s2 + self.channel_dw();
+        let c = self.chan.as_ref().expect("on the channel");
+        let (yb, dyb) = (&c.yb, &c.dyb);
+        let exact = min_on_segment_sloped(
+            alo,
+            gd,
+            a2,
+            nh,
+            self.half_length,
+            self.l1,
+            self.quadratic,
+            |k| (yb[k], dyb[k]),
+        );
+        let a = exact.min(self.a_cap).max(alo);
+        if exact > alo {
+            self.a_cap = self.a_cap.min(exact);
+        }
+        let q = c.q;
+        let qr = c.pred.qr.as_slice();
+        let (total, prev) = (&self.total, &self.prev);
+        let mut j = s0 + 2.0 * a * s1 + a * a * s2 + prev[2 * q * nh];
+        for k in 0..nh {
+            let st = 2 * q * k;
+            let v = |o: usize| prev[st + o] + a * (total[st + o] - prev[st + o]);
+            for o in 0..q {
+                let qv: Real = (0..q).map(|cc| qr[cc * q + o] * v(cc)).sum();
+                j += v(o) * (qv + 2.0 * prev[st + q + o]);
+            }
+            let y = yb[k] + a * dyb[k];
+            let sv = (y.abs() - self.half_length).max(0.0);
+            j += self.l1 * sv + self.quadratic * sv * sv;
+        }
+        self.accelerated_finish(a, j, gs, gd)
+    }
+
+    /// The accelerated step's end, either prediction: refuse a step that raised the team
+    /// cost `j` (back to `U^k`), else take it; the momentum's restart and Nesterov's weights.
+    fn accelerated_finish(&mut self, a: Real, j: Real, gs: Real, gd: Real) -> Real {
+        let len = self.traj;
         let uphill = self.beta * gs + a * gd > 0.0;
         self.last_step = a;
         self.total[len..].fill(0.0);

@@ -93,15 +93,16 @@
 //! ([`ChannelPrediction`]), so `E_k = L_k + V W_k` with `L_k` local block by block and the
 //! channel trajectory `W = sum_i c_i` (`q N`), and `E'QE = sum_k W_k' Q_r W_k + 2 h_k' W_k +
 //! c0`, `h = sum_i h_i` (`q N`, one term per drone and the ball's shares). With `prediction
-//! = "auto"` (the default) or `"channel"` the Jacobi schemes (the line search, plain or with
-//! conjugate directions, and a fixed `jacobi_weight`) exchange, stage by stage, `c_i,k` and
+//! = "auto"` (the default) or `"channel"` the Jacobi schemes (the line search, plain, with
+//! conjugate directions or accelerated, and a fixed `jacobi_weight`) exchange, stage by
+//! stage, `c_i,k` and
 //! `h_i,k`, then `c0_i` and the scheme's scalars: `2 q N + 1` numbers plus those, whatever
 //! `M` (`h` and `c0` do not change within a sample; they ride in every message so that a
 //! stale one is whole). A drone's gradient is `Gamma_r,i' ((I (x) Q_r) W + h)`, the line
 //! search's sums `h'dW + W'Q_r dW` and `dW'Q_r dW`, the ball's rows `l_k + v_x' W_k`: the same
-//! arithmetic problem, rounded differently (equal to the dense iterates to 1e-8). The
-//! accelerated Jacobi, ADMM and the Nash scheme are on the dense prediction (`auto` falls
-//! back to it and [`Dmpc::dense_because`] says why; `"channel"` is then an error).
+//! arithmetic problem, rounded differently (equal to the dense iterates to 1e-8). ADMM and
+//! the Nash scheme are on the dense prediction (`auto` falls back to it and
+//! [`Dmpc::dense_because`] says why; `"channel"` is then an error).
 //!
 //! Every sample: begin (read the states, shift the plans as a warm start), one exchange,
 //! then up to `iterations` rounds of (local update, exchange); the team stops when every
@@ -199,13 +200,12 @@ impl Prediction {
         }
     }
 
-    /// Whether the agents of `settings` can run on the channel: cooperative Jacobi with the
-    /// exact line search (plain or with the conjugate directions of `jacobi_momentum`) or a
-    /// fixed `jacobi_weight`; not `jacobi_acceleration`, ADMM or the non-cooperative scheme
-    /// (on the dense prediction only).
+    /// Whether the agents of `settings` can run on the channel: cooperative Jacobi (the
+    /// exact line search, plain, with the conjugate directions of `jacobi_momentum` or
+    /// accelerated by `jacobi_acceleration`, or a fixed `jacobi_weight`); not ADMM or the
+    /// non-cooperative scheme (on the dense prediction only).
     pub fn supports(settings: &DmpcSettings) -> bool {
         settings.scheme == Scheme::Jacobi
-            && (settings.jacobi_weight.is_some() || !settings.jacobi_acceleration)
     }
 }
 
@@ -395,7 +395,7 @@ impl DmpcSettings {
             return bad(
                 "prediction",
                 format!("\"channel\" with scheme \"{}\"", self.scheme.as_str()),
-                "\"channel\" for jacobi with the line search (plain or jacobi_momentum) or a jacobi_weight, not jacobi_acceleration; \"auto\" or \"dense\" otherwise",
+                "\"channel\" for the jacobi scheme (admm and noncooperative are on the dense prediction only); \"auto\" or \"dense\" otherwise",
             );
         }
         if self.network.latency > MAX_LATENCY {
