@@ -386,7 +386,8 @@ pub struct Agent {
 
 impl Agent {
     /// The agent of drone `index` on the team prediction, with the team's LQR gain `k`
-    /// (`M x n`) for its local law.
+    /// (`M x n`) for its local law; on the channel prediction when `channel` is given.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn new(
         index: usize,
         pred: Arc<TeamPrediction>,
@@ -1453,8 +1454,8 @@ impl Agent {
                 a2 += self.w[i % n] * dp * dp;
             }
         }
-        let step = if slope < 0.0 && a_max > 0.0 && self.chan.is_some() {
-            let c = self.chan.as_ref().expect("on the channel");
+        let descends = slope < 0.0 && a_max > 0.0;
+        let step = if let (true, Some(c)) = (descends, self.chan.as_ref()) {
             let (yb, dyb) = (&c.yb, &c.dyb);
             a_max
                 * min_on_segment_sloped(
@@ -1467,7 +1468,7 @@ impl Agent {
                     self.quadratic,
                     |k| (yb[k], dyb[k]),
                 )
-        } else if slope < 0.0 && a_max > 0.0 {
+        } else if descends {
             let (prev, total, s_e) = (&self.prev, &self.total, &self.s_e);
             let (ball, ref_ball) = (self.ball, self.ref_ball);
             a_max

@@ -88,15 +88,15 @@
 //!
 //! **What a message carries** ([`Prediction`]). On the dense prediction ([`TeamPrediction`])
 //! a message is `E` (`n N` numbers, `n = 4M + 2`) and every drone's products with it cost
-//! `O(n N^2)`: the per-drone work grows with the team. The team model is exactly `A = Lambda
-//! + V D V'`, `B = V B_r` with `q = 8` channel directions at every team size
+//! `O(n N^2)`: the per-drone work grows with the team. The team model is exactly
+//! `A = Lambda + V D V'`, `B = V B_r` with `q = 8` channel directions at every team size
 //! ([`ChannelPrediction`]), so `E_k = L_k + V W_k` with `L_k` local block by block and the
-//! channel trajectory `W = sum_i c_i` (`q N`), and `E'QE = sum_k W_k' Q_r W_k + 2 h_k' W_k +
-//! c0`, `h = sum_i h_i` (`q N`, one term per drone and the ball's shares). With `prediction
-//! = "auto"` (the default) or `"channel"` the Jacobi schemes (the line search, plain, with
-//! conjugate directions or accelerated, and a fixed `jacobi_weight`) exchange, stage by
-//! stage, `c_i,k` and
-//! `h_i,k`, then `c0_i` and the scheme's scalars: `2 q N + 1` numbers plus those, whatever
+//! channel trajectory `W = sum_i c_i` (`q N`), and
+//! `E'QE = sum_k W_k' Q_r W_k + 2 h_k' W_k + c0`, `h = sum_i h_i` (`q N`, one term per
+//! drone and the ball's shares). With `prediction = "auto"` (the default) or `"channel"`
+//! the Jacobi schemes (the line search, plain, with conjugate directions or accelerated,
+//! and a fixed `jacobi_weight`) exchange, stage by stage, `c_i,k` and `h_i,k`, then
+//! `c0_i` and the scheme's scalars: `2 q N + 1` numbers plus those, whatever
 //! `M` (`h` and `c0` do not change within a sample; they ride in every message so that a
 //! stale one is whole). A drone's gradient is `Gamma_r,i' ((I (x) Q_r) W + h)`, the line
 //! search's sums `h'dW + W'Q_r dW` and `dW'Q_r dW`, the ball's rows `l_k + v_x' W_k`: the same
