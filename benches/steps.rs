@@ -1,7 +1,7 @@
 //! Per-step measurement tools on the fig5 run (not a criterion bench; `benches/mpc.rs` is):
 //!
 //! ```text
-//! cargo bench --bench steps -- times [REPEAT]     per-step wall times: median, p99, worst, cold
+//! cargo bench --bench steps -- times [REPEAT]     per-step wall times: median, p99, worst, cold, worst warm
 //! cargo bench --bench steps -- callgrind [each-cold]
 //!                                                 the steps for benches/callgrind.sh (per-step
 //!                                                 instruction counts under valgrind); with
@@ -131,8 +131,9 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Per-step wall time (ns): each step's median over `repeat` passes of the whole run, then
-/// median, p99 and worst over the steps, and the cold first step.
-fn times(c: &mut dyn Controller, states: &States, nu: usize, repeat: usize) -> [f64; 4] {
+/// median, p99 and worst over the steps, the cold first step, and the worst of the warm
+/// steps (every step but the first).
+fn times(c: &mut dyn Controller, states: &States, nu: usize, repeat: usize) -> [f64; 5] {
     let mut u = vec![0.0; nu];
     let u = &mut u[..];
     let mut per_step = vec![Vec::with_capacity(repeat); states.len()];
@@ -152,12 +153,14 @@ fn times(c: &mut dyn Controller, states: &States, nu: usize, repeat: usize) -> [
         })
         .collect();
     let cold = med[0];
+    let worst_warm = med[1..].iter().copied().fold(0.0, f64::max);
     med.sort_by(f64::total_cmp);
     [
         quantile(&med, 0.5),
         quantile(&med, 0.99),
         *med.last().unwrap(),
         cold,
+        worst_warm,
     ]
 }
 
@@ -227,25 +230,27 @@ fn main() {
         }
         "times" => {
             let repeat = args.get(1).map_or(200, |s| s.parse().unwrap());
-            println!("per-step ns over {repeat} passes: median p99 worst cold");
-            let [a, b, c, d] = times(&mut lqr(), &states, 2, repeat);
-            println!("lqr        {a:8.0} {b:8.0} {c:8.0} {d:8.0}");
+            println!("per-step ns over {repeat} passes: median p99 worst cold warm-worst");
+            let [a, b, c, d, e] = times(&mut lqr(), &states, 2, repeat);
+            println!("lqr        {a:8.0} {b:8.0} {c:8.0} {d:8.0} {e:8.0}");
             for n in [12, 6, 25, 50, 100, 200] {
                 let rep = if n >= 100 { repeat / 4 } else { repeat }.max(3);
-                let [a, b, c, d] = times(&mut mpc(n), &states, 2, rep);
-                println!("mpc N={n:<4} {a:8.0} {b:8.0} {c:8.0} {d:8.0}");
+                let [a, b, c, d, e] = times(&mut mpc(n), &states, 2, rep);
+                println!("mpc N={n:<4} {a:8.0} {b:8.0} {c:8.0} {d:8.0} {e:8.0}");
             }
         }
         "drones" => {
             let repeat = args.get(1).map_or(50, |s| s.parse().unwrap());
-            println!("per-step ns over {repeat} passes (N = 12): median p99 worst cold; Mpc::new");
+            println!(
+                "per-step ns over {repeat} passes (N = 12): median p99 worst cold warm-worst; Mpc::new"
+            );
             for n in [2, 3, 4, 6, 8, 12, 16] {
                 let t = Instant::now();
                 let (mut m, states) = team(n);
                 let built = t.elapsed().as_secs_f64();
-                let [a, b, c, d] = times(&mut m, &states, n, repeat);
+                let [a, b, c, d, e] = times(&mut m, &states, n, repeat);
                 println!(
-                    "drones {n:<3} {a:8.0} {b:8.0} {c:8.0} {d:8.0}  (set-up and run {:.1} ms)",
+                    "drones {n:<3} {a:8.0} {b:8.0} {c:8.0} {d:8.0} {e:8.0}  (set-up and run {:.1} ms)",
                     built * 1e3
                 );
             }
