@@ -1305,7 +1305,8 @@ fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[f64], r: &[f64]) -> f6
 /// `named_settings` in the closed loop (warm start, tolerance 1e-6) at 1, 3 and 10 rounds
 /// per sample: the closed-loop cost relative to the centralized dense MPC's, the ball's
 /// falls, the rounds per sample. `DMPC_PROBE_M` (default 2,4,8), `DMPC_PROBE_SCHEMES`,
-/// `DMPC_PROBE_ROUNDS` (default 1,3,10), `DMPC_PROBE_DURATION` (s, default 10). Rerun:
+/// `DMPC_PROBE_ROUNDS` (default 1,3,10), `DMPC_PROBE_DURATION` (s, default 10),
+/// `DMPC_PROBE_HORIZON` (the centralized MPC's and the agents', default 12). Rerun:
 /// `cargo test --test it distributed::probe_closed_loop -- --ignored --nocapture`.
 #[test]
 #[ignore = "exploration: prints closed-loop costs per setting"]
@@ -1323,13 +1324,18 @@ fn probe_closed_loop_of_the_settings() {
         "DMPC_PROBE_SCHEMES",
         "jacobi-line,jacobi-accel,jacobi-conj,admm,admm-balance,admm-balance-relax,admm-fast",
     );
+    // The horizon of the centralized MPC and of the agents (default: the study's, 12).
+    let horizon: Option<usize> = std::env::var("DMPC_PROBE_HORIZON")
+        .ok()
+        .map(|v| v.parse().unwrap());
     for m in list("DMPC_PROBE_M", "2,4,8") {
         let m: usize = m.parse().unwrap();
         let mut spec = TeamSpec::new(m);
         spec.duration = duration;
         let sc = spec.scenario().unwrap();
         let design = sc.design(sc.ts).unwrap();
-        let study = DmpcSettings::study(Scheme::Jacobi, m);
+        let mut study = DmpcSettings::study(Scheme::Jacobi, m);
+        study.horizon = horizon.unwrap_or(study.horizon);
         let ball = StateBound {
             index: StateLayout::new(m).position(Quantity::BallPosition),
             lower: -sc.params.half_length,
@@ -1363,6 +1369,7 @@ fn probe_closed_loop_of_the_settings() {
                 let s = DmpcSettings {
                     warm_start: true,
                     tolerance: 1e-6,
+                    horizon: study.horizon,
                     ..named_settings(name, m, p)
                 };
                 let mut d = Dmpc::new(
