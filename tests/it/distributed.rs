@@ -80,7 +80,7 @@ fn settings(scheme: Scheme, m: usize, iterations: u32) -> DmpcSettings {
 
 /// The probes' and tests' configurations by name: `jacobi-accel` (accelerated),
 /// `jacobi-line` (the plain line search), `jacobi-conj` (conjugate directions,
-/// `jacobi_momentum`),
+/// `jacobi_momentum`), `jacobi-weight` (the fixed step `1/M`),
 /// `admm` (`rho = 1` fixed), `admm-balance` (residual balancing, `mu = 10`),
 /// `admm-balance-relax` (and over-relaxation 1.6), `admm-fast` (accelerated with restart,
 /// `rho = 0.3`, `rho_ball = 100`).
@@ -107,6 +107,11 @@ fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
             ..jacobi(false, false)
         },
         "jacobi-conj" => jacobi(false, true),
+        // The fixed step `1/M` of session 5 (no line search).
+        "jacobi-weight" => DmpcSettings {
+            jacobi_weight: Some(1.0 / m as f64),
+            ..jacobi(false, false)
+        },
         "jacobi-conj-dense" => DmpcSettings {
             prediction: Prediction::Dense,
             ..jacobi(false, true)
