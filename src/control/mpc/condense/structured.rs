@@ -423,6 +423,24 @@ pub(in crate::control::mpc) struct FactorColumns {
     reach: Vec<u32>,
 }
 
+/// `x <- L^-T L^-1 x` in place (`L` lower triangular `nz x nz`, stored by columns in `l`),
+/// the forward substitution from row `first` on (the rows of `x` before it are zero).
+fn substitute(l: &[Real], nz: usize, first: usize, x: &mut [Real]) {
+    for t in first..nz {
+        let col = &l[t * nz..(t + 1) * nz];
+        let yt = x[t] / col[t];
+        x[t] = yt;
+        for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
+            *xk -= lk * yt;
+        }
+    }
+    for t in (0..nz).rev() {
+        let col = &l[t * nz..(t + 1) * nz];
+        let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
+        x[t] = (x[t] - s) / col[t];
+    }
+}
+
 impl FactorColumns {
     /// The source of the factor `l`, the rows `g` and the starts of the pairs' reversed rows.
     pub fn new(l: Arc<DMatrix<Real>>, g: Arc<DMatrix<Real>>, starts: Vec<usize>) -> Self {
@@ -461,19 +479,7 @@ impl DualColumns for FactorColumns {
         for (t, xt) in x.iter_mut().enumerate() {
             *xt = g[(nz - 1 - t) * m + 2 * j];
         }
-        for t in self.starts[j]..nz {
-            let col = &l[t * nz..(t + 1) * nz];
-            let yt = x[t] / col[t];
-            x[t] = yt;
-            for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
-                *xk -= lk * yt;
-            }
-        }
-        for t in (0..nz).rev() {
-            let col = &l[t * nz..(t + 1) * nz];
-            let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
-            x[t] = (x[t] - s) / col[t];
-        }
+        substitute(l, nz, self.starts[j], x);
         self.rows_times(x, out);
     }
 
@@ -493,19 +499,7 @@ impl DualColumns for FactorColumns {
             *xq = s;
         }
         let first = x.iter().position(|&v| v != 0.0).unwrap_or(nz);
-        for t in first..nz {
-            let col = &l[t * nz..(t + 1) * nz];
-            let yt = x[t] / col[t];
-            x[t] = yt;
-            for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
-                *xk -= lk * yt;
-            }
-        }
-        for t in (0..nz).rev() {
-            let col = &l[t * nz..(t + 1) * nz];
-            let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
-            x[t] = (x[t] - s) / col[t];
-        }
+        substitute(l, nz, first, x);
         self.rows_times(x, out);
         true
     }
