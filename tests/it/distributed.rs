@@ -556,17 +556,22 @@ fn the_acceleration_and_balancing_keys_of_a_file_and_their_errors() {
             ["rho_balance", "dmpc", "only"],
         ),
     ] {
-        let text = team_text(3) + &format!("[[runs]]\nlabel = \"d\"\n{line}\n");
-        let e = parse("bad.toml", &text).unwrap_err();
-        let msg = e.to_string();
-        let want_line = text.lines().count();
-        assert!(
-            msg.starts_with(&format!("bad.toml:{want_line}:")),
-            "{line}: not located on line {want_line}: {msg}"
-        );
-        for n in needles {
-            assert!(msg.contains(n), "{line}: `{n}` not in {msg}");
-        }
+        assert_located_error(line, &needles);
+    }
+}
+
+/// A run with controller line `line` after `team_text(3)` is an error located on that line
+/// whose message holds every one of `needles`.
+fn assert_located_error(line: &str, needles: &[&str]) {
+    let text = team_text(3) + &format!("[[runs]]\nlabel = \"d\"\n{line}\n");
+    let msg = parse("bad.toml", &text).unwrap_err().to_string();
+    let want_line = text.lines().count();
+    assert!(
+        msg.starts_with(&format!("bad.toml:{want_line}:")),
+        "{line}: not located on line {want_line}: {msg}"
+    );
+    for n in needles {
+        assert!(msg.contains(n), "{line}: `{n}` not in {msg}");
     }
 }
 
@@ -1588,16 +1593,7 @@ fn the_prediction_key_of_a_file_and_its_errors() {
             ],
         ),
     ] {
-        let text = team_text(3) + &format!("[[runs]]\nlabel = \"d\"\n{line}\n");
-        let msg = parse("bad.toml", &text).unwrap_err().to_string();
-        let want_line = text.lines().count();
-        assert!(
-            msg.starts_with(&format!("bad.toml:{want_line}:")),
-            "{line}: not located on line {want_line}: {msg}"
-        );
-        for n in needles {
-            assert!(msg.contains(n), "{line}: `{n}` not in {msg}");
-        }
+        assert_located_error(line, &needles);
     }
 }
 

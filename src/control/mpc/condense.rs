@@ -1487,6 +1487,22 @@ mod tests {
         }
     }
 
+    /// `Condensed::build`'s best time of 5 on each path, as ` Exact t ms Structured t ms`.
+    fn build_times(design: &Design) -> String {
+        let mut line = String::new();
+        for path in [Condensing::Exact, Condensing::Structured] {
+            let mut best = Real::INFINITY;
+            for _ in 0..5 {
+                let start = std::time::Instant::now();
+                let pred = Prediction::with(design, path).unwrap();
+                std::hint::black_box(Condensed::build(design, &pred, false).unwrap());
+                best = best.min(start.elapsed().as_secs_f64() * 1e3);
+            }
+            line += &format!(" {path:?} {best:8.3} ms");
+        }
+        line
+    }
+
     /// Prints `Condensed::build`'s time on both paths against the horizon (fig5), the
     /// measurement behind [`STRUCTURED_MIN_HORIZON`]:
     /// `cargo test --lib control::mpc::condense::tests::probe -- --ignored --nocapture`.
@@ -1494,19 +1510,7 @@ mod tests {
     #[ignore = "a measurement that prints; run by hand"]
     fn probe_condensing_crossover() {
         for n in [12, 16, 20, 25, 30, 35, 40, 50, 70, 100] {
-            let design = fig5(n);
-            let mut line = format!("N = {n:3}:");
-            for path in [Condensing::Exact, Condensing::Structured] {
-                let mut best = Real::INFINITY;
-                for _ in 0..5 {
-                    let start = std::time::Instant::now();
-                    let pred = Prediction::with(&design, path).unwrap();
-                    std::hint::black_box(Condensed::build(&design, &pred, false).unwrap());
-                    best = best.min(start.elapsed().as_secs_f64() * 1e3);
-                }
-                line += &format!(" {path:?} {best:8.3} ms");
-            }
-            println!("{line}");
+            println!("N = {n:3}:{}", build_times(&fig5(n)));
         }
     }
 
@@ -1535,19 +1539,7 @@ mod tests {
     #[ignore = "a measurement that prints; run by hand"]
     fn probe_team_crossover() {
         for drones in [2, 3, 4, 6, 8, 16] {
-            let design = team(drones);
-            let mut line = format!("{drones:2} drones:");
-            for path in [Condensing::Exact, Condensing::Structured] {
-                let mut best = Real::INFINITY;
-                for _ in 0..5 {
-                    let start = std::time::Instant::now();
-                    let pred = Prediction::with(&design, path).unwrap();
-                    std::hint::black_box(Condensed::build(&design, &pred, false).unwrap());
-                    best = best.min(start.elapsed().as_secs_f64() * 1e3);
-                }
-                line += &format!(" {path:?} {best:8.3} ms");
-            }
-            println!("{line}");
+            println!("{drones:2} drones:{}", build_times(&team(drones)));
         }
     }
 

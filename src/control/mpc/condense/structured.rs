@@ -364,19 +364,7 @@ impl PlanSolve {
         let l = self.l.as_slice();
         // L y = x (by columns), then L' x = y (dots down the columns).
         let first = x.iter().position(|&v| v != 0.0).unwrap_or(nz);
-        for t in first..nz {
-            let col = &l[t * nz..(t + 1) * nz];
-            let yt = x[t] / col[t];
-            x[t] = yt;
-            for (xk, &lk) in x[t + 1..].iter_mut().zip(&col[t + 1..]) {
-                *xk -= lk * yt;
-            }
-        }
-        for t in (0..nz).rev() {
-            let col = &l[t * nz..(t + 1) * nz];
-            let s = crate::qp::dot(&col[t + 1..], &x[t + 1..]);
-            x[t] = (x[t] - s) / col[t];
-        }
+        substitute(l, nz, first, x);
         for (q, vq) in v.iter_mut().enumerate() {
             *vq -= x[nz - 1 - q];
         }
