@@ -115,13 +115,15 @@ fn system() -> impl Strategy<Value = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
-    /// Random (generically controllable) systems: the stabilizing solution, to 1e-10 relative.
+    /// Random (generically controllable) systems: the stabilizing solution, to 1e-10 relative
+    /// or to what the problem's conditioning allows ([`attainable_residual`]).
     #[test]
     fn random_systems_solve_riccati((a, b, q, r) in system()) {
         let sys = DiscreteSs::new(a, b, 1.0).unwrap();
         match dlqr(&sys, &q, &r) {
             Ok(lqr) => {
-                prop_assert!(lqr.residual <= 1e-10, "residual {}", lqr.residual);
+                let bound = attainable_residual(&sys, &lqr.k);
+                prop_assert!(lqr.residual <= bound, "residual {} > {bound}", lqr.residual);
                 prop_assert!(lqr.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
             }
             // A random pair can be (numerically) unstabilizable; then the PBH test must say so.
@@ -129,6 +131,71 @@ proptest! {
             Err(e) => prop_assert!(false, "unexpected error {e:?}"),
         }
     }
+}
+
+/// The residual bound of the random-system test: 1e-10 relative, raised to `1e-10 eps
+/// cond(I - A_cl' (x) A_cl')` where that is above 1. Newton's correction comes from the
+/// Stein equation `A_cl' X A_cl - X = -F`, solved in floating point with a forward error of
+/// about `eps cond` relative, so no polish reaches below that (a well-posed random system has
+/// `eps cond` below 1e-6, and the bound is 1e-10).
+fn attainable_residual(sys: &DiscreteSs, k: &DMatrix<f64>) -> f64 {
+    let n = sys.n_states();
+    let acl = &sys.a - &sys.b * k;
+    let stein =
+        DMatrix::<f64>::identity(n * n, n * n) - acl.transpose().kronecker(&acl.transpose());
+    let sv = stein.singular_values();
+    let cond = sv.max() / sv.min();
+    1e-10 * (f64::EPSILON * cond).max(1.0)
+}
+
+/// An instance proptest found (1 in about 10,000 random systems): a nearly uncontrollable
+/// unstable pair, `|P|` 1.4e9 against `|Q|` 3 (`cond(P)` 1.4e9), whose Stein operator at the
+/// solution has condition 3e17. colift reaches 1.8e-10 relative; scipy's
+/// `solve_discrete_are` 6.1e-9 on the same data. Below the conditioning bound, and stable.
+#[test]
+fn nearly_uncontrollable_instance_reaches_its_attainable_residual() {
+    #[rustfmt::skip]
+    let a = DMatrix::from_vec(4, 4, vec![
+        0.3348226210050131, -0.2731624702718456, -1.2124650709201061, 0.4243601847935955,
+        -0.7454770461370129, 1.0998094941471488, -1.3385084651247465, -1.3301585251109538,
+        1.3957549449035616, -1.403776377895418, -1.4065128032705587, -1.120833829971694,
+        -0.40991790213069423, -0.7332914956058821, 0.16100880407820792, 1.3291168485902645]);
+    let b = DMatrix::from_vec(
+        4,
+        1,
+        vec![
+            -0.9027673510938272,
+            -0.7485904058114421,
+            -0.04490257921761091,
+            -0.9149335011639861,
+        ],
+    );
+    #[rustfmt::skip]
+    let q = DMatrix::from_vec(4, 4, vec![
+        0.27631397570063665, 0.19683303756413373, 0.32116949486448526, 0.1701678275092994,
+        0.19683303756413373, 1.2037637705429887, 0.13040229835598238, 0.07621586195785968,
+        0.32116949486448526, 0.13040229835598238, 1.1673977818829784, 1.1585145594374187,
+        0.1701678275092994, 0.07621586195785968, 1.1585145594374187, 1.5278124263901467]);
+    let r = DMatrix::from_element(1, 1, 0.1158692032550614);
+    let sys = DiscreteSs::new(a, b, 1.0).unwrap();
+    let lqr = dlqr(&sys, &q, &r).unwrap();
+    let bound = attainable_residual(&sys, &lqr.k);
+    assert!(
+        bound > 1e-9,
+        "the instance is ill-conditioned: bound {bound:e}"
+    );
+    assert!(lqr.residual <= 1e-9, "residual {:e}", lqr.residual);
+    assert!(
+        lqr.residual <= bound,
+        "residual {:e} > {bound:e}",
+        lqr.residual
+    );
+    assert!(lqr.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
+    assert!(
+        lqr.p.amax() > 1e8,
+        "the solution is large: {:e}",
+        lqr.p.amax()
+    );
 }
 
 /// An instance proptest found: P ~ 1e5 against Q = 1e-3 I, where a 1e-9 relative error in P
