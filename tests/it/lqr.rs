@@ -136,8 +136,8 @@ proptest! {
 /// The residual bound of the random-system test: 1e-10 relative, raised to `1e-10 eps
 /// cond(I - A_cl' (x) A_cl')` where that is above 1. Newton's correction comes from the
 /// Stein equation `A_cl' X A_cl - X = -F`, solved in floating point with a forward error of
-/// about `eps cond` relative, so no polish reaches below that (a well-posed random system has
-/// `eps cond` below 1e-6, and the bound is 1e-10).
+/// about `eps cond` relative, so no polish reaches below that (where `eps cond` is below 1
+/// the bound is the plain 1e-10).
 fn attainable_residual(sys: &DiscreteSs, k: &DMatrix<f64>) -> f64 {
     let n = sys.n_states();
     let acl = &sys.a - &sys.b * k;
