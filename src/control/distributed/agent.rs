@@ -2,6 +2,7 @@
 
 use super::channel::ChannelPrediction;
 use super::prediction::{markov_transpose, TeamPrediction};
+use super::admm::{consensus_update, ChannelProx};
 use super::{DmpcError, DmpcSettings, Scheme};
 use crate::model::{Quantity, StateLayout};
 use crate::qp::{QpProblem, QpSettings, QpStatus, RowSoftness};
@@ -266,6 +267,18 @@ struct ChannelPart {
     scratch: Vec<Real>,
     yb: Vec<Real>,
     dyb: Vec<Real>,
+    /// ADMM: the prox's argument and result of a stage (`q` each), and the stage prox.
+    a: Vec<Real>,
+    znew: Vec<Real>,
+    prox: Option<ChannelProx>,
+}
+
+/// Which of ADMM's `q N` histories [`Agent::copy_channel_w`] fills.
+#[derive(Debug, Clone, Copy)]
+enum Which {
+    Own,
+    Team,
+    Consensus,
 }
 
 /// The controller object of drone `i` (0-based).
@@ -424,9 +437,48 @@ impl Agent {
         let rw: Vec<Real> = (0..n)
             .map(|c| if c == ball { settings.rho_ball } else { 1.0 })
             .collect();
-        let (gram, gb) = match (&channel, settings.scheme) {
-            (Some(c), _) => (c.gram(index), c.rows_of(index, ball)),
-            (None, Scheme::Admm) => (pred.gram(index, &rw), pred.rows_of(index, ball)),
+        let l1 = settings.ball_l1.max(MIN_L1);
+        let quadratic = settings.ball_quadratic;
+        let fast = settings.scheme == Scheme::Admm && settings.admm_acceleration;
+        let balance = match settings.scheme {
+            Scheme::Admm if !fast => settings.rho_balance,
+            _ => 0.0,
+        };
+        let mid = if balance > 0.0 { super::RHO_LEVELS } else { 0 };
+        let rho_at = |level: usize| settings.rho * (2.0 as Real).powi(level as i32 - mid as i32);
+        // ADMM on the channel: the stage prox, factored per level of rho.
+        let prox = match (&channel, settings.scheme) {
+            (Some(c), Scheme::Admm) => {
+                let vball: Vec<Real> = c.v.row(ball).iter().copied().collect();
+                let sigmas: Vec<Real> = (0..=2 * mid).map(|l| rho_at(l) / m as Real).collect();
+                Some(
+                    ChannelProx::new(
+                        &c.qr,
+                        &vball,
+                        settings.rho_ball,
+                        &sigmas,
+                        half_length,
+                        l1,
+                        quadratic,
+                    )
+                    .ok_or_else(|| DmpcError::Local {
+                        drone: index + 1,
+                        message: "the channel prox's 2 Q_r + rho P/M is not positive definite"
+                            .into(),
+                    })?,
+                )
+            }
+            _ => None,
+        };
+        let (gram, gb) = match (&channel, &prox) {
+            (Some(c), Some(p)) => (
+                c.gram_weighted(index, &DMatrix::from_column_slice(c.q, c.q, p.metric())),
+                c.rows_of(index, ball),
+            ),
+            (Some(c), None) => (c.gram(index), c.rows_of(index, ball)),
+            (None, _) if settings.scheme == Scheme::Admm => {
+                (pred.gram(index, &rw), pred.rows_of(index, ball))
+            }
             (None, _) => (pred.gram(index, &w), pred.rows_of(index, ball)),
         };
         let chan = channel.map(|c| {
@@ -442,6 +494,9 @@ impl Agent {
                 scratch: vec![0.0; 2 * nh],
                 yb: vec![0.0; nh],
                 dyb: vec![0.0; nh],
+                a: vec![0.0; q],
+                znew: vec![0.0; q],
+                prox: prox.clone(),
                 pred: c,
             }
         });
@@ -449,17 +504,8 @@ impl Agent {
             Some(c) => 2 * c.q * nh + 1,
             None => n * nh,
         };
-        let l1 = settings.ball_l1.max(MIN_L1);
-        let quadratic = settings.ball_quadratic;
         let qs = QpSettings::default();
         let ident = DMatrix::<Real>::identity(nh, nh);
-        let fast = settings.scheme == Scheme::Admm && settings.admm_acceleration;
-        let balance = match settings.scheme {
-            Scheme::Admm if !fast => settings.rho_balance,
-            _ => 0.0,
-        };
-        let mid = if balance > 0.0 { super::RHO_LEVELS } else { 0 };
-        let rho_at = |level: usize| settings.rho * (2.0 as Real).powi(level as i32 - mid as i32);
         let admm_qp = |rho: Real| {
             let h = &ident * (2.0 * r) + &gram * rho;
             QpProblem::new(
@@ -500,6 +546,9 @@ impl Agent {
         let accel = line_search && settings.jacobi_acceleration;
         let momentum = line_search && settings.jacobi_momentum && !accel;
         let len = traj + Self::extra_entries(settings);
+        // ADMM's consensus copy, dual and contribution history: `E`'s `n N` numbers dense,
+        // `W`'s `q N` on the channel.
+        let cons = chan.as_ref().map_or(n * nh, |c| c.q * nh);
         Ok(Agent {
             index,
             scheme: settings.scheme,
@@ -544,8 +593,8 @@ impl Agent {
             level: mid,
             mid,
             base_rho: settings.rho,
-            own_last: vec![0.0; n * nh],
-            e_last: vec![0.0; n * nh],
+            own_last: vec![0.0; cons],
+            e_last: vec![0.0; cons],
             s_u: vec![0.0; nh],
             s_e: vec![0.0; traj],
             d_prev: vec![0.0; nh],
@@ -566,13 +615,13 @@ impl Agent {
             base: vec![0.0; n * nh],
             e: vec![0.0; len],
             total: vec![0.0; len],
-            tmp: vec![0.0; n * nh],
+            tmp: vec![0.0; cons.max(n * nh)],
             g: vec![0.0; nh],
             f: vec![0.0; nh],
             lo: vec![0.0; 2 * nh],
             hi: vec![0.0; 2 * nh],
-            zbar: vec![0.0; n * nh],
-            dual: vec![0.0; n * nh],
+            zbar: vec![0.0; cons],
+            dual: vec![0.0; cons],
             ref_ball: 0.0,
             cold: true,
             last_status: QpStatus::Solved,
@@ -839,15 +888,27 @@ impl Agent {
             *b = c.scratch[2 * k + 1] + x_ref[ball];
         }
         self.ref_ball = x_ref[ball];
+        let q = c.q;
         if warm && !self.cold {
             self.u.rotate_left(1);
             let last = self.u[nh.saturating_sub(2).min(nh - 1)];
             self.u[nh - 1] = last;
+            if self.scheme == Scheme::Admm {
+                // ADMM: the consensus copy and the dual shifted by a stage (q numbers).
+                let len = self.zbar.len();
+                super::network::shift_stages(&self.zbar, 1, q, &mut self.tmp[..len]);
+                self.zbar.copy_from_slice(&self.tmp[..len]);
+                super::network::shift_stages(&self.dual, 1, q, &mut self.tmp[..len]);
+                self.dual.copy_from_slice(&self.tmp[..len]);
+            }
         } else {
             self.u.fill(0.0);
+            self.zbar.fill(0.0);
+            self.dual.fill(0.0);
             for qp in &mut self.qps {
                 qp.reset();
             }
+            self.set_level(self.mid);
         }
         for v in &mut self.u {
             *v = v.clamp(self.lower, self.upper);
@@ -867,6 +928,26 @@ impl Agent {
         self.conj_round = 0;
         self.refreshing = false;
         self.refresh();
+        self.copy_channel_w(Which::Own);
+    }
+
+    /// On the channel, the `W` stages of the message layout (`c_i` of its contribution or
+    /// `W` of the team's sum, interleaved with `h`) into ADMM's `q N` history: its last
+    /// contribution `own_last` ([`Which::Own`]), the team's last `W` `e_last`
+    /// ([`Which::Team`]) or the consensus copy `zbar` ([`Which::Consensus`], from the sum).
+    fn copy_channel_w(&mut self, which: Which) {
+        let Some(c) = self.chan.as_ref() else {
+            return;
+        };
+        let q = c.q;
+        let (src, dst) = match which {
+            Which::Own => (&self.e, &mut self.own_last),
+            Which::Team => (&self.total, &mut self.e_last),
+            Which::Consensus => (&self.total, &mut self.zbar),
+        };
+        for (k, d) in dst.chunks_exact_mut(q).enumerate() {
+            d.copy_from_slice(&src[2 * q * k..2 * q * k + q]);
+        }
     }
 
     /// On the channel: `e_i` = stage by stage `(c_i,k, h_i,k)`, then `c0_i`, the scalars
@@ -943,6 +1024,54 @@ impl Agent {
             lo[nh + k] = -self.half_length - cc;
             hi[nh + k] = self.half_length - cc;
         }
+    }
+
+    /// ADMM's local QP data on the channel: `v_k = P (S_k - Z_k + Y_k) / M` per stage,
+    /// `f = rho (Gamma_r,i' v - Gamma_r,i' (I (x) P) Gamma_r,i U_i)`, the input bounds (the
+    /// local step `argmin r |U|^2 + rho/2 |Gamma_r,i (U - U^k) + (S - Z + Y)/M|_P^2`).
+    fn admm_local_data_channel(&mut self) {
+        let nh = self.pred.horizon;
+        let inv_m = 1.0 / self.pred.m as Real;
+        let Agent {
+            chan,
+            total,
+            zbar,
+            dual,
+            tmp,
+            g,
+            f,
+            gram,
+            u,
+            lo,
+            hi,
+            index,
+            rho,
+            ..
+        } = self;
+        let c = chan.as_mut().expect("on the channel");
+        let q = c.q;
+        let p = c.prox.as_ref().expect("ADMM on the channel").metric();
+        for k in 0..nh {
+            let s = &total[2 * q * k..2 * q * k + q];
+            let (z, d) = (&zbar[q * k..q * (k + 1)], &dual[q * k..q * (k + 1)]);
+            for o in 0..q {
+                c.a[o] = (s[o] - z[o] + d[o]) * inv_m;
+            }
+            let t = &mut tmp[q * k..q * (k + 1)];
+            t.fill(0.0);
+            for (col, &ac) in p.chunks_exact(q).zip(&c.a) {
+                for (x, &pv) in t.iter_mut().zip(col) {
+                    *x += pv * ac;
+                }
+            }
+        }
+        markov_transpose(c.pred.markov[*index].as_slice(), q, nh, &tmp[..q * nh], g);
+        for j in 0..nh {
+            let gu: Real = (0..nh).map(|l| gram[(j, l)] * u[l]).sum();
+            f[j] = *rho * (g[j] - gu);
+        }
+        lo[..nh].fill(self.lower);
+        hi[..nh].fill(self.upper);
     }
 
     /// The exact line search on the channel: `phi(a) = J(U + a d)` from `W`, `W* - W`,
@@ -1043,6 +1172,13 @@ impl Agent {
     /// After the first exchange of a sample: a cold ADMM starts its consensus copy at `E`.
     pub fn after_first_exchange(&mut self) {
         if self.chan.is_some() {
+            if self.scheme == Scheme::Admm {
+                if self.cold {
+                    self.copy_channel_w(Which::Consensus);
+                    self.dual.fill(0.0);
+                }
+                self.copy_channel_w(Which::Team);
+            }
             self.cold = false;
             return;
         }
@@ -1134,6 +1270,7 @@ impl Agent {
                     self.hi[nh + k] = self.half_length - c;
                 }
             }
+            Scheme::Admm if self.chan.is_some() => self.admm_local_data_channel(),
             Scheme::Admm => {
                 // c = (E - W + D) / M (accelerated: e_i - z_i^ + D^ / M, the same when not
                 // extrapolated);  f = rho Gamma' R c - rho (Gamma' R Gamma) U, R the weights
@@ -1243,13 +1380,18 @@ impl Agent {
         }
         self.refresh();
         if self.balance > 0.0 {
-            // The dual residual's share: |e_i^k - e_i^(k-1)|^2, summed by the sweeps.
-            let len = self.base.len();
+            // The dual residual's share: |e_i^k - e_i^(k-1)|^2 (on the channel |c_i^k -
+            // c_i^(k-1)|^2), summed by the sweeps.
+            let stage = self.message_stage();
+            let width = self.own_last.len() / self.pred.horizon;
             let mut s: Real = 0.0;
-            for (o, &e) in self.own_last.iter_mut().zip(&self.e[..len]) {
-                s += (e - *o) * (e - *o);
-                *o = e;
+            for (k, o) in self.own_last.chunks_exact_mut(width).enumerate() {
+                for (o, &e) in o.iter_mut().zip(&self.e[k * stage..k * stage + width]) {
+                    s += (e - *o) * (e - *o);
+                    *o = e;
+                }
             }
+            let len = self.traj;
             self.e[len] = s;
         }
         self.fast_extra();
@@ -1275,7 +1417,7 @@ impl Agent {
     /// for residual balancing.
     fn kept_plan_extras(&mut self) {
         if self.balance > 0.0 {
-            let len = self.base.len();
+            let len = self.traj;
             self.e[len] = 0.0;
         }
         self.fast_extra();
@@ -1551,12 +1693,16 @@ impl Agent {
         if self.fast {
             return self.fast_admm_step();
         }
+        if self.chan.is_some() {
+            return self.admm_step_channel();
+        }
         let (n, m) = (self.pred.n, self.pred.m as Real);
         let len = self.base.len();
         let relax = self.relax;
         let mut residual: Real = 0.0;
         // Residual balancing: |E - W|^2, and the dual residual's parts (below).
-        let (mut r2, mut xv, mut vv): (Real, Real, Real) = (0.0, 0.0, 0.0);
+        let mut acc = [0.0; 3];
+        let on = self.balance > 0.0;
         for c in 0..len {
             let comp = c % n;
             // Over-relaxed: E^ = alpha E + (1 - alpha) W (Boyd et al. 2011, 3.4.3).
@@ -1569,19 +1715,75 @@ impl Agent {
             } else {
                 sigma * a / (2.0 * q + sigma)
             };
-            if self.balance > 0.0 {
-                let dx = (self.total[c] - self.e_last[c]) / m;
-                let v = dx - (w - self.zbar[c]) / m;
-                xv += dx * v;
-                vv += v * v;
-                r2 += (self.total[c] - w) * (self.total[c] - w);
-            }
-            self.zbar[c] = w;
-            self.dual[c] += e_hat - w;
-            residual = residual.max((self.total[c] - w).abs());
+            let r = consensus_update(
+                self.total[c],
+                self.e_last[c],
+                e_hat,
+                w,
+                &mut self.zbar[c],
+                &mut self.dual[c],
+                m,
+                on.then_some(&mut acc),
+            );
+            residual = residual.max(r);
         }
-        if self.balance > 0.0 {
-            self.balance_rho(r2, xv, vv);
+        if on {
+            self.e_last.copy_from_slice(&self.total[..len]);
+            self.balance_rho(acc);
+        }
+        residual
+    }
+
+    /// ADMM after the exchange on the channel: per stage `k`, `a = Y_k + S^_k` (`S^ = alpha S
+    /// + (1 - alpha) Z`, `S = W` the drones' summed contributions), the prox `Z_k = argmin
+    /// g_k(Z) + rho/(2M) |Z - a|_P^2` in closed form ([`ChannelProx`]), `Y_k <- a - Z_k`;
+    /// residual balancing on `|S - Z|`. Returns `max |S - Z|`.
+    fn admm_step_channel(&mut self) -> Real {
+        let nh = self.pred.horizon;
+        let m = self.pred.m as Real;
+        let relax = self.relax;
+        let on = self.balance > 0.0;
+        let mut acc = [0.0; 3];
+        let mut residual: Real = 0.0;
+        let level = self.level;
+        let Agent {
+            chan,
+            total,
+            zbar,
+            dual,
+            e_last,
+            ..
+        } = self;
+        let c = chan.as_mut().expect("on the channel");
+        let q = c.q;
+        let prox = c.prox.as_ref().expect("ADMM on the channel");
+        for k in 0..nh {
+            let (s, h) = total[2 * q * k..2 * q * (k + 1)].split_at(q);
+            let (z, d) = (&mut zbar[q * k..q * (k + 1)], &mut dual[q * k..q * (k + 1)]);
+            for o in 0..q {
+                c.a[o] = d[o] + relax * s[o] + (1.0 - relax) * z[o];
+            }
+            prox.solve(level, &c.a, h, c.ball0[k], &mut c.znew);
+            for o in 0..q {
+                let e_hat = relax * s[o] + (1.0 - relax) * z[o];
+                let r = consensus_update(
+                    s[o],
+                    e_last[q * k + o],
+                    e_hat,
+                    c.znew[o],
+                    &mut z[o],
+                    &mut d[o],
+                    m,
+                    on.then_some(&mut acc),
+                );
+                residual = residual.max(r);
+                if on {
+                    e_last[q * k + o] = s[o];
+                }
+            }
+        }
+        if on {
+            self.balance_rho(acc);
         }
         residual
     }
@@ -1658,11 +1860,9 @@ impl Agent {
     /// `rho` doubles when `|r| > mu |s|` and halves when `|s| > mu |r|` (within the levels), the
     /// scaled dual `D` divided by the same factor; every drone holds the same numbers, so
     /// every drone moves `rho` alike.
-    fn balance_rho(&mut self, r2: Real, xv: Real, vv: Real) {
-        let len = self.base.len();
+    fn balance_rho(&mut self, [r2, xv, vv]: [Real; 3]) {
         let m = self.pred.m as Real;
-        let ssum = self.total[len];
-        self.e_last.copy_from_slice(&self.total[..len]);
+        let ssum = self.total[self.traj];
         let r2 = r2 / m;
         let s2 = self.rho * self.rho * (ssum - 2.0 * m * xv + m * vv).max(0.0);
         let mu2 = self.balance * self.balance;

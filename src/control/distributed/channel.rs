@@ -670,10 +670,15 @@ impl ChannelPrediction {
 
     /// `Gamma_i' Q Gamma_i` (`N x N`) through the channel: `Gamma_r,i' (I (x) Q_r) Gamma_r,i`.
     pub fn gram(&self, i: usize) -> DMatrix<Real> {
-        let nh = self.horizon;
+        self.gram_weighted(i, &self.qr)
+    }
+
+    /// `Gamma_r,i' (I (x) P) Gamma_r,i` (`N x N`) for a `q x q` weight `P` in the channel
+    /// (ADMM's penalty metric; [`ChannelPrediction::gram`] is `P = Q_r`).
+    pub fn gram_weighted(&self, i: usize, p: &DMatrix<Real>) -> DMatrix<Real> {
         let mk = &self.markov[i];
-        let c = mk.transpose() * &self.qr * mk;
-        super::prediction::markov_gram(&c, nh)
+        let c = mk.transpose() * p * mk;
+        super::prediction::markov_gram(&c, self.horizon)
     }
 
     /// Rows of `Gamma_i` at state `index` (`N x N`, lower triangular: stage `k`, input `j`),

@@ -113,6 +113,7 @@
 //!
 //! Random streams: `dmpc-link-a-b` (message drops on the link from drone `a` to `b`).
 
+mod admm;
 mod agent;
 mod channel;
 pub mod network;
@@ -202,10 +203,15 @@ impl Prediction {
 
     /// Whether the agents of `settings` can run on the channel: cooperative Jacobi (the
     /// exact line search, plain, with the conjugate directions of `jacobi_momentum` or
-    /// accelerated by `jacobi_acceleration`, or a fixed `jacobi_weight`); not ADMM or the
-    /// non-cooperative scheme (on the dense prediction only).
+    /// accelerated by `jacobi_acceleration`, or a fixed `jacobi_weight`) and ADMM (with
+    /// `rho` fixed or residual balancing, any `relaxation`, `rho_ball`); not the accelerated
+    /// ADMM (`admm_acceleration`) or the non-cooperative scheme (on the dense prediction only).
     pub fn supports(settings: &DmpcSettings) -> bool {
-        settings.scheme == Scheme::Jacobi
+        match settings.scheme {
+            Scheme::Jacobi => true,
+            Scheme::Admm => !settings.admm_acceleration,
+            Scheme::NonCooperative => false,
+        }
     }
 }
 
@@ -395,7 +401,7 @@ impl DmpcSettings {
             return bad(
                 "prediction",
                 format!("\"channel\" with scheme \"{}\"", self.scheme.as_str()),
-                "\"channel\" for the jacobi scheme (admm and noncooperative are on the dense prediction only); \"auto\" or \"dense\" otherwise",
+                "\"channel\" for the jacobi and admm schemes (admm with admm_acceleration and noncooperative are on the dense prediction only); \"auto\" or \"dense\" otherwise",
             );
         }
         if self.network.latency > MAX_LATENCY {
