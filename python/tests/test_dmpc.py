@@ -85,13 +85,13 @@ def test_first_inputs_converge_to_the_centralized_mpc(sys, scheme):
         assert info.fallbacks == [] and info.status in ("solved", "max_iterations")
         assert info.converged == (info.status == "solved")
         # One exchange per round plus the first: 2 (M - 1) messages each, 8 bytes a number
-        # of the N n predicted errors (ADMM; Jacobi on the channel prediction, the default
-        # since session 10: 2 q N + 1 numbers, q = 8; with the line search also its two
+        # of the channel prediction (the default for Jacobi since session 10, for ADMM since
+        # session 11: 2 q N + 1 numbers, q = 8; with the line search also its two
         # scalars) plus a 16-byte header.
         assert info.messages == 2 * (M - 1) * (info.rounds + 1)
-        assert dmpc.prediction == ("channel" if scheme == "jacobi" else "dense")
+        assert dmpc.prediction == "channel"
         # (ADMM's residual balancing, on by default, one summed number.)
-        numbers = 2 * 8 * N + 1 if scheme == "jacobi" else N * 10
+        numbers = 2 * 8 * N + 1
         numbers += 2 if scheme == "jacobi" and weight is None else 0
         numbers += 1 if scheme == "admm" else 0
         assert info.bytes == info.messages * (8 * numbers + 16)

@@ -35,11 +35,14 @@ def random_state(rng):
     return x, r
 
 
-def test_auto_takes_the_channel_for_jacobi_only(sys):
+def test_auto_takes_the_channel_for_jacobi_and_admm(sys):
     assert colift.Dmpc(sys).prediction == "channel"
     assert colift.Dmpc(sys, jacobi_momentum=True).prediction == "channel"
     assert colift.Dmpc(sys, prediction="dense").prediction == "dense"
-    assert colift.Dmpc(sys, "admm").prediction == "dense"
+    # ADMM on the channel since session 11 (not the accelerated one).
+    assert colift.Dmpc(sys, "admm").prediction == "channel"
+    assert colift.Dmpc(sys, "admm", prediction="channel").prediction == "channel"
+    assert colift.Dmpc(sys, "admm", admm_acceleration=True).prediction == "dense"
     assert colift.Dmpc(sys, "noncooperative").prediction == "dense"
 
 
@@ -57,7 +60,11 @@ def test_the_channel_gives_the_dense_first_inputs(sys):
 
 
 def test_a_prediction_that_does_not_apply_names_the_key(sys):
-    for kw in [dict(prediction="sparse"), dict(scheme="admm", prediction="channel")]:
+    for kw in [
+        dict(prediction="sparse"),
+        dict(scheme="admm", admm_acceleration=True, prediction="channel"),
+        dict(scheme="noncooperative", prediction="channel"),
+    ]:
         with pytest.raises(colift.ColiftValueError) as e:
             colift.Dmpc(sys, **kw)
         assert e.value.key == "prediction", (kw, e.value)

@@ -493,3 +493,89 @@ fn probe_channel_work() {
         );
     }
 }
+
+/// The channel ADMM's stage prox ([`ChannelProx`]): `argmin W'Q_r W + 2 h'W + phi(l + v'W) +
+/// sigma/2 (W - a)'P(W - a)` in closed form equals an independent solve of the same problem
+/// by the project's QP solver (the ball's row `v'W` soft with `l1` and `rho_b`, bounds `-L - l
+/// ..= L - l`) to 1e-7, and satisfies its optimality condition `H W - b + phi'(t) v = 0` off
+/// the breakpoints, on 600 seeded random stages (stream `prox-test`) of the `team-4` channel
+/// with `rho_ball` 1 and 30, three levels of `sigma`, `l1` from 1e-12 to 20: the upper and
+/// lower pieces of the ball penalty, the middle and the breakpoints all occur.
+#[test]
+fn channel_prox_equals_an_independent_qp_solve_on_both_sides_of_the_breakpoints() {
+    use colift::control::distributed::ChannelProx;
+    use colift::qp::{QpProblem, QpSettings, QpStatus, RowSoftness};
+    let m = 4;
+    let sys = team(m);
+    let n = sys.a.nrows();
+    let ch = ChannelPrediction::new(&sys, 12, &vec![1.0; n]).unwrap();
+    let r = ch.q;
+    let ball = StateLayout::new(m).position(Quantity::BallPosition);
+    let v: Vec<Real> = ch.v.row(ball).iter().copied().collect();
+    let vv = nalgebra::DVector::from_column_slice(&v);
+    let sigmas = [0.01, 0.25, 4.0];
+    let big_l = 1.0;
+    let mut seen = [0usize; 4]; // upper, lower, middle, on a breakpoint
+    let mut worst: Real = 0.0;
+    let mut trial = 0;
+    for rho_ball in [1.0, 30.0] {
+        for (l1, rb) in [(1e-12, 1000.0), (0.5, 1000.0), (20.0, 10.0)] {
+            let prox = ChannelProx::new(&ch.qr, &v, rho_ball, &sigmas, big_l, l1, rb).unwrap();
+            let p = DMatrix::from_column_slice(r, r, prox.metric());
+            for (level, &sigma) in sigmas.iter().enumerate() {
+                for _ in 0..34 {
+                    trial += 1;
+                    let mut st = Stream::new(5, trial, "prox-test");
+                    let a = nalgebra::DVector::from_vec(normals(&mut st, r, 2.0));
+                    let h = nalgebra::DVector::from_vec(normals(&mut st, r, 1.0));
+                    let l = 4.0 * st.uniform() - 2.0;
+                    let mut w = vec![0.0; r];
+                    prox.solve(level, a.as_slice(), h.as_slice(), l, &mut w);
+                    // The independent solve: 1/2 W'HW + (2h - sigma P a)'W + soft row.
+                    let hm = &ch.qr * 2.0 + &p * sigma;
+                    let f = &h * 2.0 - &p * &a * sigma;
+                    let g = DMatrix::from_row_slice(1, r, &v);
+                    let mut qp = QpProblem::new(
+                        hm.clone(),
+                        f.clone(),
+                        g,
+                        vec![-big_l - l],
+                        vec![big_l - l],
+                        vec![RowSoftness::Soft { l1, quadratic: rb }],
+                        QpSettings::default(),
+                    )
+                    .unwrap();
+                    let sol = qp.solve();
+                    assert_eq!(sol.status(), QpStatus::Solved, "trial {trial}");
+                    let z = sol.z()[..r].to_vec();
+                    let err = rel(&w, &z).min(
+                        w.iter()
+                            .zip(&z)
+                            .fold(0.0 as Real, |s, (x, y)| s.max((x - y).abs())),
+                    );
+                    worst = worst.max(err);
+                    assert!(err < 1e-7, "trial {trial}: |W - W_qp| {err:e}");
+                    let wv = nalgebra::DVector::from_column_slice(&w);
+                    let x = l + vv.dot(&wv);
+                    let grad = &hm * &wv + &f;
+                    let (case, slope) = if x > big_l + 1e-12 {
+                        (0, l1 + 2.0 * rb * (x - big_l))
+                    } else if x < -big_l - 1e-12 {
+                        (1, -l1 - 2.0 * rb * (-x - big_l))
+                    } else if x.abs() < big_l - 1e-12 {
+                        (2, 0.0)
+                    } else {
+                        (3, Real::NAN)
+                    };
+                    seen[case] += 1;
+                    if case < 3 {
+                        let res = (&grad + &vv * slope).amax() / (1.0 + f.amax());
+                        assert!(res < 1e-10, "trial {trial} case {case}: residual {res:e}");
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("prox: worst |W - W_qp| {worst:.1e}; upper, lower, middle, breakpoint: {seen:?}");
+    assert!(seen.iter().all(|&c| c > 0), "{seen:?}");
+}

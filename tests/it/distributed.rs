@@ -119,6 +119,28 @@ fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
         "admm" => admm(0.0, 1.0),
         "admm-balance" => admm(10.0, 1.0),
         "admm-balance-relax" => admm(10.0, 1.6),
+        // ADMM on the channel (what `auto` takes since session 11) and on the dense
+        // prediction, named.
+        "admm-channel" => DmpcSettings {
+            prediction: Prediction::Channel,
+            ..admm(0.0, 1.0)
+        },
+        "admm-balance-channel" => DmpcSettings {
+            prediction: Prediction::Channel,
+            ..admm(10.0, 1.0)
+        },
+        "admm-balance-relax-channel" => DmpcSettings {
+            prediction: Prediction::Channel,
+            ..admm(10.0, 1.6)
+        },
+        "admm-dense" => DmpcSettings {
+            prediction: Prediction::Dense,
+            ..admm(0.0, 1.0)
+        },
+        "admm-balance-dense" => DmpcSettings {
+            prediction: Prediction::Dense,
+            ..admm(10.0, 1.0)
+        },
         "admm-fast" => DmpcSettings {
             rho: 0.3,
             rho_ball: 100.0,
@@ -236,6 +258,32 @@ fn assert_converges(cases: &[(&str, usize, u32)]) {
     }
 }
 
+/// Issue 14's convergence must-show with ADMM on the channel prediction (session 11: the
+/// consensus on the channel trajectory `W`, `q N` numbers, the stage prox in closed form): the
+/// first inputs within 1e-6 N of the centralized MPC's on 3 seeded states at 2, 3, 4 and 8
+/// drones within the stated round limits (the team stops earlier at tolerance 1e-12), every
+/// plan within the input bounds (`first_input_error`).
+#[test]
+fn channel_admm_converges_to_the_centralized_mpc_at_2_3_4_and_8_drones() {
+    for (name, m, _) in [("admm-channel", 2, 0), ("admm-balance", 8, 0)] {
+        let d = Dmpc::new(
+            "d",
+            &team_sys(m),
+            &InputBounds::study(m),
+            1.0,
+            named_settings(name, m, 1),
+        )
+        .unwrap();
+        assert_eq!(d.prediction(), Prediction::Channel, "{name}");
+    }
+    assert_converges(&[
+        ("admm-channel", 2, 20_000),
+        ("admm-channel", 3, 20_000),
+        ("admm-channel", 4, 2_000),
+        ("admm-balance-relax-channel", 8, 20_000),
+    ]);
+}
+
 /// Issue 14's convergence must-show with conjugate directions (`jacobi_momentum`, on the
 /// channel prediction since session 10; at 3 drones also on the dense one): the first
 /// inputs within 1e-6 N of the centralized MPC's at 2, 3, 4 and 8 drones on seeded random
@@ -316,8 +364,10 @@ fn every_iterate_is_within_the_input_bounds_and_the_jacobi_cost_never_rises() {
                 "admm",
                 "admm-balance",
                 "admm-fast",
+                "admm-dense",
+                "admm-balance-relax-channel",
             ];
-            let mut last = [f64::INFINITY; 6];
+            let mut last = [f64::INFINITY; 8];
             for p in 1..=30 {
                 for (c, name) in names.iter().enumerate() {
                     let s = named_settings(name, m, p);
@@ -367,7 +417,15 @@ fn every_setting(m: usize, iterations: u32) -> Vec<(&'static str, DmpcSettings)>
         ("admm", study(Scheme::Admm)),
         ("noncooperative", study(Scheme::NonCooperative)),
     ];
-    for name in ["jacobi-accel", "jacobi-conj", "admm-balance", "admm-fast"] {
+    for name in [
+        "jacobi-accel",
+        "jacobi-conj",
+        "admm-balance",
+        "admm-fast",
+        "admm-dense",
+        "admm-balance-dense",
+        "admm-balance-relax-channel",
+    ] {
         v.push((name, named_settings(name, m, iterations)));
     }
     // The study's Jacobi runs on the channel (`prediction = "auto"`); the dense path too,
@@ -449,6 +507,10 @@ fn messages_are_counted_per_exchange() {
         ("jacobi-line-channel", 195),
         ("jacobi-conj", 2 * 8 * 12 + 1 + 10),
         ("jacobi-accel", 2 * 8 * 12 + 1 + 6),
+        // ADMM on the channel: its `c_i,k`, `h_i,k`, `c0_i`; with residual balancing its
+        // change `|c_i^k - c_i^(k-1)|^2` summed.
+        ("admm-channel", 2 * 8 * 12 + 1),
+        ("admm-balance", 2 * 8 * 12 + 1 + 1),
     ] {
         let mut s = named_settings(name, m, 3);
         s.tolerance = 1e-300;
@@ -582,10 +644,15 @@ fn with_a_fifth_of_the_messages_lost_the_run_completes_and_reports_the_losses() 
     for m in [2, 4] {
         let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
         let design = sc.design(sc.ts).unwrap();
-        for scheme in [Scheme::Jacobi, Scheme::Admm] {
+        for (scheme, prediction) in [
+            (Scheme::Jacobi, Prediction::Auto),
+            (Scheme::Admm, Prediction::Auto),
+            (Scheme::Admm, Prediction::Dense),
+        ] {
             let mut falls = vec![];
             for drop in [0.0, 0.2] {
                 let mut s = DmpcSettings::study(scheme, m);
+                s.prediction = prediction;
                 s.network.drop = drop;
                 s.network.seed = 11;
                 let mut d = Dmpc::new(
@@ -596,12 +663,16 @@ fn with_a_fifth_of_the_messages_lost_the_run_completes_and_reports_the_losses() 
                     s,
                 )
                 .unwrap();
+                // `auto`: both schemes on the channel.
+                let on = d.prediction();
+                assert_eq!(on == Prediction::Dense, prediction == Prediction::Dense);
                 let run = sc.run_one(&mut d, &mut |_| {}).unwrap();
                 let stats = d.stats();
                 assert!(run.stopped.is_none(), "{:?}", run.stopped);
                 eprintln!(
-                    "team-{m} {} drop {drop}: falls {:?}, peak |x| {:.3} m of {}; {:?}",
+                    "team-{m} {} {} drop {drop}: falls {:?}, peak |x| {:.3} m of {}; {:?}",
                     scheme.as_str(),
+                    on.as_str(),
                     run.crossings,
                     run.peak_ball.value,
                     sc.params.half_length,
@@ -615,13 +686,14 @@ fn with_a_fifth_of_the_messages_lost_the_run_completes_and_reports_the_losses() 
                 falls.push(run.crossings.len());
             }
             eprintln!(
-                "team-{m} {}: falls without / with 20 % lost: {falls:?}",
-                scheme.as_str()
+                "team-{m} {} {}: falls without / with 20 % lost: {falls:?}",
+                scheme.as_str(),
+                prediction.as_str()
             );
             // Issue 14's must-show, on this seeded run: the ball stays on the beam with a
             // fifth of the messages lost, under the default settings (with conjugate
             // directions, `jacobi_momentum`, it fell on team-2 and team-4: README).
-            assert_eq!(falls, [0, 0], "team-{m} {}", scheme.as_str());
+            assert_eq!(falls, [0, 0], "team-{m} {} {prediction:?}", scheme.as_str());
         }
     }
 }
@@ -694,7 +766,11 @@ fn bad_settings_name_the_key() {
         ("rho_balance", |s| s.rho_balance = f64::NAN),
         ("rho_ball", |s| s.rho_ball = 0.0),
         ("rho_ball", |s| s.rho_ball = f64::INFINITY),
-        ("prediction", |s| s.prediction = Prediction::Channel),
+        // The accelerated ADMM is on the dense prediction only.
+        ("prediction", |s| {
+            s.prediction = Prediction::Channel;
+            s.admm_acceleration = true;
+        }),
     ] {
         let mut s = DmpcSettings::study(Scheme::Admm, 2);
         f(&mut s);
@@ -1510,13 +1586,16 @@ fn the_prediction_setting_takes_the_channel_where_it_applies() {
         DmpcSettings::study(Scheme::Jacobi, m),
         named_settings("jacobi-conj", m, 3),
         named_settings("jacobi-accel", m, 3),
+        DmpcSettings::study(Scheme::Admm, m),
+        named_settings("admm-balance-relax", m, 3),
+        named_settings("admm-channel", m, 3),
     ] {
         let d = build(&sys, s).unwrap();
         assert_eq!(d.prediction(), Prediction::Channel);
         assert_eq!(d.dense_because(), None);
     }
     for s in [
-        DmpcSettings::study(Scheme::Admm, m),
+        named_settings("admm-fast", m, 3),
         DmpcSettings::study(Scheme::NonCooperative, m),
     ] {
         let d = build(&sys, s.clone()).unwrap();
@@ -1564,7 +1643,8 @@ fn the_prediction_key_of_a_file_and_its_errors() {
     use colift::scenario::ControllerSpec;
     let runs = "[[runs]]\nlabel = \"a\"\ncontroller = { type = \"dmpc\" }\n\
                 [[runs]]\nlabel = \"d\"\ncontroller = { type = \"dmpc\", prediction = \"dense\" }\n\
-                [[runs]]\nlabel = \"c\"\ncontroller = { type = \"dmpc\", prediction = \"channel\" }\n";
+                [[runs]]\nlabel = \"c\"\ncontroller = { type = \"dmpc\", prediction = \"channel\" }\n\
+                [[runs]]\nlabel = \"e\"\ncontroller = { type = \"dmpc\", scheme = \"admm\", prediction = \"channel\" }\n";
     let sc = parse("t.toml", &(team_text(3) + runs)).unwrap();
     let got: Vec<Prediction> = sc
         .runs
@@ -1577,7 +1657,12 @@ fn the_prediction_key_of_a_file_and_its_errors() {
         .collect();
     assert_eq!(
         got,
-        [Prediction::Auto, Prediction::Dense, Prediction::Channel]
+        [
+            Prediction::Auto,
+            Prediction::Dense,
+            Prediction::Channel,
+            Prediction::Channel
+        ]
     );
     for (line, needles) in [
         (
@@ -1585,10 +1670,10 @@ fn the_prediction_key_of_a_file_and_its_errors() {
             ["prediction", "sparse", "channel"],
         ),
         (
-            "controller = { type = \"dmpc\", scheme = \"admm\", prediction = \"channel\" }",
+            "controller = { type = \"dmpc\", scheme = \"admm\", admm_acceleration = true, prediction = \"channel\" }",
             [
                 "runs[1].controller.prediction",
-                "admm",
+                "admm_acceleration",
                 "\"auto\" or \"dense\"",
             ],
         ),

@@ -50,7 +50,7 @@ struct Level {
 
 /// The stage prox of the channel ADMM (module docs), factored for every level of `rho`.
 #[derive(Debug, Clone)]
-pub(super) struct ChannelProx {
+pub struct ChannelProx {
     q: usize,
     v: Vec<Real>,
     /// The metric `P = I + (rho_ball - 1) v v'` (`q x q`, column-major).
@@ -62,10 +62,11 @@ pub(super) struct ChannelProx {
 }
 
 impl ChannelProx {
-    /// The prox for `Q_r` (`q x q`), the ball's row `v` of `V`, the ball rows' factor
+    /// The prox for `Q_r` (`q x q`), the ball's row `v` of `V` (`q`), the ball rows' factor
     /// `rho_ball`, one `sigma = rho / M` per level, the half length `L` and the ball
-    /// penalty's weights `l1`, `rho_b`. `None` when `H` is not positive definite.
-    pub(super) fn new(
+    /// penalty's weights `l1`, `rho_b`. `None` when `H` is not positive definite (or `v`
+    /// not of length `q`).
+    pub fn new(
         qr: &DMatrix<Real>,
         v: &[Real],
         rho_ball: Real,
@@ -75,6 +76,9 @@ impl ChannelProx {
         quadratic: Real,
     ) -> Option<Self> {
         let q = qr.nrows();
+        if v.len() != q || qr.ncols() != q {
+            return None;
+        }
         let vv = DVector::from_column_slice(v);
         let p = DMatrix::<Real>::identity(q, q) + &vv * vv.transpose() * (rho_ball - 1.0);
         let levels = sigmas
@@ -103,13 +107,16 @@ impl ChannelProx {
     }
 
     /// The metric `P` (`q x q`, column-major, symmetric).
-    pub(super) fn metric(&self) -> &[Real] {
+    pub fn metric(&self) -> &[Real] {
         &self.p
     }
 
     /// `out = argmin_W g(W) + sigma/2 (W - a)' P (W - a)` at `level` (module docs), `g(W) = W'
     /// Q_r W + 2 h'W + phi(l + v'W)`; `a`, `h`, `out`: `q` each.
-    pub(super) fn solve(&self, level: usize, a: &[Real], h: &[Real], l: Real, out: &mut [Real]) {
+    ///
+    /// # Panics
+    /// When `level` is not below the number of `sigmas` given to [`ChannelProx::new`].
+    pub fn solve(&self, level: usize, a: &[Real], h: &[Real], l: Real, out: &mut [Real]) {
         let q = self.q;
         let lv = &self.levels[level];
         out.fill(0.0);

@@ -1,8 +1,8 @@
 //! One drone's controller: its plan, its local QP, its copy of the team's prediction.
 
+use super::admm::{consensus_update, ChannelProx};
 use super::channel::ChannelPrediction;
 use super::prediction::{markov_transpose, TeamPrediction};
-use super::admm::{consensus_update, ChannelProx};
 use super::{DmpcError, DmpcSettings, Scheme};
 use crate::model::{Quantity, StateLayout};
 use crate::qp::{QpProblem, QpSettings, QpStatus, RowSoftness};

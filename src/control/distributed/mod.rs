@@ -81,7 +81,18 @@
 //!   `W`, and one summed scalar of the message: each drone's `|e_i^k - e_i^(k-1)|^2`), and
 //!   doubles `rho` when the first exceeds `mu` times the second, halves it the other way,
 //!   dividing the scaled dual by the same factor, within `rho 2^-6 ..= rho 2^6`: one local
-//!   QP factored per level at set-up, so a change allocates nothing.
+//!   QP factored per level at set-up, so a change allocates nothing. On the channel
+//!   prediction (below) the same sharing ADMM runs on the channel trajectory: the drones'
+//!   contributions `c_i` (`q N`), their sum `S = W`, the consensus `Z` and the scaled dual
+//!   `Y` (`q N` each), `U_i <- argmin f_i + rho/2 |Gamma_r,i (U_i - U_i^k) + (S - Z + Y)/M|_P^2`
+//!   (a box QP with Hessian `2 R_i + rho Gamma_r,i' (I (x) P) Gamma_r,i`, one per level of
+//!   `rho`), then per stage `Z_k <- argmin g_k(Z) + rho/(2M) |Z - Y_k - S^_k|_P^2` with
+//!   `g_k(W) = W'Q_r W + 2 h_k'W + ball penalty on l_k + v_x'W`: an `q x q` system with the
+//!   piecewise-quadratic ball term in the one direction `v_x`, in closed form by its
+//!   breakpoints ([`ChannelProx`], factors per level at set-up), `Y_k <- Y_k + S^_k - Z_k`.
+//!   `P = V'RV = I + (rho_ball - 1) v_x v_x'` is the dense ADMM's weighted penalty `R` seen
+//!   in the channel. The accelerated ADMM (`admm_acceleration`) is on the dense prediction
+//!   only.
 //! * [`Scheme::NonCooperative`]: each drone minimizes its own cost (`Qbar` restricted to
 //!   its own and the load's states, its input, the ball penalty) against the others' plans,
 //!   full step: a Nash iteration, the baseline that shows what cooperation buys.
@@ -100,9 +111,13 @@
 //! `M` (`h` and `c0` do not change within a sample; they ride in every message so that a
 //! stale one is whole). A drone's gradient is `Gamma_r,i' ((I (x) Q_r) W + h)`, the line
 //! search's sums `h'dW + W'Q_r dW` and `dW'Q_r dW`, the ball's rows `l_k + v_x' W_k`: the same
-//! arithmetic problem, rounded differently (equal to the dense iterates to 1e-8). ADMM and
-//! the Nash scheme are on the dense prediction (`auto` falls back to it and
-//! [`Dmpc::dense_because`] says why; `"channel"` is then an error).
+//! arithmetic problem, rounded differently (equal to the dense iterates to 1e-8). ADMM
+//! (not the accelerated one) exchanges the same `c_i,k`, `h_i,k`, `c0_i` and, with residual
+//! balancing, one summed scalar (`|c_i^k - c_i^(k-1)|^2`): `2 q N + 2` numbers; its
+//! iterates are not the dense ADMM's (the consensus lives in the channel, not in the `n N`
+//! error space), the optimum is the same. The accelerated ADMM and the Nash scheme are on
+//! the dense prediction (`auto` falls back to it and [`Dmpc::dense_because`] says why;
+//! `"channel"` is then an error).
 //!
 //! Every sample: begin (read the states, shift the plans as a warm start), one exchange,
 //! then up to `iterations` rounds of (local update, exchange); the team stops when every
@@ -119,6 +134,7 @@ mod channel;
 pub mod network;
 mod prediction;
 
+pub use admm::ChannelProx;
 pub use agent::Agent;
 pub use channel::{
     ChannelError, ChannelFit, ChannelPrediction, CHANNEL_TOLERANCE, RANK_TOLERANCE, REFINEMENTS,
