@@ -170,8 +170,8 @@ impl PyDmpc {
     /// with restart, default off; replaces `rho_balance` when set); the
     /// network's `latency` (samples), `drop` (probability per message) and `seed`;
     /// `mode` `"synchronous"` or `"threads"`; `prediction` `"auto"` (the channel
-    /// prediction where it applies: the `"jacobi"` scheme, every setting,
-    /// on a model with an exact channel), `"dense"` or `"channel"`; `lower`, `upper` the lift bounds (default
+    /// prediction where it applies: the `"jacobi"` scheme, every setting, and `"admm"`
+    /// without `admm_acceleration`, on a model with an exact channel), `"dense"` or `"channel"`; `lower`, `upper` the lift bounds (default
     /// `[-35, 30]` N) and `half_length` the beam's `L`. Bad values raise
     /// `ColiftValueError` naming the setting (`q`, `network.drop`, ..).
     #[new]

@@ -95,6 +95,7 @@ fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
         relaxation,
         ..settings(Scheme::Admm, m, iterations)
     };
+    let on = |prediction, s| DmpcSettings { prediction, ..s };
     match name {
         "jacobi-accel" => jacobi(true, false),
         "jacobi-line" => jacobi(false, false),
@@ -121,26 +122,11 @@ fn named_settings(name: &str, m: usize, iterations: u32) -> DmpcSettings {
         "admm-balance-relax" => admm(10.0, 1.6),
         // ADMM on the channel (what `auto` takes since session 11) and on the dense
         // prediction, named.
-        "admm-channel" => DmpcSettings {
-            prediction: Prediction::Channel,
-            ..admm(0.0, 1.0)
-        },
-        "admm-balance-channel" => DmpcSettings {
-            prediction: Prediction::Channel,
-            ..admm(10.0, 1.0)
-        },
-        "admm-balance-relax-channel" => DmpcSettings {
-            prediction: Prediction::Channel,
-            ..admm(10.0, 1.6)
-        },
-        "admm-dense" => DmpcSettings {
-            prediction: Prediction::Dense,
-            ..admm(0.0, 1.0)
-        },
-        "admm-balance-dense" => DmpcSettings {
-            prediction: Prediction::Dense,
-            ..admm(10.0, 1.0)
-        },
+        "admm-channel" => on(Prediction::Channel, admm(0.0, 1.0)),
+        "admm-balance-channel" => on(Prediction::Channel, admm(10.0, 1.0)),
+        "admm-balance-relax-channel" => on(Prediction::Channel, admm(10.0, 1.6)),
+        "admm-dense" => on(Prediction::Dense, admm(0.0, 1.0)),
+        "admm-balance-dense" => on(Prediction::Dense, admm(10.0, 1.0)),
         "admm-fast" => DmpcSettings {
             rho: 0.3,
             rho_ball: 100.0,
