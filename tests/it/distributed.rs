@@ -1646,3 +1646,121 @@ fn probe_step_work() {
         d.stats().traffic.bytes / samples as u64
     );
 }
+
+/// Exploration (printed): the built-in `team-M` (its whole run) with messages lost or late,
+/// per seed: the ball's falls, peak `|x|`, the closed-loop cost relative to the same
+/// settings without losses, and the diagnosis: the share of samples in which the drones'
+/// last line-search steps disagree, and the worst gap between a drone's copy of the team's
+/// sums and the sum of the drones' contributions at their plans after the sample.
+/// `LOSSY_M` (4), `LOSSY_N` (12), `LOSSY_SCHEMES` (jacobi-line), `LOSSY_ROUNDS` (10),
+/// `LOSSY_DROP` (0.2), `LOSSY_LATENCY` (0), `LOSSY_SEEDS` (11,12,13,14,15). Rerun:
+/// `cargo test --release --test it distributed::probe_lossy -- --ignored --nocapture`.
+#[test]
+#[ignore = "exploration: prints lossy closed loops"]
+fn probe_lossy() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
+    let list =
+        |k: &str, d: &str| -> Vec<String> { env(k, d).split(',').map(String::from).collect() };
+    let m: usize = env("LOSSY_M", "4").parse().unwrap();
+    let nh: usize = env("LOSSY_N", "12").parse().unwrap();
+    let rounds: u32 = env("LOSSY_ROUNDS", "10").parse().unwrap();
+    let drop: f64 = env("LOSSY_DROP", "0.2").parse().unwrap();
+    let latency: usize = env("LOSSY_LATENCY", "0").parse().unwrap();
+    let seeds: Vec<u64> = list("LOSSY_SEEDS", "11,12,13,14,15")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
+    let design = sc.design(sc.ts).unwrap();
+    for name in list("LOSSY_SCHEMES", "jacobi-line") {
+        let base = DmpcSettings {
+            warm_start: true,
+            tolerance: 1e-6,
+            horizon: nh,
+            ..named_settings(&name, m, rounds)
+        };
+        let run = |s: DmpcSettings| {
+            let mut d = Dmpc::new(
+                "d",
+                &design.discrete,
+                &sc.input_bounds,
+                sc.params.half_length,
+                s,
+            )
+            .unwrap();
+            let mut samples = vec![];
+            let mut w = Diagnosed {
+                d: &mut d,
+                disagree: 0,
+                gap: 0.0,
+                samples: 0,
+            };
+            let run = sc
+                .run_one(&mut w, &mut |s| samples.push(s.to_sample()))
+                .unwrap();
+            let diag = (w.disagree, w.samples, w.gap);
+            let cost = closed_loop_cost(&samples, &base.q, &base.r);
+            (run, cost, d.stats().clone(), diag)
+        };
+        let (r0, c0, _, _) = run(base.clone());
+        eprintln!(
+            "team-{m} N={nh} {name} {rounds} rounds lossless: falls {}, peak {:.3}, cost {c0:.3}",
+            r0.crossings.len(),
+            r0.peak_ball.value
+        );
+        let mut kept = 0;
+        for &seed in &seeds {
+            let mut s = base.clone();
+            s.network.drop = drop;
+            s.network.latency = latency;
+            s.network.seed = seed;
+            let (r, c, st, (dis, ns, gap)) = run(s);
+            kept += r.crossings.is_empty() as usize;
+            eprintln!(
+                "  drop {drop} latency {latency} seed {seed}: falls {} (first {:?}), peak {:.3}, cost/lossless {:.4}; steps disagree in {dis} of {ns} samples, worst copy gap {gap:.3e}; {:?}",
+                r.crossings.len(),
+                r.crossings.first().map(|c| c.t),
+                r.peak_ball.value,
+                c / c0,
+                st.outcome()
+            );
+        }
+        eprintln!("team-{m} N={nh} {name}: kept {kept} of {}", seeds.len());
+    }
+}
+
+/// [`probe_lossy`]'s diagnosis: a `Dmpc` whose every step is followed by a look at the
+/// agents (their last steps, their copies of the sums against the sum of their
+/// contributions at their plans).
+struct Diagnosed<'a> {
+    d: &'a mut Dmpc,
+    disagree: u64,
+    gap: f64,
+    samples: u64,
+}
+
+impl Controller for Diagnosed<'_> {
+    fn label(&self) -> &str {
+        self.d.label()
+    }
+    fn reset(&mut self) {
+        self.d.reset()
+    }
+    fn step(&mut self, x: &[f64], x_ref: &[f64], u: &mut [f64]) -> colift::control::StepInfo {
+        let info = self.d.step(x, x_ref, u);
+        let a = self.d.agents();
+        let s0 = a[0].last_step();
+        self.disagree += a.iter().any(|g| g.last_step() != s0) as u64;
+        self.samples += 1;
+        // The contributions at the plans (the trajectory part; the scalars differ by design).
+        let traj = a[0].message_stage() * self.d.settings().horizon;
+        for k in 0..traj {
+            let sum: f64 = a.iter().map(|g| g.contribution()[k]).sum();
+            for g in a {
+                let gap = (g.total()[k] - sum).abs() / (1.0 + sum.abs());
+                self.gap = self.gap.max(gap);
+            }
+        }
+        info
+    }
+}
