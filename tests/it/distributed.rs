@@ -1647,13 +1647,123 @@ fn probe_step_work() {
     );
 }
 
-/// Exploration (printed): the built-in `team-M` (its whole run) with messages lost or late,
-/// per seed: the ball's falls, peak `|x|`, the closed-loop cost relative to the same
-/// settings without losses, and the diagnosis: the share of samples in which the drones'
-/// last line-search steps disagree, and the worst gap between a drone's copy of the team's
-/// sums and the sum of the drones' contributions at their plans after the sample.
-/// `LOSSY_M` (4), `LOSSY_N` (12), `LOSSY_SCHEMES` (jacobi-line), `LOSSY_ROUNDS` (10),
-/// `LOSSY_DROP` (0.2), `LOSSY_LATENCY` (0), `LOSSY_SEEDS` (11,12,13,14,15). Rerun:
+/// One seeded lossy run of [`lossy_runs`]: the ball's falls, peak `|x|`, the closed-loop
+/// cost, the team's counts, and the diagnosis of [`Diagnosed`].
+struct LossyRun {
+    falls: usize,
+    first_fall: Option<f64>,
+    peak: f64,
+    cost: f64,
+    stats: colift::control::distributed::DmpcStats,
+    disagree: u64,
+    gap: f64,
+}
+
+/// The built-in `team-m` (its whole run, the exact plant) under `named_settings(name, m,
+/// rounds)` with horizon `nh`, warm start, tolerance 1e-6: without losses, then per seed
+/// with `drop` and `latency`.
+fn lossy_runs(
+    m: usize,
+    nh: usize,
+    name: &str,
+    rounds: u32,
+    network: (f64, usize),
+    seeds: &[u64],
+) -> (LossyRun, Vec<LossyRun>) {
+    let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
+    let design = sc.design(sc.ts).unwrap();
+    let base = DmpcSettings {
+        warm_start: true,
+        tolerance: 1e-6,
+        horizon: nh,
+        ..named_settings(name, m, rounds)
+    };
+    let run = |s: DmpcSettings| {
+        let mut d = Dmpc::new(
+            "d",
+            &design.discrete,
+            &sc.input_bounds,
+            sc.params.half_length,
+            s,
+        )
+        .unwrap();
+        let mut samples = vec![];
+        let mut w = Diagnosed {
+            d: &mut d,
+            disagree: 0,
+            gap: 0.0,
+        };
+        let run = sc
+            .run_one(&mut w, &mut |s| samples.push(s.to_sample()))
+            .unwrap();
+        assert!(run.stopped.is_none(), "{:?}", run.stopped);
+        let (disagree, gap) = (w.disagree, w.gap);
+        LossyRun {
+            falls: run.crossings.len(),
+            first_fall: run.crossings.first().map(|c| c.t),
+            peak: run.peak_ball.value,
+            cost: closed_loop_cost(&samples, &base.q, &base.r),
+            stats: d.stats().clone(),
+            disagree,
+            gap,
+        }
+    };
+    let lossless = run(base.clone());
+    let lossy = seeds
+        .iter()
+        .map(|&seed| {
+            let mut s = base.clone();
+            (s.network.drop, s.network.latency) = network;
+            s.network.seed = seed;
+            run(s)
+        })
+        .collect();
+    (lossless, lossy)
+}
+
+/// Prints [`lossy_runs`] and returns how many seeds kept the ball and the worst cost
+/// relative to the run without losses.
+fn report_lossy(
+    m: usize,
+    nh: usize,
+    name: &str,
+    rounds: u32,
+    network: (f64, usize),
+    seeds: &[u64],
+) -> (usize, f64) {
+    let (r0, lossy) = lossy_runs(m, nh, name, rounds, network, seeds);
+    eprintln!(
+        "team-{m} N={nh} {name} {rounds} rounds lossless: falls {}, peak {:.3}, cost {:.3}",
+        r0.falls, r0.peak, r0.cost
+    );
+    let (mut kept, mut worst) = (0, 0.0f64);
+    for (r, seed) in lossy.iter().zip(seeds) {
+        kept += (r.falls == 0) as usize;
+        worst = worst.max(r.cost / r0.cost);
+        eprintln!(
+            "  drop {} latency {} seed {seed}: falls {} (first {:?}), peak {:.3}, cost/lossless {:.4}; steps disagree in {} of {} samples, worst copy gap {:.3e}; {:?}",
+            network.0,
+            network.1,
+            r.falls,
+            r.first_fall,
+            r.peak,
+            r.cost / r0.cost,
+            r.disagree,
+            r.stats.samples,
+            r.gap,
+            r.stats.outcome()
+        );
+    }
+    eprintln!(
+        "team-{m} N={nh} {name}: kept {kept} of {}, worst cost/lossless {worst:.3}",
+        seeds.len()
+    );
+    (kept, worst)
+}
+
+/// Exploration (printed): [`report_lossy`] for `LOSSY_M` (4), `LOSSY_N` (12),
+/// `LOSSY_SCHEMES` (jacobi-line), `LOSSY_ROUNDS` (10), `LOSSY_DROP` (0.2), `LOSSY_LATENCY`
+/// (0), `LOSSY_SEEDS` (11,12,13,14,15). Rerun:
 /// `cargo test --release --test it distributed::probe_lossy -- --ignored --nocapture`.
 #[test]
 #[ignore = "exploration: prints lossy closed loops"]
@@ -1670,62 +1780,74 @@ fn probe_lossy() {
         .iter()
         .map(|v| v.parse().unwrap())
         .collect();
-    let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
-    let design = sc.design(sc.ts).unwrap();
     for name in list("LOSSY_SCHEMES", "jacobi-line") {
-        let base = DmpcSettings {
-            warm_start: true,
-            tolerance: 1e-6,
-            horizon: nh,
-            ..named_settings(&name, m, rounds)
-        };
-        let run = |s: DmpcSettings| {
-            let mut d = Dmpc::new(
-                "d",
-                &design.discrete,
-                &sc.input_bounds,
-                sc.params.half_length,
-                s,
-            )
-            .unwrap();
-            let mut samples = vec![];
-            let mut w = Diagnosed {
-                d: &mut d,
-                disagree: 0,
-                gap: 0.0,
-                samples: 0,
-            };
-            let run = sc
-                .run_one(&mut w, &mut |s| samples.push(s.to_sample()))
-                .unwrap();
-            let diag = (w.disagree, w.samples, w.gap);
-            let cost = closed_loop_cost(&samples, &base.q, &base.r);
-            (run, cost, d.stats().clone(), diag)
-        };
-        let (r0, c0, _, _) = run(base.clone());
-        eprintln!(
-            "team-{m} N={nh} {name} {rounds} rounds lossless: falls {}, peak {:.3}, cost {c0:.3}",
-            r0.crossings.len(),
-            r0.peak_ball.value
-        );
-        let mut kept = 0;
-        for &seed in &seeds {
-            let mut s = base.clone();
-            s.network.drop = drop;
-            s.network.latency = latency;
-            s.network.seed = seed;
-            let (r, c, st, (dis, ns, gap)) = run(s);
-            kept += r.crossings.is_empty() as usize;
-            eprintln!(
-                "  drop {drop} latency {latency} seed {seed}: falls {} (first {:?}), peak {:.3}, cost/lossless {:.4}; steps disagree in {dis} of {ns} samples, worst copy gap {gap:.3e}; {:?}",
-                r.crossings.len(),
-                r.crossings.first().map(|c| c.t),
-                r.peak_ball.value,
-                c / c0,
-                st.outcome()
+        report_lossy(m, nh, &name, rounds, (drop, latency), &seeds);
+    }
+}
+
+/// Issue 14's must-show at the long horizons: the built-in `team-4`, a fifth of the
+/// messages lost, drop seeds 11 to 15, 10 rounds per sample. Since session 11 an
+/// incomplete exchange makes the whole team take the safe step and resynchronize its copies
+/// (`Agent::after_exchange`); before, every run here but one lost the ball (README).
+#[test]
+fn with_a_fifth_of_the_messages_lost_team_4_keeps_the_ball_at_horizons_25_and_50() {
+    let seeds = [11, 12, 13, 14, 15];
+    // (horizon, setting, seeds that keep the ball), measured.
+    for (nh, name, want) in [
+        (25, "jacobi-line", 5),
+        (25, "jacobi-conj", 5),
+        (50, "jacobi-line", 5),
+        (50, "jacobi-conj", 5),
+    ] {
+        let (kept, _) = report_lossy(4, nh, name, 10, (0.2, 0), &seeds);
+        assert_eq!(kept, want, "N = {nh} {name}");
+    }
+}
+
+/// A latency of one sample, nothing lost: `team-4` at N = 12 should keep the ball (the line
+/// search's rounds are fixed-step rounds on the sums of the sample before, one step per
+/// sample, the right sweep carrying right partial sums so each drone's own contribution is
+/// the current one). It does not yet: the ball survives the displacement at 2 s (before
+/// session 11 it fell at 2.47 s) but falls at 9.24 s, after drone 1's drop (README).
+#[test]
+#[ignore = "fails: with a latency of one sample the ball falls at 9.24 s (README, Teams)"]
+fn with_a_latency_of_one_sample_team_4_keeps_the_ball() {
+    let (kept, _) = report_lossy(4, 12, "jacobi-line", 10, (0.0, 1), &[0]);
+    assert_eq!(kept, 1);
+}
+
+/// With messages lost the counts say what the team did: incomplete exchanges, safe steps,
+/// fixed-step rounds, in the outcome; with none lost, none of them.
+#[test]
+fn incomplete_rounds_and_safe_steps_are_counted_and_reported() {
+    let m = 3;
+    let sys = team_sys(m);
+    let (x, r) = random_state(m, 5);
+    for drop in [0.0, 0.3] {
+        let mut s = DmpcSettings::study(Scheme::Jacobi, m);
+        s.network.drop = drop;
+        s.network.seed = 4;
+        let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+        closed_loop(&sys, &mut d, &x, &r, 10);
+        let st = d.stats();
+        if drop == 0.0 {
+            assert_eq!((st.incomplete, st.safe_steps, st.fixed_rounds), (0, 0, 0));
+            assert_eq!(st.outcome(), None);
+        } else {
+            assert!(st.incomplete > 0 && st.incomplete <= st.samples + st.iterations);
+            assert!(st.safe_steps > 0 && st.fixed_rounds > 0, "{st:?}");
+            // Every incomplete round of a team in sync is a safe step; a fixed-step round
+            // follows an incomplete exchange.
+            assert!(st.safe_steps + st.fixed_rounds <= st.iterations);
+            let text = st.outcome().unwrap();
+            assert!(
+                text.contains("exchanges incomplete") && text.contains("safe steps"),
+                "{text}"
             );
+            for a in d.agents() {
+                assert!(a.plan().iter().all(|v| (-35.0..=30.0).contains(v)));
+            }
         }
-        eprintln!("team-{m} N={nh} {name}: kept {kept} of {}", seeds.len());
     }
 }
 
@@ -1736,7 +1858,6 @@ struct Diagnosed<'a> {
     d: &'a mut Dmpc,
     disagree: u64,
     gap: f64,
-    samples: u64,
 }
 
 impl Controller for Diagnosed<'_> {
@@ -1751,7 +1872,6 @@ impl Controller for Diagnosed<'_> {
         let a = self.d.agents();
         let s0 = a[0].last_step();
         self.disagree += a.iter().any(|g| g.last_step() != s0) as u64;
-        self.samples += 1;
         // The contributions at the plans (the trajectory part; the scalars differ by design).
         let traj = a[0].message_stage() * self.d.settings().horizon;
         for k in 0..traj {

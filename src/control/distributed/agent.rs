@@ -380,6 +380,20 @@ pub struct Agent {
     last_status: QpStatus,
     /// On the channel prediction: its part ([`ChannelPart`]); `None`: on [`TeamPrediction`].
     chan: Option<ChannelPart>,
+    /// The Jacobi line searches under losses: whether its copy of the team's sums is the sum
+    /// of the drones' contributions at their plans (every exchange since they were last
+    /// summed at the plans complete, and every drone took the same step), and whether this
+    /// round is a fixed-step round (`1/M` towards the block optimum, the message its
+    /// contribution at the new plan) because it was not.
+    synced: bool,
+    fixed_round: bool,
+    /// The kind of its next message ([`Agent::message_kind`]).
+    kind: usize,
+    /// The network has latency: after a sample's first round nothing new arrives, so a
+    /// fixed-step round moves the plan in the first round of a sample only; and the rounds
+    /// of this sample.
+    late: bool,
+    round: u32,
     /// Length of the message's trajectory part: `n N` dense, `2 q N + 1` on the channel.
     traj: usize,
 }
@@ -578,6 +592,11 @@ impl Agent {
             last_status: QpStatus::Solved,
             chan,
             traj,
+            synced: true,
+            fixed_round: false,
+            kind: 0,
+            late: settings.network.latency > 0,
+            round: 0,
         })
     }
 
@@ -752,6 +771,8 @@ impl Agent {
     /// stage, and its plan (the previous one shifted by a stage when `warm`, else zero
     /// clipped to the bounds).
     pub fn begin(&mut self, x: &[Real], x_ref: &[Real], warm: bool) {
+        self.kind = 0;
+        self.round = 0;
         if self.chan.is_some() {
             self.begin_channel(x, x_ref, warm);
             return;
@@ -1040,8 +1061,12 @@ impl Agent {
         self.last_status
     }
 
-    /// After the first exchange of a sample: a cold ADMM starts its consensus copy at `E`.
-    pub fn after_first_exchange(&mut self) {
+    /// After the first exchange of a sample (`complete`: every delivery of it was the message
+    /// just sent, as the sample clock reports for the whole team): a cold ADMM starts its
+    /// consensus copy at `E`; the Jacobi line searches' copy of the sums is in sync when the
+    /// exchange was complete.
+    pub fn after_first_exchange(&mut self, complete: bool) {
+        self.synced = complete;
         if self.chan.is_some() {
             self.cold = false;
             return;
@@ -1072,6 +1097,18 @@ impl Agent {
     pub fn iterate(&mut self) -> Real {
         let nh = self.pred.horizon;
         let n = self.pred.n;
+        // Out of sync (an exchange was incomplete): a fixed-step round, from the plan itself.
+        self.fixed_round = self.line_search && !self.synced;
+        self.kind = (self.line_search && !self.fixed_round) as usize;
+        self.round += 1;
+        if self.fixed_round {
+            self.beta = 0.0;
+            if self.late && self.round > 1 {
+                // Latency: the neighbours' sums are the ones of the first round; keep the plan.
+                self.refresh();
+                return 0.0;
+            }
+        }
         if self.accel {
             // Y = U + beta (U - U^(k-1)) and its E, linear in the plans; U and E kept.
             let len = self.traj;
@@ -1096,11 +1133,12 @@ impl Agent {
             self.prev.copy_from_slice(&self.total);
             self.dmax = 0.0;
         }
-        if self.momentum {
+        if self.momentum && !self.fixed_round {
             self.conj_round += 1;
             if self.conj_round.is_multiple_of(CONJ_REFRESH) {
                 // A refresh: its contribution at the current plan goes out (no candidate).
                 self.refreshing = true;
+                self.kind = 0;
                 self.refresh();
                 return 0.0;
             }
@@ -1175,6 +1213,10 @@ impl Agent {
         if qp.set_f(&self.f).is_err() || qp.set_bounds(&self.lo[..rows], &self.hi[..rows]).is_err()
         {
             self.last_status = QpStatus::NumericalError;
+            if self.fixed_round {
+                self.refresh();
+                return 0.0;
+            }
             if self.accel {
                 self.f.copy_from_slice(&self.u);
                 return self.accelerated_candidate();
@@ -1192,6 +1234,10 @@ impl Agent {
             sol.status(),
             QpStatus::NumericalError | QpStatus::Infeasible
         ) {
+            if self.fixed_round {
+                self.refresh();
+                return 0.0;
+            }
             if self.accel {
                 self.f.copy_from_slice(&self.u);
                 return self.accelerated_candidate();
@@ -1204,6 +1250,10 @@ impl Agent {
             return 0.0;
         }
         let z = sol.z();
+        if self.fixed_round {
+            self.f.copy_from_slice(z);
+            return self.step_towards_f(self.step_weight);
+        }
         if self.accel {
             self.f.copy_from_slice(z);
             return self.accelerated_candidate();
@@ -1235,13 +1285,8 @@ impl Agent {
             Scheme::Jacobi => self.step_weight,
             _ => 1.0,
         };
-        let mut change: Real = 0.0;
-        for (u, &zj) in self.u.iter_mut().zip(z) {
-            let new = (*u + a * (zj - *u)).clamp(self.lower, self.upper);
-            change = change.max((new - *u).abs());
-            *u = new;
-        }
-        self.refresh();
+        self.f.copy_from_slice(z);
+        let change = self.step_towards_f(a);
         if self.balance > 0.0 {
             // The dual residual's share: |e_i^k - e_i^(k-1)|^2, summed by the sweeps.
             let len = self.base.len();
@@ -1253,6 +1298,19 @@ impl Agent {
             self.e[len] = s;
         }
         self.fast_extra();
+        change
+    }
+
+    /// `U_i <- U_i + a (f - U_i)` clipped to the bounds (`f` the block optimum), its
+    /// contribution at the new plan; returns the largest change.
+    fn step_towards_f(&mut self, a: Real) -> Real {
+        let mut change: Real = 0.0;
+        for (u, &zj) in self.u.iter_mut().zip(&self.f) {
+            let new = (*u + a * (zj - *u)).clamp(self.lower, self.upper);
+            change = change.max((new - *u).abs());
+            *u = new;
+        }
+        self.refresh();
         change
     }
 
@@ -1520,7 +1578,14 @@ impl Agent {
     /// two scalars; the step `a` minimizes the team cost on `E + a (E* - E)` over `[0, 1]`,
     /// then `U_i <- U_i + a (U_i* - U_i)`, `E <- E + a (E* - E)`; returns `max |U_i* - U_i|`
     /// (the distance to its block optimum, zero exactly at the team optimum).
-    pub fn after_exchange(&mut self) -> Real {
+    ///
+    /// `complete`: every delivery of this exchange, team-wide, was the message just sent
+    /// (the sample clock's bit). When it was not, or this was a fixed-step round, the Jacobi
+    /// line searches take [`Agent::lossy_round`]'s step instead.
+    pub fn after_exchange(&mut self, complete: bool) -> Real {
+        if self.line_search && (self.fixed_round || !complete) {
+            return self.lossy_round(complete);
+        }
         if self.accel {
             return self.accelerated_step();
         }
@@ -1820,13 +1885,7 @@ impl Agent {
         self.last_step = a;
         self.total[len..].fill(0.0);
         if self.beta > 0.0 && !(j <= self.j_x * (1.0 + 1e-12)) {
-            // Refused: back to U^k, E(U^k); the momentum restarts.
-            self.total[..len].copy_from_slice(&self.e_x);
-            self.e_xprev.copy_from_slice(&self.e_x);
-            self.u.copy_from_slice(&self.u_x);
-            self.u_xprev.copy_from_slice(&self.u_x);
-            self.t_nesterov = 1.0;
-            self.beta = 0.0;
+            self.refuse_accelerated();
             self.restarts += 1;
             return Real::INFINITY;
         }
@@ -1850,6 +1909,17 @@ impl Agent {
             self.t_nesterov = t_next;
         }
         self.dmax
+    }
+
+    /// Accelerated Jacobi, a step refused: back to `U^k`, `E(U^k)`; the momentum restarts.
+    fn refuse_accelerated(&mut self) {
+        let len = self.traj;
+        self.total[..len].copy_from_slice(&self.e_x);
+        self.e_xprev.copy_from_slice(&self.e_x);
+        self.u.copy_from_slice(&self.u_x);
+        self.u_xprev.copy_from_slice(&self.u_x);
+        self.t_nesterov = 1.0;
+        self.beta = 0.0;
     }
 
     /// The exact line search: `argmin_{a in [0, 1]} phi(a)`, `phi(a) = J(U + a d)`, a convex
@@ -1879,6 +1949,80 @@ impl Agent {
                 (self.prev[i] + self.ref_ball, self.total[i] - self.prev[i])
             },
         )
+    }
+
+    /// The Jacobi line searches after an incomplete exchange or a fixed-step round. A lost
+    /// or late message is replaced by an older one, so the sums are not the team's: a line
+    /// search on them (and the copy `E <- E + a (E* - E)` it updates) is wrong, and the copy
+    /// stays wrong for the rest of the sample, since it is never summed afresh (measured:
+    /// `probe_lossy`). So, every drone alike (the clock's bit):
+    ///
+    /// * a fixed-step round (the copy was out of sync; every message was the contribution
+    ///   at the plan after the step `1/M`): the sums are the new copy, in sync when this
+    ///   exchange was complete;
+    /// * in sync and incomplete: the safe step `U <- U + (1/M) (U* - U)` towards the block
+    ///   optima (computed from the copy in sync, so a convex combination of plans each no
+    ///   worse than `U`, within the bounds), the copy estimated as `E + (1/M) (E* - E)`
+    ///   and out of sync; accelerated: the step refused (`U^k`, `E(U^k)`, in sync).
+    ///
+    /// The directions and the momentum restart. Returns infinity (not a stopping round).
+    fn lossy_round(&mut self, complete: bool) -> Real {
+        let len = self.traj;
+        self.total[len..].fill(0.0);
+        self.gd_prev = 0.0;
+        self.last_b = 0.0;
+        if self.fixed_round || self.refreshing {
+            self.refreshing = false;
+            self.synced = complete;
+            self.last_step = if self.fixed_round {
+                self.step_weight
+            } else {
+                0.0
+            };
+            // Accelerated: no momentum, the cost at the plans unknown.
+            self.u_x.copy_from_slice(&self.u);
+            self.u_xprev.copy_from_slice(&self.u);
+            self.e_x.copy_from_slice(&self.total[..len]);
+            self.e_xprev.copy_from_slice(&self.total[..len]);
+            self.t_nesterov = 1.0;
+            self.beta = 0.0;
+            self.j_x = Real::INFINITY;
+            return Real::INFINITY;
+        }
+        if self.accel {
+            self.refuse_accelerated();
+            self.last_step = 0.0;
+            return Real::INFINITY;
+        }
+        self.synced = false;
+        let w = self.step_weight;
+        for (t, &p) in self.total[..len].iter_mut().zip(&self.prev) {
+            *t = p + w * (*t - p);
+        }
+        for (u, &uo) in self.u.iter_mut().zip(&self.u_old) {
+            *u = (uo + w * (*u - uo)).clamp(self.lower, self.upper);
+        }
+        self.last_step = w;
+        self.refresh();
+        Real::INFINITY
+    }
+
+    /// The kind of its next message, what a lost one is replaced by on a link without
+    /// latency: 0 its contribution at its plan (a sample's first exchange, a fixed-step
+    /// round, a refresh of the conjugate directions, every round of the schemes without a
+    /// line search), 1 at its candidate (the Jacobi line searches' rounds).
+    pub fn message_kind(&self) -> usize {
+        self.kind
+    }
+
+    /// Whether the last round was a fixed-step round ([`Agent::lossy_round`]).
+    pub fn fixed_round(&self) -> bool {
+        self.fixed_round
+    }
+
+    /// Whether its copy of the team's sums is in sync (the Jacobi line searches).
+    pub fn synced(&self) -> bool {
+        self.synced
     }
 
     /// `argmin_w q w^2 + l1 s + rho_b s^2 + sigma/2 (w - a)^2`, `s = max(0, |w + ref| - L)`.

@@ -484,6 +484,15 @@ pub struct DmpcStats {
     pub fallback: Vec<u64>,
     /// Per drone: samples in which it used at least one stale or missing message.
     pub stale: Vec<u64>,
+    /// Exchanges (a sample's first and one per round) in which some delivery, anywhere in
+    /// the team, was not the message just sent (lost, or late by the latency).
+    pub incomplete: u64,
+    /// Jacobi line searches: incomplete rounds in which the team, its copies in sync, took
+    /// the safe step `1/M` instead of the line search (accelerated: kept its plans).
+    pub safe_steps: u64,
+    /// Jacobi line searches: fixed-step rounds (the copies out of sync after an incomplete
+    /// exchange: the step `1/M`, the plans' contributions summed afresh).
+    pub fixed_rounds: u64,
 }
 
 impl DmpcStats {
@@ -511,6 +520,20 @@ impl DmpcStats {
                 self.traffic.dropped, self.traffic.messages, self.traffic.stale
             ));
         }
+        if self.incomplete > 0 {
+            let exchanges = self.samples + self.iterations;
+            let mut text = format!(
+                "{} of {exchanges} exchanges incomplete (a message lost or late)",
+                self.incomplete
+            );
+            if self.safe_steps + self.fixed_rounds > 0 {
+                text += &format!(
+                    ", {} safe steps instead of the line search and {} fixed-step rounds to resynchronize",
+                    self.safe_steps, self.fixed_rounds
+                );
+            }
+            parts.push(text);
+        }
         (!parts.is_empty()).then(|| parts.join("; "))
     }
 }
@@ -526,6 +549,14 @@ struct Endpoint {
     rsum: Vec<Real>,
     fresh: bool,
     stale: bool,
+    /// Some delivery of this exchange was not the message just sent.
+    incomplete: bool,
+    /// The kind of this exchange's messages ([`Agent::message_kind`]).
+    kind: usize,
+    /// With latency: the right sweep carries the right partial sums `R_i = e_i + R_(i+1)`
+    /// and a drone's sum is `L_(i-1) + e_i + R_(i+1)`, its own contribution the one just
+    /// computed (a broadcast team sum, late, would hold its own of several samples ago).
+    two_sided: bool,
     traffic: Traffic,
     ns: u64,
     /// Entries from here on are reduced by the minimum, the others summed.
@@ -539,6 +570,7 @@ impl Endpoint {
         link: &mut Link,
         t: u64,
         msg: &[Real],
+        kind: usize,
         out: &mut [Real],
         tr: &mut Traffic,
     ) -> Delivery {
@@ -546,7 +578,7 @@ impl Endpoint {
         tr.bytes += 8 * msg.len() as u64 + HEADER_BYTES;
         let lost = link.draw_drop();
         tr.dropped += lost as u64;
-        let d = link.deliver(t, (!lost).then_some(msg), out);
+        let d = link.deliver(t, (!lost).then_some(msg), kind, out);
         if d != Delivery::Fresh {
             tr.stale += 1;
         }
@@ -555,17 +587,19 @@ impl Endpoint {
 
     fn receive_left(&mut self, t: u64, msg: &[Real]) {
         if let Some(link) = self.from_left.as_mut() {
-            let d = Self::receive(link, t, msg, &mut self.recv_l, &mut self.traffic);
+            let d = Self::receive(link, t, msg, self.kind, &mut self.recv_l, &mut self.traffic);
             self.fresh |= d == Delivery::Fresh;
             self.stale |= d != Delivery::Fresh;
+            self.incomplete |= d != Delivery::Fresh || link.latency() > 0;
         }
     }
 
     fn receive_right(&mut self, t: u64, msg: &[Real]) {
         if let Some(link) = self.from_right.as_mut() {
-            let d = Self::receive(link, t, msg, &mut self.recv_r, &mut self.traffic);
+            let d = Self::receive(link, t, msg, self.kind, &mut self.recv_r, &mut self.traffic);
             self.fresh |= d == Delivery::Fresh;
             self.stale |= d != Delivery::Fresh;
+            self.incomplete |= d != Delivery::Fresh || link.latency() > 0;
             self.right_missing = d == Delivery::Missing;
         }
     }
@@ -590,17 +624,28 @@ impl Endpoint {
 
     /// The right sweep broadcasts the team sum: the last drone's left sum, passed on
     /// unchanged, so every drone holds the same numbers bit for bit (its own left sum when
-    /// nothing ever arrived from the right).
-    fn broadcast(&mut self) {
-        if self.from_right.is_some() && !self.right_missing {
-            self.rsum.copy_from_slice(&self.recv_r);
+    /// nothing ever arrived from the right). With latency (`two_sided`) it passes on the
+    /// right partial sum `e_i + R_(i+1)` instead.
+    fn broadcast(&mut self, e: &[Real]) {
+        let right = (self.from_right.is_some() && !self.right_missing).then_some(&self.recv_r[..]);
+        if self.two_sided {
+            Self::combine(&mut self.rsum, right, e, self.min_from);
+        } else if let Some(r) = right {
+            self.rsum.copy_from_slice(r);
         } else {
             self.rsum.copy_from_slice(&self.lsum);
         }
     }
 
+    /// The drone's sum: the broadcast team sum, or with latency `L_(i-1) + e_i + R_(i+1)`.
     fn total(&self, out: &mut [Real]) {
-        out.copy_from_slice(&self.rsum);
+        if self.two_sided {
+            let right =
+                (self.from_right.is_some() && !self.right_missing).then_some(&self.recv_r[..]);
+            Self::combine(out, right, &self.lsum, self.min_from);
+        } else {
+            out.copy_from_slice(&self.rsum);
+        }
     }
 }
 
@@ -705,6 +750,9 @@ impl Dmpc {
                 rsum: vec![0.0; len],
                 fresh: false,
                 stale: false,
+                incomplete: false,
+                kind: 0,
+                two_sided: net.latency > 0,
                 traffic: Traffic::default(),
                 ns: 0,
                 min_from: len - Agent::min_entries(&settings),
@@ -803,6 +851,11 @@ impl Dmpc {
         }
     }
 
+    /// Whether the agents run a Jacobi line search (plain, conjugate or accelerated).
+    fn line_search(&self) -> bool {
+        self.settings.scheme == Scheme::Jacobi && self.settings.jacobi_weight.is_none()
+    }
+
     fn run_synchronous(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> (u32, bool) {
         let t = self.sample;
         let warm = self.warm && self.settings.warm_start;
@@ -814,10 +867,12 @@ impl Dmpc {
             ep.stale = false;
             ep.ns = t0.elapsed().as_nanos() as u64;
         }
-        self.exchange(t);
+        let complete = self.exchange(t);
+        self.stats.incomplete += !complete as u64;
+        let line = self.line_search();
         for (a, ep) in self.agents.iter_mut().zip(&mut self.ends) {
             let t0 = Instant::now();
-            a.after_first_exchange();
+            a.after_first_exchange(complete);
             ep.ns += t0.elapsed().as_nanos() as u64;
         }
         let (mut rounds, mut converged) = (0, false);
@@ -828,10 +883,12 @@ impl Dmpc {
                 worst = worst.max(a.iterate());
                 ep.ns += t0.elapsed().as_nanos() as u64;
             }
-            self.exchange(t);
+            let complete = self.exchange(t);
+            let fixed = self.agents[0].fixed_round();
+            Self::count_round(&mut self.stats, line, complete, fixed);
             for (a, ep) in self.agents.iter_mut().zip(&mut self.ends) {
                 let t0 = Instant::now();
-                worst = worst.max(a.after_exchange());
+                worst = worst.max(a.after_exchange(complete));
                 ep.ns += t0.elapsed().as_nanos() as u64;
             }
             rounds += 1;
@@ -850,9 +907,27 @@ impl Dmpc {
         (rounds, converged)
     }
 
-    /// One exchange: the left sweep, then the right sweep, then every drone's sum.
-    fn exchange(&mut self, t: u64) {
+    /// A round's counts in `stats` (after its exchange): an incomplete exchange, and what
+    /// the Jacobi line searches (`line`) do about it (`fixed`: a fixed-step round).
+    fn count_round(stats: &mut DmpcStats, line: bool, complete: bool, fixed: bool) {
+        stats.incomplete += !complete as u64;
+        if line {
+            stats.fixed_rounds += fixed as u64;
+            stats.safe_steps += (!complete && !fixed) as u64;
+        }
+    }
+
+    /// One exchange: the left sweep, then the right sweep, then every drone's sum. Returns
+    /// whether it was complete (every delivery the message just sent): each drone knows
+    /// that of its own deliveries, and the bit rides on the sample clock, as the converged
+    /// bit does, so every drone has the team's.
+    fn exchange(&mut self, t: u64) -> bool {
         let m = self.agents.len();
+        let kind = self.agents[0].message_kind();
+        for ep in &mut self.ends {
+            ep.incomplete = false;
+            ep.kind = kind;
+        }
         for i in 0..m {
             let t0 = Instant::now();
             let (before, rest) = self.ends.split_at_mut(i);
@@ -868,10 +943,11 @@ impl Dmpc {
             if i + 1 < m {
                 head[i].receive_right(t, &after[0].rsum);
             }
-            head[i].broadcast();
+            head[i].broadcast(self.agents[i].contribution());
             head[i].total(self.agents[i].total_mut());
             head[i].ns += t0.elapsed().as_nanos() as u64;
         }
+        self.ends.iter().all(|e| !e.incomplete)
     }
 
     fn run_threads(&mut self, x: &[Real], x_ref: &[Real], u: &mut [Real]) -> (u32, bool) {
@@ -894,8 +970,14 @@ impl Dmpc {
             from_right[i] = Some(r);
         }
         let (up_tx, up_rx) = mpsc::channel::<(usize, Real)>();
+        // After each exchange: each drone's incomplete bit and whether its round was a
+        // fixed-step one up, the team's complete bit down.
+        let (inc_tx, inc_rx) = mpsc::channel::<(usize, bool, bool)>();
         let mut downs = vec![];
+        let mut oks = vec![];
         let mut result = (0, false);
+        let line = self.line_search();
+        let stats = &mut self.stats;
         std::thread::scope(|scope| {
             for (i, ((a, ep), ((tr, fl), (tl, fr)))) in self
                 .agents
@@ -911,9 +993,19 @@ impl Dmpc {
             {
                 let (down_tx, down_rx) = mpsc::channel::<bool>();
                 downs.push(down_tx);
+                let (ok_tx, ok_rx) = mpsc::channel::<bool>();
+                oks.push(ok_tx);
                 let up = up_tx.clone();
+                let inc = inc_tx.clone();
+                // The team's complete bit for this exchange, through the sample clock.
+                let agree = move |a: &Agent, ep: &Endpoint| {
+                    let _ = inc.send((i, ep.incomplete, a.fixed_round()));
+                    ok_rx.recv().unwrap_or(false)
+                };
                 scope.spawn(move || {
                     let exchange = |a: &mut Agent, ep: &mut Endpoint| {
+                        ep.incomplete = false;
+                        ep.kind = a.message_kind();
                         if let Some(rx) = &fl {
                             let msg = rx.recv().expect("left neighbour hung up");
                             let t0 = Instant::now();
@@ -933,7 +1025,7 @@ impl Dmpc {
                             ep.ns += t0.elapsed().as_nanos() as u64;
                         }
                         let t0 = Instant::now();
-                        ep.broadcast();
+                        ep.broadcast(a.contribution());
                         ep.total(a.total_mut());
                         ep.ns += t0.elapsed().as_nanos() as u64;
                         if let Some(tx) = &tl {
@@ -946,8 +1038,9 @@ impl Dmpc {
                     ep.stale = false;
                     ep.ns = t0.elapsed().as_nanos() as u64;
                     exchange(a, ep);
+                    let complete = agree(a, ep);
                     let t0 = Instant::now();
-                    a.after_first_exchange();
+                    a.after_first_exchange(complete);
                     ep.ns += t0.elapsed().as_nanos() as u64;
                     loop {
                         if !down_rx.recv().unwrap_or(false) {
@@ -957,19 +1050,39 @@ impl Dmpc {
                         let mut worst = a.iterate();
                         ep.ns += t0.elapsed().as_nanos() as u64;
                         exchange(a, ep);
+                        let complete = agree(a, ep);
                         let t0 = Instant::now();
-                        worst = worst.max(a.after_exchange());
+                        worst = worst.max(a.after_exchange(complete));
                         ep.ns += t0.elapsed().as_nanos() as u64;
                         let _ = up.send((i, worst));
                     }
                 });
             }
             drop(up_tx);
+            drop(inc_tx);
+            // Every drone's bits after an exchange: the team's complete bit back to each;
+            // whether drone 1's round was a fixed-step one (every drone's is the same).
+            let agree = || {
+                let (mut complete, mut fixed) = (true, false);
+                for _ in 0..m {
+                    if let Ok((i, incomplete, f)) = inc_rx.recv() {
+                        complete &= !incomplete;
+                        fixed |= i == 0 && f;
+                    }
+                }
+                for o in &oks {
+                    let _ = o.send(complete);
+                }
+                (complete, fixed)
+            };
+            stats.incomplete += !agree().0 as u64;
             let (mut rounds, mut converged) = (0, false);
             while rounds < iterations {
                 for d in &downs {
                     let _ = d.send(true);
                 }
+                let (complete, fixed) = agree();
+                Self::count_round(stats, line, complete, fixed);
                 let mut worst: Real = 0.0;
                 for _ in 0..m {
                     if let Ok((_, w)) = up_rx.recv() {

@@ -13,7 +13,9 @@
 //!   from 1; one draw per message sent, whatever happens to it);
 //! * **latency** `d` samples: a message sent at sample `t` is delivered at sample `t + d`
 //!   (the last one sent at `t`, that is its final iteration);
-//! * a missing message is replaced by the last one received, shifted in time by its age
+//! * a missing message is replaced by the last one received of the same kind (without
+//!   latency: the contributions at the plans, or at the candidates of a Jacobi line search;
+//!   the other kind when none of this one arrived yet), shifted in time by its age
 //!   (stage `k` of a prediction made `a` samples ago is stage `k - a` now; the last stage
 //!   repeats), and the delivery says so ([`Delivery::Stale`]); before any message arrives
 //!   the link delivers zeros ([`Delivery::Missing`]).
@@ -74,8 +76,10 @@ pub struct Link {
     name: String,
     /// Per sample slot (`t mod (d + 1)`): the sample stamp and the last message sent then.
     line: Vec<(Option<u64>, Vec<Real>)>,
-    last: Vec<Real>,
-    last_stamp: Option<u64>,
+    /// Per kind of message (latency 0; with latency one kind): the last received and its
+    /// sample.
+    last: [Vec<Real>; 2],
+    last_stamp: [Option<u64>; 2],
     stage: usize,
 }
 
@@ -101,8 +105,8 @@ impl Link {
             seed: settings.seed,
             name: stream_name(from, to),
             line: (0..slots).map(|_| (None, vec![0.0; len])).collect(),
-            last: vec![0.0; len],
-            last_stamp: None,
+            last: [vec![0.0; len], vec![0.0; len]],
+            last_stamp: [None, None],
             stage,
         }
     }
@@ -113,8 +117,15 @@ impl Link {
         for s in &mut self.line {
             s.0 = None;
         }
-        self.last.fill(0.0);
-        self.last_stamp = None;
+        for l in &mut self.last {
+            l.fill(0.0);
+        }
+        self.last_stamp = [None, None];
+    }
+
+    /// Its delay, samples.
+    pub fn latency(&self) -> usize {
+        self.latency
     }
 
     /// Whether the next message on this link is lost (one draw per message).
@@ -122,14 +133,25 @@ impl Link {
         self.drop > 0.0 && self.stream.uniform() < self.drop
     }
 
-    /// Delivers at sample `t` the message `msg` sent now (`None`: lost) into `out`.
-    pub fn deliver(&mut self, t: u64, msg: Option<&[Real]>, out: &mut [Real]) -> Delivery {
+    /// Delivers at sample `t` the message `msg` of kind `kind` (0 or 1) sent now (`None`:
+    /// lost) into `out`.
+    pub fn deliver(
+        &mut self,
+        t: u64,
+        msg: Option<&[Real]>,
+        kind: usize,
+        out: &mut [Real],
+    ) -> Delivery {
         let mut fresh = false;
+        let mut k = 0;
         if self.latency == 0 {
+            k = kind.min(1);
             if let Some(m) = msg {
-                self.last.copy_from_slice(m);
-                self.last_stamp = Some(t);
+                self.last[k].copy_from_slice(m);
+                self.last_stamp[k] = Some(t);
                 fresh = true;
+            } else if self.last_stamp[k].is_none() {
+                k = 1 - k;
             }
         } else {
             let d = self.latency as u64;
@@ -142,21 +164,21 @@ impl Link {
             if t >= d {
                 let due = t - d;
                 let slot = &self.line[(due % slots) as usize];
-                if slot.0 == Some(due) && self.last_stamp.is_none_or(|s| s < due) {
-                    self.last.copy_from_slice(&slot.1);
-                    self.last_stamp = Some(due);
+                if slot.0 == Some(due) && self.last_stamp[0].is_none_or(|s| s < due) {
+                    self.last[0].copy_from_slice(&slot.1);
+                    self.last_stamp[0] = Some(due);
                     fresh = true;
                 }
             }
         }
-        match self.last_stamp {
+        match self.last_stamp[k] {
             None => {
                 out.fill(0.0);
                 Delivery::Missing
             }
             Some(s) => {
                 let age = (t - s) as usize;
-                shift_stages(&self.last, age, self.stage, out);
+                shift_stages(&self.last[k], age, self.stage, out);
                 // With latency, every round of sample t gets the message due at t.
                 let due = self.latency > 0 && s + self.latency as u64 == t;
                 if fresh || due {
