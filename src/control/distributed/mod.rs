@@ -107,7 +107,14 @@
 //! Every sample: begin (read the states, shift the plans as a warm start), one exchange,
 //! then up to `iterations` rounds of (local update, exchange); the team stops when every
 //! drone's plan moved less than `tolerance` (and, for ADMM, `max |E - W|` is below it);
-//! that bit per drone rides on the sample clock, outside the counted messages. A drone that
+//! that bit per drone rides on the sample clock, outside the counted messages. So does the
+//! team's "complete" bit of each exchange (every delivery the message just sent, not a
+//! stale or late one): on an incomplete exchange the Jacobi line searches take the safe
+//! step `1/M` (or, accelerated, keep the plans) and their copies of the sums go out of sync,
+//! and out of sync they run fixed-step rounds, whose messages are the contributions at the
+//! plans, until an exchange is complete ([`Agent::after_exchange`]; why: a stale sum put
+//! into the line search and into the copy `E <- E + a (E* - E)` stays in it for the rest of
+//! the sample, and drones beyond a lost broadcast message take other steps). A drone that
 //! received no message at all in a sample falls back to its local law (its row of the team
 //! LQR gain on the states it reads, clipped), and the counts say so ([`DmpcStats`]).
 //!

@@ -12,7 +12,9 @@
 //!   `j`-th uniform of the stream `Stream::new(seed, 0, "dmpc-link-a-b")` (drones numbered
 //!   from 1; one draw per message sent, whatever happens to it);
 //! * **latency** `d` samples: a message sent at sample `t` is delivered at sample `t + d`
-//!   (the last one sent at `t`, that is its final iteration);
+//!   (the last one sent at `t`, that is its final iteration); with latency the right sweep
+//!   passes the right partial sums `R_i = e_i + R_(i+1)` instead of the team sum, and drone
+//!   `i` sums `L_(i-1) + e_i + R_(i+1)`, its own contribution the current one;
 //! * a missing message is replaced by the last one received of the same kind (without
 //!   latency: the contributions at the plans, or at the candidates of a Jacobi line search;
 //!   the other kind when none of this one arrived yet), shifted in time by its age
