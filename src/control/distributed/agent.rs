@@ -1581,7 +1581,7 @@ impl Agent {
     ///
     /// `complete`: every delivery of this exchange, team-wide, was the message just sent
     /// (the sample clock's bit). When it was not, or this was a fixed-step round, the Jacobi
-    /// line searches take [`Agent::lossy_round`]'s step instead.
+    /// line searches take the safe step or the fixed-step round instead (`lossy_round`).
     pub fn after_exchange(&mut self, complete: bool) -> Real {
         if self.line_search && (self.fixed_round || !complete) {
             return self.lossy_round(complete);
@@ -2015,7 +2015,7 @@ impl Agent {
         self.kind
     }
 
-    /// Whether the last round was a fixed-step round ([`Agent::lossy_round`]).
+    /// Whether the last round was a fixed-step round (the copies out of sync: the step `1/M`, the message the contribution at the new plan).
     pub fn fixed_round(&self) -> bool {
         self.fixed_round
     }
