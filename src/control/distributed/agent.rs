@@ -2015,7 +2015,8 @@ impl Agent {
         self.kind
     }
 
-    /// Whether the last round was a fixed-step round (the copies out of sync: the step `1/M`, the message the contribution at the new plan).
+    /// Whether the last round was a fixed-step round (the copies out of sync: the step `1/M`,
+    /// the message the contribution at the new plan).
     pub fn fixed_round(&self) -> bool {
         self.fixed_round
     }
