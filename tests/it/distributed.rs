@@ -1294,6 +1294,32 @@ fn probe_errors_by_round() {
     }
 }
 
+/// A probe's setting `k` from the environment, `d` when unset.
+fn probe_env(k: &str, d: &str) -> String {
+    std::env::var(k).unwrap_or(d.into())
+}
+
+/// A probe's comma-separated list `k` from the environment, `d` when unset.
+fn probe_list(k: &str, d: &str) -> Vec<String> {
+    probe_env(k, d).split(',').map(String::from).collect()
+}
+
+/// `named_settings(name, m, rounds)` for the closed loop: warm start, tolerance 1e-6,
+/// horizon `nh`.
+fn closed_loop_settings(name: &str, m: usize, rounds: u32, nh: usize) -> DmpcSettings {
+    DmpcSettings {
+        warm_start: true,
+        tolerance: 1e-6,
+        horizon: nh,
+        ..named_settings(name, m, rounds)
+    }
+}
+
+/// The DMPC of `s` on a scenario's design model `sys`, input bounds and beam.
+fn scenario_dmpc(sc: &colift::scenario::Scenario, sys: &DiscreteSs, s: DmpcSettings) -> Dmpc {
+    Dmpc::new("d", sys, &sc.input_bounds, sc.params.half_length, s).unwrap()
+}
+
 /// The closed-loop cost `sum_k e_k' Q e_k + u_k' R u_k` of a run's samples (team-bench's).
 fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[f64], r: &[f64]) -> f64 {
     samples
@@ -1322,9 +1348,7 @@ fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[f64], r: &[f64]) -> f6
 #[ignore = "exploration: prints closed-loop costs per setting"]
 fn probe_closed_loop_of_the_settings() {
     use colift::scenario::team::TeamSpec;
-    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
-    let list =
-        |k: &str, d: &str| -> Vec<String> { env(k, d).split(',').map(String::from).collect() };
+    let (env, list) = (probe_env, probe_list);
     let duration: f64 = env("DMPC_PROBE_DURATION", "10").parse().unwrap();
     let rounds: Vec<u32> = list("DMPC_PROBE_ROUNDS", "1,3,10")
         .iter()
@@ -1376,20 +1400,8 @@ fn probe_closed_loop_of_the_settings() {
         for name in &names {
             let mut line = format!("team-{m} {name}:");
             for &p in &rounds {
-                let s = DmpcSettings {
-                    warm_start: true,
-                    tolerance: 1e-6,
-                    horizon: study.horizon,
-                    ..named_settings(name, m, p)
-                };
-                let mut d = Dmpc::new(
-                    "d",
-                    &design.discrete,
-                    &sc.input_bounds,
-                    sc.params.half_length,
-                    s,
-                )
-                .unwrap();
+                let s = closed_loop_settings(name, m, p, study.horizon);
+                let mut d = scenario_dmpc(&sc, &design.discrete, s);
                 let mut samples = vec![];
                 let run = sc
                     .run_one(&mut d, &mut |s| samples.push(s.to_sample()))
@@ -1672,21 +1684,9 @@ fn lossy_runs(
 ) -> (LossyRun, Vec<LossyRun>) {
     let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
     let design = sc.design(sc.ts).unwrap();
-    let base = DmpcSettings {
-        warm_start: true,
-        tolerance: 1e-6,
-        horizon: nh,
-        ..named_settings(name, m, rounds)
-    };
+    let base = closed_loop_settings(name, m, rounds, nh);
     let run = |s: DmpcSettings| {
-        let mut d = Dmpc::new(
-            "d",
-            &design.discrete,
-            &sc.input_bounds,
-            sc.params.half_length,
-            s,
-        )
-        .unwrap();
+        let mut d = scenario_dmpc(&sc, &design.discrete, s);
         let mut samples = vec![];
         let mut w = Diagnosed {
             d: &mut d,
@@ -1768,9 +1768,7 @@ fn report_lossy(
 #[test]
 #[ignore = "exploration: prints lossy closed loops"]
 fn probe_lossy() {
-    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
-    let list =
-        |k: &str, d: &str| -> Vec<String> { env(k, d).split(',').map(String::from).collect() };
+    let (env, list) = (probe_env, probe_list);
     let m: usize = env("LOSSY_M", "4").parse().unwrap();
     let nh: usize = env("LOSSY_N", "12").parse().unwrap();
     let rounds: u32 = env("LOSSY_ROUNDS", "10").parse().unwrap();
