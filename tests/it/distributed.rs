@@ -1671,17 +1671,30 @@ struct LossyRun {
     gap: f64,
 }
 
+/// A lossy case: `team-m`, horizon `nh`, `named_settings(name, m, rounds)`, the network's
+/// `(drop, latency)`, the drop seeds.
+#[derive(Clone, Copy)]
+struct LossyCase<'a> {
+    m: usize,
+    nh: usize,
+    name: &'a str,
+    rounds: u32,
+    network: (f64, usize),
+    seeds: &'a [u64],
+}
+
 /// The built-in `team-m` (its whole run, the exact plant) under `named_settings(name, m,
 /// rounds)` with horizon `nh`, warm start, tolerance 1e-6: without losses, then per seed
 /// with `drop` and `latency`.
-fn lossy_runs(
-    m: usize,
-    nh: usize,
-    name: &str,
-    rounds: u32,
-    network: (f64, usize),
-    seeds: &[u64],
-) -> (LossyRun, Vec<LossyRun>) {
+fn lossy_runs(case: &LossyCase) -> (LossyRun, Vec<LossyRun>) {
+    let LossyCase {
+        m,
+        nh,
+        name,
+        rounds,
+        network,
+        seeds,
+    } = *case;
     let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
     let design = sc.design(sc.ts).unwrap();
     let base = closed_loop_settings(name, m, rounds, nh);
@@ -1723,18 +1736,13 @@ fn lossy_runs(
 
 /// Prints [`lossy_runs`] and returns how many seeds kept the ball and the worst cost
 /// relative to the run without losses.
-fn report_lossy(
-    m: usize,
-    nh: usize,
-    name: &str,
-    rounds: u32,
-    network: (f64, usize),
-    seeds: &[u64],
-) -> (usize, f64) {
-    let (r0, lossy) = lossy_runs(m, nh, name, rounds, network, seeds);
+fn report_lossy(case: &LossyCase) -> (usize, f64) {
+    let (r0, lossy) = lossy_runs(case);
+    let (network, seeds) = (case.network, case.seeds);
+    let label = format!("team-{} N={} {}", case.m, case.nh, case.name);
     eprintln!(
-        "team-{m} N={nh} {name} {rounds} rounds lossless: falls {}, peak {:.3}, cost {:.3}",
-        r0.falls, r0.peak, r0.cost
+        "{label} {} rounds lossless: falls {}, peak {:.3}, cost {:.3}",
+        case.rounds, r0.falls, r0.peak, r0.cost
     );
     let (mut kept, mut worst) = (0, 0.0f64);
     for (r, seed) in lossy.iter().zip(seeds) {
@@ -1755,7 +1763,7 @@ fn report_lossy(
         );
     }
     eprintln!(
-        "team-{m} N={nh} {name}: kept {kept} of {}, worst cost/lossless {worst:.3}",
+        "{label}: kept {kept} of {}, worst cost/lossless {worst:.3}",
         seeds.len()
     );
     (kept, worst)
@@ -1779,7 +1787,14 @@ fn probe_lossy() {
         .map(|v| v.parse().unwrap())
         .collect();
     for name in list("LOSSY_SCHEMES", "jacobi-line") {
-        report_lossy(m, nh, &name, rounds, (drop, latency), &seeds);
+        report_lossy(&LossyCase {
+            m,
+            nh,
+            name: &name,
+            rounds,
+            network: (drop, latency),
+            seeds: &seeds,
+        });
     }
 }
 
@@ -1797,7 +1812,14 @@ fn with_a_fifth_of_the_messages_lost_team_4_keeps_the_ball_at_horizons_25_and_50
         (50, "jacobi-line", 5),
         (50, "jacobi-conj", 5),
     ] {
-        let (kept, _) = report_lossy(4, nh, name, 10, (0.2, 0), &seeds);
+        let (kept, _) = report_lossy(&LossyCase {
+            m: 4,
+            nh,
+            name,
+            rounds: 10,
+            network: (0.2, 0),
+            seeds: &seeds,
+        });
         assert_eq!(kept, want, "N = {nh} {name}");
     }
 }
@@ -1810,7 +1832,14 @@ fn with_a_fifth_of_the_messages_lost_team_4_keeps_the_ball_at_horizons_25_and_50
 #[test]
 #[ignore = "fails: with a latency of one sample the ball falls at 9.24 s (README, Teams)"]
 fn with_a_latency_of_one_sample_team_4_keeps_the_ball() {
-    let (kept, _) = report_lossy(4, 12, "jacobi-line", 10, (0.0, 1), &[0]);
+    let (kept, _) = report_lossy(&LossyCase {
+        m: 4,
+        nh: 12,
+        name: "jacobi-line",
+        rounds: 10,
+        network: (0.0, 1),
+        seeds: &[0],
+    });
     assert_eq!(kept, 1);
 }
 
