@@ -112,6 +112,12 @@ pub struct PyDmpcStats {
     pub fallback: Vec<u64>,
     /// Per drone: samples in which it used a stale or missing message.
     pub stale_per_drone: Vec<u64>,
+    /// Exchanges in which some delivery was not the message just sent.
+    pub incomplete: u64,
+    /// Jacobi line searches: safe steps `1/M` taken instead of the line search.
+    pub safe_steps: u64,
+    /// Jacobi line searches: fixed-step rounds run to resynchronize the copies.
+    pub fixed_rounds: u64,
     /// One sentence on the fallbacks and lost messages, or None.
     pub outcome: Option<String>,
 }
@@ -128,6 +134,9 @@ impl From<&DmpcStats> for PyDmpcStats {
             stale: s.traffic.stale,
             fallback: s.fallback.clone(),
             stale_per_drone: s.stale.clone(),
+            incomplete: s.incomplete,
+            safe_steps: s.safe_steps,
+            fixed_rounds: s.fixed_rounds,
             outcome: s.outcome(),
         }
     }
