@@ -1356,6 +1356,32 @@ fn probe_errors_by_round() {
     }
 }
 
+/// A probe's setting `k` from the environment, `d` when unset.
+fn probe_env(k: &str, d: &str) -> String {
+    std::env::var(k).unwrap_or(d.into())
+}
+
+/// A probe's comma-separated list `k` from the environment, `d` when unset.
+fn probe_list(k: &str, d: &str) -> Vec<String> {
+    probe_env(k, d).split(',').map(String::from).collect()
+}
+
+/// `named_settings(name, m, rounds)` for the closed loop: warm start, tolerance 1e-6,
+/// horizon `nh`.
+fn closed_loop_settings(name: &str, m: usize, rounds: u32, nh: usize) -> DmpcSettings {
+    DmpcSettings {
+        warm_start: true,
+        tolerance: 1e-6,
+        horizon: nh,
+        ..named_settings(name, m, rounds)
+    }
+}
+
+/// The DMPC of `s` on a scenario's design model `sys`, input bounds and beam.
+fn scenario_dmpc(sc: &colift::scenario::Scenario, sys: &DiscreteSs, s: DmpcSettings) -> Dmpc {
+    Dmpc::new("d", sys, &sc.input_bounds, sc.params.half_length, s).unwrap()
+}
+
 /// The closed-loop cost `sum_k e_k' Q e_k + u_k' R u_k` of a run's samples (team-bench's).
 fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[f64], r: &[f64]) -> f64 {
     samples
@@ -1384,9 +1410,7 @@ fn closed_loop_cost(samples: &[colift::sim::Sample], q: &[f64], r: &[f64]) -> f6
 #[ignore = "exploration: prints closed-loop costs per setting"]
 fn probe_closed_loop_of_the_settings() {
     use colift::scenario::team::TeamSpec;
-    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
-    let list =
-        |k: &str, d: &str| -> Vec<String> { env(k, d).split(',').map(String::from).collect() };
+    let (env, list) = (probe_env, probe_list);
     let duration: f64 = env("DMPC_PROBE_DURATION", "10").parse().unwrap();
     let rounds: Vec<u32> = list("DMPC_PROBE_ROUNDS", "1,3,10")
         .iter()
@@ -1438,20 +1462,8 @@ fn probe_closed_loop_of_the_settings() {
         for name in &names {
             let mut line = format!("team-{m} {name}:");
             for &p in &rounds {
-                let s = DmpcSettings {
-                    warm_start: true,
-                    tolerance: 1e-6,
-                    horizon: study.horizon,
-                    ..named_settings(name, m, p)
-                };
-                let mut d = Dmpc::new(
-                    "d",
-                    &design.discrete,
-                    &sc.input_bounds,
-                    sc.params.half_length,
-                    s,
-                )
-                .unwrap();
+                let s = closed_loop_settings(name, m, p, study.horizon);
+                let mut d = scenario_dmpc(&sc, &design.discrete, s);
                 let mut samples = vec![];
                 let run = sc
                     .run_one(&mut d, &mut |s| samples.push(s.to_sample()))
@@ -1716,4 +1728,257 @@ fn probe_step_work() {
         ns[ns.len() / 2] as f64 / 1e3,
         d.stats().traffic.bytes / samples as u64
     );
+}
+
+/// One seeded lossy run of [`lossy_runs`]: the ball's falls, peak `|x|`, the closed-loop
+/// cost, the team's counts, and the diagnosis of [`Diagnosed`].
+struct LossyRun {
+    falls: usize,
+    first_fall: Option<f64>,
+    peak: f64,
+    cost: f64,
+    stats: colift::control::distributed::DmpcStats,
+    disagree: u64,
+    gap: f64,
+}
+
+/// A lossy case: `team-m`, horizon `nh`, `named_settings(name, m, rounds)`, the network's
+/// `(drop, latency)`, the drop seeds.
+#[derive(Clone, Copy)]
+struct LossyCase<'a> {
+    m: usize,
+    nh: usize,
+    name: &'a str,
+    rounds: u32,
+    network: (f64, usize),
+    seeds: &'a [u64],
+}
+
+/// The built-in `team-m` (its whole run, the exact plant) under `named_settings(name, m,
+/// rounds)` with horizon `nh`, warm start, tolerance 1e-6: without losses, then per seed
+/// with `drop` and `latency`.
+fn lossy_runs(case: &LossyCase) -> (LossyRun, Vec<LossyRun>) {
+    let LossyCase {
+        m,
+        nh,
+        name,
+        rounds,
+        network,
+        seeds,
+    } = *case;
+    let sc = colift::scenario::builtin(&format!("team-{m}")).unwrap();
+    let design = sc.design(sc.ts).unwrap();
+    let base = closed_loop_settings(name, m, rounds, nh);
+    let run = |s: DmpcSettings| {
+        let mut d = scenario_dmpc(&sc, &design.discrete, s);
+        let mut samples = vec![];
+        let mut w = Diagnosed {
+            d: &mut d,
+            disagree: 0,
+            gap: 0.0,
+        };
+        let run = sc
+            .run_one(&mut w, &mut |s| samples.push(s.to_sample()))
+            .unwrap();
+        assert!(run.stopped.is_none(), "{:?}", run.stopped);
+        let (disagree, gap) = (w.disagree, w.gap);
+        LossyRun {
+            falls: run.crossings.len(),
+            first_fall: run.crossings.first().map(|c| c.t),
+            peak: run.peak_ball.value,
+            cost: closed_loop_cost(&samples, &base.q, &base.r),
+            stats: d.stats().clone(),
+            disagree,
+            gap,
+        }
+    };
+    let lossless = run(base.clone());
+    let lossy = seeds
+        .iter()
+        .map(|&seed| {
+            let mut s = base.clone();
+            (s.network.drop, s.network.latency) = network;
+            s.network.seed = seed;
+            run(s)
+        })
+        .collect();
+    (lossless, lossy)
+}
+
+/// Prints [`lossy_runs`] and returns how many seeds kept the ball and the worst cost
+/// relative to the run without losses.
+fn report_lossy(case: &LossyCase) -> (usize, f64) {
+    let (r0, lossy) = lossy_runs(case);
+    let (network, seeds) = (case.network, case.seeds);
+    let label = format!("team-{} N={} {}", case.m, case.nh, case.name);
+    eprintln!(
+        "{label} {} rounds lossless: falls {}, peak {:.3}, cost {:.3}",
+        case.rounds, r0.falls, r0.peak, r0.cost
+    );
+    let (mut kept, mut worst) = (0, 0.0f64);
+    for (r, seed) in lossy.iter().zip(seeds) {
+        kept += (r.falls == 0) as usize;
+        worst = worst.max(r.cost / r0.cost);
+        eprintln!(
+            "  drop {} latency {} seed {seed}: falls {} (first {:?}), peak {:.3}, cost/lossless {:.4}; steps disagree in {} of {} samples, worst copy gap {:.3e}; {:?}",
+            network.0,
+            network.1,
+            r.falls,
+            r.first_fall,
+            r.peak,
+            r.cost / r0.cost,
+            r.disagree,
+            r.stats.samples,
+            r.gap,
+            r.stats.outcome()
+        );
+    }
+    eprintln!(
+        "{label}: kept {kept} of {}, worst cost/lossless {worst:.3}",
+        seeds.len()
+    );
+    (kept, worst)
+}
+
+/// Exploration (printed): [`report_lossy`] for `LOSSY_M` (4), `LOSSY_N` (12),
+/// `LOSSY_SCHEMES` (jacobi-line), `LOSSY_ROUNDS` (10), `LOSSY_DROP` (0.2), `LOSSY_LATENCY`
+/// (0), `LOSSY_SEEDS` (11,12,13,14,15). Rerun:
+/// `cargo test --release --test it distributed::probe_lossy -- --ignored --nocapture`.
+#[test]
+#[ignore = "exploration: prints lossy closed loops"]
+fn probe_lossy() {
+    let (env, list) = (probe_env, probe_list);
+    let m: usize = env("LOSSY_M", "4").parse().unwrap();
+    let nh: usize = env("LOSSY_N", "12").parse().unwrap();
+    let rounds: u32 = env("LOSSY_ROUNDS", "10").parse().unwrap();
+    let drop: f64 = env("LOSSY_DROP", "0.2").parse().unwrap();
+    let latency: usize = env("LOSSY_LATENCY", "0").parse().unwrap();
+    let seeds: Vec<u64> = list("LOSSY_SEEDS", "11,12,13,14,15")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for name in list("LOSSY_SCHEMES", "jacobi-line") {
+        report_lossy(&LossyCase {
+            m,
+            nh,
+            name: &name,
+            rounds,
+            network: (drop, latency),
+            seeds: &seeds,
+        });
+    }
+}
+
+/// Issue 14's must-show at the long horizons: the built-in `team-4`, a fifth of the
+/// messages lost, drop seeds 11 to 15, 10 rounds per sample. Since session 11 an
+/// incomplete exchange makes the whole team take the safe step and resynchronize its copies
+/// (`Agent::after_exchange`); before, every run here but one lost the ball (README).
+#[test]
+fn with_a_fifth_of_the_messages_lost_team_4_keeps_the_ball_at_horizons_25_and_50() {
+    let seeds = [11, 12, 13, 14, 15];
+    // (horizon, setting, seeds that keep the ball), measured.
+    for (nh, name, want) in [
+        (25, "jacobi-line", 5),
+        (25, "jacobi-conj", 5),
+        (50, "jacobi-line", 5),
+        (50, "jacobi-conj", 5),
+    ] {
+        let (kept, _) = report_lossy(&LossyCase {
+            m: 4,
+            nh,
+            name,
+            rounds: 10,
+            network: (0.2, 0),
+            seeds: &seeds,
+        });
+        assert_eq!(kept, want, "N = {nh} {name}");
+    }
+}
+
+/// A latency of one sample, nothing lost: `team-4` at N = 12 should keep the ball (the line
+/// search's rounds are fixed-step rounds on the sums of the sample before, one step per
+/// sample, the right sweep carrying right partial sums so each drone's own contribution is
+/// the current one). It does not yet: the ball survives the displacement at 2 s (before
+/// session 11 it fell at 2.47 s) but falls at 9.24 s, after drone 1's drop (README).
+#[test]
+#[ignore = "fails: with a latency of one sample the ball falls at 9.24 s (README, Teams)"]
+fn with_a_latency_of_one_sample_team_4_keeps_the_ball() {
+    let (kept, _) = report_lossy(&LossyCase {
+        m: 4,
+        nh: 12,
+        name: "jacobi-line",
+        rounds: 10,
+        network: (0.0, 1),
+        seeds: &[0],
+    });
+    assert_eq!(kept, 1);
+}
+
+/// With messages lost the counts say what the team did: incomplete exchanges, safe steps,
+/// fixed-step rounds, in the outcome; with none lost, none of them.
+#[test]
+fn incomplete_rounds_and_safe_steps_are_counted_and_reported() {
+    let m = 3;
+    let sys = team_sys(m);
+    let (x, r) = random_state(m, 5);
+    for drop in [0.0, 0.3] {
+        let mut s = DmpcSettings::study(Scheme::Jacobi, m);
+        s.network.drop = drop;
+        s.network.seed = 4;
+        let mut d = Dmpc::new("d", &sys, &InputBounds::study(m), 1.0, s).unwrap();
+        closed_loop(&sys, &mut d, &x, &r, 10);
+        let st = d.stats();
+        if drop == 0.0 {
+            assert_eq!((st.incomplete, st.safe_steps, st.fixed_rounds), (0, 0, 0));
+            assert_eq!(st.outcome(), None);
+        } else {
+            assert!(st.incomplete > 0 && st.incomplete <= st.samples + st.iterations);
+            assert!(st.safe_steps > 0 && st.fixed_rounds > 0, "{st:?}");
+            // Every incomplete round of a team in sync is a safe step; a fixed-step round
+            // follows an incomplete exchange.
+            assert!(st.safe_steps + st.fixed_rounds <= st.iterations);
+            let text = st.outcome().unwrap();
+            assert!(
+                text.contains("exchanges incomplete") && text.contains("safe steps"),
+                "{text}"
+            );
+            for a in d.agents() {
+                assert!(a.plan().iter().all(|v| (-35.0..=30.0).contains(v)));
+            }
+        }
+    }
+}
+
+/// [`probe_lossy`]'s diagnosis: a `Dmpc` whose every step is followed by a look at the
+/// agents (their last steps, their copies of the sums against the sum of their
+/// contributions at their plans).
+struct Diagnosed<'a> {
+    d: &'a mut Dmpc,
+    disagree: u64,
+    gap: f64,
+}
+
+impl Controller for Diagnosed<'_> {
+    fn label(&self) -> &str {
+        self.d.label()
+    }
+    fn reset(&mut self) {
+        self.d.reset()
+    }
+    fn step(&mut self, x: &[f64], x_ref: &[f64], u: &mut [f64]) -> colift::control::StepInfo {
+        let info = self.d.step(x, x_ref, u);
+        let a = self.d.agents();
+        let s0 = a[0].last_step();
+        self.disagree += a.iter().any(|g| g.last_step() != s0) as u64;
+        // The contributions at the plans (the trajectory part; the scalars differ by design).
+        let traj = a[0].message_stage() * self.d.settings().horizon;
+        for k in 0..traj {
+            let sum: f64 = a.iter().map(|g| g.contribution()[k]).sum();
+            for g in a {
+                let gap = (g.total()[k] - sum).abs() / (1.0 + sum.abs());
+                self.gap = self.gap.max(gap);
+            }
+        }
+        info
+    }
 }
