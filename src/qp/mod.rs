@@ -116,6 +116,29 @@ pub enum Entering {
     Normalized,
 }
 
+/// How a solve that starts with every multiplier zero (a cold start, or a warm start with no
+/// row active) chooses its first free set ([`QpSettings::cold_start`]). Both end at the same
+/// optimum (the same optimality test and tolerance); they differ in the path, and so in the
+/// iterations and the last bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColdStart {
+    /// One row enters per iteration, the most violated first (the method's textbook path, and
+    /// the golden runs').
+    Empty,
+    /// Two rows enter at once: whenever the iterate is optimal on its free set, the two
+    /// rows that fail the optimality test most (by the entering rule's score, each through
+    /// the factor's pivot test, so `D_WW` stays positive definite) enter together; after
+    /// the Newton step on that larger face, an entered row whose multiplier would leave its
+    /// box at once (a step of length 0) leaves again, all such rows together, and the
+    /// ordinary ratio step follows. The dual objective never rises; a round that does not
+    /// move the iterate falls back to one row entering. Applies to solves that start from
+    /// zero multipliers; a warm start with active rows takes the ordinary path. On the 250
+    /// fig5 QPs solved cold (N = 12): the first step 28 -> 18 iterations.
+    #[default]
+    Bulk,
+}
+
 /// Solver settings.
 ///
 /// A solve may take `budget = min(max_iterations, base_iterations + iterations_per_rank * r)`
@@ -136,6 +159,9 @@ pub struct QpSettings {
     /// Further changes allowed per unit of the largest free-set size `min(m, n_primal)`.
     #[serde(default = "default_iterations_per_rank")]
     pub iterations_per_rank: u32,
+    /// How a solve from zero multipliers chooses its first rows ([`ColdStart`]).
+    #[serde(default)]
+    pub cold_start: ColdStart,
 }
 
 fn default_base_iterations() -> u32 {
@@ -153,6 +179,7 @@ impl Default for QpSettings {
             tolerance: 1e-10,
             base_iterations: default_base_iterations(),
             iterations_per_rank: default_iterations_per_rank(),
+            cold_start: ColdStart::default(),
         }
     }
 }
@@ -302,6 +329,12 @@ fn forward_solve(chol: &[Real], m: usize, y: &mut [Real]) {
 fn add_columns(kernel: Kernel, hess: &Hessian, cols: &[usize], x: &[Real], y: &mut [Real]) {
     hess.add_columns(kernel, cols, x, y);
 }
+
+/// Rows entering together under [`ColdStart::Bulk`] (measured on the 250 fig5 QPs solved
+/// cold, N = 12, first step / sum of iterations: 1 row 28 / 359, 2 rows 18 / 351, 3 rows
+/// 18 / 357, every violated row 24; under [`Entering::Normalized`] 22 / 380, 16 / 375,
+/// 19 / 386, 24).
+const BULK_ROWS: usize = 2;
 
 /// Relative pivot below which a row counts as linearly dependent on the free set.
 const DEPENDENCY: Real = 1e-11;
@@ -841,6 +874,8 @@ impl DualBoxQp {
         let mut iterations = 0;
         // A row to add to the free set before the next Newton step.
         let mut entering = None;
+        // The solve started from zero multipliers (then `ColdStart` applies).
+        let mut from_zero = false;
         if self.idle && self.budget > 0 {
             // Every multiplier is zero: the slack is `d`, the Newton step on the empty free
             // set is no step, and the scan of `d` (finite? least?) is the optimality check
@@ -862,6 +897,7 @@ impl DualBoxQp {
             // Every row at `Lower` and the slack `d`: the entering row of `d` (one exists,
             // since the least entry is below `-tolerance`).
             entering = self.most_violated();
+            from_zero = true;
         } else {
             if self.d.iter().any(|v| !v.is_finite()) {
                 return done(QpStatus::NumericalError, 0);
@@ -872,6 +908,15 @@ impl DualBoxQp {
         }
         self.idle = false;
         let mut best: Option<Real> = None;
+        // `ColdStart::Bulk`: rows enter together; `dropping` while the rows just entered
+        // are sorted out (those a zero-length step would block leave together), `fresh` for
+        // the step after that, `single` when the next entering is one row (the last
+        // round made no progress).
+        let bulk = from_zero && self.settings.cold_start == ColdStart::Bulk;
+        let (mut dropping, mut fresh, mut single) = (false, false, false);
+        if bulk && entering.is_some() && self.enter_bulk() {
+            (entering, dropping) = (None, true);
+        }
         loop {
             if let Some(i) = entering.take() {
                 if !self.append(i) {
@@ -887,6 +932,10 @@ impl DualBoxQp {
             // y = lambda_W - D_WW^-1 slack_W.
             let k = self.free.len();
             let mut block = None;
+            if k == 0 && dropping {
+                // Every row entered left again: one row enters next.
+                (dropping, single) = (false, true);
+            }
             if k > 0 {
                 for a in 0..k {
                     self.rhs[a] = self.slack[self.free[a]];
@@ -894,6 +943,16 @@ impl DualBoxQp {
                 self.chol_solve();
                 for a in 0..k {
                     self.y[a] = self.lambda[self.free[a]] - self.y[a];
+                }
+                if dropping {
+                    match self.drop_blocked() {
+                        None => return self.finish(QpStatus::NumericalError, iterations),
+                        Some(true) => {
+                            iterations += 1;
+                            continue;
+                        }
+                        Some(false) => (dropping, fresh) = (false, true),
+                    }
                 }
                 // Longest step toward y that keeps every free multiplier within its bounds.
                 let mut alpha = 1.0;
@@ -925,6 +984,11 @@ impl DualBoxQp {
                 }
                 if finite != 0.0 {
                     return self.finish(QpStatus::NumericalError, iterations);
+                }
+                if fresh {
+                    // The rows that stayed did not move the iterate: one row enters next.
+                    single = self.rhs[..k].iter().all(|&v| v == 0.0);
+                    fresh = false;
                 }
                 add_columns(
                     self.kernel,
@@ -972,7 +1036,74 @@ impl DualBoxQp {
                     }
                 }
             };
+            if bulk && !std::mem::take(&mut single) && self.enter_bulk() {
+                (entering, dropping) = (None, true);
+            }
         }
+    }
+
+    /// [`ColdStart::Bulk`]: of the fixed rows that fail the optimality test by more than the
+    /// tolerance, the first [`BULK_ROWS`] in the order of the entering rule's score (largest
+    /// first, the lower row among equals) that pass [`DualBoxQp::append`]'s pivot test enter
+    /// the free set (a dependent row stays fixed), within the rank bound. Returns whether any
+    /// entered (false with fewer than two candidates or none independent: then the ordinary
+    /// entering of the most violated row follows, which also handles a dependent row).
+    fn enter_bulk(&mut self) -> bool {
+        const DIRECTION: [Real; 3] = [-1.0, 1.0, 0.0];
+        let (status, slack, scale, tol) = (
+            &self.status,
+            &self.slack,
+            self.scale.as_deref(),
+            self.settings.tolerance,
+        );
+        let score = |i: usize| {
+            let s = DIRECTION[status[i] as usize] * slack[i];
+            scale.map_or(s, |c| s * c[i])
+        };
+        self.order.clear();
+        for i in 0..self.m {
+            if DIRECTION[status[i] as usize] * slack[i] > tol {
+                self.order.push(i);
+            }
+        }
+        if self.order.len() < 2 {
+            return false;
+        }
+        self.order
+            .sort_unstable_by(|&a, &b| score(b).total_cmp(&score(a)).then(a.cmp(&b)));
+        let before = self.free.len();
+        for idx in 0..self.order.len() {
+            if self.free.len() >= self.max_free || self.free.len() >= before + BULK_ROWS {
+                break;
+            }
+            let i = self.order[idx];
+            self.append(i);
+        }
+        self.free.len() > before
+    }
+
+    /// After rows entered together: the free rows at a bound of their box whose Newton target
+    /// `y` (in `self.y`) lies beyond it leave to that bound, all at once (the ratio step would
+    /// be 0: the multipliers, the slacks and the objective do not change). `Some(true)` if
+    /// any left, `None` if a downdate's pivot is not finite.
+    fn drop_blocked(&mut self) -> Option<bool> {
+        let mut any = false;
+        for a in (0..self.free.len()).rev() {
+            let (i, y) = (self.free[a], self.y[a]);
+            let (l, w) = (self.lambda[i], self.upper[i]);
+            let bound = if l == 0.0 && y < 0.0 {
+                Bound::Lower
+            } else if l == w && y > w {
+                Bound::Upper
+            } else {
+                continue;
+            };
+            if !self.release(a, bound) {
+                return None;
+            }
+            any = true;
+        }
+        Some(any)
     }
 
     /// The free list of the current bounds, its factor and the slacks from scratch (the start
@@ -1116,6 +1247,44 @@ mod tests {
         (b, dense, d, upper)
     }
 
+    /// [`ColdStart::Bulk`] when the two rows that enter first are both inactive at the
+    /// optimum: `min 1/2 |z|^2 - 3 z_1 - 3 z_2` under `100 z_1 <= 100`, `100 z_2 <= 100`
+    /// (violated by 200 at `z = (3, 3)`) and `z_1 + z_2 <= -1` (violated by 7): the optimum
+    /// `z = (-1/2, -1/2)` has only the last row active. Both starts end there.
+    #[test]
+    fn a_bulk_start_whose_first_rows_are_all_wrong_still_ends_at_the_optimum() {
+        // D = G G' (H = I), d = h + G H^-1 f = h - G (3, 3).
+        let g = [[100.0, 0.0], [0.0, 100.0], [1.0, 1.0]];
+        let h = [100.0, 100.0, -1.0];
+        let dmat: Vec<Real> = (0..9)
+            .map(|ij| g[ij / 3][0] * g[ij % 3][0] + g[ij / 3][1] * g[ij % 3][1])
+            .collect();
+        let d: Vec<Real> = (0..3).map(|i| h[i] - 3.0 * (g[i][0] + g[i][1])).collect();
+        for cold in [ColdStart::Empty, ColdStart::Bulk] {
+            let settings = QpSettings {
+                cold_start: cold,
+                ..QpSettings::default()
+            };
+            let mut qp = DualBoxQp::new(dmat.clone(), vec![Real::INFINITY; 3], 2, settings);
+            let info = qp.solve(&d);
+            assert_eq!(info.status, QpStatus::Solved, "{cold:?}");
+            let l = qp.lambda();
+            // z = -H^-1 (f + G' lambda) = (3, 3) - G' lambda.
+            let z: Vec<Real> = (0..2)
+                .map(|c| 3.0 - (0..3).map(|i| g[i][c] * l[i]).sum::<Real>())
+                .collect();
+            assert!(
+                (z[0] + 0.5).abs() < 1e-12 && (z[1] + 0.5).abs() < 1e-12,
+                "{cold:?}: z = {z:?}"
+            );
+            assert_eq!(
+                qp.bounds(),
+                &[Bound::Lower, Bound::Lower, Bound::Free],
+                "{cold:?}"
+            );
+        }
+    }
+
     /// A warm start that frees many nearly dependent rows at once (clusters of rows
     /// `g_c + eps e`, `eps` down to 3e-6, `D = G G'` of rank 3 over 12 rows, multipliers of
     /// 1 or 1e3, some rows soft; the free sets ill-conditioned):
@@ -1212,6 +1381,55 @@ mod tests {
                     prop_assert_eq!(bits(full.lambda()), bits(other.lambda()));
                     prop_assert_eq!(bits(full.slack()), bits(other.slack()));
                     prop_assert_eq!(full.bounds(), other.bounds());
+                }
+            }
+        }
+
+        /// [`ColdStart::Bulk`] from zero multipliers reaches the optimum of
+        /// [`ColdStart::Empty`]: the same status; when solved, the same slacks `h - G z` (the
+        /// primal solution is unique, the multipliers need not be: `D` has rank `nz < 12`, so
+        /// rows depend on each other) and the dual KKT conditions recomputed from the data.
+        /// Soft rows (weight 2) end at their weight, hard rows violated at zero; with
+        /// `infeasible` a hard bound's two sides contradict each other: both `Infeasible`.
+        #[test]
+        fn the_bulk_cold_start_reaches_the_empty_starts_optimum(
+            g in prop::collection::vec(-1.0..1.0f64, 12 * 5),
+            dvals in prop::collection::vec(-1.0..1.0f64, 24),
+            nz in 2..=5usize,
+            infeasible in prop::bool::weighted(0.2),
+            normalized in any::<bool>(),
+        ) {
+            let r = 12;
+            let (_, dense, mut d, upper) = paired_problem(&g[..r * nz], r, nz, &dvals);
+            if infeasible {
+                // Rows 2 and 3 are hard: `g z - t <= -0.5` and `-(g z - t) <= -0.5`.
+                (d[2], d[3]) = (-0.5, -0.5);
+            }
+            let m = 2 * r;
+            let solve = |cold| {
+                let settings = QpSettings { cold_start: cold, ..QpSettings::default() };
+                let mut qp = DualBoxQp::new(dense.clone(), upper.clone(), nz, settings);
+                if normalized {
+                    qp.set_entering(Entering::Normalized);
+                }
+                let info = qp.solve(&d);
+                (info, qp)
+            };
+            let ((ie, empty), (ib, bulk)) = (solve(ColdStart::Empty), solve(ColdStart::Bulk));
+            prop_assert_eq!(ie.status, ib.status);
+            if infeasible {
+                prop_assert_eq!(ib.status, QpStatus::Infeasible);
+            }
+            if ib.status == QpStatus::Solved {
+                for i in 0..m {
+                    let s = d[i] + (0..m).map(|j| dense[i * m + j] * bulk.lambda()[j]).sum::<Real>();
+                    prop_assert!((s - empty.slack()[i]).abs() <= 1e-8, "row {}: {} against {}", i, s, empty.slack()[i]);
+                    let violation = match bulk.bounds()[i] {
+                        Bound::Lower => (-s).max(0.0),
+                        Bound::Free => s.abs(),
+                        Bound::Upper => s.max(0.0),
+                    };
+                    prop_assert!(violation <= 1e-9, "row {}: KKT violation {:e}", i, violation);
                 }
             }
         }

@@ -51,8 +51,9 @@ pub use sweep::{sweep_slack, SlackSweep, SweepFigures, SweepOptions, SweepRow, S
 pub use timing::{machine_name, Table2, STUDY_TABLE2_MS};
 
 use crate::model::{MultibodyError, ParamError, Variant};
+use crate::qp::ColdStart;
 use crate::report::{run_csv_with, write_atomic, Metrics, TensionColumns};
-use crate::scenario::{builtin, PlantKind, Scenario, ScenarioError};
+use crate::scenario::{builtin, ControllerSpec, PlantKind, Scenario, ScenarioError};
 use crate::sim::Run;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -124,9 +125,16 @@ impl Experiment {
         }
     }
 
-    /// The built-in scenario.
+    /// The built-in scenario, its MPC solving cold starts by [`ColdStart::Empty`].
     pub fn scenario(self) -> Result<Scenario, ScenarioError> {
-        builtin(self.name())
+        let mut scenario = builtin(self.name())?;
+        for run in &mut scenario.runs {
+            if let ControllerSpec::Mpc(m) = &mut run.controller {
+                // The golden report's path, bit for bit (another cold start moves U's last bits).
+                m.qp.cold_start = ColdStart::Empty;
+            }
+        }
+        Ok(scenario)
     }
 
     /// The experiment's runs, in the order of its scenario's runs.

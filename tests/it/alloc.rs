@@ -109,6 +109,39 @@ fn control_steps_allocate_nothing() {
     }
 }
 
+/// Every fig5 step solved cold (the controller reset before it) allocates nothing under
+/// either cold start ([`colift::qp::ColdStart`]).
+#[test]
+fn cold_solves_allocate_nothing_under_either_cold_start() {
+    use colift::qp::ColdStart;
+    let mut sc = builtin("fig5").unwrap();
+    sc.plant = PlantKind::Discrete;
+    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute().unwrap()[0]
+        .1
+        .samples
+        .iter()
+        .map(|s| (s.x.clone(), s.x_ref.clone()))
+        .collect();
+    for cold in [ColdStart::Empty, ColdStart::Bulk] {
+        let mut settings = MpcSettings::study(StateLayout::new(2), 1.0);
+        settings.qp.cold_start = cold;
+        let mut mpc = Mpc::new("mpc", &study_sys(), &InputBounds::study(2), settings).unwrap();
+        let mut u = [0.0; 2];
+        let n = count(|| {
+            for (x, r) in &states {
+                mpc.reset();
+                mpc.step(x, r, &mut u);
+            }
+        });
+        assert_eq!(
+            n,
+            0,
+            "{cold:?}: {n} allocations over {} cold steps",
+            states.len()
+        );
+    }
+}
+
 /// Bytes this thread holds now.
 fn live_bytes() -> isize {
     LIVE.with(|c| c.get().0)
