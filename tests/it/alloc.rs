@@ -61,15 +61,8 @@ pub fn count<F: FnMut()>(mut f: F) -> usize {
 
 #[test]
 fn control_steps_allocate_nothing() {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
     // The states the controllers see over fig5 (recorded beforehand: recording allocates).
-    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect();
+    let states = super::support::fig5_states();
     let sys = study_sys();
     let mut soft = Mpc::new(
         "mpc",
@@ -114,14 +107,7 @@ fn control_steps_allocate_nothing() {
 #[test]
 fn cold_solves_allocate_nothing_under_either_cold_start() {
     use colift::qp::ColdStart;
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect();
+    let states = super::support::fig5_states();
     for cold in [ColdStart::Empty, ColdStart::Bulk] {
         let mut settings = MpcSettings::study(StateLayout::new(2), 1.0);
         settings.qp.cold_start = cold;

@@ -3,22 +3,15 @@
 //! cold: the same first input, the KKT conditions to 1e-9, fewer iterations on the run's
 //! first step.
 
+use super::support::fig5_states;
 use colift::control::{Controller, InputBounds, Mpc, MpcSettings, StepStatus};
 use colift::lti::c2d;
 use colift::model::{paper_linear, Params, StateLayout};
 use colift::qp::Entering;
-use colift::scenario::{builtin, PlantKind};
 
 #[test]
 fn the_normalized_rule_solves_every_fig5_qp_cold_as_the_default_in_fewer_first_iterations() {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect();
+    let states = fig5_states();
     let sys = c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap();
     let mut settings = MpcSettings::study(StateLayout::new(2), 1.0);
     settings.qp.cold_start = colift::qp::ColdStart::Empty;
@@ -50,18 +43,6 @@ fn the_normalized_rule_solves_every_fig5_qp_cold_as_the_default_in_fewer_first_i
         first.1,
         first.0
     );
-}
-
-/// The fig5 states in run order (the discrete plant).
-fn fig5_states() -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect()
 }
 
 /// `ColdStart::Bulk` (two rows entering together) against `ColdStart::Empty` on the 250 fig5

@@ -4,6 +4,7 @@
 
 use crate::alloc::peak_bytes;
 use crate::oracle::{Sparse, Verdict};
+use crate::support::fig5_states;
 use crate::support::Rng;
 use colift::control::{
     Controller, InputBounds, Mpc, MpcSettings, Reference, Softness, SparseMpc, StateBound,
@@ -13,23 +14,11 @@ use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Params, StateLayout};
 use colift::qp::riccati::{RiccatiIpm, RiccatiSettings, StageBound, StageProblem};
 use colift::qp::QpStatus;
-use colift::scenario::{builtin, PlantKind};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
 fn study() -> DiscreteSs {
     c2d(&paper_linear(&Params::study()).unwrap(), 0.2).unwrap()
-}
-
-fn fig5_states() -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect()
 }
 
 fn maxdiff(a: &[f64], b: &[f64]) -> f64 {
