@@ -269,8 +269,8 @@ class MpcBuilder:
         """Weight on the input rate."""
     def input_reference(self, u_ref: ArrayLike) -> "MpcBuilder":
         """Input reference of the stage cost."""
-    def qp(self, *, max_iterations: Optional[int] = None, tolerance: Optional[float] = None) -> "MpcBuilder":
-        """QP solver settings."""
+    def qp(self, *, max_iterations: Optional[int] = None, tolerance: Optional[float] = None, cold_start: Optional[Literal["bulk", "empty"]] = None) -> "MpcBuilder":
+        """QP solver settings (``cold_start``: ``"bulk"``, the default, or ``"empty"``)."""
     def check_hard_feasibility(self, on: bool = True) -> "MpcBuilder":
         """Report ``StepInfo.hard_feasible`` (a second solve on violating steps)."""
     def prestabilize(self, on: bool = True) -> "MpcBuilder":

@@ -17,7 +17,7 @@ use colift::control::{
 };
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Params, StateLayout};
-use colift::qp::QpSettings;
+use colift::qp::{ColdStart, QpSettings};
 use nalgebra::DMatrix;
 use pyo3::prelude::*;
 
@@ -464,13 +464,17 @@ impl PyMpcBuilder {
         Ok(slf)
     }
 
-    /// QP solver settings: most active-set changes per solve, optimality tolerance.
-    #[pyo3(signature = (*, max_iterations = None, tolerance = None))]
+    /// QP solver settings: most active-set changes per solve, optimality tolerance, and the
+    /// cold start (`"bulk"`, the default: two rows enter at once in a solve from zero
+    /// multipliers; `"empty"`: one at a time).
+    #[pyo3(signature = (*, max_iterations = None, tolerance = None, cold_start = None))]
     fn qp<'py>(
         mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
         max_iterations: Option<u32>,
         tolerance: Option<f64>,
-    ) -> PyRefMut<'py, Self> {
+        cold_start: Option<&str>,
+    ) -> PyResult<PyRefMut<'py, Self>> {
         let mut s = QpSettings::default();
         if let Some(m) = max_iterations {
             s.max_iterations = m;
@@ -478,8 +482,23 @@ impl PyMpcBuilder {
         if let Some(t) = tolerance {
             s.tolerance = t;
         }
+        if let Some(c) = cold_start {
+            s.cold_start = match c {
+                "bulk" => ColdStart::Bulk,
+                "empty" => ColdStart::Empty,
+                other => {
+                    return Err(errors::value_error(
+                        py,
+                        format!("`cold_start` = {other:?}: must be \"bulk\" or \"empty\""),
+                        Some("cold_start"),
+                        Some(other.into_pyobject(py)?.into_any().unbind()),
+                        Some("\"bulk\" or \"empty\""),
+                    ))
+                }
+            };
+        }
         slf.spec.qp = Some(s);
-        slf
+        Ok(slf)
     }
 
     /// Whether a step with a predicted violation also solves the hard problem, to report
