@@ -1009,25 +1009,27 @@ fn every_duplicated_line_is_named_with_its_first_definition() {
     assert!(named > 50, "{named}");
 }
 
-/// The QP solver's cold start from a scenario file (`qp.cold_start`, `empty` or `bulk`): a
-/// valid value loads, a bad one is a located error naming the key, the value and the choices.
+/// The QP solver's cold start from a scenario file (`qp.cold_start`, `empty` or `bulk`): the
+/// written fig5 file carries the default, `empty` loads, a bad value is a located error naming
+/// the key, the value and the choices.
 #[test]
 fn the_qp_cold_start_is_read_from_files_and_a_bad_value_is_located() {
-    let good = fig5_text().replacen(
-        "check_hard_feasibility = false",
-        "check_hard_feasibility = false\nqp = { max_iterations = 100000, tolerance = 1e-10, cold_start = \"empty\" }",
-        1,
-    );
-    let sc = parse("good.toml", &good).unwrap();
+    let text = fig5_text();
+    assert!(text.contains("cold_start = \"bulk\""), "{text}");
+    let sc = parse(
+        "good.toml",
+        &text.replacen("cold_start = \"bulk\"", "cold_start = \"empty\"", 1),
+    )
+    .unwrap();
     let colift::scenario::ControllerSpec::Mpc(m) = &sc.runs[0].controller else {
         panic!("fig5's first run is the MPC");
     };
     assert_eq!(m.qp.cold_start, colift::qp::ColdStart::Empty);
     let (line, ..) = rejects(
-        "check_hard_feasibility = false",
-        "check_hard_feasibility = false\nqp = { max_iterations = 100000, tolerance = 1e-10, cold_start = \"warm\" }",
+        "cold_start = \"bulk\"",
+        "cold_start = \"warm\"",
         "cold_start",
         &["warm", "empty", "bulk"],
     );
-    assert!(line.starts_with("qp = {"), "{line}");
+    assert_eq!(line, "cold_start = \"warm\"");
 }
