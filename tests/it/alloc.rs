@@ -61,15 +61,8 @@ pub fn count<F: FnMut()>(mut f: F) -> usize {
 
 #[test]
 fn control_steps_allocate_nothing() {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
     // The states the controllers see over fig5 (recorded beforehand: recording allocates).
-    let states: Vec<(Vec<f64>, Vec<f64>)> = sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect();
+    let states = super::support::fig5_states();
     let sys = study_sys();
     let mut soft = Mpc::new(
         "mpc",
@@ -104,6 +97,32 @@ fn control_steps_allocate_nothing() {
             0,
             "{} allocated {n} times over {} steps",
             c.label(),
+            states.len()
+        );
+    }
+}
+
+/// Every fig5 step solved cold (the controller reset before it) allocates nothing under
+/// either cold start ([`colift::qp::ColdStart`]).
+#[test]
+fn cold_solves_allocate_nothing_under_either_cold_start() {
+    use colift::qp::ColdStart;
+    let states = super::support::fig5_states();
+    for cold in [ColdStart::Empty, ColdStart::Bulk] {
+        let mut settings = MpcSettings::study(StateLayout::new(2), 1.0);
+        settings.qp.cold_start = cold;
+        let mut mpc = Mpc::new("mpc", &study_sys(), &InputBounds::study(2), settings).unwrap();
+        let mut u = [0.0; 2];
+        let n = count(|| {
+            for (x, r) in &states {
+                mpc.reset();
+                mpc.step(x, r, &mut u);
+            }
+        });
+        assert_eq!(
+            n,
+            0,
+            "{cold:?}: {n} allocations over {} cold steps",
             states.len()
         );
     }
