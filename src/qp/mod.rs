@@ -815,6 +815,13 @@ impl DualBoxQp {
         )
     }
 
+    /// Whether every free row is active to the tolerance, `|s_i| <= tol` (read on the
+    /// slacks just recomputed, before `Solved`: `O(|W|)`).
+    fn free_rows_active(&self) -> bool {
+        let tol = self.settings.tolerance;
+        self.free.iter().all(|&i| self.slack[i].abs() <= tol)
+    }
+
     /// The linear term `d` of the next [`DualBoxQp::solve_in_place`], for the caller to
     /// write whole (its old contents are unspecified).
     pub fn linear_term_mut(&mut self) -> &mut [Real] {
@@ -1032,7 +1039,13 @@ impl DualBoxQp {
                     self.compute_slack();
                     match self.most_violated() {
                         Some(i) => Some(i),
-                        None => return self.finish(QpStatus::Solved, iterations),
+                        None if self.free_rows_active() => {
+                            return self.finish(QpStatus::Solved, iterations)
+                        }
+                        // A free row's recomputed slack is not zero: the kept slacks had
+                        // drifted from `D lambda + d` (a null-direction step of a length
+                        // set by round-off). Another Newton step, from the recomputed slacks.
+                        None => continue,
                     }
                 }
             };
@@ -1253,54 +1266,152 @@ mod tests {
         (b, dense, d, upper)
     }
 
-    /// Infeasible problems (the paired problems of the property tests, 12 distinct rows of
-    /// rank 2 to 5, with one hard bound's two sides contradicting each other, `s_2 + s_3 = -1`
-    /// at every multiplier, so that no solve can be optimal), 2,000 of them from a fixed
-    /// seed, both entering rules: [`ColdStart::Bulk`] reports `Infeasible` as often as
-    /// [`ColdStart::Empty`] to 5 problems in either direction. Both claim `Solved` on a few
-    /// of them (6 and 8 of 2,000, measured), a weakness of the solver's final test, which
-    /// takes a free row's slack as zero after the last Newton step instead of recomputing it.
-    #[test]
-    fn infeasible_problems_are_reported_as_by_the_empty_start() {
-        let mut state: u64 = 20261214;
-        let mut next = || {
+    /// The seeded uniform draws on `[-1, 1)` of the infeasibility tests (an LCG).
+    fn draws(seed: u64) -> impl FnMut() -> Real {
+        let mut state = seed;
+        move || {
             state = state
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             ((state >> 11) as Real / (1u64 << 53) as Real) * 2.0 - 1.0
-        };
-        let r = 12;
-        let mut counts = [[0usize; 4]; 2];
-        for case in 0..2000 {
-            let nz = 2 + case % 4;
-            let g: Vec<Real> = (0..r * nz).map(|_| next()).collect();
-            let dvals: Vec<Real> = (0..2 * r).map(|_| next()).collect();
-            let (_, dense, mut d, upper) = paired_problem(&g, r, nz, &dvals);
-            (d[2], d[3]) = (-0.5, -0.5);
-            for (c, cold) in [ColdStart::Empty, ColdStart::Bulk].into_iter().enumerate() {
-                let settings = QpSettings {
-                    cold_start: cold,
-                    ..QpSettings::default()
-                };
-                let mut qp = DualBoxQp::new(dense.clone(), upper.clone(), nz, settings);
-                if case % 2 == 1 {
-                    qp.set_entering(Entering::Normalized);
+        }
+    }
+
+    /// The largest violation of the dual KKT conditions at the solver's multipliers,
+    /// recomputed from the data: `s = D lambda + d` (`= h - G z`, the primal slack at
+    /// `z(lambda)`) with `s >= 0` at the lower bound, `s = 0` on a free row, `s <= 0` at the
+    /// upper bound. A hard row is never at its (infinite) upper bound, so on a hard row this
+    /// bounds the primal point's violation `max(0, G_i z - h_i)`.
+    fn kkt_violation(dmat: &[Real], d: &[Real], qp: &DualBoxQp) -> Real {
+        let m = d.len();
+        (0..m)
+            .map(|i| {
+                let s = d[i]
+                    + (0..m)
+                        .map(|j| dmat[i * m + j] * qp.lambda()[j])
+                        .sum::<Real>();
+                match qp.bounds()[i] {
+                    Bound::Lower => (-s).max(0.0),
+                    Bound::Free => s.abs(),
+                    Bound::Upper => s.max(0.0),
                 }
-                let status = qp.solve(&d).status;
-                counts[c][status as usize] += 1;
+            })
+            .fold(0.0, Real::max)
+    }
+
+    /// A seeded paired problem of [`paired_problem`] (12 distinct rows of rank `2 + case % 4`),
+    /// made infeasible when asked: one hard bound's two sides contradict each other,
+    /// `s_2 + s_3 = -1` at every multiplier (rows 2 and 3 are hard, `D`'s rows 2 and 3 are
+    /// negations), so no multipliers are optimal. Returns `(n_primal, D, d, w)`.
+    fn seeded_problem(
+        next: &mut impl FnMut() -> Real,
+        case: usize,
+        infeasible: bool,
+    ) -> (usize, Vec<Real>, Vec<Real>, Vec<Real>) {
+        let (r, nz) = (12, 2 + case % 4);
+        let g: Vec<Real> = (0..r * nz).map(|_| next()).collect();
+        let dvals: Vec<Real> = (0..2 * r).map(|_| next()).collect();
+        let (_, dense, mut d, upper) = paired_problem(&g, r, nz, &dvals);
+        if infeasible {
+            (d[2], d[3]) = (-0.5, -0.5);
+        }
+        (nz, dense, d, upper)
+    }
+
+    /// Every cold start and entering rule ([`ColdStart`] x [`Entering`]).
+    const PATHS: [(ColdStart, Entering); 4] = [
+        (ColdStart::Empty, Entering::MostViolated),
+        (ColdStart::Empty, Entering::Normalized),
+        (ColdStart::Bulk, Entering::MostViolated),
+        (ColdStart::Bulk, Entering::Normalized),
+    ];
+
+    fn cold_solver(
+        nz: usize,
+        dense: &[Real],
+        upper: &[Real],
+        (cold, rule): (ColdStart, Entering),
+    ) -> DualBoxQp {
+        let settings = QpSettings {
+            cold_start: cold,
+            ..QpSettings::default()
+        };
+        let mut qp = DualBoxQp::new(dense.to_vec(), upper.to_vec(), nz, settings);
+        qp.set_entering(rule);
+        qp
+    }
+
+    /// Infeasible problems ([`seeded_problem`]), 2,000 of them from a fixed seed
+    /// (20261214), each under every cold start and entering rule: none is reported `Solved`,
+    /// and [`ColdStart::Bulk`] reports `Infeasible` as often as [`ColdStart::Empty`] to 5
+    /// problems. (Before the final test checked the free rows' recomputed slacks, 6 and 8 of
+    /// 2,000 under the two cold starts, the rule alternating, were claimed `Solved`: a dependent row's
+    /// null-direction step of round-off length, `t ~ 1e17`, left the kept slacks `O(1)` off
+    /// `D lambda + d`, and the final test read only the fixed rows' recomputed slacks.)
+    #[test]
+    fn infeasible_problems_are_reported_as_by_the_empty_start() {
+        let mut next = draws(20261214);
+        let mut counts = [[0usize; 4]; 4];
+        for case in 0..2000 {
+            let (nz, dense, d, upper) = seeded_problem(&mut next, case, true);
+            for (p, path) in PATHS.into_iter().enumerate() {
+                let status = cold_solver(nz, &dense, &upper, path).solve(&d).status;
+                counts[p][status as usize] += 1;
             }
         }
         eprintln!(
-            "statuses [solved, max_iterations, infeasible, numerical_error]: empty {:?}, bulk {:?}",
-            counts[0], counts[1]
+            "statuses [solved, max_iterations, infeasible, numerical_error] per {PATHS:?}: {counts:?}"
         );
         let (solved, infeasible) = (QpStatus::Solved as usize, QpStatus::Infeasible as usize);
-        // Measured: empty [6, 4, 1990, 0], bulk [8, 3, 1989, 0].
-        assert!(
-            counts[1][infeasible] + 5 >= counts[0][infeasible],
-            "{counts:?}"
-        );
-        assert!(counts[1][solved] <= counts[0][solved] + 5, "{counts:?}");
+        // Measured: [0, 4, 1996, 0], [0, 3, 1997, 0], [0, 2, 1998, 0], [0, 2, 1998, 0].
+        for (p, path) in PATHS.into_iter().enumerate() {
+            assert_eq!(counts[p][solved], 0, "{path:?}: {counts:?}");
+        }
+        for p in 0..2 {
+            assert!(
+                counts[p + 2][infeasible] + 5 >= counts[p][infeasible],
+                "{counts:?}"
+            );
+        }
+    }
+
+    /// Any `Solved` is a KKT point recomputed from the data ([`kkt_violation`] <= 1e-9, so
+    /// every hard row holds at the primal point to 1e-9), on 2,000 seeded problems
+    /// (seed 20261215), feasible and infeasible in turn, under every cold start and entering
+    /// rule, cold and then warm-started from the previous multipliers on a perturbed `d`.
+    #[test]
+    fn solved_comes_with_a_kkt_point_on_random_problems() {
+        let mut next = draws(20261215);
+        let (mut solved, mut worst) = (0usize, 0.0 as Real);
+        for case in 0..2000 {
+            let infeasible = case % 3 == 2;
+            let (nz, dense, d, upper) = seeded_problem(&mut next, case, infeasible);
+            let shift: Vec<Real> = d.iter().map(|_| 0.3 * next()).collect();
+            for path in PATHS {
+                let mut qp = cold_solver(nz, &dense, &upper, path);
+                let mut dk = d.clone();
+                for round in 0..2 {
+                    if round == 1 {
+                        // Keep the two contradicting sides: their sum stays -1.
+                        for (i, v) in dk.iter_mut().enumerate() {
+                            *v += if (2..4).contains(&i) { 0.0 } else { shift[i] };
+                        }
+                    }
+                    let status = qp.solve(&dk).status;
+                    if infeasible {
+                        assert_ne!(status, QpStatus::Solved, "case {case} {path:?}");
+                    }
+                    if status == QpStatus::Solved {
+                        solved += 1;
+                        let v = kkt_violation(&dense, &dk, &qp);
+                        assert!(v <= 1e-9, "case {case} {path:?} round {round}: {v:e}");
+                        worst = worst.max(v);
+                    }
+                }
+            }
+        }
+        eprintln!("solved {solved} of 16000 solves, worst KKT violation {worst:e}");
+        assert!(solved > 5000, "{solved}");
     }
 
     /// [`ColdStart::Bulk`] when the two rows that enter first are both inactive at the
@@ -1390,18 +1501,7 @@ mod tests {
             if qp.solve(&d).status != QpStatus::Solved {
                 continue;
             }
-            for i in 0..m {
-                let s = d[i]
-                    + (0..m)
-                        .map(|j| dmat[i * m + j] * qp.lambda()[j])
-                        .sum::<Real>();
-                let violation = match qp.bounds()[i] {
-                    Bound::Lower => (-s).max(0.0),
-                    Bound::Free => s.abs(),
-                    Bound::Upper => s.max(0.0),
-                };
-                worst = worst.max(violation);
-            }
+            worst = worst.max(kkt_violation(&dmat, &d, &qp));
         }
         // Measured: 7.4e-13 at worst over the 800 starts.
         assert!(worst <= 1e-9, "Solved with a KKT violation of {worst:e}");
@@ -1472,13 +1572,9 @@ mod tests {
                 for i in 0..m {
                     let s = d[i] + (0..m).map(|j| dense[i * m + j] * bulk.lambda()[j]).sum::<Real>();
                     prop_assert!((s - empty.slack()[i]).abs() <= 1e-8, "row {}: {} against {}", i, s, empty.slack()[i]);
-                    let violation = match bulk.bounds()[i] {
-                        Bound::Lower => (-s).max(0.0),
-                        Bound::Free => s.abs(),
-                        Bound::Upper => s.max(0.0),
-                    };
-                    prop_assert!(violation <= 1e-9, "row {}: KKT violation {:e}", i, violation);
                 }
+                let violation = kkt_violation(&dense, &d, &bulk);
+                prop_assert!(violation <= 1e-9, "KKT violation {:e}", violation);
             }
         }
 
