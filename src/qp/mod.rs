@@ -915,6 +915,8 @@ impl DualBoxQp {
         }
         self.idle = false;
         let mut best: Option<Real> = None;
+        // A Newton step was retaken from recomputed slacks, no row entered since.
+        let mut retried = false;
         // `ColdStart::Bulk`: rows enter together; `dropping` while the rows just entered
         // are sorted out (those a zero-length step would block leave together), `fresh` for
         // the step after that, `single` when the next entering is one row (the last
@@ -926,6 +928,7 @@ impl DualBoxQp {
         }
         loop {
             if let Some(i) = entering.take() {
+                retried = false;
                 if !self.append(i) {
                     // Row i depends on W: D_Wi = D_WW p. Moving lambda_i by sigma t and
                     // lambda_W by -sigma t p leaves the slacks of W unchanged and lowers the
@@ -1039,13 +1042,18 @@ impl DualBoxQp {
                     self.compute_slack();
                     match self.most_violated() {
                         Some(i) => Some(i),
-                        None if self.free_rows_active() => {
+                        // After one further Newton step from recomputed slacks, what is left
+                        // on the free rows is that step's round-off: accepted as before.
+                        None if retried || self.free_rows_active() => {
                             return self.finish(QpStatus::Solved, iterations)
                         }
                         // A free row's recomputed slack is not zero: the kept slacks had
                         // drifted from `D lambda + d` (a null-direction step of a length
                         // set by round-off). Another Newton step, from the recomputed slacks.
-                        None => continue,
+                        None => {
+                            retried = true;
+                            continue;
+                        }
                     }
                 }
             };
