@@ -25,7 +25,6 @@ use colift::control::{
 };
 use colift::lti::{c2d, DiscreteSs};
 use colift::model::{paper_linear, Ball, Multibody, Params, Quantity, StateLayout, Variant};
-use colift::scenario::{builtin, PlantKind};
 use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use criterion::{criterion_group, Criterion};
 use nalgebra::DVector;
@@ -33,16 +32,9 @@ use std::hint::black_box;
 
 type States = Vec<(Vec<f64>, Vec<f64>)>;
 
-fn fig5_states() -> States {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect()
-}
+#[path = "support/fig5.rs"]
+mod fig5;
+use fig5::fig5_states;
 
 /// What `Mpc::new` takes: the system, its input bounds and the settings.
 type Design = (DiscreteSs, InputBounds, MpcSettings);

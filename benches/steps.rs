@@ -28,23 +28,15 @@ use colift::control::{dlqr, Controller, InputBounds, LqrController, Mpc, MpcSett
 use colift::lti::c2d;
 use colift::model::{paper_linear, Ball, Multibody, Params, Quantity, StateLayout, Variant};
 use colift::qp::Entering;
-use colift::scenario::{builtin, PlantKind};
 use colift::sim::{BallBound, LinearPlant, Setup, Simulator};
 use std::hint::black_box;
 use std::time::Instant;
 
 type States = Vec<(Vec<f64>, Vec<f64>)>;
 
-fn fig5_states() -> States {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect()
-}
+#[path = "support/fig5.rs"]
+mod fig5;
+use fig5::fig5_states;
 
 /// The QP entering rule of every MPC built here (set once from the arguments).
 static ENTERING: std::sync::OnceLock<Entering> = std::sync::OnceLock::new();

@@ -4,11 +4,13 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use colift::scenario::{builtin, PlantKind};
 use nalgebra::DMatrix;
 
 #[path = "../../benches/support/oracle.rs"]
 pub mod condensed;
+#[path = "../../benches/support/fig5.rs"]
+mod fig5;
+pub use fig5::fig5_states;
 
 /// SplitMix64 (Steele, Lea and Flood 2014): a seeded generator for reproducible random
 /// problems; `state += 0x9e3779b97f4a7c15`, then the output is the state mixed by two
@@ -111,16 +113,4 @@ fn the_generator_is_splitmix64() {
     let mut rng = Rng(0);
     assert_eq!(rng.unit(), (want[0] >> 11) as f64 / 2f64.powi(53));
     assert_eq!(rng.below(10), (want[1] % 10) as usize);
-}
-
-/// The states the controllers see over fig5 on the discrete plant, in run order (`X`, `X_ref`).
-pub fn fig5_states() -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut sc = builtin("fig5").unwrap();
-    sc.plant = PlantKind::Discrete;
-    sc.execute().unwrap()[0]
-        .1
-        .samples
-        .iter()
-        .map(|s| (s.x.clone(), s.x_ref.clone()))
-        .collect()
 }
